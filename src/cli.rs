@@ -1,0 +1,195 @@
+//! The `psac` command line: argument parsing and the commands' bodies.
+
+use crate::config::{Config, ConfigError};
+use crate::jsonl;
+use crate::model::{self, JOINTS};
+use clap::{Args, Parser, Subcommand};
+use std::path::PathBuf;
+
+/// P-SAC motion planning engine.
+#[derive(Debug, Parser)]
+#[command(name = "psac", version, about, propagate_version = true)]
+pub struct Cli {
+    /// The command to run.
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+/// Where the configuration comes from; shared by every command.
+#[derive(Debug, Args, Clone, Default)]
+pub struct ConfigArgs {
+    /// Config file (TOML). Without it, the built-in defaults (the same as configs/paper.toml).
+    #[arg(long, short = 'c', value_name = "FILE")]
+    pub config: Option<PathBuf>,
+    /// Override any key: --set section.key=value (repeatable; arrays by index: robot.dh.2.a=2).
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub set: Vec<String>,
+}
+
+impl ConfigArgs {
+    /// Loads and validates the config.
+    pub fn load(&self) -> Result<Config, ConfigError> {
+        Config::load(self.config.as_deref(), &self.set)
+    }
+}
+
+/// The commands.
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Validate a config, print it resolved, and print per-link clearance at start and goal.
+    Check {
+        #[command(flatten)]
+        config: ConfigArgs,
+    },
+    /// Print the 7 joint origins p_0..p_6 of one configuration.
+    Fk {
+        /// Joint angles q1,...,q6 (rad).
+        #[arg(long, value_delimiter = ',', num_args = 1.., allow_negative_numbers = true)]
+        q: Vec<f64>,
+        #[command(flatten)]
+        config: ConfigArgs,
+    },
+    /// JSON lines on stdin → one JSON line per input on stdout, evaluated by the float64 model.
+    Model {
+        /// What to evaluate.
+        #[arg(value_enum)]
+        op: jsonl::Op,
+        #[command(flatten)]
+        config: ConfigArgs,
+    },
+}
+
+/// A command's failure: invalid input (exit 2) or anything else (exit 1).
+#[derive(Debug)]
+pub enum CliError {
+    /// Bad config, bad arguments: the user's to fix.
+    Invalid(String),
+    /// Everything else.
+    Failed(anyhow::Error),
+}
+
+impl From<ConfigError> for CliError {
+    fn from(e: ConfigError) -> Self {
+        match e {
+            ConfigError::Io { .. } => CliError::Invalid(e.to_string()),
+            _ => CliError::Invalid(e.to_string()),
+        }
+    }
+}
+
+impl From<std::io::Error> for CliError {
+    fn from(e: std::io::Error) -> Self {
+        CliError::Failed(e.into())
+    }
+}
+
+impl CliError {
+    /// The process exit code for this error.
+    pub fn exit_code(&self) -> i32 {
+        match self {
+            CliError::Invalid(_) => 2,
+            CliError::Failed(_) => 1,
+        }
+    }
+}
+
+impl std::fmt::Display for CliError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            CliError::Invalid(m) => write!(f, "{m}"),
+            CliError::Failed(e) => write!(f, "{e:#}"),
+        }
+    }
+}
+
+/// Runs a parsed command.
+pub fn run(cli: Cli) -> Result<(), CliError> {
+    match cli.command {
+        Command::Check { config } => check(&config.load()?),
+        Command::Fk { q, config } => fk(&config.load()?, &q),
+        Command::Model { op, config } => {
+            let config = config.load()?;
+            let stdin = std::io::stdin().lock();
+            let stdout = std::io::stdout().lock();
+            jsonl::run(op, &config, stdin, std::io::BufWriter::new(stdout))?;
+            Ok(())
+        }
+    }
+}
+
+fn check(config: &Config) -> Result<(), CliError> {
+    println!("# resolved config");
+    print!("{}", config.to_toml());
+    println!();
+    let robot = config.robot_model();
+    let wires = config.wires();
+    for (name, q) in [("start", config.start()), ("goal", config.goal())] {
+        let c = model::link_clearance(
+            &robot.joint_points(&q),
+            &wires,
+            config.robot.link_radius,
+            config.scenario.safety_margin,
+        );
+        println!("# per-link clearance at {name} q = {q:?}");
+        println!(
+            "{:>4}  {:>12}  {:>12}  {:>12}  {:>6}",
+            "link", "distance_cm", "threshold_cm", "margin_cm", "wire"
+        );
+        for i in 0..JOINTS {
+            match c.nearest_wire[i] {
+                Some(w) => {
+                    let threshold =
+                        config.robot.link_radius + wires[w].radius + config.scenario.safety_margin;
+                    println!(
+                        "{:>4}  {:>12.4}  {:>12.4}  {:>12.4}  {:>6}",
+                        i + 1,
+                        c.distance[i],
+                        threshold,
+                        c.margin[i],
+                        w
+                    );
+                }
+                None => println!(
+                    "{:>4}  {:>12}  {:>12}  {:>12}  {:>6}",
+                    i + 1,
+                    "-",
+                    "-",
+                    "-",
+                    "none"
+                ),
+            }
+        }
+        println!();
+    }
+    println!("ok: config is valid; start and goal are collision-free");
+    Ok(())
+}
+
+fn fk(config: &Config, q: &[f64]) -> Result<(), CliError> {
+    let q: [f64; JOINTS] = q.try_into().map_err(|_| {
+        CliError::Invalid(format!(
+            "--q has {} values: must be 6 joint angles (rad), comma-separated",
+            q.len()
+        ))
+    })?;
+    if let Some(i) = q.iter().position(|x| !x.is_finite()) {
+        return Err(CliError::Invalid(format!(
+            "--q[{i}] = {}: must be a finite angle (rad)",
+            q[i]
+        )));
+    }
+    println!(
+        "{:>6}  {:>14}  {:>14}  {:>14}",
+        "point", "x_cm", "y_cm", "z_cm"
+    );
+    for (i, p) in config.robot_model().joint_points(&q).iter().enumerate() {
+        println!(
+            "{:>6}  {:>14.6}  {:>14.6}  {:>14.6}",
+            format!("p{i}"),
+            p.x,
+            p.y,
+            p.z
+        );
+    }
+    Ok(())
+}

@@ -1,0 +1,850 @@
+//! Typed run configuration: one TOML section per struct, defaults in one place.
+//!
+//! Each `Default` impl below is the paper scenario (SPEC §1–7 with its [choice] values), and
+//! `configs/paper.toml` spells the same values out (a test keeps them equal). A config is loaded
+//! as TOML, `--set section.key=value` overrides are applied to the TOML tree, the tree is
+//! deserialized with `deny_unknown_fields` (errors name the key path), and [`Config::validate`]
+//! checks every value, naming the field, the value and what is allowed.
+
+use crate::model::{self, DhRow, Robot, Wire, JOINTS};
+use serde::{Deserialize, Serialize};
+use std::f64::consts::TAU;
+use std::fmt;
+use std::path::{Path, PathBuf};
+
+/// A whole run's configuration.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields, default)]
+pub struct Config {
+    /// The arm: DH table, joint limits, link radius.
+    pub robot: RobotConfig,
+    /// Start, goal and obstacles.
+    pub scenario: ScenarioConfig,
+    /// The sextic trajectory family PSO searches.
+    pub trajectory: TrajectoryConfig,
+    /// Particle swarm and its fitness.
+    pub pso: PsoConfig,
+    /// Environment dynamics and reward.
+    pub env: EnvConfig,
+    /// Soft actor-critic learner.
+    pub sac: SacConfig,
+    /// Seed and output location.
+    pub run: RunConfig,
+}
+
+/// `[robot]`: a 6-joint arm as a standard DH table (SPEC §1).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RobotConfig {
+    /// A label for reports.
+    pub name: String,
+    /// Six DH rows `{ alpha, d, a, offset }` (rad, cm, cm, rad), base to tip.
+    pub dh: Vec<DhRow>,
+    /// Lower joint limits (rad, exclusive), one per joint.
+    pub q_min: Vec<f64>,
+    /// Upper joint limits (rad, exclusive), one per joint.
+    pub q_max: Vec<f64>,
+    /// Link capsule radius r_L (cm).
+    pub link_radius: f64,
+}
+
+impl Default for RobotConfig {
+    fn default() -> Self {
+        RobotConfig {
+            name: "puma560".into(),
+            dh: Robot::puma560().dh.to_vec(),
+            q_min: vec![-TAU; JOINTS],
+            q_max: vec![TAU; JOINTS],
+            link_radius: 5.0,
+        }
+    }
+}
+
+/// One wire in `[[scenario.wires]]`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct WireConfig {
+    /// One end point (cm).
+    pub from: [f64; 3],
+    /// The other end point (cm).
+    pub to: [f64; 3],
+    /// This wire's radius r_O (cm); `scenario.wire_radius` when absent.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub radius: Option<f64>,
+}
+
+/// `[scenario]`: start, goal and obstacles (SPEC §2).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ScenarioConfig {
+    /// Start configuration q_s (rad).
+    pub start: Vec<f64>,
+    /// Goal configuration q_g (rad).
+    pub goal: Vec<f64>,
+    /// Default wire radius r_O (cm), for wires that give none.
+    pub wire_radius: f64,
+    /// Safety margin r_safe (cm).
+    pub safety_margin: f64,
+    /// The wires (may be empty: an open scenario).
+    pub wires: Vec<WireConfig>,
+}
+
+impl Default for ScenarioConfig {
+    fn default() -> Self {
+        ScenarioConfig {
+            start: vec![2.8369, 2.1575, 0.4422, 0.0, 0.5419, -0.3047],
+            goal: vec![4.4077, 2.1575, 0.4422, 0.0, 0.5419, 1.2661],
+            wire_radius: 3.0,
+            safety_margin: 2.0,
+            wires: vec![WireConfig {
+                from: [-100.0, 30.0, 10.0],
+                to: [100.0, 30.0, 10.0],
+                radius: None,
+            }],
+        }
+    }
+}
+
+/// `[trajectory]`: the sextic family and the box PSO searches (SPEC §3).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct TrajectoryConfig {
+    /// θ̇(0) per joint (rad/s).
+    pub start_velocity: Vec<f64>,
+    /// θ̈(0) per joint (rad/s²).
+    pub start_acceleration: Vec<f64>,
+    /// θ̇(T) per joint (rad/s).
+    pub goal_velocity: Vec<f64>,
+    /// θ̈(T) per joint (rad/s²).
+    pub goal_acceleration: Vec<f64>,
+    /// Lower bound of each a_6.
+    pub a6_min: f64,
+    /// Upper bound of each a_6.
+    pub a6_max: f64,
+    /// Lower bound of the duration T (s).
+    pub duration_min: f64,
+    /// Upper bound of the duration T (s).
+    pub duration_max: f64,
+}
+
+impl Default for TrajectoryConfig {
+    fn default() -> Self {
+        TrajectoryConfig {
+            start_velocity: vec![0.0; JOINTS],
+            start_acceleration: vec![0.0; JOINTS],
+            goal_velocity: vec![0.0; JOINTS],
+            goal_acceleration: vec![0.0; JOINTS],
+            // The mid-path bump is a_6 T⁶/64: ±0.0128 · 5⁶/64 ≈ ±π at the longest T.
+            a6_min: -0.0128,
+            a6_max: 0.0128,
+            duration_min: 2.0,
+            duration_max: 5.0,
+        }
+    }
+}
+
+/// `[pso]`: particle swarm (SPEC §4) and its fitness (eq. 10).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PsoConfig {
+    /// Particles per swarm.
+    pub population: usize,
+    /// Iterations per run.
+    pub iterations: usize,
+    /// Inertia weight w.
+    pub inertia: f64,
+    /// Cognitive coefficient c_1.
+    pub c1: f64,
+    /// Social coefficient c_2.
+    pub c2: f64,
+    /// Velocity clamp as a fraction of each dimension's range.
+    pub velocity_clamp: f64,
+    /// Trajectory samples K in the fitness (both ends included).
+    pub samples: usize,
+    /// η_1: weight of Σ Δθ (per rad).
+    pub eta1: f64,
+    /// η_2: weight of ΔL (per cm).
+    pub eta2: f64,
+    /// Graded-penalty weight per cm of the worst penetration; 0 keeps the paper's eq. 10.
+    pub penalty: f64,
+}
+
+impl Default for PsoConfig {
+    fn default() -> Self {
+        PsoConfig {
+            population: 200,
+            iterations: 100,
+            inertia: 0.6,
+            c1: 2.0,
+            c2: 2.0,
+            velocity_clamp: 0.2,
+            samples: 64,
+            eta1: 1.0,
+            eta2: 0.01,
+            penalty: 0.0,
+        }
+    }
+}
+
+/// `[env]`: environment dynamics and the region-guided reward (SPEC §5).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct EnvConfig {
+    /// Number of environment instances stepping together.
+    pub num_envs: usize,
+    /// α_s in q ← q + α_s Δq (rad per unit action).
+    pub step_size: f64,
+    /// ε: success when ‖q − q_g‖₂ < ε (rad).
+    pub success_tolerance: f64,
+    /// R_suc.
+    pub reward_success: f64,
+    /// R_out.
+    pub reward_out_of_range: f64,
+    /// R_ob.
+    pub reward_collision: f64,
+    /// r⁻, added to r_q when a step makes no progress.
+    pub reward_no_progress: f64,
+    /// The gain k in α_1 = k / clip(|q − q_g|/π, lo, hi).
+    pub guide_gain: f64,
+    /// The clip's lower bound lo.
+    pub guide_clip_min: f64,
+    /// The clip's upper bound hi.
+    pub guide_clip_max: f64,
+    /// Episode length limit (steps); reaching it truncates, it does not terminate.
+    pub max_episode_steps: usize,
+}
+
+impl Default for EnvConfig {
+    fn default() -> Self {
+        EnvConfig {
+            num_envs: 64,
+            step_size: 0.05,
+            success_tolerance: 0.05,
+            reward_success: 200.0,
+            reward_out_of_range: -100.0,
+            reward_collision: -100.0,
+            reward_no_progress: -1.0,
+            guide_gain: 5.0,
+            guide_clip_min: 0.08,
+            guide_clip_max: 1.0,
+            max_episode_steps: 200,
+        }
+    }
+}
+
+/// `[sac]`: soft actor-critic (SPEC §6, the paper's Table 4).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SacConfig {
+    /// Discount γ.
+    pub gamma: f64,
+    /// Polyak coefficient τ of the target critics.
+    pub tau: f64,
+    /// Minibatch size.
+    pub batch_size: usize,
+    /// Hidden layer widths of actor and critics.
+    pub hidden: Vec<usize>,
+    /// Actor learning rate (Adam).
+    pub actor_lr: f64,
+    /// Critic learning rate (Adam).
+    pub critic_lr: f64,
+    /// Temperature learning rate (Adam on log α).
+    pub alpha_lr: f64,
+    /// Initial temperature α.
+    pub initial_alpha: f64,
+    /// Target entropy (−|A| = −6 by default).
+    pub target_entropy: f64,
+    /// Replay buffer capacity (transitions).
+    pub buffer_size: usize,
+}
+
+impl Default for SacConfig {
+    fn default() -> Self {
+        SacConfig {
+            gamma: 0.99,
+            tau: 0.005,
+            batch_size: 500,
+            hidden: vec![128, 256, 128],
+            actor_lr: 1e-3,
+            critic_lr: 1e-3,
+            alpha_lr: 1e-3,
+            initial_alpha: 1.0,
+            target_entropy: -(JOINTS as f64),
+            buffer_size: 1_000_000,
+        }
+    }
+}
+
+/// `[run]`: reproducibility and output.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RunConfig {
+    /// Master seed of every random stream.
+    pub seed: u64,
+    /// Directory that receives the run's outputs and its resolved config.
+    pub out_dir: PathBuf,
+}
+
+impl Default for RunConfig {
+    fn default() -> Self {
+        RunConfig {
+            seed: 0,
+            out_dir: PathBuf::from("runs/default"),
+        }
+    }
+}
+
+/// Why a config could not be used.
+#[derive(Debug)]
+pub enum ConfigError {
+    /// The file could not be read.
+    Io {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    /// The TOML is malformed, has an unknown key or a value of the wrong type.
+    Parse { origin: String, message: String },
+    /// A `--set` override is malformed or addresses nothing.
+    Override { arg: String, message: String },
+    /// Values are out of range; one message per problem.
+    Invalid(Vec<String>),
+}
+
+impl fmt::Display for ConfigError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            ConfigError::Io { path, source } => {
+                write!(f, "cannot read config {}: {source}", path.display())
+            }
+            ConfigError::Parse { origin, message } => write!(f, "{origin}: {message}"),
+            ConfigError::Override { arg, message } => write!(f, "--set {arg}: {message}"),
+            ConfigError::Invalid(list) => {
+                write!(f, "invalid config:")?;
+                for m in list {
+                    write!(f, "\n  {m}")?;
+                }
+                Ok(())
+            }
+        }
+    }
+}
+
+impl std::error::Error for ConfigError {}
+
+impl Config {
+    /// Loads `path` (or the built-in paper defaults when `None`), applies `--set` overrides and
+    /// validates the result.
+    pub fn load(path: Option<&Path>, overrides: &[String]) -> Result<Config, ConfigError> {
+        let (text, origin) = match path {
+            Some(p) => (
+                std::fs::read_to_string(p).map_err(|source| ConfigError::Io {
+                    path: p.to_path_buf(),
+                    source,
+                })?,
+                p.display().to_string(),
+            ),
+            None => (String::new(), "built-in defaults".to_string()),
+        };
+        let config = Self::from_toml_str(&text, &origin, overrides)?;
+        config.validate()?;
+        Ok(config)
+    }
+
+    /// Parses TOML text and applies overrides, without validating values.
+    pub fn from_toml_str(
+        text: &str,
+        origin: &str,
+        overrides: &[String],
+    ) -> Result<Config, ConfigError> {
+        let file: toml::Table = text
+            .parse()
+            .map_err(|e: toml::de::Error| ConfigError::Parse {
+                origin: origin.to_string(),
+                message: e.to_string().trim_end().to_string(),
+            })?;
+        // Start from the defaults so that overrides can address any key, even one the file
+        // leaves out (`--set scenario.start.0=1.0`); unknown keys survive the merge and are
+        // rejected below.
+        let mut table = toml::Table::try_from(Config::default()).expect("defaults serialise");
+        merge(&mut table, file);
+        for arg in overrides {
+            apply_override(&mut table, arg)?;
+        }
+        let value = toml::Value::Table(table);
+        serde_path_to_error::deserialize(value).map_err(|e| {
+            let path = e.path().to_string();
+            ConfigError::Parse {
+                origin: origin.to_string(),
+                message: if path == "." {
+                    e.into_inner().to_string()
+                } else {
+                    format!("key `{path}`: {}", e.into_inner())
+                },
+            }
+        })
+    }
+
+    /// The resolved config as TOML (what every run saves beside its outputs).
+    pub fn to_toml(&self) -> String {
+        toml::to_string_pretty(self).expect("a Config always serialises")
+    }
+
+    /// Checks every value; all problems are reported together.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        let mut v = Validator::default();
+        self.validate_values(&mut v);
+        if v.errors.is_empty() {
+            // Geometry is only meaningful once the numbers themselves are sane.
+            self.validate_clearance(&mut v);
+        }
+        if v.errors.is_empty() {
+            Ok(())
+        } else {
+            Err(ConfigError::Invalid(v.errors))
+        }
+    }
+
+    fn validate_values(&self, v: &mut Validator) {
+        let r = &self.robot;
+        if r.dh.len() != JOINTS {
+            v.fail(
+                "robot.dh",
+                format!("{} rows", r.dh.len()),
+                "exactly 6 rows (one per joint)",
+            );
+        }
+        for (i, row) in r.dh.iter().enumerate() {
+            for (name, x) in [
+                ("alpha", row.alpha),
+                ("d", row.d),
+                ("a", row.a),
+                ("offset", row.offset),
+            ] {
+                v.finite(&format!("robot.dh[{i}].{name}"), x);
+            }
+        }
+        v.joint_vec("robot.q_min", &r.q_min);
+        v.joint_vec("robot.q_max", &r.q_max);
+        if r.q_min.len() == JOINTS && r.q_max.len() == JOINTS {
+            for i in 0..JOINTS {
+                if r.q_min[i].is_finite() && r.q_max[i].is_finite() && r.q_min[i] >= r.q_max[i] {
+                    v.fail(
+                        &format!("robot.q_min[{i}]"),
+                        r.q_min[i],
+                        format!("less than robot.q_max[{i}] = {}", r.q_max[i]),
+                    );
+                }
+            }
+        }
+        v.non_negative("robot.link_radius", r.link_radius);
+
+        let s = &self.scenario;
+        for (name, q) in [("scenario.start", &s.start), ("scenario.goal", &s.goal)] {
+            if v.joint_vec(name, q) && r.q_min.len() == JOINTS && r.q_max.len() == JOINTS {
+                for i in 0..JOINTS {
+                    if !(q[i] > r.q_min[i] && q[i] < r.q_max[i]) {
+                        v.fail(
+                            &format!("{name}[{i}]"),
+                            q[i],
+                            format!(
+                                "inside the joint limits ({}, {}) (exclusive)",
+                                r.q_min[i], r.q_max[i]
+                            ),
+                        );
+                    }
+                }
+            }
+        }
+        if s.start == s.goal && s.start.len() == JOINTS {
+            v.fail(
+                "scenario.goal",
+                fmt_vec(&s.goal),
+                "a configuration different from scenario.start",
+            );
+        }
+        v.non_negative("scenario.wire_radius", s.wire_radius);
+        v.non_negative("scenario.safety_margin", s.safety_margin);
+        for (w, wire) in s.wires.iter().enumerate() {
+            for c in 0..3 {
+                v.finite(&format!("scenario.wires[{w}].from[{c}]"), wire.from[c]);
+                v.finite(&format!("scenario.wires[{w}].to[{c}]"), wire.to[c]);
+            }
+            if let Some(radius) = wire.radius {
+                v.non_negative(&format!("scenario.wires[{w}].radius"), radius);
+            }
+        }
+
+        let t = &self.trajectory;
+        v.joint_vec("trajectory.start_velocity", &t.start_velocity);
+        v.joint_vec("trajectory.start_acceleration", &t.start_acceleration);
+        v.joint_vec("trajectory.goal_velocity", &t.goal_velocity);
+        v.joint_vec("trajectory.goal_acceleration", &t.goal_acceleration);
+        if v.finite("trajectory.a6_min", t.a6_min)
+            && v.finite("trajectory.a6_max", t.a6_max)
+            && t.a6_min >= t.a6_max
+        {
+            v.fail(
+                "trajectory.a6_min",
+                t.a6_min,
+                format!("less than trajectory.a6_max = {}", t.a6_max),
+            );
+        }
+        if v.positive("trajectory.duration_min", t.duration_min)
+            && v.positive("trajectory.duration_max", t.duration_max)
+            && t.duration_min >= t.duration_max
+        {
+            v.fail(
+                "trajectory.duration_min",
+                t.duration_min,
+                format!("less than trajectory.duration_max = {}", t.duration_max),
+            );
+        }
+
+        let p = &self.pso;
+        v.at_least("pso.population", p.population, 1);
+        v.at_least("pso.iterations", p.iterations, 1);
+        v.non_negative("pso.inertia", p.inertia);
+        v.non_negative("pso.c1", p.c1);
+        v.non_negative("pso.c2", p.c2);
+        if !(p.velocity_clamp > 0.0 && p.velocity_clamp <= 1.0) {
+            v.fail(
+                "pso.velocity_clamp",
+                p.velocity_clamp,
+                "a fraction in (0, 1] of each range",
+            );
+        }
+        v.at_least("pso.samples", p.samples, 2);
+        let e1 = v.non_negative("pso.eta1", p.eta1);
+        let e2 = v.non_negative("pso.eta2", p.eta2);
+        if e1 && e2 && p.eta1 + p.eta2 <= 0.0 {
+            v.fail("pso.eta1", p.eta1, "pso.eta1 and pso.eta2 not both zero");
+        }
+        v.non_negative("pso.penalty", p.penalty);
+
+        let e = &self.env;
+        v.at_least("env.num_envs", e.num_envs, 1);
+        v.positive("env.step_size", e.step_size);
+        v.positive("env.success_tolerance", e.success_tolerance);
+        v.finite("env.reward_success", e.reward_success);
+        v.finite("env.reward_out_of_range", e.reward_out_of_range);
+        v.finite("env.reward_collision", e.reward_collision);
+        v.finite("env.reward_no_progress", e.reward_no_progress);
+        v.positive("env.guide_gain", e.guide_gain);
+        if v.positive("env.guide_clip_min", e.guide_clip_min)
+            && v.positive("env.guide_clip_max", e.guide_clip_max)
+            && e.guide_clip_min > e.guide_clip_max
+        {
+            v.fail(
+                "env.guide_clip_min",
+                e.guide_clip_min,
+                format!("at most env.guide_clip_max = {}", e.guide_clip_max),
+            );
+        }
+        v.at_least("env.max_episode_steps", e.max_episode_steps, 1);
+
+        let a = &self.sac;
+        if !(a.gamma >= 0.0 && a.gamma < 1.0) {
+            v.fail("sac.gamma", a.gamma, "a discount in [0, 1)");
+        }
+        if !(a.tau > 0.0 && a.tau <= 1.0) {
+            v.fail("sac.tau", a.tau, "a Polyak coefficient in (0, 1]");
+        }
+        v.at_least("sac.batch_size", a.batch_size, 1);
+        if a.hidden.is_empty() || a.hidden.contains(&0) {
+            v.fail(
+                "sac.hidden",
+                format!("{:?}", a.hidden),
+                "one or more layer widths, each at least 1",
+            );
+        }
+        v.positive("sac.actor_lr", a.actor_lr);
+        v.positive("sac.critic_lr", a.critic_lr);
+        v.positive("sac.alpha_lr", a.alpha_lr);
+        v.positive("sac.initial_alpha", a.initial_alpha);
+        v.finite("sac.target_entropy", a.target_entropy);
+        if a.buffer_size < a.batch_size.max(1) {
+            v.fail(
+                "sac.buffer_size",
+                a.buffer_size,
+                format!("at least sac.batch_size = {}", a.batch_size),
+            );
+        }
+
+        if self.run.out_dir.as_os_str().is_empty() {
+            v.fail("run.out_dir", "\"\"", "a directory path");
+        }
+    }
+
+    /// The start and goal must be collision-free: a planner must never "solve" a scenario whose
+    /// ends already touch a wire (SPEC §2 [choice]).
+    fn validate_clearance(&self, v: &mut Validator) {
+        let robot = self.robot_model();
+        let wires = self.wires();
+        for (name, q) in [
+            ("scenario.start", &self.scenario.start),
+            ("scenario.goal", &self.scenario.goal),
+        ] {
+            let q: [f64; JOINTS] = q.as_slice().try_into().expect("validated length");
+            let c = model::link_clearance(
+                &robot.joint_points(&q),
+                &wires,
+                self.robot.link_radius,
+                self.scenario.safety_margin,
+            );
+            for i in 0..JOINTS {
+                if c.margin[i] < 0.0 {
+                    let w = c.nearest_wire[i].expect("a negative margin has a wire");
+                    let threshold =
+                        self.robot.link_radius + wires[w].radius + self.scenario.safety_margin;
+                    v.errors.push(format!(
+                        "{name}: link {} is {:.2} cm from scenario.wires[{w}], below the clearance threshold {:.2} \
+                         (r_L {} + r_O {} + r_safe {}); choose a collision-free {name} or smaller radii",
+                        i + 1,
+                        c.margin[i] + threshold,
+                        threshold,
+                        self.robot.link_radius,
+                        wires[w].radius,
+                        self.scenario.safety_margin,
+                    ));
+                }
+            }
+        }
+    }
+
+    /// The arm as a model object (call after validation).
+    pub fn robot_model(&self) -> Robot {
+        Robot {
+            dh: self
+                .robot
+                .dh
+                .as_slice()
+                .try_into()
+                .expect("validated: 6 DH rows"),
+        }
+    }
+
+    /// The wires with their radii resolved.
+    pub fn wires(&self) -> Vec<Wire> {
+        self.scenario
+            .wires
+            .iter()
+            .map(|w| Wire {
+                from: w.from,
+                to: w.to,
+                radius: w.radius.unwrap_or(self.scenario.wire_radius),
+            })
+            .collect()
+    }
+
+    /// Start configuration as an array (call after validation).
+    pub fn start(&self) -> [f64; JOINTS] {
+        joints(&self.scenario.start)
+    }
+
+    /// Goal configuration as an array (call after validation).
+    pub fn goal(&self) -> [f64; JOINTS] {
+        joints(&self.scenario.goal)
+    }
+
+    /// Fitness parameters of the configured scenario (call after validation).
+    pub fn fitness_params(&self) -> model::FitnessParams {
+        let t = &self.trajectory;
+        model::FitnessParams {
+            robot: self.robot_model(),
+            link_radius: self.robot.link_radius,
+            safety_margin: self.scenario.safety_margin,
+            start: self.start(),
+            goal: self.goal(),
+            end_derivatives: std::array::from_fn(|i| {
+                [
+                    t.start_velocity[i],
+                    t.start_acceleration[i],
+                    t.goal_velocity[i],
+                    t.goal_acceleration[i],
+                ]
+            }),
+            wires: self.wires(),
+            samples: self.pso.samples,
+            eta_joint: self.pso.eta1,
+            eta_path: self.pso.eta2,
+            penalty: self.pso.penalty,
+        }
+    }
+
+    /// Reward parameters (call after validation).
+    pub fn reward_params(&self) -> model::RewardParams {
+        let e = &self.env;
+        model::RewardParams {
+            robot: self.robot_model(),
+            q_min: joints(&self.robot.q_min),
+            q_max: joints(&self.robot.q_max),
+            link_radius: self.robot.link_radius,
+            safety_margin: self.scenario.safety_margin,
+            success_tolerance: e.success_tolerance,
+            reward_success: e.reward_success,
+            reward_out_of_range: e.reward_out_of_range,
+            reward_collision: e.reward_collision,
+            reward_no_progress: e.reward_no_progress,
+            guide_gain: e.guide_gain,
+            guide_clip_min: e.guide_clip_min,
+            guide_clip_max: e.guide_clip_max,
+        }
+    }
+}
+
+fn joints(v: &[f64]) -> [f64; JOINTS] {
+    v.try_into().expect("validated: 6 joint values")
+}
+
+fn fmt_vec(v: &[f64]) -> String {
+    format!("{v:?}")
+}
+
+/// Collects "field = value: allowed" messages.
+#[derive(Default)]
+struct Validator {
+    errors: Vec<String>,
+}
+
+impl Validator {
+    fn fail(&mut self, field: &str, value: impl fmt::Display, allowed: impl fmt::Display) {
+        self.errors
+            .push(format!("{field} = {value}: must be {allowed}"));
+    }
+
+    fn finite(&mut self, field: &str, x: f64) -> bool {
+        let ok = x.is_finite();
+        if !ok {
+            self.fail(field, x, "a finite number");
+        }
+        ok
+    }
+
+    fn non_negative(&mut self, field: &str, x: f64) -> bool {
+        let ok = x.is_finite() && x >= 0.0;
+        if !ok {
+            self.fail(field, x, "a finite number >= 0");
+        }
+        ok
+    }
+
+    fn positive(&mut self, field: &str, x: f64) -> bool {
+        let ok = x.is_finite() && x > 0.0;
+        if !ok {
+            self.fail(field, x, "a finite number > 0");
+        }
+        ok
+    }
+
+    fn at_least(&mut self, field: &str, x: usize, min: usize) {
+        if x < min {
+            self.fail(field, x, format!("at least {min}"));
+        }
+    }
+
+    /// Six finite values; returns whether it is.
+    fn joint_vec(&mut self, field: &str, q: &[f64]) -> bool {
+        if q.len() != JOINTS {
+            self.fail(
+                field,
+                fmt_vec(q),
+                format!("{JOINTS} values, one per joint (got {})", q.len()),
+            );
+            return false;
+        }
+        let mut ok = true;
+        for (i, &x) in q.iter().enumerate() {
+            ok &= self.finite(&format!("{field}[{i}]"), x);
+        }
+        ok
+    }
+}
+
+/// Applies one `section.key[.index...]=value` override to a TOML tree. The value is read as a
+/// TOML value (`1.5`, `[1, 2]`, `true`, `"text"`), or as a bare string when it is not one.
+pub fn apply_override(table: &mut toml::Table, arg: &str) -> Result<(), ConfigError> {
+    let err = |message: String| ConfigError::Override {
+        arg: arg.to_string(),
+        message,
+    };
+    let (key, raw) = arg
+        .split_once('=')
+        .ok_or_else(|| err("expected section.key=value".into()))?;
+    let parts: Vec<&str> = key.trim().split('.').collect();
+    if parts.len() < 2 || parts.iter().any(|p| p.is_empty()) {
+        return Err(err(format!(
+            "key `{}` must be section.key (for example scenario.safety_margin)",
+            key.trim()
+        )));
+    }
+    let value = parse_value(raw.trim());
+    let (last, path) = parts.split_last().expect("at least two parts");
+    let mut node = table
+        .entry(path[0].to_string())
+        .or_insert_with(|| toml::Value::Table(toml::Table::new()));
+    for part in &path[1..] {
+        node = step_into(node, part).map_err(err)?;
+    }
+    match node {
+        toml::Value::Table(t) => {
+            t.insert(last.to_string(), value);
+        }
+        toml::Value::Array(a) => {
+            let i: usize = last
+                .parse()
+                .map_err(|_| err(format!("`{last}` is not an index into an array")))?;
+            let len = a.len();
+            let slot = a
+                .get_mut(i)
+                .ok_or_else(|| err(format!("index {i} is past the array's {len} elements")))?;
+            *slot = value;
+        }
+        _ => {
+            return Err(err(format!(
+                "`{}` is not a table or an array",
+                path.join(".")
+            )))
+        }
+    }
+    Ok(())
+}
+
+fn step_into<'a>(node: &'a mut toml::Value, part: &str) -> Result<&'a mut toml::Value, String> {
+    match node {
+        toml::Value::Table(t) => Ok(t
+            .entry(part.to_string())
+            .or_insert_with(|| toml::Value::Table(toml::Table::new()))),
+        toml::Value::Array(a) => {
+            let i: usize = part
+                .parse()
+                .map_err(|_| format!("`{part}` is not an index into an array"))?;
+            let len = a.len();
+            a.get_mut(i).ok_or_else(|| {
+                format!("index {i} is past the array's {len} elements (set the whole array)")
+            })
+        }
+        _ => Err(format!(
+            "`{part}` is inside a value that is not a table or an array"
+        )),
+    }
+}
+
+fn parse_value(raw: &str) -> toml::Value {
+    format!("v = {raw}")
+        .parse::<toml::Table>()
+        .ok()
+        .and_then(|mut t| t.remove("v"))
+        .unwrap_or_else(|| toml::Value::String(raw.to_string()))
+}
+
+/// Merges `over` into `base`: tables merge key by key, everything else is replaced.
+fn merge(base: &mut toml::Table, over: toml::Table) {
+    for (k, v) in over {
+        match (base.get_mut(&k), v) {
+            (Some(toml::Value::Table(b)), toml::Value::Table(o)) => merge(b, o),
+            (_, v) => {
+                base.insert(k, v);
+            }
+        }
+    }
+}

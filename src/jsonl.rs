@@ -1,0 +1,244 @@
+//! `psac model <op>`: a JSON-lines scripting and cross-checking interface to the model.
+//!
+//! One JSON object per input line, one JSON object per output line, in order. A line that does
+//! not parse or fails a check gets `{"error": "..."}` and the rest go on. All numbers are plain
+//! JSON floats (shortest round-trip form); an infinite distance (no wires) is written as `null`.
+
+use crate::config::Config;
+use crate::model::{self, Sextic, Wire, JOINTS};
+use serde::{Deserialize, Serialize};
+use serde_json::{json, Value};
+use std::io::{BufRead, Write};
+
+/// The operations `psac model` offers.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum Op {
+    /// `{"q":[6]}` → `{"points":[[x,y,z] ×7]}`.
+    Fk,
+    /// `{"p1","q1","p2","q2"}` → `{"distance":d}`.
+    Segdist,
+    /// Boundary conditions, `a6`, `T`, `t:[...]` → coefficients and θ, θ̇, θ̈ at each t.
+    Sextic,
+    /// `{"x":[7]}` (optional `q_s`, `q_g`, `wires`) → eq. 10 and its parts.
+    Fitness,
+    /// `{"q_l":[6],"q":[6]}` (optional `q_g`, `wires`) → reward, kind, terminated, d.
+    Reward,
+}
+
+/// A wire on an input line: two end points; its radius is the config's `scenario.wire_radius`.
+type WireIn = [[f64; 3]; 2];
+
+/// `fk` input.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FkIn {
+    /// Joint configuration (rad).
+    pub q: [f64; JOINTS],
+}
+
+/// `segdist` input.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SegdistIn {
+    /// First segment start.
+    pub p1: [f64; 3],
+    /// First segment end.
+    pub q1: [f64; 3],
+    /// Second segment start.
+    pub p2: [f64; 3],
+    /// Second segment end.
+    pub q2: [f64; 3],
+}
+
+/// `sextic` input.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+#[allow(non_snake_case)]
+struct SexticIn {
+    theta0: f64,
+    dtheta0: f64,
+    ddtheta0: f64,
+    thetaT: f64,
+    dthetaT: f64,
+    ddthetaT: f64,
+    a6: f64,
+    T: f64,
+    t: Vec<f64>,
+}
+
+/// `fitness` input.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FitnessIn {
+    /// `(a_6^1..a_6^6, T)`.
+    pub x: [f64; JOINTS + 1],
+    /// Overrides the config's start.
+    pub q_s: Option<[f64; JOINTS]>,
+    /// Overrides the config's goal.
+    pub q_g: Option<[f64; JOINTS]>,
+    /// Overrides the config's wires.
+    pub wires: Option<Vec<WireIn>>,
+}
+
+/// `reward` input.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RewardIn {
+    /// Previous configuration.
+    pub q_l: [f64; JOINTS],
+    /// Current configuration.
+    pub q: [f64; JOINTS],
+    /// Overrides the config's goal.
+    pub q_g: Option<[f64; JOINTS]>,
+    /// Overrides the config's wires.
+    pub wires: Option<Vec<WireIn>>,
+}
+
+/// `fitness` output.
+#[derive(Debug, Serialize)]
+pub struct FitnessOut {
+    /// 0 or 1.
+    pub f_ob: u32,
+    /// Δθ per joint.
+    pub dtheta: [f64; JOINTS],
+    /// Σ Δθ.
+    pub sum_dtheta: f64,
+    /// ΔL.
+    #[serde(rename = "dL")]
+    pub d_l: f64,
+    /// eq. 10.
+    pub f: f64,
+    /// Minimum of distance − threshold; `null` with no wires.
+    pub min_clearance: f64,
+}
+
+impl From<model::FitnessResult<f64>> for FitnessOut {
+    fn from(r: model::FitnessResult<f64>) -> Self {
+        FitnessOut {
+            f_ob: r.f_ob,
+            dtheta: r.dtheta,
+            sum_dtheta: r.sum_dtheta,
+            d_l: r.path_length,
+            f: r.f,
+            min_clearance: r.min_clearance,
+        }
+    }
+}
+
+/// Parses one input line as `T`, with a message that says what was expected.
+pub fn parse_line<T: for<'de> Deserialize<'de>>(line: &str) -> Result<T, String> {
+    if line.trim().is_empty() {
+        return Err("empty line: expected one JSON object".into());
+    }
+    serde_json::from_str(line).map_err(|e| format!("malformed input: {e}"))
+}
+
+/// Resolves a line's wire override against the config (radius from `scenario.wire_radius`).
+pub fn line_wires(config: &Config, wires: &Option<Vec<WireIn>>) -> Result<Vec<Wire>, String> {
+    match wires {
+        None => Ok(config.wires()),
+        Some(ws) => Ok(ws
+            .iter()
+            .map(|[from, to]| Wire {
+                from: *from,
+                to: *to,
+                radius: config.scenario.wire_radius,
+            })
+            .collect()),
+    }
+}
+
+/// Fitness parameters for one line: the config's, with the line's overrides.
+pub fn line_fitness_params(
+    config: &Config,
+    input: &FitnessIn,
+) -> Result<model::FitnessParams, String> {
+    if !(input.x[JOINTS] > 0.0) {
+        return Err(format!("x[6] = T = {}: must be > 0", input.x[JOINTS]));
+    }
+    let mut p = config.fitness_params();
+    if let Some(q) = input.q_s {
+        p.start = q;
+    }
+    if let Some(q) = input.q_g {
+        p.goal = q;
+    }
+    p.wires = line_wires(config, &input.wires)?;
+    Ok(p)
+}
+
+/// Evaluates one line on the CPU float64 model.
+pub fn eval_line(op: Op, config: &Config, line: &str) -> Result<Value, String> {
+    match op {
+        Op::Fk => {
+            let input: FkIn = parse_line(line)?;
+            let points = config.robot_model().joint_points(&input.q);
+            Ok(json!({ "points": points.iter().map(|p| [p.x, p.y, p.z]).collect::<Vec<_>>() }))
+        }
+        Op::Segdist => {
+            let i: SegdistIn = parse_line(line)?;
+            let d = model::segment_distance(
+                model::v3::<f64>(i.p1),
+                model::v3(i.q1),
+                model::v3(i.p2),
+                model::v3(i.q2),
+            );
+            Ok(json!({ "distance": d }))
+        }
+        Op::Sextic => {
+            let i: SexticIn = parse_line(line)?;
+            if !(i.T > 0.0) {
+                return Err(format!("T = {}: must be > 0", i.T));
+            }
+            let bc = model::Boundary {
+                theta0: i.theta0,
+                dtheta0: i.dtheta0,
+                ddtheta0: i.ddtheta0,
+                theta_t: i.thetaT,
+                dtheta_t: i.dthetaT,
+                ddtheta_t: i.ddthetaT,
+            };
+            let s = Sextic::new(&bc, i.a6, i.T);
+            Ok(json!({
+                "coeffs": s.coeffs,
+                "theta": i.t.iter().map(|&t| s.theta(t)).collect::<Vec<_>>(),
+                "dtheta": i.t.iter().map(|&t| s.dtheta(t)).collect::<Vec<_>>(),
+                "ddtheta": i.t.iter().map(|&t| s.ddtheta(t)).collect::<Vec<_>>(),
+            }))
+        }
+        Op::Fitness => {
+            let input: FitnessIn = parse_line(line)?;
+            let p = line_fitness_params(config, &input)?;
+            let r = model::evaluate_fitness(&p, &input.x);
+            Ok(serde_json::to_value(FitnessOut::from(r)).expect("plain data"))
+        }
+        Op::Reward => {
+            let input: RewardIn = parse_line(line)?;
+            let wires = line_wires(config, &input.wires)?;
+            let goal = input.q_g.unwrap_or_else(|| config.goal());
+            let out =
+                model::step_reward(&config.reward_params(), &input.q_l, &input.q, &goal, &wires);
+            Ok(json!({
+                "reward": out.reward,
+                "kind": out.kind.as_str(),
+                "terminated": out.terminated,
+                "d": out.distance,
+            }))
+        }
+    }
+}
+
+/// Streams `input` to `output`, one result line per input line.
+pub fn run(
+    op: Op,
+    config: &Config,
+    input: impl BufRead,
+    mut output: impl Write,
+) -> std::io::Result<()> {
+    for line in input.lines() {
+        let line = line?;
+        let value = eval_line(op, config, &line).unwrap_or_else(|e| json!({ "error": e }));
+        writeln!(output, "{value}")?;
+    }
+    output.flush()
+}

@@ -1,0 +1,15 @@
+//! psac: P-SAC manipulator motion planning (PSO-planned sextic trajectories + soft actor-critic),
+//! batched in WGSL compute shaders.
+//!
+//! - [`model`]: the float64 CPU reference of SPEC.md (kinematics, clearance, trajectory,
+//!   fitness, reward). Every kernel is tested against it.
+//! - [`config`]: typed TOML configuration with validation and `--set` overrides.
+//! - [`jsonl`]: the `psac model` JSON-lines interface.
+//! - [`cli`]: the command-line front end.
+
+pub mod cli;
+pub mod config;
+pub mod jsonl;
+pub mod model;
+
+pub use config::{Config, ConfigError};

@@ -1,0 +1,53 @@
+//! The float64 CPU reference of the P-SAC model (SPEC.md §1–5).
+//!
+//! Every GPU kernel is tested against these functions, so they favour clarity and exactness
+//! over speed. The numerical cores are generic over the float type (`f64` is the reference;
+//! `f32` is the rayon twin the benches compare the kernels with). Units: centimetres, radians,
+//! seconds.
+
+pub mod fitness;
+pub mod geometry;
+pub mod reward;
+pub mod robot;
+pub mod trajectory;
+
+pub use fitness::{evaluate_fitness, FitnessParams, FitnessResult};
+pub use geometry::{link_clearance, point_segment_distance, segment_distance, Clearance, Wire};
+pub use reward::{step_reward, RewardKind, RewardParams, StepOutcome};
+pub use robot::{DhRow, Robot, JOINTS};
+pub use trajectory::{Boundary, Sextic};
+
+/// The float type a model core runs in: `f64` for the reference, `f32` for the CPU twin of the
+/// kernels.
+pub trait Real: nalgebra::RealField + Copy {
+    /// Converts a float64 constant or input into this precision.
+    fn lit(x: f64) -> Self;
+    /// This value as float64.
+    fn to_f64(self) -> f64;
+}
+
+impl Real for f64 {
+    fn lit(x: f64) -> Self {
+        x
+    }
+    fn to_f64(self) -> f64 {
+        self
+    }
+}
+
+impl Real for f32 {
+    fn lit(x: f64) -> Self {
+        x as f32
+    }
+    fn to_f64(self) -> f64 {
+        self as f64
+    }
+}
+
+/// A 3-vector in the model's precision.
+pub type V3<T> = nalgebra::Vector3<T>;
+
+/// Builds a vector from a float64 array.
+pub fn v3<T: Real>(p: [f64; 3]) -> V3<T> {
+    V3::new(T::lit(p[0]), T::lit(p[1]), T::lit(p[2]))
+}

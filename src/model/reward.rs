@@ -1,0 +1,132 @@
+//! Region-guided reward and termination of one environment step (SPEC §5, eqs. 13–18).
+//!
+//! Conventions: a pure function of the previous configuration `q_l`, the current `q`, the goal
+//! `q_g` and the scenario's wires. Checked in this order: success `‖q − q_g‖₂ < ε` → `R_suc`;
+//! out of range, any `q^i ≤ q_min^i` or `q^i ≥ q_max^i` (the strict limits `−2π < q < 2π` by
+//! default) → `R_out`; collision `f_ob(q) = 0` → `R_ob`; each of these terminates. Otherwise
+//! `R_o = r_q + [r_q ≤ 0]·r⁻` with `r_q = Σ_i α_1^i ((q_l^i − q_g^i)² − (q^i − q_g^i)²)` and
+//! `α_1^i = k / clip(|q^i − q_g^i| / π, c_lo, c_hi)` (k = 5, c = [0.08, 1] by default).
+//! The time limit is the environment's business (a truncation, never a terminal).
+
+use super::{link_clearance, Robot, Wire, JOINTS};
+use std::f64::consts::PI;
+
+/// Reward constants and limits (SPEC §5 [choice] values are the config defaults).
+#[derive(Debug, Clone, PartialEq)]
+pub struct RewardParams {
+    /// The arm.
+    pub robot: Robot,
+    /// Lower joint limits q_min (rad, exclusive).
+    pub q_min: [f64; JOINTS],
+    /// Upper joint limits q_max (rad, exclusive).
+    pub q_max: [f64; JOINTS],
+    /// Link capsule radius r_L (cm).
+    pub link_radius: f64,
+    /// Safety margin r_safe (cm).
+    pub safety_margin: f64,
+    /// Success tolerance ε on ‖q − q_g‖₂ (rad).
+    pub success_tolerance: f64,
+    /// R_suc.
+    pub reward_success: f64,
+    /// R_out.
+    pub reward_out_of_range: f64,
+    /// R_ob.
+    pub reward_collision: f64,
+    /// r⁻, added when the step makes no progress (r_q ≤ 0).
+    pub reward_no_progress: f64,
+    /// k in α_1 = k / clip(...).
+    pub guide_gain: f64,
+    /// Lower clip of |q − q_g|/π in α_1.
+    pub guide_clip_min: f64,
+    /// Upper clip of |q − q_g|/π in α_1.
+    pub guide_clip_max: f64,
+}
+
+/// Which branch of the reward fired.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum RewardKind {
+    /// Reached the goal.
+    Success,
+    /// Left the joint range.
+    OutOfRange,
+    /// A link touches a wire.
+    Collision,
+    /// An ordinary step.
+    None,
+}
+
+impl RewardKind {
+    /// The name used in JSON and reports.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            RewardKind::Success => "success",
+            RewardKind::OutOfRange => "out_of_range",
+            RewardKind::Collision => "collision",
+            RewardKind::None => "none",
+        }
+    }
+}
+
+/// The result of one step.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StepOutcome {
+    /// The reward.
+    pub reward: f64,
+    /// The branch that produced it.
+    pub kind: RewardKind,
+    /// True for success, out of range and collision.
+    pub terminated: bool,
+    /// `d^i` at `q`: per-link distance to the nearest wire (cm; +∞ with no wires).
+    pub distance: [f64; JOINTS],
+}
+
+/// Reward and termination of the step `q_l → q` towards `q_g` among `wires`.
+pub fn step_reward(
+    p: &RewardParams,
+    q_l: &[f64; JOINTS],
+    q: &[f64; JOINTS],
+    q_g: &[f64; JOINTS],
+    wires: &[Wire],
+) -> StepOutcome {
+    let points = p.robot.joint_points(q);
+    let c = link_clearance(&points, wires, p.link_radius, p.safety_margin);
+    let goal_error = q
+        .iter()
+        .zip(q_g)
+        .map(|(a, b)| (a - b) * (a - b))
+        .sum::<f64>()
+        .sqrt();
+    let out_of_range = (0..JOINTS).any(|i| q[i] <= p.q_min[i] || q[i] >= p.q_max[i]);
+    let (reward, kind) = if goal_error < p.success_tolerance {
+        (p.reward_success, RewardKind::Success)
+    } else if out_of_range {
+        (p.reward_out_of_range, RewardKind::OutOfRange)
+    } else if c.f_ob == 0 {
+        (p.reward_collision, RewardKind::Collision)
+    } else {
+        // r_q = Σ α_1^i ((q_l − q_g)² − (q − q_g)²): positive when the step closes in.
+        let r_q: f64 = (0..JOINTS)
+            .map(|i| {
+                let err = q[i] - q_g[i];
+                let err_l = q_l[i] - q_g[i];
+                // α_1 grows as the joint nears its goal (Coulomb-like), clipped to [0.08, 1].
+                let alpha =
+                    p.guide_gain / (err.abs() / PI).clamp(p.guide_clip_min, p.guide_clip_max);
+                alpha * (err_l * err_l - err * err)
+            })
+            .sum();
+        // R_o = r_q + [r_q ≤ 0] r⁻.
+        let r = if r_q <= 0.0 {
+            r_q + p.reward_no_progress
+        } else {
+            r_q
+        };
+        (r, RewardKind::None)
+    };
+    StepOutcome {
+        reward,
+        kind,
+        terminated: kind != RewardKind::None,
+        distance: c.distance,
+    }
+}

@@ -69,11 +69,9 @@ pub enum CliError {
 }
 
 impl From<ConfigError> for CliError {
+    /// Every config problem, an unreadable file included, is the user's input to fix.
     fn from(e: ConfigError) -> Self {
-        match e {
-            ConfigError::Io { .. } => CliError::Invalid(e.to_string()),
-            _ => CliError::Invalid(e.to_string()),
-        }
+        CliError::Invalid(e.to_string())
     }
 }
 

@@ -441,15 +441,13 @@ impl Config {
         let s = &self.scenario;
         for (name, q) in [("scenario.start", &s.start), ("scenario.goal", &s.goal)] {
             if v.joint_vec(name, q) && r.q_min.len() == JOINTS && r.q_max.len() == JOINTS {
-                for i in 0..JOINTS {
-                    if !(q[i] > r.q_min[i] && q[i] < r.q_max[i]) {
+                for (i, (&x, (&lo, &hi))) in q.iter().zip(r.q_min.iter().zip(&r.q_max)).enumerate()
+                {
+                    if x <= lo || x >= hi {
                         v.fail(
                             &format!("{name}[{i}]"),
-                            q[i],
-                            format!(
-                                "inside the joint limits ({}, {}) (exclusive)",
-                                r.q_min[i], r.q_max[i]
-                            ),
+                            x,
+                            format!("inside the joint limits ({lo}, {hi}) (exclusive)"),
                         );
                     }
                 }
@@ -597,8 +595,9 @@ impl Config {
                     let threshold =
                         self.robot.link_radius + wires[w].radius + self.scenario.safety_margin;
                     v.errors.push(format!(
-                        "{name}: link {} is {:.2} cm from scenario.wires[{w}], below the clearance threshold {:.2} \
-                         (r_L {} + r_O {} + r_safe {}); choose a collision-free {name} or smaller radii",
+                        "{name}: link {} is too close to scenario.wires[{w}]: distance {:.2} < \
+                         threshold {:.2} cm (r_L {} + r_O {} + r_safe {}); choose a collision-free \
+                         {name} or smaller radii",
                         i + 1,
                         c.margin[i] + threshold,
                         threshold,

@@ -153,7 +153,7 @@ pub fn line_fitness_params(
     config: &Config,
     input: &FitnessIn,
 ) -> Result<model::FitnessParams, String> {
-    if !(input.x[JOINTS] > 0.0) {
+    if input.x[JOINTS] <= 0.0 || !input.x[JOINTS].is_finite() {
         return Err(format!("x[6] = T = {}: must be > 0", input.x[JOINTS]));
     }
     let mut p = config.fitness_params();
@@ -187,7 +187,7 @@ pub fn eval_line(op: Op, config: &Config, line: &str) -> Result<Value, String> {
         }
         Op::Sextic => {
             let i: SexticIn = parse_line(line)?;
-            if !(i.T > 0.0) {
+            if i.T <= 0.0 || !i.T.is_finite() {
                 return Err(format!("T = {}: must be > 0", i.T));
             }
             let bc = model::Boundary {
@@ -210,6 +210,12 @@ pub fn eval_line(op: Op, config: &Config, line: &str) -> Result<Value, String> {
             let input: FitnessIn = parse_line(line)?;
             let p = line_fitness_params(config, &input)?;
             let r = model::evaluate_fitness(&p, &input.x);
+            if !r.f.is_finite() {
+                return Err(format!(
+                    "the trajectory does not move (eta1·ΣΔθ + eta2·ΔL = {}): q_s equals q_g",
+                    p.eta_joint * r.sum_dtheta + p.eta_path * r.path_length
+                ));
+            }
             Ok(serde_json::to_value(FitnessOut::from(r)).expect("plain data"))
         }
         Op::Reward => {

@@ -121,3 +121,208 @@ pub fn link_clearance<T: Real>(
     }
     out
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::{Rotation3, Unit};
+    use proptest::prelude::*;
+
+    fn v(x: f64, y: f64, z: f64) -> V3<f64> {
+        V3::new(x, y, z)
+    }
+
+    fn dist(a: [f64; 3], b: [f64; 3], c: [f64; 3], d: [f64; 3]) -> f64 {
+        segment_distance(
+            v(a[0], a[1], a[2]),
+            v(b[0], b[1], b[2]),
+            v(c[0], c[1], c[2]),
+            v(d[0], d[1], d[2]),
+        )
+    }
+
+    /// Dense search over (s, t) with the inner minimum in closed form: an independent check.
+    fn brute(p1: V3<f64>, q1: V3<f64>, p2: V3<f64>, q2: V3<f64>) -> f64 {
+        (0..=4000)
+            .map(|k| point_segment_distance(p1 + (q1 - p1) * (k as f64 / 4000.0), p2, q2))
+            .fold(f64::INFINITY, f64::min)
+    }
+
+    #[test]
+    fn parallel_segments() {
+        // Parallel, overlapping in projection: the perpendicular distance.
+        assert!(
+            (dist([0., 0., 0.], [10., 0., 0.], [2., 3., 4.], [12., 3., 4.]) - 5.0).abs() < 1e-14
+        );
+        // Anti-parallel, overlapping.
+        assert!(
+            (dist([0., 0., 0.], [10., 0., 0.], [12., 3., 4.], [2., 3., 4.]) - 5.0).abs() < 1e-14
+        );
+        // Parallel, disjoint in projection: end point to end point.
+        let want = (5.0f64 * 5.0 + 3.0 * 3.0).sqrt();
+        assert!(
+            (dist([0., 0., 0.], [10., 0., 0.], [15., 3., 0.], [25., 3., 0.]) - want).abs() < 1e-14
+        );
+        // The paper's wire (parallel to x) against a link along x.
+        assert!(
+            (dist(
+                [-50., 0., 10.],
+                [50., 0., 10.],
+                [-100., 30., 10.],
+                [100., 30., 10.]
+            ) - 30.0)
+                .abs()
+                < 1e-14
+        );
+    }
+
+    #[test]
+    fn collinear_segments() {
+        // Overlapping on one line: 0.
+        assert_eq!(
+            dist([0., 0., 0.], [10., 0., 0.], [5., 0., 0.], [15., 0., 0.]),
+            0.0
+        );
+        // Disjoint on one line: the gap.
+        assert!(
+            (dist([0., 0., 0.], [10., 0., 0.], [13., 0., 0.], [20., 0., 0.]) - 3.0).abs() < 1e-14
+        );
+        assert!(
+            (dist([0., 0., 0.], [10., 0., 0.], [20., 0., 0.], [13., 0., 0.]) - 3.0).abs() < 1e-14
+        );
+    }
+
+    #[test]
+    fn zero_length_segments() {
+        // Point against segment: the perpendicular foot is inside.
+        assert!(
+            (dist([5., 4., 0.], [5., 4., 0.], [0., 0., 0.], [10., 0., 0.]) - 4.0).abs() < 1e-14
+        );
+        // Point against segment: beyond the end.
+        assert!(
+            (dist([13., 4., 0.], [13., 4., 0.], [0., 0., 0.], [10., 0., 0.]) - 5.0).abs() < 1e-14
+        );
+        // Point against point.
+        assert!((dist([1., 2., 3.], [1., 2., 3.], [4., 6., 3.], [4., 6., 3.]) - 5.0).abs() < 1e-14);
+        // Segment against point (other order).
+        assert!(
+            (dist([0., 0., 0.], [10., 0., 0.], [5., 4., 0.], [5., 4., 0.]) - 4.0).abs() < 1e-14
+        );
+    }
+
+    #[test]
+    fn crossing_and_skew_segments() {
+        // Crossing in a plane: 0.
+        assert!(dist([-1., 0., 0.], [1., 0., 0.], [0., -1., 0.], [0., 1., 0.]) < 1e-15);
+        // Skew, closest points interior: the offset between the planes.
+        assert!(
+            (dist([-1., 0., 0.], [1., 0., 0.], [0., -1., 2.5], [0., 1., 2.5]) - 2.5).abs() < 1e-14
+        );
+        // Skew, closest points at the ends (T shape, not touching).
+        let d = dist([0., 0., 0.], [1., 0., 0.], [3., -1., 0.], [3., 1., 0.]);
+        assert!((d - 2.0).abs() < 1e-14, "{d}");
+    }
+
+    fn pt() -> impl Strategy<Value = V3<f64>> {
+        (-50.0..50.0f64, -50.0..50.0f64, -50.0..50.0f64).prop_map(|(x, y, z)| v(x, y, z))
+    }
+
+    proptest! {
+        #[test]
+        fn symmetric(p1 in pt(), q1 in pt(), p2 in pt(), q2 in pt()) {
+            let d = segment_distance(p1, q1, p2, q2);
+            prop_assert!((d - segment_distance(p2, q2, p1, q1)).abs() <= 1e-12 * (1.0 + d));
+            prop_assert!((d - segment_distance(q1, p1, q2, p2)).abs() <= 1e-12 * (1.0 + d));
+        }
+
+        #[test]
+        fn never_above_endpoint_distances(p1 in pt(), q1 in pt(), p2 in pt(), q2 in pt()) {
+            let d = segment_distance(p1, q1, p2, q2);
+            for (a, b) in [(p1, p2), (p1, q2), (q1, p2), (q1, q2)] {
+                prop_assert!(d <= (a - b).norm() + 1e-12);
+            }
+            prop_assert!(d >= 0.0);
+        }
+
+        #[test]
+        fn matches_dense_search(p1 in pt(), q1 in pt(), p2 in pt(), q2 in pt()) {
+            let d = segment_distance(p1, q1, p2, q2);
+            let b = brute(p1, q1, p2, q2);
+            // The search samples s on a grid of 1/4000 of a ≤ 174 cm segment.
+            prop_assert!(d <= b + 1e-12);
+            prop_assert!(b - d < 0.05, "exact {d} vs search {b}");
+        }
+
+        #[test]
+        fn invariant_under_rigid_motion(p1 in pt(), q1 in pt(), p2 in pt(), q2 in pt(),
+                                        axis in pt(), angle in -3.2..3.2f64, shift in pt()) {
+            prop_assume!(axis.norm() > 1e-3);
+            let r = Rotation3::from_axis_angle(&Unit::new_normalize(axis), angle);
+            let m = |p: V3<f64>| r * p + shift;
+            let d = segment_distance(p1, q1, p2, q2);
+            let e = segment_distance(m(p1), m(q1), m(p2), m(q2));
+            prop_assert!((d - e).abs() <= 1e-9 * (1.0 + d), "{d} vs {e}");
+        }
+
+        /// Parallel pairs: the distance is the same as for a slightly shifted copy computed via
+        /// the dense search (exercises the zero-determinant path).
+        #[test]
+        fn parallel_pairs_match_search(p1 in pt(), dir in pt(), s in -2.0..2.0f64, off in pt(), len in 0.0..2.0f64) {
+            let q1 = p1 + dir;
+            let p2 = p1 + off;
+            let q2 = p2 + dir * (s * len);
+            let d = segment_distance(p1, q1, p2, q2);
+            let b = brute(p1, q1, p2, q2);
+            prop_assert!(d <= b + 1e-12 && b - d < 0.05, "exact {d} vs search {b}");
+        }
+    }
+
+    #[test]
+    fn clearance_of_paper_goal_with_printed_radii() {
+        // SPEC §2: at q_g link 4 is 12.36 from the wire, below the printed threshold 18.
+        let r = crate::model::Robot::puma560();
+        let q_g = [4.4077, 2.1575, 0.4422, 0.0, 0.5419, 1.2661];
+        let wire = Wire {
+            from: [-100.0, 30.0, 10.0],
+            to: [100.0, 30.0, 10.0],
+            radius: 3.0,
+        };
+        let c: Clearance<f64> = link_clearance(&r.joint_points(&q_g), &[wire], 10.0, 5.0);
+        assert!((c.distance[3] - 12.36).abs() < 0.01, "{:?}", c.distance);
+        assert_eq!(c.f_ob, 0);
+        assert_eq!(c.nearest_wire[3], Some(0));
+        let c: Clearance<f64> = link_clearance(&r.joint_points(&q_g), &[wire], 5.0, 2.0);
+        assert_eq!(c.f_ob, 1);
+        assert!((c.min_margin() - (c.distance[3] - 10.0)).abs() < 1e-12);
+    }
+
+    #[test]
+    fn no_wires_is_free_and_infinitely_far() {
+        let r = crate::model::Robot::puma560();
+        let c: Clearance<f64> = link_clearance(&r.joint_points(&[0.1f64; 6]), &[], 5.0, 2.0);
+        assert_eq!(c.f_ob, 1);
+        assert!(c.distance.iter().all(|d| d.is_infinite()));
+        assert!(c.min_margin().is_infinite());
+    }
+
+    /// Touching exactly at the threshold is not a collision (eq. 1 is strict).
+    #[test]
+    fn threshold_is_strict() {
+        let pts = [
+            v(0., 0., 0.),
+            v(10., 0., 0.),
+            v(10., 0., 0.),
+            v(10., 0., 0.),
+            v(10., 0., 0.),
+            v(10., 0., 0.),
+            v(10., 0., 0.),
+        ];
+        let wire = Wire {
+            from: [0.0, 10.0, 0.0],
+            to: [10.0, 10.0, 0.0],
+            radius: 3.0,
+        };
+        assert_eq!(link_clearance(&pts, &[wire], 5.0, 2.0).f_ob, 1);
+        assert_eq!(link_clearance(&pts, &[wire], 5.0, 2.0 + 1e-9).f_ob, 0);
+    }
+}

@@ -157,7 +157,7 @@ mod tests {
             dtheta_t: 0.5,
             ddtheta_t: 0.0,
         };
-        let dur = 2.0;
+        let dur: f64 = 2.0;
         let s = Sextic::new(&bc, 0.0, dur);
         let ours = 2.0 * dur.powi(4) * s.coeffs[4];
         let fixed = 30.0 * 0.2 - 30.0 * 1.0 + 14.0 * 0.5 * dur;

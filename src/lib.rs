@@ -5,11 +5,15 @@
 //!   fitness, reward). Every kernel is tested against it.
 //! - [`config`]: typed TOML configuration with validation and `--set` overrides.
 //! - [`jsonl`]: the `psac model` JSON-lines interface.
+//! - [`gpu`]: the device context (adapter choice, read-back, shader assembly).
+//! - [`kernels`]: host side of the WGSL kernels in `shaders/`.
 //! - [`cli`]: the command-line front end.
 
 pub mod cli;
 pub mod config;
+pub mod gpu;
 pub mod jsonl;
+pub mod kernels;
 pub mod model;
 
 pub use config::{Config, ConfigError};

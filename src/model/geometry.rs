@@ -46,21 +46,19 @@ pub fn segment_distance<T: Real>(p1: V3<T>, q1: V3<T>, p2: V3<T>, q2: V3<T>) -> 
         .min(point_segment_distance(q1, p2, q2))
         .min(point_segment_distance(p2, p1, q1))
         .min(point_segment_distance(q2, p1, q1));
-    // Interior critical point of |p1 + s d1 − p2 − t d2|², when the lines are not parallel.
+    // Interior critical point, for non-parallel lines: with n = d1 × d2 and w = p2 − p1 the
+    // closest points of the lines are s = ((w × d2)·n)/|n|², t = ((w × d1)·n)/|n|². The cross
+    // product keeps |n|² accurate for nearly parallel pairs, where a·e − b² cancels.
     let d1 = q1 - p1;
     let d2 = q2 - p2;
-    let r = p1 - p2;
-    let a = d1.dot(&d1);
-    let e = d2.dot(&d2);
-    let b = d1.dot(&d2);
-    let c = d1.dot(&r);
-    let f = d2.dot(&r);
-    let denom = a * e - b * b;
-    if denom > T::zero() {
-        let s = (b * f - c * e) / denom;
-        let t = (a * f - b * c) / denom;
+    let n = d1.cross(&d2);
+    let nn = n.dot(&n);
+    if nn > T::zero() {
+        let w = p2 - p1;
+        let s = w.cross(&d2).dot(&n) / nn;
+        let t = w.cross(&d1).dot(&n) / nn;
         if s > T::zero() && s < T::one() && t > T::zero() && t < T::one() {
-            best = best.min((r + d1 * s - d2 * t).norm());
+            best = best.min((p1 + d1 * s - p2 - d2 * t).norm());
         }
     }
     best

@@ -1,0 +1,206 @@
+//! Host structs (`#[repr(C)]`, bytemuck) have exactly the size and member offsets of the WGSL
+//! structs they mirror, as naga lays the assembled shaders out.
+
+use psac::gpu::shader::{assemble, KernelSource};
+use psac::kernels::clearance::{ClearanceParams, GpuClearance};
+use psac::kernels::fk::FkParams;
+use psac::kernels::sextic_fitness::{GpuFitnessOut, GpuFitnessParams, GpuScenario};
+use psac::kernels::{GpuDhRow, GpuWire};
+use std::mem::{offset_of, size_of};
+
+/// (size, [(member, offset)]) of the WGSL struct `name` in `kernel`.
+fn wgsl_layout(kernel: KernelSource, name: &str) -> (u32, Vec<(String, u32)>) {
+    let module = naga::front::wgsl::parse_str(&assemble(kernel))
+        .unwrap_or_else(|e| panic!("{kernel:?}: {e}"));
+    let (_, ty) = module
+        .types
+        .iter()
+        .find(|(_, t)| t.name.as_deref() == Some(name))
+        .unwrap_or_else(|| panic!("{name} not in {kernel:?}"));
+    match &ty.inner {
+        naga::TypeInner::Struct { members, span } => (
+            *span,
+            members
+                .iter()
+                .map(|m| (m.name.clone().unwrap(), m.offset))
+                .collect(),
+        ),
+        other => panic!("{name} is not a struct: {other:?}"),
+    }
+}
+
+fn check(kernel: KernelSource, name: &str, size: usize, offsets: &[(&str, usize)]) {
+    let (span, members) = wgsl_layout(kernel, name);
+    assert_eq!(
+        span as usize, size,
+        "{name}: WGSL size {span}, host size {size}"
+    );
+    let names: Vec<&str> = members.iter().map(|(n, _)| n.as_str()).collect();
+    let host: Vec<&str> = offsets.iter().map(|(n, _)| *n).collect();
+    assert_eq!(names, host, "{name}: member names");
+    for ((n, o), (_, h)) in members.iter().zip(offsets) {
+        assert_eq!(
+            *o as usize, *h,
+            "{name}.{n}: WGSL offset {o}, host offset {h}"
+        );
+    }
+}
+
+#[test]
+fn common_structs_match() {
+    for k in [
+        KernelSource::Fk,
+        KernelSource::Clearance,
+        KernelSource::SexticFitness,
+    ] {
+        check(
+            k,
+            "DhRow",
+            size_of::<GpuDhRow>(),
+            &[
+                ("sin_alpha", offset_of!(GpuDhRow, sin_alpha)),
+                ("cos_alpha", offset_of!(GpuDhRow, cos_alpha)),
+                ("a", offset_of!(GpuDhRow, a)),
+                ("d", offset_of!(GpuDhRow, d)),
+                ("offset", offset_of!(GpuDhRow, offset)),
+                ("_pad0", offset_of!(GpuDhRow, _pad)),
+                ("_pad1", offset_of!(GpuDhRow, _pad) + 4),
+                ("_pad2", offset_of!(GpuDhRow, _pad) + 8),
+            ],
+        );
+        check(
+            k,
+            "Wire",
+            size_of::<GpuWire>(),
+            &[
+                ("p", offset_of!(GpuWire, p)),
+                ("threshold", offset_of!(GpuWire, threshold)),
+                ("q", offset_of!(GpuWire, q)),
+                ("_pad", offset_of!(GpuWire, _pad)),
+            ],
+        );
+    }
+}
+
+#[test]
+fn fk_structs_match() {
+    check(
+        KernelSource::Fk,
+        "FkParams",
+        size_of::<FkParams>(),
+        &[
+            ("dh", offset_of!(FkParams, dh)),
+            ("n", offset_of!(FkParams, n)),
+            ("_pad0", offset_of!(FkParams, _pad)),
+            ("_pad1", offset_of!(FkParams, _pad) + 4),
+            ("_pad2", offset_of!(FkParams, _pad) + 8),
+        ],
+    );
+}
+
+#[test]
+fn clearance_structs_match() {
+    check(
+        KernelSource::Clearance,
+        "ClearanceParams",
+        size_of::<ClearanceParams>(),
+        &[
+            ("n", offset_of!(ClearanceParams, n)),
+            ("n_wires", offset_of!(ClearanceParams, n_wires)),
+            ("_pad0", offset_of!(ClearanceParams, _pad)),
+            ("_pad1", offset_of!(ClearanceParams, _pad) + 4),
+        ],
+    );
+    check(
+        KernelSource::Clearance,
+        "ClearanceOut",
+        size_of::<GpuClearance>(),
+        &[
+            ("distance", offset_of!(GpuClearance, distance)),
+            ("min_margin", offset_of!(GpuClearance, min_margin)),
+            ("f_ob", offset_of!(GpuClearance, f_ob)),
+        ],
+    );
+}
+
+#[test]
+fn sextic_fitness_structs_match() {
+    let k = KernelSource::SexticFitness;
+    check(
+        k,
+        "FitnessParams",
+        size_of::<GpuFitnessParams>(),
+        &[
+            ("dh", offset_of!(GpuFitnessParams, dh)),
+            ("n", offset_of!(GpuFitnessParams, n)),
+            ("samples", offset_of!(GpuFitnessParams, samples)),
+            ("eta1", offset_of!(GpuFitnessParams, eta1)),
+            ("eta2", offset_of!(GpuFitnessParams, eta2)),
+            ("penalty", offset_of!(GpuFitnessParams, penalty)),
+            ("_pad0", offset_of!(GpuFitnessParams, _pad)),
+            ("_pad1", offset_of!(GpuFitnessParams, _pad) + 4),
+            ("_pad2", offset_of!(GpuFitnessParams, _pad) + 8),
+        ],
+    );
+    check(
+        k,
+        "Scenario",
+        size_of::<GpuScenario>(),
+        &[
+            ("start", offset_of!(GpuScenario, start)),
+            ("goal", offset_of!(GpuScenario, goal)),
+            ("start_velocity", offset_of!(GpuScenario, start_velocity)),
+            (
+                "start_acceleration",
+                offset_of!(GpuScenario, start_acceleration),
+            ),
+            ("goal_velocity", offset_of!(GpuScenario, goal_velocity)),
+            (
+                "goal_acceleration",
+                offset_of!(GpuScenario, goal_acceleration),
+            ),
+            ("wire_offset", offset_of!(GpuScenario, wire_offset)),
+            ("wire_count", offset_of!(GpuScenario, wire_count)),
+        ],
+    );
+    check(
+        k,
+        "FitnessOut",
+        size_of::<GpuFitnessOut>(),
+        &[
+            ("dtheta", offset_of!(GpuFitnessOut, dtheta)),
+            ("sum_dtheta", offset_of!(GpuFitnessOut, sum_dtheta)),
+            ("path_length", offset_of!(GpuFitnessOut, path_length)),
+            ("f", offset_of!(GpuFitnessOut, f)),
+            ("min_clearance", offset_of!(GpuFitnessOut, min_clearance)),
+            ("f_ob", offset_of!(GpuFitnessOut, f_ob)),
+            ("_pad", offset_of!(GpuFitnessOut, _pad)),
+        ],
+    );
+}
+
+#[test]
+fn constants_come_from_rust() {
+    let src = assemble(KernelSource::Fk);
+    assert!(src.contains(&format!(
+        "const WORKGROUP_SIZE: u32 = {}u;",
+        psac::gpu::WORKGROUP_SIZE
+    )));
+    assert!(src.contains(&format!("const JOINTS: u32 = {}u;", psac::model::JOINTS)));
+    // No shader file defines these itself.
+    for body in [
+        psac::gpu::shader::COMMON,
+        KernelSource::Fk.body(),
+        KernelSource::Clearance.body(),
+        KernelSource::SexticFitness.body(),
+    ] {
+        for name in [
+            "const JOINTS",
+            "const POINTS",
+            "const WORKGROUP_SIZE",
+            "const NO_WIRE_DISTANCE",
+        ] {
+            assert!(!body.contains(name), "{name} is defined in a shader file");
+        }
+    }
+}

@@ -1,0 +1,68 @@
+//! Shader assembly: every kernel is `constants (from Rust) + shaders/common.wgsl + its file`.
+//!
+//! WGSL lives only in `shaders/`; the sizes and sentinels the shaders use are defined once, here
+//! in Rust, and written into the source as `const` declarations.
+
+use crate::model::JOINTS;
+
+/// Shared WGSL: the DH transform, segment distances, the sextic basis.
+pub const COMMON: &str = include_str!("../../shaders/common.wgsl");
+
+/// The kernels, by the name they share with their launcher, CPU twin and test.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum KernelSource {
+    /// `shaders/fk.wgsl`.
+    Fk,
+    /// `shaders/clearance.wgsl`.
+    Clearance,
+    /// `shaders/sextic_fitness.wgsl`.
+    SexticFitness,
+}
+
+impl KernelSource {
+    /// The kernel's own WGSL.
+    pub fn body(self) -> &'static str {
+        match self {
+            KernelSource::Fk => include_str!("../../shaders/fk.wgsl"),
+            KernelSource::Clearance => include_str!("../../shaders/clearance.wgsl"),
+            KernelSource::SexticFitness => include_str!("../../shaders/sextic_fitness.wgsl"),
+        }
+    }
+
+    /// Its name.
+    pub fn name(self) -> &'static str {
+        match self {
+            KernelSource::Fk => "fk",
+            KernelSource::Clearance => "clearance",
+            KernelSource::SexticFitness => "sextic_fitness",
+        }
+    }
+}
+
+/// Marks "no wire at all" in distance outputs; read back as +∞.
+pub const NO_WIRE_DISTANCE: f32 = f32::MAX;
+
+/// The `const` block every shader starts with.
+pub fn constants() -> String {
+    format!(
+        "const JOINTS: u32 = {JOINTS}u;\n\
+         const POINTS: u32 = {points}u;\n\
+         const WORKGROUP_SIZE: u32 = {wg}u;\n\
+         const NO_WIRE_DISTANCE: f32 = {nw:e};\n",
+        points = JOINTS + 1,
+        wg = super::WORKGROUP_SIZE,
+        nw = NO_WIRE_DISTANCE,
+    )
+}
+
+/// The full WGSL of a kernel.
+pub fn assemble(kernel: KernelSource) -> String {
+    format!(
+        "// psac kernel `{}`: generated constants, then shaders/common.wgsl, then shaders/{}.wgsl\n{}\n{}\n{}",
+        kernel.name(),
+        kernel.name(),
+        constants(),
+        COMMON,
+        kernel.body()
+    )
+}

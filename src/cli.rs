@@ -1,6 +1,7 @@
 //! The `psac` command line: argument parsing and the commands' bodies.
 
 use crate::config::{Config, ConfigError};
+use crate::gpu::{AdapterChoice, GpuContext};
 use crate::jsonl;
 use crate::model::{self, JOINTS};
 use clap::{Args, Parser, Subcommand};
@@ -49,14 +50,77 @@ pub enum Command {
         #[command(flatten)]
         config: ConfigArgs,
     },
-    /// JSON lines on stdin → one JSON line per input on stdout, evaluated by the float64 model.
+    /// JSON lines on stdin → one JSON line per input on stdout: the float64 model (`--device
+    /// cpu`) or the WGSL kernels in one batched launch (`--device gpu`: fk, segdist, fitness).
     Model {
         /// What to evaluate.
         #[arg(value_enum)]
         op: jsonl::Op,
         #[command(flatten)]
+        device: DeviceArgs,
+        #[command(flatten)]
         config: ConfigArgs,
     },
+    /// Measure throughput on this machine and adapter, beside the CPU baseline.
+    Bench {
+        /// What to measure.
+        #[arg(value_enum)]
+        what: BenchWhat,
+        /// Print JSON instead of a table.
+        #[arg(long)]
+        json: bool,
+        /// Fewer, smaller batch sizes (a smoke run).
+        #[arg(long)]
+        quick: bool,
+        /// Adapter for the GPU figures (as PSAC_ADAPTER: auto, gpu, software or a name).
+        #[arg(long, value_name = "ADAPTER")]
+        adapter: Option<String>,
+        #[command(flatten)]
+        config: ConfigArgs,
+    },
+}
+
+/// What `psac bench` measures.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum BenchWhat {
+    /// fk, clearance and sextic_fitness kernels vs the rayon float32 CPU path.
+    Kernels,
+}
+
+/// Where work runs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, clap::ValueEnum)]
+pub enum Device {
+    /// The float64 CPU model.
+    #[default]
+    Cpu,
+    /// The WGSL kernels on the adapter PSAC_ADAPTER (or --adapter) picks: a real GPU if there
+    /// is one, else the software adapter.
+    Gpu,
+    /// The WGSL kernels on the software adapter (Mesa lavapipe).
+    Software,
+}
+
+/// Device selection shared by commands that can run kernels.
+#[derive(Debug, Args, Clone, Default)]
+pub struct DeviceArgs {
+    /// cpu (float64 model), gpu (kernels on the best adapter) or software (kernels on lavapipe).
+    #[arg(long, value_enum, default_value_t = Device::Cpu)]
+    pub device: Device,
+    /// Force an adapter for --device gpu: gpu, software, or part of its name (else PSAC_ADAPTER).
+    #[arg(long, value_name = "ADAPTER")]
+    pub adapter: Option<String>,
+}
+
+/// Opens the wgpu device for `device` (`--adapter` beats `PSAC_ADAPTER`).
+pub fn open_device(device: Device, adapter: Option<&str>) -> Result<GpuContext, CliError> {
+    let choice = match (device, adapter) {
+        (Device::Software, _) => AdapterChoice::Software,
+        (_, Some(a)) => AdapterChoice::parse(a),
+        _ => AdapterChoice::from_env(),
+    };
+    let ctx = GpuContext::new(&choice).map_err(|e| CliError::Failed(e.into()))?;
+    eprintln!("adapter: {}", ctx.summary);
+    Ok(ctx)
 }
 
 /// A command's failure: invalid input (exit 2) or anything else (exit 1).
@@ -105,11 +169,50 @@ pub fn run(cli: Cli) -> Result<(), CliError> {
     match cli.command {
         Command::Check { config } => check(&config.load()?),
         Command::Fk { q, config } => fk(&config.load()?, &q),
-        Command::Model { op, config } => {
+        Command::Model { op, device, config } => {
             let config = config.load()?;
             let stdin = std::io::stdin().lock();
-            let stdout = std::io::stdout().lock();
-            jsonl::run(op, &config, stdin, std::io::BufWriter::new(stdout))?;
+            let stdout = std::io::BufWriter::new(std::io::stdout().lock());
+            if device.device == Device::Cpu {
+                jsonl::run(op, &config, stdin, stdout)?;
+            } else {
+                if !op.has_kernel() {
+                    return Err(CliError::Invalid(format!(
+                        "`psac model {}` has no GPU kernel (kernels: fk, segdist, fitness); use --device cpu",
+                        op.name()
+                    )));
+                }
+                let ctx = open_device(device.device, device.adapter.as_deref())?;
+                jsonl::run_gpu(op, &config, &ctx, stdin, stdout)?;
+            }
+            Ok(())
+        }
+        Command::Bench {
+            what: BenchWhat::Kernels,
+            json,
+            quick,
+            adapter,
+            config,
+        } => {
+            let config = config.load()?;
+            let ctx = open_device(Device::Gpu, adapter.as_deref())?;
+            let (configs, particles): (&[usize], &[usize]) = if quick {
+                (&[1_000, 100_000], &[200, 20_000])
+            } else {
+                (
+                    &[1_000, 10_000, 100_000, 1_000_000],
+                    &[200, 2_000, 20_000, 200_000],
+                )
+            };
+            let report = crate::bench::bench_kernels(&ctx, &config, configs, particles);
+            if json {
+                println!(
+                    "{}",
+                    serde_json::to_string_pretty(&report).expect("plain data")
+                );
+            } else {
+                print!("{}", report.table());
+            }
             Ok(())
         }
     }

@@ -25,6 +25,24 @@ pub enum Op {
     Reward,
 }
 
+impl Op {
+    /// The op's name on the command line.
+    pub fn name(self) -> &'static str {
+        match self {
+            Op::Fk => "fk",
+            Op::Segdist => "segdist",
+            Op::Sextic => "sextic",
+            Op::Fitness => "fitness",
+            Op::Reward => "reward",
+        }
+    }
+
+    /// Whether `--device gpu` evaluates this op with a kernel.
+    pub fn has_kernel(self) -> bool {
+        matches!(self, Op::Fk | Op::Segdist | Op::Fitness)
+    }
+}
+
 /// A wire on an input line: two end points; its radius is the config's `scenario.wire_radius`.
 type WireIn = [[f64; 3]; 2];
 
@@ -244,6 +262,114 @@ pub fn run(
     for line in input.lines() {
         let line = line?;
         let value = eval_line(op, config, &line).unwrap_or_else(|e| json!({ "error": e }));
+        writeln!(output, "{value}")?;
+    }
+    output.flush()
+}
+
+/// Reads every line, evaluates the valid ones in one batched kernel launch on `ctx`, and writes
+/// one result line per input line, in order (`psac model <op> --device gpu`).
+pub fn run_gpu(
+    op: Op,
+    config: &Config,
+    ctx: &crate::gpu::GpuContext,
+    input: impl BufRead,
+    mut output: impl Write,
+) -> std::io::Result<()> {
+    use crate::kernels::{
+        sextic_fitness::ScenarioSet, FkKernel, SegdistKernel, SexticFitnessKernel,
+    };
+    let lines: Vec<String> = input.lines().collect::<Result<_, _>>()?;
+    let mut results: Vec<Result<Value, String>> = Vec::with_capacity(lines.len());
+    match op {
+        Op::Fk => {
+            let parsed: Vec<Result<FkIn, String>> = lines.iter().map(|l| parse_line(l)).collect();
+            let q: Vec<[f32; JOINTS]> = parsed
+                .iter()
+                .flatten()
+                .map(|i| i.q.map(|x| x as f32))
+                .collect();
+            let mut out = FkKernel::new(ctx)
+                .run(ctx, &config.robot_model(), &q)
+                .into_iter();
+            for p in parsed {
+                results.push(p.map(|_| {
+                    let pts = out.next().expect("one result per valid line");
+                    json!({ "points": pts.iter().map(|p| p.map(f64::from)).collect::<Vec<_>>() })
+                }));
+            }
+        }
+        Op::Segdist => {
+            let parsed: Vec<Result<SegdistIn, String>> =
+                lines.iter().map(|l| parse_line(l)).collect();
+            let pairs: Vec<[[f32; 3]; 4]> = parsed
+                .iter()
+                .flatten()
+                .map(|i| [i.p1, i.q1, i.p2, i.q2].map(|p| p.map(|x| x as f32)))
+                .collect();
+            let mut out = SegdistKernel::new(ctx).run(ctx, &pairs).into_iter();
+            for p in parsed {
+                results.push(p.map(|_| json!({ "distance": out.next().expect("one result per valid line") as f64 })));
+            }
+        }
+        Op::Fitness => {
+            let parsed: Vec<Result<(FitnessIn, model::FitnessParams), String>> = lines
+                .iter()
+                .map(|l| {
+                    let i: FitnessIn = parse_line(l)?;
+                    let p = line_fitness_params(config, &i)?;
+                    Ok((i, p))
+                })
+                .collect();
+            let valid: Vec<&(FitnessIn, model::FitnessParams)> = parsed.iter().flatten().collect();
+            let mut out = if valid.is_empty() {
+                Vec::new().into_iter()
+            } else {
+                // One scenario per line (its own start, goal and wires), one dispatch for all.
+                let scenarios: Vec<model::FitnessParams> =
+                    valid.iter().map(|(_, p)| p.clone()).collect();
+                let set = ScenarioSet::new(&scenarios).map_err(std::io::Error::other)?;
+                let x: Vec<[f32; JOINTS + 1]> =
+                    valid.iter().map(|(i, _)| i.x.map(|v| v as f32)).collect();
+                let idx: Vec<u32> = (0..x.len() as u32).collect();
+                SexticFitnessKernel::new(ctx)
+                    .run(ctx, &set, &x, &idx)
+                    .map_err(std::io::Error::other)?
+                    .into_iter()
+            };
+            for p in parsed {
+                results.push(p.and_then(|_| {
+                    let r = out.next().expect("one result per valid line").result();
+                    if !r.f.is_finite() {
+                        return Err(
+                            "the trajectory does not move (eta1·ΣΔθ + eta2·ΔL = 0): q_s equals q_g"
+                                .into(),
+                        );
+                    }
+                    Ok(serde_json::to_value(FitnessOut {
+                        f_ob: r.f_ob,
+                        dtheta: r.dtheta.map(f64::from),
+                        sum_dtheta: r.sum_dtheta as f64,
+                        d_l: r.path_length as f64,
+                        f: r.f as f64,
+                        min_clearance: r.min_clearance as f64,
+                    })
+                    .expect("plain data"))
+                }));
+            }
+        }
+        Op::Sextic | Op::Reward => {
+            return Err(std::io::Error::new(
+                std::io::ErrorKind::InvalidInput,
+                format!(
+                    "`psac model {}` has no GPU kernel: use --device cpu",
+                    op.name()
+                ),
+            ));
+        }
+    }
+    for r in results {
+        let value = r.unwrap_or_else(|e| json!({ "error": e }));
         writeln!(output, "{value}")?;
     }
     output.flush()

@@ -9,8 +9,10 @@
 //! - [`kernels`]: host side of the WGSL kernels in `shaders/`.
 //! - [`cli`]: the command-line front end.
 
+pub mod bench;
 pub mod cli;
 pub mod config;
+pub mod cpu;
 pub mod gpu;
 pub mod jsonl;
 pub mod kernels;

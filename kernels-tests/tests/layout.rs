@@ -180,6 +180,22 @@ fn sextic_fitness_structs_match() {
 }
 
 #[test]
+fn segdist_structs_match() {
+    use psac::kernels::segdist::SegdistParams;
+    check(
+        KernelSource::Segdist,
+        "SegdistParams",
+        size_of::<SegdistParams>(),
+        &[
+            ("n", offset_of!(SegdistParams, n)),
+            ("_pad0", offset_of!(SegdistParams, _pad)),
+            ("_pad1", offset_of!(SegdistParams, _pad) + 4),
+            ("_pad2", offset_of!(SegdistParams, _pad) + 8),
+        ],
+    );
+}
+
+#[test]
 fn constants_come_from_rust() {
     let src = assemble(KernelSource::Fk);
     assert!(src.contains(&format!(

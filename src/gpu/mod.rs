@@ -210,6 +210,16 @@ impl GpuContext {
         })
     }
 
+    /// Blocks until `submission` has finished on the device.
+    pub fn wait(&self, submission: wgpu::SubmissionIndex) {
+        self.device
+            .poll(wgpu::PollType::Wait {
+                submission_index: Some(submission),
+                timeout: None,
+            })
+            .expect("the device is lost");
+    }
+
     /// The largest storage-buffer binding this device accepts (bytes).
     pub fn max_binding(&self) -> u64 {
         self.device

@@ -17,6 +17,18 @@ pub enum KernelSource {
     Clearance,
     /// `shaders/sextic_fitness.wgsl`.
     SexticFitness,
+    /// `shaders/segdist.wgsl`.
+    Segdist,
+}
+
+impl KernelSource {
+    /// Every kernel.
+    pub const ALL: [KernelSource; 4] = [
+        KernelSource::Fk,
+        KernelSource::Clearance,
+        KernelSource::SexticFitness,
+        KernelSource::Segdist,
+    ];
 }
 
 impl KernelSource {
@@ -26,6 +38,7 @@ impl KernelSource {
             KernelSource::Fk => include_str!("../../shaders/fk.wgsl"),
             KernelSource::Clearance => include_str!("../../shaders/clearance.wgsl"),
             KernelSource::SexticFitness => include_str!("../../shaders/sextic_fitness.wgsl"),
+            KernelSource::Segdist => include_str!("../../shaders/segdist.wgsl"),
         }
     }
 
@@ -35,6 +48,7 @@ impl KernelSource {
             KernelSource::Fk => "fk",
             KernelSource::Clearance => "clearance",
             KernelSource::SexticFitness => "sextic_fitness",
+            KernelSource::Segdist => "segdist",
         }
     }
 }

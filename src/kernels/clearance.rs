@@ -1,7 +1,7 @@
 //! Launcher of `shaders/clearance.wgsl`: joint origins × wires → per-link distance to the
 //! nearest wire, smallest margin and `f_ob`. CPU twin: [`crate::model::link_clearance`].
 
-use super::{chunk_items, fk::POINTS, Batch, ComputeKernel, GpuWire};
+use super::{chunk_items, fk::POINTS, AsKernel, Batch, ComputeKernel, GpuWire};
 use crate::gpu::shader::{KernelSource, NO_WIRE_DISTANCE};
 use crate::gpu::GpuContext;
 use crate::model::JOINTS;
@@ -95,11 +95,6 @@ impl ClearanceKernel {
         }
     }
 
-    /// Submits a prepared launch without reading it back.
-    pub fn submit(&self, ctx: &GpuContext, batch: &Batch) {
-        batch.submit(ctx, &self.kernel);
-    }
-
     /// Clearance of every configuration (chunked to the device's binding limit).
     pub fn run(
         &self,
@@ -116,5 +111,11 @@ impl ClearanceKernel {
             );
         }
         out
+    }
+}
+
+impl AsKernel for ClearanceKernel {
+    fn kernel(&self) -> &ComputeKernel {
+        &self.kernel
     }
 }

@@ -1,7 +1,7 @@
 //! Launcher of `shaders/fk.wgsl`: joint configurations → joint origins p_0..p_6.
 //! CPU twin: [`crate::model::Robot::joint_points`].
 
-use super::{chunk_items, Batch, ComputeKernel, GpuDhRow};
+use super::{chunk_items, AsKernel, Batch, ComputeKernel, GpuDhRow};
 use crate::gpu::shader::KernelSource;
 use crate::gpu::GpuContext;
 use crate::model::{Robot, JOINTS};
@@ -57,11 +57,6 @@ impl FkKernel {
         }
     }
 
-    /// Submits a prepared launch without reading it back.
-    pub fn submit(&self, ctx: &GpuContext, batch: &Batch) {
-        batch.submit(ctx, &self.kernel);
-    }
-
     /// Joint origins of every configuration (chunked to the device's binding limit).
     pub fn run(
         &self,
@@ -79,5 +74,11 @@ impl FkKernel {
             );
         }
         out
+    }
+}
+
+impl AsKernel for FkKernel {
+    fn kernel(&self) -> &ComputeKernel {
+        &self.kernel
     }
 }

@@ -8,10 +8,12 @@
 
 pub mod clearance;
 pub mod fk;
+pub mod segdist;
 pub mod sextic_fitness;
 
 pub use clearance::ClearanceKernel;
 pub use fk::FkKernel;
+pub use segdist::SegdistKernel;
 pub use sextic_fitness::SexticFitnessKernel;
 
 use crate::gpu::shader::{self, KernelSource};
@@ -141,6 +143,12 @@ impl ComputeKernel {
     }
 }
 
+/// A launcher that owns a compiled kernel.
+pub trait AsKernel {
+    /// The compiled kernel.
+    fn kernel(&self) -> &ComputeKernel;
+}
+
 /// Inputs and outputs of one launch, resident on the device.
 pub struct Batch {
     /// The bind group of all buffers.
@@ -161,6 +169,11 @@ impl Batch {
         let mut enc = ctx.device.create_command_encoder(&Default::default());
         kernel.encode(&mut enc, &self.bind_group, self.n);
         ctx.queue.submit([enc.finish()])
+    }
+
+    /// Submits the launch of `kernel` (anything that exposes its compiled kernel).
+    pub fn submit_kernel(&self, ctx: &GpuContext, kernel: &impl AsKernel) -> wgpu::SubmissionIndex {
+        self.submit(ctx, kernel.kernel())
     }
 
     /// Submits the launch and reads the output back.

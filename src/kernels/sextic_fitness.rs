@@ -2,7 +2,9 @@
 //! clearance, Δθ, ΔL), many scenarios in one dispatch. CPU twin:
 //! [`crate::model::evaluate_fitness`].
 
-use super::{chunk_items, clearance::no_wire_to_inf, Batch, ComputeKernel, GpuDhRow, GpuWire};
+use super::{
+    chunk_items, clearance::no_wire_to_inf, AsKernel, Batch, ComputeKernel, GpuDhRow, GpuWire,
+};
 use crate::gpu::shader::KernelSource;
 use crate::gpu::GpuContext;
 use crate::model::{FitnessParams, FitnessResult, JOINTS};
@@ -203,11 +205,6 @@ impl SexticFitnessKernel {
         }
     }
 
-    /// Submits a prepared launch without reading it back.
-    pub fn submit(&self, ctx: &GpuContext, batch: &Batch) {
-        batch.submit(ctx, &self.kernel);
-    }
-
     /// Fitness of every particle. Scenario indices must be below `set.scenarios.len()`.
     pub fn run(
         &self,
@@ -242,5 +239,11 @@ impl SexticFitnessKernel {
             );
         }
         Ok(out)
+    }
+}
+
+impl AsKernel for SexticFitnessKernel {
+    fn kernel(&self) -> &ComputeKernel {
+        &self.kernel
     }
 }

@@ -1,0 +1,142 @@
+//! `psac model <op> --device gpu` against `--device cpu` (the float64 model) on fresh random
+//! lines, with the tolerances the kernels promise: positions 1e-3 cm; distances 1e-3 cm or 1e-5
+//! relative; f_ob identical unless the clearance is within 1e-3 cm of the threshold; f 1e-4
+//! relative. Runs on whatever adapter PSAC_ADAPTER picks (lavapipe in CI).
+
+use rand::{Rng, SeedableRng};
+use serde_json::{json, Value};
+use std::io::Write;
+use std::process::{Command, Stdio};
+
+fn psac(args: &[&str], input: &str) -> Vec<Value> {
+    let mut child = Command::new(env!("CARGO_BIN_EXE_psac"))
+        .args(args)
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::inherit())
+        .spawn()
+        .unwrap();
+    let mut stdin = child.stdin.take().unwrap();
+    let input = input.to_string();
+    let w = std::thread::spawn(move || stdin.write_all(input.as_bytes()).unwrap());
+    let out = child.wait_with_output().unwrap();
+    w.join().unwrap();
+    assert!(out.status.success(), "psac {args:?} failed");
+    String::from_utf8(out.stdout)
+        .unwrap()
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect()
+}
+
+fn both(op: &str, lines: &[Value]) -> (Vec<Value>, Vec<Value>) {
+    let input: String = lines.iter().map(|l| format!("{l}\n")).collect();
+    let cpu = psac(&["model", op], &input);
+    let gpu = psac(&["model", op, "--device", "gpu"], &input);
+    assert_eq!(cpu.len(), lines.len());
+    assert_eq!(gpu.len(), lines.len());
+    (cpu, gpu)
+}
+
+fn f(v: &Value) -> f64 {
+    v.as_f64().unwrap_or_else(|| panic!("not a number: {v}"))
+}
+
+fn rng() -> rand_chacha::ChaCha8Rng {
+    let seed = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .unwrap()
+        .as_nanos() as u64;
+    eprintln!("seed {seed}");
+    rand_chacha::ChaCha8Rng::seed_from_u64(seed)
+}
+
+#[test]
+fn fk_gpu_matches_cpu() {
+    let mut rng = rng();
+    let mut lines: Vec<Value> = (0..2000)
+        .map(|_| json!({ "q": (0..6).map(|_| rng.random_range(-6.2..6.2)).collect::<Vec<f64>>() }))
+        .collect();
+    lines.push(json!("not an object"));
+    let (cpu, gpu) = both("fk", &lines);
+    for (i, (c, g)) in cpu.iter().zip(&gpu).enumerate().take(2000) {
+        for k in 0..7 {
+            for x in 0..3 {
+                let (a, b) = (f(&c["points"][k][x]), f(&g["points"][k][x]));
+                assert!((a - b).abs() <= 1e-3, "line {i} p{k}[{x}]: {a} vs {b}");
+            }
+        }
+    }
+    assert!(
+        gpu[2000]["error"].is_string(),
+        "a malformed line keeps its place"
+    );
+}
+
+#[test]
+fn segdist_gpu_matches_cpu() {
+    let mut rng = rng();
+    let mut p = || {
+        (0..3)
+            .map(|_| rng.random_range(-80.0..80.0))
+            .collect::<Vec<f64>>()
+    };
+    let mut lines: Vec<Value> = (0..2000)
+        .map(|_| json!({ "p1": p(), "q1": p(), "p2": p(), "q2": p() }))
+        .collect();
+    lines.push(json!({ "p1": [0, 0, 0], "q1": [10, 0, 0], "p2": [2, 3, 4], "q2": [12, 3, 4] }));
+    lines.push(json!({ "p1": [1, 2, 3], "q1": [1, 2, 3], "p2": [4, 6, 3], "q2": [4, 6, 3] }));
+    let (cpu, gpu) = both("segdist", &lines);
+    for (i, (c, g)) in cpu.iter().zip(&gpu).enumerate() {
+        let (a, b) = (f(&c["distance"]), f(&g["distance"]));
+        assert!(
+            (a - b).abs() <= 1e-3f64.max(1e-5 * a.abs()),
+            "line {i}: {a} vs {b}"
+        );
+    }
+}
+
+#[test]
+fn fitness_gpu_matches_cpu() {
+    let mut rng = rng();
+    let mut lines = Vec::new();
+    for k in 0..600 {
+        let mut x: Vec<f64> = (0..6).map(|_| rng.random_range(-0.0128..0.0128)).collect();
+        x.push(rng.random_range(2.0..5.0));
+        lines.push(if k % 3 == 2 {
+            let mut p = || {
+                (0..3)
+                    .map(|_| rng.random_range(-80.0..80.0))
+                    .collect::<Vec<f64>>()
+            };
+            json!({ "x": x, "wires": [[p(), p()]] })
+        } else {
+            json!({ "x": x })
+        });
+    }
+    let (cpu, gpu) = both("fitness", &lines);
+    let mut compared = 0;
+    for (i, (c, g)) in cpu.iter().zip(&gpu).enumerate() {
+        let clearance = f(&c["min_clearance"]);
+        if c["f_ob"] != g["f_ob"] {
+            assert!(
+                clearance.abs() < 1e-3,
+                "line {i}: f_ob {} vs {} at clearance {clearance}",
+                c["f_ob"],
+                g["f_ob"]
+            );
+            continue;
+        }
+        let (a, b) = (f(&c["f"]), f(&g["f"]));
+        assert!(
+            (a - b).abs() <= 1e-4 * a.abs() + 1e-9,
+            "line {i}: f {a} vs {b}"
+        );
+        assert!(
+            (clearance - f(&g["min_clearance"])).abs() < 2e-3,
+            "line {i}: clearance"
+        );
+        compared += 1;
+    }
+    assert!(compared > 590);
+}

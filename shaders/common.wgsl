@@ -23,6 +23,17 @@ struct Wire {
     _pad: f32,
 }
 
+// Per-particle result of sextic_fitness (read by the PSO kernels too).
+struct FitnessOut {
+    dtheta: array<f32, JOINTS>,
+    sum_dtheta: f32,
+    path_length: f32,
+    f: f32,
+    min_clearance: f32,
+    f_ob: u32,
+    _pad: u32,
+}
+
 const TWO_PI: f32 = 6.283185307179586;
 
 // The item index of this invocation for a 2-D dispatch of WORKGROUP_SIZE-wide groups.
@@ -109,4 +120,21 @@ fn sextic_theta(th0: f32, tht: f32, v0: f32, a0: f32, vt: f32, at: f32, b: f32, 
     let pa = 0.5 * s3 * (1.0 - s) * (1.0 - s);
     let u = s * (s - 1.0);
     return th0 + s * (v0 + 0.5 * a0 * s) + h * ph + hv * pv + ha * pa + b * u * u * u;
+}
+
+// Counter-based random numbers (twin: src/rng.rs): a PCG hash chained over a 64-bit seed and
+// three counters, so that every (seed, a, b, c) names one reproducible value on any device.
+fn pcg_hash(v: u32) -> u32 {
+    let state = v * 747796405u + 2891336453u;
+    let word = ((state >> ((state >> 28u) + 4u)) ^ state) * 277803737u;
+    return (word >> 22u) ^ word;
+}
+
+fn rand_u32(seed_lo: u32, seed_hi: u32, a: u32, b: u32, c: u32) -> u32 {
+    return pcg_hash(seed_lo ^ pcg_hash(seed_hi ^ pcg_hash(a ^ pcg_hash(b ^ pcg_hash(c)))));
+}
+
+// Uniform in [0, 1) with 24 random bits (exact in float32).
+fn rand_unit(seed_lo: u32, seed_hi: u32, a: u32, b: u32, c: u32) -> f32 {
+    return f32(rand_u32(seed_lo, seed_hi, a, b, c) >> 8u) * (1.0 / 16777216.0);
 }

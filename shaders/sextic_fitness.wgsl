@@ -26,16 +26,6 @@ struct Scenario {
     wire_count: u32,
 }
 
-struct FitnessOut {
-    dtheta: array<f32, JOINTS>,
-    sum_dtheta: f32,
-    path_length: f32,
-    f: f32,
-    min_clearance: f32,
-    f_ob: u32,
-    _pad: u32,
-}
-
 @group(0) @binding(0) var<uniform> params: FitnessParams;
 @group(0) @binding(1) var<storage, read> x_in: array<f32>;
 @group(0) @binding(2) var<storage, read> scenario_of: array<u32>;

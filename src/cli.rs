@@ -61,6 +61,23 @@ pub enum Command {
         #[command(flatten)]
         config: ConfigArgs,
     },
+    /// Plan collision-free sextic trajectories with the particle swarm (a swarm per scenario).
+    Pso {
+        /// Number of scenarios (sets scenario.count).
+        #[arg(long, value_name = "N")]
+        scenarios: Option<usize>,
+        /// Output directory (sets run.out_dir).
+        #[arg(long, value_name = "DIR")]
+        out: Option<PathBuf>,
+        /// auto (a real GPU, else the rayon CPU twin), cpu, gpu or software.
+        #[arg(long, value_enum, default_value_t = Device::Auto)]
+        device: Device,
+        /// Force an adapter: gpu, software, or part of its name (else PSAC_ADAPTER).
+        #[arg(long, value_name = "ADAPTER")]
+        adapter: Option<String>,
+        #[command(flatten)]
+        config: ConfigArgs,
+    },
     /// Measure throughput on this machine and adapter, beside the CPU baseline.
     Bench {
         /// What to measure.
@@ -75,6 +92,9 @@ pub enum Command {
         /// Adapter for the GPU figures (as PSAC_ADAPTER: auto, gpu, software or a name).
         #[arg(long, value_name = "ADAPTER")]
         adapter: Option<String>,
+        /// Scenarios for `bench pso` (sets scenario.count).
+        #[arg(long, value_name = "N")]
+        scenarios: Option<usize>,
         #[command(flatten)]
         config: ConfigArgs,
     },
@@ -85,12 +105,17 @@ pub enum Command {
 pub enum BenchWhat {
     /// fk, clearance and sextic_fitness kernels vs the rayon float32 CPU path.
     Kernels,
+    /// The device swarm vs its CPU twin on the same scenarios (--scenarios, pso.iterations).
+    Pso,
 }
 
 /// Where work runs.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, clap::ValueEnum)]
 pub enum Device {
-    /// The float64 CPU model.
+    /// A real GPU when there is one (or the adapter PSAC_ADAPTER / --adapter names), else the
+    /// rayon CPU path.
+    Auto,
+    /// The CPU path (the float64 model for `model`, rayon float32 for `pso`).
     #[default]
     Cpu,
     /// The WGSL kernels on the adapter PSAC_ADAPTER (or --adapter) picks: a real GPU if there
@@ -121,6 +146,108 @@ pub fn open_device(device: Device, adapter: Option<&str>) -> Result<GpuContext, 
     let ctx = GpuContext::new(&choice).map_err(|e| CliError::Failed(e.into()))?;
     eprintln!("adapter: {}", ctx.summary);
     Ok(ctx)
+}
+
+/// `--device auto`: a real GPU (or the adapter named by --adapter / PSAC_ADAPTER), else `None`
+/// for the CPU path.
+pub fn auto_device(adapter: Option<&str>) -> Option<GpuContext> {
+    let named = adapter
+        .map(str::to_string)
+        .or_else(|| std::env::var("PSAC_ADAPTER").ok());
+    let choice = named
+        .map(|a| AdapterChoice::parse(&a))
+        .unwrap_or(AdapterChoice::Gpu);
+    match GpuContext::new(&choice) {
+        Ok(ctx) => {
+            eprintln!("adapter: {}", ctx.summary);
+            Some(ctx)
+        }
+        Err(e) => {
+            eprintln!("no real GPU ({e}); using the CPU path");
+            None
+        }
+    }
+}
+
+/// The swarm backend for `device`.
+fn pso_backend(device: Device, adapter: Option<&str>) -> Result<crate::planner::Backend, CliError> {
+    use crate::planner::Backend;
+    Ok(match device {
+        Device::Cpu => Backend::Cpu,
+        Device::Auto => auto_device(adapter).map_or(Backend::Cpu, Backend::Gpu),
+        Device::Gpu | Device::Software => Backend::Gpu(open_device(device, adapter)?),
+    })
+}
+
+/// A progress bar on stderr (hidden when stderr is not a terminal).
+fn progress_bar(len: u64, what: &str) -> indicatif::ProgressBar {
+    let bar = indicatif::ProgressBar::new(len);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template(&format!(
+            "{what} {{bar:30}} {{pos}}/{{len}} {{msg}} [{{elapsed}}]"
+        ))
+        .expect("valid template"),
+    );
+    bar
+}
+
+fn pso(
+    config: &ConfigArgs,
+    scenarios: Option<usize>,
+    out: Option<PathBuf>,
+    device: Device,
+    adapter: Option<&str>,
+) -> Result<(), CliError> {
+    let mut args = config.clone();
+    if let Some(n) = scenarios {
+        args.set.push(format!("scenario.count={n}"));
+    }
+    if let Some(dir) = &out {
+        args.set.push(format!(
+            "run.out_dir={}",
+            toml::Value::String(dir.display().to_string())
+        ));
+    }
+    let config = args.load()?;
+    let backend = pso_backend(device, adapter)?;
+    let bar = progress_bar(config.pso.iterations as u64, "pso");
+    let report = crate::planner::plan(&config, &backend, |p| {
+        bar.set_position(p.iteration as u64);
+        bar.set_message(format!(
+            "best f {:.5}  feasible {:.1}%",
+            p.best_f,
+            100.0 * p.feasible_fraction
+        ));
+    })
+    .map_err(CliError::Invalid)?;
+    bar.finish_and_clear();
+    let dir = &config.run.out_dir;
+    crate::planner::write_outputs(dir, &config, &report)
+        .map_err(|e| CliError::Failed(anyhow::anyhow!(e)))?;
+    println!(
+        "planned {} scenario(s) on {}: {} iterations, {} evaluations in {:.2} s ({:.3e} evaluations/s), {} rejected draws",
+        report.scenarios, report.adapter, report.iterations, report.evaluations, report.wall_s, report.evaluations_per_s, report.rejections
+    );
+    println!(
+        "{:>8}  {:>12}  {:>5}  {:>10}  {:>10}  {:>13}",
+        "scenario", "f", "f_ob", "sum_dθ", "dL_cm", "clearance_cm"
+    );
+    for p in report.plans.iter().take(10) {
+        println!(
+            "{:>8}  {:>12.6}  {:>5}  {:>10.4}  {:>10.3}  {:>13.4}",
+            p.scenario, p.f, p.f_ob, p.sum_dtheta, p.d_l, p.min_clearance
+        );
+    }
+    if report.plans.len() > 10 {
+        println!("     ...  ({} more in pso.json)", report.plans.len() - 10);
+    }
+    println!(
+        "collision-free: {}/{}; wrote {}",
+        report.collision_free,
+        report.scenarios,
+        dir.display()
+    );
+    Ok(())
 }
 
 /// A command's failure: invalid input (exit 2) or anything else (exit 1).
@@ -187,11 +314,48 @@ pub fn run(cli: Cli) -> Result<(), CliError> {
             }
             Ok(())
         }
+        Command::Pso {
+            scenarios,
+            out,
+            device,
+            adapter,
+            config,
+        } => pso(&config, scenarios, out, device, adapter.as_deref()),
+        Command::Bench {
+            what: BenchWhat::Pso,
+            json,
+            quick,
+            adapter,
+            scenarios,
+            config,
+        } => {
+            let mut args = config.clone();
+            args.set.push(format!(
+                "scenario.count={}",
+                scenarios.unwrap_or(if quick { 10 } else { 100 })
+            ));
+            if quick {
+                args.set.push("pso.iterations=10".into());
+            }
+            let config = args.load()?;
+            let ctx = open_device(Device::Gpu, adapter.as_deref())?;
+            let report = crate::bench::bench_pso(&ctx, &config).map_err(CliError::Invalid)?;
+            if json {
+                println!(
+                    "{}",
+                    serde_json::to_string_pretty(&report).expect("plain data")
+                );
+            } else {
+                print!("{}", report.table());
+            }
+            Ok(())
+        }
         Command::Bench {
             what: BenchWhat::Kernels,
             json,
             quick,
             adapter,
+            scenarios: _,
             config,
         } => {
             let config = config.load()?;

@@ -87,6 +87,79 @@ pub struct ScenarioConfig {
     pub safety_margin: f64,
     /// The wires (may be empty: an open scenario).
     pub wires: Vec<WireConfig>,
+    /// How many scenarios a run plans or trains on (`psac pso --scenarios N` sets it).
+    pub count: usize,
+    /// `fixed`: every scenario is the one above; `random`: drawn from `[scenario.random]`.
+    pub distribution: Distribution,
+    /// The seeded scenario distribution used when `distribution = "random"`.
+    pub random: RandomScenarioConfig,
+}
+
+/// Where a run's scenarios come from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum Distribution {
+    /// The configured scenario, `count` times.
+    #[default]
+    Fixed,
+    /// Drawn from `[scenario.random]`.
+    Random,
+}
+
+/// How random starts and goals are drawn.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum StartGoal {
+    /// The configured start and goal plus U(−spread, spread) per joint.
+    #[default]
+    Around,
+    /// Uniform within the joint limits.
+    Uniform,
+}
+
+/// `[scenario.random]`: a seeded scenario distribution. Draws whose start or goal touches a wire
+/// (or that leave the limits) are rejected and redrawn; the rejections are reported.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RandomScenarioConfig {
+    /// Seed of the scenario stream (separate from run.seed, so that training seeds share
+    /// scenarios and a held-out set is just another seed).
+    pub seed: u64,
+    /// `around` the configured start/goal, or `uniform` within the joint limits.
+    pub start_goal: StartGoal,
+    /// Half-width (rad) of the per-joint perturbation for `around`.
+    pub spread: f64,
+    /// Fewest wires per scenario.
+    pub wires_min: usize,
+    /// Most wires per scenario.
+    pub wires_max: usize,
+    /// Lower corner of the box wire end points are drawn in (cm).
+    pub wire_box_min: [f64; 3],
+    /// Upper corner of that box (cm).
+    pub wire_box_max: [f64; 3],
+    /// Smallest wire radius (cm).
+    pub wire_radius_min: f64,
+    /// Largest wire radius (cm).
+    pub wire_radius_max: f64,
+    /// Give up after this many rejected draws in total.
+    pub max_rejections: usize,
+}
+
+impl Default for RandomScenarioConfig {
+    fn default() -> Self {
+        RandomScenarioConfig {
+            seed: 0,
+            start_goal: StartGoal::Around,
+            spread: 0.5,
+            wires_min: 1,
+            wires_max: 3,
+            wire_box_min: [-100.0, -100.0, -20.0],
+            wire_box_max: [100.0, 100.0, 80.0],
+            wire_radius_min: 1.0,
+            wire_radius_max: 4.0,
+            max_rejections: 100_000,
+        }
+    }
 }
 
 impl Default for ScenarioConfig {
@@ -101,6 +174,9 @@ impl Default for ScenarioConfig {
                 to: [100.0, 30.0, 10.0],
                 radius: None,
             }],
+            count: 1,
+            distribution: Distribution::Fixed,
+            random: RandomScenarioConfig::default(),
         }
     }
 }
@@ -167,6 +243,16 @@ pub struct PsoConfig {
     pub eta2: f64,
     /// Graded-penalty weight per cm of the worst penetration; 0 keeps the paper's eq. 10.
     pub penalty: f64,
+    /// Stop early when no swarm's best improved by more than this (relative) over `patience`
+    /// iterations; 0 runs every iteration.
+    pub tolerance: f64,
+    /// Iterations the tolerance is measured over.
+    pub patience: usize,
+    /// Iterations between progress reports (the only host read-backs during a run).
+    pub report_every: usize,
+    /// Extra clearance (cm) the optimiser demands beyond r_L + r_O + r_safe, so that a plan
+    /// found in float32 stays collision-free in the float64 model.
+    pub clearance_guard: f64,
 }
 
 impl Default for PsoConfig {
@@ -182,6 +268,10 @@ impl Default for PsoConfig {
             eta1: 1.0,
             eta2: 0.01,
             penalty: 0.0,
+            tolerance: 0.0,
+            patience: 20,
+            report_every: 10,
+            clearance_guard: 1e-3,
         }
     }
 }
@@ -472,6 +562,47 @@ impl Config {
             }
         }
 
+        v.at_least("scenario.count", s.count, 1);
+        let r = &s.random;
+        if !(r.spread.is_finite() && r.spread >= 0.0) {
+            v.fail(
+                "scenario.random.spread",
+                r.spread,
+                "a finite number >= 0 (rad)",
+            );
+        }
+        if r.wires_min > r.wires_max {
+            v.fail(
+                "scenario.random.wires_min",
+                r.wires_min,
+                format!("at most scenario.random.wires_max = {}", r.wires_max),
+            );
+        }
+        for c in 0..3 {
+            let (lo, hi) = (r.wire_box_min[c], r.wire_box_max[c]);
+            if !(lo.is_finite() && hi.is_finite() && lo < hi) {
+                v.fail(
+                    &format!("scenario.random.wire_box_min[{c}]"),
+                    lo,
+                    format!("finite and less than scenario.random.wire_box_max[{c}] = {hi}"),
+                );
+            }
+        }
+        if v.non_negative("scenario.random.wire_radius_min", r.wire_radius_min)
+            && v.non_negative("scenario.random.wire_radius_max", r.wire_radius_max)
+            && r.wire_radius_min > r.wire_radius_max
+        {
+            v.fail(
+                "scenario.random.wire_radius_min",
+                r.wire_radius_min,
+                format!(
+                    "at most scenario.random.wire_radius_max = {}",
+                    r.wire_radius_max
+                ),
+            );
+        }
+        v.at_least("scenario.random.max_rejections", r.max_rejections, 1);
+
         let t = &self.trajectory;
         v.joint_vec("trajectory.start_velocity", &t.start_velocity);
         v.joint_vec("trajectory.start_acceleration", &t.start_acceleration);
@@ -518,6 +649,10 @@ impl Config {
             v.fail("pso.eta1", p.eta1, "pso.eta1 and pso.eta2 not both zero");
         }
         v.non_negative("pso.penalty", p.penalty);
+        v.non_negative("pso.tolerance", p.tolerance);
+        v.at_least("pso.patience", p.patience, 1);
+        v.at_least("pso.report_every", p.report_every, 1);
+        v.non_negative("pso.clearance_guard", p.clearance_guard);
 
         let e = &self.env;
         v.at_least("env.num_envs", e.num_envs, 1);

@@ -17,5 +17,10 @@ pub mod gpu;
 pub mod jsonl;
 pub mod kernels;
 pub mod model;
+pub mod planner;
+pub mod plot;
+pub mod pso;
+pub mod rng;
+pub mod scenario;
 
 pub use config::{Config, ConfigError};

@@ -196,6 +196,94 @@ fn segdist_structs_match() {
 }
 
 #[test]
+fn pso_structs_match() {
+    use psac::kernels::pso::{GpuPsoParams, GpuPsoState, GpuSwarmBest};
+    let k = KernelSource::Pso;
+    check(
+        k,
+        "PsoParams",
+        size_of::<GpuPsoParams>(),
+        &[
+            ("lo", offset_of!(GpuPsoParams, lo)),
+            ("hi", offset_of!(GpuPsoParams, hi)),
+            ("vmax", offset_of!(GpuPsoParams, vmax)),
+            ("inertia", offset_of!(GpuPsoParams, inertia)),
+            ("c1", offset_of!(GpuPsoParams, c1)),
+            ("c2", offset_of!(GpuPsoParams, c2)),
+            ("population", offset_of!(GpuPsoParams, population)),
+            ("n_particles", offset_of!(GpuPsoParams, n_particles)),
+            ("n_swarms", offset_of!(GpuPsoParams, n_swarms)),
+            ("seed_lo", offset_of!(GpuPsoParams, seed_lo)),
+            ("seed_hi", offset_of!(GpuPsoParams, seed_hi)),
+        ],
+    );
+    check(
+        k,
+        "SwarmBest",
+        size_of::<GpuSwarmBest>(),
+        &[
+            ("x", offset_of!(GpuSwarmBest, x)),
+            ("f", offset_of!(GpuSwarmBest, f)),
+        ],
+    );
+    check(
+        k,
+        "PsoState",
+        size_of::<GpuPsoState>(),
+        &[
+            ("iteration", offset_of!(GpuPsoState, iteration)),
+            ("_pad0", offset_of!(GpuPsoState, _pad)),
+            ("_pad1", offset_of!(GpuPsoState, _pad) + 4),
+            ("_pad2", offset_of!(GpuPsoState, _pad) + 8),
+        ],
+    );
+    // The fitness output the swarm reads is the one sextic_fitness writes (common.wgsl).
+    check(
+        k,
+        "FitnessOut",
+        size_of::<GpuFitnessOut>(),
+        &[
+            ("dtheta", offset_of!(GpuFitnessOut, dtheta)),
+            ("sum_dtheta", offset_of!(GpuFitnessOut, sum_dtheta)),
+            ("path_length", offset_of!(GpuFitnessOut, path_length)),
+            ("f", offset_of!(GpuFitnessOut, f)),
+            ("min_clearance", offset_of!(GpuFitnessOut, min_clearance)),
+            ("f_ob", offset_of!(GpuFitnessOut, f_ob)),
+            ("_pad", offset_of!(GpuFitnessOut, _pad)),
+        ],
+    );
+}
+
+/// The counter-based RNG gives the same words in WGSL as in Rust: the device swarm's first
+/// positions are `lo + u·(hi − lo)` with u from `rand_unit`, so compare them to the Rust stream.
+#[test]
+fn rng_is_the_same_on_the_device() {
+    use psac::config::Config;
+    use psac::kernels::pso::GpuSwarms;
+    use psac::pso::{PsoSpec, Swarms};
+    let c = Config::load(
+        None,
+        &["pso.population=1000".into(), "run.seed=123456789012".into()],
+    )
+    .unwrap();
+    let spec = PsoSpec::from_config(&c);
+    let ctx = kernels_tests::ctx();
+    let mut swarm = GpuSwarms::new(ctx, &spec, &[c.fitness_params()]).unwrap();
+    swarm.init();
+    for (i, x) in swarm.positions().iter().enumerate() {
+        for (d, &xd) in x.iter().enumerate() {
+            let u = psac::rng::rand_unit(spec.seed, 0, i as u32, 2 * d as u32);
+            let range = spec.hi[d] - spec.lo[d];
+            let want = spec.lo[d] + u * range;
+            assert!(
+                (xd - want).abs() <= 1e-6 * range,
+                "particle {i} dim {d}: {xd} vs {want}"
+            );
+        }
+    }
+}
+
+#[test]
 fn constants_come_from_rust() {
     let src = assemble(KernelSource::Fk);
     assert!(src.contains(&format!(

@@ -19,15 +19,18 @@ pub enum KernelSource {
     SexticFitness,
     /// `shaders/segdist.wgsl`.
     Segdist,
+    /// `shaders/pso.wgsl` (entry points `init_particles`, `move_particles`, `update_bests`).
+    Pso,
 }
 
 impl KernelSource {
     /// Every kernel.
-    pub const ALL: [KernelSource; 4] = [
+    pub const ALL: [KernelSource; 5] = [
         KernelSource::Fk,
         KernelSource::Clearance,
         KernelSource::SexticFitness,
         KernelSource::Segdist,
+        KernelSource::Pso,
     ];
 }
 
@@ -39,6 +42,7 @@ impl KernelSource {
             KernelSource::Clearance => include_str!("../../shaders/clearance.wgsl"),
             KernelSource::SexticFitness => include_str!("../../shaders/sextic_fitness.wgsl"),
             KernelSource::Segdist => include_str!("../../shaders/segdist.wgsl"),
+            KernelSource::Pso => include_str!("../../shaders/pso.wgsl"),
         }
     }
 
@@ -49,6 +53,7 @@ impl KernelSource {
             KernelSource::Clearance => "clearance",
             KernelSource::SexticFitness => "sextic_fitness",
             KernelSource::Segdist => "segdist",
+            KernelSource::Pso => "pso",
         }
     }
 }
@@ -56,16 +61,23 @@ impl KernelSource {
 /// Marks "no wire at all" in distance outputs; read back as +∞.
 pub const NO_WIRE_DISTANCE: f32 = f32::MAX;
 
+/// "Not yet set" for minimised quantities (personal and swarm bests before the first fitness).
+pub const UNSET_BEST: f32 = f32::MAX;
+
 /// The `const` block every shader starts with.
 pub fn constants() -> String {
     format!(
         "const JOINTS: u32 = {JOINTS}u;\n\
          const POINTS: u32 = {points}u;\n\
+         const DIMS: u32 = {dims}u;\n\
          const WORKGROUP_SIZE: u32 = {wg}u;\n\
-         const NO_WIRE_DISTANCE: f32 = {nw:e};\n",
+         const NO_WIRE_DISTANCE: f32 = {nw:e};\n\
+         const UNSET_BEST: f32 = {unset:e};\n",
         points = JOINTS + 1,
+        dims = JOINTS + 1,
         wg = super::WORKGROUP_SIZE,
         nw = NO_WIRE_DISTANCE,
+        unset = UNSET_BEST,
     )
 }
 

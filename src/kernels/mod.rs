@@ -8,6 +8,7 @@
 
 pub mod clearance;
 pub mod fk;
+pub mod pso;
 pub mod segdist;
 pub mod sextic_fitness;
 
@@ -87,8 +88,13 @@ pub struct ComputeKernel {
 }
 
 impl ComputeKernel {
-    /// Assembles and compiles `source` on the context's device.
+    /// Assembles and compiles `source` on the context's device (entry point `main`).
     pub fn new(ctx: &GpuContext, source: KernelSource) -> ComputeKernel {
+        Self::with_entry(ctx, source, "main")
+    }
+
+    /// Assembles and compiles one entry point of `source`.
+    pub fn with_entry(ctx: &GpuContext, source: KernelSource, entry: &str) -> ComputeKernel {
         let module = ctx
             .device
             .create_shader_module(wgpu::ShaderModuleDescriptor {
@@ -98,10 +104,10 @@ impl ComputeKernel {
         let pipeline = ctx
             .device
             .create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
-                label: Some(source.name()),
+                label: Some(entry),
                 layout: None,
                 module: &module,
-                entry_point: Some("main"),
+                entry_point: Some(entry),
                 compilation_options: Default::default(),
                 cache: None,
             });
@@ -115,11 +121,21 @@ impl ComputeKernel {
 
     /// Binds `buffers` to bindings 0, 1, 2, ... of group 0.
     pub fn bind(&self, ctx: &GpuContext, buffers: &[&wgpu::Buffer]) -> wgpu::BindGroup {
-        let entries: Vec<wgpu::BindGroupEntry> = buffers
+        let numbered: Vec<(u32, &wgpu::Buffer)> = buffers
             .iter()
             .enumerate()
+            .map(|(i, b)| (i as u32, *b))
+            .collect();
+        self.bind_at(ctx, &numbered)
+    }
+
+    /// Binds each buffer to the binding number beside it (an entry point's layout holds only
+    /// the bindings it uses).
+    pub fn bind_at(&self, ctx: &GpuContext, buffers: &[(u32, &wgpu::Buffer)]) -> wgpu::BindGroup {
+        let entries: Vec<wgpu::BindGroupEntry> = buffers
+            .iter()
             .map(|(i, b)| wgpu::BindGroupEntry {
-                binding: i as u32,
+                binding: *i,
                 resource: b.as_entire_binding(),
             })
             .collect();

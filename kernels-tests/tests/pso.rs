@@ -1,0 +1,150 @@
+//! The device swarm (`shaders/pso.wgsl` + `sextic_fitness`) vs its CPU twin
+//! (`psac::pso::cpu::CpuSwarms`, rayon over the float32 model) from the same seed, plus the
+//! swarm invariants (bounds, monotone bests) and a full run on the paper scenario checked in
+//! the float64 model. Tolerances: initial positions 1e-6 relative (the same float32 formula;
+//! only FMA contraction may differ); after a few iterations positions to 1e-4 of each range and
+//! swarm bests to 1e-4 relative (fitness agrees to ~1e-6, so early decisions coincide).
+
+use kernels_tests::{ctx, rng};
+use psac::config::Config;
+use psac::kernels::pso::GpuSwarms;
+use psac::model::evaluate_fitness;
+use psac::pso::{cpu::CpuSwarms, guarded, optimise, PsoSpec, Swarms};
+use psac::scenario::scenarios;
+use rand::Rng;
+
+fn setup(sets: &[&str], seed: u64) -> (PsoSpec, Vec<psac::model::FitnessParams>) {
+    let mut sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
+    sets.push(format!("run.seed={seed}"));
+    let c = Config::load(None, &sets).unwrap();
+    let spec = PsoSpec::from_config(&c);
+    let batch = scenarios(&c).unwrap();
+    let params: Vec<_> = batch.list.iter().map(|s| c.fitness_params_for(s)).collect();
+    (spec, guarded(&params, c.pso.clearance_guard))
+}
+
+fn assert_close_positions(spec: &PsoSpec, a: &[[f32; 7]], b: &[[f32; 7]], tol: f32) {
+    assert_eq!(a.len(), b.len());
+    for (i, (x, y)) in a.iter().zip(b).enumerate() {
+        for d in 0..7 {
+            let range = spec.hi[d] - spec.lo[d];
+            assert!(
+                (x[d] - y[d]).abs() <= tol * range,
+                "particle {i} dim {d}: {} vs {}",
+                x[d],
+                y[d]
+            );
+        }
+    }
+}
+
+#[test]
+fn device_swarm_matches_cpu_twin_from_the_same_seed() {
+    let seed = rng(7).random::<u32>() as u64;
+    let (spec, params) = setup(
+        &[
+            "scenario.count=6",
+            "scenario.distribution=random",
+            "pso.population=64",
+        ],
+        seed,
+    );
+    let mut gpu = GpuSwarms::new(ctx(), &spec, &params).unwrap();
+    let mut cpu = CpuSwarms::new(&spec, params.clone());
+    gpu.init();
+    cpu.init();
+    assert_close_positions(&spec, &gpu.positions(), &cpu.positions(), 1e-6);
+    for (g, c) in gpu.bests().iter().zip(cpu.bests()) {
+        assert!(
+            (g.f - c.f).abs() <= 1e-4 * c.f.abs().max(1e-6),
+            "initial best {} vs {}",
+            g.f,
+            c.f
+        );
+    }
+    gpu.step(3);
+    cpu.step(3);
+    assert_close_positions(&spec, &gpu.positions(), &cpu.positions(), 1e-4);
+    for (s, (g, c)) in gpu.bests().iter().zip(cpu.bests()).enumerate() {
+        assert!(
+            (g.f - c.f).abs() <= 1e-4 * c.f.abs().max(1e-6),
+            "swarm {s}: best {} vs {}",
+            g.f,
+            c.f
+        );
+    }
+}
+
+#[test]
+fn bounds_hold_and_bests_never_get_worse() {
+    let seed = rng(8).random::<u32>() as u64;
+    let (spec, params) = setup(&["scenario.count=3", "scenario.distribution=random"], seed);
+    let mut gpu = GpuSwarms::new(ctx(), &spec, &params).unwrap();
+    gpu.init();
+    let mut pbest = gpu.personal_best_f();
+    let mut gbest = gpu.bests();
+    assert!(
+        pbest.iter().all(|f| f.is_finite()),
+        "every personal best is written"
+    );
+    for _ in 0..6 {
+        gpu.step(5);
+        for x in gpu.positions() {
+            for (d, &xd) in x.iter().enumerate() {
+                let (lo, hi) = (spec.lo[d], spec.hi[d]);
+                assert!(xd >= lo && xd <= hi, "dim {d}: {xd} outside [{lo}, {hi}]");
+            }
+        }
+        let p = gpu.personal_best_f();
+        assert!(
+            p.iter().zip(&pbest).all(|(new, old)| new <= old),
+            "a personal best got worse"
+        );
+        let g = gpu.bests();
+        assert!(
+            g.iter().zip(&gbest).all(|(new, old)| new.f <= old.f),
+            "a swarm best got worse"
+        );
+        // The swarm best is the best personal best of its swarm.
+        for (s, b) in g.iter().enumerate() {
+            let m = p[s * spec.population..(s + 1) * spec.population]
+                .iter()
+                .cloned()
+                .fold(f32::MAX, f32::min);
+            assert_eq!(b.f, m, "swarm {s}");
+        }
+        pbest = p;
+        gbest = g;
+    }
+}
+
+#[test]
+fn paper_scenario_plans_are_collision_free_in_the_float64_model() {
+    let base = rng(9).random::<u32>() as u64;
+    let c = Config::load(None, &[]).unwrap();
+    for seed in [base, base + 1] {
+        let (spec, params) = setup(&[], seed);
+        let mut gpu = GpuSwarms::new(ctx(), &spec, &params).unwrap();
+        let run = optimise(&mut gpu, &spec, |_| {});
+        assert_eq!(run.iterations, 100);
+        let best = run.bests[0];
+        let r = evaluate_fitness(&c.fitness_params(), &best.x.map(|v| v as f64));
+        assert_eq!(
+            r.f_ob, 1,
+            "seed {seed}: best plan collides in the float64 model ({r:?})"
+        );
+        assert!(
+            r.min_clearance > 0.0,
+            "seed {seed}: clearance {}",
+            r.min_clearance
+        );
+        assert!(
+            ((r.f - best.f as f64) / r.f).abs() < 1e-4,
+            "seed {seed}: f64 {} vs device {}",
+            r.f,
+            best.f
+        );
+        // The paper's straight-line cost is 1/(π + 0.785) ≈ 0.25; a detour costs more.
+        assert!(r.f < -0.15 && r.f > -0.26, "seed {seed}: f = {}", r.f);
+    }
+}

@@ -1,0 +1,230 @@
+//! `psac pso`: plan sextic trajectories with the particle swarm for the run's scenarios, and
+//! write the plans (`pso.json`), the first plan sampled finely (`trajectory.csv`) and its
+//! figures (`joints.png`, `motion.png`) beside the resolved config.
+
+use crate::config::Config;
+use crate::gpu::GpuContext;
+use crate::kernels::pso::GpuSwarms;
+use crate::kernels::sextic_fitness::DIMS;
+use crate::model::{evaluate_fitness, FitnessParams, Sextic, JOINTS};
+use crate::pso::{cpu::CpuSwarms, guarded, optimise, Progress, PsoRun, PsoSpec, Swarms};
+use crate::scenario::{scenarios, Scenario};
+use serde::Serialize;
+use std::io::Write;
+use std::path::Path;
+
+/// One scenario's plan, as written to `pso.json`.
+#[derive(Debug, Clone, Serialize)]
+pub struct PlanRecord {
+    /// Scenario index.
+    pub scenario: usize,
+    /// q_s.
+    pub start: [f64; JOINTS],
+    /// q_g.
+    pub goal: [f64; JOINTS],
+    /// Wires as `[[from], [to], radius]`.
+    pub wires: Vec<([f64; 3], [f64; 3], f64)>,
+    /// The best decision vector `(a6_1..a6_6, T)`.
+    pub x: [f64; DIMS],
+    /// f of `x` in the float64 model (what `psac model fitness` gives).
+    pub f: f64,
+    /// f as the swarm saw it (float32, with the clearance guard).
+    pub f_optimiser: f64,
+    /// 1 collision-free, 0 collision (float64 model).
+    pub f_ob: u32,
+    /// Δθ per joint.
+    pub dtheta: [f64; JOINTS],
+    /// Σ Δθ.
+    pub sum_dtheta: f64,
+    /// ΔL.
+    #[serde(rename = "dL")]
+    pub d_l: f64,
+    /// Minimum clearance (null without wires).
+    pub min_clearance: f64,
+    /// Iterations run.
+    pub iterations: usize,
+    /// Wall time of the run that planned it (s; all swarms step together).
+    pub wall_s: f64,
+    /// Where it ran.
+    pub adapter: String,
+}
+
+/// The whole of `pso.json`.
+#[derive(Debug, Clone, Serialize)]
+pub struct PsoReport {
+    /// Where the swarms ran.
+    pub adapter: String,
+    /// run.seed.
+    pub seed: u64,
+    /// Scenarios (= swarms).
+    pub scenarios: usize,
+    /// Rejected scenario draws.
+    pub rejections: usize,
+    /// Particles per swarm.
+    pub population: usize,
+    /// Iterations run.
+    pub iterations: usize,
+    /// Fitness evaluations over all swarms.
+    pub evaluations: u64,
+    /// Wall time (s).
+    pub wall_s: f64,
+    /// evaluations / wall_s.
+    pub evaluations_per_s: f64,
+    /// Scenarios whose plan is collision-free in the float64 model.
+    pub collision_free: usize,
+    /// One record per scenario.
+    pub plans: Vec<PlanRecord>,
+}
+
+/// Where the swarms run.
+pub enum Backend {
+    /// rayon over the float32 model.
+    Cpu,
+    /// The WGSL kernels on this device.
+    Gpu(GpuContext),
+}
+
+/// Plans every scenario of `config`, reporting progress through `on_progress`.
+pub fn plan(
+    config: &Config,
+    backend: &Backend,
+    on_progress: impl FnMut(&Progress),
+) -> Result<PsoReport, String> {
+    let batch = scenarios(config)?;
+    let params: Vec<FitnessParams> = batch
+        .list
+        .iter()
+        .map(|s| config.fitness_params_for(s))
+        .collect();
+    let swarm_params = guarded(&params, config.pso.clearance_guard);
+    let spec = PsoSpec::from_config(config);
+    let (run, adapter): (PsoRun, String) = match backend {
+        Backend::Cpu => {
+            let mut s = CpuSwarms::new(&spec, swarm_params);
+            let name = s.backend();
+            (optimise(&mut s, &spec, on_progress), name)
+        }
+        Backend::Gpu(ctx) => {
+            let mut s = GpuSwarms::new(ctx, &spec, &swarm_params)?;
+            let name = s.backend();
+            (optimise(&mut s, &spec, on_progress), name)
+        }
+    };
+    let plans: Vec<PlanRecord> = run
+        .bests
+        .iter()
+        .zip(&batch.list)
+        .zip(&params)
+        .enumerate()
+        .map(|(k, ((best, sc), p))| record(k, sc, p, best.x, best.f, &run, &adapter))
+        .collect();
+    Ok(PsoReport {
+        adapter,
+        seed: config.run.seed,
+        scenarios: plans.len(),
+        rejections: batch.rejections,
+        population: spec.population,
+        iterations: run.iterations,
+        evaluations: run.evaluations,
+        wall_s: run.wall_s,
+        evaluations_per_s: run.evaluations as f64 / run.wall_s,
+        collision_free: plans.iter().filter(|p| p.f_ob == 1).count(),
+        plans,
+    })
+}
+
+fn record(
+    k: usize,
+    sc: &Scenario,
+    p: &FitnessParams,
+    x32: [f32; DIMS],
+    f32_best: f32,
+    run: &PsoRun,
+    adapter: &str,
+) -> PlanRecord {
+    let x = x32.map(f64::from);
+    let r = evaluate_fitness(p, &x);
+    PlanRecord {
+        scenario: k,
+        start: sc.start,
+        goal: sc.goal,
+        wires: sc.wires.iter().map(|w| (w.from, w.to, w.radius)).collect(),
+        x,
+        f: r.f,
+        f_optimiser: f32_best as f64,
+        f_ob: r.f_ob,
+        dtheta: r.dtheta,
+        sum_dtheta: r.sum_dtheta,
+        d_l: r.path_length,
+        min_clearance: r.min_clearance,
+        iterations: run.iterations,
+        wall_s: run.wall_s,
+        adapter: adapter.to_string(),
+    }
+}
+
+/// A plan sampled in time: times, joint angles, joint origins.
+pub type SampledPlan = (Vec<f64>, Vec<[f64; JOINTS]>, Vec<[[f64; 3]; JOINTS + 1]>);
+
+/// `samples` points of the plan `x` for `p`: times, joint angles and joint origins.
+pub fn sample_plan(p: &FitnessParams, x: &[f64; DIMS], samples: usize) -> SampledPlan {
+    let bcs = p.boundaries();
+    let sextics: [Sextic<f64>; JOINTS] =
+        std::array::from_fn(|i| Sextic::new(&bcs[i], x[i], x[JOINTS]));
+    let t: Vec<f64> = (0..samples)
+        .map(|k| sextics[0].sample_time(k, samples))
+        .collect();
+    let q: Vec<[f64; JOINTS]> = t
+        .iter()
+        .map(|&t| std::array::from_fn(|i| sextics[i].theta(t)))
+        .collect();
+    let pts = q
+        .iter()
+        .map(|q| p.robot.joint_points(q).map(|v| [v.x, v.y, v.z]))
+        .collect();
+    (t, q, pts)
+}
+
+/// Writes `pso.json`, `trajectory.csv` (plan of scenario 0), `joints.png`, `motion.png` and
+/// `config.toml` (the resolved config) into `dir`.
+pub fn write_outputs(dir: &Path, config: &Config, report: &PsoReport) -> Result<(), String> {
+    let io = |e: std::io::Error| format!("cannot write to {}: {e}", dir.display());
+    std::fs::create_dir_all(dir).map_err(io)?;
+    std::fs::write(dir.join("config.toml"), config.to_toml()).map_err(io)?;
+    let json = serde_json::to_string_pretty(report).expect("plain data");
+    std::fs::write(dir.join("pso.json"), json + "\n").map_err(io)?;
+    let first = &report.plans[0];
+    let sc = Scenario {
+        start: first.start,
+        goal: first.goal,
+        wires: first
+            .wires
+            .iter()
+            .map(|&(from, to, radius)| crate::model::Wire { from, to, radius })
+            .collect(),
+    };
+    let p = config.fitness_params_for(&sc);
+    let (t, q, pts) = sample_plan(&p, &first.x, 401);
+    let mut csv =
+        std::io::BufWriter::new(std::fs::File::create(dir.join("trajectory.csv")).map_err(io)?);
+    writeln!(csv, "t,q1,q2,q3,q4,q5,q6,x,y,z").map_err(io)?;
+    for k in 0..t.len() {
+        let [x, y, z] = pts[k][JOINTS];
+        let qs: Vec<String> = q[k].iter().map(|v| v.to_string()).collect();
+        writeln!(csv, "{},{},{x},{y},{z}", t[k], qs.join(",")).map_err(io)?;
+    }
+    csv.flush().map_err(io)?;
+    let title = format!(
+        "PSO plan, scenario 0: f = {:.4}, min clearance {:.3} cm",
+        first.f, first.min_clearance
+    );
+    crate::plot::joints_png(&dir.join("joints.png"), &title, &t, &q)?;
+    let frames: Vec<[[f64; 3]; JOINTS + 1]> =
+        (0..8).map(|k| pts[k * (pts.len() - 1) / 7]).collect();
+    crate::plot::motion_png(
+        &dir.join("motion.png"),
+        "PSO plan, scenario 0: the arm at 8 instants",
+        &frames,
+        &sc.wires,
+    )
+}

@@ -1,0 +1,192 @@
+//! Particle swarm optimisation of the sextic decision vector (SPEC §4), a swarm per scenario.
+//!
+//! Kennedy–Eberhart with inertia: `v ← w v + c1 r1 (pbest − x) + c2 r2 (gbest − x)` with
+//! `r1, r2 ~ U(0,1)` per particle and dimension from the counter-based [`crate::rng`], the
+//! velocity clamped to `velocity_clamp × range` per dimension, positions clamped to the box.
+//! Order of one run: initialise (uniform positions and velocities), evaluate, set bests; then
+//! per iteration: move, evaluate, update personal and swarm bests.
+//!
+//! The optimiser sees [`Swarms`], never wgpu: [`cpu::CpuSwarms`] (rayon over the model) and the
+//! device implementation in `crate::kernels::pso` run the same algorithm with the same random
+//! numbers. The driver [`optimise`] steps them, reads back only the swarm bests every
+//! `report_every` iterations, and stops on the tolerance.
+
+pub mod cpu;
+
+use crate::config::Config;
+use crate::kernels::sextic_fitness::DIMS;
+use crate::model::{FitnessParams, JOINTS};
+use std::time::Instant;
+
+/// The swarm's constants.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PsoSpec {
+    /// Particles per swarm.
+    pub population: usize,
+    /// Iteration budget.
+    pub iterations: usize,
+    /// w.
+    pub inertia: f32,
+    /// c1.
+    pub c1: f32,
+    /// c2.
+    pub c2: f32,
+    /// Lower bounds of (a6_1..a6_6, T).
+    pub lo: [f32; DIMS],
+    /// Upper bounds.
+    pub hi: [f32; DIMS],
+    /// Velocity limits per dimension.
+    pub vmax: [f32; DIMS],
+    /// Seed of the random factors.
+    pub seed: u64,
+    /// Relative improvement below which the run stops (0: never).
+    pub tolerance: f64,
+    /// Iterations the tolerance is measured over.
+    pub patience: usize,
+    /// Iterations between read-backs of the swarm bests.
+    pub report_every: usize,
+}
+
+impl PsoSpec {
+    /// The spec of `[pso]` and `[trajectory]`, seeded by `run.seed`.
+    pub fn from_config(c: &Config) -> PsoSpec {
+        let t = &c.trajectory;
+        let mut lo = [t.a6_min as f32; DIMS];
+        let mut hi = [t.a6_max as f32; DIMS];
+        lo[JOINTS] = t.duration_min as f32;
+        hi[JOINTS] = t.duration_max as f32;
+        let vmax = std::array::from_fn(|d| (c.pso.velocity_clamp * (hi[d] - lo[d]) as f64) as f32);
+        PsoSpec {
+            population: c.pso.population,
+            iterations: c.pso.iterations,
+            inertia: c.pso.inertia as f32,
+            c1: c.pso.c1 as f32,
+            c2: c.pso.c2 as f32,
+            lo,
+            hi,
+            vmax,
+            seed: c.run.seed,
+            tolerance: c.pso.tolerance,
+            patience: c.pso.patience,
+            report_every: c.pso.report_every,
+        }
+    }
+}
+
+/// The fitness the swarms optimise for each scenario: the scenario's own, with the optimiser's
+/// clearance guard added to the safety margin.
+pub fn guarded(params: &[FitnessParams], guard: f64) -> Vec<FitnessParams> {
+    params
+        .iter()
+        .map(|p| FitnessParams {
+            safety_margin: p.safety_margin + guard,
+            ..p.clone()
+        })
+        .collect()
+}
+
+/// A swarm's best so far.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SwarmBest {
+    /// Its position.
+    pub x: [f32; DIMS],
+    /// Its fitness (float32, guarded).
+    pub f: f32,
+}
+
+/// Many swarms, stepping together. Implementations keep their state where they compute.
+pub trait Swarms {
+    /// Number of swarms (one per scenario).
+    fn swarms(&self) -> usize;
+    /// Initialises positions and velocities, evaluates them and sets the bests.
+    fn init(&mut self);
+    /// Runs `iterations` iterations (move, evaluate, update bests) without reading anything back.
+    fn step(&mut self, iterations: usize);
+    /// The best of every swarm (a read-back).
+    fn bests(&mut self) -> Vec<SwarmBest>;
+    /// Every particle's position (for tests and diagnostics; a read-back).
+    fn positions(&mut self) -> Vec<[f32; DIMS]>;
+    /// Every particle's personal best fitness (for tests and diagnostics; a read-back).
+    fn personal_best_f(&mut self) -> Vec<f32>;
+    /// Where the swarms run, for reports.
+    fn backend(&self) -> String;
+}
+
+/// What a progress report carries.
+#[derive(Debug, Clone, Copy)]
+pub struct Progress {
+    /// Iterations done.
+    pub iteration: usize,
+    /// Iteration budget.
+    pub iterations: usize,
+    /// The smallest f over swarms.
+    pub best_f: f32,
+    /// Fraction of swarms whose best is collision-free (f < 0).
+    pub feasible_fraction: f64,
+}
+
+/// The outcome of [`optimise`].
+#[derive(Debug, Clone)]
+pub struct PsoRun {
+    /// The best of each swarm.
+    pub bests: Vec<SwarmBest>,
+    /// Iterations run (fewer than the budget when the tolerance stopped it).
+    pub iterations: usize,
+    /// Wall time (s), initialisation included.
+    pub wall_s: f64,
+    /// Fitness evaluations done, over all swarms.
+    pub evaluations: u64,
+}
+
+fn progress_of(bests: &[SwarmBest], iteration: usize, iterations: usize) -> Progress {
+    Progress {
+        iteration,
+        iterations,
+        best_f: bests.iter().map(|b| b.f).fold(f32::INFINITY, f32::min),
+        feasible_fraction: bests.iter().filter(|b| b.f < 0.0).count() as f64
+            / bests.len().max(1) as f64,
+    }
+}
+
+/// Runs the swarms to the budget or the tolerance, reporting every `report_every` iterations.
+pub fn optimise(
+    swarms: &mut dyn Swarms,
+    spec: &PsoSpec,
+    mut on_progress: impl FnMut(&Progress),
+) -> PsoRun {
+    let start = Instant::now();
+    swarms.init();
+    let mut done = 0;
+    let mut history: Vec<(usize, Vec<SwarmBest>)> = vec![(0, swarms.bests())];
+    on_progress(&progress_of(&history[0].1, 0, spec.iterations));
+    while done < spec.iterations {
+        let n = spec.report_every.min(spec.iterations - done);
+        swarms.step(n);
+        done += n;
+        let bests = swarms.bests();
+        on_progress(&progress_of(&bests, done, spec.iterations));
+        // Stop when no swarm improved by more than the tolerance over `patience` iterations.
+        let stalled = spec.tolerance > 0.0
+            && history
+                .iter()
+                .rev()
+                .find(|(it, _)| done - it >= spec.patience)
+                .is_some_and(|(_, old)| {
+                    old.iter().zip(&bests).all(|(o, b)| {
+                        (o.f as f64 - b.f as f64)
+                            <= spec.tolerance * (o.f as f64).abs().max(f64::MIN_POSITIVE)
+                    })
+                });
+        history.push((done, bests));
+        if stalled {
+            break;
+        }
+    }
+    let bests = history.pop().expect("at least the initial bests").1;
+    PsoRun {
+        evaluations: (swarms.swarms() * spec.population * (done + 1)) as u64,
+        bests,
+        iterations: done,
+        wall_s: start.elapsed().as_secs_f64(),
+    }
+}

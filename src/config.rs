@@ -251,7 +251,8 @@ pub struct PsoConfig {
     /// Iterations between progress reports (the only host read-backs during a run).
     pub report_every: usize,
     /// Extra clearance (cm) the optimiser demands beyond r_L + r_O + r_safe, so that a plan
-    /// found in float32 stays collision-free in the float64 model.
+    /// checked at K samples in float32 stays collision-free along the whole path in float64
+    /// (between samples the paper plan dips ~0.013 cm below its sampled clearance).
     pub clearance_guard: f64,
 }
 
@@ -271,7 +272,7 @@ impl Default for PsoConfig {
             tolerance: 0.0,
             patience: 20,
             report_every: 10,
-            clearance_guard: 1e-3,
+            clearance_guard: 0.05,
         }
     }
 }

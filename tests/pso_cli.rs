@@ -70,6 +70,10 @@ fn pso_plans_the_paper_scenario_and_the_model_agrees() {
             (v["f"].as_f64().unwrap() - f).abs() <= 1e-12 * f.abs(),
             "{v} vs {f}"
         );
+        // Between the K = 64 samples too: densely sampled, the plan stays collision-free.
+        let out = psac(&["model", "fitness", "--set", "pso.samples=4001"], &line);
+        let v: Value = serde_json::from_slice(&out.stdout).unwrap();
+        assert_eq!(v["f_ob"], 1, "{device}: dense samples collide: {v}");
         // The trajectory starts at q_s and ends at q_g.
         let csv = std::fs::read_to_string(dir.join("trajectory.csv")).unwrap();
         let rows: Vec<Vec<f64>> = csv

@@ -190,3 +190,40 @@ pub fn optimise(
         wall_s: start.elapsed().as_secs_f64(),
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn paper_swarm(sets: &[&str]) -> (PsoSpec, cpu::CpuSwarms) {
+        let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
+        let c = Config::load(None, &sets).unwrap();
+        let spec = PsoSpec::from_config(&c);
+        let swarms = cpu::CpuSwarms::new(&spec, guarded(&[c.fitness_params()], c.pso.clearance_guard));
+        (spec, swarms)
+    }
+
+    #[test]
+    fn tolerance_stops_a_stalled_run() {
+        // A huge tolerance: after `patience` iterations no swarm can have improved by more.
+        let (spec, mut s) = paper_swarm(&["pso.tolerance=10", "pso.patience=10", "pso.report_every=5"]);
+        let run = optimise(&mut s, &spec, |_| {});
+        assert_eq!(run.iterations, 10);
+        assert_eq!(run.evaluations, 200 * 11);
+        // No tolerance: the whole budget.
+        let (spec, mut s) = paper_swarm(&["pso.iterations=25", "pso.report_every=10"]);
+        let mut seen = Vec::new();
+        let run = optimise(&mut s, &spec, |p| seen.push(p.iteration));
+        assert_eq!(run.iterations, 25);
+        assert_eq!(seen, vec![0, 10, 20, 25], "progress at the start and every report_every");
+    }
+
+    #[test]
+    fn velocity_limits_follow_the_box() {
+        let (spec, _) = paper_swarm(&[]);
+        for d in 0..DIMS {
+            assert!((spec.vmax[d] - 0.2 * (spec.hi[d] - spec.lo[d])).abs() < 1e-7);
+        }
+        assert_eq!((spec.lo[6], spec.hi[6]), (2.0, 5.0));
+    }
+}

@@ -303,6 +303,9 @@ pub struct EnvConfig {
     pub guide_clip_max: f64,
     /// Episode length limit (steps); reaching it truncates, it does not terminate.
     pub max_episode_steps: usize,
+    /// Observed link–wire distances are capped here (cm): the observation of a scenario with
+    /// no wire, or a wire farther away, reads this value.
+    pub distance_cap: f64,
 }
 
 impl Default for EnvConfig {
@@ -319,6 +322,7 @@ impl Default for EnvConfig {
             guide_clip_min: 0.08,
             guide_clip_max: 1.0,
             max_episode_steps: 200,
+            distance_cap: 200.0,
         }
     }
 }
@@ -675,6 +679,7 @@ impl Config {
             );
         }
         v.at_least("env.max_episode_steps", e.max_episode_steps, 1);
+        v.positive("env.distance_cap", e.distance_cap);
 
         let a = &self.sac;
         if !(a.gamma >= 0.0 && a.gamma < 1.0) {

@@ -13,6 +13,7 @@ pub mod bench;
 pub mod cli;
 pub mod config;
 pub mod cpu;
+pub mod env;
 pub mod gpu;
 pub mod jsonl;
 pub mod kernels;

@@ -284,6 +284,86 @@ fn rng_is_the_same_on_the_device() {
 }
 
 #[test]
+fn env_structs_match() {
+    use psac::kernels::env::{GpuEnvParams, GpuEnvScenario, GpuEpisodeState, GpuStepOut};
+    let k = KernelSource::Env;
+    check(
+        k,
+        "EnvParams",
+        size_of::<GpuEnvParams>(),
+        &[
+            ("dh", offset_of!(GpuEnvParams, dh)),
+            ("q_min", offset_of!(GpuEnvParams, q_min)),
+            ("q_max", offset_of!(GpuEnvParams, q_max)),
+            ("n", offset_of!(GpuEnvParams, n)),
+            ("max_steps", offset_of!(GpuEnvParams, max_steps)),
+            ("_pad0", offset_of!(GpuEnvParams, _pad0)),
+            ("_pad1", offset_of!(GpuEnvParams, _pad0) + 4),
+            ("step_size", offset_of!(GpuEnvParams, step_size)),
+            ("action_limit", offset_of!(GpuEnvParams, action_limit)),
+            (
+                "success_tolerance",
+                offset_of!(GpuEnvParams, success_tolerance),
+            ),
+            ("distance_cap", offset_of!(GpuEnvParams, distance_cap)),
+            ("reward_success", offset_of!(GpuEnvParams, reward_success)),
+            (
+                "reward_out_of_range",
+                offset_of!(GpuEnvParams, reward_out_of_range),
+            ),
+            (
+                "reward_collision",
+                offset_of!(GpuEnvParams, reward_collision),
+            ),
+            (
+                "reward_no_progress",
+                offset_of!(GpuEnvParams, reward_no_progress),
+            ),
+            ("guide_gain", offset_of!(GpuEnvParams, guide_gain)),
+            ("guide_clip_min", offset_of!(GpuEnvParams, guide_clip_min)),
+            ("guide_clip_max", offset_of!(GpuEnvParams, guide_clip_max)),
+            ("_pad2", offset_of!(GpuEnvParams, _pad2)),
+        ],
+    );
+    check(
+        k,
+        "EnvScenario",
+        size_of::<GpuEnvScenario>(),
+        &[
+            ("start", offset_of!(GpuEnvScenario, start)),
+            ("goal", offset_of!(GpuEnvScenario, goal)),
+            ("start_distance", offset_of!(GpuEnvScenario, start_distance)),
+            ("wire_offset", offset_of!(GpuEnvScenario, wire_offset)),
+            ("wire_count", offset_of!(GpuEnvScenario, wire_count)),
+        ],
+    );
+    check(
+        k,
+        "EpisodeState",
+        size_of::<GpuEpisodeState>(),
+        &[
+            ("steps", offset_of!(GpuEpisodeState, steps)),
+            ("ret", offset_of!(GpuEpisodeState, ret)),
+        ],
+    );
+    check(
+        k,
+        "StepOut",
+        size_of::<GpuStepOut>(),
+        &[
+            ("reward", offset_of!(GpuStepOut, reward)),
+            ("kind", offset_of!(GpuStepOut, kind)),
+            ("terminated", offset_of!(GpuStepOut, terminated)),
+            ("truncated", offset_of!(GpuStepOut, truncated)),
+            ("episode_return", offset_of!(GpuStepOut, episode_return)),
+            ("episode_length", offset_of!(GpuStepOut, episode_length)),
+            ("_pad0", offset_of!(GpuStepOut, _pad)),
+            ("_pad1", offset_of!(GpuStepOut, _pad) + 4),
+        ],
+    );
+}
+
+#[test]
 fn constants_come_from_rust() {
     let src = assemble(KernelSource::Fk);
     assert!(src.contains(&format!(

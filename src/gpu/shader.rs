@@ -3,7 +3,7 @@
 //! WGSL lives only in `shaders/`; the sizes and sentinels the shaders use are defined once, here
 //! in Rust, and written into the source as `const` declarations.
 
-use crate::model::JOINTS;
+use crate::model::{RewardKind, JOINTS};
 
 /// Shared WGSL: the DH transform, segment distances, the sextic basis.
 pub const COMMON: &str = include_str!("../../shaders/common.wgsl");
@@ -21,11 +21,14 @@ pub enum KernelSource {
     Segdist,
     /// `shaders/pso.wgsl` (entry points `init_particles`, `move_particles`, `update_bests`).
     Pso,
+    /// `shaders/env.wgsl` (entry point `main`: one step of every environment instance).
+    Env,
 }
 
 impl KernelSource {
     /// Every kernel.
-    pub const ALL: [KernelSource; 5] = [
+    pub const ALL: [KernelSource; 6] = [
+        KernelSource::Env,
         KernelSource::Fk,
         KernelSource::Clearance,
         KernelSource::SexticFitness,
@@ -43,6 +46,7 @@ impl KernelSource {
             KernelSource::SexticFitness => include_str!("../../shaders/sextic_fitness.wgsl"),
             KernelSource::Segdist => include_str!("../../shaders/segdist.wgsl"),
             KernelSource::Pso => include_str!("../../shaders/pso.wgsl"),
+            KernelSource::Env => include_str!("../../shaders/env.wgsl"),
         }
     }
 
@@ -54,6 +58,7 @@ impl KernelSource {
             KernelSource::SexticFitness => "sextic_fitness",
             KernelSource::Segdist => "segdist",
             KernelSource::Pso => "pso",
+            KernelSource::Env => "env",
         }
     }
 }
@@ -72,12 +77,22 @@ pub fn constants() -> String {
          const DIMS: u32 = {dims}u;\n\
          const WORKGROUP_SIZE: u32 = {wg}u;\n\
          const NO_WIRE_DISTANCE: f32 = {nw:e};\n\
-         const UNSET_BEST: f32 = {unset:e};\n",
+         const UNSET_BEST: f32 = {unset:e};\n\
+         const OBS: u32 = {obs}u;\n\
+         const KIND_NONE: u32 = {k0}u;\n\
+         const KIND_SUCCESS: u32 = {k1}u;\n\
+         const KIND_OUT_OF_RANGE: u32 = {k2}u;\n\
+         const KIND_COLLISION: u32 = {k3}u;\n",
         points = JOINTS + 1,
         dims = JOINTS + 1,
         wg = super::WORKGROUP_SIZE,
         nw = NO_WIRE_DISTANCE,
         unset = UNSET_BEST,
+        obs = crate::env::OBS,
+        k0 = RewardKind::None.code(),
+        k1 = RewardKind::Success.code(),
+        k2 = RewardKind::OutOfRange.code(),
+        k3 = RewardKind::Collision.code(),
     )
 }
 

@@ -7,6 +7,7 @@
 //! than one storage binding (128 MiB on lavapipe) are split into chunks.
 
 pub mod clearance;
+pub mod env;
 pub mod fk;
 pub mod pso;
 pub mod segdist;

@@ -56,6 +56,28 @@ pub enum RewardKind {
 }
 
 impl RewardKind {
+    /// The code the env kernel writes (`KIND_*` in the shaders).
+    pub const fn code(self) -> u32 {
+        match self {
+            RewardKind::None => 0,
+            RewardKind::Success => 1,
+            RewardKind::OutOfRange => 2,
+            RewardKind::Collision => 3,
+        }
+    }
+
+    /// The kind of a kernel code, if it is one.
+    pub fn from_code(code: u32) -> Option<RewardKind> {
+        [
+            RewardKind::None,
+            RewardKind::Success,
+            RewardKind::OutOfRange,
+            RewardKind::Collision,
+        ]
+        .into_iter()
+        .find(|k| k.code() == code)
+    }
+
     /// The name used in JSON and reports.
     pub fn as_str(self) -> &'static str {
         match self {

@@ -199,14 +199,16 @@ mod tests {
         let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
         let c = Config::load(None, &sets).unwrap();
         let spec = PsoSpec::from_config(&c);
-        let swarms = cpu::CpuSwarms::new(&spec, guarded(&[c.fitness_params()], c.pso.clearance_guard));
+        let swarms =
+            cpu::CpuSwarms::new(&spec, guarded(&[c.fitness_params()], c.pso.clearance_guard));
         (spec, swarms)
     }
 
     #[test]
     fn tolerance_stops_a_stalled_run() {
         // A huge tolerance: after `patience` iterations no swarm can have improved by more.
-        let (spec, mut s) = paper_swarm(&["pso.tolerance=10", "pso.patience=10", "pso.report_every=5"]);
+        let (spec, mut s) =
+            paper_swarm(&["pso.tolerance=10", "pso.patience=10", "pso.report_every=5"]);
         let run = optimise(&mut s, &spec, |_| {});
         assert_eq!(run.iterations, 10);
         assert_eq!(run.evaluations, 200 * 11);
@@ -215,7 +217,11 @@ mod tests {
         let mut seen = Vec::new();
         let run = optimise(&mut s, &spec, |p| seen.push(p.iteration));
         assert_eq!(run.iterations, 25);
-        assert_eq!(seen, vec![0, 10, 20, 25], "progress at the start and every report_every");
+        assert_eq!(
+            seen,
+            vec![0, 10, 20, 25],
+            "progress at the start and every report_every"
+        );
     }
 
     #[test]

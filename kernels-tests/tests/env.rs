@@ -1,0 +1,311 @@
+//! `env` kernel vs its CPU twin (`psac::env::cpu::CpuEnv`, rayon over the float64 model).
+//!
+//! Tolerances (the device keeps q in float32 and drifts ~1e-5 rad over an episode against the
+//! float64 twin): q, q_l, q_g 2e-4 rad; d, d_l 0.02 cm (∂d/∂q ≤ ~90 cm/rad); rewards 0.02 +
+//! 1e-3 relative; episode returns 0.5 + 1e-3 relative. Kinds, terminations and truncations
+//! must be identical, except where the float64 state is within 1e-3 of a decision boundary
+//! (success radius, joint limit, clearance threshold): such an instance is set aside from then
+//! on, and set-aside instances must stay rare.
+
+#![allow(clippy::needless_range_loop)] // instances index several parallel arrays
+
+use kernels_tests::{ctx, rng, SIZES};
+use psac::config::Config;
+use psac::env::{cpu::CpuEnv, EnvSetup, StepBatch, VecEnv, OBS};
+use psac::kernels::env::GpuEnv;
+use psac::model::{link_clearance, RewardKind, JOINTS};
+use rand::Rng;
+
+fn setup(sets: &[&str], n: usize) -> EnvSetup {
+    let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
+    EnvSetup::from_config(&Config::load(None, &sets).unwrap(), n).unwrap()
+}
+
+/// Distance of instance i's float64 next state to the nearest decision boundary.
+fn boundary_gap(s: &EnvSetup, i: usize, cpu_next: &[f64]) -> f64 {
+    let sc = &s.scenarios[s.scenario_of[i] as usize];
+    let q: [f64; JOINTS] = std::array::from_fn(|j| cpu_next[j]);
+    let r = &s.reward;
+    let err = q
+        .iter()
+        .zip(&sc.goal)
+        .map(|(a, b)| (a - b) * (a - b))
+        .sum::<f64>()
+        .sqrt();
+    let mut gap = (err - r.success_tolerance).abs();
+    for j in 0..JOINTS {
+        gap = gap
+            .min((q[j] - r.q_min[j]).abs())
+            .min((q[j] - r.q_max[j]).abs());
+    }
+    let c = link_clearance(
+        &r.robot.joint_points(&q),
+        &sc.wires,
+        r.link_radius,
+        r.safety_margin,
+    );
+    for m in c.margin {
+        gap = gap.min(m.abs());
+    }
+    gap
+}
+
+fn close(a: f32, b: f32, abs: f32, rel: f32) -> bool {
+    a.is_finite() && (a - b).abs() <= abs + rel * b.abs()
+}
+
+fn obs_close(g: &[f32; OBS], c: &[f32; OBS]) -> Result<(), String> {
+    for k in 0..OBS {
+        let tol = if (3 * JOINTS..5 * JOINTS).contains(&k) {
+            0.02
+        } else {
+            2e-4
+        };
+        if !close(g[k], c[k], tol, 0.0) {
+            return Err(format!("obs[{k}]: {} vs {}", g[k], c[k]));
+        }
+    }
+    Ok(())
+}
+
+/// Compares one step; returns the instances to set aside (boundary cases).
+fn compare(s: &EnvSetup, g: &StepBatch, c: &StepBatch, live: &[bool], step: usize) -> Vec<usize> {
+    let mut aside = Vec::new();
+    for i in 0..s.num_envs() {
+        if !live[i] {
+            continue;
+        }
+        let ctx = |m: String| format!("step {step} instance {i}: {m}");
+        if g.kind[i] != c.kind[i]
+            || g.terminated[i] != c.terminated[i]
+            || g.truncated[i] != c.truncated[i]
+        {
+            let gap = boundary_gap(s, i, &c.next_obs[i].map(f64::from));
+            assert!(
+                gap < 1e-3,
+                "{}",
+                ctx(format!(
+                    "kind {:?} vs {:?} far from any boundary (gap {gap})",
+                    g.kind[i], c.kind[i]
+                ))
+            );
+            aside.push(i);
+            continue;
+        }
+        obs_close(&g.next_obs[i], &c.next_obs[i])
+            .unwrap_or_else(|e| panic!("{}", ctx(format!("next_obs {e}"))));
+        obs_close(&g.obs[i], &c.obs[i]).unwrap_or_else(|e| panic!("{}", ctx(format!("obs {e}"))));
+        if !close(g.reward[i], c.reward[i], 0.02, 1e-3) {
+            // The no-progress penalty r⁻ applies when r_q ≤ 0: at r_q ≈ 0 the two may differ by
+            // exactly r⁻ (a boundary of its own); the episode returns then differ by r⁻ too.
+            let r_minus = s.reward.reward_no_progress as f32;
+            let base = |r: f32| {
+                if (r - r_minus).abs() < 1e-3 {
+                    r - r_minus
+                } else {
+                    r
+                }
+            };
+            let boundary = base(g.reward[i]).abs() < 1e-3 && base(c.reward[i]).abs() < 1e-3;
+            assert!(
+                boundary,
+                "{}",
+                ctx(format!("reward {} vs {}", g.reward[i], c.reward[i]))
+            );
+            aside.push(i);
+            continue;
+        }
+        match (g.episode[i], c.episode[i]) {
+            (None, None) => {}
+            (Some(a), Some(b)) => {
+                assert_eq!(a.length, b.length, "{}", ctx("episode length".into()));
+                assert_eq!(a.kind, b.kind);
+                assert!(
+                    close(a.ret, b.ret, 0.5, 1e-3),
+                    "{}",
+                    ctx(format!("return {} vs {}", a.ret, b.ret))
+                );
+            }
+            (a, b) => panic!("{}", ctx(format!("episode {a:?} vs {b:?}"))),
+        }
+    }
+    aside
+}
+
+#[test]
+fn env_should_match_cpu_twin_over_1000_steps_with_resets() {
+    let mut rng = rng(10);
+    let n = 4096;
+    let s = setup(&["scenario.count=64", "scenario.distribution=random"], n);
+    let mut gpu = GpuEnv::new(ctx(), s.clone());
+    let mut cpu = CpuEnv::new(s.clone());
+    let mut live = vec![true; n];
+    let mut episodes = [0usize; 4];
+    let mut obs = cpu.observations();
+    for step in 0..1000 {
+        // Random actions, beyond the action space too (they are clipped); every 16th instance
+        // drifts on joint 2 (it leaves the range), every 16th + 1 heads for its goal (success).
+        let actions: Vec<[f32; JOINTS]> = (0..n)
+            .map(|i| {
+                let mut a: [f32; JOINTS] = std::array::from_fn(|_| rng.random_range(-1.2..1.2f32));
+                match i % 16 {
+                    0 => a[1] = rng.random_range(0.5..1.2),
+                    1 => {
+                        a = std::array::from_fn(|j| {
+                            ((obs[i][2 * JOINTS + j] - obs[i][j]) / 0.05).clamp(-1.0, 1.0)
+                        })
+                    }
+                    _ => {}
+                }
+                a
+            })
+            .collect();
+        let g = gpu.step(&actions);
+        let c = cpu.step(&actions);
+        for i in compare(&s, &g, &c, &live, step) {
+            live[i] = false;
+        }
+        for e in c.episode.iter().flatten() {
+            episodes[e.kind.code() as usize] += 1;
+        }
+        obs = c.obs.clone();
+    }
+    let aside = live.iter().filter(|l| !**l).count();
+    eprintln!("episodes by end (none=timeout, success, out of range, collision): {episodes:?}; set aside: {aside}");
+    assert!(
+        aside * 100 <= n,
+        "{aside} of {n} instances hit a decision boundary"
+    );
+    assert!(
+        episodes[RewardKind::Collision.code() as usize] > 100,
+        "resets after collisions: {episodes:?}"
+    );
+    assert!(
+        episodes[RewardKind::None.code() as usize] > 100,
+        "resets after time-outs: {episodes:?}"
+    );
+    assert!(
+        episodes[RewardKind::OutOfRange.code() as usize] > 100,
+        "out-of-range episodes: {episodes:?}"
+    );
+    assert!(
+        episodes[RewardKind::Success.code() as usize] > 100,
+        "successful episodes: {episodes:?}"
+    );
+}
+
+#[test]
+fn env_should_match_cpu_twin_at_every_size() {
+    let mut rng = rng(11);
+    for n in SIZES {
+        let s = setup(&["scenario.count=7", "scenario.distribution=random"], n);
+        let mut gpu = GpuEnv::new(ctx(), s.clone());
+        let mut cpu = CpuEnv::new(s.clone());
+        let mut live = vec![true; n];
+        for step in 0..3 {
+            let actions: Vec<[f32; JOINTS]> = (0..n)
+                .map(|_| std::array::from_fn(|_| rng.random_range(-1.0..1.0f32)))
+                .collect();
+            let (g, c) = (gpu.step(&actions), cpu.step(&actions));
+            assert_eq!(g.next_obs.len(), n);
+            let aside = compare(&s, &g, &c, &live, step);
+            assert!(
+                aside.len() <= n / 1000,
+                "n = {n}: {} boundary cases",
+                aside.len()
+            );
+            for i in aside {
+                live[i] = false;
+            }
+        }
+    }
+}
+
+#[test]
+fn env_reward_branches_and_reset() {
+    // The paper scenario with α_s = 5, so that one step can reach every branch: instance 0
+    // steps onto the goal, 1 out of range, 2 into the wire (the straight path's midpoint), 3
+    // towards the goal (progress), 4 stands still (no progress), 5 is clipped (3 → 1).
+    let s = setup(&["env.step_size=5.0"], 6);
+    let (q_s, q_g) = (s.scenarios[0].start, s.scenarios[0].goal);
+    let mut gpu = GpuEnv::new(ctx(), s.clone());
+    let mut cpu = CpuEnv::new(s.clone());
+    let frac =
+        |f: f64| -> [f32; 6] { std::array::from_fn(|j| (f * (q_g[j] - q_s[j]) / 5.0) as f32) };
+    let actions = vec![
+        frac(1.0),
+        [0.0, 1.0, 0.0, 0.0, 0.0, 0.0],
+        frac(0.5),
+        [0.01, 0.0, 0.0, 0.0, 0.0, 0.0],
+        [0.0; 6],
+        [3.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+    ];
+    let g = gpu.step(&actions);
+    let c = cpu.step(&actions);
+    assert_eq!(g.kind, c.kind);
+    use RewardKind::*;
+    assert_eq!(
+        g.kind,
+        vec![Success, OutOfRange, Collision, None, None, OutOfRange]
+    );
+    assert_eq!(g.reward[0], 200.0);
+    assert_eq!(g.reward[1], -100.0);
+    assert_eq!(g.reward[2], -100.0);
+    assert!(g.reward[3] > 0.0 && !g.terminated[3] && !g.truncated[3]);
+    assert!((g.reward[3] - c.reward[3]).abs() < 1e-3);
+    assert_eq!(g.reward[4], -1.0);
+    assert_eq!(g.terminated, vec![true, true, true, false, false, true]);
+    // The clipped action moved joint 1 by exactly α_s · 1.
+    assert!(
+        (g.next_obs[5][0] - (q_s[0] + 5.0) as f32).abs() < 1e-5,
+        "{}",
+        g.next_obs[5][0]
+    );
+    // Finished instances restart from q_s, their true final observation kept in next_obs.
+    for i in [0, 1, 2, 5] {
+        for j in 0..JOINTS {
+            assert_eq!(g.obs[i][j], q_s[j] as f32);
+            assert_eq!(g.obs[i][JOINTS + j], q_s[j] as f32);
+            assert_eq!(g.obs[i][2 * JOINTS + j], q_g[j] as f32);
+        }
+        assert_eq!(g.episode[i].unwrap().length, 1);
+        obs_close(&g.next_obs[i], &c.next_obs[i]).unwrap();
+        obs_close(&g.obs[i], &c.obs[i]).unwrap();
+    }
+    // The reset observation's distances are the start's (d = d_l).
+    assert_eq!(&g.obs[0][3 * JOINTS..4 * JOINTS], &g.obs[0][4 * JOINTS..]);
+    // Ongoing instances carry on: q_l is the previous q, d_l the previous d.
+    let g2 = gpu.step(&[[0.0; 6]; 6]);
+    assert_eq!(
+        &g2.next_obs[3][JOINTS..2 * JOINTS],
+        &g.next_obs[3][..JOINTS]
+    );
+    assert_eq!(
+        &g2.next_obs[3][4 * JOINTS..],
+        &g.next_obs[3][3 * JOINTS..4 * JOINTS]
+    );
+    assert_eq!(g2.episode[3], Option::None);
+}
+
+#[test]
+fn open_scenario_observes_the_distance_cap_and_times_out() {
+    let s = setup(&["scenario.wires=[]", "env.max_episode_steps=3"], 2);
+    let mut gpu = GpuEnv::new(ctx(), s.clone());
+    let obs = gpu.observations();
+    assert!(
+        obs[0][3 * JOINTS..].iter().all(|&d| d == 200.0),
+        "{:?}",
+        &obs[0][18..]
+    );
+    let still = vec![[0.0f32; 6]; 2];
+    gpu.step(&still);
+    gpu.step(&still);
+    let last = gpu.step(&still);
+    assert!(
+        last.truncated[0] && !last.terminated[0],
+        "a time-out truncates"
+    );
+    assert_eq!(last.episode[0].unwrap().kind, RewardKind::None);
+    assert_eq!(last.episode[0].unwrap().length, 3);
+    assert!((last.episode[0].unwrap().ret + 3.0).abs() < 1e-6);
+}

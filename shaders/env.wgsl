@@ -1,0 +1,171 @@
+// env: one step of N environment instances (SPEC §5), masked auto-reset in the same step.
+// Twin: src/env/cpu.rs (over src/model/reward.rs). Per instance i:
+//   q_l = obs.q, q = q_l + step_size · clamp(a, −action_limit, action_limit);
+//   d = per-link distance to the nearest wire at q (capped for the observation);
+//   reward and kind per SPEC §5 (success, out of range, collision, progress);
+//   next_obs = [q, q_l, q_g, d, d_l] is the true next observation (for the replay buffer);
+//   terminated = kind ≠ none; truncated = the time limit without termination;
+//   a finished instance resets: obs = [q_s, q_s, q_g, d_s, d_s], its episode counters zeroed.
+// Observation layout: OBS = 30 floats per instance, row-major [N, 30].
+
+struct EnvParams {
+    dh: array<DhRow, JOINTS>,
+    q_min: array<vec4<f32>, 2>,
+    q_max: array<vec4<f32>, 2>,
+    n: u32,
+    max_steps: u32,
+    _pad0: u32,
+    _pad1: u32,
+    step_size: f32,
+    action_limit: f32,
+    success_tolerance: f32,
+    distance_cap: f32,
+    reward_success: f32,
+    reward_out_of_range: f32,
+    reward_collision: f32,
+    reward_no_progress: f32,
+    guide_gain: f32,
+    guide_clip_min: f32,
+    guide_clip_max: f32,
+    _pad2: f32,
+}
+
+struct EnvScenario {
+    start: array<f32, JOINTS>,
+    goal: array<f32, JOINTS>,
+    start_distance: array<f32, JOINTS>,
+    wire_offset: u32,
+    wire_count: u32,
+}
+
+struct EpisodeState {
+    steps: u32,
+    ret: f32,
+}
+
+struct StepOut {
+    reward: f32,
+    kind: u32,
+    terminated: u32,
+    truncated: u32,
+    episode_return: f32,
+    episode_length: u32,
+    _pad0: u32,
+    _pad1: u32,
+}
+
+@group(0) @binding(0) var<uniform> params: EnvParams;
+@group(0) @binding(1) var<storage, read> scenarios: array<EnvScenario>;
+@group(0) @binding(2) var<storage, read> wires: array<Wire>;
+@group(0) @binding(3) var<storage, read> scenario_of: array<u32>;
+@group(0) @binding(4) var<storage, read> actions: array<f32>;
+@group(0) @binding(5) var<storage, read_write> obs: array<f32>;
+@group(0) @binding(6) var<storage, read_write> episodes: array<EpisodeState>;
+@group(0) @binding(7) var<storage, read_write> next_obs: array<f32>;
+@group(0) @binding(8) var<storage, read_write> step_out: array<StepOut>;
+
+const PI: f32 = 3.14159265358979;
+
+@compute @workgroup_size(WORKGROUP_SIZE)
+fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) groups: vec3<u32>) {
+    let i = item_index(gid, groups);
+    if (i >= params.n) {
+        return;
+    }
+    let sc = scenarios[scenario_of[i]];
+    let o = i * OBS;
+    var q: array<f32, JOINTS>;
+    var q_l: array<f32, JOINTS>;
+    var out_of_range = false;
+    var goal_err2 = 0.0;
+    for (var j = 0u; j < JOINTS; j = j + 1u) {
+        q_l[j] = obs[o + j];
+        // eq. 12: q ← q + α_s Δq, the action clipped to the action space.
+        let a = clamp(actions[i * JOINTS + j], -params.action_limit, params.action_limit);
+        q[j] = q_l[j] + params.step_size * a;
+        let e = q[j] - sc.goal[j];
+        goal_err2 = goal_err2 + e * e;
+        if (q[j] <= params.q_min[j / 4u][j % 4u] || q[j] >= params.q_max[j / 4u][j % 4u]) {
+            out_of_range = true;
+        }
+    }
+    // Per-link distance to the nearest wire, and f_ob.
+    let pts = joint_points(params.dh, q);
+    var d: array<f32, JOINTS>;
+    var free = true;
+    for (var link = 0u; link < JOINTS; link = link + 1u) {
+        var d_min = NO_WIRE_DISTANCE;
+        for (var w = 0u; w < sc.wire_count; w = w + 1u) {
+            let wire = wires[sc.wire_offset + w];
+            let dist = segment_distance(pts[link], pts[link + 1u], wire.p, wire.q);
+            d_min = min(d_min, dist);
+            if (dist < wire.threshold) {
+                free = false;
+            }
+        }
+        d[link] = min(d_min, params.distance_cap);
+    }
+    // SPEC §5, in order: success, out of range, collision, the guided progress term.
+    var reward = 0.0;
+    var kind = KIND_NONE;
+    if (sqrt(goal_err2) < params.success_tolerance) {
+        reward = params.reward_success;
+        kind = KIND_SUCCESS;
+    } else if (out_of_range) {
+        reward = params.reward_out_of_range;
+        kind = KIND_OUT_OF_RANGE;
+    } else if (!free) {
+        reward = params.reward_collision;
+        kind = KIND_COLLISION;
+    } else {
+        var r_q = 0.0;
+        for (var j = 0u; j < JOINTS; j = j + 1u) {
+            let e = q[j] - sc.goal[j];
+            let e_l = q_l[j] - sc.goal[j];
+            let alpha = params.guide_gain / clamp(abs(e) / PI, params.guide_clip_min, params.guide_clip_max);
+            r_q = r_q + alpha * (e_l * e_l - e * e);
+        }
+        reward = r_q;
+        if (r_q <= 0.0) {
+            reward = r_q + params.reward_no_progress;
+        }
+    }
+    // The true next observation [q, q_l, q_g, d, d_l].
+    for (var j = 0u; j < JOINTS; j = j + 1u) {
+        next_obs[o + j] = q[j];
+        next_obs[o + JOINTS + j] = q_l[j];
+        next_obs[o + 2u * JOINTS + j] = sc.goal[j];
+        next_obs[o + 3u * JOINTS + j] = d[j];
+        next_obs[o + 4u * JOINTS + j] = obs[o + 3u * JOINTS + j];
+    }
+    var ep = episodes[i];
+    ep.steps = ep.steps + 1u;
+    ep.ret = ep.ret + reward;
+    let terminated = kind != KIND_NONE;
+    let truncated = !terminated && ep.steps >= params.max_steps;
+    var result: StepOut;
+    result.reward = reward;
+    result.kind = kind;
+    result.terminated = select(0u, 1u, terminated);
+    result.truncated = select(0u, 1u, truncated);
+    result.episode_return = ep.ret;
+    result.episode_length = ep.steps;
+    step_out[i] = result;
+    if (terminated || truncated) {
+        // Masked auto-reset: the next observation the agent sees is the new episode's first.
+        for (var j = 0u; j < JOINTS; j = j + 1u) {
+            obs[o + j] = sc.start[j];
+            obs[o + JOINTS + j] = sc.start[j];
+            obs[o + 2u * JOINTS + j] = sc.goal[j];
+            obs[o + 3u * JOINTS + j] = sc.start_distance[j];
+            obs[o + 4u * JOINTS + j] = sc.start_distance[j];
+        }
+        ep.steps = 0u;
+        ep.ret = 0.0;
+    } else {
+        for (var j = 0u; j < OBS; j = j + 1u) {
+            obs[o + j] = next_obs[o + j];
+        }
+    }
+    episodes[i] = ep;
+}

@@ -1,0 +1,135 @@
+//! The CPU twin of `shaders/env.wgsl`: rayon over the float64 model, the same step, reward,
+//! termination and auto-reset.
+
+use super::{EnvSetup, Episode, StepBatch, VecEnv, OBS};
+use crate::model::{step_reward, RewardKind, JOINTS};
+use rayon::prelude::*;
+
+/// Environment instances on the CPU, state in float64.
+pub struct CpuEnv {
+    setup: EnvSetup,
+    obs: Vec<[f64; OBS]>,
+    steps: Vec<u32>,
+    returns: Vec<f64>,
+}
+
+impl CpuEnv {
+    /// All instances at their scenario's start.
+    pub fn new(setup: EnvSetup) -> CpuEnv {
+        let n = setup.num_envs();
+        let mut env = CpuEnv {
+            setup,
+            obs: vec![[0.0; OBS]; n],
+            steps: vec![0; n],
+            returns: vec![0.0; n],
+        };
+        env.reset();
+        env
+    }
+
+    /// The float64 observations.
+    pub fn observations_f64(&self) -> &[[f64; OBS]] {
+        &self.obs
+    }
+}
+
+struct One {
+    next: [f64; OBS],
+    obs: [f64; OBS],
+    reward: f64,
+    kind: RewardKind,
+    terminated: bool,
+    truncated: bool,
+    episode: Option<Episode>,
+    steps: u32,
+    ret: f64,
+}
+
+impl VecEnv for CpuEnv {
+    fn num_envs(&self) -> usize {
+        self.obs.len()
+    }
+
+    fn reset(&mut self) {
+        let s = &self.setup;
+        self.obs = s
+            .scenario_of
+            .iter()
+            .map(|&k| s.reset_obs(&s.scenarios[k as usize]))
+            .collect();
+        self.steps.fill(0);
+        self.returns.fill(0.0);
+    }
+
+    fn observations(&mut self) -> Vec<[f32; OBS]> {
+        self.obs.iter().map(|o| o.map(|x| x as f32)).collect()
+    }
+
+    fn step(&mut self, actions: &[[f32; JOINTS]]) -> StepBatch {
+        assert_eq!(actions.len(), self.obs.len(), "one action per instance");
+        let s = &self.setup;
+        let results: Vec<One> = self
+            .obs
+            .par_iter()
+            .zip(actions)
+            .zip(self.steps.par_iter().zip(self.returns.par_iter()))
+            .enumerate()
+            .map(|(i, ((obs, a), (&steps, &ret)))| {
+                let sc = &s.scenarios[s.scenario_of[i] as usize];
+                let q_l: [f64; JOINTS] = std::array::from_fn(|j| obs[j]);
+                // eq. 12, the action clipped to the action space.
+                let q: [f64; JOINTS] = std::array::from_fn(|j| {
+                    q_l[j] + s.step_size * (a[j] as f64).clamp(-s.action_limit, s.action_limit)
+                });
+                let out = step_reward(&s.reward, &q_l, &q, &sc.goal, &sc.wires);
+                let mut next = [0.0; OBS];
+                for j in 0..JOINTS {
+                    next[j] = q[j];
+                    next[JOINTS + j] = q_l[j];
+                    next[2 * JOINTS + j] = sc.goal[j];
+                    next[3 * JOINTS + j] = out.distance[j].min(s.distance_cap);
+                    next[4 * JOINTS + j] = obs[3 * JOINTS + j];
+                }
+                let (steps, ret) = (steps + 1, ret + out.reward);
+                let truncated = !out.terminated && steps >= s.max_steps;
+                let done = out.terminated || truncated;
+                One {
+                    next,
+                    obs: if done { s.reset_obs(sc) } else { next },
+                    reward: out.reward,
+                    kind: out.kind,
+                    terminated: out.terminated,
+                    truncated,
+                    episode: done.then_some(Episode {
+                        ret: ret as f32,
+                        length: steps,
+                        kind: out.kind,
+                    }),
+                    steps: if done { 0 } else { steps },
+                    ret: if done { 0.0 } else { ret },
+                }
+            })
+            .collect();
+        let mut batch = StepBatch::default();
+        for (i, r) in results.into_iter().enumerate() {
+            self.obs[i] = r.obs;
+            self.steps[i] = r.steps;
+            self.returns[i] = r.ret;
+            batch.next_obs.push(r.next.map(|x| x as f32));
+            batch.obs.push(r.obs.map(|x| x as f32));
+            batch.reward.push(r.reward as f32);
+            batch.kind.push(r.kind);
+            batch.terminated.push(r.terminated);
+            batch.truncated.push(r.truncated);
+            batch.episode.push(r.episode);
+        }
+        batch
+    }
+
+    fn backend(&self) -> String {
+        format!(
+            "cpu (rayon, {} threads, float64)",
+            rayon::current_num_threads()
+        )
+    }
+}

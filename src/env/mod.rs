@@ -1,0 +1,135 @@
+//! The batched environment of SPEC §5: N instances stepping together, masked auto-reset in the
+//! same step, `terminated` and `truncated` kept apart.
+//!
+//! Observation (30 values, row-major `[N, 30]`): `q` (now), `q_l` (previous), `q_g`, `d`
+//! (per-link distance to the nearest wire now, capped at `env.distance_cap`), `d_l` (the same
+//! at the previous step). Action: `Δq ∈ [−1, 1]^6` (clipped to the action space), transition
+//! `q ← q + α_s Δq`. A finished instance starts over from its scenario's start in the same
+//! step: the step returns the true final observation (`next_obs`, for the replay buffer) and
+//! the reset one (`obs`, what the agent sees next). Instance i plays scenario `i mod count`.
+//!
+//! Two implementations behind [`VecEnv`]: [`cpu::CpuEnv`] (rayon over the float64 model, the
+//! fast path without a real GPU) and the device env in `crate::kernels::env` (`shaders/env.wgsl`).
+
+pub mod cpu;
+
+use crate::config::Config;
+use crate::model::{link_clearance, RewardKind, RewardParams, JOINTS};
+use crate::scenario::{scenarios, Scenario};
+
+/// Observation length: q, q_l, q_g, d, d_l.
+pub const OBS: usize = 5 * JOINTS;
+
+/// Everything an environment batch needs.
+#[derive(Debug, Clone)]
+pub struct EnvSetup {
+    /// Reward constants, limits, robot, radii.
+    pub reward: RewardParams,
+    /// α_s.
+    pub step_size: f64,
+    /// Actions are clipped to ±this (1 = the action space).
+    pub action_limit: f64,
+    /// Episode limit.
+    pub max_steps: u32,
+    /// Observation cap of distances.
+    pub distance_cap: f64,
+    /// The scenarios.
+    pub scenarios: Vec<Scenario>,
+    /// Scenario of each instance.
+    pub scenario_of: Vec<u32>,
+    /// Rejected scenario draws.
+    pub rejections: usize,
+}
+
+impl EnvSetup {
+    /// `num_envs` instances over the config's scenarios (instance i plays scenario i mod count).
+    pub fn from_config(config: &Config, num_envs: usize) -> Result<EnvSetup, String> {
+        let batch = scenarios(config)?;
+        let count = batch.list.len() as u32;
+        Ok(EnvSetup {
+            reward: config.reward_params(),
+            step_size: config.env.step_size,
+            action_limit: 1.0,
+            max_steps: config.env.max_episode_steps as u32,
+            distance_cap: config.env.distance_cap,
+            scenario_of: (0..num_envs as u32).map(|i| i % count).collect(),
+            scenarios: batch.list,
+            rejections: batch.rejections,
+        })
+    }
+
+    /// Instances.
+    pub fn num_envs(&self) -> usize {
+        self.scenario_of.len()
+    }
+
+    /// The capped per-link distances at configuration `q` in scenario `s`.
+    pub fn distances(&self, s: &Scenario, q: &[f64; JOINTS]) -> [f64; JOINTS] {
+        let r = &self.reward;
+        let c = link_clearance(
+            &r.robot.joint_points(q),
+            &s.wires,
+            r.link_radius,
+            r.safety_margin,
+        );
+        c.distance.map(|d| d.min(self.distance_cap))
+    }
+
+    /// The first observation of an episode of scenario `s`: `[q_s, q_s, q_g, d_s, d_s]`.
+    pub fn reset_obs(&self, s: &Scenario) -> [f64; OBS] {
+        let d = self.distances(s, &s.start);
+        let mut o = [0.0; OBS];
+        for j in 0..JOINTS {
+            o[j] = s.start[j];
+            o[JOINTS + j] = s.start[j];
+            o[2 * JOINTS + j] = s.goal[j];
+            o[3 * JOINTS + j] = d[j];
+            o[4 * JOINTS + j] = d[j];
+        }
+        o
+    }
+}
+
+/// A finished episode.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Episode {
+    /// Its return (sum of rewards).
+    pub ret: f32,
+    /// Its length (steps).
+    pub length: u32,
+    /// How it ended: success, out of range, collision, or `None` for a time-out.
+    pub kind: RewardKind,
+}
+
+/// The outcome of one step of every instance.
+#[derive(Debug, Clone, Default)]
+pub struct StepBatch {
+    /// True next observations (before any reset).
+    pub next_obs: Vec<[f32; OBS]>,
+    /// Observations after auto-reset (what the agent sees next).
+    pub obs: Vec<[f32; OBS]>,
+    /// Rewards.
+    pub reward: Vec<f32>,
+    /// Reward branch.
+    pub kind: Vec<RewardKind>,
+    /// Success, out of range or collision: a terminal state for the bootstrap.
+    pub terminated: Vec<bool>,
+    /// The time limit without termination: not a terminal state.
+    pub truncated: Vec<bool>,
+    /// The episode that ended at this step, per instance.
+    pub episode: Vec<Option<Episode>>,
+}
+
+/// N environment instances stepping together.
+pub trait VecEnv {
+    /// Instances.
+    fn num_envs(&self) -> usize;
+    /// Restarts every instance from its scenario's start.
+    fn reset(&mut self);
+    /// The current observations (a read-back on the device).
+    fn observations(&mut self) -> Vec<[f32; OBS]>;
+    /// One step of every instance with host actions.
+    fn step(&mut self, actions: &[[f32; JOINTS]]) -> StepBatch;
+    /// Where it runs, for reports.
+    fn backend(&self) -> String;
+}

@@ -1,0 +1,316 @@
+//! Launcher of `shaders/env.wgsl`: N environment instances stepping on the device, state
+//! (observations, episode counters) resident there. CPU twin: [`crate::env::cpu::CpuEnv`].
+
+use super::{AsKernel, ComputeKernel, GpuDhRow, GpuWire};
+use crate::env::{EnvSetup, Episode, StepBatch, VecEnv, OBS};
+use crate::gpu::shader::KernelSource;
+use crate::gpu::GpuContext;
+use crate::model::{RewardKind, JOINTS};
+use bytemuck::{Pod, Zeroable};
+
+/// `EnvParams` of shaders/env.wgsl.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Pod, Zeroable)]
+pub struct GpuEnvParams {
+    /// DH table.
+    pub dh: [GpuDhRow; JOINTS],
+    /// Lower joint limits (6 of 8 used).
+    pub q_min: [f32; 8],
+    /// Upper joint limits.
+    pub q_max: [f32; 8],
+    /// Instances.
+    pub n: u32,
+    /// Episode limit.
+    pub max_steps: u32,
+    /// Padding.
+    pub _pad0: [u32; 2],
+    /// α_s.
+    pub step_size: f32,
+    /// Action clip.
+    pub action_limit: f32,
+    /// ε.
+    pub success_tolerance: f32,
+    /// Observation cap of distances.
+    pub distance_cap: f32,
+    /// R_suc.
+    pub reward_success: f32,
+    /// R_out.
+    pub reward_out_of_range: f32,
+    /// R_ob.
+    pub reward_collision: f32,
+    /// r⁻.
+    pub reward_no_progress: f32,
+    /// Guidance gain.
+    pub guide_gain: f32,
+    /// Guidance clip, low.
+    pub guide_clip_min: f32,
+    /// Guidance clip, high.
+    pub guide_clip_max: f32,
+    /// Padding.
+    pub _pad2: f32,
+}
+
+/// `EnvScenario` of shaders/env.wgsl.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Pod, Zeroable)]
+pub struct GpuEnvScenario {
+    /// q_s.
+    pub start: [f32; JOINTS],
+    /// q_g.
+    pub goal: [f32; JOINTS],
+    /// Capped per-link distances at q_s (float64 on the host).
+    pub start_distance: [f32; JOINTS],
+    /// First wire.
+    pub wire_offset: u32,
+    /// Wires.
+    pub wire_count: u32,
+}
+
+/// `EpisodeState` of shaders/env.wgsl.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Pod, Zeroable)]
+pub struct GpuEpisodeState {
+    /// Steps so far.
+    pub steps: u32,
+    /// Return so far.
+    pub ret: f32,
+}
+
+/// `StepOut` of shaders/env.wgsl.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Pod, Zeroable)]
+pub struct GpuStepOut {
+    /// Reward.
+    pub reward: f32,
+    /// `RewardKind::code`.
+    pub kind: u32,
+    /// 1 when terminated.
+    pub terminated: u32,
+    /// 1 when truncated.
+    pub truncated: u32,
+    /// The episode's return including this step.
+    pub episode_return: f32,
+    /// The episode's length including this step.
+    pub episode_length: u32,
+    /// Padding.
+    pub _pad: [u32; 2],
+}
+
+/// Environment instances on the device.
+pub struct GpuEnv<'a> {
+    ctx: &'a GpuContext,
+    kernel: ComputeKernel,
+    setup: EnvSetup,
+    bind_group: wgpu::BindGroup,
+    actions: wgpu::Buffer,
+    obs: wgpu::Buffer,
+    episodes: wgpu::Buffer,
+    next_obs: wgpu::Buffer,
+    step_out: wgpu::Buffer,
+    _keep: Vec<wgpu::Buffer>,
+}
+
+fn pad8(v: &[f64; JOINTS]) -> [f32; 8] {
+    std::array::from_fn(|j| if j < JOINTS { v[j] as f32 } else { 0.0 })
+}
+
+impl<'a> GpuEnv<'a> {
+    /// Uploads the scenarios and puts every instance at its start.
+    pub fn new(ctx: &'a GpuContext, setup: EnvSetup) -> GpuEnv<'a> {
+        let r = &setup.reward;
+        let n = setup.num_envs();
+        let params = GpuEnvParams {
+            dh: GpuDhRow::table(&r.robot),
+            q_min: pad8(&r.q_min),
+            q_max: pad8(&r.q_max),
+            n: n as u32,
+            max_steps: setup.max_steps,
+            _pad0: [0; 2],
+            step_size: setup.step_size as f32,
+            action_limit: setup.action_limit as f32,
+            success_tolerance: r.success_tolerance as f32,
+            distance_cap: setup.distance_cap as f32,
+            reward_success: r.reward_success as f32,
+            reward_out_of_range: r.reward_out_of_range as f32,
+            reward_collision: r.reward_collision as f32,
+            reward_no_progress: r.reward_no_progress as f32,
+            guide_gain: r.guide_gain as f32,
+            guide_clip_min: r.guide_clip_min as f32,
+            guide_clip_max: r.guide_clip_max as f32,
+            _pad2: 0.0,
+        };
+        let mut wires = Vec::new();
+        let scenarios: Vec<GpuEnvScenario> = setup
+            .scenarios
+            .iter()
+            .map(|s| {
+                let offset = wires.len() as u32;
+                wires.extend(
+                    s.wires
+                        .iter()
+                        .map(|w| GpuWire::new(w, r.link_radius, r.safety_margin)),
+                );
+                GpuEnvScenario {
+                    start: s.start.map(|x| x as f32),
+                    goal: s.goal.map(|x| x as f32),
+                    start_distance: setup.distances(s, &s.start).map(|x| x as f32),
+                    wire_offset: offset,
+                    wire_count: s.wires.len() as u32,
+                }
+            })
+            .collect();
+        let kernel = ComputeKernel::new(ctx, KernelSource::Env);
+        let uniform = ctx.uniform_from("env params", &params);
+        let sc = ctx.storage_from("env scenarios", &scenarios);
+        let wire_buf = ctx.storage_from("env wires", &wires);
+        let idx = ctx.storage_from("env scenario index", &setup.scenario_of);
+        let actions = ctx.poisoned_output("env actions", n * JOINTS);
+        let obs = ctx.poisoned_output("env obs", n * OBS);
+        let episodes = ctx.poisoned_output("env episodes", n * 2);
+        let next_obs = ctx.poisoned_output("env next obs", n * OBS);
+        let step_out =
+            ctx.poisoned_output("env step out", n * std::mem::size_of::<GpuStepOut>() / 4);
+        let bind_group = kernel.bind(
+            ctx,
+            &[
+                &uniform, &sc, &wire_buf, &idx, &actions, &obs, &episodes, &next_obs, &step_out,
+            ],
+        );
+        let mut env = GpuEnv {
+            ctx,
+            kernel,
+            setup,
+            bind_group,
+            actions,
+            obs,
+            episodes,
+            next_obs,
+            step_out,
+            _keep: vec![uniform, sc, wire_buf, idx],
+        };
+        env.reset();
+        env
+    }
+
+    /// The observation buffer (`[N, 30]` f32, post-reset), for consumers on the device.
+    pub fn obs_buffer(&self) -> &wgpu::Buffer {
+        &self.obs
+    }
+
+    /// The true next observations of the last step (`[N, 30]` f32).
+    pub fn next_obs_buffer(&self) -> &wgpu::Buffer {
+        &self.next_obs
+    }
+
+    /// The actions buffer (`[N, 6]` f32) the next step reads.
+    pub fn actions_buffer(&self) -> &wgpu::Buffer {
+        &self.actions
+    }
+
+    /// Per-instance step results of the last step.
+    pub fn step_out_buffer(&self) -> &wgpu::Buffer {
+        &self.step_out
+    }
+
+    /// Uploads host actions for the next step.
+    pub fn write_actions(&self, actions: &[[f32; JOINTS]]) {
+        assert_eq!(
+            actions.len(),
+            self.setup.num_envs(),
+            "one action per instance"
+        );
+        self.ctx
+            .queue
+            .write_buffer(&self.actions, 0, bytemuck::cast_slice(actions));
+    }
+
+    /// Records one step of every instance (actions from the actions buffer).
+    pub fn encode_step(&self, enc: &mut wgpu::CommandEncoder) {
+        self.kernel
+            .encode(enc, &self.bind_group, self.setup.num_envs() as u32);
+    }
+
+    /// Submits `steps` steps with the actions already on the device (no read-back).
+    pub fn step_resident(&self, steps: usize) -> wgpu::SubmissionIndex {
+        let mut enc = self.ctx.device.create_command_encoder(&Default::default());
+        for _ in 0..steps {
+            self.encode_step(&mut enc);
+        }
+        self.ctx.queue.submit([enc.finish()])
+    }
+}
+
+impl AsKernel for GpuEnv<'_> {
+    fn kernel(&self) -> &ComputeKernel {
+        &self.kernel
+    }
+}
+
+impl VecEnv for GpuEnv<'_> {
+    fn num_envs(&self) -> usize {
+        self.setup.num_envs()
+    }
+
+    fn reset(&mut self) {
+        let s = &self.setup;
+        let obs: Vec<[f32; OBS]> = s
+            .scenario_of
+            .iter()
+            .map(|&k| s.reset_obs(&s.scenarios[k as usize]).map(|x| x as f32))
+            .collect();
+        self.ctx
+            .queue
+            .write_buffer(&self.obs, 0, bytemuck::cast_slice(&obs));
+        let zero = vec![GpuEpisodeState { steps: 0, ret: 0.0 }; obs.len()];
+        self.ctx
+            .queue
+            .write_buffer(&self.episodes, 0, bytemuck::cast_slice(&zero));
+    }
+
+    fn observations(&mut self) -> Vec<[f32; OBS]> {
+        self.ctx
+            .read_back(&self.obs, (self.num_envs() * OBS * 4) as u64)
+    }
+
+    fn step(&mut self, actions: &[[f32; JOINTS]]) -> StepBatch {
+        self.write_actions(actions);
+        self.step_resident(1);
+        let n = self.num_envs();
+        let next_obs: Vec<[f32; OBS]> = self.ctx.read_back(&self.next_obs, (n * OBS * 4) as u64);
+        let out: Vec<GpuStepOut> = self.ctx.read_back(
+            &self.step_out,
+            (n * std::mem::size_of::<GpuStepOut>()) as u64,
+        );
+        let obs: Vec<[f32; OBS]> = self.ctx.read_back(&self.obs, (n * OBS * 4) as u64);
+        let kind: Vec<RewardKind> = out
+            .iter()
+            .map(|o| {
+                RewardKind::from_code(o.kind)
+                    .unwrap_or_else(|| panic!("env kernel wrote kind {:#x}", o.kind))
+            })
+            .collect();
+        StepBatch {
+            next_obs,
+            obs,
+            reward: out.iter().map(|o| o.reward).collect(),
+            terminated: out.iter().map(|o| o.terminated == 1).collect(),
+            truncated: out.iter().map(|o| o.truncated == 1).collect(),
+            episode: out
+                .iter()
+                .zip(&kind)
+                .map(|(o, &k)| {
+                    (o.terminated == 1 || o.truncated == 1).then_some(Episode {
+                        ret: o.episode_return,
+                        length: o.episode_length,
+                        kind: k,
+                    })
+                })
+                .collect(),
+            kind,
+        }
+    }
+
+    fn backend(&self) -> String {
+        self.ctx.summary.to_string()
+    }
+}

@@ -51,7 +51,8 @@ pub enum Command {
         config: ConfigArgs,
     },
     /// JSON lines on stdin → one JSON line per input on stdout: the float64 model (`--device
-    /// cpu`) or the WGSL kernels in one batched launch (`--device gpu`: fk, segdist, fitness).
+    /// cpu`) or the WGSL kernels in one batched launch (`--device gpu`: fk, segdist, fitness,
+    /// reward).
     Model {
         /// What to evaluate.
         #[arg(value_enum)]
@@ -75,6 +76,29 @@ pub enum Command {
         /// Force an adapter: gpu, software, or part of its name (else PSAC_ADAPTER).
         #[arg(long, value_name = "ADAPTER")]
         adapter: Option<String>,
+        #[command(flatten)]
+        config: ConfigArgs,
+    },
+    /// Run a fixed policy in the vectorised environment and report how its episodes end.
+    Rollout {
+        /// random, straight (to the goal in joint space) or pso (replay the PSO plan).
+        #[arg(long, value_enum, default_value_t = crate::rollout::Policy::Random)]
+        policy: crate::rollout::Policy,
+        /// Instances (sets env.num_envs).
+        #[arg(long, value_name = "N")]
+        envs: Option<usize>,
+        /// Vector steps (default: env.max_episode_steps, one episode each).
+        #[arg(long, value_name = "S")]
+        steps: Option<usize>,
+        /// auto (a real GPU, else the CPU twin), cpu, gpu or software.
+        #[arg(long, value_enum, default_value_t = Device::Auto)]
+        device: Device,
+        /// Force an adapter: gpu, software, or part of its name (else PSAC_ADAPTER).
+        #[arg(long, value_name = "ADAPTER")]
+        adapter: Option<String>,
+        /// Print JSON instead of text.
+        #[arg(long)]
+        json: bool,
         #[command(flatten)]
         config: ConfigArgs,
     },
@@ -107,6 +131,8 @@ pub enum BenchWhat {
     Kernels,
     /// The device swarm vs its CPU twin on the same scenarios (--scenarios, pso.iterations).
     Pso,
+    /// Env-steps/s at N = 1, 64, 1024, 16384, 65536 on the device and on the CPU twin.
+    Env,
 }
 
 /// Where work runs.
@@ -305,7 +331,7 @@ pub fn run(cli: Cli) -> Result<(), CliError> {
             } else {
                 if !op.has_kernel() {
                     return Err(CliError::Invalid(format!(
-                        "`psac model {}` has no GPU kernel (kernels: fk, segdist, fitness); use --device cpu",
+                        "`psac model {}` has no GPU kernel (kernels: fk, segdist, fitness, reward); use --device cpu",
                         op.name()
                     )));
                 }
@@ -321,6 +347,50 @@ pub fn run(cli: Cli) -> Result<(), CliError> {
             adapter,
             config,
         } => pso(&config, scenarios, out, device, adapter.as_deref()),
+        Command::Rollout {
+            policy,
+            envs,
+            steps,
+            device,
+            adapter,
+            json,
+            config,
+        } => rollout(
+            &config,
+            policy,
+            envs,
+            steps,
+            device,
+            adapter.as_deref(),
+            json,
+        ),
+        Command::Bench {
+            what: BenchWhat::Env,
+            json,
+            quick,
+            adapter,
+            scenarios: _,
+            config,
+        } => {
+            let config = config.load()?;
+            let ctx = open_device(Device::Gpu, adapter.as_deref())?;
+            let sizes: &[usize] = if quick {
+                &[64, 16_384]
+            } else {
+                &[1, 64, 1024, 16_384, 65_536]
+            };
+            let report =
+                crate::bench::bench_env(&ctx, &config, sizes).map_err(CliError::Invalid)?;
+            if json {
+                println!(
+                    "{}",
+                    serde_json::to_string_pretty(&report).expect("plain data")
+                );
+            } else {
+                print!("{}", report.table());
+            }
+            Ok(())
+        }
         Command::Bench {
             what: BenchWhat::Pso,
             json,
@@ -455,6 +525,63 @@ fn fk(config: &Config, q: &[f64]) -> Result<(), CliError> {
             p.y,
             p.z
         );
+    }
+    Ok(())
+}
+
+fn rollout(
+    config: &ConfigArgs,
+    policy: crate::rollout::Policy,
+    envs: Option<usize>,
+    steps: Option<usize>,
+    device: Device,
+    adapter: Option<&str>,
+    json: bool,
+) -> Result<(), CliError> {
+    use crate::env::{cpu::CpuEnv, EnvSetup, VecEnv};
+    use crate::planner::Backend;
+    let mut args = config.clone();
+    if let Some(n) = envs {
+        args.set.push(format!("env.num_envs={n}"));
+    }
+    let config = args.load()?;
+    let setup = EnvSetup::from_config(&config, config.env.num_envs).map_err(CliError::Invalid)?;
+    let backend = pso_backend(device, adapter)?;
+    let plans: Vec<Vec<[f64; JOINTS]>> = if policy == crate::rollout::Policy::Pso {
+        let report = crate::planner::plan(&config, &backend, |_| {}).map_err(CliError::Invalid)?;
+        report
+            .plans
+            .iter()
+            .zip(&setup.scenarios)
+            .map(|(p, s)| {
+                crate::planner::waypoints(&config.fitness_params_for(s), &p.x, config.env.step_size)
+            })
+            .collect()
+    } else {
+        Vec::new()
+    };
+    let steps = steps.unwrap_or(config.env.max_episode_steps);
+    let scenario_of = setup.scenario_of.clone();
+    let mut env: Box<dyn VecEnv + '_> = match &backend {
+        Backend::Cpu => Box::new(CpuEnv::new(setup)),
+        Backend::Gpu(ctx) => Box::new(crate::kernels::env::GpuEnv::new(ctx, setup)),
+    };
+    let report = crate::rollout::rollout(
+        env.as_mut(),
+        policy,
+        steps,
+        config.env.step_size,
+        config.run.seed,
+        &plans,
+        &scenario_of,
+    );
+    if json {
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&report).expect("plain data")
+        );
+    } else {
+        print!("{}", report.table());
     }
     Ok(())
 }

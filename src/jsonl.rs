@@ -39,7 +39,7 @@ impl Op {
 
     /// Whether `--device gpu` evaluates this op with a kernel.
     pub fn has_kernel(self) -> bool {
-        matches!(self, Op::Fk | Op::Segdist | Op::Fitness)
+        matches!(self, Op::Fk | Op::Segdist | Op::Fitness | Op::Reward)
     }
 }
 
@@ -358,13 +358,67 @@ pub fn run_gpu(
                 }));
             }
         }
-        Op::Sextic | Op::Reward => {
+        Op::Reward => {
+            // Through the env kernel: one instance per line, started at q_l, stepped with the
+            // action q − q_l at α_s = 1 (no clipping, no time limit, no distance cap).
+            use crate::env::{EnvSetup, VecEnv};
+            use crate::scenario::Scenario;
+            let parsed: Vec<Result<(RewardIn, Scenario), String>> = lines
+                .iter()
+                .map(|l| {
+                    let i: RewardIn = parse_line(l)?;
+                    let s = Scenario {
+                        start: i.q_l,
+                        goal: i.q_g.unwrap_or_else(|| config.goal()),
+                        wires: line_wires(config, &i.wires)?,
+                    };
+                    Ok((i, s))
+                })
+                .collect();
+            let valid: Vec<&(RewardIn, Scenario)> = parsed.iter().flatten().collect();
+            let mut out = if valid.is_empty() {
+                Vec::new().into_iter()
+            } else {
+                let setup = EnvSetup {
+                    reward: config.reward_params(),
+                    step_size: 1.0,
+                    action_limit: f32::MAX as f64,
+                    max_steps: u32::MAX,
+                    distance_cap: f32::MAX as f64,
+                    scenarios: valid.iter().map(|(_, s)| s.clone()).collect(),
+                    scenario_of: (0..valid.len() as u32).collect(),
+                    rejections: 0,
+                };
+                let actions: Vec<[f32; JOINTS]> = valid
+                    .iter()
+                    .map(|(i, _)| std::array::from_fn(|j| (i.q[j] - i.q_l[j]) as f32))
+                    .collect();
+                let mut env = crate::kernels::env::GpuEnv::new(ctx, setup);
+                let b = env.step(&actions);
+                let rows: Vec<Value> = (0..valid.len())
+                    .map(|k| {
+                        let d: Vec<f64> = b.next_obs[k][3 * JOINTS..4 * JOINTS]
+                            .iter()
+                            .map(|&x| crate::kernels::clearance::no_wire_to_inf(x) as f64)
+                            .collect();
+                        json!({
+                            "reward": b.reward[k] as f64,
+                            "kind": b.kind[k].as_str(),
+                            "terminated": b.terminated[k],
+                            "d": d,
+                        })
+                    })
+                    .collect();
+                rows.into_iter()
+            };
+            for p in parsed {
+                results.push(p.map(|_| out.next().expect("one result per valid line")));
+            }
+        }
+        Op::Sextic => {
             return Err(std::io::Error::new(
                 std::io::ErrorKind::InvalidInput,
-                format!(
-                    "`psac model {}` has no GPU kernel: use --device cpu",
-                    op.name()
-                ),
+                "`psac model sextic` has no GPU kernel: use --device cpu",
             ));
         }
     }

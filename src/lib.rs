@@ -22,6 +22,7 @@ pub mod planner;
 pub mod plot;
 pub mod pso;
 pub mod rng;
+pub mod rollout;
 pub mod scenario;
 
 pub use config::{Config, ConfigError};

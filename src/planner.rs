@@ -168,21 +168,31 @@ pub type SampledPlan = (Vec<f64>, Vec<[f64; JOINTS]>, Vec<[[f64; 3]; JOINTS + 1]
 
 /// `samples` points of the plan `x` for `p`: times, joint angles and joint origins.
 pub fn sample_plan(p: &FitnessParams, x: &[f64; DIMS], samples: usize) -> SampledPlan {
+    let (t, q) = sample_plan_joints(p, x, samples);
+    let pts = q
+        .iter()
+        .map(|q| p.robot.joint_points(q).map(|v| [v.x, v.y, v.z]))
+        .collect();
+    (t, q, pts)
+}
+
+/// Times and joint angles of `samples` points of the plan (no kinematics).
+fn sample_plan_joints(
+    p: &FitnessParams,
+    x: &[f64; DIMS],
+    samples: usize,
+) -> (Vec<f64>, Vec<[f64; JOINTS]>) {
     let bcs = p.boundaries();
     let sextics: [Sextic<f64>; JOINTS] =
         std::array::from_fn(|i| Sextic::new(&bcs[i], x[i], x[JOINTS]));
     let t: Vec<f64> = (0..samples)
         .map(|k| sextics[0].sample_time(k, samples))
         .collect();
-    let q: Vec<[f64; JOINTS]> = t
+    let q = t
         .iter()
         .map(|&t| std::array::from_fn(|i| sextics[i].theta(t)))
         .collect();
-    let pts = q
-        .iter()
-        .map(|q| p.robot.joint_points(q).map(|v| [v.x, v.y, v.z]))
-        .collect();
-    (t, q, pts)
+    (t, q)
 }
 
 /// Writes `pso.json`, `trajectory.csv` (plan of scenario 0), `joints.png`, `motion.png` and
@@ -227,4 +237,67 @@ pub fn write_outputs(dir: &Path, config: &Config, report: &PsoReport) -> Result<
         &frames,
         &sc.wires,
     )
+}
+
+/// SPEC §7 step 2: the plan `x` resampled into joint waypoints, from q_s to exactly q_g, whose
+/// increment between consecutive waypoints never exceeds `step` on any joint. Walks a fine
+/// time grid and keeps the last grid point still within `step` of the previous waypoint.
+pub fn waypoints(p: &FitnessParams, x: &[f64; DIMS], step: f64) -> Vec<[f64; JOINTS]> {
+    const FINE: usize = 20_000;
+    let (_, q) = sample_plan_joints(p, x, FINE + 1);
+    let within =
+        |a: &[f64; JOINTS], b: &[f64; JOINTS]| (0..JOINTS).all(|j| (a[j] - b[j]).abs() <= step);
+    let mut out = vec![q[0]];
+    for k in 1..=FINE {
+        let last = *out.last().expect("starts with q_s");
+        if !within(&last, &q[k]) {
+            // q[k-1] is within `step` of `last` (grid steps are far below `step`).
+            out.push(q[k - 1]);
+        }
+    }
+    let goal = p.goal;
+    let last = *out.last().expect("non-empty");
+    if last != goal {
+        if !within(&last, &goal) {
+            out.push(q[FINE - 1]);
+        }
+        out.push(goal);
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn waypoints_step_at_most_alpha_and_end_at_the_goal() {
+        let c = Config::load(None, &[]).unwrap();
+        let p = c.fitness_params();
+        let x = [
+            -0.0010819802803581375,
+            0.0025683486275778107,
+            0.00029729899825799676,
+            -0.0012895699649747,
+            0.0015327505540876241,
+            0.0019225619202706164,
+            5.0,
+        ];
+        for step in [0.05, 0.01, 0.2] {
+            let w = waypoints(&p, &x, step);
+            assert_eq!(w[0], p.start);
+            assert_eq!(*w.last().unwrap(), p.goal);
+            for (k, pair) in w.windows(2).enumerate() {
+                for (j, (a, b)) in pair[0].iter().zip(&pair[1]).enumerate() {
+                    let inc = (b - a).abs();
+                    assert!(inc <= step + 1e-12, "step {k} joint {j}: {inc}");
+                }
+            }
+            // Nearly every step uses most of the budget on some joint (no wasted steps).
+            let full = (1..w.len() - 1)
+                .filter(|&k| (0..JOINTS).any(|j| (w[k][j] - w[k - 1][j]).abs() > 0.95 * step))
+                .count();
+            assert!(full + 2 >= w.len() - 1, "{full} of {}", w.len());
+        }
+    }
 }

@@ -140,3 +140,61 @@ fn fitness_gpu_matches_cpu() {
     }
     assert!(compared > 590);
 }
+
+#[test]
+fn reward_gpu_matches_cpu() {
+    let mut rng = rng();
+    let goal = [4.4077, 2.1575, 0.4422, 0.0, 0.5419, 1.2661];
+    let mut lines = Vec::new();
+    for k in 0..1500 {
+        let q_l: Vec<f64> = (0..6).map(|_| rng.random_range(-6.0..6.0)).collect();
+        let line = match k % 3 {
+            0 => {
+                let q: Vec<f64> = goal
+                    .iter()
+                    .map(|g| g + rng.random_range(-0.03..0.03))
+                    .collect();
+                json!({ "q_l": q_l, "q": q })
+            }
+            1 => {
+                let q: Vec<f64> = q_l
+                    .iter()
+                    .map(|x| x + rng.random_range(-0.05..0.05))
+                    .collect();
+                json!({ "q_l": q_l, "q": q })
+            }
+            _ => {
+                let q: Vec<f64> = q_l
+                    .iter()
+                    .map(|x| x + rng.random_range(-0.05..0.05))
+                    .collect();
+                json!({ "q_l": q_l, "q": q, "wires": [] })
+            }
+        };
+        lines.push(line);
+    }
+    let (cpu, gpu) = both("reward", &lines);
+    let mut kinds = std::collections::HashSet::new();
+    for (i, (c, g)) in cpu.iter().zip(&gpu).enumerate() {
+        kinds.insert(c["kind"].as_str().unwrap().to_string());
+        assert_eq!(c["kind"], g["kind"], "line {i}: {c} vs {g}");
+        assert_eq!(c["terminated"], g["terminated"]);
+        let (a, b) = (f(&c["reward"]), f(&g["reward"]));
+        assert!(
+            (a - b).abs() <= 1e-3 + 1e-4 * a.abs(),
+            "line {i}: reward {a} vs {b}"
+        );
+        for l in 0..6 {
+            if c["d"][l].is_null() {
+                assert!(g["d"][l].is_null(), "line {i}: no wire, no distance");
+            } else {
+                let (a, b) = (f(&c["d"][l]), f(&g["d"][l]));
+                assert!(
+                    (a - b).abs() <= 1e-3f64.max(1e-5 * a),
+                    "line {i} d[{l}]: {a} vs {b}"
+                );
+            }
+        }
+    }
+    assert!(kinds.len() >= 3, "branches exercised: {kinds:?}");
+}

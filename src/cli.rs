@@ -381,14 +381,7 @@ pub fn run(cli: Cli) -> Result<(), CliError> {
             };
             let report =
                 crate::bench::bench_env(&ctx, &config, sizes).map_err(CliError::Invalid)?;
-            if json {
-                println!(
-                    "{}",
-                    serde_json::to_string_pretty(&report).expect("plain data")
-                );
-            } else {
-                print!("{}", report.table());
-            }
+            emit(json, &report, report.table());
             Ok(())
         }
         Command::Bench {
@@ -410,14 +403,7 @@ pub fn run(cli: Cli) -> Result<(), CliError> {
             let config = args.load()?;
             let ctx = open_device(Device::Gpu, adapter.as_deref())?;
             let report = crate::bench::bench_pso(&ctx, &config).map_err(CliError::Invalid)?;
-            if json {
-                println!(
-                    "{}",
-                    serde_json::to_string_pretty(&report).expect("plain data")
-                );
-            } else {
-                print!("{}", report.table());
-            }
+            emit(json, &report, report.table());
             Ok(())
         }
         Command::Bench {
@@ -439,14 +425,7 @@ pub fn run(cli: Cli) -> Result<(), CliError> {
                 )
             };
             let report = crate::bench::bench_kernels(&ctx, &config, configs, particles);
-            if json {
-                println!(
-                    "{}",
-                    serde_json::to_string_pretty(&report).expect("plain data")
-                );
-            } else {
-                print!("{}", report.table());
-            }
+            emit(json, &report, report.table());
             Ok(())
         }
     }
@@ -575,13 +554,18 @@ fn rollout(
         &plans,
         &scenario_of,
     );
+    emit(json, &report, report.table());
+    Ok(())
+}
+
+/// Prints a report as pretty JSON or as its text table.
+fn emit(json: bool, report: &impl serde::Serialize, table: String) {
     if json {
         println!(
             "{}",
-            serde_json::to_string_pretty(&report).expect("plain data")
+            serde_json::to_string_pretty(report).expect("plain data")
         );
     } else {
-        print!("{}", report.table());
+        print!("{table}");
     }
-    Ok(())
 }

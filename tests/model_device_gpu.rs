@@ -3,36 +3,19 @@
 //! relative; f_ob identical unless the clearance is within 1e-3 cm of the threshold; f 1e-4
 //! relative. Runs on whatever adapter PSAC_ADAPTER picks (lavapipe in CI).
 
+mod common;
+
+use common::{json_lines, psac};
 use rand::{Rng, SeedableRng};
 use serde_json::{json, Value};
-use std::io::Write;
-use std::process::{Command, Stdio};
-
-fn psac(args: &[&str], input: &str) -> Vec<Value> {
-    let mut child = Command::new(env!("CARGO_BIN_EXE_psac"))
-        .args(args)
-        .stdin(Stdio::piped())
-        .stdout(Stdio::piped())
-        .stderr(Stdio::inherit())
-        .spawn()
-        .unwrap();
-    let mut stdin = child.stdin.take().unwrap();
-    let input = input.to_string();
-    let w = std::thread::spawn(move || stdin.write_all(input.as_bytes()).unwrap());
-    let out = child.wait_with_output().unwrap();
-    w.join().unwrap();
-    assert!(out.status.success(), "psac {args:?} failed");
-    String::from_utf8(out.stdout)
-        .unwrap()
-        .lines()
-        .map(|l| serde_json::from_str(l).unwrap())
-        .collect()
-}
 
 fn both(op: &str, lines: &[Value]) -> (Vec<Value>, Vec<Value>) {
     let input: String = lines.iter().map(|l| format!("{l}\n")).collect();
-    let cpu = psac(&["model", op], &input);
-    let gpu = psac(&["model", op, "--device", "gpu"], &input);
+    let cpu = json_lines(&psac(&["model", op], &input), "model --device cpu");
+    let gpu = json_lines(
+        &psac(&["model", op, "--device", "gpu"], &input),
+        "model --device gpu",
+    );
     assert_eq!(cpu.len(), lines.len());
     assert_eq!(gpu.len(), lines.len());
     (cpu, gpu)
@@ -43,12 +26,7 @@ fn f(v: &Value) -> f64 {
 }
 
 fn rng() -> rand_chacha::ChaCha8Rng {
-    let seed = std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .unwrap()
-        .as_nanos() as u64;
-    eprintln!("seed {seed}");
-    rand_chacha::ChaCha8Rng::seed_from_u64(seed)
+    rand_chacha::ChaCha8Rng::seed_from_u64(common::seed())
 }
 
 #[test]

@@ -4,68 +4,27 @@
 //! the hard cases; every number must agree to 1e-9 relative (1e-9 absolute near zero).
 //! The seed is printed; set PSAC_TEST_SEED to replay one.
 
+mod common;
+
+use common::{json_lines, psac, run, seed};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde_json::{json, Value};
 use std::f64::consts::FRAC_PI_2;
-use std::io::Write;
-use std::process::{Command, Stdio};
-
-const ROOT: &str = env!("CARGO_MANIFEST_DIR");
-
-fn seed() -> u64 {
-    let s = std::env::var("PSAC_TEST_SEED")
-        .ok()
-        .and_then(|s| s.parse().ok())
-        .unwrap_or_else(|| {
-            std::time::SystemTime::now()
-                .duration_since(std::time::UNIX_EPOCH)
-                .unwrap()
-                .as_nanos() as u64
-        });
-    eprintln!("PSAC_TEST_SEED={s}");
-    s
-}
-
-fn run(program: &str, args: &[&str], input: &str) -> Vec<Value> {
-    let mut child = Command::new(program)
-        .args(args)
-        .current_dir(ROOT)
-        .stdin(Stdio::piped())
-        .stdout(Stdio::piped())
-        .stderr(Stdio::inherit())
-        .spawn()
-        .unwrap_or_else(|e| panic!("cannot run {program} (the reference needs python3): {e}"));
-    let mut stdin = child.stdin.take().unwrap();
-    let input = input.to_string();
-    let writer = std::thread::spawn(move || stdin.write_all(input.as_bytes()).unwrap());
-    let out = child.wait_with_output().unwrap();
-    writer.join().unwrap();
-    assert!(out.status.success(), "{program} {args:?} failed");
-    String::from_utf8(out.stdout)
-        .unwrap()
-        .lines()
-        .map(|l| serde_json::from_str(l).unwrap())
-        .collect()
-}
 
 fn both(op: &str, lines: &[Value]) -> (Vec<Value>, Vec<Value>) {
     let input: String = lines.iter().map(|l| format!("{l}\n")).collect();
-    let ours = run(
-        env!("CARGO_BIN_EXE_psac"),
-        &["model", op, "--config", "configs/paper.toml"],
-        &input,
+    let ours = json_lines(
+        &psac(&["model", op, "--config", "configs/paper.toml"], &input),
+        "psac model",
     );
-    let theirs = run(
-        "python3",
-        &[
-            "tests/reference/psac_ref.py",
-            op,
-            "--config",
-            "configs/paper.toml",
-        ],
-        &input,
-    );
+    let reference = [
+        "tests/reference/psac_ref.py",
+        op,
+        "--config",
+        "configs/paper.toml",
+    ];
+    let theirs = json_lines(&run("python3", &reference, &input), "the python3 reference");
     assert_eq!(ours.len(), lines.len());
     assert_eq!(theirs.len(), lines.len());
     (ours, theirs)

@@ -1,0 +1,59 @@
+//! Helpers shared by the integration tests: run a program with stdin, read JSON lines, seeds.
+#![allow(dead_code)] // each test binary uses its own subset
+
+use serde_json::Value;
+use std::io::Write;
+use std::process::{Command, Output, Stdio};
+
+/// Runs `program args` in the crate root with `input` on stdin (written from a thread, so
+/// large inputs cannot deadlock against a full stdout pipe).
+pub fn run(program: &str, args: &[&str], input: &str) -> Output {
+    let mut child = Command::new(program)
+        .args(args)
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap_or_else(|e| panic!("cannot run {program}: {e}"));
+    let mut stdin = child.stdin.take().unwrap();
+    let input = input.to_string();
+    let writer = std::thread::spawn(move || stdin.write_all(input.as_bytes()).unwrap());
+    let out = child.wait_with_output().unwrap();
+    writer.join().unwrap();
+    out
+}
+
+/// Runs the psac binary.
+pub fn psac(args: &[&str], input: &str) -> Output {
+    run(env!("CARGO_BIN_EXE_psac"), args, input)
+}
+
+/// Standard output as text.
+pub fn text(b: &[u8]) -> String {
+    String::from_utf8_lossy(b).into_owned()
+}
+
+/// A successful run's stdout as JSON lines.
+pub fn json_lines(out: &Output, what: &str) -> Vec<Value> {
+    assert!(out.status.success(), "{what} failed: {}", text(&out.stderr));
+    text(&out.stdout)
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect()
+}
+
+/// A fresh seed per run (printed; `PSAC_TEST_SEED` replays one).
+pub fn seed() -> u64 {
+    let s = std::env::var("PSAC_TEST_SEED")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or_else(|| {
+            std::time::SystemTime::now()
+                .duration_since(std::time::UNIX_EPOCH)
+                .unwrap()
+                .as_nanos() as u64
+        });
+    eprintln!("PSAC_TEST_SEED={s}");
+    s
+}

@@ -334,7 +334,7 @@ pub fn bench_env(ctx: &GpuContext, config: &Config, sizes: &[usize]) -> Result<E
         let actions: Vec<[f32; JOINTS]> = (0..n)
             .map(|_| std::array::from_fn(|_| uniform(&mut seed, -1.0, 1.0) as f32))
             .collect();
-        let mut gpu = GpuEnv::new(ctx, setup.clone());
+        let mut gpu = GpuEnv::new(ctx, setup.clone())?;
         gpu.write_actions(&actions);
         // Enough steps per timing that a launch is not all there is to measure.
         let reps = (262_144 / n).clamp(1, 256);

@@ -543,7 +543,9 @@ fn rollout(
     let scenario_of = setup.scenario_of.clone();
     let mut env: Box<dyn VecEnv + '_> = match &backend {
         Backend::Cpu => Box::new(CpuEnv::new(setup)),
-        Backend::Gpu(ctx) => Box::new(crate::kernels::env::GpuEnv::new(ctx, setup)),
+        Backend::Gpu(ctx) => {
+            Box::new(crate::kernels::env::GpuEnv::new(ctx, setup).map_err(CliError::Invalid)?)
+        }
     };
     let report = crate::rollout::rollout(
         env.as_mut(),

@@ -393,7 +393,8 @@ pub fn run_gpu(
                     .iter()
                     .map(|(i, _)| std::array::from_fn(|j| (i.q[j] - i.q_l[j]) as f32))
                     .collect();
-                let mut env = crate::kernels::env::GpuEnv::new(ctx, setup);
+                let mut env =
+                    crate::kernels::env::GpuEnv::new(ctx, setup).map_err(std::io::Error::other)?;
                 let b = env.step(&actions);
                 let rows: Vec<Value> = (0..valid.len())
                     .map(|k| {

@@ -137,7 +137,7 @@ fn env_should_match_cpu_twin_over_1000_steps_with_resets() {
     let mut rng = rng(10);
     let n = 4096;
     let s = setup(&["scenario.count=64", "scenario.distribution=random"], n);
-    let mut gpu = GpuEnv::new(ctx(), s.clone());
+    let mut gpu = GpuEnv::new(ctx(), s.clone()).unwrap();
     let mut cpu = CpuEnv::new(s.clone());
     let mut live = vec![true; n];
     let mut episodes = [0usize; 4];
@@ -199,7 +199,7 @@ fn env_should_match_cpu_twin_at_every_size() {
     let mut rng = rng(11);
     for n in SIZES {
         let s = setup(&["scenario.count=7", "scenario.distribution=random"], n);
-        let mut gpu = GpuEnv::new(ctx(), s.clone());
+        let mut gpu = GpuEnv::new(ctx(), s.clone()).unwrap();
         let mut cpu = CpuEnv::new(s.clone());
         let mut live = vec![true; n];
         for step in 0..3 {
@@ -228,7 +228,7 @@ fn env_reward_branches_and_reset() {
     // towards the goal (progress), 4 stands still (no progress), 5 is clipped (3 → 1).
     let s = setup(&["env.step_size=5.0"], 6);
     let (q_s, q_g) = (s.scenarios[0].start, s.scenarios[0].goal);
-    let mut gpu = GpuEnv::new(ctx(), s.clone());
+    let mut gpu = GpuEnv::new(ctx(), s.clone()).unwrap();
     let mut cpu = CpuEnv::new(s.clone());
     let frac =
         |f: f64| -> [f32; 6] { std::array::from_fn(|j| (f * (q_g[j] - q_s[j]) / 5.0) as f32) };
@@ -290,7 +290,7 @@ fn env_reward_branches_and_reset() {
 #[test]
 fn open_scenario_observes_the_distance_cap_and_times_out() {
     let s = setup(&["scenario.wires=[]", "env.max_episode_steps=3"], 2);
-    let mut gpu = GpuEnv::new(ctx(), s.clone());
+    let mut gpu = GpuEnv::new(ctx(), s.clone()).unwrap();
     let obs = gpu.observations();
     assert!(
         obs[0][3 * JOINTS..].iter().all(|&d| d == 200.0),

@@ -115,10 +115,21 @@ fn pad8(v: &[f64; JOINTS]) -> [f32; 8] {
 }
 
 impl<'a> GpuEnv<'a> {
-    /// Uploads the scenarios and puts every instance at its start.
-    pub fn new(ctx: &'a GpuContext, setup: EnvSetup) -> GpuEnv<'a> {
+    /// Uploads the scenarios and puts every instance at its start. Fails when the instances do
+    /// not fit one storage binding of this device.
+    pub fn new(ctx: &'a GpuContext, setup: EnvSetup) -> Result<GpuEnv<'a>, String> {
         let r = &setup.reward;
         let n = setup.num_envs();
+        let per_instance = (OBS * 4) as u64;
+        if n as u64 * per_instance > ctx.max_binding() {
+            return Err(format!(
+                "env.num_envs = {n}: the observations need {} bytes, more than this device's {}-byte \
+                 storage binding; at most {} instances fit",
+                n as u64 * per_instance,
+                ctx.max_binding(),
+                ctx.max_binding() / per_instance
+            ));
+        }
         let params = GpuEnvParams {
             dh: GpuDhRow::table(&r.robot),
             q_min: pad8(&r.q_min),
@@ -189,7 +200,7 @@ impl<'a> GpuEnv<'a> {
             _keep: vec![uniform, sc, wire_buf, idx],
         };
         env.reset();
-        env
+        Ok(env)
     }
 
     /// The observation buffer (`[N, 30]` f32, post-reset), for consumers on the device.

@@ -91,8 +91,16 @@ impl<'a> GpuSwarms<'a> {
     ) -> Result<GpuSwarms<'a>, String> {
         let set = ScenarioSet::new(scenarios)?;
         let n = spec.population * scenarios.len();
-        if n > u32::MAX as usize / DIMS {
-            return Err(format!("{n} particles: more than one launch can address"));
+        let bytes = (n * std::mem::size_of::<GpuFitnessOut>()) as u64;
+        if bytes > ctx.max_binding() {
+            return Err(format!(
+                "{} swarms × pso.population {} = {n} particles: their fitness results need {bytes} \
+                 bytes, more than this device's {}-byte storage binding; use fewer scenarios or \
+                 particles per run",
+                scenarios.len(),
+                spec.population,
+                ctx.max_binding()
+            ));
         }
         let params = GpuPsoParams {
             lo: pad8(&spec.lo),

@@ -5,7 +5,7 @@
 
 use kernels_tests::{close, ctx, rng, SIZES};
 use psac::kernels::{ClearanceKernel, FkKernel, GpuWire};
-use psac::model::{link_clearance, Clearance, Robot, Wire, V3};
+use psac::model::{link_clearance, point_segment_distance, Clearance, Robot, Wire, V3};
 use rand::Rng;
 use rayon::prelude::*;
 
@@ -141,11 +141,17 @@ fn clearance_should_match_reference_on_hard_cases() {
 fn clearance_should_match_reference_at_every_size() {
     let mut rng = rng(3);
     let robot = Robot::puma560();
+    // Random wires, but none within reach of the base: p_0 = p_1 = the origin for every
+    // configuration, so such a wire would make every configuration collide.
     let wires: Vec<Wire> = (0..3)
-        .map(|_| {
+        .map(|_| loop {
             let mut p = || std::array::from_fn(|_| rng.random_range(-60.0..60.0));
             let (a, b) = (p(), p());
-            wire(a, b, rng.random_range(5.0..15.0))
+            let w = wire(a, b, rng.random_range(5.0..15.0));
+            let to_base = point_segment_distance(V3::zeros(), V3::from(a), V3::from(b));
+            if to_base > w.radius + 15.0 {
+                break w;
+            }
         })
         .chain([wire([-100.0, 30.0, 10.0], [100.0, 30.0, 10.0], 10.0)])
         .collect();

@@ -49,30 +49,73 @@ fn device_swarm_matches_cpu_twin_from_the_same_seed() {
         ],
         seed,
     );
+    let pop = spec.population;
     let mut gpu = GpuSwarms::new(ctx(), &spec, &params).unwrap();
     let mut cpu = CpuSwarms::new(&spec, params.clone());
     gpu.init();
     cpu.init();
     assert_close_positions(&spec, &gpu.positions(), &cpu.positions(), 1e-6);
-    for (g, c) in gpu.bests().iter().zip(cpu.bests()) {
-        assert!(
-            (g.f - c.f).abs() <= 1e-4 * c.f.abs().max(1e-6),
-            "initial best {} vs {}",
-            g.f,
-            c.f
-        );
+    // Step both one iteration at a time and compare everything. float32 rounding differs
+    // between the two (FMA contraction on the device), so a swarm may part ways where a
+    // decision sits within rounding: a particle at the (guarded) clearance threshold (the two
+    // evaluations disagree on f_ob), a new fitness equal to the personal best within rounding
+    // (one side updates the personal best, the other not), or two particles tied for the
+    // swarm's best (another leader). Each such swarm is checked to be one of these and set
+    // aside from then on; the rest must agree to 1e-4 of each range.
+    let mut live = vec![true; params.len()];
+    let (mut gp_prev, mut cp_prev) = (gpu.personal_best_f(), cpu.personal_best_f());
+    for iteration in 0..=3 {
+        if iteration > 0 {
+            gpu.step(1);
+            cpu.step(1);
+        }
+        let (gx, cx) = (gpu.positions(), cpu.positions());
+        let (gp, cp) = (gpu.personal_best_f(), cpu.personal_best_f());
+        let (gb, cb) = (gpu.bests(), cpu.bests());
+        let rel = |a: f32, b: f32| (a - b).abs() / b.abs().max(1e-6);
+        for s in 0..params.len() {
+            if !live[s] {
+                continue;
+            }
+            let range = s * pop..(s + 1) * pop;
+            assert_close_positions(&spec, &gx[range.clone()], &cx[range.clone()], 1e-4);
+            for i in range {
+                if rel(gp[i], cp[i]) > 1e-4 {
+                    let r = evaluate_fitness(&params[s], &cx[i].map(|v| v as f64));
+                    assert!(
+                        r.min_clearance.abs() < 1e-3,
+                        "iteration {iteration} swarm {s} particle {i}: personal best {} vs {} away from any threshold (clearance {})",
+                        gp[i], cp[i], r.min_clearance
+                    );
+                    live[s] = false;
+                } else if (gp[i] != gp_prev[i]) != (cp[i] != cp_prev[i]) {
+                    assert!(
+                        rel(gp[i], gp_prev[i]) < 1e-5 && rel(cp[i], cp_prev[i]) < 1e-5,
+                        "iteration {iteration} swarm {s} particle {i}: one side improved its personal best by more than rounding"
+                    );
+                    live[s] = false;
+                }
+            }
+            if live[s] {
+                let (g, c) = (gb[s].f, cb[s].f);
+                assert!(
+                    rel(g, c) <= 1e-4,
+                    "iteration {iteration} swarm {s}: best {g} vs {c}"
+                );
+                let same_leader = (0..7)
+                    .all(|d| (gb[s].x[d] - cb[s].x[d]).abs() <= 1e-4 * (spec.hi[d] - spec.lo[d]));
+                live[s] = same_leader;
+            }
+        }
+        (gp_prev, cp_prev) = (gp, cp);
     }
-    gpu.step(3);
-    cpu.step(3);
-    assert_close_positions(&spec, &gpu.positions(), &cpu.positions(), 1e-4);
-    for (s, (g, c)) in gpu.bests().iter().zip(cpu.bests()).enumerate() {
-        assert!(
-            (g.f - c.f).abs() <= 1e-4 * c.f.abs().max(1e-6),
-            "swarm {s}: best {} vs {}",
-            g.f,
-            c.f
-        );
-    }
+    let aside = live.iter().filter(|l| !**l).count();
+    eprintln!("swarms set aside: {aside} of {}", live.len());
+    assert!(
+        aside <= 3,
+        "{aside} of {} swarms parted at a rounding-level decision",
+        live.len()
+    );
 }
 
 #[test]

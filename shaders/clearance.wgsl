@@ -37,17 +37,12 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
     var a = point_at(i, 0u);
     for (var link = 0u; link < JOINTS; link = link + 1u) {
         let b = point_at(i, link + 1u);
-        var d_min = NO_WIRE_DISTANCE;
-        for (var w = 0u; w < params.n_wires; w = w + 1u) {
-            let wire = wires[w];
-            let d = segment_distance(a, b, wire.p, wire.q);
-            d_min = min(d_min, d);
-            result.min_margin = min(result.min_margin, d - wire.threshold);
-            if (d < wire.threshold) {
-                result.f_ob = 0u;
-            }
+        let c = link_clearance(a, b, 0u, params.n_wires);
+        result.distance[link] = c.distance;
+        result.min_margin = min(result.min_margin, c.margin);
+        if (!c.free) {
+            result.f_ob = 0u;
         }
-        result.distance[link] = d_min;
         a = b;
     }
     out[i] = result;

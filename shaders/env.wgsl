@@ -94,16 +94,9 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
     var d: array<f32, JOINTS>;
     var free = true;
     for (var link = 0u; link < JOINTS; link = link + 1u) {
-        var d_min = NO_WIRE_DISTANCE;
-        for (var w = 0u; w < sc.wire_count; w = w + 1u) {
-            let wire = wires[sc.wire_offset + w];
-            let dist = segment_distance(pts[link], pts[link + 1u], wire.p, wire.q);
-            d_min = min(d_min, dist);
-            if (dist < wire.threshold) {
-                free = false;
-            }
-        }
-        d[link] = min(d_min, params.distance_cap);
+        let c = link_clearance(pts[link], pts[link + 1u], sc.wire_offset, sc.wire_count);
+        d[link] = min(c.distance, params.distance_cap);
+        free = free && c.free;
     }
     // SPEC §5, in order: success, out of range, collision, the guided progress term.
     var reward = 0.0;

@@ -78,13 +78,10 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
         }
         let pts = joint_points(params.dh, q);
         for (var link = 0u; link < JOINTS; link = link + 1u) {
-            for (var w = 0u; w < sc.wire_count; w = w + 1u) {
-                let wire = wires[sc.wire_offset + w];
-                let d = segment_distance(pts[link], pts[link + 1u], wire.p, wire.q);
-                result.min_clearance = min(result.min_clearance, d - wire.threshold);
-                if (d < wire.threshold) {
-                    result.f_ob = 0u;
-                }
+            let c = link_clearance(pts[link], pts[link + 1u], sc.wire_offset, sc.wire_count);
+            result.min_clearance = min(result.min_clearance, c.margin);
+            if (!c.free) {
+                result.f_ob = 0u;
             }
         }
         if (k > 0u) {

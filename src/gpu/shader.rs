@@ -5,8 +5,11 @@
 
 use crate::model::{RewardKind, JOINTS};
 
-/// Shared WGSL: the DH transform, segment distances, the sextic basis.
+/// Shared WGSL: the DH transform, segment distances, the sextic basis, the RNG.
 pub const COMMON: &str = include_str!("../../shaders/common.wgsl");
+
+/// Shared WGSL of the kernels that bind a `wires` array: link–wire clearance over a slice.
+pub const WIRES: &str = include_str!("../../shaders/wires.wgsl");
 
 /// The kernels, by the name they share with their launcher, CPU twin and test.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -48,6 +51,14 @@ impl KernelSource {
             KernelSource::Pso => include_str!("../../shaders/pso.wgsl"),
             KernelSource::Env => include_str!("../../shaders/env.wgsl"),
         }
+    }
+
+    /// Whether the kernel binds `wires` and so includes shaders/wires.wgsl.
+    pub fn uses_wires(self) -> bool {
+        matches!(
+            self,
+            KernelSource::Clearance | KernelSource::SexticFitness | KernelSource::Env
+        )
     }
 
     /// Its name.
@@ -96,14 +107,17 @@ pub fn constants() -> String {
     )
 }
 
-/// The full WGSL of a kernel.
+/// The full WGSL of a kernel: constants, shaders/common.wgsl, shaders/wires.wgsl (kernels that
+/// bind wires), then the kernel's own file.
 pub fn assemble(kernel: KernelSource) -> String {
+    let wires = if kernel.uses_wires() { WIRES } else { "" };
     format!(
-        "// psac kernel `{}`: generated constants, then shaders/common.wgsl, then shaders/{}.wgsl\n{}\n{}\n{}",
+        "// psac kernel `{}`: generated constants, shared WGSL, then shaders/{}.wgsl\n{}\n{}\n{}\n{}",
         kernel.name(),
         kernel.name(),
         constants(),
         COMMON,
+        wires,
         kernel.body()
     )
 }

@@ -1,0 +1,26 @@
+// Link–wire clearance over a slice of the wire list, shared by the kernels that see wires
+// (clearance, sextic_fitness, env). Twin: src/model/geometry.rs (link_clearance). Each of those
+// kernels declares the module-scope storage array `wires: array<Wire>` this code reads.
+
+struct LinkClearance {
+    // Distance to the nearest wire (NO_WIRE_DISTANCE when the slice is empty).
+    distance: f32,
+    // Smallest distance − threshold over the slice.
+    margin: f32,
+    // No wire closer than its threshold (eq. 1 is strict).
+    free: bool,
+}
+
+fn link_clearance(a: vec3<f32>, b: vec3<f32>, first: u32, count: u32) -> LinkClearance {
+    var c = LinkClearance(NO_WIRE_DISTANCE, NO_WIRE_DISTANCE, true);
+    for (var w = 0u; w < count; w = w + 1u) {
+        let wire = wires[first + w];
+        let d = segment_distance(a, b, wire.p, wire.q);
+        c.distance = min(c.distance, d);
+        c.margin = min(c.margin, d - wire.threshold);
+        if (d < wire.threshold) {
+            c.free = false;
+        }
+    }
+    return c;
+}

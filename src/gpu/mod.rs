@@ -277,14 +277,30 @@ impl GpuContext {
     /// The one host read-back site: copies `bytes` bytes of `buffer` to the host, waiting for
     /// the queue. Everything that leaves the device goes through here.
     pub fn read_back<T: bytemuck::Pod>(&self, buffer: &wgpu::Buffer, bytes: u64) -> Vec<T> {
+        self.read_back_many(&[(buffer, bytes)])
+            .pop()
+            .expect("one region")
+    }
+
+    /// Several buffers' leading bytes in one copy, one submit and one wait (each region's size
+    /// a multiple of 4).
+    pub fn read_back_many<T: bytemuck::Pod>(
+        &self,
+        regions: &[(&wgpu::Buffer, u64)],
+    ) -> Vec<Vec<T>> {
+        let total: u64 = regions.iter().map(|(_, b)| *b).sum();
         let staging = self.device.create_buffer(&wgpu::BufferDescriptor {
             label: Some("psac read-back"),
-            size: bytes.max(4),
+            size: total.max(4),
             usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
             mapped_at_creation: false,
         });
         let mut enc = self.device.create_command_encoder(&Default::default());
-        enc.copy_buffer_to_buffer(buffer, 0, &staging, 0, bytes);
+        let mut offset = 0;
+        for (buffer, bytes) in regions {
+            enc.copy_buffer_to_buffer(buffer, 0, &staging, offset, *bytes);
+            offset += bytes;
+        }
         self.queue.submit([enc.finish()]);
         let (tx, rx) = std::sync::mpsc::channel();
         staging.map_async(wgpu::MapMode::Read, .., move |r| {
@@ -296,8 +312,19 @@ impl GpuContext {
         rx.recv()
             .expect("map callback ran")
             .expect("read-back mapping failed");
-        let out =
-            bytemuck::cast_slice::<u8, T>(&staging.get_mapped_range(..).expect("mapped")).to_vec();
+        let out = {
+            let view = staging.get_mapped_range(..).expect("mapped");
+            let mut at = 0usize;
+            regions
+                .iter()
+                .map(|(_, bytes)| {
+                    let part =
+                        bytemuck::cast_slice::<u8, T>(&view[at..at + *bytes as usize]).to_vec();
+                    at += *bytes as usize;
+                    part
+                })
+                .collect()
+        };
         staging.unmap();
         out
     }

@@ -287,12 +287,17 @@ impl VecEnv for GpuEnv<'_> {
         self.write_actions(actions);
         self.step_resident(1);
         let n = self.num_envs();
-        let next_obs: Vec<[f32; OBS]> = self.ctx.read_back(&self.next_obs, (n * OBS * 4) as u64);
-        let out: Vec<GpuStepOut> = self.ctx.read_back(
-            &self.step_out,
-            (n * std::mem::size_of::<GpuStepOut>()) as u64,
-        );
-        let obs: Vec<[f32; OBS]> = self.ctx.read_back(&self.obs, (n * OBS * 4) as u64);
+        let obs_bytes = (n * OBS * 4) as u64;
+        let out_bytes = (n * std::mem::size_of::<GpuStepOut>()) as u64;
+        // One copy, one wait for all three.
+        let words: Vec<Vec<u32>> = self.ctx.read_back_many(&[
+            (&self.next_obs, obs_bytes),
+            (&self.step_out, out_bytes),
+            (&self.obs, obs_bytes),
+        ]);
+        let next_obs: Vec<[f32; OBS]> = bytemuck::cast_slice(&words[0]).to_vec();
+        let out: Vec<GpuStepOut> = bytemuck::cast_slice(&words[1]).to_vec();
+        let obs: Vec<[f32; OBS]> = bytemuck::cast_slice(&words[2]).to_vec();
         let kind: Vec<RewardKind> = out
             .iter()
             .map(|o| {

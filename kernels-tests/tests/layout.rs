@@ -48,11 +48,22 @@ fn check(kernel: KernelSource, name: &str, size: usize, offsets: &[(&str, usize)
 
 #[test]
 fn common_structs_match() {
-    for k in [
-        KernelSource::Fk,
-        KernelSource::Clearance,
-        KernelSource::SexticFitness,
-    ] {
+    // DhRow, Wire and FitnessOut live in common.wgsl: every kernel carries them.
+    for k in KernelSource::ALL {
+        check(
+            k,
+            "FitnessOut",
+            size_of::<GpuFitnessOut>(),
+            &[
+                ("dtheta", offset_of!(GpuFitnessOut, dtheta)),
+                ("sum_dtheta", offset_of!(GpuFitnessOut, sum_dtheta)),
+                ("path_length", offset_of!(GpuFitnessOut, path_length)),
+                ("f", offset_of!(GpuFitnessOut, f)),
+                ("min_clearance", offset_of!(GpuFitnessOut, min_clearance)),
+                ("f_ob", offset_of!(GpuFitnessOut, f_ob)),
+                ("_pad", offset_of!(GpuFitnessOut, _pad)),
+            ],
+        );
         check(
             k,
             "DhRow",
@@ -163,20 +174,6 @@ fn sextic_fitness_structs_match() {
             ("wire_count", offset_of!(GpuScenario, wire_count)),
         ],
     );
-    check(
-        k,
-        "FitnessOut",
-        size_of::<GpuFitnessOut>(),
-        &[
-            ("dtheta", offset_of!(GpuFitnessOut, dtheta)),
-            ("sum_dtheta", offset_of!(GpuFitnessOut, sum_dtheta)),
-            ("path_length", offset_of!(GpuFitnessOut, path_length)),
-            ("f", offset_of!(GpuFitnessOut, f)),
-            ("min_clearance", offset_of!(GpuFitnessOut, min_clearance)),
-            ("f_ob", offset_of!(GpuFitnessOut, f_ob)),
-            ("_pad", offset_of!(GpuFitnessOut, _pad)),
-        ],
-    );
 }
 
 #[test]
@@ -235,21 +232,6 @@ fn pso_structs_match() {
             ("_pad0", offset_of!(GpuPsoState, _pad)),
             ("_pad1", offset_of!(GpuPsoState, _pad) + 4),
             ("_pad2", offset_of!(GpuPsoState, _pad) + 8),
-        ],
-    );
-    // The fitness output the swarm reads is the one sextic_fitness writes (common.wgsl).
-    check(
-        k,
-        "FitnessOut",
-        size_of::<GpuFitnessOut>(),
-        &[
-            ("dtheta", offset_of!(GpuFitnessOut, dtheta)),
-            ("sum_dtheta", offset_of!(GpuFitnessOut, sum_dtheta)),
-            ("path_length", offset_of!(GpuFitnessOut, path_length)),
-            ("f", offset_of!(GpuFitnessOut, f)),
-            ("min_clearance", offset_of!(GpuFitnessOut, min_clearance)),
-            ("f_ob", offset_of!(GpuFitnessOut, f_ob)),
-            ("_pad", offset_of!(GpuFitnessOut, _pad)),
         ],
     );
 }

@@ -354,17 +354,20 @@ fn constants_come_from_rust() {
     )));
     assert!(src.contains(&format!("const JOINTS: u32 = {}u;", psac::model::JOINTS)));
     // No shader file defines these itself.
-    for body in [
-        psac::gpu::shader::COMMON,
-        KernelSource::Fk.body(),
-        KernelSource::Clearance.body(),
-        KernelSource::SexticFitness.body(),
-    ] {
+    let bodies = KernelSource::ALL.map(|k| k.body());
+    for body in bodies
+        .iter()
+        .chain([&psac::gpu::shader::COMMON, &psac::gpu::shader::WIRES])
+    {
         for name in [
             "const JOINTS",
             "const POINTS",
+            "const DIMS",
+            "const OBS",
             "const WORKGROUP_SIZE",
             "const NO_WIRE_DISTANCE",
+            "const UNSET_BEST",
+            "const KIND_",
         ] {
             assert!(!body.contains(name), "{name} is defined in a shader file");
         }

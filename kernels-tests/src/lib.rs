@@ -45,3 +45,22 @@ pub fn close(got: f32, want: f64, abs: f64, rel: f64) -> bool {
     let g = got as f64;
     g.is_finite() && (g - want).abs() <= abs.max(rel * want.abs())
 }
+
+/// Fails with the number of mismatches and the first five when any comparison failed.
+pub fn assert_no_mismatch<S: std::fmt::Debug>(bad: &[S]) {
+    assert!(
+        bad.is_empty(),
+        "{} mismatches, first: {:?}",
+        bad.len(),
+        &bad[..bad.len().min(5)]
+    );
+}
+
+/// `n` joint configurations uniform in (−2π, 2π)⁶.
+pub fn random_configs(rng: &mut ChaCha8Rng, n: usize) -> Vec<[f32; psac::model::JOINTS]> {
+    use rand::Rng;
+    let tau = std::f32::consts::TAU;
+    (0..n)
+        .map(|_| std::array::from_fn(|_| rng.random_range(-tau..tau)))
+        .collect()
+}

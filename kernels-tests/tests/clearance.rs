@@ -3,7 +3,7 @@
 //! measures the kernel alone. Tolerances: distances 1e-3 cm absolute or 1e-5 relative;
 //! `f_ob` identical except where the margin is within 1e-3 cm of the threshold.
 
-use kernels_tests::{close, ctx, rng, SIZES};
+use kernels_tests::{assert_no_mismatch, close, ctx, random_configs, rng, SIZES};
 use psac::kernels::{ClearanceKernel, FkKernel, GpuWire};
 use psac::model::{link_clearance, point_segment_distance, Clearance, Robot, Wire, V3};
 use rand::Rng;
@@ -64,12 +64,7 @@ fn check(points: &[Points], wires: &[Wire]) -> (usize, usize) {
         })
         .collect();
     let bad: Vec<&String> = results.iter().filter_map(|r| r.as_ref().err()).collect();
-    assert!(
-        bad.is_empty(),
-        "{} mismatches, first: {:?}",
-        bad.len(),
-        &bad[..bad.len().min(5)]
-    );
+    assert_no_mismatch(&bad);
     let free = results.iter().filter(|r| matches!(r, Ok(1))).count();
     (free, results.len() - free)
 }
@@ -156,13 +151,7 @@ fn clearance_should_match_reference_at_every_size() {
         .chain([wire([-100.0, 30.0, 10.0], [100.0, 30.0, 10.0], 10.0)])
         .collect();
     for n in SIZES {
-        let q: Vec<[f32; 6]> = (0..n)
-            .map(|_| {
-                std::array::from_fn(|_| {
-                    rng.random_range(-std::f32::consts::TAU..std::f32::consts::TAU)
-                })
-            })
-            .collect();
+        let q = random_configs(&mut rng, n);
         let points = FkKernel::new(ctx()).run(ctx(), &robot, &q);
         let (free, hit) = check(&points, &wires);
         if n >= 1000 {

@@ -1,7 +1,7 @@
 //! `fk` kernel vs the float64 model (src/model/robot.rs).
 //! Tolerance: 1e-3 cm per coordinate (float32 on a reach of ~100 cm; typical error ~1e-5).
 
-use kernels_tests::{close, ctx, rng, SIZES};
+use kernels_tests::{assert_no_mismatch, close, ctx, random_configs, rng, SIZES};
 use psac::kernels::FkKernel;
 use psac::model::Robot;
 use rand::Rng;
@@ -29,12 +29,7 @@ fn check(robot: &Robot, q: &[[f32; 6]]) {
             None
         })
         .collect();
-    assert!(
-        bad.is_empty(),
-        "{} mismatches, first: {:?}",
-        bad.len(),
-        &bad[..bad.len().min(5)]
-    );
+    assert_no_mismatch(&bad);
 }
 
 fn hard_cases() -> Vec<[f32; 6]> {
@@ -61,13 +56,7 @@ fn fk_should_match_reference_at_every_size() {
     let mut rng = rng(1);
     let robot = Robot::puma560();
     for n in SIZES {
-        let q: Vec<[f32; 6]> = (0..n)
-            .map(|_| {
-                std::array::from_fn(|_| {
-                    rng.random_range(-std::f32::consts::TAU..std::f32::consts::TAU)
-                })
-            })
-            .collect();
+        let q = random_configs(&mut rng, n);
         check(&robot, &q);
     }
 }

@@ -3,7 +3,7 @@
 //! fresh random pairs at every size. The reference gets the same f32 inputs (as f64).
 //! Tolerance: 1e-3 cm absolute or 1e-5 relative.
 
-use kernels_tests::{close, ctx, rng, SIZES};
+use kernels_tests::{assert_no_mismatch, close, ctx, rng, SIZES};
 use psac::kernels::segdist::SegmentPair;
 use psac::kernels::SegdistKernel;
 use psac::model::{segment_distance, V3};
@@ -26,12 +26,7 @@ fn check(pairs: &[SegmentPair]) {
             (!close(got, want, 1e-3, 1e-5)).then(|| format!("pair {i} {p:?}: {got} vs {want}"))
         })
         .collect();
-    assert!(
-        bad.is_empty(),
-        "{} mismatches, first: {:?}",
-        bad.len(),
-        &bad[..bad.len().min(5)]
-    );
+    assert_no_mismatch(&bad);
 }
 
 #[test]

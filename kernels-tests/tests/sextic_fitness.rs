@@ -3,7 +3,7 @@
 //! 1e-4 relative or 1e-4 rad, min clearance to 2e-3 cm; `f_ob` identical except where the
 //! clearance is within 1e-3 cm of the threshold (then f is not compared).
 
-use kernels_tests::{close, ctx, rng, SIZES};
+use kernels_tests::{assert_no_mismatch, close, ctx, rng, SIZES};
 use psac::kernels::sextic_fitness::{ScenarioSet, SexticFitnessKernel, DIMS};
 use psac::model::{evaluate_fitness, FitnessParams, Wire};
 use psac::Config;
@@ -86,12 +86,7 @@ fn check(scenarios: &[FitnessParams], x: &[[f32; DIMS]], scenario_of: &[u32]) ->
         })
         .collect();
     let bad: Vec<&String> = results.iter().filter_map(|r| r.as_ref().err()).collect();
-    assert!(
-        bad.is_empty(),
-        "{} mismatches, first: {:?}",
-        bad.len(),
-        &bad[..bad.len().min(5)]
-    );
+    assert_no_mismatch(&bad);
     let free = results.iter().filter(|r| matches!(r, Ok(1))).count();
     (free, results.len() - free)
 }

@@ -250,15 +250,9 @@ pub struct PsoBench {
 /// Runs the configured swarms once on the device and once on the CPU twin.
 pub fn bench_pso(ctx: &GpuContext, config: &Config) -> Result<PsoBench, String> {
     use crate::kernels::pso::GpuSwarms;
-    use crate::pso::{cpu::CpuSwarms, guarded, optimise, PsoSpec};
-    let batch = crate::scenario::scenarios(config)?;
-    let params: Vec<_> = batch
-        .list
-        .iter()
-        .map(|s| config.fitness_params_for(s))
-        .collect();
-    let params = guarded(&params, config.pso.clearance_guard);
-    let spec = PsoSpec::from_config(config);
+    use crate::pso::{cpu::CpuSwarms, optimise, SwarmProblem};
+    let problem = SwarmProblem::from_config(config)?;
+    let (spec, params) = (problem.spec, problem.swarm_params);
     let mut gpu = GpuSwarms::new(ctx, &spec, &params)?;
     let g = optimise(&mut gpu, &spec, |_| {});
     let mut cpu = CpuSwarms::new(&spec, params);
@@ -267,7 +261,7 @@ pub fn bench_pso(ctx: &GpuContext, config: &Config) -> Result<PsoBench, String> 
     Ok(PsoBench {
         adapter: ctx.summary.clone(),
         cpu_threads: rayon::current_num_threads(),
-        scenarios: batch.list.len(),
+        scenarios: problem.batch.list.len(),
         population: spec.population,
         iterations: g.iterations,
         evaluations: g.evaluations,

@@ -7,8 +7,8 @@ use crate::gpu::GpuContext;
 use crate::kernels::pso::GpuSwarms;
 use crate::kernels::sextic_fitness::DIMS;
 use crate::model::{evaluate_fitness, FitnessParams, Sextic, JOINTS};
-use crate::pso::{cpu::CpuSwarms, guarded, optimise, Progress, PsoRun, PsoSpec, Swarms};
-use crate::scenario::{scenarios, Scenario};
+use crate::pso::{cpu::CpuSwarms, optimise, Progress, PsoRun, SwarmProblem, Swarms};
+use crate::scenario::Scenario;
 use serde::Serialize;
 use std::io::Write;
 use std::path::Path;
@@ -90,14 +90,12 @@ pub fn plan(
     backend: &Backend,
     on_progress: impl FnMut(&Progress),
 ) -> Result<PsoReport, String> {
-    let batch = scenarios(config)?;
-    let params: Vec<FitnessParams> = batch
-        .list
-        .iter()
-        .map(|s| config.fitness_params_for(s))
-        .collect();
-    let swarm_params = guarded(&params, config.pso.clearance_guard);
-    let spec = PsoSpec::from_config(config);
+    let SwarmProblem {
+        batch,
+        params,
+        swarm_params,
+        spec,
+    } = SwarmProblem::from_config(config)?;
     let (run, adapter): (PsoRun, String) = match backend {
         Backend::Cpu => {
             let mut s = CpuSwarms::new(&spec, swarm_params);

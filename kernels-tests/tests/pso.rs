@@ -9,18 +9,14 @@ use kernels_tests::{ctx, rng};
 use psac::config::Config;
 use psac::kernels::pso::GpuSwarms;
 use psac::model::evaluate_fitness;
-use psac::pso::{cpu::CpuSwarms, guarded, optimise, PsoSpec, Swarms};
-use psac::scenario::scenarios;
+use psac::pso::{cpu::CpuSwarms, optimise, PsoSpec, SwarmProblem, Swarms};
 use rand::Rng;
 
 fn setup(sets: &[&str], seed: u64) -> (PsoSpec, Vec<psac::model::FitnessParams>) {
     let mut sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
     sets.push(format!("run.seed={seed}"));
-    let c = Config::load(None, &sets).unwrap();
-    let spec = PsoSpec::from_config(&c);
-    let batch = scenarios(&c).unwrap();
-    let params: Vec<_> = batch.list.iter().map(|s| c.fitness_params_for(s)).collect();
-    (spec, guarded(&params, c.pso.clearance_guard))
+    let p = SwarmProblem::from_config(&Config::load(None, &sets).unwrap()).unwrap();
+    (p.spec, p.swarm_params)
 }
 
 fn assert_close_positions(spec: &PsoSpec, a: &[[f32; 7]], b: &[[f32; 7]], tol: f32) {

@@ -85,6 +85,37 @@ pub fn guarded(params: &[FitnessParams], guard: f64) -> Vec<FitnessParams> {
         .collect()
 }
 
+/// Everything a run of the config's swarms needs: the scenarios, their fitness parameters as
+/// the float64 model scores plans, the same with the clearance guard (what the swarms see),
+/// and the swarm constants.
+#[derive(Debug, Clone)]
+pub struct SwarmProblem {
+    /// The scenarios, one swarm each.
+    pub batch: crate::scenario::ScenarioBatch,
+    /// Fitness parameters per scenario (no guard): how plans are reported.
+    pub params: Vec<FitnessParams>,
+    /// The same with `pso.clearance_guard` added: what the swarms optimise.
+    pub swarm_params: Vec<FitnessParams>,
+    /// The swarm constants.
+    pub spec: PsoSpec,
+}
+
+impl SwarmProblem {
+    /// Draws (or repeats) the config's scenarios and sets up their swarms.
+    pub fn from_config(c: &Config) -> Result<SwarmProblem, String> {
+        let batch = crate::scenario::scenarios(c)?;
+        let params: Vec<FitnessParams> =
+            batch.list.iter().map(|s| c.fitness_params_for(s)).collect();
+        let swarm_params = guarded(&params, c.pso.clearance_guard);
+        Ok(SwarmProblem {
+            batch,
+            params,
+            swarm_params,
+            spec: PsoSpec::from_config(c),
+        })
+    }
+}
+
 /// A swarm's best so far.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SwarmBest {

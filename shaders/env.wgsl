@@ -50,8 +50,11 @@ struct StepOut {
     truncated: u32,
     episode_return: f32,
     episode_length: u32,
-    _pad0: u32,
-    _pad1: u32,
+    // 1.0 when terminated, else 0.0 (the learner's float view of `terminated`).
+    terminal: f32,
+    // 0 while the episode goes on; else how it ended: 1 success, 2 collision,
+    // 3 out of range, 4 time-out (OUTCOME_* constants).
+    outcome: f32,
 }
 
 @group(0) @binding(0) var<uniform> params: EnvParams;
@@ -143,6 +146,18 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
     result.truncated = select(0u, 1u, truncated);
     result.episode_return = ep.ret;
     result.episode_length = ep.steps;
+    result.terminal = select(0.0, 1.0, terminated);
+    var outcome = OUTCOME_NONE;
+    if (kind == KIND_SUCCESS) {
+        outcome = OUTCOME_SUCCESS;
+    } else if (kind == KIND_COLLISION) {
+        outcome = OUTCOME_COLLISION;
+    } else if (kind == KIND_OUT_OF_RANGE) {
+        outcome = OUTCOME_OUT_OF_RANGE;
+    } else if (truncated) {
+        outcome = OUTCOME_TIMEOUT;
+    }
+    result.outcome = outcome;
     step_out[i] = result;
     if (terminated || truncated) {
         // Masked auto-reset: the next observation the agent sees is the new episode's first.

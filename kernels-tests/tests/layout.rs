@@ -339,8 +339,8 @@ fn env_structs_match() {
             ("truncated", offset_of!(GpuStepOut, truncated)),
             ("episode_return", offset_of!(GpuStepOut, episode_return)),
             ("episode_length", offset_of!(GpuStepOut, episode_length)),
-            ("_pad0", offset_of!(GpuStepOut, _pad)),
-            ("_pad1", offset_of!(GpuStepOut, _pad) + 4),
+            ("terminal", offset_of!(GpuStepOut, terminal)),
+            ("outcome", offset_of!(GpuStepOut, outcome)),
         ],
     );
 }

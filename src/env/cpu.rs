@@ -1,7 +1,7 @@
 //! The CPU twin of `shaders/env.wgsl`: rayon over the float64 model, the same step, reward,
 //! termination and auto-reset.
 
-use super::{EnvSetup, Episode, StepBatch, VecEnv, OBS};
+use super::{EnvSetup, EnvState, Episode, StepBatch, VecEnv, OBS};
 use crate::model::{step_reward, RewardKind, JOINTS};
 use rayon::prelude::*;
 
@@ -124,6 +124,24 @@ impl VecEnv for CpuEnv {
             batch.episode.push(r.episode);
         }
         batch
+    }
+
+    fn save_state(&mut self) -> EnvState {
+        EnvState {
+            obs: self.obs.iter().flatten().copied().collect(),
+            steps: self.steps.clone(),
+            returns: self.returns.clone(),
+        }
+    }
+
+    fn restore_state(&mut self, state: &EnvState) -> Result<(), String> {
+        state.check(self.obs.len())?;
+        for (o, chunk) in self.obs.iter_mut().zip(state.obs.chunks_exact(OBS)) {
+            o.copy_from_slice(chunk);
+        }
+        self.steps.clone_from(&state.steps);
+        self.returns.clone_from(&state.returns);
+        Ok(())
     }
 
     fn backend(&self) -> String {

@@ -132,4 +132,32 @@ pub trait VecEnv {
     fn step(&mut self, actions: &[[f32; JOINTS]]) -> StepBatch;
     /// Where it runs, for reports.
     fn backend(&self) -> String;
+    /// Everything a checkpoint needs to continue the episodes in flight.
+    fn save_state(&mut self) -> EnvState;
+    /// Puts back a [`VecEnv::save_state`]; fails when the instance count differs.
+    fn restore_state(&mut self, state: &EnvState) -> Result<(), String>;
+}
+
+/// The episodes in flight: observations, steps and returns so far, per instance.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct EnvState {
+    /// `[N, 30]` observations.
+    pub obs: Vec<f64>,
+    /// Steps of the current episode.
+    pub steps: Vec<u32>,
+    /// Return of the current episode so far.
+    pub returns: Vec<f64>,
+}
+
+impl EnvState {
+    /// Checks that the state is for `n` instances.
+    pub fn check(&self, n: usize) -> Result<(), String> {
+        if self.steps.len() != n || self.returns.len() != n || self.obs.len() != n * OBS {
+            return Err(format!(
+                "the saved environment has {} instances, this one {n}",
+                self.steps.len()
+            ));
+        }
+        Ok(())
+    }
 }

@@ -93,7 +93,12 @@ pub fn constants() -> String {
          const KIND_NONE: u32 = {k0}u;\n\
          const KIND_SUCCESS: u32 = {k1}u;\n\
          const KIND_OUT_OF_RANGE: u32 = {k2}u;\n\
-         const KIND_COLLISION: u32 = {k3}u;\n",
+         const KIND_COLLISION: u32 = {k3}u;\n\
+         const OUTCOME_NONE: f32 = {o0:?};\n\
+         const OUTCOME_SUCCESS: f32 = {o1:?};\n\
+         const OUTCOME_COLLISION: f32 = {o2:?};\n\
+         const OUTCOME_OUT_OF_RANGE: f32 = {o3:?};\n\
+         const OUTCOME_TIMEOUT: f32 = {o4:?};\n",
         points = JOINTS + 1,
         dims = JOINTS + 1,
         wg = super::WORKGROUP_SIZE,
@@ -104,6 +109,11 @@ pub fn constants() -> String {
         k1 = RewardKind::Success.code(),
         k2 = RewardKind::OutOfRange.code(),
         k3 = RewardKind::Collision.code(),
+        o0 = crate::kernels::env::outcome::NONE,
+        o1 = crate::kernels::env::outcome::SUCCESS,
+        o2 = crate::kernels::env::outcome::COLLISION,
+        o3 = crate::kernels::env::outcome::OUT_OF_RANGE,
+        o4 = crate::kernels::env::outcome::TIMEOUT,
     )
 }
 

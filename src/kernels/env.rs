@@ -2,7 +2,7 @@
 //! (observations, episode counters) resident there. CPU twin: [`crate::env::cpu::CpuEnv`].
 
 use super::{AsKernel, ComputeKernel, GpuDhRow, GpuWire};
-use crate::env::{EnvSetup, Episode, StepBatch, VecEnv, OBS};
+use crate::env::{EnvSetup, EnvState, Episode, StepBatch, VecEnv, OBS};
 use crate::gpu::shader::KernelSource;
 use crate::gpu::GpuContext;
 use crate::model::{RewardKind, JOINTS};
@@ -92,8 +92,24 @@ pub struct GpuStepOut {
     pub episode_return: f32,
     /// The episode's length including this step.
     pub episode_length: u32,
-    /// Padding.
-    pub _pad: [u32; 2],
+    /// 1.0 when terminated, else 0.0.
+    pub terminal: f32,
+    /// 0 while the episode goes on, else an `OUTCOME_*` code as a float.
+    pub outcome: f32,
+}
+
+/// `StepOut::outcome` codes (generated into the shaders as `OUTCOME_*`).
+pub mod outcome {
+    /// The episode goes on.
+    pub const NONE: f32 = 0.0;
+    /// Reached the goal.
+    pub const SUCCESS: f32 = 1.0;
+    /// Hit a wire.
+    pub const COLLISION: f32 = 2.0;
+    /// Left the joint range.
+    pub const OUT_OF_RANGE: f32 = 3.0;
+    /// Hit the time limit.
+    pub const TIMEOUT: f32 = 4.0;
 }
 
 /// Environment instances on the device.
@@ -328,5 +344,41 @@ impl VecEnv for GpuEnv<'_> {
 
     fn backend(&self) -> String {
         self.ctx.summary.to_string()
+    }
+
+    fn save_state(&mut self) -> EnvState {
+        let n = self.num_envs();
+        let words = self.ctx.read_back_many::<u32>(&[
+            (&self.obs, (n * OBS * 4) as u64),
+            (&self.episodes, (n * 8) as u64),
+        ]);
+        let obs: &[f32] = bytemuck::cast_slice(&words[0]);
+        let ep: &[GpuEpisodeState] = bytemuck::cast_slice(&words[1]);
+        EnvState {
+            obs: obs.iter().map(|&x| x as f64).collect(),
+            steps: ep.iter().map(|e| e.steps).collect(),
+            returns: ep.iter().map(|e| e.ret as f64).collect(),
+        }
+    }
+
+    fn restore_state(&mut self, state: &EnvState) -> Result<(), String> {
+        state.check(self.num_envs())?;
+        let obs: Vec<f32> = state.obs.iter().map(|&x| x as f32).collect();
+        let ep: Vec<GpuEpisodeState> = state
+            .steps
+            .iter()
+            .zip(&state.returns)
+            .map(|(&steps, &ret)| GpuEpisodeState {
+                steps,
+                ret: ret as f32,
+            })
+            .collect();
+        self.ctx
+            .queue
+            .write_buffer(&self.obs, 0, bytemuck::cast_slice(&obs));
+        self.ctx
+            .queue
+            .write_buffer(&self.episodes, 0, bytemuck::cast_slice(&ep));
+        Ok(())
     }
 }

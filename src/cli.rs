@@ -102,6 +102,70 @@ pub enum Command {
         #[command(flatten)]
         config: ConfigArgs,
     },
+    /// Train SAC online on the vectorised environment (D-SAC), or P-SAC (PSO-guided).
+    Train {
+        /// dsac (SAC from scratch) or psac (PSO plans pre-fill the buffer, then pre-training);
+        /// sets train.algo (a resumed run keeps its own).
+        #[arg(long, value_enum, default_value_t = crate::train::Algo::Dsac)]
+        algo: crate::train::Algo,
+        /// Output directory (sets run.out_dir).
+        #[arg(long, value_name = "DIR")]
+        out: Option<PathBuf>,
+        /// Continue the run in DIR from its last checkpoint (its config.toml, plus any --set).
+        #[arg(long, value_name = "DIR", conflicts_with_all = ["out", "config"])]
+        resume: Option<PathBuf>,
+        /// auto (a real GPU, else the CPU path), cpu (burn flex + CPU env), gpu (burn wgpu +
+        /// env kernels on one device) or software (the same on lavapipe).
+        #[arg(long, value_enum, default_value_t = Device::Auto)]
+        device: Device,
+        /// Force an adapter: gpu, software, or part of its name (else PSAC_ADAPTER).
+        #[arg(long, value_name = "ADAPTER")]
+        adapter: Option<String>,
+        #[command(flatten)]
+        config: ConfigArgs,
+    },
+    /// Evaluate a run's checkpoint with the deterministic policy; writes DIR/eval/.
+    Eval {
+        /// The run directory (holds config.toml and checkpoint.bin).
+        #[arg(long, value_name = "DIR")]
+        checkpoint: PathBuf,
+        /// Episodes (default train.eval_episodes).
+        #[arg(long, value_name = "E")]
+        episodes: Option<usize>,
+        /// Where the outputs go (default DIR/eval).
+        #[arg(long, value_name = "OUT")]
+        out: Option<PathBuf>,
+        /// Print JSON instead of text.
+        #[arg(long)]
+        json: bool,
+    },
+    /// PSO vs D-SAC vs P-SAC over several seeds on the same budget: DIR/report.md,
+    /// DIR/compare.json and figures (an interrupted comparison resumes).
+    Compare {
+        /// Seeds per method (run.seed, run.seed + 1, ...).
+        #[arg(long, default_value_t = 5)]
+        seeds: usize,
+        /// Output directory.
+        #[arg(long, value_name = "DIR", default_value = "runs/compare")]
+        out: PathBuf,
+        /// Also evaluate every final policy on held-out scenarios drawn with this
+        /// scenario.random.seed (for a randomised scenario distribution).
+        #[arg(long, value_name = "SEED")]
+        heldout_seed: Option<u64>,
+        /// auto, cpu, gpu or software (as for `psac train`).
+        #[arg(long, value_enum, default_value_t = Device::Auto)]
+        device: Device,
+        /// Force an adapter (else PSAC_ADAPTER).
+        #[arg(long, value_name = "ADAPTER")]
+        adapter: Option<String>,
+        #[command(flatten)]
+        config: ConfigArgs,
+    },
+    /// Draw a run's learning curves (DIR/metrics.jsonl) to DIR/learning_curves.png.
+    Plot {
+        /// The run directory.
+        dir: PathBuf,
+    },
     /// Measure throughput on this machine and adapter, beside the CPU baseline.
     Bench {
         /// What to measure.
@@ -364,6 +428,66 @@ pub fn run(cli: Cli) -> Result<(), CliError> {
             adapter.as_deref(),
             json,
         ),
+        Command::Train {
+            algo,
+            out,
+            resume,
+            device,
+            adapter,
+            config,
+        } => train(algo, &config, out, resume, device, adapter.as_deref()),
+        Command::Eval {
+            checkpoint,
+            episodes,
+            out,
+            json,
+        } => eval(&checkpoint, episodes, out, json),
+        Command::Compare {
+            seeds,
+            out,
+            heldout_seed,
+            device,
+            adapter,
+            config,
+        } => {
+            if seeds == 0 {
+                return Err(CliError::Invalid("--seeds = 0: must be at least 1".into()));
+            }
+            let cfg = config.load()?;
+            if heldout_seed.is_some()
+                && cfg.scenario.distribution != crate::config::Distribution::Random
+            {
+                return Err(CliError::Invalid(
+                    "--heldout-seed needs scenario.distribution = \"random\" (a fixed scenario has no held-out set)".into(),
+                ));
+            }
+            let devices = pso_backend(device, adapter.as_deref())?;
+            let command = std::env::args().collect::<Vec<_>>().join(" ");
+            let report = crate::compare::compare(&crate::compare::CompareArgs {
+                config: cfg,
+                seeds,
+                out: out.clone(),
+                heldout_seed,
+                pso_backend: &devices,
+                command,
+                log: &|m| eprintln!("{m}"),
+            })
+            .map_err(|e| CliError::Failed(anyhow::anyhow!(e)))?;
+            print!(
+                "{}",
+                std::fs::read_to_string(out.join("report.md"))?
+                    .split("## Config")
+                    .next()
+                    .unwrap_or("")
+            );
+            let _ = report;
+            Ok(())
+        }
+        Command::Plot { dir } => {
+            let png = crate::train::metrics::plot_run(&dir).map_err(CliError::Invalid)?;
+            println!("wrote {}", png.display());
+            Ok(())
+        }
         Command::Bench {
             what: BenchWhat::Env,
             json,
@@ -570,4 +694,166 @@ fn emit(json: bool, report: &impl serde::Serialize, table: String) {
     } else {
         print!("{table}");
     }
+}
+
+impl From<crate::train::TrainError> for CliError {
+    fn from(e: crate::train::TrainError) -> Self {
+        match e {
+            crate::train::TrainError::Invalid(m) => CliError::Invalid(m),
+            other => CliError::Failed(anyhow::anyhow!(other)),
+        }
+    }
+}
+
+/// Loads the config of `psac train`: fresh (`--config`, `--set`, `--out`) or resumed
+/// (`DIR/config.toml` plus `--set`).
+fn train_config(
+    config: &ConfigArgs,
+    out: Option<PathBuf>,
+    resume: Option<&PathBuf>,
+) -> Result<Config, CliError> {
+    let mut args = config.clone();
+    if let Some(dir) = resume {
+        let saved = dir.join("config.toml");
+        if !saved.is_file() {
+            return Err(CliError::Invalid(format!(
+                "--resume {}: no config.toml there (is it a psac train directory?)",
+                dir.display()
+            )));
+        }
+        args.config = Some(saved);
+    }
+    if let Some(dir) = out.as_ref().or(resume) {
+        args.set.push(format!(
+            "run.out_dir={}",
+            toml::Value::String(dir.display().to_string())
+        ));
+    }
+    Ok(args.load()?)
+}
+
+fn train(
+    algo: crate::train::Algo,
+    config: &ConfigArgs,
+    out: Option<PathBuf>,
+    resume: Option<PathBuf>,
+    device: Device,
+    adapter: Option<&str>,
+) -> Result<(), CliError> {
+    use crate::train::{Backend, Trainer};
+    let mut args = config.clone();
+    if resume.is_none() {
+        args.set.push(format!(
+            "train.algo={}",
+            toml::Value::String(match algo {
+                crate::train::Algo::Dsac => "dsac".into(),
+                crate::train::Algo::Psac => "psac".into(),
+            })
+        ));
+    }
+    let config = train_config(&args, out, resume.as_ref())?;
+    let algo = config.train.algo;
+    // One device for PSO, the env kernels and burn (or none: the CPU path).
+    let devices = pso_backend(device, adapter)?;
+    let backend = match &devices {
+        crate::planner::Backend::Gpu(c) => Backend::Gpu(c),
+        crate::planner::Backend::Cpu => Backend::Cpu,
+    };
+    // P-SAC's steps 1–2 (PSO plans → D1 → pre-training) run for a fresh run only.
+    let mut prefill = match (algo, &resume) {
+        (crate::train::Algo::Psac, None) => {
+            eprintln!("P-SAC: planning with PSO ...");
+            let p = crate::psac::Prefill::plan(&config, &devices).map_err(CliError::Invalid)?;
+            eprintln!(
+                "P-SAC: D1 has {} transitions from {} plan(s) ({} rejected); {} random transitions; {} pre-training steps",
+                p.report().dataset, p.report().plans.len(), p.report().rejected_plans, p.report().random, config.psac.pretrain_steps
+            );
+            Some(p)
+        }
+        _ => None,
+    };
+    let mut trainer = Trainer::open(
+        config.clone(),
+        &backend,
+        resume.is_some(),
+        prefill
+            .as_mut()
+            .map(|p| (p.rows(), p as &mut dyn crate::train::PrefillFn)),
+    )?;
+    eprintln!(
+        "training {:?} on {} -> {}",
+        algo,
+        trainer.env.backend(),
+        trainer.dir.display()
+    );
+    let budget = config.run.env_steps as u64;
+    let bar = progress_bar(budget, "train");
+    bar.set_position(trainer.counters.env_steps);
+    let summary = trainer.run(|r| {
+        bar.set_position(r.env_steps);
+        let pct = |x: Option<f64>| x.map_or("-".to_string(), |v| format!("{:.0}%", 100.0 * v));
+        bar.set_message(format!(
+            "epoch {}  AvgEpRet {}  success {}  collision {}  {:.0} steps/s  {:.1} updates/s",
+            r.epoch,
+            r.avg_ep_ret.map_or("-".to_string(), |v| format!("{v:.1}")),
+            pct(r.success_rate),
+            pct(r.collision_rate),
+            r.env_steps_per_s,
+            r.updates_per_s
+        ));
+    });
+    bar.finish_and_clear();
+    let summary = summary?;
+    let c = summary.counters;
+    println!(
+        "trained {} epochs: {} env steps, {} episodes, {} updates in {:.1} s on {}",
+        c.epoch, c.env_steps, c.episodes, c.updates, c.wall_s, summary.backend
+    );
+    if let Some(r) = &summary.last {
+        let f = |x: Option<f64>| x.map_or("-".to_string(), |v| format!("{v:.3}"));
+        println!(
+            "last epoch: AverageEpRet {}  success {}  collision {}  Q loss {}  α {}",
+            f(r.avg_ep_ret),
+            f(r.success_rate),
+            f(r.collision_rate),
+            f(r.q_loss),
+            f(r.alpha)
+        );
+    }
+    println!(
+        "wrote {}/{{config.toml,metrics.csv,metrics.jsonl,checkpoint.bin}}",
+        summary.dir.display()
+    );
+    Ok(())
+}
+
+fn eval(
+    dir: &std::path::Path,
+    episodes: Option<usize>,
+    out: Option<PathBuf>,
+    json: bool,
+) -> Result<(), CliError> {
+    let (config, sac) = crate::train::eval::load_policy(dir)?;
+    let episodes = episodes.unwrap_or(config.train.eval_episodes);
+    if episodes == 0 {
+        return Err(CliError::Invalid(
+            "--episodes = 0: must be at least 1".into(),
+        ));
+    }
+    let report = crate::train::eval::evaluate(&config, &sac, episodes)?;
+    let out = out.unwrap_or_else(|| dir.join("eval"));
+    crate::train::eval::write_eval(&out, &config, &report, "SAC policy")
+        .map_err(|e| CliError::Failed(anyhow::anyhow!(e)))?;
+    let text = format!(
+        "{} episodes: success {:.1}%  collision {:.1}%  mean return {:.2}  path length {:.3} rad  jerk {:.3e}\nwrote {}\n",
+        report.episodes,
+        100.0 * report.success_rate,
+        100.0 * report.collision_rate,
+        report.mean_return,
+        report.mean_path_length,
+        report.mean_jerk,
+        out.display()
+    );
+    emit(json, &report, text);
+    Ok(())
 }

@@ -28,6 +28,10 @@ pub struct Config {
     pub env: EnvConfig,
     /// Soft actor-critic learner.
     pub sac: SacConfig,
+    /// The training loop.
+    pub train: TrainConfig,
+    /// P-SAC's pre-fill and pre-training (SPEC §7).
+    pub psac: PsacConfig,
     /// Seed and output location.
     pub run: RunConfig,
 }
@@ -349,8 +353,14 @@ pub struct SacConfig {
     pub initial_alpha: f64,
     /// Target entropy (−|A| = −6 by default).
     pub target_entropy: f64,
-    /// Replay buffer capacity (transitions).
+    /// Replay buffer capacity (transitions per learner).
     pub buffer_size: usize,
+    /// Lower bound of the actor's log-std (the raw output is squashed into the bounds).
+    pub log_std_min: f64,
+    /// Upper bound of the actor's log-std.
+    pub log_std_max: f64,
+    /// The networks see the observed distances (cm) multiplied by this (angles as they are).
+    pub distance_scale: f64,
 }
 
 impl Default for SacConfig {
@@ -366,6 +376,70 @@ impl Default for SacConfig {
             initial_alpha: 1.0,
             target_entropy: -(JOINTS as f64),
             buffer_size: 1_000_000,
+            log_std_min: -5.0,
+            log_std_max: 2.0,
+            distance_scale: 0.01,
+        }
+    }
+}
+
+/// Which algorithm `psac train` runs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, clap::ValueEnum, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Algo {
+    /// SAC from scratch (the paper's D-SAC baseline).
+    #[default]
+    Dsac,
+    /// PSO-guided SAC (SPEC §7).
+    Psac,
+}
+
+/// `[train]`: the online training loop of `psac train`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct TrainConfig {
+    /// `dsac` or `psac` (`psac train --algo` sets it).
+    pub algo: Algo,
+    /// Env steps (over all instances) of uniform random actions before the first update.
+    pub learning_starts: usize,
+    /// Gradient steps per vector step (the update-to-data ratio, per env.num_envs transitions).
+    pub updates_per_step: usize,
+    /// Write a checkpoint every this many epochs (and always at the end).
+    pub checkpoint_every: usize,
+    /// Evaluation episodes of `psac eval` (deterministic policy).
+    pub eval_episodes: usize,
+}
+
+impl Default for TrainConfig {
+    fn default() -> Self {
+        TrainConfig {
+            algo: Algo::Dsac,
+            learning_starts: 2048,
+            updates_per_step: 1,
+            checkpoint_every: 10,
+            eval_episodes: 10,
+        }
+    }
+}
+
+/// `[psac]`: P-SAC's steps 1–2 (SPEC §7): PSO plans, the dataset D1, pre-training.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PsacConfig {
+    /// Random-action transitions added to D1 in the buffer before pre-training.
+    pub random_transitions: usize,
+    /// Gradient steps on the filled buffer before online learning.
+    pub pretrain_steps: usize,
+    /// Keep D1 in a protected region of the buffer (never overwritten) during online learning.
+    pub keep_dataset: bool,
+}
+
+impl Default for PsacConfig {
+    fn default() -> Self {
+        PsacConfig {
+            random_transitions: 2048,
+            pretrain_steps: 1000,
+            keep_dataset: true,
         }
     }
 }
@@ -378,6 +452,10 @@ pub struct RunConfig {
     pub seed: u64,
     /// Directory that receives the run's outputs and its resolved config.
     pub out_dir: PathBuf,
+    /// Training budget: env steps over all instances.
+    pub env_steps: usize,
+    /// Env steps per epoch (one metrics row each; the last epoch may be shorter).
+    pub epoch_env_steps: usize,
 }
 
 impl Default for RunConfig {
@@ -385,6 +463,8 @@ impl Default for RunConfig {
         RunConfig {
             seed: 0,
             out_dir: PathBuf::from("runs/default"),
+            env_steps: 640_000,
+            epoch_env_steps: 6_400,
         }
     }
 }
@@ -709,9 +789,27 @@ impl Config {
             );
         }
 
+        if !(a.log_std_min.is_finite()
+            && a.log_std_max.is_finite()
+            && a.log_std_min < a.log_std_max)
+        {
+            v.fail(
+                "sac.log_std_min",
+                a.log_std_min,
+                format!("finite and less than sac.log_std_max = {}", a.log_std_max),
+            );
+        }
+        v.positive("sac.distance_scale", a.distance_scale);
+
+        let t = &self.train;
+        v.at_least("train.checkpoint_every", t.checkpoint_every, 1);
+        v.at_least("train.eval_episodes", t.eval_episodes, 1);
+
         if self.run.out_dir.as_os_str().is_empty() {
             v.fail("run.out_dir", "\"\"", "a directory path");
         }
+        v.at_least("run.env_steps", self.run.env_steps, 1);
+        v.at_least("run.epoch_env_steps", self.run.epoch_env_steps, 1);
     }
 
     /// The start and goal must be collision-free: a planner must never "solve" a scenario whose

@@ -7,10 +7,13 @@
 //! - [`jsonl`]: the `psac model` JSON-lines interface.
 //! - [`gpu`]: the device context (adapter choice, read-back, shader assembly).
 //! - [`kernels`]: host side of the WGSL kernels in `shaders/`.
+//! - [`sac`]: soft actor-critic for K members at once, on burn (no wgpu types).
+//! - [`train`]: the training loop, checkpoints, metrics and evaluation.
 //! - [`cli`]: the command-line front end.
 
 pub mod bench;
 pub mod cli;
+pub mod compare;
 pub mod config;
 pub mod cpu;
 pub mod env;
@@ -20,9 +23,12 @@ pub mod kernels;
 pub mod model;
 pub mod planner;
 pub mod plot;
+pub mod psac;
 pub mod pso;
 pub mod rng;
 pub mod rollout;
+pub mod sac;
 pub mod scenario;
+pub mod train;
 
 pub use config::{Config, ConfigError};

@@ -77,6 +77,7 @@ pub struct PsoReport {
 }
 
 /// Where the swarms run.
+#[allow(clippy::large_enum_variant)] // one per process; moved, never copied in bulk
 pub enum Backend {
     /// rayon over the float32 model.
     Cpu,

@@ -57,6 +57,17 @@ fn range(values: impl Iterator<Item = f64>) -> (f64, f64) {
 
 /// Joint angles against time: `q[k]` at `t[k]`, one curve per joint.
 pub fn joints_png(path: &Path, title: &str, t: &[f64], q: &[[f64; JOINTS]]) -> Result<(), String> {
+    joints_png_over(path, title, "t (s)", t, q)
+}
+
+/// Joint angles against any abscissa (`x_desc` names it).
+pub fn joints_png_over(
+    path: &Path,
+    title: &str,
+    x_desc: &str,
+    t: &[f64],
+    q: &[[f64; JOINTS]],
+) -> Result<(), String> {
     ensure_font()?;
     let root = BitMapBackend::new(path, (900, 560)).into_drawing_area();
     root.fill(&WHITE).map_err(err)?;
@@ -71,7 +82,7 @@ pub fn joints_png(path: &Path, title: &str, t: &[f64], q: &[[f64; JOINTS]]) -> R
         .map_err(err)?;
     chart
         .configure_mesh()
-        .x_desc("t (s)")
+        .x_desc(x_desc)
         .y_desc("joint angle (rad)")
         .draw()
         .map_err(err)?;
@@ -193,6 +204,113 @@ pub fn motion_png(
         chart
             .draw_series(LineSeries::new(clip(w.from, w.to), BLACK.stroke_width(4)))
             .map_err(err)?;
+    }
+    root.present().map_err(err)
+}
+
+/// One curve of a panel: points, and optionally a band (x, low, high) drawn under it.
+#[derive(Debug, Clone, Default)]
+pub struct Series {
+    /// Legend label.
+    pub label: String,
+    /// (x, y) points in order of x.
+    pub points: Vec<(f64, f64)>,
+    /// (x, low, high): a shaded interval (a confidence band).
+    pub band: Vec<(f64, f64, f64)>,
+}
+
+/// One panel of a figure.
+#[derive(Debug, Clone, Default)]
+pub struct Panel {
+    /// Caption.
+    pub title: String,
+    /// Abscissa label.
+    pub x_desc: String,
+    /// Ordinate label.
+    pub y_desc: String,
+    /// Curves.
+    pub series: Vec<Series>,
+}
+
+/// Panels on a grid of `cols` columns, one PNG. Panels without data say so.
+pub fn panels_png(path: &Path, title: &str, panels: &[Panel], cols: usize) -> Result<(), String> {
+    ensure_font()?;
+    let rows = panels.len().div_ceil(cols.max(1));
+    let root =
+        BitMapBackend::new(path, (640 * cols as u32, 420 * rows as u32 + 40)).into_drawing_area();
+    root.fill(&WHITE).map_err(err)?;
+    let root = root.titled(title, ("sans-serif", 26)).map_err(err)?;
+    let areas = root.split_evenly((rows, cols));
+    for (panel, area) in panels.iter().zip(areas.iter()) {
+        let finite = |v: f64| v.is_finite();
+        let xs = panel
+            .series
+            .iter()
+            .flat_map(|s| {
+                s.points
+                    .iter()
+                    .map(|p| p.0)
+                    .chain(s.band.iter().map(|b| b.0))
+            })
+            .filter(|&v| finite(v));
+        let ys = panel.series.iter().flat_map(|s| {
+            s.points
+                .iter()
+                .map(|p| p.1)
+                .chain(s.band.iter().flat_map(|b| [b.1, b.2]))
+        });
+        let xs: Vec<f64> = xs.collect();
+        let ys: Vec<f64> = ys.filter(|&v| finite(v)).collect();
+        if xs.is_empty() || ys.is_empty() {
+            area.draw(&Text::new(
+                format!("{}: no data", panel.title),
+                (20, 20),
+                ("sans-serif", 18),
+            ))
+            .map_err(err)?;
+            continue;
+        }
+        let (x0, x1) = range(xs.into_iter());
+        let (y0, y1) = range(ys.into_iter());
+        let mut chart = ChartBuilder::on(area)
+            .caption(&panel.title, ("sans-serif", 20))
+            .margin(10)
+            .x_label_area_size(36)
+            .y_label_area_size(64)
+            .build_cartesian_2d(x0..x1, y0..y1)
+            .map_err(err)?;
+        chart
+            .configure_mesh()
+            .x_desc(panel.x_desc.as_str())
+            .y_desc(panel.y_desc.as_str())
+            .draw()
+            .map_err(err)?;
+        for (i, s) in panel.series.iter().enumerate() {
+            let color = Palette99::pick(i).to_rgba();
+            if !s.band.is_empty() {
+                let mut poly: Vec<(f64, f64)> = s.band.iter().map(|b| (b.0, b.2)).collect();
+                poly.extend(s.band.iter().rev().map(|b| (b.0, b.1)));
+                chart
+                    .draw_series(std::iter::once(Polygon::new(poly, color.mix(0.2).filled())))
+                    .map_err(err)?;
+            }
+            let pts: Vec<(f64, f64)> = s.points.iter().copied().filter(|p| finite(p.1)).collect();
+            chart
+                .draw_series(LineSeries::new(pts, color.stroke_width(2)))
+                .map_err(err)?
+                .label(s.label.clone())
+                .legend(move |(x, y)| {
+                    PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2))
+                });
+        }
+        if panel.series.iter().any(|s| !s.label.is_empty()) {
+            chart
+                .configure_series_labels()
+                .background_style(WHITE.mix(0.8))
+                .border_style(BLACK)
+                .draw()
+                .map_err(err)?;
+        }
     }
     root.present().map_err(err)
 }

@@ -114,6 +114,8 @@ pub struct GpuContext {
     pub queue: wgpu::Queue,
     /// The adapter's description.
     pub summary: AdapterSummary,
+    /// burn's device on this same wgpu device, registered on first use.
+    burn: std::sync::OnceLock<Result<burn::tensor::Device, String>>,
 }
 
 fn type_rank(t: wgpu::DeviceType) -> u32 {
@@ -207,7 +209,31 @@ impl GpuContext {
             device,
             queue,
             summary,
+            burn: std::sync::OnceLock::new(),
         })
+    }
+
+    /// burn's wgpu backend on this context's device and queue (no second device): registered
+    /// once, the same burn device after that. Tensors on it can be read and written by the
+    /// psac kernels through device-side copies.
+    pub fn burn_device(&self) -> Result<burn::tensor::Device, String> {
+        self.burn
+            .get_or_init(|| {
+                let setup = burn::tensor::wgpu::WgpuSetup {
+                    instance: self.instance.clone(),
+                    adapter: self.adapter.clone(),
+                    device: self.device.clone(),
+                    queue: self.queue.clone(),
+                    backend: self.adapter.get_info().backend,
+                };
+                burn::tensor::Device::wgpu_options()
+                    .setup(setup)
+                    .init()
+                    .map_err(|e| {
+                        format!("burn could not use the wgpu device {}: {e}", self.summary)
+                    })
+            })
+            .clone()
     }
 
     /// Blocks until `submission` has finished on the device.

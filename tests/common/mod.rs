@@ -57,3 +57,12 @@ pub fn seed() -> u64 {
     eprintln!("PSAC_TEST_SEED={s}");
     s
 }
+
+/// A ChaCha generator from [`seed`], salted per test.
+pub fn seeded(test: &str) -> rand_chacha::ChaCha8Rng {
+    use rand::SeedableRng;
+    let salt = test.bytes().fold(0xcbf2_9ce4_8422_2325u64, |h, b| {
+        (h ^ b as u64).wrapping_mul(0x100_0000_01b3)
+    });
+    rand_chacha::ChaCha8Rng::seed_from_u64(seed() ^ salt)
+}

@@ -1,0 +1,175 @@
+//! The learner on the device: burn on psac's own wgpu device, tensors and kernel buffers
+//! exchanged by device-side copies, the device env as the learner sees it against the CPU
+//! twin, and a few updates of the whole training loop on the adapter (lavapipe in CI).
+
+use burn::tensor::{Tensor, TensorData};
+use kernels_tests::{assert_no_mismatch, close, ctx, rng};
+use psac::config::Config;
+use psac::env::{cpu::CpuEnv, EnvSetup, OBS};
+use psac::model::JOINTS;
+use psac::train::device_env::{wgpu_view, DeviceEnv};
+use psac::train::tensor_env::{rows_tensor, tensor_rows, HostEnv, TensorEnv};
+use rand::Rng;
+
+#[test]
+fn burn_runs_on_the_psac_device() {
+    let device = ctx().burn_device().expect("burn initialises on GpuContext");
+    let a = Tensor::<2>::from_data(
+        TensorData::new(vec![1.0f32, 2.0, 3.0, 4.0, 5.0, 6.0], [2, 3]),
+        &device,
+    );
+    let b = Tensor::<2>::from_data(
+        TensorData::new(vec![1.0f32, 0.0, -1.0, 2.0, 0.5, 1.0], [3, 2]),
+        &device,
+    );
+    let c: Vec<f32> = a.matmul(b).into_data().try_into_vec().unwrap();
+    // [[1,2,3],[4,5,6]] · [[1,0],[-1,2],[0.5,1]]
+    assert_eq!(c, vec![0.5, 7.0, 2.0, 16.0]);
+    // The same device again, not a second registration.
+    assert!(ctx().burn_device().is_ok());
+}
+
+#[test]
+fn tensor_buffers_round_trip_through_device_copies() {
+    let c = ctx();
+    let device = c.burn_device().unwrap();
+    let mut r = rng(71);
+    for n in [1usize, 16, 1000, 40_001] {
+        let host: Vec<f32> = (0..n * 3).map(|_| r.random_range(-5.0..5.0)).collect();
+        let t = Tensor::<2>::from_data(TensorData::new(host.clone(), [n, 3]), &device);
+        // Tensor → psac buffer (poisoned first).
+        let dst = c.poisoned_output("copy target", n * 3);
+        let v = wgpu_view(&t).expect("a wgpu tensor");
+        let mut enc = c.device.create_command_encoder(&Default::default());
+        enc.copy_buffer_to_buffer(&v.buffer, v.offset, &dst, 0, v.size);
+        c.queue.submit([enc.finish()]);
+        drop(v);
+        let back: Vec<f32> = c.read_back(&dst, (n * 12) as u64);
+        assert_eq!(back, host, "n = {n}: tensor → buffer");
+        // psac buffer → a fresh tensor (poisoned first, so an unwritten element shows).
+        let src = c.storage_from("copy source", &host);
+        let fresh = Tensor::<2>::full([n, 3], f32::NAN, &device);
+        let v = wgpu_view(&fresh).unwrap();
+        let mut enc = c.device.create_command_encoder(&Default::default());
+        enc.copy_buffer_to_buffer(&src, 0, &v.buffer, v.offset, v.size);
+        c.queue.submit([enc.finish()]);
+        drop(v);
+        let got: Vec<f32> = fresh.into_data().try_into_vec().unwrap();
+        assert_eq!(got, host, "n = {n}: buffer → tensor");
+    }
+}
+
+#[test]
+fn device_env_matches_the_cpu_twin_through_tensors() {
+    let c = ctx();
+    let device = c.burn_device().unwrap();
+    let flex = burn::tensor::Device::flex();
+    let config = Config::load(None, &["env.max_episode_steps=7".into()]).unwrap();
+    let n = 300;
+    let setup = EnvSetup::from_config(&config, n).unwrap();
+    let mut gpu = DeviceEnv::new(c, setup.clone(), &device).unwrap();
+    let mut cpu = HostEnv::new(CpuEnv::new(setup), &flex);
+    let mut r = rng(72);
+    let mut bad = Vec::new();
+    let obs0: Vec<[f32; OBS]> = tensor_rows(gpu.observations());
+    let want0: Vec<[f32; OBS]> = tensor_rows(cpu.observations());
+    assert_eq!(obs0.len(), n);
+    for i in 0..n {
+        for j in 0..OBS {
+            if !close(obs0[i][j], want0[i][j] as f64, 1e-4, 1e-5) {
+                bad.push(("obs0", i, j, obs0[i][j], want0[i][j]));
+            }
+        }
+    }
+    for step in 0..16 {
+        let a: Vec<[f32; JOINTS]> = (0..n)
+            .map(|_| std::array::from_fn(|_| r.random_range(-1.2..1.2)))
+            .collect();
+        let g = gpu.step(rows_tensor(&a, &device));
+        let w = cpu.step(rows_tensor(&a, &flex));
+        let cols = |t: Tensor<2>| -> Vec<f32> { t.into_data().try_into_vec().unwrap() };
+        for (name, gt, wt, tol) in [
+            ("next_obs", g.next_obs, w.next_obs, 2e-3),
+            ("obs", g.obs, w.obs, 2e-3),
+            ("reward", g.reward, w.reward, 2e-2),
+            ("terminated", g.terminated, w.terminated, 0.0),
+        ] {
+            let (gv, wv) = (cols(gt), cols(wt));
+            assert_eq!(gv.len(), wv.len());
+            for (k, (x, y)) in gv.iter().zip(&wv).enumerate() {
+                if !close(*x, *y as f64, tol, 1e-4) {
+                    bad.push((name, step, k, *x, *y));
+                }
+            }
+        }
+    }
+    assert_no_mismatch(&bad);
+    // Episode statistics summed on the device = those counted on the host.
+    let gs = gpu.take_episode_stats(3);
+    let cs = cpu.take_episode_stats(3);
+    for (g, w) in gs.iter().zip(&cs) {
+        assert_eq!(
+            (
+                g.episodes,
+                g.success,
+                g.collision,
+                g.out_of_range,
+                g.timeout
+            ),
+            (
+                w.episodes,
+                w.success,
+                w.collision,
+                w.out_of_range,
+                w.timeout
+            )
+        );
+        assert!(g.episodes > 0);
+        assert!(
+            (g.return_sum - w.return_sum).abs() <= 1e-2 * (1.0 + w.return_sum.abs()),
+            "{} vs {}",
+            g.return_sum,
+            w.return_sum
+        );
+    }
+}
+
+#[test]
+fn the_training_loop_runs_on_the_adapter() {
+    use psac::train::{Backend, Trainer};
+    let c = ctx();
+    let dir = std::env::temp_dir().join(format!("psac-device-train-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let set: Vec<String> = [
+        "env.num_envs=16",
+        "sac.hidden=[32,32]",
+        "sac.batch_size=64",
+        "run.epoch_env_steps=160",
+        "run.env_steps=320",
+        "train.learning_starts=160",
+        "train.checkpoint_every=1",
+    ]
+    .iter()
+    .map(|s| s.to_string())
+    .chain([format!("run.out_dir={:?}", dir.display().to_string())])
+    .collect();
+    let config = Config::load(None, &set).unwrap();
+    let mut t = Trainer::open(config, &Backend::Gpu(c), false, None).unwrap();
+    let mut seen = Vec::new();
+    let summary = t.run(|r| seen.push(r.clone())).unwrap();
+    assert_eq!(seen.len(), 2);
+    assert_eq!(summary.counters.env_steps, 320);
+    // Ten vector steps after learning_starts, one update each.
+    assert_eq!(summary.counters.updates, 10);
+    let last = &seen[1];
+    for (name, v) in [
+        ("q_loss", last.q_loss),
+        ("pi_loss", last.pi_loss),
+        ("alpha", last.alpha),
+        ("entropy", last.entropy),
+    ] {
+        assert!(v.is_some_and(f64::is_finite), "{name} = {v:?}");
+    }
+    assert!(dir.join("checkpoint.bin").is_file());
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -1,0 +1,567 @@
+//! `psac compare`: PSO, D-SAC and P-SAC on the same scenarios, budget, networks and seeds;
+//! `DIR/report.md`, `DIR/compare.json` and the figures.
+//!
+//! Per seed s (run.seed = base + s): PSO plans (its trajectory is the plan's waypoints replayed
+//! in the env), D-SAC trains in `DIR/dsac/seed-s`, P-SAC in `DIR/psac/seed-s`, and both final
+//! policies are evaluated deterministically. Finished runs are reused and unfinished ones resumed,
+//! so an interrupted comparison continues where it stopped.
+
+use crate::config::{Algo, Config};
+use crate::planner::Backend as PsoBackend;
+use crate::train::eval::{evaluate, path_metrics, write_eval, EvalReport};
+use crate::train::metrics::{read_rows, EpochRow};
+use crate::train::{Backend, Trainer};
+use serde::Serialize;
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+/// One method's row of the table.
+#[derive(Debug, Clone, Serialize)]
+pub struct MethodRow {
+    /// pso, dsac or psac.
+    pub method: String,
+    /// Final AverageEpRet: mean over the last (up to 100) epochs, then over seeds.
+    pub final_avg_ep_ret: f64,
+    /// Half-width of its 95% confidence interval over seeds (Student t).
+    pub ci95: f64,
+    /// Env steps to the first epoch with a success, mean over the seeds that got there.
+    pub steps_to_first_success: Option<f64>,
+    /// Seeds that got there.
+    pub seeds_with_success: usize,
+    /// Env steps to the first epoch with ≥ 90% success, mean over the seeds that got there.
+    pub steps_to_90pct_success: Option<f64>,
+    /// Seeds that got there.
+    pub seeds_at_90pct: usize,
+    /// Success rate of the evaluated (deterministic) trajectories, mean over seeds.
+    pub final_success_rate: f64,
+    /// Collision rate of the evaluated trajectories, mean over seeds.
+    pub final_collision_rate: f64,
+    /// Training success rate of the last epoch, mean over seeds (null for PSO).
+    pub train_success_rate_last_epoch: Option<f64>,
+    /// Path length of the evaluated trajectories (rad), mean over seeds.
+    pub path_length: f64,
+    /// Jerk of the evaluated trajectories, mean over seeds.
+    pub jerk: f64,
+    /// Wall time per seed (s), mean.
+    pub wall_s: f64,
+    /// Held-out scenarios (another scenario seed): success rate, when asked for.
+    pub heldout_success_rate: Option<f64>,
+    /// Held-out collision rate.
+    pub heldout_collision_rate: Option<f64>,
+}
+
+/// `compare.json`.
+#[derive(Debug, Clone, Serialize)]
+pub struct CompareReport {
+    /// The command line that produced it.
+    pub command: String,
+    /// Seeds per method.
+    pub seeds: usize,
+    /// Env steps per training run.
+    pub env_steps: usize,
+    /// One row per method.
+    pub methods: Vec<MethodRow>,
+}
+
+/// Mean and 95% CI half-width (Student t, n − 1 degrees of freedom) of `v`.
+pub fn mean_ci95(v: &[f64]) -> (f64, f64) {
+    let n = v.len();
+    if n == 0 {
+        return (f64::NAN, f64::NAN);
+    }
+    let mean = v.iter().sum::<f64>() / n as f64;
+    if n == 1 {
+        return (mean, f64::NAN);
+    }
+    let var = v.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1) as f64;
+    // Two-sided 97.5% quantiles of Student's t for 1..30 degrees of freedom, then the normal.
+    const T: [f64; 30] = [
+        12.706, 4.303, 3.182, 2.776, 2.571, 2.447, 2.365, 2.306, 2.262, 2.228, 2.201, 2.179, 2.160,
+        2.145, 2.131, 2.120, 2.110, 2.101, 2.093, 2.086, 2.080, 2.074, 2.069, 2.064, 2.060, 2.056,
+        2.052, 2.048, 2.045, 2.042,
+    ];
+    let t = T.get(n - 2).copied().unwrap_or(1.96);
+    (mean, t * (var / n as f64).sqrt())
+}
+
+/// Final AverageEpRet of one run: the mean over its last (up to 100) epochs that had episodes.
+pub fn final_avg_ep_ret(rows: &[EpochRow]) -> f64 {
+    let v: Vec<f64> = rows.iter().filter_map(|r| r.avg_ep_ret).collect();
+    let tail = &v[v.len().saturating_sub(100)..];
+    tail.iter().sum::<f64>() / tail.len().max(1) as f64
+}
+
+/// Env steps at the end of the first epoch whose success rate reaches `level` (> 0 for "any").
+pub fn steps_to(rows: &[EpochRow], level: f64) -> Option<u64> {
+    rows.iter()
+        .find(|r| {
+            r.success_rate
+                .is_some_and(|s| if level <= 0.0 { s > 0.0 } else { s >= level })
+        })
+        .map(|r| r.env_steps)
+}
+
+struct SeedResult {
+    rows: Vec<EpochRow>,
+    eval: EvalReport,
+    heldout: Option<EvalReport>,
+    wall_s: f64,
+}
+
+fn mean(v: impl Iterator<Item = f64>) -> f64 {
+    let v: Vec<f64> = v.collect();
+    v.iter().sum::<f64>() / v.len().max(1) as f64
+}
+
+fn opt_mean(v: Vec<Option<u64>>) -> (Option<f64>, usize) {
+    let got: Vec<f64> = v.into_iter().flatten().map(|x| x as f64).collect();
+    let n = got.len();
+    ((n > 0).then(|| mean(got.into_iter())), n)
+}
+
+fn row_for(method: &str, seeds: &[SeedResult]) -> MethodRow {
+    let finals: Vec<f64> = seeds.iter().map(|s| final_avg_ep_ret(&s.rows)).collect();
+    let (m, ci) = mean_ci95(&finals);
+    let (first, n_first) = opt_mean(seeds.iter().map(|s| steps_to(&s.rows, 0.0)).collect());
+    let (ninety, n_ninety) = opt_mean(seeds.iter().map(|s| steps_to(&s.rows, 0.9)).collect());
+    let last_train: Vec<f64> = seeds
+        .iter()
+        .filter_map(|s| s.rows.iter().rev().find_map(|r| r.success_rate))
+        .collect();
+    MethodRow {
+        method: method.into(),
+        final_avg_ep_ret: m,
+        ci95: ci,
+        steps_to_first_success: first,
+        seeds_with_success: n_first,
+        steps_to_90pct_success: ninety,
+        seeds_at_90pct: n_ninety,
+        final_success_rate: mean(seeds.iter().map(|s| s.eval.success_rate)),
+        final_collision_rate: mean(seeds.iter().map(|s| s.eval.collision_rate)),
+        train_success_rate_last_epoch: (!last_train.is_empty())
+            .then(|| mean(last_train.into_iter())),
+        path_length: mean(seeds.iter().map(|s| s.eval.mean_path_length)),
+        jerk: mean(seeds.iter().map(|s| s.eval.mean_jerk)),
+        wall_s: mean(seeds.iter().map(|s| s.wall_s)),
+        heldout_success_rate: seeds
+            .iter()
+            .map(|s| s.heldout.as_ref().map(|h| h.success_rate))
+            .collect::<Option<Vec<f64>>>()
+            .map(|v| mean(v.into_iter())),
+        heldout_collision_rate: seeds
+            .iter()
+            .map(|s| s.heldout.as_ref().map(|h| h.collision_rate))
+            .collect::<Option<Vec<f64>>>()
+            .map(|v| mean(v.into_iter())),
+    }
+}
+
+/// What `psac compare` was asked.
+pub struct CompareArgs<'a> {
+    /// The base config (run.seed is the first seed).
+    pub config: Config,
+    /// Seeds per method.
+    pub seeds: usize,
+    /// Output directory.
+    pub out: PathBuf,
+    /// Scenario seed of a held-out evaluation set (randomised scenarios), if any.
+    pub heldout_seed: Option<u64>,
+    /// Where PSO runs (and its device, shared with training).
+    pub pso_backend: &'a PsoBackend,
+    /// The command line, for the report.
+    pub command: String,
+    /// Progress messages.
+    pub log: &'a dyn Fn(&str),
+}
+
+fn seed_config(base: &Config, dir: &Path, seed: u64, algo: Algo) -> Config {
+    let mut c = base.clone();
+    c.run.seed = seed;
+    c.run.out_dir = dir.to_path_buf();
+    c.train.algo = algo;
+    c
+}
+
+fn is_finished(dir: &Path, budget: usize) -> bool {
+    read_rows(dir).is_ok_and(|rows| rows.last().is_some_and(|r| r.env_steps as usize >= budget))
+        && dir.join("checkpoint.bin").is_file()
+}
+
+fn heldout_config(config: &Config, seed: u64) -> Config {
+    let mut c = config.clone();
+    c.scenario.random.seed = seed;
+    c
+}
+
+/// Runs the comparison and writes its outputs; returns the report.
+pub fn compare(a: &CompareArgs) -> Result<CompareReport, String> {
+    let budget = a.config.run.env_steps;
+    std::fs::create_dir_all(&a.out).map_err(|e| format!("{}: {e}", a.out.display()))?;
+    std::fs::write(a.out.join("config.toml"), a.config.to_toml()).map_err(|e| e.to_string())?;
+    let backend = match a.pso_backend {
+        PsoBackend::Gpu(c) => Backend::Gpu(c),
+        PsoBackend::Cpu => Backend::Cpu,
+    };
+    let base_seed = a.config.run.seed;
+    let mut pso_results = Vec::new();
+    let mut results: Vec<(Algo, Vec<SeedResult>)> =
+        vec![(Algo::Dsac, Vec::new()), (Algo::Psac, Vec::new())];
+    for s in 0..a.seeds as u64 {
+        let seed = base_seed + s;
+        for (algo, list) in results.iter_mut() {
+            let name = match algo {
+                Algo::Dsac => "dsac",
+                Algo::Psac => "psac",
+            };
+            let dir = a.out.join(name).join(format!("seed-{s}"));
+            let config = seed_config(&a.config, &dir, seed, *algo);
+            if !is_finished(&dir, budget) {
+                let resume = dir.join("checkpoint.bin").is_file();
+                (a.log)(&format!(
+                    "{name} seed {seed}: {} ...",
+                    if resume { "resuming" } else { "training" }
+                ));
+                let mut prefill = match (algo, resume) {
+                    (Algo::Psac, false) => {
+                        Some(crate::psac::Prefill::plan(&config, a.pso_backend)?)
+                    }
+                    _ => None,
+                };
+                if !resume {
+                    let _ = std::fs::remove_dir_all(&dir);
+                }
+                let mut t = Trainer::open(
+                    config.clone(),
+                    &backend,
+                    resume,
+                    prefill
+                        .as_mut()
+                        .map(|p| (p.rows(), p as &mut dyn crate::train::PrefillFn)),
+                )
+                .map_err(|e| e.to_string())?;
+                t.run(|_| {}).map_err(|e| e.to_string())?;
+            }
+            let rows = read_rows(&dir)?;
+            let (_, sac) = crate::train::eval::load_policy(&dir).map_err(|e| e.to_string())?;
+            let eval =
+                evaluate(&config, &sac, config.train.eval_episodes).map_err(|e| e.to_string())?;
+            write_eval(
+                &dir.join("eval"),
+                &config,
+                &eval,
+                &format!("{name} seed {seed}"),
+            )?;
+            let heldout = match a.heldout_seed {
+                Some(h) => Some(
+                    evaluate(
+                        &heldout_config(&config, h),
+                        &sac,
+                        config.train.eval_episodes,
+                    )
+                    .map_err(|e| e.to_string())?,
+                ),
+                None => None,
+            };
+            let wall_s = rows.last().map_or(0.0, |r| r.wall_s);
+            list.push(SeedResult {
+                rows,
+                eval,
+                heldout,
+                wall_s,
+            });
+        }
+        // PSO alone: its plan replayed in the env (the dataset D1's episode).
+        (a.log)(&format!("pso seed {seed} ..."));
+        let mut config = a.config.clone();
+        config.run.seed = seed;
+        let t0 = std::time::Instant::now();
+        let report = crate::planner::plan(&config, a.pso_backend, |_| {})?;
+        let batch = crate::scenario::scenarios(&config)?;
+        let mut per = Vec::new();
+        let mut paths = Vec::new();
+        for (p, sc) in report
+            .plans
+            .iter()
+            .zip(&batch.list)
+            .take(config.train.eval_episodes)
+        {
+            let w = crate::planner::waypoints(
+                &config.fitness_params_for(sc),
+                &p.x,
+                config.env.step_size,
+            );
+            let (t, kind) = crate::psac::plan_transitions(&config, p.scenario, &w)?;
+            let (len, jerk) = path_metrics(&w[..t.len() + 1]);
+            per.push(crate::train::eval::EvalEpisode {
+                instance: p.scenario,
+                outcome: crate::train::eval::outcome(kind).into(),
+                ret: t.reward.iter().map(|&r| r as f64).sum(),
+                steps: t.len(),
+                path_length: len,
+                jerk,
+            });
+            paths.push(w[..t.len() + 1].to_vec());
+        }
+        let eval = EvalReport::from_episodes(per, paths.swap_remove(0));
+        let wall_s = t0.elapsed().as_secs_f64();
+        let pso_dir = a.out.join("pso").join(format!("seed-{s}"));
+        write_eval(&pso_dir, &config, &eval, &format!("pso seed {seed}"))?;
+        // PSO does not learn: its "epochs" are the one replayed episode.
+        let row = EpochRow {
+            epoch: 1,
+            member: 0,
+            env_steps: 0,
+            updates: 0,
+            episodes: eval.episodes as u64,
+            success_rate: Some(eval.success_rate),
+            collision_rate: Some(eval.collision_rate),
+            out_of_range_rate: None,
+            timeout_rate: None,
+            avg_ep_ret: Some(eval.mean_return),
+            q_loss: None,
+            pi_loss: None,
+            alpha: None,
+            entropy: None,
+            updates_per_s: 0.0,
+            env_steps_per_s: 0.0,
+            wall_s,
+        };
+        pso_results.push(SeedResult {
+            rows: vec![row],
+            eval,
+            heldout: None,
+            wall_s,
+        });
+    }
+    let mut methods = vec![row_for("pso", &pso_results)];
+    methods[0].train_success_rate_last_epoch = None;
+    for (algo, list) in &results {
+        methods.push(row_for(
+            if *algo == Algo::Dsac { "dsac" } else { "psac" },
+            list,
+        ));
+    }
+    let report = CompareReport {
+        command: a.command.clone(),
+        seeds: a.seeds,
+        env_steps: budget,
+        methods,
+    };
+    let json = serde_json::to_string_pretty(&report).expect("plain data");
+    std::fs::write(a.out.join("compare.json"), json + "\n").map_err(|e| e.to_string())?;
+    figures(a, &results, &pso_results)?;
+    let md = markdown(a, &report);
+    std::fs::write(a.out.join("report.md"), md).map_err(|e| e.to_string())?;
+    Ok(report)
+}
+
+/// Mean ± CI band of a per-epoch quantity over seeds (epochs aligned by index).
+fn band(seeds: &[SeedResult], f: fn(&EpochRow) -> Option<f64>, label: &str) -> crate::plot::Series {
+    let epochs = seeds.iter().map(|s| s.rows.len()).min().unwrap_or(0);
+    let mut s = crate::plot::Series {
+        label: label.into(),
+        ..Default::default()
+    };
+    for e in 0..epochs {
+        let v: Vec<f64> = seeds.iter().filter_map(|r| f(&r.rows[e])).collect();
+        if v.is_empty() {
+            continue;
+        }
+        let x = seeds[0].rows[e].env_steps as f64;
+        let (m, ci) = mean_ci95(&v);
+        s.points.push((x, m));
+        if ci.is_finite() {
+            s.band.push((x, m - ci, m + ci));
+        }
+    }
+    s
+}
+
+fn figures(
+    a: &CompareArgs,
+    results: &[(Algo, Vec<SeedResult>)],
+    pso: &[SeedResult],
+) -> Result<(), String> {
+    use crate::plot::{panels_png, Panel};
+    let label = |algo: &Algo| {
+        if *algo == Algo::Dsac {
+            "D-SAC"
+        } else {
+            "P-SAC"
+        }
+    };
+    let panel = |title: &str, y: &str, f: fn(&EpochRow) -> Option<f64>| Panel {
+        title: title.into(),
+        x_desc: "env steps".into(),
+        y_desc: y.into(),
+        series: results
+            .iter()
+            .map(|(algo, s)| band(s, f, label(algo)))
+            .collect(),
+    };
+    panels_png(
+        &a.out.join("learning_curves.png"),
+        &format!("Learning curves, mean ± 95% CI over {} seeds", a.seeds),
+        &[
+            panel("AverageEpRet", "mean episode return", |r| r.avg_ep_ret),
+            panel("Success rate (training episodes)", "fraction", |r| {
+                r.success_rate
+            }),
+            panel("Collision rate (training episodes)", "fraction", |r| {
+                r.collision_rate
+            }),
+        ],
+        3,
+    )?;
+    // Joint curves of each method's evaluated trajectory (seed 0), as the paper's Fig. 9.
+    let joint_panel = |name: &str, e: &EvalReport| Panel {
+        title: format!("{name}: joint angles, seed 0 ({} steps)", e.path0.len() - 1),
+        x_desc: "env step".into(),
+        y_desc: "rad".into(),
+        series: (0..crate::model::JOINTS)
+            .map(|j| crate::plot::Series {
+                label: format!("q{}", j + 1),
+                points: e
+                    .path0
+                    .iter()
+                    .enumerate()
+                    .map(|(k, q)| (k as f64, q[j]))
+                    .collect(),
+                band: Vec::new(),
+            })
+            .collect(),
+    };
+    let mut panels = vec![joint_panel("PSO", &pso[0].eval)];
+    for (algo, s) in results {
+        panels.push(joint_panel(label(algo), &s[0].eval));
+    }
+    panels_png(
+        &a.out.join("joints.png"),
+        "Evaluated trajectories (Fig. 9)",
+        &panels,
+        3,
+    )
+}
+
+fn fmt_opt(x: Option<f64>, n: usize, of: usize) -> String {
+    match x {
+        Some(v) => format!("{v:.0} ({n}/{of})"),
+        None => format!("never (0/{of})"),
+    }
+}
+
+fn markdown(a: &CompareArgs, r: &CompareReport) -> String {
+    let mut s = String::new();
+    let _ = writeln!(s, "# PSO vs D-SAC vs P-SAC\n");
+    let _ = writeln!(
+        s,
+        "{} seeds per method (run.seed = {}..{}), {} env steps per training run, {} env instances, \
+         the same networks and hyperparameters for D-SAC and P-SAC. Produced by:\n\n```\n{}\n```\n",
+        r.seeds,
+        a.config.run.seed,
+        a.config.run.seed + r.seeds as u64 - 1,
+        r.env_steps,
+        a.config.env.num_envs,
+        r.command
+    );
+    let _ = writeln!(
+        s,
+        "| method | final AverageEpRet ± 95% CI | env steps to first success | env steps to 90% success | \
+         eval success | eval collision | last-epoch train success | path length (rad) | jerk | wall (s) |"
+    );
+    let _ = writeln!(s, "|---|---|---|---|---|---|---|---|---|---|");
+    for m in &r.methods {
+        let pso = m.method == "pso";
+        let _ = writeln!(
+            s,
+            "| {} | {:.1} ± {:.1} | {} | {} | {:.0}% | {:.0}% | {} | {:.3} | {:.2e} | {:.1} |",
+            m.method,
+            m.final_avg_ep_ret,
+            m.ci95,
+            if pso {
+                "n/a".into()
+            } else {
+                fmt_opt(m.steps_to_first_success, m.seeds_with_success, r.seeds)
+            },
+            if pso {
+                "n/a".into()
+            } else {
+                fmt_opt(m.steps_to_90pct_success, m.seeds_at_90pct, r.seeds)
+            },
+            100.0 * m.final_success_rate,
+            100.0 * m.final_collision_rate,
+            m.train_success_rate_last_epoch
+                .map_or("n/a".into(), |v| format!("{:.0}%", 100.0 * v)),
+            m.path_length,
+            m.jerk,
+            m.wall_s
+        );
+    }
+    if r.methods.iter().any(|m| m.heldout_success_rate.is_some()) {
+        let _ = writeln!(
+            s,
+            "\nHeld-out scenarios (scenario seed {:?}):\n",
+            a.heldout_seed
+        );
+        let _ = writeln!(s, "| method | success | collision |\n|---|---|---|");
+        for m in r
+            .methods
+            .iter()
+            .filter(|m| m.heldout_success_rate.is_some())
+        {
+            let _ = writeln!(
+                s,
+                "| {} | {:.0}% | {:.0}% |",
+                m.method,
+                100.0 * m.heldout_success_rate.unwrap_or(f64::NAN),
+                100.0 * m.heldout_collision_rate.unwrap_or(f64::NAN)
+            );
+        }
+    }
+    let (d, p) = (&r.methods[1], &r.methods[2]);
+    let higher = p.final_avg_ep_ret - p.ci95 > d.final_avg_ep_ret + d.ci95;
+    let overlap = !higher && d.final_avg_ep_ret - d.ci95 <= p.final_avg_ep_ret + p.ci95;
+    let earlier = match (p.steps_to_first_success, d.steps_to_first_success) {
+        (Some(a), Some(b)) => a < b,
+        (Some(_), None) => true,
+        _ => false,
+    };
+    let _ = writeln!(s, "\n## Verdict\n");
+    let _ = writeln!(
+        s,
+        "- Higher: {}",
+        if higher {
+            format!(
+                "yes: P-SAC's final AverageEpRet {:.1} ± {:.1} lies above D-SAC's {:.1} ± {:.1} (the intervals do not overlap).",
+                p.final_avg_ep_ret, p.ci95, d.final_avg_ep_ret, d.ci95
+            )
+        } else if overlap {
+            format!(
+                "not shown: the 95% intervals overlap (P-SAC {:.1} ± {:.1}, D-SAC {:.1} ± {:.1}).",
+                p.final_avg_ep_ret, p.ci95, d.final_avg_ep_ret, d.ci95
+            )
+        } else {
+            format!(
+                "no: D-SAC ends higher ({:.1} ± {:.1} vs P-SAC {:.1} ± {:.1}).",
+                d.final_avg_ep_ret, d.ci95, p.final_avg_ep_ret, p.ci95
+            )
+        }
+    );
+    let _ = writeln!(
+        s,
+        "- Earlier: {} (first success: P-SAC {}, D-SAC {}).",
+        if earlier { "yes" } else { "no" },
+        fmt_opt(p.steps_to_first_success, p.seeds_with_success, r.seeds),
+        fmt_opt(d.steps_to_first_success, d.seeds_with_success, r.seeds)
+    );
+    let _ = writeln!(
+        s,
+        "\nP-SAC's buffer starts with D1 and psac.random_transitions = {} random transitions and it takes \
+         psac.pretrain_steps = {} gradient steps before its first env step; those are not counted in the \
+         env-step budget. D-SAC spends train.learning_starts = {} of its budget on random actions.\n",
+        a.config.psac.random_transitions, a.config.psac.pretrain_steps, a.config.train.learning_starts
+    );
+    let _ = writeln!(s, "Figures: `learning_curves.png` (mean ± 95% CI over seeds, the paper's Fig. 7), `joints.png` (Fig. 9), and per run `*/seed-*/motion.png` (Fig. 8).\n");
+    let _ = writeln!(s, "## Config\n\n```toml\n{}```", a.config.to_toml());
+    s
+}

@@ -1,0 +1,56 @@
+//! Adam (Kingma & Ba 2015) over batched parameters, with a learning rate per member
+//! (`lr: [M, 1, 1]`), so that members of a batched learner can differ in their rates.
+//! β₁ = 0.9, β₂ = 0.999, ε = 1e-8, bias-corrected, as PyTorch's `torch.optim.Adam`.
+
+use burn::tensor::Tensor;
+
+/// β₁.
+pub const BETA1: f32 = 0.9;
+/// β₂.
+pub const BETA2: f32 = 0.999;
+/// ε.
+pub const EPS: f32 = 1e-8;
+
+/// Moment estimates of a list of parameters.
+#[derive(Clone, Debug)]
+pub struct Adam {
+    /// First moments, one per parameter.
+    pub m: Vec<Tensor<3>>,
+    /// Second moments.
+    pub v: Vec<Tensor<3>>,
+    /// Steps taken.
+    pub t: u64,
+    /// Learning rate per member, `[M, 1, 1]` (0 freezes a member).
+    pub lr: Tensor<3>,
+}
+
+impl Adam {
+    /// Zero moments for `params`.
+    pub fn new(params: &[Tensor<3>], lr: Tensor<3>) -> Adam {
+        Adam {
+            m: params.iter().map(|p| p.zeros_like()).collect(),
+            v: params.iter().map(|p| p.zeros_like()).collect(),
+            t: 0,
+            lr,
+        }
+    }
+
+    /// One step: returns the updated parameters (`grads[i]` is the gradient of `params[i]`).
+    pub fn step(&mut self, params: Vec<Tensor<3>>, grads: Vec<Tensor<3>>) -> Vec<Tensor<3>> {
+        self.t += 1;
+        let bc1 = 1.0 - BETA1.powi(self.t as i32);
+        let bc2 = 1.0 - BETA2.powi(self.t as i32);
+        let mut out = Vec::with_capacity(params.len());
+        for (i, (p, g)) in params.into_iter().zip(grads).enumerate() {
+            // m ← β₁ m + (1 − β₁) g;  v ← β₂ v + (1 − β₂) g².
+            let m = self.m[i].clone().mul_scalar(BETA1) + g.clone().mul_scalar(1.0 - BETA1);
+            let v = self.v[i].clone().mul_scalar(BETA2) + (g.clone() * g).mul_scalar(1.0 - BETA2);
+            // θ ← θ − lr · m̂ / (√v̂ + ε), with m̂ = m / (1 − β₁ᵗ), v̂ = v / (1 − β₂ᵗ).
+            let denom = v.clone().div_scalar(bc2).sqrt().add_scalar(EPS);
+            out.push(p - m.clone().div_scalar(bc1).div(denom) * self.lr.clone());
+            self.m[i] = m;
+            self.v[i] = v;
+        }
+        out
+    }
+}

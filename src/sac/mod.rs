@@ -1,0 +1,340 @@
+//! Soft actor-critic (Haarnoja et al. 2018/2019; SPEC §6) for K independent members at once.
+//!
+//! Every network holds its members' weights as `[K, in, out]` tensors, so one update of K
+//! learners is the same handful of batched matmuls as one update of one learner: K = 1 is the
+//! ordinary learner, there is no second code path. The twin critics are one batch of 2K
+//! perceptrons (critic c of member m is row `c·K + m`). Members never mix: every loss is a sum
+//! of per-member means, so each member's gradients are those of its own loss.
+//!
+//! Tensors are `[K, B, ·]`: member, sample, feature. The learner sees tensors, never wgpu.
+
+pub mod adam;
+pub mod net;
+pub mod replay;
+
+use crate::env::OBS;
+use crate::model::JOINTS;
+use adam::Adam;
+use burn::tensor::activation::{softplus, tanh};
+use burn::tensor::{Device, Tensor, TensorData};
+use net::Mlp;
+
+/// Action dimension |A|.
+pub const ACT: usize = JOINTS;
+
+/// What all members share: the architecture and the minibatch.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SacShape {
+    /// Hidden widths of actor and critics.
+    pub hidden: Vec<usize>,
+    /// Minibatch size.
+    pub batch_size: usize,
+    /// Bounds of the actor's log-std.
+    pub log_std_min: f64,
+    /// Upper bound of the log-std.
+    pub log_std_max: f64,
+    /// Each observation value is multiplied by this before the networks see it.
+    pub obs_scale: [f32; OBS],
+}
+
+/// One member's hyperparameters.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Member {
+    /// Seed of its initial weights.
+    pub seed: u64,
+    /// Discount γ.
+    pub gamma: f64,
+    /// Polyak coefficient τ.
+    pub tau: f64,
+    /// Actor learning rate.
+    pub actor_lr: f64,
+    /// Critic learning rate.
+    pub critic_lr: f64,
+    /// Temperature learning rate.
+    pub alpha_lr: f64,
+    /// Initial α.
+    pub initial_alpha: f64,
+    /// Target entropy H̄.
+    pub target_entropy: f64,
+}
+
+/// A minibatch of transitions, `[K, B, ·]`.
+#[derive(Debug, Clone)]
+pub struct Batch {
+    /// s.
+    pub obs: Tensor<3>,
+    /// a.
+    pub action: Tensor<3>,
+    /// r, `[K, B, 1]`.
+    pub reward: Tensor<3>,
+    /// s'.
+    pub next_obs: Tensor<3>,
+    /// 1 where s' is terminal (success, collision, out of range), 0 otherwise: a time-out is
+    /// not terminal and bootstraps. `[K, B, 1]`.
+    pub terminated: Tensor<3>,
+}
+
+/// The standard-normal draws of one update, `[K, B, |A|]`: for a' ~ π(·|s') and a ~ π(·|s).
+#[derive(Debug, Clone)]
+pub struct Noise {
+    /// For the target's next action.
+    pub next: Tensor<3>,
+    /// For the actor's reparameterised action.
+    pub current: Tensor<3>,
+}
+
+/// Columns of [`Sac::update`]'s statistics.
+pub const STAT_NAMES: [&str; 4] = ["q_loss", "pi_loss", "alpha", "entropy"];
+
+/// K soft actor-critic learners.
+#[derive(Debug, Clone)]
+pub struct Sac {
+    /// Members.
+    pub k: usize,
+    /// Shared shape.
+    pub shape: SacShape,
+    /// Members' hyperparameters.
+    pub members: Vec<Member>,
+    /// Policy π: obs → (mean, pre-log-std), K members.
+    pub actor: Mlp,
+    /// Twin critics Q₁, Q₂: (obs, action) → value, 2K members.
+    pub critic: Mlp,
+    /// Polyak-averaged copies of the critics.
+    pub critic_target: Mlp,
+    /// log α, `[K, 1, 1]`.
+    pub log_alpha: Tensor<3>,
+    /// Optimiser of the actor.
+    pub actor_opt: Adam,
+    /// Optimiser of the critics.
+    pub critic_opt: Adam,
+    /// Optimiser of log α.
+    pub alpha_opt: Adam,
+    /// Gradient steps taken.
+    pub updates: u64,
+    gamma: Tensor<3>,
+    tau: Tensor<3>,
+    target_entropy: Tensor<3>,
+    obs_scale: Tensor<3>,
+    device: Device,
+}
+
+/// `[M, 1, 1]` from per-member values.
+fn per_member(values: impl Iterator<Item = f64>, device: &Device) -> Tensor<3> {
+    let v: Vec<f32> = values.map(|x| x as f32).collect();
+    let m = v.len();
+    Tensor::from_data(TensorData::new(v, [m, 1, 1]), device)
+}
+
+impl Sac {
+    /// Fresh learners on `device` (a plain device: autodiff is switched on inside the update).
+    pub fn new(shape: SacShape, members: Vec<Member>, device: &Device) -> Sac {
+        let k = members.len();
+        assert!(k > 0, "a learner needs at least one member");
+        let sizes = |input: usize, output: usize| {
+            let mut s = vec![input];
+            s.extend(&shape.hidden);
+            s.push(output);
+            s
+        };
+        // Independent streams per member and network, derived from the member's seed.
+        let seeds = |salt: u64| -> Vec<u64> {
+            members
+                .iter()
+                .map(|m| m.seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ salt)
+                .collect()
+        };
+        let actor = Mlp::new(&sizes(OBS, 2 * ACT), &seeds(1), device);
+        let mut critic_seeds = seeds(2);
+        critic_seeds.extend(seeds(3));
+        let critic = Mlp::new(&sizes(OBS + ACT, 1), &critic_seeds, device);
+        let critic_target = critic.clone();
+        let log_alpha = per_member(members.iter().map(|m| m.initial_alpha.ln()), device);
+        let twice =
+            |f: fn(&Member) -> f64| per_member(members.iter().chain(&members).map(f), device);
+        let actor_opt = Adam::new(
+            &actor.params(),
+            per_member(members.iter().map(|m| m.actor_lr), device),
+        );
+        let critic_opt = Adam::new(&critic.params(), twice(|m| m.critic_lr));
+        let alpha_opt = Adam::new(
+            std::slice::from_ref(&log_alpha),
+            per_member(members.iter().map(|m| m.alpha_lr), device),
+        );
+        let obs_scale = Tensor::from_data(
+            TensorData::new(shape.obs_scale.to_vec(), [1, 1, OBS]),
+            device,
+        );
+        Sac {
+            k,
+            gamma: per_member(members.iter().map(|m| m.gamma), device),
+            tau: twice(|m| m.tau),
+            target_entropy: per_member(members.iter().map(|m| m.target_entropy), device),
+            obs_scale,
+            shape,
+            members,
+            actor,
+            critic,
+            critic_target,
+            log_alpha,
+            actor_opt,
+            critic_opt,
+            alpha_opt,
+            updates: 0,
+            device: device.clone(),
+        }
+    }
+
+    /// The device the learners live on.
+    pub fn device(&self) -> &Device {
+        &self.device
+    }
+
+    /// Network input: the observation scaled feature-wise.
+    fn features(&self, obs: Tensor<3>) -> Tensor<3> {
+        obs * self.obs_scale.clone()
+    }
+
+    /// Mean and log-std of π(·|s), each `[K, B, |A|]`; the log-std squashed smoothly into
+    /// `[log_std_min, log_std_max]`.
+    fn policy(&self, actor: &Mlp, features: Tensor<3>) -> (Tensor<3>, Tensor<3>) {
+        let out = actor.forward(features);
+        let [k, b, _] = out.dims();
+        let mean = out.clone().slice([0..k, 0..b, 0..ACT]);
+        let raw = out.slice([0..k, 0..b, ACT..2 * ACT]);
+        let (lo, hi) = (self.shape.log_std_min, self.shape.log_std_max);
+        let log_std = tanh(raw)
+            .add_scalar(1.0)
+            .mul_scalar(0.5 * (hi - lo))
+            .add_scalar(lo);
+        (mean, log_std)
+    }
+
+    /// a = tanh(μ + σ ε) and log π(a|s), `[K, B, |A|]` and `[K, B, 1]`.
+    fn sample(&self, actor: &Mlp, features: Tensor<3>, noise: Tensor<3>) -> (Tensor<3>, Tensor<3>) {
+        let (mean, log_std) = self.policy(actor, features);
+        let u = mean + log_std.clone().exp() * noise.clone();
+        tanh_gaussian(u, log_std, noise)
+    }
+
+    /// Q₁(s, a), Q₂(s, a), each `[K, B, 1]`.
+    fn q(&self, critic: &Mlp, features: Tensor<3>, action: Tensor<3>) -> (Tensor<3>, Tensor<3>) {
+        let k = self.k;
+        let x = Tensor::cat(vec![features, action], 2).repeat_dim(0, 2);
+        let out = critic.forward(x);
+        let [_, b, _] = out.dims();
+        (
+            out.clone().slice([0..k, 0..b, 0..1]),
+            out.slice([k..2 * k, 0..b, 0..1]),
+        )
+    }
+
+    /// Actions for observations `[K, N, 30]`: a sample of π (`noise` given) or its mean
+    /// action tanh(μ) (`noise = None`, for evaluation).
+    pub fn act(&self, obs: Tensor<3>, noise: Option<Tensor<3>>) -> Tensor<3> {
+        let f = self.features(obs);
+        match noise {
+            Some(n) => self.sample(&self.actor, f, n).0,
+            None => tanh(self.policy(&self.actor, f).0),
+        }
+    }
+
+    /// One gradient step of every member on its minibatch. Returns the statistics
+    /// `[K, 4]` (columns [`STAT_NAMES`]) on the device: nothing is read back here.
+    pub fn update(&mut self, b: &Batch, noise: &Noise) -> Tensor<2> {
+        let s = self.features(b.obs.clone());
+        let alpha = self.log_alpha.clone().exp(); // [K, 1, 1]
+
+        // ---- critics ----
+        let y = self.bellman_target(b, noise.next.clone());
+        let critic = self.critic.tracked();
+        let (q1, q2) = self.q(&critic, s.clone(), b.action.clone());
+        // J_Q = E[(Q₁(s,a) − y)²] + E[(Q₂(s,a) − y)²], one per member.
+        let q_loss = (q1 - y.clone()).square().mean_dim(1) + (q2 - y).square().mean_dim(1);
+        let grads = q_loss.clone().sum().backward();
+        let g = gradients(&critic.params(), &grads);
+        self.critic = Mlp::from_params(self.critic_opt.step(self.critic.params(), g));
+
+        // ---- actor ----
+        let actor = self.actor.tracked();
+        let (a, logp) = self.sample(&actor, s.clone(), noise.current.clone());
+        // The updated critics as constants: only π's parameters move here.
+        let (q1, q2) = self.q(&self.critic, s, a);
+        // J_π = E[α log π(a|s) − min(Q₁, Q₂)(s, a)], a = tanh(μ + σ ε) reparameterised.
+        let pi_loss = (logp.clone() * alpha.clone() - q1.min_pair(q2)).mean_dim(1);
+        let logp = logp.inner();
+        let grads = pi_loss.clone().sum().backward();
+        let g = gradients(&actor.params(), &grads);
+        self.actor = Mlp::from_params(self.actor_opt.step(self.actor.params(), g));
+
+        // ---- temperature ----
+        let log_alpha = self.log_alpha.clone().autodiff().require_grad();
+        // J_α = E[−log α (log π(a|s) + H̄)]: α grows while the entropy is below H̄.
+        let entropy_gap = logp.clone().mean_dim(1) + self.target_entropy.clone();
+        let alpha_loss = (log_alpha.clone() * entropy_gap).neg();
+        let grads = alpha_loss.sum().backward();
+        let g = gradients(std::slice::from_ref(&log_alpha), &grads);
+        self.log_alpha = self
+            .alpha_opt
+            .step(vec![self.log_alpha.clone()], g)
+            .remove(0);
+
+        // ---- targets ----
+        // Polyak averaging θ' ← τ θ + (1 − τ) θ'.
+        self.critic_target.polyak_toward(&self.critic, &self.tau);
+        self.updates += 1;
+
+        let q_loss = q_loss.inner().mul_scalar(0.5);
+        let pi_loss = pi_loss.inner();
+        let entropy = logp.mean_dim(1).neg();
+        Tensor::cat(vec![q_loss, pi_loss, alpha, entropy], 2).reshape([self.k, 4])
+    }
+}
+
+impl Sac {
+    /// The soft Bellman target of the critics, `[K, B, 1]` (plain tensors: a constant for the
+    /// critic step); `noise_next` draws a' ~ π(·|s').
+    pub fn bellman_target(&self, b: &Batch, noise_next: Tensor<3>) -> Tensor<3> {
+        let s_next = self.features(b.next_obs.clone());
+        let alpha = self.log_alpha.clone().exp();
+        // a' ~ π(·|s') and its log-probability.
+        let (a_next, logp_next) = self.sample(&self.actor, s_next.clone(), noise_next);
+        let (tq1, tq2) = self.q(&self.critic_target, s_next, a_next);
+        // Soft value of s': the smaller target critic minus α log π(a'|s').
+        let v_next = tq1.min_pair(tq2) - logp_next * alpha;
+        // y = r + γ (1 − terminated) V(s'): a time-out is not terminal and bootstraps.
+        let not_done = b.terminated.clone().neg().add_scalar(1.0);
+        b.reward.clone() + not_done * v_next * self.gamma.clone()
+    }
+
+    /// The critic loss of [`Sac::update`] (mean of the two critics' MSE against the soft
+    /// Bellman target), `[K, 1, 1]`, without a step: for diagnostics.
+    pub fn critic_loss(&self, b: &Batch, noise_next: Tensor<3>) -> Tensor<3> {
+        let s = self.features(b.obs.clone());
+        let y = self.bellman_target(b, noise_next);
+        let (q1, q2) = self.q(&self.critic, s, b.action.clone());
+        ((q1 - y.clone()).square().mean_dim(1) + (q2 - y).square().mean_dim(1)).mul_scalar(0.5)
+    }
+}
+
+/// The gradients of `params` (all of which took part in the loss).
+fn gradients(params: &[Tensor<3>], grads: &burn::tensor::Gradients) -> Vec<Tensor<3>> {
+    params
+        .iter()
+        .map(|p| {
+            p.grad(grads)
+                .expect("every parameter takes part in its loss")
+        })
+        .collect()
+}
+
+/// a = tanh(u) with u = μ + σ ε, and log π(a) = Σ_j [log N(ε_j) − log σ_j − log(1 − tanh²u_j)],
+/// the last term in the stable form log(1 − tanh²u) = 2 (log 2 − u − softplus(−2u)).
+pub fn tanh_gaussian(u: Tensor<3>, log_std: Tensor<3>, noise: Tensor<3>) -> (Tensor<3>, Tensor<3>) {
+    let half_log_2pi = 0.5 * (2.0 * std::f64::consts::PI).ln();
+    let gauss = noise.square().mul_scalar(-0.5) - log_std.add_scalar(half_log_2pi);
+    let log_det = (u.clone().neg().add_scalar(std::f64::consts::LN_2)
+        - softplus(u.clone().mul_scalar(-2.0), 1.0))
+    .mul_scalar(2.0);
+    let logp = (gauss - log_det).sum_dim(2);
+    (tanh(u), logp)
+}

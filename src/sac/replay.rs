@@ -1,0 +1,140 @@
+//! The replay buffer: a ring of tensors on the learner's device, one region per member
+//! (`[K, C, ·]`), filled from the environment's output tensors and sampled with indices drawn
+//! on the device. Rows `[0, protected)` are never overwritten (P-SAC keeps its dataset D₁
+//! there); the ring cycles through `[protected, C)`.
+
+use super::{Batch, ACT};
+use crate::env::OBS;
+use burn::tensor::{Device, Distribution, Int, Tensor};
+
+/// Transitions of one vector step (or a dataset), `[K, n, ·]`.
+pub type Transitions = Batch;
+
+/// A ring of transitions per member.
+#[derive(Debug, Clone)]
+pub struct Replay {
+    /// Members.
+    pub k: usize,
+    /// Rows per member.
+    pub capacity: usize,
+    /// Rows kept forever at the front.
+    pub protected: usize,
+    /// Next row written.
+    pub pos: usize,
+    /// Rows filled.
+    pub len: usize,
+    /// The columns: s, a, r, s', terminated.
+    pub data: Batch,
+    scratch: Tensor<3>,
+}
+
+impl Replay {
+    /// An empty ring of `capacity` rows per member.
+    pub fn new(k: usize, capacity: usize, device: &Device) -> Replay {
+        let z = |d: usize| Tensor::zeros([k, capacity, d], device);
+        Replay {
+            k,
+            capacity,
+            protected: 0,
+            pos: 0,
+            len: 0,
+            data: Batch {
+                obs: z(OBS),
+                action: z(ACT),
+                reward: z(1),
+                next_obs: z(OBS),
+                terminated: z(1),
+            },
+            scratch: Tensor::zeros([1, 1, 1], device),
+        }
+    }
+
+    /// Appends `[K, n, ·]` rows, overwriting the oldest unprotected ones when full.
+    pub fn insert(&mut self, t: &Transitions) {
+        let n = t.obs.dims()[1];
+        let ring = self.capacity - self.protected;
+        assert!(
+            n <= ring,
+            "{n} transitions do not fit a ring of {ring} rows"
+        );
+        let first = n.min(self.capacity - self.pos);
+        self.write(self.pos, t, 0..first);
+        if first < n {
+            self.write(self.protected, t, first..n);
+        }
+        self.pos += n;
+        if self.pos >= self.capacity {
+            self.pos -= ring;
+        }
+        self.len = (self.len + n).min(self.capacity);
+    }
+
+    /// Marks everything inserted so far as protected (never overwritten).
+    pub fn protect_current(&mut self) {
+        assert!(
+            self.len < self.capacity,
+            "the buffer must have room beyond its protected rows"
+        );
+        self.protected = self.len;
+        self.pos = self.len;
+    }
+
+    fn write(&mut self, at: usize, t: &Transitions, rows: std::ops::Range<usize>) {
+        let k = self.k;
+        let n = rows.len();
+        let scratch = self.scratch.clone();
+        // The ring is moved out, written and moved back: held once, it is written in place
+        // (a second holder would make burn copy the whole column).
+        let put = |dst: &mut Tensor<3>, src: &Tensor<3>| {
+            let d = src.dims()[2];
+            let part = src.clone().slice([0..k, rows.clone(), 0..d]);
+            let ring = std::mem::replace(dst, scratch.clone());
+            *dst = ring.slice_assign([0..k, at..at + n, 0..d], part);
+        };
+        put(&mut self.data.obs, &t.obs);
+        put(&mut self.data.action, &t.action);
+        put(&mut self.data.reward, &t.reward);
+        put(&mut self.data.next_obs, &t.next_obs);
+        put(&mut self.data.terminated, &t.terminated);
+    }
+
+    /// Uniform indices into the filled rows, `[K, B]`, drawn on the device.
+    pub fn sample_indices(&self, batch: usize) -> Tensor<2, Int> {
+        assert!(self.len > 0, "sampling an empty replay buffer");
+        let device = self.data.obs.device();
+        let u: Tensor<2> = Tensor::random([self.k, batch], Distribution::Default, &device);
+        u.mul_scalar(self.len as f64)
+            .floor()
+            .clamp_max((self.len - 1) as f64)
+            .int()
+    }
+
+    /// The rows `idx: [K, B]` of each member's region.
+    pub fn gather(&self, idx: Tensor<2, Int>) -> Batch {
+        let [k, b] = idx.dims();
+        let device = idx.device();
+        let offsets: Tensor<2, Int> = Tensor::<1, Int>::arange(0..k as i64, &device)
+            .reshape([k, 1])
+            .mul_scalar(self.capacity as i64);
+        let flat = (idx + offsets).reshape([k * b]);
+        let take = |src: &Tensor<3>| {
+            let d = src.dims()[2];
+            src.clone()
+                .reshape([k * self.capacity, d])
+                .select(0, flat.clone())
+                .reshape([k, b, d])
+        };
+        Batch {
+            obs: take(&self.data.obs),
+            action: take(&self.data.action),
+            reward: take(&self.data.reward),
+            next_obs: take(&self.data.next_obs),
+            terminated: take(&self.data.terminated),
+        }
+    }
+
+    /// A uniform minibatch of `batch` rows per member.
+    pub fn sample(&self, batch: usize) -> Batch {
+        self.gather(self.sample_indices(batch))
+    }
+}

@@ -1,0 +1,304 @@
+//! Checkpoints: one file, `DIR/checkpoint.bin`, written to `checkpoint.bin.tmp` and renamed,
+//! so a run killed at any instant leaves the previous checkpoint or the new one, never half
+//! of one. Layout: the magic line, a little-endian u64 header length, a JSON header (counters,
+//! environment state, replay ring positions, optimiser step counts, and the name, shape and
+//! offset of every tensor), then the tensors' float32 values, little-endian.
+
+use crate::env::EnvState;
+use crate::sac::adam::Adam;
+use crate::sac::net::Mlp;
+use crate::sac::replay::Replay;
+use crate::sac::{Batch, Sac};
+use burn::tensor::{Device, Tensor, TensorData};
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+use std::io::{Read, Write};
+use std::path::{Path, PathBuf};
+
+const MAGIC: &[u8] = b"PSAC-CHECKPOINT-1\n";
+
+/// Why a checkpoint could not be written or read.
+#[derive(Debug, thiserror::Error)]
+pub enum CheckpointError {
+    /// Filesystem trouble.
+    #[error("checkpoint {path}: {source}")]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// The cause.
+        source: std::io::Error,
+    },
+    /// Not a checkpoint, or one of another shape.
+    #[error("checkpoint {path}: {message}")]
+    Invalid {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong.
+        message: String,
+    },
+}
+
+/// Training progress.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub struct Counters {
+    /// Epochs finished.
+    pub epoch: u64,
+    /// Env steps over all instances.
+    pub env_steps: u64,
+    /// Vector steps.
+    pub vector_steps: u64,
+    /// Gradient steps.
+    pub updates: u64,
+    /// Episodes ended.
+    pub episodes: u64,
+    /// Wall time so far (s), over all sessions of the run.
+    pub wall_s: f64,
+}
+
+#[derive(Debug, Serialize, Deserialize)]
+struct TensorEntry {
+    shape: Vec<usize>,
+    offset: u64,
+    len: u64,
+}
+
+#[derive(Debug, Serialize, Deserialize)]
+struct Header {
+    counters: Counters,
+    env: EnvState,
+    members: usize,
+    replay_capacity: usize,
+    replay_protected: usize,
+    replay_pos: usize,
+    replay_len: usize,
+    sac_updates: u64,
+    adam_steps: [u64; 3],
+    tensors: BTreeMap<String, TensorEntry>,
+}
+
+/// What a checkpoint restores.
+pub struct Restored {
+    /// Counters.
+    pub counters: Counters,
+    /// The environment's episodes in flight.
+    pub env: EnvState,
+}
+
+fn named_nets(sac: &Sac) -> Vec<(String, Tensor<3>)> {
+    let mut out = Vec::new();
+    let mut add = |prefix: &str, ts: Vec<Tensor<3>>| {
+        for (i, t) in ts.into_iter().enumerate() {
+            out.push((format!("{prefix}.{i}"), t));
+        }
+    };
+    add("actor", sac.actor.params());
+    add("critic", sac.critic.params());
+    add("critic_target", sac.critic_target.params());
+    add("log_alpha", vec![sac.log_alpha.clone()]);
+    for (name, opt) in [
+        ("actor_opt", &sac.actor_opt),
+        ("critic_opt", &sac.critic_opt),
+        ("alpha_opt", &sac.alpha_opt),
+    ] {
+        add(&format!("{name}.m"), opt.m.clone());
+        add(&format!("{name}.v"), opt.v.clone());
+    }
+    out
+}
+
+fn replay_columns(r: &Replay) -> Vec<(&'static str, &Tensor<3>)> {
+    vec![
+        ("replay.obs", &r.data.obs),
+        ("replay.action", &r.data.action),
+        ("replay.reward", &r.data.reward),
+        ("replay.next_obs", &r.data.next_obs),
+        ("replay.terminated", &r.data.terminated),
+    ]
+}
+
+/// Writes the checkpoint atomically (a host read-back of every tensor: a deliberate act).
+pub fn save(
+    path: &Path,
+    sac: &Sac,
+    replay: &Replay,
+    counters: &Counters,
+    env: &EnvState,
+) -> Result<(), CheckpointError> {
+    let io = |source| CheckpointError::Io {
+        path: path.to_path_buf(),
+        source,
+    };
+    let mut tensors = BTreeMap::new();
+    let mut blobs: Vec<Vec<f32>> = Vec::new();
+    let mut offset = 0u64;
+    let mut push = |name: String, t: Tensor<3>, tensors: &mut BTreeMap<String, TensorEntry>| {
+        let shape = t.dims().to_vec();
+        let v: Vec<f32> = t.into_data().try_into_vec().expect("float32 tensor");
+        tensors.insert(
+            name,
+            TensorEntry {
+                shape,
+                offset,
+                len: v.len() as u64,
+            },
+        );
+        offset += v.len() as u64;
+        blobs.push(v);
+    };
+    for (name, t) in named_nets(sac) {
+        push(name, t, &mut tensors);
+    }
+    // Only the filled rows of the replay ring.
+    let k = replay.k;
+    for (name, t) in replay_columns(replay) {
+        let d = t.dims()[2];
+        let filled = t.clone().slice([0..k, 0..replay.len, 0..d]);
+        push(name.to_string(), filled, &mut tensors);
+    }
+    let header = Header {
+        counters: *counters,
+        env: env.clone(),
+        members: sac.k,
+        replay_capacity: replay.capacity,
+        replay_protected: replay.protected,
+        replay_pos: replay.pos,
+        replay_len: replay.len,
+        sac_updates: sac.updates,
+        adam_steps: [sac.actor_opt.t, sac.critic_opt.t, sac.alpha_opt.t],
+        tensors,
+    };
+    let json = serde_json::to_vec(&header).expect("plain data");
+    let tmp = path.with_extension("bin.tmp");
+    {
+        let file = std::fs::File::create(&tmp).map_err(io)?;
+        let mut w = std::io::BufWriter::with_capacity(1 << 20, file);
+        w.write_all(MAGIC).map_err(io)?;
+        w.write_all(&(json.len() as u64).to_le_bytes())
+            .map_err(io)?;
+        w.write_all(&json).map_err(io)?;
+        for b in &blobs {
+            w.write_all(bytemuck::cast_slice(b)).map_err(io)?;
+        }
+        let file = w.into_inner().map_err(|e| io(e.into_error()))?;
+        file.sync_all().map_err(io)?;
+    }
+    std::fs::rename(&tmp, path).map_err(io)?;
+    if let Some(dir) = path.parent() {
+        if let Ok(d) = std::fs::File::open(dir) {
+            let _ = d.sync_all();
+        }
+    }
+    Ok(())
+}
+
+/// Loads a checkpoint into `sac` and `replay` (built with the run's config on `device`).
+pub fn load(
+    path: &Path,
+    sac: &mut Sac,
+    replay: Option<&mut Replay>,
+    device: &Device,
+) -> Result<Restored, CheckpointError> {
+    let io = |source| CheckpointError::Io {
+        path: path.to_path_buf(),
+        source,
+    };
+    let invalid = |message: String| CheckpointError::Invalid {
+        path: path.to_path_buf(),
+        message,
+    };
+    let mut f = std::io::BufReader::new(std::fs::File::open(path).map_err(io)?);
+    let mut magic = vec![0u8; MAGIC.len()];
+    f.read_exact(&mut magic).map_err(io)?;
+    if magic != MAGIC {
+        return Err(invalid("not a psac checkpoint (bad magic)".into()));
+    }
+    let mut len = [0u8; 8];
+    f.read_exact(&mut len).map_err(io)?;
+    let mut json = vec![0u8; u64::from_le_bytes(len) as usize];
+    f.read_exact(&mut json).map_err(io)?;
+    let h: Header =
+        serde_json::from_slice(&json).map_err(|e| invalid(format!("bad header: {e}")))?;
+    let mut rest = Vec::new();
+    f.read_to_end(&mut rest).map_err(io)?;
+    if rest.len() % 4 != 0 {
+        return Err(invalid("truncated tensor data".into()));
+    }
+    let values: Vec<f32> = rest
+        .chunks_exact(4)
+        .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
+        .collect();
+    if h.members != sac.k {
+        return Err(invalid(format!(
+            "it holds {} member(s); the config asks for {}",
+            h.members, sac.k
+        )));
+    }
+
+    let tensor = |name: &str, expect: &[usize]| -> Result<Tensor<3>, CheckpointError> {
+        let e = h
+            .tensors
+            .get(name)
+            .ok_or_else(|| invalid(format!("tensor {name} missing")))?;
+        if e.shape != expect {
+            return Err(invalid(format!(
+                "tensor {name} has shape {:?}, the config needs {expect:?}",
+                e.shape
+            )));
+        }
+        let (a, b) = (e.offset as usize, (e.offset + e.len) as usize);
+        let v = values
+            .get(a..b)
+            .ok_or_else(|| invalid(format!("tensor {name} runs past the end")))?
+            .to_vec();
+        Ok(Tensor::from_data(
+            TensorData::new(v, [e.shape[0], e.shape[1], e.shape[2]]),
+            device,
+        ))
+    };
+    let restore = |prefix: &str, like: Vec<Tensor<3>>| -> Result<Vec<Tensor<3>>, CheckpointError> {
+        like.iter()
+            .enumerate()
+            .map(|(i, t)| tensor(&format!("{prefix}.{i}"), &t.dims()))
+            .collect()
+    };
+    sac.actor = Mlp::from_params(restore("actor", sac.actor.params())?);
+    sac.critic = Mlp::from_params(restore("critic", sac.critic.params())?);
+    sac.critic_target = Mlp::from_params(restore("critic_target", sac.critic_target.params())?);
+    sac.log_alpha = tensor("log_alpha.0", &sac.log_alpha.dims())?;
+    let opt = |name: &str, o: &mut Adam, t: u64| -> Result<(), CheckpointError> {
+        o.m = restore(&format!("{name}.m"), o.m.clone())?;
+        o.v = restore(&format!("{name}.v"), o.v.clone())?;
+        o.t = t;
+        Ok(())
+    };
+    opt("actor_opt", &mut sac.actor_opt, h.adam_steps[0])?;
+    opt("critic_opt", &mut sac.critic_opt, h.adam_steps[1])?;
+    opt("alpha_opt", &mut sac.alpha_opt, h.adam_steps[2])?;
+    sac.updates = h.sac_updates;
+    let Some(replay) = replay else {
+        return Ok(Restored {
+            counters: h.counters,
+            env: h.env,
+        });
+    };
+    let k = replay.k;
+    let filled = |name: &str, d: usize| tensor(name, &[k, h.replay_len, d]);
+    let loaded = Batch {
+        obs: filled("replay.obs", crate::env::OBS)?,
+        action: filled("replay.action", crate::sac::ACT)?,
+        reward: filled("replay.reward", 1)?,
+        next_obs: filled("replay.next_obs", crate::env::OBS)?,
+        terminated: filled("replay.terminated", 1)?,
+    };
+    *replay = Replay::new(k, h.replay_capacity, device);
+    if h.replay_len > 0 {
+        replay.insert(&loaded);
+    }
+    replay.protected = h.replay_protected;
+    replay.pos = h.replay_pos;
+    replay.len = h.replay_len;
+    Ok(Restored {
+        counters: h.counters,
+        env: h.env,
+    })
+}

@@ -1,0 +1,227 @@
+//! `psac eval`: the deterministic policy (mean action tanh(μ)) of a checkpoint, one episode
+//! per instance (instance i plays scenario i mod scenario.count), on the CPU twin.
+//!
+//! Path length is Σ_k ‖q_{k+1} − q_k‖₂ (rad, joint space); jerk is the mean over the path of
+//! ‖q_{k+3} − 3q_{k+2} + 3q_{k+1} − q_k‖₂² (rad² per step³, the squared third difference).
+
+use super::tensor_env::{rows_tensor, tensor_rows};
+use super::{checkpoint, member, sac_shape, TrainError};
+use crate::config::Config;
+use crate::env::{cpu::CpuEnv, EnvSetup, VecEnv, OBS};
+use crate::model::{RewardKind, JOINTS};
+use crate::sac::Sac;
+use burn::tensor::Device;
+use serde::Serialize;
+use std::io::Write;
+use std::path::Path;
+
+/// One evaluated episode.
+#[derive(Debug, Clone, Serialize)]
+pub struct EvalEpisode {
+    /// Instance (and scenario index mod count).
+    pub instance: usize,
+    /// How it ended: success, collision, out_of_range or timeout.
+    pub outcome: String,
+    /// Its return.
+    pub ret: f64,
+    /// Steps.
+    pub steps: usize,
+    /// Joint-space path length (rad).
+    pub path_length: f64,
+    /// Mean squared third difference of q.
+    pub jerk: f64,
+}
+
+/// Summary of an evaluation.
+#[derive(Debug, Clone, Serialize)]
+pub struct EvalReport {
+    /// Episodes.
+    pub episodes: usize,
+    /// Fraction that reached the goal.
+    pub success_rate: f64,
+    /// Fraction that hit a wire.
+    pub collision_rate: f64,
+    /// Mean return.
+    pub mean_return: f64,
+    /// Mean path length over successful episodes (all when none succeeded).
+    pub mean_path_length: f64,
+    /// Mean jerk over the same episodes.
+    pub mean_jerk: f64,
+    /// Every episode.
+    pub per_episode: Vec<EvalEpisode>,
+    /// The joint path of instance 0's episode, start included.
+    #[serde(skip)]
+    pub path0: Vec<[f64; JOINTS]>,
+}
+
+/// Path length and jerk of a joint path (see the module doc).
+pub fn path_metrics(q: &[[f64; JOINTS]]) -> (f64, f64) {
+    let norm2 = |v: [f64; JOINTS]| v.iter().map(|x| x * x).sum::<f64>();
+    let length = q
+        .windows(2)
+        .map(|w| norm2(std::array::from_fn(|j| w[1][j] - w[0][j])).sqrt())
+        .sum();
+    let jerks: Vec<f64> = q
+        .windows(4)
+        .map(|w| {
+            norm2(std::array::from_fn(|j| {
+                w[3][j] - 3.0 * w[2][j] + 3.0 * w[1][j] - w[0][j]
+            }))
+        })
+        .collect();
+    let jerk = if jerks.is_empty() {
+        0.0
+    } else {
+        jerks.iter().sum::<f64>() / jerks.len() as f64
+    };
+    (length, jerk)
+}
+
+/// The outcome's name.
+pub fn outcome(kind: RewardKind) -> &'static str {
+    match kind {
+        RewardKind::Success => "success",
+        RewardKind::Collision => "collision",
+        RewardKind::OutOfRange => "out_of_range",
+        _ => "timeout",
+    }
+}
+
+/// Runs `episodes` deterministic episodes of `sac` on `config`'s scenarios.
+pub fn evaluate(config: &Config, sac: &Sac, episodes: usize) -> Result<EvalReport, TrainError> {
+    let setup = EnvSetup::from_config(config, episodes).map_err(TrainError::Invalid)?;
+    let device = sac.device().clone();
+    let mut env = CpuEnv::new(setup);
+    let mut paths: Vec<Vec<[f64; JOINTS]>> = env
+        .observations_f64()
+        .iter()
+        .map(|o| vec![std::array::from_fn(|j| o[j])])
+        .collect();
+    let mut done: Vec<Option<EvalEpisode>> = vec![None; episodes];
+    let mut obs = env.observations();
+    for _ in 0..config.env.max_episode_steps {
+        let x = rows_tensor::<OBS>(&obs, &device).reshape([1, episodes, OBS]);
+        let a = sac.act(x, None).reshape([episodes, JOINTS]);
+        let actions: Vec<[f32; JOINTS]> = tensor_rows(a);
+        let b = env.step(&actions);
+        for i in 0..episodes {
+            if done[i].is_some() {
+                continue;
+            }
+            paths[i].push(std::array::from_fn(|j| b.next_obs[i][j] as f64));
+            if let Some(e) = b.episode[i] {
+                let (path_length, jerk) = path_metrics(&paths[i]);
+                done[i] = Some(EvalEpisode {
+                    instance: i,
+                    outcome: outcome(e.kind).into(),
+                    ret: e.ret as f64,
+                    steps: e.length as usize,
+                    path_length,
+                    jerk,
+                });
+            }
+        }
+        obs = b.obs;
+        if done.iter().all(Option::is_some) {
+            break;
+        }
+    }
+    let per_episode: Vec<EvalEpisode> = done
+        .into_iter()
+        .map(|e| e.expect("every episode ends by the time limit"))
+        .collect();
+    Ok(EvalReport::from_episodes(per_episode, paths.swap_remove(0)))
+}
+
+impl EvalReport {
+    /// The summary of `per_episode`; `path0` is the first episode's joint path.
+    pub fn from_episodes(per_episode: Vec<EvalEpisode>, path0: Vec<[f64; JOINTS]>) -> EvalReport {
+        let n = per_episode.len() as f64;
+        let count = |what: &str| per_episode.iter().filter(|e| e.outcome == what).count() as f64;
+        let succeeded: Vec<&EvalEpisode> = per_episode
+            .iter()
+            .filter(|e| e.outcome == "success")
+            .collect();
+        let pool: Vec<&EvalEpisode> = if succeeded.is_empty() {
+            per_episode.iter().collect()
+        } else {
+            succeeded
+        };
+        let mean =
+            |f: fn(&EvalEpisode) -> f64| pool.iter().map(|e| f(e)).sum::<f64>() / pool.len() as f64;
+        EvalReport {
+            episodes: per_episode.len(),
+            success_rate: count("success") / n,
+            collision_rate: count("collision") / n,
+            mean_return: per_episode.iter().map(|e| e.ret).sum::<f64>() / n,
+            mean_path_length: mean(|e| e.path_length),
+            mean_jerk: mean(|e| e.jerk),
+            path0,
+            per_episode,
+        }
+    }
+}
+
+/// Loads the policy of run `dir` (its config.toml and checkpoint.bin) on the CPU backend.
+pub fn load_policy(dir: &Path) -> Result<(Config, Sac), TrainError> {
+    let cfg_path = dir.join("config.toml");
+    let config =
+        Config::load(Some(&cfg_path), &[]).map_err(|e| TrainError::Invalid(e.to_string()))?;
+    let device = Device::flex();
+    let mut sac = Sac::new(sac_shape(&config), vec![member(&config)], &device);
+    checkpoint::load(&dir.join("checkpoint.bin"), &mut sac, None, &device)?;
+    Ok((config, sac))
+}
+
+/// Writes `eval.json`, `trajectory.csv` (instance 0), `joints.png` and `motion.png` into `out`.
+pub fn write_eval(
+    out: &Path,
+    config: &Config,
+    report: &EvalReport,
+    label: &str,
+) -> Result<(), String> {
+    let io = |e: std::io::Error| format!("cannot write to {}: {e}", out.display());
+    std::fs::create_dir_all(out).map_err(io)?;
+    let json = serde_json::to_string_pretty(report).expect("plain data");
+    std::fs::write(out.join("eval.json"), json + "\n").map_err(io)?;
+    let robot = config.robot_model();
+    let pts: Vec<[[f64; 3]; JOINTS + 1]> = report
+        .path0
+        .iter()
+        .map(|q| robot.joint_points(q).map(|p| [p.x, p.y, p.z]))
+        .collect();
+    let alpha = config.env.step_size;
+    let mut csv =
+        std::io::BufWriter::new(std::fs::File::create(out.join("trajectory.csv")).map_err(io)?);
+    writeln!(csv, "step,q1,q2,q3,q4,q5,q6,x,y,z").map_err(io)?;
+    for (k, q) in report.path0.iter().enumerate() {
+        let [x, y, z] = pts[k][JOINTS];
+        let qs: Vec<String> = q.iter().map(|v| v.to_string()).collect();
+        writeln!(csv, "{k},{},{x},{y},{z}", qs.join(",")).map_err(io)?;
+    }
+    csv.flush().map_err(io)?;
+    let t: Vec<f64> = (0..report.path0.len()).map(|k| k as f64).collect();
+    let e0 = &report.per_episode[0];
+    crate::plot::joints_png_over(
+        &out.join("joints.png"),
+        &format!(
+            "{label}, episode 0: {} in {} steps (α_s = {alpha})",
+            e0.outcome, e0.steps
+        ),
+        "env step",
+        &t,
+        &report.path0,
+    )?;
+    let frames: Vec<[[f64; 3]; JOINTS + 1]> =
+        (0..8).map(|k| pts[k * (pts.len() - 1) / 7]).collect();
+    let wires = crate::scenario::scenarios(config)?
+        .list
+        .swap_remove(0)
+        .wires;
+    crate::plot::motion_png(
+        &out.join("motion.png"),
+        &format!("{label}, episode 0: the arm at 8 instants"),
+        &frames,
+        &wires,
+    )
+}

@@ -1,0 +1,384 @@
+//! `psac train`: online SAC on the vectorised environment, top to bottom.
+//!
+//! Per vector step: the policy acts on every instance (uniform random actions until
+//! `train.learning_starts` env steps), the environment steps, the transitions go into the
+//! replay ring, and `train.updates_per_step` gradient steps follow. Per epoch
+//! (`run.epoch_env_steps`): one metrics row, and every `train.checkpoint_every` epochs (and at
+//! the end) a checkpoint. All randomness of an epoch comes from the device's generator seeded
+//! by (run.seed, epoch), so a run resumed from a checkpoint continues as if never stopped.
+
+pub mod checkpoint;
+pub mod device_env;
+pub mod eval;
+pub mod metrics;
+pub mod tensor_env;
+
+use crate::config::Config;
+use crate::env::{cpu::CpuEnv, EnvSetup, OBS};
+use crate::model::JOINTS;
+use crate::sac::replay::Replay;
+use crate::sac::{Batch, Member, Noise, Sac, SacShape, ACT};
+use burn::tensor::{Device, Distribution, Tensor};
+use checkpoint::Counters;
+use metrics::{EpochRow, MetricsLog, StatsAccum};
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+use tensor_env::{HostEnv, TensorEnv};
+
+pub use crate::config::Algo;
+
+/// Why training stopped early.
+#[derive(Debug, thiserror::Error)]
+pub enum TrainError {
+    /// Bad input (config, resume directory).
+    #[error("{0}")]
+    Invalid(String),
+    /// A loss or statistic became NaN or infinite.
+    #[error(
+        "{quantity} of member {member} became non-finite at gradient step {update} (epoch {epoch}); \
+         the run stopped, the last good checkpoint is kept in {dir}"
+    )]
+    NonFinite {
+        /// Which statistic.
+        quantity: &'static str,
+        /// Which member.
+        member: usize,
+        /// The first gradient step at which it was non-finite.
+        update: u64,
+        /// The epoch it happened in.
+        epoch: u64,
+        /// The run directory.
+        dir: String,
+    },
+    /// A checkpoint could not be written or read.
+    #[error(transparent)]
+    Checkpoint(#[from] checkpoint::CheckpointError),
+    /// Filesystem trouble.
+    #[error("{0}")]
+    Io(String),
+}
+
+/// Where the learner and the environment run.
+pub enum Backend<'a> {
+    /// burn's flex CPU backend with the rayon/float64 CPU env.
+    Cpu,
+    /// burn's wgpu backend on this context's device, with the env kernels on the same device.
+    Gpu(&'a crate::gpu::GpuContext),
+}
+
+impl Backend<'_> {
+    /// The burn device for the learner.
+    pub fn device(&self) -> Result<Device, TrainError> {
+        match self {
+            Backend::Cpu => Ok(Device::flex()),
+            Backend::Gpu(ctx) => device_env::burn_device(ctx).map_err(TrainError::Invalid),
+        }
+    }
+}
+
+/// The learner's shape from the config.
+pub fn sac_shape(config: &Config) -> SacShape {
+    let a = &config.sac;
+    let mut obs_scale = [1.0f32; OBS];
+    for s in obs_scale.iter_mut().skip(3 * JOINTS) {
+        *s = a.distance_scale as f32;
+    }
+    SacShape {
+        hidden: a.hidden.clone(),
+        batch_size: a.batch_size,
+        log_std_min: a.log_std_min,
+        log_std_max: a.log_std_max,
+        obs_scale,
+    }
+}
+
+/// The single member the config describes.
+pub fn member(config: &Config) -> Member {
+    let a = &config.sac;
+    Member {
+        seed: config.run.seed,
+        gamma: a.gamma,
+        tau: a.tau,
+        actor_lr: a.actor_lr,
+        critic_lr: a.critic_lr,
+        alpha_lr: a.alpha_lr,
+        initial_alpha: a.initial_alpha,
+        target_entropy: a.target_entropy,
+    }
+}
+
+/// Replay rows per member: the configured capacity, or less when the whole run (plus any
+/// pre-filled dataset) needs less.
+pub fn replay_capacity(config: &Config, prefill: usize) -> usize {
+    let run = config.run.env_steps + config.env.num_envs + prefill;
+    config.sac.buffer_size.min(run).max(config.sac.batch_size)
+}
+
+/// The seed of epoch `epoch`'s random stream.
+pub fn epoch_seed(seed: u64, epoch: u64) -> u64 {
+    let mut x = seed ^ epoch.wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ 0xD1B5_4A32_D192_ED03;
+    x = (x ^ (x >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    x = (x ^ (x >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    x ^ (x >> 31)
+}
+
+/// What a finished run reports.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct TrainSummary {
+    /// The run directory.
+    pub dir: PathBuf,
+    /// Where it ran.
+    pub backend: String,
+    /// Final counters.
+    pub counters: Counters,
+    /// The last epoch's row.
+    pub last: Option<EpochRow>,
+}
+
+/// P-SAC's hook: fills the buffer and pre-trains before the online loop (fresh runs only).
+pub trait PrefillFn {
+    /// Fills `replay` and pre-trains `sac`; `dir` is the run directory (for its outputs).
+    fn fill(&mut self, sac: &mut Sac, replay: &mut Replay, dir: &Path) -> Result<(), TrainError>;
+}
+
+/// A borrowed [`PrefillFn`].
+pub type Prefill<'p> = &'p mut dyn PrefillFn;
+
+/// Everything a training run holds.
+pub struct Trainer<'e> {
+    /// The run's config (resolved, saved as `DIR/config.toml`).
+    pub config: Config,
+    /// The run directory.
+    pub dir: PathBuf,
+    /// The learners.
+    pub sac: Sac,
+    /// Their replay rings.
+    pub replay: Replay,
+    /// The environment.
+    pub env: Box<dyn TensorEnv + 'e>,
+    /// Progress.
+    pub counters: Counters,
+    device: Device,
+    log: MetricsLog,
+}
+
+/// Builds the environment for `backend`.
+pub fn make_env<'e>(
+    config: &Config,
+    backend: &Backend<'e>,
+    device: &Device,
+    members: usize,
+) -> Result<Box<dyn TensorEnv + 'e>, TrainError> {
+    let setup = EnvSetup::from_config(config, config.env.num_envs * members)
+        .map_err(TrainError::Invalid)?;
+    Ok(match backend {
+        Backend::Cpu => Box::new(HostEnv::new(CpuEnv::new(setup), device)),
+        Backend::Gpu(ctx) => {
+            Box::new(device_env::DeviceEnv::new(ctx, setup, device).map_err(TrainError::Invalid)?)
+        }
+    })
+}
+
+fn io_err(path: &Path) -> impl Fn(std::io::Error) -> TrainError + '_ {
+    move |e| TrainError::Io(format!("{}: {e}", path.display()))
+}
+
+impl<'e> Trainer<'e> {
+    /// A fresh run in `config.run.out_dir` (which must not hold a checkpoint already), or the
+    /// continuation of the one there (`resume`).
+    pub fn open(
+        config: Config,
+        backend: &Backend<'e>,
+        resume: bool,
+        prefill: Option<(usize, Prefill<'_>)>,
+    ) -> Result<Trainer<'e>, TrainError> {
+        let dir = config.run.out_dir.clone();
+        let ckpt = dir.join("checkpoint.bin");
+        if !resume && ckpt.exists() {
+            return Err(TrainError::Invalid(format!(
+                "{} already holds a run (checkpoint.bin); continue it with `psac train --resume {}` \
+                 or choose another --out",
+                dir.display(),
+                dir.display()
+            )));
+        }
+        if resume && !ckpt.exists() {
+            return Err(TrainError::Invalid(format!(
+                "--resume {}: no checkpoint.bin there (a run writes its first one after \
+                 train.checkpoint_every epochs)",
+                dir.display()
+            )));
+        }
+        std::fs::create_dir_all(&dir).map_err(io_err(&dir))?;
+        let device = backend.device()?;
+        let members = vec![member(&config)];
+        let k = members.len();
+        let mut sac = Sac::new(sac_shape(&config), members, &device);
+        let prefill_rows = prefill.as_ref().map_or(0, |p| p.0);
+        let mut replay = Replay::new(k, replay_capacity(&config, prefill_rows), &device);
+        let mut env = make_env(&config, backend, &device, k)?;
+        let mut counters = Counters::default();
+        if resume {
+            let r = checkpoint::load(&ckpt, &mut sac, Some(&mut replay), &device)?;
+            env.restore_state(&r.env).map_err(TrainError::Invalid)?;
+            counters = r.counters;
+        } else {
+            std::fs::write(dir.join("config.toml"), config.to_toml()).map_err(io_err(&dir))?;
+            if let Some((_, p)) = prefill {
+                p.fill(&mut sac, &mut replay, &dir)?;
+            }
+        }
+        let log =
+            MetricsLog::open(&dir, counters.epoch).map_err(|e| TrainError::Io(e.to_string()))?;
+        Ok(Trainer {
+            config,
+            dir,
+            sac,
+            replay,
+            env,
+            counters,
+            device,
+            log,
+        })
+    }
+
+    /// Runs epochs until the budget (`run.env_steps`) is spent; `on_epoch` sees each row.
+    pub fn run(&mut self, mut on_epoch: impl FnMut(&EpochRow)) -> Result<TrainSummary, TrainError> {
+        let budget = self.config.run.env_steps as u64;
+        let mut last = None;
+        while self.counters.env_steps < budget {
+            let rows = self.epoch()?;
+            for r in &rows {
+                on_epoch(r);
+            }
+            last = rows.into_iter().next();
+            let done = self.counters.env_steps >= budget;
+            if done
+                || self
+                    .counters
+                    .epoch
+                    .is_multiple_of(self.config.train.checkpoint_every as u64)
+            {
+                self.checkpoint()?;
+            }
+        }
+        Ok(TrainSummary {
+            dir: self.dir.clone(),
+            backend: self.env.backend(),
+            counters: self.counters,
+            last,
+        })
+    }
+
+    /// Writes `DIR/checkpoint.bin`.
+    pub fn checkpoint(&mut self) -> Result<(), TrainError> {
+        let state = self.env.save_state();
+        checkpoint::save(
+            &self.dir.join("checkpoint.bin"),
+            &self.sac,
+            &self.replay,
+            &self.counters,
+            &state,
+        )?;
+        Ok(())
+    }
+
+    /// One epoch: vector steps until `run.epoch_env_steps` more env steps (or the budget).
+    pub fn epoch(&mut self) -> Result<Vec<EpochRow>, TrainError> {
+        let c = &self.config;
+        let (k, batch) = (self.sac.k, c.sac.batch_size);
+        let n = self.env.num_envs() / k;
+        let epoch = self.counters.epoch;
+        let target =
+            (self.counters.env_steps + c.run.epoch_env_steps as u64).min(c.run.env_steps as u64);
+        // P-SAC's buffer starts filled (D1 and random transitions): no random warm-up.
+        let learning_starts = match c.train.algo {
+            Algo::Dsac => c.train.learning_starts as u64,
+            Algo::Psac => 0,
+        };
+        let updates_per_step = c.train.updates_per_step;
+        self.device.seed(epoch_seed(c.run.seed, epoch));
+        let start = Instant::now();
+        let (steps0, updates0) = (self.counters.env_steps, self.counters.updates);
+        let mut stats = StatsAccum::new(k, &self.device);
+        let mut obs = self.env.observations().reshape([k, n, OBS]);
+        while self.counters.env_steps < target {
+            // Act: uniform random actions while warming up, then a sample of π.
+            let action = if self.counters.env_steps < learning_starts {
+                Tensor::random([k, n, ACT], Distribution::Uniform(-1.0, 1.0), &self.device)
+            } else {
+                let eps = Tensor::random([k, n, ACT], Distribution::Normal(0.0, 1.0), &self.device);
+                self.sac.act(obs.clone(), Some(eps))
+            };
+            let step = self.env.step(action.clone().reshape([k * n, ACT]));
+            self.replay.insert(&Batch {
+                obs,
+                action,
+                reward: step.reward.reshape([k, n, 1]),
+                next_obs: step.next_obs.reshape([k, n, OBS]),
+                terminated: step.terminated.reshape([k, n, 1]),
+            });
+            obs = step.obs.reshape([k, n, OBS]);
+            self.counters.env_steps += (k * n) as u64;
+            self.counters.vector_steps += 1;
+            // Learn: a few gradient steps on uniform minibatches of the ring.
+            if self.counters.env_steps > learning_starts && self.replay.len >= batch {
+                for _ in 0..updates_per_step {
+                    let b = self.replay.sample(batch);
+                    let noise = Noise {
+                        next: Tensor::random(
+                            [k, batch, ACT],
+                            Distribution::Normal(0.0, 1.0),
+                            &self.device,
+                        ),
+                        current: Tensor::random(
+                            [k, batch, ACT],
+                            Distribution::Normal(0.0, 1.0),
+                            &self.device,
+                        ),
+                    };
+                    let s = self.sac.update(&b, &noise);
+                    self.counters.updates += 1;
+                    stats.add(s, self.counters.updates);
+                }
+            }
+        }
+        // The epoch's statistics: one read-back.
+        let wall = start.elapsed().as_secs_f64();
+        self.counters.wall_s += wall;
+        self.counters.epoch += 1;
+        let episodes = self.env.take_episode_stats(k);
+        let (means, bad) = stats.finish();
+        if let Some((member, quantity, update)) = bad {
+            return Err(TrainError::NonFinite {
+                quantity,
+                member,
+                update,
+                epoch: self.counters.epoch,
+                dir: self.dir.display().to_string(),
+            });
+        }
+        let steps = self.counters.env_steps - steps0;
+        let updates = self.counters.updates - updates0;
+        let rows: Vec<EpochRow> = (0..k)
+            .map(|m| {
+                EpochRow::new(
+                    m,
+                    &self.counters,
+                    &episodes[m],
+                    means.as_ref().map(|v| v[m]),
+                    updates,
+                    steps,
+                    wall,
+                )
+            })
+            .collect();
+        self.counters.episodes += episodes.iter().map(|e| e.episodes).sum::<u64>();
+        for r in &rows {
+            self.log
+                .append(r)
+                .map_err(|e| TrainError::Io(e.to_string()))?;
+        }
+        Ok(rows)
+    }
+}

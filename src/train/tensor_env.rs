@@ -1,0 +1,173 @@
+//! The environment as the learner sees it: observations in, actions out, as tensors on the
+//! learner's device. Two implementations: [`HostEnv`] over the CPU twin (the learner on a CPU
+//! backend, where host memory *is* the device) and `DeviceEnv` (in `device_env.rs`), where the
+//! env kernels and burn share one wgpu device and data moves by device-side copies only.
+
+use crate::env::{EnvState, Episode, VecEnv, OBS};
+use crate::model::{RewardKind, JOINTS};
+use burn::tensor::{Device, Tensor, TensorData};
+
+/// One step's tensors, `[N, ·]` over all instances.
+#[derive(Debug, Clone)]
+pub struct StepTensors {
+    /// Observations after auto-reset (what the policy sees next).
+    pub obs: Tensor<2>,
+    /// True next observations (for the replay buffer).
+    pub next_obs: Tensor<2>,
+    /// Rewards, `[N, 1]`.
+    pub reward: Tensor<2>,
+    /// 1 for a terminal step (success, collision, out of range), else 0; `[N, 1]`.
+    pub terminated: Tensor<2>,
+}
+
+/// How the episodes that ended since the last call went, for one member's instances.
+#[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct EpisodeStats {
+    /// Episodes ended.
+    pub episodes: u64,
+    /// Reached the goal.
+    pub success: u64,
+    /// Hit a wire.
+    pub collision: u64,
+    /// Left the joint range.
+    pub out_of_range: u64,
+    /// Hit the time limit.
+    pub timeout: u64,
+    /// Sum of their returns.
+    pub return_sum: f64,
+}
+
+impl EpisodeStats {
+    /// Counts one episode.
+    pub fn add(&mut self, e: &Episode) {
+        self.episodes += 1;
+        match e.kind {
+            RewardKind::Success => self.success += 1,
+            RewardKind::Collision => self.collision += 1,
+            RewardKind::OutOfRange => self.out_of_range += 1,
+            _ => self.timeout += 1,
+        }
+        self.return_sum += e.ret as f64;
+    }
+}
+
+/// N instances stepping together, seen through tensors.
+pub trait TensorEnv {
+    /// Instances.
+    fn num_envs(&self) -> usize;
+    /// The current observations `[N, 30]`.
+    fn observations(&mut self) -> Tensor<2>;
+    /// Steps every instance with `actions: [N, 6]`.
+    fn step(&mut self, actions: Tensor<2>) -> StepTensors;
+    /// Episode statistics since the last call, for `members` equal slices of the instances
+    /// (a read-back on the device: call it per epoch, not per step).
+    fn take_episode_stats(&mut self, members: usize) -> Vec<EpisodeStats>;
+    /// The episodes in flight (for a checkpoint).
+    fn save_state(&mut self) -> EnvState;
+    /// Puts back [`TensorEnv::save_state`].
+    fn restore_state(&mut self, state: &EnvState) -> Result<(), String>;
+    /// Where the environment and the learner run.
+    fn backend(&self) -> String;
+}
+
+/// A host environment (the CPU twin) feeding a learner on a CPU backend.
+pub struct HostEnv<E: VecEnv> {
+    env: E,
+    device: Device,
+    obs: Vec<[f32; OBS]>,
+    stats: Vec<(usize, Episode)>,
+}
+
+impl<E: VecEnv> HostEnv<E> {
+    /// Wraps `env` for a learner on `device`.
+    pub fn new(mut env: E, device: &Device) -> HostEnv<E> {
+        let obs = env.observations();
+        HostEnv {
+            env,
+            device: device.clone(),
+            obs,
+            stats: Vec::new(),
+        }
+    }
+
+    /// The wrapped environment.
+    pub fn inner(&mut self) -> &mut E {
+        &mut self.env
+    }
+}
+
+/// `[N, d]` rows to a tensor.
+pub fn rows_tensor<const C: usize>(rows: &[[f32; C]], device: &Device) -> Tensor<2> {
+    let flat: Vec<f32> = rows.iter().flatten().copied().collect();
+    Tensor::from_data(TensorData::new(flat, [rows.len(), C]), device)
+}
+
+/// `[N]` values to an `[N, 1]` tensor.
+pub fn column_tensor(values: Vec<f32>, device: &Device) -> Tensor<2> {
+    let n = values.len();
+    Tensor::from_data(TensorData::new(values, [n, 1]), device)
+}
+
+/// A `[N, C]` tensor's rows on the host (a read-back).
+pub fn tensor_rows<const C: usize>(t: Tensor<2>) -> Vec<[f32; C]> {
+    let v: Vec<f32> = t.into_data().try_into_vec().expect("float32 tensor");
+    v.chunks_exact(C)
+        .map(|c| c.try_into().expect("C columns"))
+        .collect()
+}
+
+impl<E: VecEnv> TensorEnv for HostEnv<E> {
+    fn num_envs(&self) -> usize {
+        self.env.num_envs()
+    }
+
+    fn observations(&mut self) -> Tensor<2> {
+        rows_tensor(&self.obs, &self.device)
+    }
+
+    fn step(&mut self, actions: Tensor<2>) -> StepTensors {
+        let actions: Vec<[f32; JOINTS]> = tensor_rows(actions);
+        let b = self.env.step(&actions);
+        for (i, e) in b.episode.iter().enumerate() {
+            if let Some(e) = e {
+                self.stats.push((i, *e));
+            }
+        }
+        self.obs.clone_from(&b.obs);
+        StepTensors {
+            obs: rows_tensor(&b.obs, &self.device),
+            next_obs: rows_tensor(&b.next_obs, &self.device),
+            reward: column_tensor(b.reward, &self.device),
+            terminated: column_tensor(
+                b.terminated
+                    .iter()
+                    .map(|&t| if t { 1.0 } else { 0.0 })
+                    .collect(),
+                &self.device,
+            ),
+        }
+    }
+
+    fn take_episode_stats(&mut self, members: usize) -> Vec<EpisodeStats> {
+        let per = self.num_envs() / members;
+        let mut out = vec![EpisodeStats::default(); members];
+        for (i, e) in self.stats.drain(..) {
+            out[i / per].add(&e);
+        }
+        out
+    }
+
+    fn save_state(&mut self) -> EnvState {
+        self.env.save_state()
+    }
+
+    fn restore_state(&mut self, state: &EnvState) -> Result<(), String> {
+        self.env.restore_state(state)?;
+        self.obs = self.env.observations();
+        Ok(())
+    }
+
+    fn backend(&self) -> String {
+        format!("env {}, learner {:?}", self.env.backend(), self.device)
+    }
+}

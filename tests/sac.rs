@@ -1,0 +1,384 @@
+//! The SAC learner on burn's flex backend: log-probability, Bellman target, Polyak averaging,
+//! temperature, and K batched members against K separate learners.
+#![allow(clippy::needless_range_loop)] // samples index several parallel arrays
+
+mod common;
+
+use burn::tensor::{Device, Tensor, TensorData};
+use psac::config::Config;
+use psac::env::OBS;
+use psac::sac::net::Mlp;
+use psac::sac::replay::Replay;
+use psac::sac::{tanh_gaussian, Batch, Member, Noise, Sac, ACT};
+use rand::Rng;
+use rand_chacha::ChaCha8Rng;
+
+fn t3(v: Vec<f32>, shape: [usize; 3], d: &Device) -> Tensor<3> {
+    Tensor::from_data(TensorData::new(v, shape), d)
+}
+
+fn host(t: Tensor<3>) -> Vec<f32> {
+    t.into_data().try_into_vec().unwrap()
+}
+
+fn member(seed: u64) -> Member {
+    let c = Config::default();
+    Member {
+        seed,
+        gamma: c.sac.gamma,
+        tau: c.sac.tau,
+        actor_lr: c.sac.actor_lr,
+        critic_lr: c.sac.critic_lr,
+        alpha_lr: c.sac.alpha_lr,
+        initial_alpha: c.sac.initial_alpha,
+        target_entropy: c.sac.target_entropy,
+    }
+}
+
+fn small_shape(batch: usize) -> psac::sac::SacShape {
+    let mut s = psac::train::sac_shape(&Config::default());
+    s.hidden = vec![16, 16];
+    s.batch_size = batch;
+    s
+}
+
+fn random_batch(rng: &mut ChaCha8Rng, k: usize, b: usize, d: &Device) -> Batch {
+    let mut r = |n: usize, lo: f32, hi: f32| {
+        (0..n)
+            .map(|_| rng.random_range(lo..hi))
+            .collect::<Vec<f32>>()
+    };
+    let obs = r(k * b * OBS, -3.0, 3.0);
+    let action = r(k * b * ACT, -1.0, 1.0);
+    let reward = r(k * b, -2.0, 2.0);
+    let next_obs = r(k * b * OBS, -3.0, 3.0);
+    let terminated: Vec<f32> = r(k * b, 0.0, 1.0)
+        .into_iter()
+        .map(|u| if u < 0.2 { 1.0 } else { 0.0 })
+        .collect();
+    Batch {
+        obs: t3(obs, [k, b, OBS], d),
+        action: t3(action, [k, b, ACT], d),
+        reward: t3(reward, [k, b, 1], d),
+        next_obs: t3(next_obs, [k, b, OBS], d),
+        terminated: t3(terminated, [k, b, 1], d),
+    }
+}
+
+fn normal(rng: &mut ChaCha8Rng, n: usize) -> Vec<f32> {
+    // Box–Muller.
+    (0..n)
+        .map(|_| {
+            let (u1, u2): (f64, f64) = (rng.random_range(1e-12..1.0), rng.random());
+            ((-2.0 * u1.ln()).sqrt() * (2.0 * std::f64::consts::PI * u2).cos()) as f32
+        })
+        .collect()
+}
+
+#[test]
+fn tanh_gaussian_log_prob_matches_a_numerical_density() {
+    let d = Device::flex();
+    let mut rng = common::seeded("tanh_gaussian");
+    let n = 4000;
+    let mean: Vec<f32> = (0..n * ACT).map(|_| rng.random_range(-2.0..2.0)).collect();
+    let log_std: Vec<f32> = (0..n * ACT).map(|_| rng.random_range(-3.0..1.0)).collect();
+    let eps = normal(&mut rng, n * ACT);
+    let u: Vec<f32> = (0..n * ACT)
+        .map(|i| mean[i] + log_std[i].exp() * eps[i])
+        .collect();
+    let (a, logp) = tanh_gaussian(
+        t3(u.clone(), [1, n, ACT], &d),
+        t3(log_std.clone(), [1, n, ACT], &d),
+        t3(eps.clone(), [1, n, ACT], &d),
+    );
+    let (a, logp) = (host(a), host(logp));
+    for i in 0..n {
+        // Reference in float64: the density of a = tanh(u), u ~ N(μ, σ²), by change of
+        // variables with the Jacobian of tanh taken by central differences.
+        let mut reference = 0.0f64;
+        for j in 0..ACT {
+            let k = i * ACT + j;
+            let (m, s, uu) = (mean[k] as f64, (log_std[k] as f64).exp(), u[k] as f64);
+            let z = (uu - m) / s;
+            let log_normal = -0.5 * z * z - s.ln() - 0.5 * (2.0 * std::f64::consts::PI).ln();
+            let h = 1e-5 * (1.0 + uu.abs());
+            let jac = ((uu + h).tanh() - (uu - h).tanh()) / (2.0 * h);
+            reference += log_normal - jac.ln();
+            assert!((a[k] as f64 - uu.tanh()).abs() < 1e-6, "a = tanh(u)");
+        }
+        let got = logp[i] as f64;
+        // Where tanh saturates, 1 − tanh² underflows in float32 and the reference's finite
+        // difference loses digits: the stated tolerance is 1e-3 relative or 2e-3 absolute.
+        let tol = 2e-3f64.max(1e-3 * reference.abs());
+        assert!(
+            (got - reference).abs() <= tol,
+            "sample {i}: {got} vs {reference}"
+        );
+    }
+}
+
+/// Actor, critic and target of `sac` set so that the target is known by hand: the actor
+/// outputs mean `m` and raw log-std `r` everywhere (zero weights), every target critic outputs
+/// `c` (zero weights, bias c), every online critic `q`.
+fn constant_networks(sac: &mut Sac, m: f32, r: f32, c: f32, q: f32) {
+    let set = |net: &mut Mlp, last_bias: &dyn Fn(usize) -> f32| {
+        for w in net.weights.iter_mut() {
+            *w = w.zeros_like();
+        }
+        let last = net.biases.len() - 1;
+        for (l, b) in net.biases.iter_mut().enumerate() {
+            if l < last {
+                *b = b.zeros_like();
+            } else {
+                let [k, _, o] = b.dims();
+                let v: Vec<f32> = (0..k * o).map(|i| last_bias(i % o)).collect();
+                *b = t3(v, [k, 1, o], &b.device());
+            }
+        }
+    };
+    set(&mut sac.actor, &|j| if j < ACT { m } else { r });
+    set(&mut sac.critic_target, &|_| c);
+    set(&mut sac.critic, &|_| q);
+}
+
+#[test]
+fn bellman_target_on_a_hand_made_batch() {
+    let d = Device::flex();
+    let mut sac = Sac::new(small_shape(4), vec![member(1)], &d);
+    let (m, r, c, q) = (0.3f32, 0.0f32, 5.0f32, 1.5f32);
+    constant_networks(&mut sac, m, r, c, q);
+    // raw log-std 0 → log σ = lo + (hi − lo)/2.
+    let shape = &sac.shape;
+    let log_std = (shape.log_std_min + 0.5 * (shape.log_std_max - shape.log_std_min)) as f32;
+    let rewards = [1.0f32, -2.0, 0.5, 200.0];
+    // Rows 0 and 2 go on (row 2 as a time-out would: not terminal), rows 1 and 3 are terminal.
+    let terminated = [0.0f32, 1.0, 0.0, 1.0];
+    let eps: Vec<f32> = (0..4 * ACT).map(|i| (i as f32 * 0.37).sin()).collect();
+    let b = Batch {
+        obs: Tensor::zeros([1, 4, OBS], &d),
+        action: Tensor::zeros([1, 4, ACT], &d),
+        reward: t3(rewards.to_vec(), [1, 4, 1], &d),
+        next_obs: Tensor::ones([1, 4, OBS], &d),
+        terminated: t3(terminated.to_vec(), [1, 4, 1], &d),
+    };
+    let y = host(sac.bellman_target(&b, t3(eps.clone(), [1, 4, ACT], &d)));
+    let gamma = Config::default().sac.gamma;
+    let alpha = Config::default().sac.initial_alpha;
+    for row in 0..4 {
+        // log π(a'|s') by hand, float64.
+        let mut logp = 0.0f64;
+        for j in 0..ACT {
+            let e = eps[row * ACT + j] as f64;
+            let u = m as f64 + (log_std as f64).exp() * e;
+            logp += -0.5 * e * e
+                - log_std as f64
+                - 0.5 * (2.0 * std::f64::consts::PI).ln()
+                - (1.0 - u.tanh().powi(2)).ln();
+        }
+        let expect = rewards[row] as f64
+            + gamma * (1.0 - terminated[row] as f64) * (c as f64 - alpha * logp);
+        assert!(
+            (y[row] as f64 - expect).abs() < 1e-4 * (1.0 + expect.abs()),
+            "row {row}: y = {} vs {expect}",
+            y[row]
+        );
+    }
+    // The critic loss is the mean of (Q − y)² (both critics output q).
+    let noise = t3(eps, [1, 4, ACT], &d);
+    let loss = host(sac.critic_loss(&b, noise))[0] as f64;
+    let expect: f64 = y
+        .iter()
+        .map(|&v| (q as f64 - v as f64).powi(2))
+        .sum::<f64>()
+        / 4.0;
+    assert!(
+        (loss - expect).abs() < 1e-4 * (1.0 + expect),
+        "{loss} vs {expect}"
+    );
+}
+
+#[test]
+fn polyak_update_blends_each_member_with_its_own_tau() {
+    let d = Device::flex();
+    let online = Mlp::new(&[5, 7, 3], &[1, 2], &d);
+    let mut target = Mlp::new(&[5, 7, 3], &[3, 4], &d);
+    let before = target.clone();
+    let tau = t3(vec![0.005, 0.5], [2, 1, 1], &d);
+    target.polyak_toward(&online, &tau);
+    for ((t, b), o) in target
+        .params()
+        .into_iter()
+        .zip(before.params())
+        .zip(online.params())
+    {
+        let [k, _, _] = t.dims();
+        let per = t.dims()[1] * t.dims()[2];
+        let (t, b, o) = (host(t), host(b), host(o));
+        for i in 0..t.len() {
+            let tau = [0.005f64, 0.5][i / per % k];
+            let expect = tau * o[i] as f64 + (1.0 - tau) * b[i] as f64;
+            assert!((t[i] as f64 - expect).abs() < 1e-6, "element {i}");
+        }
+    }
+}
+
+#[test]
+fn alpha_moves_toward_the_target_entropy() {
+    let d = Device::flex();
+    let mut rng = common::seeded("alpha");
+    for (target_entropy, grows) in [(50.0, true), (-50.0, false)] {
+        let mut m = member(7);
+        m.target_entropy = target_entropy;
+        let mut sac = Sac::new(small_shape(64), vec![m], &d);
+        let before = host(sac.log_alpha.clone())[0];
+        for _ in 0..20 {
+            let b = random_batch(&mut rng, 1, 64, &d);
+            let noise = Noise {
+                next: t3(normal(&mut rng, 64 * ACT), [1, 64, ACT], &d),
+                current: t3(normal(&mut rng, 64 * ACT), [1, 64, ACT], &d),
+            };
+            sac.update(&b, &noise);
+        }
+        let after = host(sac.log_alpha.clone())[0];
+        // The entropy of this policy is far below 50 nats and far above −50.
+        assert_eq!(
+            after > before,
+            grows,
+            "H̄ = {target_entropy}: log α {before} → {after}"
+        );
+        // Adam moves log α by about lr per step.
+        assert!(
+            (after - before).abs() > 0.5 * 20.0 * 1e-3,
+            "{before} → {after}"
+        );
+    }
+}
+
+#[test]
+fn batched_members_match_separate_learners() {
+    let d = Device::flex();
+    let mut rng = common::seeded("batched");
+    let (k, b, steps) = (3usize, 32usize, 5);
+    let members: Vec<Member> = (0..k)
+        .map(|i| {
+            let mut m = member(100 + i as u64);
+            m.actor_lr = [1e-3, 3e-4, 3e-3][i];
+            m.critic_lr = [1e-3, 2e-3, 5e-4][i];
+            m.gamma = [0.99, 0.95, 0.9][i];
+            m.tau = [0.005, 0.01, 0.05][i];
+            m.target_entropy = [-6.0, -3.0, 0.0][i];
+            m
+        })
+        .collect();
+    let mut batched = Sac::new(small_shape(b), members.clone(), &d);
+    let mut single: Vec<Sac> = members
+        .iter()
+        .map(|m| Sac::new(small_shape(b), vec![m.clone()], &d))
+        .collect();
+    for _ in 0..steps {
+        let data = random_batch(&mut rng, k, b, &d);
+        let noise = Noise {
+            next: t3(normal(&mut rng, k * b * ACT), [k, b, ACT], &d),
+            current: t3(normal(&mut rng, k * b * ACT), [k, b, ACT], &d),
+        };
+        batched.update(&data, &noise);
+        let part = |t: &Tensor<3>, i: usize| {
+            let [_, n, c] = t.dims();
+            t.clone().slice([i..i + 1, 0..n, 0..c])
+        };
+        for (i, s) in single.iter_mut().enumerate() {
+            let mine = Batch {
+                obs: part(&data.obs, i),
+                action: part(&data.action, i),
+                reward: part(&data.reward, i),
+                next_obs: part(&data.next_obs, i),
+                terminated: part(&data.terminated, i),
+            };
+            let n = Noise {
+                next: part(&noise.next, i),
+                current: part(&noise.current, i),
+            };
+            s.update(&mine, &n);
+        }
+    }
+    // Every parameter of member i equals learner i's (float32 tolerance).
+    let nets = |s: &Sac| {
+        vec![
+            s.actor.params(),
+            s.critic.params(),
+            s.critic_target.params(),
+            vec![s.log_alpha.clone()],
+        ]
+    };
+    for (i, s) in single.iter().enumerate() {
+        for (net, (bp, sp)) in nets(&batched).into_iter().zip(nets(s)).enumerate() {
+            for (bt, st) in bp.into_iter().zip(sp) {
+                let [rows, n, c] = bt.dims();
+                // Critic nets hold 2K members: critic c of member m is row c·K + m.
+                let pick: Vec<usize> = if rows == 2 * k {
+                    vec![i, k + i]
+                } else {
+                    vec![i]
+                };
+                let mine: Vec<f32> = pick
+                    .iter()
+                    .flat_map(|&r| host(bt.clone().slice([r..r + 1, 0..n, 0..c])))
+                    .collect();
+                let theirs = host(st);
+                assert_eq!(mine.len(), theirs.len());
+                for (j, (x, y)) in mine.iter().zip(&theirs).enumerate() {
+                    assert!(
+                        (x - y).abs() <= 1e-5 + 1e-4 * y.abs(),
+                        "member {i} net {net} element {j}: {x} vs {y}"
+                    );
+                }
+            }
+        }
+    }
+}
+
+#[test]
+fn replay_ring_wraps_and_keeps_its_protected_rows() {
+    let d = Device::flex();
+    let mut r = Replay::new(1, 10, &d);
+    let rows = |start: usize, n: usize| {
+        let v = |c: usize| {
+            (start..start + n)
+                .flat_map(|i| std::iter::repeat_n(i as f32, c))
+                .collect::<Vec<f32>>()
+        };
+        Batch {
+            obs: t3(v(OBS), [1, n, OBS], &d),
+            action: t3(v(ACT), [1, n, ACT], &d),
+            reward: t3(v(1), [1, n, 1], &d),
+            next_obs: t3(v(OBS), [1, n, OBS], &d),
+            terminated: t3(v(1), [1, n, 1], &d),
+        }
+    };
+    r.insert(&rows(0, 3));
+    r.protect_current();
+    r.insert(&rows(100, 5));
+    r.insert(&rows(200, 4)); // 2 fit, 2 wrap to row 3
+    assert_eq!(r.len, 10);
+    let reward = host(r.data.reward.clone());
+    assert_eq!(
+        reward,
+        vec![0.0, 1.0, 2.0, 202.0, 203.0, 102.0, 103.0, 104.0, 200.0, 201.0]
+    );
+    assert_eq!(r.pos, 5);
+    let idx = burn::tensor::Tensor::<2, burn::tensor::Int>::from_data(
+        TensorData::new(vec![0i64, 9, 3], [1, 3]),
+        &d,
+    );
+    let g = host(r.gather(idx).obs);
+    assert_eq!(g[0], 0.0);
+    assert_eq!(g[OBS], 201.0);
+    assert_eq!(g[2 * OBS], 202.0);
+    // Sampled indices stay inside the filled rows.
+    let s: Vec<i64> = r
+        .sample_indices(1000)
+        .into_data()
+        .try_into_vec_as::<i64>()
+        .unwrap();
+    assert!(s.iter().all(|&i| (0..10).contains(&i)));
+}

@@ -1,0 +1,232 @@
+//! `psac train`, `psac eval` and `psac plot` on the CPU path: outputs, exact resume after
+//! SIGKILL, and the non-finite stop.
+
+mod common;
+
+use common::{psac, text};
+use serde_json::Value;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+/// A small, quick run: 16 envs, small networks, 320 env steps per epoch.
+const SMALL: &[&str] = &[
+    "--set",
+    "env.num_envs=16",
+    "--set",
+    "sac.hidden=[32,32]",
+    "--set",
+    "sac.batch_size=64",
+    "--set",
+    "run.epoch_env_steps=320",
+    "--set",
+    "train.learning_starts=320",
+    "--set",
+    "train.checkpoint_every=1",
+];
+
+fn tmp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("psac-test-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    d
+}
+
+fn rows(dir: &Path) -> Vec<Value> {
+    std::fs::read_to_string(dir.join("metrics.jsonl"))
+        .unwrap()
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect()
+}
+
+/// A row without its timing columns (which differ between runs).
+fn strip(mut v: Value) -> Value {
+    for k in ["updates_per_s", "env_steps_per_s", "wall_s"] {
+        v.as_object_mut().unwrap().remove(k);
+    }
+    v
+}
+
+fn train_args<'a>(out: &'a str, steps: &'a str, extra: &[&'a str]) -> Vec<&'a str> {
+    let mut a = vec!["train", "--device", "cpu", "--out", out, "--set", steps];
+    a.extend_from_slice(SMALL);
+    a.extend_from_slice(extra);
+    a
+}
+
+#[test]
+fn train_writes_metrics_config_checkpoint_and_eval_and_plot_read_them() {
+    let dir = tmp("smoke");
+    let d = dir.to_str().unwrap();
+    let out = psac(&train_args(d, "run.env_steps=1000", &[]), "");
+    assert!(out.status.success(), "{}", text(&out.stderr));
+    let r = rows(&dir);
+    // 1000 env steps at 320 per epoch: epochs of 320, 320, 320 and a last one of 40 (rounded up
+    // to whole vector steps of 16).
+    assert_eq!(r.len(), 4);
+    for (i, row) in r.iter().enumerate() {
+        assert_eq!(row["epoch"], i as u64 + 1);
+        assert_eq!(row["member"], 0);
+    }
+    assert_eq!(r[3]["env_steps"], 1008);
+    // No update before learning_starts; then one per vector step.
+    assert_eq!(r[0]["updates"], 0);
+    assert!(r[0]["q_loss"].is_null());
+    assert_eq!(r[3]["updates"], (1008 - 320) / 16);
+    assert!(r[3]["q_loss"].as_f64().unwrap().is_finite());
+    let csv = std::fs::read_to_string(dir.join("metrics.csv")).unwrap();
+    assert_eq!(csv.lines().count(), 5);
+    assert!(csv.starts_with("epoch,member,env_steps,updates,episodes,success_rate"));
+    let saved = std::fs::read_to_string(dir.join("config.toml")).unwrap();
+    assert!(saved.contains("num_envs = 16") && saved.contains("algo = \"dsac\""));
+    assert!(dir.join("checkpoint.bin").is_file());
+    // A second fresh run into the same directory is refused (it would lose the first).
+    let again = psac(&train_args(d, "run.env_steps=1000", &[]), "");
+    assert_eq!(again.status.code(), Some(2));
+    assert!(
+        text(&again.stderr).contains("--resume"),
+        "{}",
+        text(&again.stderr)
+    );
+
+    let ev = psac(
+        &["eval", "--checkpoint", d, "--episodes", "3", "--json"],
+        "",
+    );
+    assert!(ev.status.success(), "{}", text(&ev.stderr));
+    let report: Value = serde_json::from_str(&text(&ev.stdout)).unwrap();
+    assert_eq!(report["episodes"], 3);
+    assert_eq!(report["per_episode"].as_array().unwrap().len(), 3);
+    for f in ["eval.json", "trajectory.csv", "joints.png", "motion.png"] {
+        assert!(dir.join("eval").join(f).is_file(), "{f}");
+    }
+    let traj = std::fs::read_to_string(dir.join("eval/trajectory.csv")).unwrap();
+    let steps0 = report["per_episode"][0]["steps"].as_u64().unwrap() as usize;
+    assert_eq!(
+        traj.lines().count(),
+        steps0 + 2,
+        "header, start, one row per step"
+    );
+
+    let p = psac(&["plot", d], "");
+    assert!(p.status.success(), "{}", text(&p.stderr));
+    assert!(dir.join("learning_curves.png").is_file());
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn a_run_killed_mid_way_resumes_exactly() {
+    let budget = "run.env_steps=6400"; // 20 epochs of 320
+                                       // The uninterrupted run.
+    let a = tmp("resume-a");
+    // Networks large enough that the run lasts a few seconds (it must be killed mid-way).
+    let slow = [
+        "--set",
+        "sac.hidden=[128,128]",
+        "--set",
+        "sac.batch_size=256",
+    ];
+    let out = psac(&train_args(a.to_str().unwrap(), budget, &slow), "");
+    assert!(out.status.success(), "{}", text(&out.stderr));
+    let want: Vec<Value> = rows(&a).into_iter().map(strip).collect();
+    assert_eq!(want.len(), 20);
+
+    // The same run, SIGKILLed once a few checkpoints exist (mid-epoch, at a random instant),
+    // then resumed.
+    let b = tmp("resume-b");
+    let bs = b.to_str().unwrap();
+    let mut child = Command::new(env!("CARGO_BIN_EXE_psac"))
+        .args(train_args(bs, budget, &slow))
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let t0 = Instant::now();
+    loop {
+        let n = std::fs::read_to_string(b.join("metrics.jsonl")).map_or(0, |s| s.lines().count());
+        if n >= 3 {
+            break;
+        }
+        assert!(
+            t0.elapsed() < Duration::from_secs(300),
+            "the run made no progress"
+        );
+        assert!(
+            child.try_wait().unwrap().is_none(),
+            "the run finished before it could be killed"
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    child.kill().unwrap(); // SIGKILL
+    child.wait().unwrap();
+    let killed_at = rows(&b).len();
+    assert!(killed_at < 20, "killed after {killed_at} epochs");
+
+    let out = psac(&["train", "--resume", bs], "");
+    assert!(out.status.success(), "{}", text(&out.stderr));
+    let got: Vec<Value> = rows(&b).into_iter().map(strip).collect();
+    // No gap, no duplicate, and the same numbers as the run that was never stopped.
+    let epochs: Vec<u64> = got.iter().map(|r| r["epoch"].as_u64().unwrap()).collect();
+    assert_eq!(epochs, (1..=20).collect::<Vec<u64>>());
+    assert_eq!(got, want);
+    let csv = std::fs::read_to_string(b.join("metrics.csv")).unwrap();
+    assert_eq!(csv.lines().count(), 21);
+    // Resuming a finished run has nothing left to do and changes nothing.
+    let out = psac(&["train", "--resume", bs], "");
+    assert!(out.status.success(), "{}", text(&out.stderr));
+    assert_eq!(rows(&b).into_iter().map(strip).collect::<Vec<_>>(), want);
+    let _ = std::fs::remove_dir_all(&a);
+    let _ = std::fs::remove_dir_all(&b);
+}
+
+#[test]
+fn a_non_finite_loss_stops_the_run_and_keeps_the_last_good_checkpoint() {
+    let dir = tmp("nan");
+    let d = dir.to_str().unwrap();
+    // Epoch 1 is warm-up (no updates) and is checkpointed; absurd learning rates then blow up.
+    let out = psac(
+        &train_args(
+            d,
+            "run.env_steps=1600",
+            &["--set", "sac.critic_lr=1e30", "--set", "sac.actor_lr=1e30"],
+        ),
+        "",
+    );
+    assert_eq!(out.status.code(), Some(1), "{}", text(&out.stderr));
+    let err = text(&out.stderr);
+    assert!(err.contains("became non-finite at gradient step"), "{err}");
+    assert!(err.contains("last good checkpoint"), "{err}");
+    assert!(dir.join("checkpoint.bin").is_file());
+    // The kept checkpoint evaluates (its weights are finite).
+    let ev = psac(
+        &["eval", "--checkpoint", d, "--episodes", "2", "--json"],
+        "",
+    );
+    assert!(ev.status.success(), "{}", text(&ev.stderr));
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn bad_train_input_is_named() {
+    let out = psac(
+        &["train", "--device", "cpu", "--set", "run.epoch_env_steps=0"],
+        "",
+    );
+    assert_eq!(out.status.code(), Some(2));
+    assert!(
+        text(&out.stderr).contains("run.epoch_env_steps = 0"),
+        "{}",
+        text(&out.stderr)
+    );
+    let missing = tmp("missing");
+    let out = psac(&["train", "--resume", missing.to_str().unwrap()], "");
+    assert_eq!(out.status.code(), Some(2));
+    assert!(
+        text(&out.stderr).contains("no config.toml"),
+        "{}",
+        text(&out.stderr)
+    );
+    let out = psac(&["eval", "--checkpoint", missing.to_str().unwrap()], "");
+    assert_ne!(out.status.code(), Some(0));
+}

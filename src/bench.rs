@@ -371,3 +371,132 @@ impl EnvReport {
         s
     }
 }
+
+/// One row of `psac bench sac`.
+#[derive(Debug, Clone, Serialize)]
+pub struct SacRow {
+    /// Where the learner ran.
+    pub backend: String,
+    /// Members updated together.
+    pub k: usize,
+    /// Median wall time of one batched update (s), results on the host.
+    pub update_s: f64,
+    /// Aggregate agent-updates/s (k / update_s).
+    pub agent_updates_per_s: f64,
+    /// Over the same backend's K = 1 rate.
+    pub over_k1: f64,
+}
+
+/// `psac bench sac`: SAC updates/s at the config's sizes (batch, hidden) for each K.
+#[derive(Debug, Clone, Serialize)]
+pub struct SacBench {
+    /// The adapter, when one was measured.
+    pub adapter: Option<String>,
+    /// Minibatch size.
+    pub batch_size: usize,
+    /// Hidden widths.
+    pub hidden: Vec<usize>,
+    /// Rows: every K on the CPU backend, then on the adapter.
+    pub learners: Vec<SacRow>,
+}
+
+/// Median time of `reps` runs of `f` after `warm` warm-up runs.
+fn median_time(warm: usize, reps: usize, mut f: impl FnMut()) -> f64 {
+    for _ in 0..warm {
+        f();
+    }
+    let mut t: Vec<f64> = (0..reps)
+        .map(|_| {
+            let s = Instant::now();
+            f();
+            s.elapsed().as_secs_f64()
+        })
+        .collect();
+    t.sort_by(f64::total_cmp);
+    t[t.len() / 2]
+}
+
+/// Times batched SAC updates (random data on the device, statistics read back each update, as
+/// a training loop's synchronisation point) on flex and, if given, on `ctx`'s adapter.
+pub fn bench_sac(
+    config: &Config,
+    ks: &[usize],
+    ctx: Option<&GpuContext>,
+    reps: usize,
+) -> Result<SacBench, String> {
+    use crate::sac::{Batch, Noise, Sac, ACT};
+    use burn::tensor::{Device, Distribution, Tensor};
+    let mut devices = vec![("cpu (burn flex)".to_string(), Device::flex())];
+    if let Some(c) = ctx {
+        devices.push((format!("{} (burn wgpu)", c.summary), c.burn_device()?));
+    }
+    let b = config.sac.batch_size;
+    let mut learners = Vec::new();
+    for (name, d) in &devices {
+        let mut k1 = f64::NAN;
+        for &k in ks {
+            let members = (0..k)
+                .map(|i| {
+                    let mut m = crate::train::member(config);
+                    m.seed = i as u64;
+                    m
+                })
+                .collect();
+            let mut sac = Sac::new(crate::train::sac_shape(config), members, d);
+            let r =
+                |shape: [usize; 3]| Tensor::<3>::random(shape, Distribution::Normal(0.0, 1.0), d);
+            let batch = Batch {
+                obs: r([k, b, crate::env::OBS]),
+                action: r([k, b, ACT]).tanh(),
+                reward: r([k, b, 1]),
+                next_obs: r([k, b, crate::env::OBS]),
+                terminated: Tensor::zeros([k, b, 1], d),
+            };
+            let noise = Noise {
+                next: r([k, b, ACT]),
+                current: r([k, b, ACT]),
+            };
+            let t = median_time(2, reps, || {
+                let _ = sac.update(&batch, &noise).into_data();
+            });
+            let rate = k as f64 / t;
+            if k == ks[0] {
+                k1 = rate / k as f64;
+            }
+            learners.push(SacRow {
+                backend: name.clone(),
+                k,
+                update_s: t,
+                agent_updates_per_s: rate,
+                over_k1: rate / k1,
+            });
+        }
+    }
+    Ok(SacBench {
+        adapter: ctx.map(|c| c.summary.to_string()),
+        batch_size: b,
+        hidden: config.sac.hidden.clone(),
+        learners,
+    })
+}
+
+impl SacBench {
+    /// As a text table.
+    pub fn table(&self) -> String {
+        let mut s = format!(
+            "SAC updates at batch {} and hidden {:?} (median of repeated updates; statistics read back each update)\n{:<48} {:>5} {:>12} {:>20} {:>8}\n",
+            self.batch_size, self.hidden, "backend", "K", "update (ms)", "agent-updates/s", "vs K=1"
+        );
+        for r in &self.learners {
+            s += &format!(
+                "{:<48} {:>5} {:>12.2} {:>20.1} {:>8.2}\n",
+                r.backend,
+                r.k,
+                1e3 * r.update_s,
+                r.agent_updates_per_s,
+                r.over_k1
+            );
+        }
+        s
+    }
+}

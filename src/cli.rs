@@ -197,6 +197,9 @@ pub enum BenchWhat {
     Pso,
     /// Env-steps/s at N = 1, 64, 1024, 16384, 65536 on the device and on the CPU twin.
     Env,
+    /// SAC updates/s at the config's sizes for K = 1, 8, 32 members, on burn flex and on the
+    /// adapter (`--quick`: K = 1, 8 and fewer repetitions).
+    Sac,
 }
 
 /// Where work runs.
@@ -486,6 +489,26 @@ pub fn run(cli: Cli) -> Result<(), CliError> {
         Command::Plot { dir } => {
             let png = crate::train::metrics::plot_run(&dir).map_err(CliError::Invalid)?;
             println!("wrote {}", png.display());
+            Ok(())
+        }
+        Command::Bench {
+            what: BenchWhat::Sac,
+            json,
+            quick,
+            adapter,
+            scenarios: _,
+            config,
+        } => {
+            let config = config.load()?;
+            let ctx = open_device(Device::Gpu, adapter.as_deref())?;
+            let (ks, reps): (&[usize], usize) = if quick {
+                (&[1, 8], 3)
+            } else {
+                (&[1, 8, 32], 7)
+            };
+            let report = crate::bench::bench_sac(&config, ks, Some(&ctx), reps)
+                .map_err(CliError::Invalid)?;
+            emit(json, &report, report.table());
             Ok(())
         }
         Command::Bench {

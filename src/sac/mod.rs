@@ -33,8 +33,9 @@ pub struct SacShape {
     pub log_std_min: f64,
     /// Upper bound of the log-std.
     pub log_std_max: f64,
-    /// Each observation value is multiplied by this before the networks see it.
-    pub obs_scale: [f32; OBS],
+    /// The networks see `obs · input_map` (`[30, 30]`, row-major): a fixed invertible linear
+    /// map of the observation (same information, better conditioned features).
+    pub input_map: Vec<f32>,
 }
 
 /// One member's hyperparameters.
@@ -114,7 +115,7 @@ pub struct Sac {
     gamma: Tensor<3>,
     tau: Tensor<3>,
     target_entropy: Tensor<3>,
-    obs_scale: Tensor<3>,
+    input_map: Tensor<3>,
     device: Device,
 }
 
@@ -160,8 +161,9 @@ impl Sac {
             std::slice::from_ref(&log_alpha),
             per_member(members.iter().map(|m| m.alpha_lr), device),
         );
-        let obs_scale = Tensor::from_data(
-            TensorData::new(shape.obs_scale.to_vec(), [1, 1, OBS]),
+        assert_eq!(shape.input_map.len(), OBS * OBS, "input_map is [30, 30]");
+        let input_map = Tensor::from_data(
+            TensorData::new(shape.input_map.clone(), [1, OBS, OBS]),
             device,
         );
         Sac {
@@ -169,7 +171,7 @@ impl Sac {
             gamma: per_member(members.iter().map(|m| m.gamma), device),
             tau: twice(|m| m.tau),
             target_entropy: per_member(members.iter().map(|m| m.target_entropy), device),
-            obs_scale,
+            input_map,
             shape,
             members,
             actor,
@@ -189,9 +191,9 @@ impl Sac {
         &self.device
     }
 
-    /// Network input: the observation scaled feature-wise.
+    /// Network input: the observation through the fixed input map.
     fn features(&self, obs: Tensor<3>) -> Tensor<3> {
-        obs * self.obs_scale.clone()
+        obs.matmul(self.input_map.clone().repeat_dim(0, self.k))
     }
 
     /// Mean and log-std of π(·|s), each `[K, B, |A|]`; the log-std squashed smoothly into

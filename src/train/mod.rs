@@ -76,19 +76,30 @@ impl Backend<'_> {
     }
 }
 
-/// The learner's shape from the config.
+/// The learner's shape from the config. The networks' input features are a fixed invertible
+/// linear map of the 30 observed values: `q`, the last step `(q − q_l)/α_s`, the goal error
+/// `q_g − q`, and the distances `d`, `d_l` times `sac.distance_scale`.
 pub fn sac_shape(config: &Config) -> SacShape {
     let a = &config.sac;
-    let mut obs_scale = [1.0f32; OBS];
-    for s in obs_scale.iter_mut().skip(3 * JOINTS) {
-        *s = a.distance_scale as f32;
+    let j = JOINTS;
+    let mut m = vec![0.0f32; OBS * OBS];
+    let mut put = |row: usize, col: usize, v: f64| m[row * OBS + col] += v as f32;
+    let inv_step = 1.0 / config.env.step_size;
+    for i in 0..j {
+        put(i, i, 1.0); // q
+        put(i, j + i, inv_step); // (q − q_l)/α_s
+        put(j + i, j + i, -inv_step);
+        put(2 * j + i, 2 * j + i, 1.0); // q_g − q
+        put(i, 2 * j + i, -1.0);
+        put(3 * j + i, 3 * j + i, a.distance_scale); // d
+        put(4 * j + i, 4 * j + i, a.distance_scale); // d_l
     }
     SacShape {
         hidden: a.hidden.clone(),
         batch_size: a.batch_size,
         log_std_min: a.log_std_min,
         log_std_max: a.log_std_max,
-        obs_scale,
+        input_map: m,
     }
 }
 

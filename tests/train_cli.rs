@@ -230,3 +230,77 @@ fn bad_train_input_is_named() {
     let out = psac(&["eval", "--checkpoint", missing.to_str().unwrap()], "");
     assert_ne!(out.status.code(), Some(0));
 }
+
+#[test]
+fn compare_writes_the_report_and_the_table_as_data() {
+    let dir = tmp("compare");
+    let d = dir.to_str().unwrap();
+    let mut args = vec![
+        "compare",
+        "--device",
+        "cpu",
+        "--seeds",
+        "2",
+        "--out",
+        d,
+        "--set",
+        "run.env_steps=960",
+    ];
+    args.extend_from_slice(SMALL);
+    args.extend_from_slice(&[
+        "--set",
+        "psac.pretrain_steps=20",
+        "--set",
+        "psac.random_transitions=320",
+    ]);
+    let out = psac(&args, "");
+    assert!(out.status.success(), "{}", text(&out.stderr));
+    let report: Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("compare.json")).unwrap()).unwrap();
+    let methods = report["methods"].as_array().unwrap();
+    let names: Vec<&str> = methods
+        .iter()
+        .map(|m| m["method"].as_str().unwrap())
+        .collect();
+    assert_eq!(names, ["pso", "dsac", "psac"]);
+    for m in methods {
+        for key in [
+            "final_avg_ep_ret",
+            "ci95",
+            "final_success_rate",
+            "final_collision_rate",
+        ] {
+            assert!(
+                m[key].as_f64().is_some_and(f64::is_finite),
+                "{}: {key} = {}",
+                m["method"],
+                m[key]
+            );
+        }
+        for key in ["steps_to_first_success", "steps_to_90pct_success"] {
+            assert!(m.get(key).is_some(), "{key} missing");
+        }
+    }
+    // PSO's plan reaches the goal collision-free on every seed.
+    assert_eq!(methods[0]["final_success_rate"], 1.0);
+    // The same budget and seeds for both learners: 3 epochs each, two seeds.
+    for algo in ["dsac", "psac"] {
+        for s in 0..2 {
+            let r = rows(&dir.join(algo).join(format!("seed-{s}")));
+            assert_eq!(r.last().unwrap()["env_steps"], 960, "{algo} seed {s}");
+        }
+    }
+    let md = std::fs::read_to_string(dir.join("report.md")).unwrap();
+    assert!(md.contains("| method | final AverageEpRet ± 95% CI"));
+    assert!(md.contains("## Verdict") && md.contains("```toml"));
+    assert!(dir.join("learning_curves.png").is_file() && dir.join("joints.png").is_file());
+    // Run again: every run is finished, nothing is retrained, the table is the same.
+    let again = psac(&args, "");
+    assert!(again.status.success(), "{}", text(&again.stderr));
+    assert!(
+        !text(&again.stderr).contains("training"),
+        "{}",
+        text(&again.stderr)
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -350,6 +350,8 @@ pub enum CliError {
     Invalid(String),
     /// Everything else.
     Failed(anyhow::Error),
+    /// Stopped by a signal after writing a checkpoint (exit code 130).
+    Interrupted(String),
 }
 
 impl From<ConfigError> for CliError {
@@ -371,6 +373,7 @@ impl CliError {
         match self {
             CliError::Invalid(_) => 2,
             CliError::Failed(_) => 1,
+            CliError::Interrupted(_) => 130,
         }
     }
 }
@@ -378,7 +381,7 @@ impl CliError {
 impl std::fmt::Display for CliError {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         match self {
-            CliError::Invalid(m) => write!(f, "{m}"),
+            CliError::Invalid(m) | CliError::Interrupted(m) => write!(f, "{m}"),
             CliError::Failed(e) => write!(f, "{e:#}"),
         }
     }
@@ -465,6 +468,7 @@ pub fn run(cli: Cli) -> Result<(), CliError> {
                 ));
             }
             let devices = pso_backend(device, adapter.as_deref())?;
+            crate::train::stop_on_signals();
             let command = std::env::args().collect::<Vec<_>>().join(" ");
             let report = crate::compare::compare(&crate::compare::CompareArgs {
                 config: cfg,
@@ -723,6 +727,9 @@ impl From<crate::train::TrainError> for CliError {
     fn from(e: crate::train::TrainError) -> Self {
         match e {
             crate::train::TrainError::Invalid(m) => CliError::Invalid(m),
+            e @ crate::train::TrainError::Interrupted { .. } => {
+                CliError::Interrupted(e.to_string())
+            }
             other => CliError::Failed(anyhow::anyhow!(other)),
         }
     }
@@ -809,6 +816,7 @@ fn train(
         trainer.env.backend(),
         trainer.dir.display()
     );
+    crate::train::stop_on_signals();
     let budget = config.run.env_steps as u64;
     let bar = progress_bar(budget, "train");
     bar.set_position(trainer.counters.env_steps);

@@ -304,3 +304,54 @@ fn compare_writes_the_report_and_the_table_as_data() {
     );
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn sigint_checkpoints_the_epoch_and_the_run_resumes() {
+    let dir = tmp("sigint");
+    let d = dir.to_str().unwrap();
+    let slow = [
+        "--set",
+        "sac.hidden=[128,128]",
+        "--set",
+        "sac.batch_size=256",
+        "--set",
+        "train.checkpoint_every=1000",
+    ];
+    let mut child = Command::new(env!("CARGO_BIN_EXE_psac"))
+        .args(train_args(d, "run.env_steps=6400", &slow))
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let t0 = Instant::now();
+    while std::fs::read_to_string(dir.join("metrics.jsonl")).map_or(0, |s| s.lines().count()) < 2 {
+        assert!(t0.elapsed() < Duration::from_secs(300), "no progress");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    // Only the final checkpoint is scheduled (checkpoint_every = 1000): SIGINT must write one.
+    assert!(!dir.join("checkpoint.bin").exists());
+    let pid = child.id().to_string();
+    assert!(Command::new("kill")
+        .args(["-INT", &pid])
+        .status()
+        .unwrap()
+        .success());
+    let out = child.wait_with_output().unwrap();
+    assert_eq!(out.status.code(), Some(130), "{}", text(&out.stderr));
+    assert!(
+        text(&out.stderr).contains("interrupted after epoch"),
+        "{}",
+        text(&out.stderr)
+    );
+    let done = rows(&dir).len();
+    assert!(done < 20 && dir.join("checkpoint.bin").is_file());
+    let out = psac(&["train", "--resume", d], "");
+    assert!(out.status.success(), "{}", text(&out.stderr));
+    let epochs: Vec<u64> = rows(&dir)
+        .iter()
+        .map(|r| r["epoch"].as_u64().unwrap())
+        .collect();
+    assert_eq!(epochs, (1..=20).collect::<Vec<u64>>());
+    let _ = std::fs::remove_dir_all(&dir);
+}

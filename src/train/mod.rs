@@ -56,6 +56,35 @@ pub enum TrainError {
     /// Filesystem trouble.
     #[error("{0}")]
     Io(String),
+    /// Stopped by SIGINT / SIGTERM after a checkpoint.
+    #[error(
+        "interrupted after epoch {epoch}; the checkpoint is written, continue with \
+         `psac train --resume {dir}`"
+    )]
+    Interrupted {
+        /// Epochs finished.
+        epoch: u64,
+        /// The run directory.
+        dir: String,
+    },
+}
+
+/// Set when the process is asked to stop (Ctrl-C, SIGTERM): the trainer finishes its epoch,
+/// writes a checkpoint and returns [`TrainError::Interrupted`].
+pub static STOP: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
+
+/// Routes SIGINT and SIGTERM to [`STOP`] (once per process; later calls do nothing).
+pub fn stop_on_signals() {
+    static ONCE: std::sync::Once = std::sync::Once::new();
+    ONCE.call_once(|| {
+        let _ = ctrlc::set_handler(|| {
+            if STOP.swap(true, std::sync::atomic::Ordering::SeqCst) {
+                // A second signal: stop now (the last checkpoint stays valid).
+                std::process::exit(130);
+            }
+            eprintln!("\nstopping after this epoch (a second Ctrl-C stops at once) ...");
+        });
+    });
 }
 
 /// Where the learner and the environment run.
@@ -264,13 +293,16 @@ impl<'e> Trainer<'e> {
             }
             last = rows.into_iter().next();
             let done = self.counters.env_steps >= budget;
-            if done
-                || self
-                    .counters
-                    .epoch
-                    .is_multiple_of(self.config.train.checkpoint_every as u64)
-            {
+            let stop = STOP.load(std::sync::atomic::Ordering::SeqCst);
+            let every = self.config.train.checkpoint_every as u64;
+            if done || stop || self.counters.epoch.is_multiple_of(every) {
                 self.checkpoint()?;
+            }
+            if stop && !done {
+                return Err(TrainError::Interrupted {
+                    epoch: self.counters.epoch,
+                    dir: self.dir.display().to_string(),
+                });
             }
         }
         Ok(TrainSummary {

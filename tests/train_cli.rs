@@ -317,7 +317,7 @@ fn sigint_checkpoints_the_epoch_and_the_run_resumes() {
         "--set",
         "train.checkpoint_every=1000",
     ];
-    let mut child = Command::new(env!("CARGO_BIN_EXE_psac"))
+    let child = Command::new(env!("CARGO_BIN_EXE_psac"))
         .args(train_args(d, "run.env_steps=6400", &slow))
         .current_dir(env!("CARGO_MANIFEST_DIR"))
         .stdout(Stdio::null())

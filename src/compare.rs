@@ -334,7 +334,11 @@ pub fn compare(a: &CompareArgs) -> Result<CompareReport, String> {
         });
     }
     let mut methods = vec![row_for("pso", &pso_results)];
-    methods[0].train_success_rate_last_epoch = None;
+    // PSO does not learn from env steps: no learning-curve figures for it.
+    let pso = &mut methods[0];
+    pso.train_success_rate_last_epoch = None;
+    (pso.steps_to_first_success, pso.seeds_with_success) = (None, 0);
+    (pso.steps_to_90pct_success, pso.seeds_at_90pct) = (None, 0);
     for (algo, list) in &results {
         methods.push(row_for(
             if *algo == Algo::Dsac { "dsac" } else { "psac" },

@@ -283,6 +283,10 @@ fn compare_writes_the_report_and_the_table_as_data() {
     }
     // PSO's plan reaches the goal collision-free on every seed.
     assert_eq!(methods[0]["final_success_rate"], 1.0);
+    assert!(
+        methods[0]["steps_to_first_success"].is_null(),
+        "PSO takes no env steps"
+    );
     // The same budget and seeds for both learners: 3 epochs each, two seeds.
     for algo in ["dsac", "psac"] {
         for s in 0..2 {

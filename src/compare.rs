@@ -504,8 +504,8 @@ fn markdown(a: &CompareArgs, r: &CompareReport) -> String {
     if r.methods.iter().any(|m| m.heldout_success_rate.is_some()) {
         let _ = writeln!(
             s,
-            "\nHeld-out scenarios (scenario seed {:?}):\n",
-            a.heldout_seed
+            "\nHeld-out scenarios (drawn with scenario.random.seed = {}), deterministic policy:\n",
+            a.heldout_seed.map_or("-".to_string(), |h| h.to_string())
         );
         let _ = writeln!(s, "| method | success | collision |\n|---|---|---|");
         for m in r

@@ -10,7 +10,7 @@ use crate::config::{Algo, Config};
 use crate::planner::Backend as PsoBackend;
 use crate::train::eval::{evaluate, path_metrics, write_eval, EvalReport};
 use crate::train::metrics::{read_rows, EpochRow};
-use crate::train::{Backend, Trainer};
+use crate::train::Backend;
 use serde::Serialize;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
@@ -221,24 +221,13 @@ pub fn compare(a: &CompareArgs) -> Result<CompareReport, String> {
                     "{name} seed {seed}: {} ...",
                     if resume { "resuming" } else { "training" }
                 ));
-                let mut prefill = match (algo, resume) {
-                    (Algo::Psac, false) => {
-                        Some(crate::psac::Prefill::plan(&config, a.pso_backend)?)
-                    }
-                    _ => None,
-                };
                 if !resume {
                     let _ = std::fs::remove_dir_all(&dir);
                 }
-                let mut t = Trainer::open(
-                    config.clone(),
-                    &backend,
-                    resume,
-                    prefill
-                        .as_mut()
-                        .map(|p| (p.rows(), p as &mut dyn crate::train::PrefillFn)),
-                )
-                .map_err(|e| e.to_string())?;
+                let members = vec![crate::train::member(&config)];
+                let mut t =
+                    crate::psac::open_run(&config, members, &backend, a.pso_backend, resume)
+                        .map_err(|e| e.to_string())?;
                 t.run(|_| {}).map_err(|e| e.to_string())?;
             }
             let rows = read_rows(&dir)?;
@@ -432,6 +421,7 @@ fn figures(
                     .map(|(k, q)| (k as f64, q[j]))
                     .collect(),
                 band: Vec::new(),
+                dots: Vec::new(),
             })
             .collect(),
     };

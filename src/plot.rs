@@ -217,6 +217,8 @@ pub struct Series {
     pub points: Vec<(f64, f64)>,
     /// (x, low, high): a shaded interval (a confidence band).
     pub band: Vec<(f64, f64, f64)>,
+    /// (x, y) points drawn as dots, unjoined (a scatter), in the series' colour.
+    pub dots: Vec<(f64, f64)>,
 }
 
 /// One panel of a figure.
@@ -251,6 +253,7 @@ pub fn panels_png(path: &Path, title: &str, panels: &[Panel], cols: usize) -> Re
                     .iter()
                     .map(|p| p.0)
                     .chain(s.band.iter().map(|b| b.0))
+                    .chain(s.dots.iter().map(|p| p.0))
             })
             .filter(|&v| finite(v));
         let ys = panel.series.iter().flat_map(|s| {
@@ -258,6 +261,7 @@ pub fn panels_png(path: &Path, title: &str, panels: &[Panel], cols: usize) -> Re
                 .iter()
                 .map(|p| p.1)
                 .chain(s.band.iter().flat_map(|b| [b.1, b.2]))
+                .chain(s.dots.iter().map(|p| p.1))
         });
         let xs: Vec<f64> = xs.collect();
         let ys: Vec<f64> = ys.filter(|&v| finite(v)).collect();
@@ -294,6 +298,14 @@ pub fn panels_png(path: &Path, title: &str, panels: &[Panel], cols: usize) -> Re
                     .draw_series(std::iter::once(Polygon::new(poly, color.mix(0.2).filled())))
                     .map_err(err)?;
             }
+            let dots = s
+                .dots
+                .iter()
+                .copied()
+                .filter(|p| finite(p.0) && finite(p.1));
+            chart
+                .draw_series(dots.map(|p| Circle::new(p, 4, color.filled())))
+                .map_err(err)?;
             let pts: Vec<(f64, f64)> = s.points.iter().copied().filter(|p| finite(p.1)).collect();
             chart
                 .draw_series(LineSeries::new(pts, color.stroke_width(2)))

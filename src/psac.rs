@@ -247,7 +247,7 @@ impl Prefill {
 }
 
 /// Mean critic loss (the update's q_loss statistic, no step taken) of `sac` on `data`, with
-/// `noise` `[1, n, |A|]` for the target's next actions.
+/// `noise` `[K, n, |A|]` for the target's next actions (averaged over the members).
 pub fn critic_loss_on(sac: &Sac, data: &Batch, noise: &Tensor<3>) -> f64 {
     let v: Vec<f32> = sac
         .critic_loss(data, noise.clone())
@@ -260,18 +260,27 @@ pub fn critic_loss_on(sac: &Sac, data: &Batch, noise: &Tensor<3>) -> f64 {
 impl PrefillFn for Prefill {
     fn fill(&mut self, sac: &mut Sac, replay: &mut Replay, dir: &Path) -> Result<(), TrainError> {
         let device = sac.device().clone();
-        let d1 = self.d1.to_batch(&device);
+        // Every member of a batched run gets the same D1 (its members share the seed's plan).
+        let k = sac.k;
+        let each = |b: Batch| Batch {
+            obs: b.obs.repeat_dim(0, k),
+            action: b.action.repeat_dim(0, k),
+            reward: b.reward.repeat_dim(0, k),
+            next_obs: b.next_obs.repeat_dim(0, k),
+            terminated: b.terminated.repeat_dim(0, k),
+        };
+        let d1 = each(self.d1.to_batch(&device));
         replay.insert(&d1);
         if self.config.psac.keep_dataset {
             replay.protect_current();
         }
         if !self.random.is_empty() {
-            replay.insert(&self.random.to_batch(&device));
+            replay.insert(&each(self.random.to_batch(&device)));
         }
         // Pre-training: gradient steps on the filled buffer, seeded apart from the online epochs.
         device.seed(crate::train::epoch_seed(self.config.run.seed, u64::MAX));
         let probe = Tensor::random(
-            [1, d1.obs.dims()[1], ACT],
+            [k, d1.obs.dims()[1], ACT],
             Distribution::Normal(0.0, 1.0),
             &device,
         );
@@ -280,11 +289,7 @@ impl PrefillFn for Prefill {
         let batch = self.config.sac.batch_size;
         for _ in 0..self.config.psac.pretrain_steps {
             let b = replay.sample(batch);
-            let noise = Noise {
-                next: Tensor::random([1, batch, ACT], Distribution::Normal(0.0, 1.0), &device),
-                current: Tensor::random([1, batch, ACT], Distribution::Normal(0.0, 1.0), &device),
-            };
-            sac.update(&b, &noise);
+            sac.update(&b, &Noise::standard(k, batch, &device));
         }
         self.report.pretrain_wall_s = start.elapsed().as_secs_f64();
         self.report.d1_q_loss_after = critic_loss_on(sac, &d1, &probe);
@@ -293,4 +298,30 @@ impl PrefillFn for Prefill {
             .map_err(|e| TrainError::Io(format!("{}: {e}", dir.join("psac.json").display())))?;
         Ok(())
     }
+}
+
+/// Opens a training run of `config` for `members`: fresh (P-SAC's pre-fill first when it is a
+/// P-SAC run, PSO on `pso`) or resumed from its checkpoint.
+pub fn open_run<'e>(
+    config: &Config,
+    members: Vec<crate::sac::Member>,
+    train: &crate::train::Backend<'e>,
+    pso: &Backend,
+    resume: bool,
+) -> Result<crate::train::Trainer<'e>, TrainError> {
+    let mut prefill = match (config.train.algo, resume) {
+        (crate::config::Algo::Psac, false) => {
+            Some(Prefill::plan(config, pso).map_err(TrainError::Invalid)?)
+        }
+        _ => None,
+    };
+    crate::train::Trainer::open_members(
+        config.clone(),
+        members,
+        train,
+        resume,
+        prefill
+            .as_mut()
+            .map(|p| (p.rows(), p as &mut dyn PrefillFn)),
+    )
 }

@@ -150,6 +150,15 @@ pub struct EnvState {
 }
 
 impl EnvState {
+    /// Instances `range` alone (one member's slice of a batched run's environment).
+    pub fn slice(&self, range: std::ops::Range<usize>) -> EnvState {
+        EnvState {
+            obs: self.obs[range.start * OBS..range.end * OBS].to_vec(),
+            steps: self.steps[range.clone()].to_vec(),
+            returns: self.returns[range].to_vec(),
+        }
+    }
+
     /// Checks that the state is for `n` instances.
     pub fn check(&self, n: usize) -> Result<(), String> {
         if self.steps.len() != n || self.returns.len() != n || self.obs.len() != n * OBS {

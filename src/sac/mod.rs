@@ -84,6 +84,23 @@ pub struct Noise {
     pub current: Tensor<3>,
 }
 
+impl Noise {
+    /// Fresh standard-normal draws for K members and B samples, from the device's generator.
+    pub fn standard(k: usize, b: usize, device: &Device) -> Noise {
+        let draw = || {
+            Tensor::random(
+                [k, b, ACT],
+                burn::tensor::Distribution::Normal(0.0, 1.0),
+                device,
+            )
+        };
+        Noise {
+            next: draw(),
+            current: draw(),
+        }
+    }
+}
+
 /// Columns of [`Sac::update`]'s statistics.
 pub const STAT_NAMES: [&str; 4] = ["q_loss", "pi_loss", "alpha", "entropy"];
 
@@ -315,6 +332,61 @@ impl Sac {
         let y = self.bellman_target(b, noise_next);
         let (q1, q2) = self.q(&self.critic, s, b.action.clone());
         ((q1 - y.clone()).square().mean_dim(1) + (q2 - y).square().mean_dim(1)).mul_scalar(0.5)
+    }
+}
+
+/// Rows `rows` (dim 0) of `t`, in that order.
+fn pick(t: &Tensor<3>, rows: &[usize]) -> Tensor<3> {
+    Tensor::cat(rows.iter().map(|&r| t.clone().narrow(0, r, 1)).collect(), 0)
+}
+
+impl Sac {
+    /// Stops the members whose `alive` entry is false: their learning rates become 0, so their
+    /// parameters no longer move (the others are untouched: members never mix).
+    pub fn stop_members(&mut self, alive: &[bool]) {
+        assert_eq!(alive.len(), self.k, "one flag per member");
+        let mask = |twice: bool| {
+            let v = alive.iter().chain(if twice { alive } else { &[] });
+            per_member(v.map(|&a| if a { 1.0 } else { 0.0 }), &self.device)
+        };
+        self.actor_opt.lr = self.actor_opt.lr.clone() * mask(false);
+        self.critic_opt.lr = self.critic_opt.lr.clone() * mask(true);
+        self.alpha_opt.lr = self.alpha_opt.lr.clone() * mask(false);
+    }
+
+    /// Member `m` alone, as a K = 1 learner (weights, optimiser state and hyperparameters):
+    /// what a sweep saves as one trial's checkpoint.
+    pub fn select(&self, m: usize) -> Sac {
+        assert!(m < self.k, "member {m} of {}", self.k);
+        let one = [m];
+        let two = [m, self.k + m];
+        let net = |n: &Mlp, rows: &[usize]| {
+            Mlp::from_params(n.params().iter().map(|t| pick(t, rows)).collect())
+        };
+        let opt = |o: &Adam, rows: &[usize]| Adam {
+            m: o.m.iter().map(|t| pick(t, rows)).collect(),
+            v: o.v.iter().map(|t| pick(t, rows)).collect(),
+            t: o.t,
+            lr: pick(&o.lr, rows),
+        };
+        Sac {
+            k: 1,
+            shape: self.shape.clone(),
+            members: vec![self.members[m].clone()],
+            actor: net(&self.actor, &one),
+            critic: net(&self.critic, &two),
+            critic_target: net(&self.critic_target, &two),
+            log_alpha: pick(&self.log_alpha, &one),
+            actor_opt: opt(&self.actor_opt, &one),
+            critic_opt: opt(&self.critic_opt, &two),
+            alpha_opt: opt(&self.alpha_opt, &one),
+            updates: self.updates,
+            gamma: pick(&self.gamma, &one),
+            tau: pick(&self.tau, &two),
+            target_entropy: pick(&self.target_entropy, &one),
+            input_map: self.input_map.clone(),
+            device: self.device.clone(),
+        }
     }
 }
 

@@ -69,6 +69,26 @@ impl Replay {
         self.len = (self.len + n).min(self.capacity);
     }
 
+    /// Member `m`'s region alone, as a one-member ring (same rows, same position).
+    pub fn select(&self, m: usize) -> Replay {
+        let one = |t: &Tensor<3>| t.clone().narrow(0, m, 1);
+        Replay {
+            k: 1,
+            capacity: self.capacity,
+            protected: self.protected,
+            pos: self.pos,
+            len: self.len,
+            data: Batch {
+                obs: one(&self.data.obs),
+                action: one(&self.data.action),
+                reward: one(&self.data.reward),
+                next_obs: one(&self.data.next_obs),
+                terminated: one(&self.data.terminated),
+            },
+            scratch: self.scratch.clone(),
+        }
+    }
+
     /// Marks everything inserted so far as protected (never overwritten).
     pub fn protect_current(&mut self) {
         assert!(

@@ -55,6 +55,17 @@ pub struct Counters {
     pub wall_s: f64,
 }
 
+/// Why a member of a batched run was stopped (its loss went non-finite); the others go on.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Stopped {
+    /// The statistic that became non-finite.
+    pub quantity: String,
+    /// The first gradient step at which it was.
+    pub update: u64,
+    /// The epoch (1-based, as in the metrics) at whose end it was stopped.
+    pub epoch: u64,
+}
+
 #[derive(Debug, Serialize, Deserialize)]
 struct TensorEntry {
     shape: Vec<usize>,
@@ -73,6 +84,9 @@ struct Header {
     replay_len: usize,
     sac_updates: u64,
     adam_steps: [u64; 3],
+    /// Per member: `Some` once it was stopped.
+    #[serde(default)]
+    stopped: Vec<Option<Stopped>>,
     tensors: BTreeMap<String, TensorEntry>,
 }
 
@@ -82,6 +96,8 @@ pub struct Restored {
     pub counters: Counters,
     /// The environment's episodes in flight.
     pub env: EnvState,
+    /// Per member: `Some` when it was stopped (empty in checkpoints written before batching).
+    pub stopped: Vec<Option<Stopped>>,
 }
 
 fn named_nets(sac: &Sac) -> Vec<(String, Tensor<3>)> {
@@ -123,6 +139,7 @@ pub fn save(
     replay: &Replay,
     counters: &Counters,
     env: &EnvState,
+    stopped: &[Option<Stopped>],
 ) -> Result<(), CheckpointError> {
     let io = |source| CheckpointError::Io {
         path: path.to_path_buf(),
@@ -165,6 +182,7 @@ pub fn save(
         replay_len: replay.len,
         sac_updates: sac.updates,
         adam_steps: [sac.actor_opt.t, sac.critic_opt.t, sac.alpha_opt.t],
+        stopped: stopped.to_vec(),
         tensors,
     };
     let json = serde_json::to_vec(&header).expect("plain data");
@@ -279,6 +297,7 @@ pub fn load(
         return Ok(Restored {
             counters: h.counters,
             env: h.env,
+            stopped: h.stopped,
         });
     };
     let k = replay.k;
@@ -300,5 +319,6 @@ pub fn load(
     Ok(Restored {
         counters: h.counters,
         env: h.env,
+        stopped: h.stopped,
     })
 }

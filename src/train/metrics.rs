@@ -179,8 +179,8 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
     std::fs::rename(tmp, path)
 }
 
-/// The first non-finite statistic: (member, name, gradient step).
-pub type NonFinite = (usize, &'static str, u64);
+/// A member's first non-finite statistic: (name, gradient step).
+pub type NonFinite = (&'static str, u64);
 
 /// A metrics column: its name and how to read it off a row.
 type Column<'a> = (&'a str, fn(&EpochRow) -> Option<f64>);
@@ -213,26 +213,28 @@ impl StatsAccum {
         self.count += 1;
     }
 
-    /// The per-member means (None without updates) and the first non-finite statistic, if any:
-    /// (member, name, gradient step). One read-back.
-    pub fn finish(self) -> (Option<Vec<[f64; 4]>>, Option<NonFinite>) {
-        if self.count == 0 {
-            return (None, None);
-        }
+    /// The per-member means (None without updates) and, per member, its first non-finite
+    /// statistic if any: (name, gradient step). One read-back.
+    pub fn finish(self) -> (Option<Vec<[f64; 4]>>, Vec<Option<NonFinite>>) {
         let k = self.sum.dims()[0];
+        if self.count == 0 {
+            return (None, vec![None; k]);
+        }
         let both = Tensor::cat(vec![self.sum, self.first_bad], 1);
         let v: Vec<f32> = both.into_data().try_into_vec().expect("float32");
         let mut means = Vec::with_capacity(k);
-        let mut bad: Option<NonFinite> = None;
+        let mut bad = Vec::with_capacity(k);
         for m in 0..k {
             let row = &v[m * 8..m * 8 + 8];
             means.push(std::array::from_fn(|j| row[j] as f64 / self.count as f64));
+            let mut first: Option<NonFinite> = None;
             for j in 0..4 {
                 let at = row[4 + j];
-                if at.is_finite() && bad.is_none_or(|(_, _, b)| (at as u64) < b) {
-                    bad = Some((m, STAT_NAMES[j], at as u64));
+                if at.is_finite() && first.is_none_or(|(_, b)| (at as u64) < b) {
+                    first = Some((STAT_NAMES[j], at as u64));
                 }
             }
+            bad.push(first);
         }
         (Some(means), bad)
     }
@@ -258,6 +260,7 @@ pub fn plot_run(dir: &Path) -> Result<PathBuf, String> {
             .filter_map(|r| f(r).map(|y| (r.env_steps as f64, y)))
             .collect(),
         band: Vec::new(),
+        dots: Vec::new(),
     };
     let panel = |title: &str, y: &str, curves: &[Column]| Panel {
         title: title.into(),

@@ -19,7 +19,7 @@ use crate::model::JOINTS;
 use crate::sac::replay::Replay;
 use crate::sac::{Batch, Member, Noise, Sac, SacShape, ACT};
 use burn::tensor::{Device, Distribution, Tensor};
-use checkpoint::Counters;
+use checkpoint::{Counters, Stopped};
 use metrics::{EpochRow, MetricsLog, StatsAccum};
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -198,6 +198,8 @@ pub struct Trainer<'e> {
     pub env: Box<dyn TensorEnv + 'e>,
     /// Progress.
     pub counters: Counters,
+    /// Per member: `Some` once its loss went non-finite and it was stopped (the others go on).
+    pub stopped: Vec<Option<Stopped>>,
     device: Device,
     log: MetricsLog,
 }
@@ -224,14 +226,34 @@ fn io_err(path: &Path) -> impl Fn(std::io::Error) -> TrainError + '_ {
 }
 
 impl<'e> Trainer<'e> {
-    /// A fresh run in `config.run.out_dir` (which must not hold a checkpoint already), or the
-    /// continuation of the one there (`resume`).
+    /// A fresh run of the config's single learner in `config.run.out_dir` (which must not hold
+    /// a checkpoint already), or the continuation of the one there (`resume`).
     pub fn open(
         config: Config,
         backend: &Backend<'e>,
         resume: bool,
         prefill: Option<(usize, Prefill<'_>)>,
     ) -> Result<Trainer<'e>, TrainError> {
+        let members = vec![member(&config)];
+        Trainer::open_members(config, members, backend, resume, prefill)
+    }
+
+    /// As [`Trainer::open`] for K = `members.len()` learners trained together in the same
+    /// dispatches: each has its own hyperparameters, its own `env.num_envs` instances, its own
+    /// region of the replay buffer and its own metrics rows (column `member`). Everything else
+    /// (architecture, minibatch, env and reward constants, budget) is the config's.
+    pub fn open_members(
+        config: Config,
+        members: Vec<Member>,
+        backend: &Backend<'e>,
+        resume: bool,
+        prefill: Option<(usize, Prefill<'_>)>,
+    ) -> Result<Trainer<'e>, TrainError> {
+        if members.is_empty() {
+            return Err(TrainError::Invalid(
+                "a training run needs at least one member".into(),
+            ));
+        }
         let dir = config.run.out_dir.clone();
         let ckpt = dir.join("checkpoint.bin");
         if !resume && ckpt.exists() {
@@ -251,17 +273,21 @@ impl<'e> Trainer<'e> {
         }
         std::fs::create_dir_all(&dir).map_err(io_err(&dir))?;
         let device = backend.device()?;
-        let members = vec![member(&config)];
         let k = members.len();
         let mut sac = Sac::new(sac_shape(&config), members, &device);
         let prefill_rows = prefill.as_ref().map_or(0, |p| p.0);
         let mut replay = Replay::new(k, replay_capacity(&config, prefill_rows), &device);
         let mut env = make_env(&config, backend, &device, k)?;
         let mut counters = Counters::default();
+        let mut stopped = vec![None; k];
         if resume {
             let r = checkpoint::load(&ckpt, &mut sac, Some(&mut replay), &device)?;
             env.restore_state(&r.env).map_err(TrainError::Invalid)?;
             counters = r.counters;
+            if r.stopped.len() == k {
+                stopped = r.stopped;
+            }
+            sac.stop_members(&stopped.iter().map(Option::is_none).collect::<Vec<_>>());
         } else {
             std::fs::write(dir.join("config.toml"), config.to_toml()).map_err(io_err(&dir))?;
             if let Some((_, p)) = prefill {
@@ -277,6 +303,7 @@ impl<'e> Trainer<'e> {
             replay,
             env,
             counters,
+            stopped,
             device,
             log,
         })
@@ -322,11 +349,33 @@ impl<'e> Trainer<'e> {
             &self.replay,
             &self.counters,
             &state,
+            &self.stopped,
         )?;
         Ok(())
     }
 
-    /// One epoch: vector steps until `run.epoch_env_steps` more env steps (or the budget).
+    /// Writes member `m` alone as a one-learner run's checkpoint in `dir` (its weights,
+    /// optimiser state, replay region and env instances): `psac eval` and `psac train --resume`
+    /// take it like any run's.
+    pub fn member_checkpoint(&mut self, m: usize, dir: &Path) -> Result<(), TrainError> {
+        let n = self.env.num_envs() / self.sac.k;
+        let state = self.env.save_state().slice(m * n..(m + 1) * n);
+        std::fs::create_dir_all(dir).map_err(io_err(dir))?;
+        checkpoint::save(
+            &dir.join("checkpoint.bin"),
+            &self.sac.select(m),
+            &self.replay.select(m),
+            &self.counters,
+            &state,
+            &self.stopped[m..m + 1],
+        )?;
+        Ok(())
+    }
+
+    /// One epoch: vector steps until `run.epoch_env_steps` more env steps per member (or the
+    /// budget). Returns one row per member still running; a member whose statistics went
+    /// non-finite is stopped (recorded in [`Trainer::stopped`]) and the others go on. When no
+    /// member is left the run fails with [`TrainError::NonFinite`].
     pub fn epoch(&mut self) -> Result<Vec<EpochRow>, TrainError> {
         let c = &self.config;
         let (k, batch) = (self.sac.k, c.sac.batch_size);
@@ -345,14 +394,26 @@ impl<'e> Trainer<'e> {
         let (steps0, updates0) = (self.counters.env_steps, self.counters.updates);
         let mut stats = StatsAccum::new(k, &self.device);
         let mut obs = self.env.observations().reshape([k, n, OBS]);
+        // Stopped members hold still (their weights may be non-finite).
+        let dead: Vec<bool> = self.stopped.iter().map(Option::is_some).collect();
+        let hold = dead.iter().any(|&d| d).then(|| {
+            let flags: Vec<bool> = dead.iter().flat_map(|&d| vec![d; n * ACT]).collect();
+            Tensor::<3, burn::tensor::Bool>::from_data(
+                burn::tensor::TensorData::new(flags, [k, n, ACT]),
+                &self.device,
+            )
+        });
         while self.counters.env_steps < target {
             // Act: uniform random actions while warming up, then a sample of π.
-            let action = if self.counters.env_steps < learning_starts {
+            let mut action = if self.counters.env_steps < learning_starts {
                 Tensor::random([k, n, ACT], Distribution::Uniform(-1.0, 1.0), &self.device)
             } else {
                 let eps = Tensor::random([k, n, ACT], Distribution::Normal(0.0, 1.0), &self.device);
                 self.sac.act(obs.clone(), Some(eps))
             };
+            if let Some(h) = &hold {
+                action = action.mask_fill(h.clone(), 0.0);
+            }
             let step = self.env.step(action.clone().reshape([k * n, ACT]));
             self.replay.insert(&Batch {
                 obs,
@@ -362,24 +423,14 @@ impl<'e> Trainer<'e> {
                 terminated: step.terminated.reshape([k, n, 1]),
             });
             obs = step.obs.reshape([k, n, OBS]);
-            self.counters.env_steps += (k * n) as u64;
+            // Env steps per member: each member's budget is the config's, whatever K is.
+            self.counters.env_steps += n as u64;
             self.counters.vector_steps += 1;
             // Learn: a few gradient steps on uniform minibatches of the ring.
             if self.counters.env_steps > learning_starts && self.replay.len >= batch {
                 for _ in 0..updates_per_step {
                     let b = self.replay.sample(batch);
-                    let noise = Noise {
-                        next: Tensor::random(
-                            [k, batch, ACT],
-                            Distribution::Normal(0.0, 1.0),
-                            &self.device,
-                        ),
-                        current: Tensor::random(
-                            [k, batch, ACT],
-                            Distribution::Normal(0.0, 1.0),
-                            &self.device,
-                        ),
-                    };
+                    let noise = Noise::standard(k, batch, &self.device);
                     let s = self.sac.update(&b, &noise);
                     self.counters.updates += 1;
                     stats.add(s, self.counters.updates);
@@ -392,18 +443,37 @@ impl<'e> Trainer<'e> {
         self.counters.epoch += 1;
         let episodes = self.env.take_episode_stats(k);
         let (means, bad) = stats.finish();
-        if let Some((member, quantity, update)) = bad {
-            return Err(TrainError::NonFinite {
-                quantity,
-                member,
-                update,
-                epoch: self.counters.epoch,
-                dir: self.dir.display().to_string(),
-            });
+        let mut first_new: Option<(usize, &'static str, u64)> = None;
+        for (m, b) in bad.iter().enumerate() {
+            if let (Some((quantity, update)), None) = (b, &self.stopped[m]) {
+                self.stopped[m] = Some(Stopped {
+                    quantity: quantity.to_string(),
+                    update: *update,
+                    epoch: self.counters.epoch,
+                });
+                if first_new.is_none_or(|(_, _, u)| *update < u) {
+                    first_new = Some((m, quantity, *update));
+                }
+            }
+        }
+        if let Some((member, quantity, update)) = first_new {
+            if self.stopped.iter().all(Option::is_some) {
+                // Nobody left: the run stops, its last good checkpoint stays.
+                return Err(TrainError::NonFinite {
+                    quantity,
+                    member,
+                    update,
+                    epoch: self.counters.epoch,
+                    dir: self.dir.display().to_string(),
+                });
+            }
+            let alive: Vec<bool> = self.stopped.iter().map(Option::is_none).collect();
+            self.sac.stop_members(&alive);
         }
         let steps = self.counters.env_steps - steps0;
         let updates = self.counters.updates - updates0;
         let rows: Vec<EpochRow> = (0..k)
+            .filter(|&m| self.stopped[m].is_none())
             .map(|m| {
                 EpochRow::new(
                     m,

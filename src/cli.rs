@@ -161,16 +161,34 @@ pub enum Command {
         #[command(flatten)]
         config: ConfigArgs,
     },
+    /// Hyperparameter sweep of a sweep file (grid, random or list over any config key, and
+    /// seeds), compatible trials trained as batched learners: DIR/sweep.csv, DIR/sweep.png
+    /// (resumable). `plan` / `run --trial I` / `collect` split it over a cluster.
+    #[command(args_conflicts_with_subcommands = true)]
+    Sweep {
+        /// plan, run, collect or score (none: the whole sweep on this machine).
+        #[command(subcommand)]
+        action: Option<SweepAction>,
+        /// The sweep file (TOML).
+        #[arg(long, short = 'c', value_name = "SWEEP.toml")]
+        config: Option<PathBuf>,
+        /// The sweep directory (default runs/sweep-<file stem>).
+        #[arg(long, value_name = "DIR")]
+        out: Option<PathBuf>,
+        #[command(flatten)]
+        device: TrainDeviceArgs,
+    },
     /// Draw a run's learning curves (DIR/metrics.jsonl) to DIR/learning_curves.png.
     Plot {
         /// The run directory.
         dir: PathBuf,
     },
-    /// Measure throughput on this machine and adapter, beside the CPU baseline.
+    /// Measure throughput on this machine and adapter, beside the CPU baseline (without a
+    /// part: the whole engine, kernels, env, batched learners and the training loop).
     Bench {
-        /// What to measure.
+        /// One part only (default: all of them).
         #[arg(value_enum)]
-        what: BenchWhat,
+        what: Option<BenchWhat>,
         /// Print JSON instead of a table.
         #[arg(long)]
         json: bool,
@@ -185,6 +203,59 @@ pub enum Command {
         scenarios: Option<usize>,
         #[command(flatten)]
         config: ConfigArgs,
+    },
+}
+
+/// Where a training run goes: `--device`, `--adapter`.
+#[derive(Debug, Args, Clone, Default)]
+pub struct TrainDeviceArgs {
+    /// auto (a real GPU, else the CPU path), cpu, gpu or software (as for `psac train`).
+    #[arg(long, value_enum, default_value_t = Device::Auto)]
+    pub device: Device,
+    /// Force an adapter: gpu, software, or part of its name (else PSAC_ADAPTER).
+    #[arg(long, value_name = "ADAPTER")]
+    pub adapter: Option<String>,
+}
+
+/// `psac sweep` stages.
+#[derive(Debug, Subcommand)]
+pub enum SweepAction {
+    /// Write DIR/manifest.json and one resolved config per trial (DIR/trials/NNNN/config.toml).
+    Plan {
+        /// The sweep file (TOML).
+        #[arg(long, short = 'c', value_name = "SWEEP.toml")]
+        config: PathBuf,
+        /// The sweep directory.
+        #[arg(long, value_name = "DIR")]
+        out: PathBuf,
+    },
+    /// Run exactly one planned trial alone (resumes it; does nothing if it has finished).
+    Run {
+        /// The sweep directory (from `psac sweep plan`).
+        #[arg(long, value_name = "DIR")]
+        out: PathBuf,
+        /// The trial's index (0-based: SLURM_ARRAY_TASK_ID, JOB_COMPLETION_INDEX ...).
+        #[arg(long, value_name = "I")]
+        trial: usize,
+        #[command(flatten)]
+        device: TrainDeviceArgs,
+    },
+    /// Merge the finished trials' results into DIR/sweep.csv and DIR/sweep.png.
+    Collect {
+        /// The sweep directory.
+        #[arg(long, value_name = "DIR")]
+        out: PathBuf,
+    },
+    /// Print one run directory's result (from its metrics): for Optuna's ask/tell loop.
+    Score {
+        /// A run directory (psac train --out, or a sweep's trials/NNNN).
+        dir: PathBuf,
+        /// Which figure to print: final_avg_ep_ret, final_success_rate or steps_to_90.
+        #[arg(long, default_value = "final_avg_ep_ret")]
+        metric: String,
+        /// Print the whole result as JSON instead.
+        #[arg(long)]
+        json: bool,
     },
 }
 
@@ -496,7 +567,29 @@ pub fn run(cli: Cli) -> Result<(), CliError> {
             Ok(())
         }
         Command::Bench {
-            what: BenchWhat::Sac,
+            what: None,
+            json,
+            quick,
+            adapter,
+            scenarios: _,
+            config,
+        } => {
+            let config = config.load()?;
+            let ctx = open_device(Device::Gpu, adapter.as_deref())?;
+            eprintln!("measuring kernels, env, batched learners and the training loop ...");
+            let report =
+                crate::bench::bench_engine(&ctx, &config, quick).map_err(CliError::Invalid)?;
+            emit(json, &report, report.table());
+            Ok(())
+        }
+        Command::Sweep {
+            action,
+            config,
+            out,
+            device,
+        } => sweep(action, config, out, device),
+        Command::Bench {
+            what: Some(BenchWhat::Sac),
             json,
             quick,
             adapter,
@@ -516,7 +609,7 @@ pub fn run(cli: Cli) -> Result<(), CliError> {
             Ok(())
         }
         Command::Bench {
-            what: BenchWhat::Env,
+            what: Some(BenchWhat::Env),
             json,
             quick,
             adapter,
@@ -536,7 +629,7 @@ pub fn run(cli: Cli) -> Result<(), CliError> {
             Ok(())
         }
         Command::Bench {
-            what: BenchWhat::Pso,
+            what: Some(BenchWhat::Pso),
             json,
             quick,
             adapter,
@@ -558,7 +651,7 @@ pub fn run(cli: Cli) -> Result<(), CliError> {
             Ok(())
         }
         Command::Bench {
-            what: BenchWhat::Kernels,
+            what: Some(BenchWhat::Kernels),
             json,
             quick,
             adapter,
@@ -887,4 +980,144 @@ fn eval(
     );
     emit(json, &report, text);
     Ok(())
+}
+
+fn sweep(
+    action: Option<SweepAction>,
+    config: Option<PathBuf>,
+    out: Option<PathBuf>,
+    device: TrainDeviceArgs,
+) -> Result<(), CliError> {
+    use crate::sweep;
+    let log = |m: &str| eprintln!("{m}");
+    let devices = |d: &TrainDeviceArgs| pso_backend(d.device, d.adapter.as_deref());
+    fn train_backend(p: &crate::planner::Backend) -> crate::train::Backend<'_> {
+        match p {
+            crate::planner::Backend::Gpu(c) => crate::train::Backend::Gpu(c),
+            crate::planner::Backend::Cpu => crate::train::Backend::Cpu,
+        }
+    }
+    let table = |out: &std::path::Path, results: &[sweep::TrialResult]| {
+        let done = results
+            .iter()
+            .filter(|r| r.status == sweep::Status::Done)
+            .count();
+        let bad = results
+            .iter()
+            .filter(|r| r.status == sweep::Status::Nonfinite)
+            .count();
+        let mut best: Vec<&sweep::TrialResult> = results
+            .iter()
+            .filter(|r| r.final_avg_ep_ret.is_some())
+            .collect();
+        best.sort_by(|a, b| {
+            b.final_avg_ep_ret
+                .partial_cmp(&a.final_avg_ep_ret)
+                .unwrap_or(std::cmp::Ordering::Equal)
+        });
+        println!(
+            "{} trials: {done} done, {bad} stopped (non-finite), {} pending",
+            results.len(),
+            results.len() - done - bad
+        );
+        for r in best.iter().take(5) {
+            let p: Vec<String> = r.params.iter().map(|(k, v)| format!("{k}={v}")).collect();
+            println!(
+                "  trial {:>4}  seed {:>3}  final AverageEpRet {:>10.3}  success {}  {}",
+                r.trial,
+                r.seed,
+                r.final_avg_ep_ret.unwrap_or(f64::NAN),
+                r.final_success_rate
+                    .map_or("-".into(), |s| format!("{:.0}%", 100.0 * s)),
+                p.join(" ")
+            );
+        }
+        println!("wrote {}/{{sweep.csv,sweep.png}}", out.display());
+    };
+    match action {
+        None => {
+            let Some(file) = config else {
+                return Err(CliError::Invalid(
+                    "psac sweep needs --config SWEEP.toml (or one of plan, run, collect, score)"
+                        .into(),
+                ));
+            };
+            let out = out.unwrap_or_else(|| {
+                PathBuf::from(format!(
+                    "runs/sweep-{}",
+                    file.file_stem()
+                        .map_or("sweep".into(), |s| s.to_string_lossy())
+                ))
+            });
+            let pso = devices(&device)?;
+            crate::train::stop_on_signals();
+            let d = sweep::Devices {
+                train: train_backend(&pso),
+                pso: &pso,
+            };
+            let results = sweep::sweep(&file, &out, &d, &log)?;
+            table(&out, &results);
+            Ok(())
+        }
+        Some(SweepAction::Plan { config, out }) => {
+            let m = sweep::plan(&config, &out)?;
+            println!(
+                "planned {} trial(s) ({} batched run(s) for `psac sweep`) in {}; run one with `psac sweep run --out {} --trial I` (I = 0..{})",
+                m.trials.len(),
+                m.batches.len(),
+                out.display(),
+                out.display(),
+                m.trials.len().saturating_sub(1)
+            );
+            Ok(())
+        }
+        Some(SweepAction::Run { out, trial, device }) => {
+            let pso = devices(&device)?;
+            crate::train::stop_on_signals();
+            let d = sweep::Devices {
+                train: train_backend(&pso),
+                pso: &pso,
+            };
+            let r = sweep::run_trial(&out, trial, &d, &log)?;
+            println!(
+                "trial {}: {:?}, final AverageEpRet {}",
+                r.trial,
+                r.status,
+                r.final_avg_ep_ret.map_or("-".into(), |v| format!("{v:.3}"))
+            );
+            Ok(())
+        }
+        Some(SweepAction::Collect { out }) => {
+            let results = sweep::collect(&out)?;
+            table(&out, &results);
+            Ok(())
+        }
+        Some(SweepAction::Score { dir, metric, json }) => {
+            let r = sweep::score(&dir)?;
+            if json {
+                println!("{}", serde_json::to_string_pretty(&r).expect("plain data"));
+                return Ok(());
+            }
+            let v = match metric.as_str() {
+                "final_avg_ep_ret" => r.final_avg_ep_ret,
+                "final_success_rate" => r.final_success_rate,
+                "steps_to_90" => r.steps_to_90.map(|s| s as f64),
+                other => {
+                    return Err(CliError::Invalid(format!(
+                    "--metric {other}: must be final_avg_ep_ret, final_success_rate or steps_to_90"
+                )))
+                }
+            };
+            match v {
+                Some(v) => {
+                    println!("{v}");
+                    Ok(())
+                }
+                None => Err(CliError::Failed(anyhow::anyhow!(
+                    "{}: {metric} is undefined (no episode ended, or the level was never reached)",
+                    dir.display()
+                ))),
+            }
+        }
+    }
 }

@@ -29,6 +29,7 @@ pub mod rng;
 pub mod rollout;
 pub mod sac;
 pub mod scenario;
+pub mod sweep;
 pub mod train;
 
 pub use config::{Config, ConfigError};

@@ -66,3 +66,11 @@ pub fn seeded(test: &str) -> rand_chacha::ChaCha8Rng {
     });
     rand_chacha::ChaCha8Rng::seed_from_u64(seed() ^ salt)
 }
+
+/// An empty scratch directory for one test (named after it and this process).
+pub fn fresh_dir(name: &str) -> std::path::PathBuf {
+    let d = std::env::temp_dir().join(format!("psac-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}

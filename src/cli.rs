@@ -982,6 +982,18 @@ fn eval(
     Ok(())
 }
 
+/// An interrupted sweep stage says how to continue it (finished trials are kept, the run in
+/// progress has its checkpoint).
+fn resumable(e: crate::train::TrainError, again: &str) -> CliError {
+    match e {
+        crate::train::TrainError::Interrupted { .. } => CliError::Interrupted(format!(
+            "interrupted; finished trials are kept and the run in progress is checkpointed: \
+             continue with `{again}`"
+        )),
+        other => other.into(),
+    }
+}
+
 fn sweep(
     action: Option<SweepAction>,
     config: Option<PathBuf>,
@@ -1055,7 +1067,16 @@ fn sweep(
                 train: train_backend(&pso),
                 pso: &pso,
             };
-            let results = sweep::sweep(&file, &out, &d, &log)?;
+            let results = sweep::sweep(&file, &out, &d, &log).map_err(|e| {
+                resumable(
+                    e,
+                    &format!(
+                        "psac sweep --config {} --out {}",
+                        file.display(),
+                        out.display()
+                    ),
+                )
+            })?;
             table(&out, &results);
             Ok(())
         }
@@ -1078,7 +1099,12 @@ fn sweep(
                 train: train_backend(&pso),
                 pso: &pso,
             };
-            let r = sweep::run_trial(&out, trial, &d, &log)?;
+            let r = sweep::run_trial(&out, trial, &d, &log).map_err(|e| {
+                resumable(
+                    e,
+                    &format!("psac sweep run --out {} --trial {trial}", out.display()),
+                )
+            })?;
             println!(
                 "trial {}: {:?}, final AverageEpRet {}",
                 r.trial,

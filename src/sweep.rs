@@ -205,7 +205,7 @@ impl SweepFile {
         if self.max_batch == 0 {
             return Err("max_batch = 0: must be at least 1".into());
         }
-        let mut keys: BTreeMap<&str, &str> = BTreeMap::new();
+        let mut keys: BTreeMap<String, &str> = BTreeMap::new();
         let mut claim = |k: &'static str, key: &str| -> Result<(), String> {
             if key == "run.seed" {
                 return Err(format!(
@@ -227,7 +227,7 @@ impl SweepFile {
                     "key `{key}` is varied in both [{other}] and [{k}]: vary it in one"
                 )),
                 _ => {
-                    keys.insert(Box::leak(key.to_string().into_boxed_str()), k);
+                    keys.insert(key.to_string(), k);
                     Ok(())
                 }
             }
@@ -743,6 +743,11 @@ fn run_batch(
         };
         if status == Status::Done {
             trainer.member_checkpoint(m, &tdir)?;
+        }
+        // P-SAC's pre-fill report (the same D1 for every member).
+        let psac_json = dir.join("psac.json");
+        if psac_json.is_file() {
+            std::fs::copy(&psac_json, tdir.join("psac.json")).map_err(io(&psac_json))?;
         }
         let r = result_of(&own, t, status, message, Some(b), k);
         write_result(out, t, &r)?;

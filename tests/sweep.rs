@@ -426,3 +426,39 @@ fn bad_sweep_files_name_the_problem() {
     }
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn p_sac_trials_batch_by_seed_and_share_their_seeds_pre_fill() {
+    let dir = tmp("psac");
+    let file = write_sweep(
+        &dir,
+        r#"
+seeds = [0, 1]
+[[list]]
+"train.algo" = "psac"
+"psac.random_transitions" = 64
+"psac.pretrain_steps" = 20
+"sac.critic_lr" = 1e-3
+[[list]]
+"train.algo" = "psac"
+"psac.random_transitions" = 64
+"psac.pretrain_steps" = 20
+"sac.critic_lr" = 3e-4
+"#,
+    );
+    let out = dir.join("out");
+    sweep_cpu(&file, &out);
+    let manifest = load_manifest(&out).unwrap();
+    // P-SAC's pre-fill depends on the seed: one batch per seed, both rates in each.
+    assert_eq!(manifest.batches, vec![vec![0, 2], vec![1, 3]]);
+    let report = |i: usize| -> serde_json::Value {
+        serde_json::from_str(
+            &std::fs::read_to_string(out.join(format!("trials/{i:04}/psac.json"))).unwrap(),
+        )
+        .unwrap()
+    };
+    assert_eq!(report(0)["dataset"], report(2)["dataset"]);
+    assert!(report(0)["dataset"].as_u64().unwrap() > 0);
+    check_against_trials(&out, true);
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -566,22 +566,6 @@ pub fn run(cli: Cli) -> Result<(), CliError> {
             println!("wrote {}", png.display());
             Ok(())
         }
-        Command::Bench {
-            what: None,
-            json,
-            quick,
-            adapter,
-            scenarios: _,
-            config,
-        } => {
-            let config = config.load()?;
-            let ctx = open_device(Device::Gpu, adapter.as_deref())?;
-            eprintln!("measuring kernels, env, batched learners and the training loop ...");
-            let report =
-                crate::bench::bench_engine(&ctx, &config, quick).map_err(CliError::Invalid)?;
-            emit(json, &report, report.table());
-            Ok(())
-        }
         Command::Sweep {
             action,
             config,
@@ -589,15 +573,45 @@ pub fn run(cli: Cli) -> Result<(), CliError> {
             device,
         } => sweep(action, config, out, device),
         Command::Bench {
-            what: Some(BenchWhat::Sac),
+            what,
             json,
             quick,
             adapter,
-            scenarios: _,
+            scenarios,
             config,
-        } => {
-            let config = config.load()?;
-            let ctx = open_device(Device::Gpu, adapter.as_deref())?;
+        } => bench(what, json, quick, adapter.as_deref(), scenarios, config),
+    }
+}
+
+/// `psac bench [PART]`: loads the config, opens the adapter, measures and prints.
+fn bench(
+    what: Option<BenchWhat>,
+    json: bool,
+    quick: bool,
+    adapter: Option<&str>,
+    scenarios: Option<usize>,
+    config: ConfigArgs,
+) -> Result<(), CliError> {
+    let mut args = config;
+    if what == Some(BenchWhat::Pso) {
+        args.set.push(format!(
+            "scenario.count={}",
+            scenarios.unwrap_or(if quick { 10 } else { 100 })
+        ));
+        if quick {
+            args.set.push("pso.iterations=10".into());
+        }
+    }
+    let config = args.load()?;
+    let ctx = open_device(Device::Gpu, adapter)?;
+    match what {
+        None => {
+            eprintln!("measuring kernels, env, batched learners and the training loop ...");
+            let report =
+                crate::bench::bench_engine(&ctx, &config, quick).map_err(CliError::Invalid)?;
+            emit(json, &report, report.table());
+        }
+        Some(BenchWhat::Sac) => {
             let (ks, reps): (&[usize], usize) = if quick {
                 (&[1, 8], 3)
             } else {
@@ -606,18 +620,8 @@ pub fn run(cli: Cli) -> Result<(), CliError> {
             let report = crate::bench::bench_sac(&config, ks, Some(&ctx), reps)
                 .map_err(CliError::Invalid)?;
             emit(json, &report, report.table());
-            Ok(())
         }
-        Command::Bench {
-            what: Some(BenchWhat::Env),
-            json,
-            quick,
-            adapter,
-            scenarios: _,
-            config,
-        } => {
-            let config = config.load()?;
-            let ctx = open_device(Device::Gpu, adapter.as_deref())?;
+        Some(BenchWhat::Env) => {
             let sizes: &[usize] = if quick {
                 &[64, 16_384]
             } else {
@@ -626,40 +630,12 @@ pub fn run(cli: Cli) -> Result<(), CliError> {
             let report =
                 crate::bench::bench_env(&ctx, &config, sizes).map_err(CliError::Invalid)?;
             emit(json, &report, report.table());
-            Ok(())
         }
-        Command::Bench {
-            what: Some(BenchWhat::Pso),
-            json,
-            quick,
-            adapter,
-            scenarios,
-            config,
-        } => {
-            let mut args = config.clone();
-            args.set.push(format!(
-                "scenario.count={}",
-                scenarios.unwrap_or(if quick { 10 } else { 100 })
-            ));
-            if quick {
-                args.set.push("pso.iterations=10".into());
-            }
-            let config = args.load()?;
-            let ctx = open_device(Device::Gpu, adapter.as_deref())?;
+        Some(BenchWhat::Pso) => {
             let report = crate::bench::bench_pso(&ctx, &config).map_err(CliError::Invalid)?;
             emit(json, &report, report.table());
-            Ok(())
         }
-        Command::Bench {
-            what: Some(BenchWhat::Kernels),
-            json,
-            quick,
-            adapter,
-            scenarios: _,
-            config,
-        } => {
-            let config = config.load()?;
-            let ctx = open_device(Device::Gpu, adapter.as_deref())?;
+        Some(BenchWhat::Kernels) => {
             let (configs, particles): (&[usize], &[usize]) = if quick {
                 (&[1_000, 100_000], &[200, 20_000])
             } else {
@@ -670,9 +646,9 @@ pub fn run(cli: Cli) -> Result<(), CliError> {
             };
             let report = crate::bench::bench_kernels(&ctx, &config, configs, particles);
             emit(json, &report, report.table());
-            Ok(())
         }
     }
+    Ok(())
 }
 
 fn check(config: &Config) -> Result<(), CliError> {

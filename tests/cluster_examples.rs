@@ -13,20 +13,10 @@ fn tmp(name: &str) -> PathBuf {
     common::fresh_dir(&format!("cluster-{name}"))
 }
 
-const SWEEP: &str = r#"
-set = [
-  "scenario.wires=[]",
-  "env.num_envs=4",
-  "env.max_episode_steps=16",
-  "sac.hidden=[16,16]",
-  "sac.batch_size=32",
-  "sac.buffer_size=2000",
-  "run.env_steps=128",
-  "run.epoch_env_steps=64",
-  "train.learning_starts=64",
-]
-seeds = [0, 1]
-"#;
+/// Two seeds of the tiny sweep.
+fn sweep_file() -> String {
+    format!("{}\nseeds = [0, 1]\n", common::TINY_SWEEP_SET)
+}
 
 fn bash(script: &str, args: &[&str], env: &[(&str, &str)]) -> std::process::Output {
     let mut c = Command::new("bash");
@@ -50,7 +40,7 @@ fn bash(script: &str, args: &[&str], env: &[(&str, &str)]) -> std::process::Outp
 
 fn plan(dir: &Path) -> PathBuf {
     let file = dir.join("sweep.toml");
-    std::fs::write(&file, SWEEP).unwrap();
+    std::fs::write(&file, sweep_file()).unwrap();
     let out = dir.join("sweep");
     let o = common::psac(
         &[
@@ -97,7 +87,7 @@ fn the_slurm_array_task_runs_its_trial() {
 fn the_ray_submitter_runs_every_trial_and_collects() {
     let dir = tmp("ray");
     let file = dir.join("sweep.toml");
-    std::fs::write(&file, SWEEP).unwrap();
+    std::fs::write(&file, sweep_file()).unwrap();
     // `ray job submit [options] -- ENTRYPOINT...` runs the entrypoint and returns its status.
     let ray = dir.join("ray");
     std::fs::write(

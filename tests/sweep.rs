@@ -13,22 +13,7 @@ fn tmp(name: &str) -> PathBuf {
     common::fresh_dir(&format!("sweep-{name}"))
 }
 
-/// Small, quick trials: open scenario, 4 envs per member, tiny networks, 320 env steps per
-/// member in 5 epochs, episodes of at most 16 steps (so every epoch ends some).
-const SMALL: &str = r#"
-set = [
-  "scenario.wires=[]",
-  "env.num_envs=4",
-  "env.max_episode_steps=16",
-  "sac.hidden=[16,16]",
-  "sac.batch_size=32",
-  "sac.buffer_size=2000",
-  "run.env_steps=320",
-  "run.epoch_env_steps=64",
-  "train.learning_starts=64",
-  "train.checkpoint_every=2",
-]
-"#;
+use common::TINY_SWEEP_SET as SMALL;
 
 fn write_sweep(dir: &Path, body: &str) -> PathBuf {
     let p = dir.join("sweep.toml");

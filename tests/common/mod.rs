@@ -74,3 +74,21 @@ pub fn fresh_dir(name: &str) -> std::path::PathBuf {
     std::fs::create_dir_all(&d).unwrap();
     d
 }
+
+/// The `set = [...]` line of a quick sweep file: open scenario, 4 envs per member, tiny
+/// networks, 320 env steps per member in 5 epochs, episodes of at most 16 steps (so every
+/// epoch ends some).
+pub const TINY_SWEEP_SET: &str = r#"
+set = [
+  "scenario.wires=[]",
+  "env.num_envs=4",
+  "env.max_episode_steps=16",
+  "sac.hidden=[16,16]",
+  "sac.batch_size=32",
+  "sac.buffer_size=2000",
+  "run.env_steps=320",
+  "run.epoch_env_steps=64",
+  "train.learning_starts=64",
+  "train.checkpoint_every=2",
+]
+"#;

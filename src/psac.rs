@@ -14,7 +14,7 @@ use crate::env::{cpu::CpuEnv, EnvSetup, StepBatch, VecEnv, OBS};
 use crate::model::{RewardKind, JOINTS};
 use crate::planner::{self, Backend};
 use crate::sac::replay::Replay;
-use crate::sac::{Batch, Noise, Sac, ACT};
+use crate::sac::{Batch, Sac, ACT};
 use crate::train::tensor_env::{column_tensor, rows_tensor};
 use crate::train::{PrefillFn, TrainError};
 use burn::tensor::{Distribution, Tensor};
@@ -286,10 +286,8 @@ impl PrefillFn for Prefill {
         );
         self.report.d1_q_loss_before = critic_loss_on(sac, &d1, &probe);
         let start = std::time::Instant::now();
-        let batch = self.config.sac.batch_size;
         for _ in 0..self.config.psac.pretrain_steps {
-            let b = replay.sample(batch);
-            sac.update(&b, &Noise::standard(k, batch, &device));
+            sac.learn_from(replay);
         }
         self.report.pretrain_wall_s = start.elapsed().as_secs_f64();
         self.report.d1_q_loss_after = critic_loss_on(sac, &d1, &probe);

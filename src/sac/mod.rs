@@ -310,6 +310,16 @@ impl Sac {
 }
 
 impl Sac {
+    /// One gradient step of every member on a uniform minibatch of `replay` (its own region),
+    /// with fresh noise from the device's generator: the training loop's and P-SAC
+    /// pre-training's step. Returns [`Sac::update`]'s statistics.
+    pub fn learn_from(&mut self, replay: &replay::Replay) -> Tensor<2> {
+        let b = self.shape.batch_size;
+        let batch = replay.sample(b);
+        let noise = Noise::standard(self.k, b, &self.device);
+        self.update(&batch, &noise)
+    }
+
     /// The soft Bellman target of the critics, `[K, B, 1]` (plain tensors: a constant for the
     /// critic step); `noise_next` draws a' ~ π(·|s').
     pub fn bellman_target(&self, b: &Batch, noise_next: Tensor<3>) -> Tensor<3> {

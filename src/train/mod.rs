@@ -17,7 +17,7 @@ use crate::config::Config;
 use crate::env::{cpu::CpuEnv, EnvSetup, OBS};
 use crate::model::JOINTS;
 use crate::sac::replay::Replay;
-use crate::sac::{Batch, Member, Noise, Sac, SacShape, ACT};
+use crate::sac::{Batch, Member, Sac, SacShape, ACT};
 use burn::tensor::{Device, Distribution, Tensor};
 use checkpoint::{Counters, Stopped};
 use metrics::{EpochRow, MetricsLog, StatsAccum};
@@ -429,9 +429,7 @@ impl<'e> Trainer<'e> {
             // Learn: a few gradient steps on uniform minibatches of the ring.
             if self.counters.env_steps > learning_starts && self.replay.len >= batch {
                 for _ in 0..updates_per_step {
-                    let b = self.replay.sample(batch);
-                    let noise = Noise::standard(k, batch, &self.device);
-                    let s = self.sac.update(&b, &noise);
+                    let s = self.sac.learn_from(&self.replay);
                     self.counters.updates += 1;
                     stats.add(s, self.counters.updates);
                 }

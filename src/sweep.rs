@@ -937,7 +937,7 @@ fn sweep_png(out: &Path, m: &Manifest, results: &[TrialResult]) -> Result<(), St
             let xs: Vec<f64> = all.iter().map(|v| abscissa(&all, v)).collect();
             let log = xs.iter().all(|&x| x > 0.0)
                 && xs.iter().cloned().fold(0.0, f64::max)
-                    >= 100.0 * xs.iter().cloned().fold(f64::INFINITY, f64::min);
+                    >= 10.0 * xs.iter().cloned().fold(f64::INFINITY, f64::min);
             let tx = |x: f64| if log { x.log10() } else { x };
             let dots: Vec<(f64, f64)> = results
                 .iter()

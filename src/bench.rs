@@ -452,12 +452,9 @@ pub fn bench_sac(
                 next_obs: r([k, b, crate::env::OBS]),
                 terminated: Tensor::zeros([k, b, 1], d),
             };
-            let noise = Noise {
-                next: r([k, b, ACT]),
-                current: r([k, b, ACT]),
-            };
+            let noise = Noise::standard(k, b, d);
             // Large K are slow on a CPU or a software adapter: one warm-up, fewer repetitions.
-            let (warm, reps) = if k >= 32 { (1, reps.min(1)) } else { (2, reps) };
+            let (warm, reps) = if k >= 32 { (1, 1) } else { (2, reps) };
             let t = median_time(warm, reps.max(1), || {
                 let _ = sac.update(&batch, &noise).into_data();
             });

@@ -262,13 +262,7 @@ impl PrefillFn for Prefill {
         let device = sac.device().clone();
         // Every member of a batched run gets the same D1 (its members share the seed's plan).
         let k = sac.k;
-        let each = |b: Batch| Batch {
-            obs: b.obs.repeat_dim(0, k),
-            action: b.action.repeat_dim(0, k),
-            reward: b.reward.repeat_dim(0, k),
-            next_obs: b.next_obs.repeat_dim(0, k),
-            terminated: b.terminated.repeat_dim(0, k),
-        };
+        let each = |b: Batch| b.map(|t| t.clone().repeat_dim(0, k));
         let d1 = each(self.d1.to_batch(&device));
         replay.insert(&d1);
         if self.config.psac.keep_dataset {

@@ -75,6 +75,19 @@ pub struct Batch {
     pub terminated: Tensor<3>,
 }
 
+impl Batch {
+    /// The same function applied to every column.
+    pub fn map(&self, f: impl Fn(&Tensor<3>) -> Tensor<3>) -> Batch {
+        Batch {
+            obs: f(&self.obs),
+            action: f(&self.action),
+            reward: f(&self.reward),
+            next_obs: f(&self.next_obs),
+            terminated: f(&self.terminated),
+        }
+    }
+}
+
 /// The standard-normal draws of one update, `[K, B, |A|]`: for a' ~ π(·|s') and a ~ π(·|s).
 #[derive(Debug, Clone)]
 pub struct Noise {

@@ -78,13 +78,7 @@ impl Replay {
             protected: self.protected,
             pos: self.pos,
             len: self.len,
-            data: Batch {
-                obs: one(&self.data.obs),
-                action: one(&self.data.action),
-                reward: one(&self.data.reward),
-                next_obs: one(&self.data.next_obs),
-                terminated: one(&self.data.terminated),
-            },
+            data: self.data.map(one),
             scratch: self.scratch.clone(),
         }
     }
@@ -144,13 +138,7 @@ impl Replay {
                 .select(0, flat.clone())
                 .reshape([k, b, d])
         };
-        Batch {
-            obs: take(&self.data.obs),
-            action: take(&self.data.action),
-            reward: take(&self.data.reward),
-            next_obs: take(&self.data.next_obs),
-            terminated: take(&self.data.terminated),
-        }
+        self.data.map(take)
     }
 
     /// A uniform minibatch of `batch` rows per member.

@@ -11,6 +11,13 @@
 //! - [`train`]: the training loop, checkpoints, metrics and evaluation.
 //! - [`cli`]: the command-line front end.
 
+/// mimalloc for every binary that links psac (the CLI, the tests, the benches): the CPU
+/// learner allocates and frees hundreds of tensors per update, and glibc's malloc hands the
+/// large ones back to the kernel each time (page faults and TLB shootdowns were ~15% of an
+/// update's CPU time).
+#[global_allocator]
+static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
+
 pub mod bench;
 pub mod cli;
 pub mod compare;

@@ -256,9 +256,81 @@ fn alpha_moves_toward_the_target_entropy() {
 
 #[test]
 fn batched_members_match_separate_learners() {
+    batched_members_match_separate_learners_at(32);
+}
+
+#[test]
+fn batched_members_match_separate_learners_in_a_sharded_update() {
+    // 160 samples: the CPU update cuts each minibatch into two parts.
+    let d = Device::flex();
+    let sac = Sac::new(small_shape(160), vec![member(1)], &d);
+    assert_eq!(sac.shards(160), psac::sac::MAX_PARTS);
+    batched_members_match_separate_learners_at(160);
+}
+
+#[test]
+fn an_update_in_two_parts_equals_the_update_in_one() {
+    // Every loss is a sum over samples, so cutting the minibatch into parts (each with its own
+    // graph, on its own thread) and summing their gradients is the same gradient step.
+    let d = Device::flex();
+    let mut rng = common::seeded("parts");
+    let (k, b) = (2usize, 201usize); // an odd size: parts of 100 and 101
+    let members = vec![member(7), member(8)];
+    let mut whole = Sac::new(small_shape(b), members.clone(), &d);
+    let mut parted = Sac::new(small_shape(b), members, &d);
+    for step in 0..4 {
+        let data = random_batch(&mut rng, k, b, &d);
+        let noise = Noise {
+            next: t3(normal(&mut rng, k * b * ACT), [k, b, ACT], &d),
+            current: t3(normal(&mut rng, k * b * ACT), [k, b, ACT], &d),
+        };
+        let s1: Vec<f32> = whole
+            .update_in_parts(&data, &noise, 1)
+            .into_data()
+            .try_into_vec()
+            .unwrap();
+        let s2: Vec<f32> = parted
+            .update_in_parts(&data, &noise, 2)
+            .into_data()
+            .try_into_vec()
+            .unwrap();
+        for (j, (x, y)) in s1.iter().zip(&s2).enumerate() {
+            assert!(
+                (x - y).abs() <= 1e-4 * (1.0 + y.abs()),
+                "step {step} statistic {j}: {x} in one part vs {y} in two"
+            );
+        }
+    }
+    let all = |s: &Sac| {
+        let mut p = s.actor.params();
+        p.extend(s.critic.params());
+        p.extend(s.critic_target.params());
+        p.push(s.log_alpha.clone());
+        p.into_iter().flat_map(host).collect::<Vec<f32>>()
+    };
+    let (w, p) = (all(&whole), all(&parted));
+    assert_eq!(w.len(), p.len());
+    let mut moved = 0;
+    for (j, (x, y)) in w.iter().zip(&p).enumerate() {
+        assert!(
+            (x - y).abs() <= 1e-5 + 1e-4 * y.abs(),
+            "parameter {j}: {x} in one part vs {y} in two"
+        );
+        moved += usize::from(x != y);
+    }
+    // Float rounding differs between the two (the sums are taken in another order), so
+    // identical parameters everywhere would mean the parts were never used.
+    assert!(
+        moved > 0,
+        "the two-part update gave bit-identical parameters"
+    );
+}
+
+/// K batched members against K separate learners, for `b` samples per minibatch.
+fn batched_members_match_separate_learners_at(b: usize) {
     let d = Device::flex();
     let mut rng = common::seeded("batched");
-    let (k, b, steps) = (3usize, 32usize, 5);
+    let (k, steps) = (3usize, 5);
     let members: Vec<Member> = (0..k)
         .map(|i| {
             let mut m = member(100 + i as u64);

@@ -37,19 +37,43 @@ impl Adam {
 
     /// One step: returns the updated parameters (`grads[i]` is the gradient of `params[i]`).
     pub fn step(&mut self, params: Vec<Tensor<3>>, grads: Vec<Tensor<3>>) -> Vec<Tensor<3>> {
+        self.begin_step();
+        let moved: Vec<_> = params
+            .into_iter()
+            .zip(grads)
+            .enumerate()
+            .map(|(i, (p, g))| self.moved(i, p, g))
+            .collect();
+        self.finish_step(moved)
+    }
+
+    /// Starts a step: counts it (the bias corrections of [`Adam::moved`] use the count).
+    pub fn begin_step(&mut self) {
         self.t += 1;
+    }
+
+    /// Parameter `i` moved by its gradient `g` in the step begun: the new parameter and its
+    /// new moments `(θ, m, v)`. Pure, so parameters can move in parallel.
+    pub fn moved(&self, i: usize, p: Tensor<3>, g: Tensor<3>) -> (Tensor<3>, Tensor<3>, Tensor<3>) {
         let bc1 = 1.0 - BETA1.powi(self.t as i32);
         let bc2 = 1.0 - BETA2.powi(self.t as i32);
-        let mut out = Vec::with_capacity(params.len());
-        for (i, (p, g)) in params.into_iter().zip(grads).enumerate() {
-            // m ← β₁ m + (1 − β₁) g;  v ← β₂ v + (1 − β₂) g².
-            let m = self.m[i].clone().mul_scalar(BETA1) + g.clone().mul_scalar(1.0 - BETA1);
-            let v = self.v[i].clone().mul_scalar(BETA2) + (g.clone() * g).mul_scalar(1.0 - BETA2);
-            // θ ← θ − lr · m̂ / (√v̂ + ε), with m̂ = m / (1 − β₁ᵗ), v̂ = v / (1 − β₂ᵗ).
-            let denom = v.clone().div_scalar(bc2).sqrt().add_scalar(EPS);
-            out.push(p - m.clone().div_scalar(bc1).div(denom) * self.lr.clone());
+        // m ← β₁ m + (1 − β₁) g;  v ← β₂ v + (1 − β₂) g².
+        let m = self.m[i].clone().mul_scalar(BETA1) + g.clone().mul_scalar(1.0 - BETA1);
+        let v = self.v[i].clone().mul_scalar(BETA2) + (g.clone() * g).mul_scalar(1.0 - BETA2);
+        // θ ← θ − lr · m̂ / (√v̂ + ε), with m̂ = m / (1 − β₁ᵗ), v̂ = v / (1 − β₂ᵗ).
+        let denom = v.clone().div_scalar(bc2).sqrt().add_scalar(EPS);
+        let p = p - m.clone().div_scalar(bc1).div(denom) * self.lr.clone();
+        (p, m, v)
+    }
+
+    /// Ends a step: keeps the new moments of [`Adam::moved`] (in parameter order) and returns
+    /// the new parameters.
+    pub fn finish_step(&mut self, moved: Vec<(Tensor<3>, Tensor<3>, Tensor<3>)>) -> Vec<Tensor<3>> {
+        let mut out = Vec::with_capacity(moved.len());
+        for (i, (p, m, v)) in moved.into_iter().enumerate() {
             self.m[i] = m;
             self.v[i] = v;
+            out.push(p);
         }
         out
     }

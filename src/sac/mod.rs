@@ -272,39 +272,54 @@ impl Sac {
 
     /// One gradient step of every member on its minibatch. Returns the statistics
     /// `[K, 4]` (columns [`STAT_NAMES`]) on the device: nothing is read back here.
+    ///
+    /// On the CPU the minibatch is cut into [`Sac::shards`] parts along the sample axis, and
+    /// each part's forward and backward passes run on their own thread (rayon), each with its
+    /// own autodiff graph: every loss is a sum over samples, so the gradient of the whole
+    /// minibatch is the sum of the parts' gradients. The optimiser steps once on that sum.
     pub fn update(&mut self, b: &Batch, noise: &Noise) -> Tensor<2> {
-        let s = self.features(b.obs.clone());
+        self.update_in_parts(b, noise, self.shards(b.obs.dims()[1]))
+    }
+
+    /// [`Sac::update`] with the minibatch cut into `parts` (1 or [`MAX_PARTS`]) ranges of
+    /// samples: the same step up to float rounding, whatever `parts` is.
+    pub fn update_in_parts(&mut self, b: &Batch, noise: &Noise, parts: usize) -> Tensor<2> {
+        assert!(
+            (1..=MAX_PARTS).contains(&parts),
+            "an update is cut into 1 to {MAX_PARTS} parts, not {parts}"
+        );
+        let samples = b.obs.dims()[1];
+        let parts = shard(b, noise, parts);
         let alpha = self.log_alpha.clone().exp(); // [K, 1, 1]
 
         // ---- critics ----
-        let y = self.bellman_target(b, noise.next.clone());
-        let critic = self.critic.tracked();
-        let (q1, q2) = self.q(&critic, s.clone(), b.action.clone());
-        // J_Q = E[(Q₁(s,a) − y)²] + E[(Q₂(s,a) − y)²], one per member.
-        let q_loss = (q1 - y.clone()).square().mean_dim(1) + (q2 - y).square().mean_dim(1);
-        let grads = q_loss.clone().sum().backward();
-        let g = gradients(&critic.params(), &grads);
-        self.critic = Mlp::from_params(self.critic_opt.step(self.critic.params(), g));
+        let done = over(&parts, |(b, n)| self.critic_part(b, n, samples));
+        let (q_loss, g): (Vec<_>, Vec<_>) = done.into_iter().unzip();
+        let q_loss = q_loss.into_iter().reduce(|a, b| a + b).expect("one part");
+        self.critic = Mlp::from_params(adam_step(&mut self.critic_opt, self.critic.params(), g));
 
         // ---- actor ----
-        let actor = self.actor.tracked();
-        let (a, logp) = self.sample(&actor, s.clone(), noise.current.clone());
         // The updated critics as constants: only π's parameters move here.
-        let (q1, q2) = self.q(&self.critic, s, a);
-        // J_π = E[α log π(a|s) − min(Q₁, Q₂)(s, a)], a = tanh(μ + σ ε) reparameterised.
-        let pi_loss = (logp.clone() * alpha.clone() - q1.min_pair(q2)).mean_dim(1);
-        let logp = logp.inner();
-        let grads = pi_loss.clone().sum().backward();
-        let g = gradients(&actor.params(), &grads);
-        self.actor = Mlp::from_params(self.actor_opt.step(self.actor.params(), g));
+        let done = over(&parts, |(b, n)| {
+            self.actor_part(b, n, alpha.clone(), samples)
+        });
+        let mut pi_loss = Vec::new();
+        let mut logp_sum = Vec::new();
+        let mut g = Vec::new();
+        for (l, p, gi) in done {
+            pi_loss.push(l);
+            logp_sum.push(p);
+            g.push(gi);
+        }
+        let sum = |v: Vec<Tensor<3>>| v.into_iter().reduce(|a, b| a + b).expect("one part");
+        let (pi_loss, logp_mean) = (sum(pi_loss), sum(logp_sum).div_scalar(samples as f64));
+        self.actor = Mlp::from_params(adam_step(&mut self.actor_opt, self.actor.params(), g));
 
         // ---- temperature ----
-        let log_alpha = self.log_alpha.clone().autodiff().require_grad();
-        // J_α = E[−log α (log π(a|s) + H̄)]: α grows while the entropy is below H̄.
-        let entropy_gap = logp.clone().mean_dim(1) + self.target_entropy.clone();
-        let alpha_loss = (log_alpha.clone() * entropy_gap).neg();
-        let grads = alpha_loss.sum().backward();
-        let g = gradients(std::slice::from_ref(&log_alpha), &grads);
+        // J_α = E[−log α (log π(a|s) + H̄)]: α grows while the entropy is below H̄. Linear in
+        // log α, so its gradient is −(E[log π(a|s)] + H̄), with no graph to build.
+        let entropy_gap = logp_mean.clone() + self.target_entropy.clone();
+        let g = vec![entropy_gap.neg()];
         self.log_alpha = self
             .alpha_opt
             .step(vec![self.log_alpha.clone()], g)
@@ -315,11 +330,167 @@ impl Sac {
         self.critic_target.polyak_toward(&self.critic, &self.tau);
         self.updates += 1;
 
-        let q_loss = q_loss.inner().mul_scalar(0.5);
-        let pi_loss = pi_loss.inner();
-        let entropy = logp.mean_dim(1).neg();
+        let q_loss = q_loss.mul_scalar(0.5);
+        let entropy = logp_mean.neg();
         Tensor::cat(vec![q_loss, pi_loss, alpha, entropy], 2).reshape([self.k, 4])
     }
+
+    /// How many parts a minibatch of `samples` is cut into: two on the CPU backend (flex) once
+    /// each part has at least [`MIN_PART`] samples, so that both cores of a small machine work
+    /// on one update (its matmuls are too small for the BLAS's own threads to pay); one on a
+    /// GPU, where one larger dispatch beats two. Fixed, not the machine's core count, so that
+    /// a run gives the same numbers on any CPU.
+    pub fn shards(&self, samples: usize) -> usize {
+        if self.device == Device::flex() && samples >= MAX_PARTS * MIN_PART {
+            MAX_PARTS
+        } else {
+            1
+        }
+    }
+
+    /// One part's share of the critic loss `[K, 1, 1]` and its gradients.
+    /// J_Q = E[(Q₁(s,a) − y)²] + E[(Q₂(s,a) − y)²] per member: the part's sums over its
+    /// samples, divided by the whole minibatch's `samples`.
+    fn critic_part(&self, b: &Batch, n: &Noise, samples: usize) -> (Tensor<3>, Vec<Tensor<3>>) {
+        let s = self.features(b.obs.clone());
+        let y = self.bellman_target(b, n.next.clone());
+        let critic = self.critic.tracked();
+        let (q1, q2) = self.q(&critic, s, b.action.clone());
+        let q_loss = ((q1 - y.clone()).square().sum_dim(1) + (q2 - y).square().sum_dim(1))
+            .div_scalar(samples as f64);
+        let grads = q_loss.clone().sum().backward();
+        (q_loss.inner(), gradients(&critic.params(), &grads))
+    }
+
+    /// One part's share of the actor loss `[K, 1, 1]`, its Σ log π(a|s) `[K, 1, 1]` and the
+    /// actor's gradients. J_π = E[α log π(a|s) − min(Q₁, Q₂)(s, a)], a = tanh(μ + σ ε)
+    /// reparameterised, with the (updated) critics as constants.
+    fn actor_part(
+        &self,
+        b: &Batch,
+        n: &Noise,
+        alpha: Tensor<3>,
+        samples: usize,
+    ) -> (Tensor<3>, Tensor<3>, Vec<Tensor<3>>) {
+        let s = self.features(b.obs.clone());
+        let actor = self.actor.tracked();
+        let (a, logp) = self.sample(&actor, s.clone(), n.current.clone());
+        let (q1, q2) = self.q(&self.critic, s, a);
+        let pi_loss = (logp.clone() * alpha - q1.min_pair(q2))
+            .sum_dim(1)
+            .div_scalar(samples as f64);
+        let logp_sum = logp.inner().sum_dim(1);
+        let grads = pi_loss.clone().sum().backward();
+        let g = gradients(&actor.params(), &grads);
+        (pi_loss.inner(), logp_sum, g)
+    }
+}
+
+/// Fewest samples in one part of a sharded update.
+pub const MIN_PART: usize = 64;
+
+/// Parts of a sharded update on the CPU.
+pub const MAX_PARTS: usize = 2;
+
+/// One single-thread rayon pool per part, built once.
+fn part_pools() -> &'static [rayon::ThreadPool] {
+    static POOLS: std::sync::OnceLock<Vec<rayon::ThreadPool>> = std::sync::OnceLock::new();
+    POOLS.get_or_init(|| {
+        (0..MAX_PARTS)
+            .map(|i| {
+                rayon::ThreadPoolBuilder::new()
+                    .num_threads(1)
+                    .thread_name(move |_| format!("psac-learner-{i}"))
+                    .build()
+                    .expect("a thread for the learner")
+            })
+            .collect()
+    })
+}
+
+/// The minibatch and its noise cut into `parts` consecutive ranges of samples (views).
+fn shard(b: &Batch, noise: &Noise, parts: usize) -> Vec<(Batch, Noise)> {
+    let samples = b.obs.dims()[1];
+    (0..parts)
+        .map(|i| {
+            let (lo, hi) = (i * samples / parts, (i + 1) * samples / parts);
+            let cut = |t: &Tensor<3>| t.clone().narrow(1, lo, hi - lo);
+            let n = Noise {
+                next: cut(&noise.next),
+                current: cut(&noise.current),
+            };
+            (b.map(cut), n)
+        })
+        .collect()
+}
+
+/// `f` on every part (one or two), each on its own single-thread pool so that the ops
+/// inside run inline (a BLAS call splitting itself across the same two cores would cost
+/// more in wake-ups than it gains); results in the parts' order.
+fn over<P: Sync, T: Send>(parts: &[P], f: impl Fn(&P) -> T + Sync) -> Vec<T> {
+    let pools = part_pools();
+    match parts {
+        [one] => vec![f(one)],
+        [first, second] => {
+            let mut other = None;
+            let f = &f;
+            let mine = pools[1].in_place_scope(|s| {
+                s.spawn(|_| other = Some(f(second)));
+                pools[0].install(|| f(first))
+            });
+            vec![mine, other.expect("the second part ran")]
+        }
+        _ => unreachable!("at most {MAX_PARTS} parts"),
+    }
+}
+
+/// One Adam step of `params` on the sum of the parts' gradients (`grads[part][param]`).
+/// With several parts, the parameters are split into as many groups of about equal size
+/// that move in parallel (each parameter's step is element-wise and its own).
+fn adam_step(opt: &mut Adam, params: Vec<Tensor<3>>, grads: Vec<Vec<Tensor<3>>>) -> Vec<Tensor<3>> {
+    opt.begin_step();
+    let sizes: Vec<usize> = params.iter().map(|p| p.shape().num_elements()).collect();
+    let groups = balanced_groups(&sizes, grads.len());
+    let opt_ref = &*opt;
+    let moved = over(&groups, |group| {
+        group
+            .iter()
+            .map(|&i| {
+                let g = grads
+                    .iter()
+                    .map(|part| part[i].clone())
+                    .reduce(|a, b| a + b)
+                    .expect("one part");
+                (i, opt_ref.moved(i, params[i].clone(), g))
+            })
+            .collect::<Vec<_>>()
+    });
+    let mut moved: Vec<_> = moved.into_iter().flatten().collect();
+    moved.sort_by_key(|(i, _)| *i);
+    opt.finish_step(moved.into_iter().map(|(_, m)| m).collect())
+}
+
+/// Indices `0..sizes.len()` in `n` groups of about equal total size (largest first, each to
+/// the lightest group), each group in increasing order.
+fn balanced_groups(sizes: &[usize], n: usize) -> Vec<Vec<usize>> {
+    let mut order: Vec<usize> = (0..sizes.len()).collect();
+    order.sort_by_key(|&i| std::cmp::Reverse(sizes[i]));
+    let mut groups = vec![(0usize, Vec::new()); n.max(1)];
+    for i in order {
+        let lightest = groups
+            .iter_mut()
+            .min_by_key(|(total, _)| *total)
+            .expect("one group");
+        lightest.0 += sizes[i];
+        lightest.1.push(i);
+    }
+    groups
+        .into_iter()
+        .map(|(_, mut g)| {
+            g.sort_unstable();
+            g
+        })
+        .collect()
 }
 
 impl Sac {

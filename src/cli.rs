@@ -201,6 +201,11 @@ pub enum Command {
         /// Scenarios for `bench pso` (sets scenario.count).
         #[arg(long, value_name = "N")]
         scenarios: Option<usize>,
+        /// With the learner: run the PyTorch peer (benches/peers/sac_torch.py) in the same
+        /// invocation, same sizes and threads, at the config's batch and 256 (python from
+        /// PSAC_PYTHON, else python3).
+        #[arg(long)]
+        peer: bool,
         #[command(flatten)]
         config: ConfigArgs,
     },
@@ -578,8 +583,17 @@ pub fn run(cli: Cli) -> Result<(), CliError> {
             quick,
             adapter,
             scenarios,
+            peer,
             config,
-        } => bench(what, json, quick, adapter.as_deref(), scenarios, config),
+        } => bench(
+            what,
+            json,
+            quick,
+            peer,
+            adapter.as_deref(),
+            scenarios,
+            config,
+        ),
     }
 }
 
@@ -588,6 +602,7 @@ fn bench(
     what: Option<BenchWhat>,
     json: bool,
     quick: bool,
+    peer: bool,
     adapter: Option<&str>,
     scenarios: Option<usize>,
     config: ConfigArgs,
@@ -603,12 +618,27 @@ fn bench(
         }
     }
     let config = args.load()?;
+    if peer && !matches!(what, None | Some(BenchWhat::Sac)) {
+        return Err(CliError::Invalid(
+            "--peer compares the learner: use it with `psac bench` or `psac bench sac`".into(),
+        ));
+    }
     let ctx = open_device(Device::Gpu, adapter)?;
+    // The CPU learner beside the PyTorch peer, at the config's batch and at 256.
+    let run_peer = || {
+        let mut batches = vec![config.sac.batch_size];
+        if config.sac.batch_size != 256 {
+            batches.push(256);
+        }
+        eprintln!("measuring the CPU learner beside the PyTorch peer ...");
+        crate::bench::sac::bench_peer(&config, &batches, if quick { 30 } else { 100 })
+    };
     match what {
         None => {
             eprintln!("measuring kernels, env, batched learners and the training loop ...");
-            let report =
+            let mut report =
                 crate::bench::bench_engine(&ctx, &config, quick).map_err(CliError::Invalid)?;
+            report.sac.peer = peer.then(run_peer);
             emit(json, &report, report.table());
         }
         Some(BenchWhat::Sac) => {
@@ -617,8 +647,9 @@ fn bench(
             } else {
                 (&[1, 8, 32], 7)
             };
-            let report = crate::bench::bench_sac(&config, ks, Some(&ctx), reps)
+            let mut report = crate::bench::bench_sac(&config, ks, Some(&ctx), reps)
                 .map_err(CliError::Invalid)?;
+            report.peer = peer.then(run_peer);
             emit(json, &report, report.table());
         }
         Some(BenchWhat::Env) => {

@@ -58,7 +58,11 @@ fn bench_measures_kernels_env_learners_and_the_training_loop() {
         rate(&r["cpu_steps_per_s"], "env cpu");
     }
     let training = j["training"].as_array().unwrap();
-    assert_eq!(training.len(), 2, "CPU and adapter");
+    assert_eq!(
+        training.len(),
+        4,
+        "CPU and adapter at the config's env count, then the CPU at 16 envs twice"
+    );
     for r in training {
         rate(&r["env_steps_per_s"], "loop env steps/s");
         rate(&r["updates_per_s"], "loop updates/s");
@@ -67,4 +71,87 @@ fn bench_measures_kernels_env_learners_and_the_training_loop() {
         .as_str()
         .unwrap()
         .contains("llvmpipe"));
+    let shape = |r: &Value| {
+        (
+            r["num_envs"].as_u64().unwrap(),
+            r["updates_per_step"].as_u64().unwrap(),
+        )
+    };
+    let shapes: Vec<(u64, u64)> = training.iter().map(shape).collect();
+    assert_eq!(shapes, vec![(8, 1), (8, 1), (16, 1), (16, 16)]);
+    // One update per vector step of 16 envs is 1/16 update per env step; 16 per vector step
+    // is one per env step.
+    for (r, per_env_step) in [(&training[2], 1.0 / 16.0), (&training[3], 1.0)] {
+        let ratio = r["updates_per_s"].as_f64().unwrap() / r["env_steps_per_s"].as_f64().unwrap();
+        assert!(
+            (ratio - per_env_step).abs() <= 1e-9,
+            "updates per env step {ratio}, expected {per_env_step}"
+        );
+    }
+    assert!(j["sac"]["peer"].is_null(), "no peer without --peer");
+}
+
+/// `psac bench sac --peer` with `PSAC_PYTHON` standing for a python: returns its JSON.
+fn bench_sac_peer(python: &str) -> Value {
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_psac"))
+        .args(["bench", "sac", "--quick", "--peer", "--json"])
+        .args(["--adapter", "software", "--set", "sac.hidden=[16,16]"])
+        .args(["--set", "sac.batch_size=32"])
+        .env("PSAC_PYTHON", python)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", text(&out.stderr));
+    serde_json::from_slice(&out.stdout).unwrap()
+}
+
+#[test]
+fn bench_sac_peer_runs_the_peer_beside_the_cpu_learner() {
+    // A stand-in python that checks the arguments psac passes and answers like the peer.
+    let dir = common::fresh_dir("bench-peer");
+    let fake = dir.join("python");
+    std::fs::write(
+        &fake,
+        r#"#!/bin/sh
+# $1 is the peer script; the sizes and thread count must be psac's.
+grep -q "CleanRL-style SAC update" "$1" || exit 9
+case "$*" in *"--hidden 16,16"*) ;; *) exit 8 ;; esac
+case "$*" in *"--threads "*) ;; *) exit 7 ;; esac
+batch=$(echo "$*" | sed 's/.*--batch \([0-9]*\).*/\1/')
+echo '{"peer":"pytorch","torch":"fake","device":"cpu","threads":2,"updates_per_s":'"$batch"'.5}'
+"#,
+    )
+    .unwrap();
+    use std::os::unix::fs::PermissionsExt;
+    std::fs::set_permissions(&fake, std::fs::Permissions::from_mode(0o755)).unwrap();
+    let j = bench_sac_peer(fake.to_str().unwrap());
+    let p = &j["peer"];
+    let label = p["peer"].as_str().unwrap_or_else(|| panic!("no peer: {p}"));
+    assert!(label.contains("PyTorch fake on cpu"), "{p}");
+    assert!(p["note"].is_null(), "{p}");
+    let rows = p["rows"].as_array().unwrap();
+    let batches: Vec<u64> = rows.iter().map(|r| r["batch"].as_u64().unwrap()).collect();
+    assert_eq!(batches, vec![32, 256], "the config's batch, then 256");
+    for r in rows {
+        let ours = rate(&r["psac_updates_per_s"], "psac updates/s");
+        // The stand-in answers batch + 0.5 updates/s: the figure is the peer's own.
+        let theirs = r["peer_updates_per_s"].as_f64().unwrap();
+        assert_eq!(theirs, r["batch"].as_f64().unwrap() + 0.5);
+        let ratio = r["psac_over_peer"].as_f64().unwrap();
+        assert!((ratio - ours / theirs).abs() <= 1e-9 * ratio, "{r}");
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn bench_sac_peer_without_torch_measures_psac_alone_and_says_how_to_get_it() {
+    let j = bench_sac_peer("/nonexistent/python-with-torch");
+    let p = &j["peer"];
+    assert!(p["peer"].is_null(), "{p}");
+    let note = p["note"].as_str().unwrap();
+    assert!(note.contains("pip install torch"), "{note}");
+    assert!(note.contains("PSAC_PYTHON"), "{note}");
+    for r in p["rows"].as_array().unwrap() {
+        rate(&r["psac_updates_per_s"], "psac updates/s");
+        assert!(r["peer_updates_per_s"].is_null() && r["psac_over_peer"].is_null());
+    }
 }

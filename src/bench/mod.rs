@@ -1,9 +1,15 @@
-//! `psac bench kernels`: throughput of each kernel at several batch sizes, beside the same work
-//! on the rayon float32 CPU path, measured in the same process.
+//! `psac bench`: the whole engine on this machine and adapter, each figure beside its CPU
+//! baseline measured in the same process: the kernels (`psac bench kernels`), the device swarm
+//! (`bench pso`), the env (`bench env`), the learner (`bench sac`, in [`sac`], with the PyTorch
+//! peer under `--peer`) and the full training loop.
 //!
-//! GPU times are from submit to results available on the host (upload, dispatch, poll and
-//! read-back: `end_to_end`), and for the kernel alone on data already on the device
+//! Kernel GPU times are from submit to results available on the host (upload, dispatch, poll
+//! and read-back: `end_to_end`), and for the kernel alone on data already on the device
 //! (`kernel_only`: submit and poll). Each figure is the median of repeated runs after a warm-up.
+
+pub mod sac;
+
+pub use sac::{bench_sac, PeerBench, SacBench, SacRow};
 
 use crate::config::Config;
 use crate::cpu;
@@ -372,134 +378,6 @@ impl EnvReport {
     }
 }
 
-/// One row of `psac bench sac`.
-#[derive(Debug, Clone, Serialize)]
-pub struct SacRow {
-    /// Where the learner ran.
-    pub backend: String,
-    /// Members updated together.
-    pub k: usize,
-    /// Median wall time of one batched update (s), results on the host.
-    pub update_s: f64,
-    /// Aggregate agent-updates/s (k / update_s).
-    pub agent_updates_per_s: f64,
-    /// Over the same backend's K = 1 rate.
-    pub over_k1: f64,
-}
-
-/// `psac bench sac`: SAC updates/s at the config's sizes (batch, hidden) for each K.
-#[derive(Debug, Clone, Serialize)]
-pub struct SacBench {
-    /// The adapter, when one was measured.
-    pub adapter: Option<String>,
-    /// Minibatch size.
-    pub batch_size: usize,
-    /// Hidden widths.
-    pub hidden: Vec<usize>,
-    /// Rows: every K on the CPU backend, then on the adapter.
-    pub learners: Vec<SacRow>,
-}
-
-/// Median time of `reps` runs of `f` after `warm` warm-up runs.
-fn median_time(warm: usize, reps: usize, mut f: impl FnMut()) -> f64 {
-    for _ in 0..warm {
-        f();
-    }
-    let mut t: Vec<f64> = (0..reps)
-        .map(|_| {
-            let s = Instant::now();
-            f();
-            s.elapsed().as_secs_f64()
-        })
-        .collect();
-    t.sort_by(f64::total_cmp);
-    t[t.len() / 2]
-}
-
-/// Times batched SAC updates (random data on the device, statistics read back each update, as
-/// a training loop's synchronisation point) on flex and, if given, on `ctx`'s adapter.
-pub fn bench_sac(
-    config: &Config,
-    ks: &[usize],
-    ctx: Option<&GpuContext>,
-    reps: usize,
-) -> Result<SacBench, String> {
-    use crate::sac::{Batch, Noise, Sac, ACT};
-    use burn::tensor::{Device, Distribution, Tensor};
-    let mut devices = vec![("cpu (burn flex)".to_string(), Device::flex())];
-    if let Some(c) = ctx {
-        devices.push((format!("{} (burn wgpu)", c.summary), c.burn_device()?));
-    }
-    let b = config.sac.batch_size;
-    let mut learners = Vec::new();
-    for (name, d) in &devices {
-        let mut k1 = f64::NAN;
-        for &k in ks {
-            let members = (0..k)
-                .map(|i| {
-                    let mut m = crate::train::member(config);
-                    m.seed = i as u64;
-                    m
-                })
-                .collect();
-            let mut sac = Sac::new(crate::train::sac_shape(config), members, d);
-            let r =
-                |shape: [usize; 3]| Tensor::<3>::random(shape, Distribution::Normal(0.0, 1.0), d);
-            let batch = Batch {
-                obs: r([k, b, crate::env::OBS]),
-                action: r([k, b, ACT]).tanh(),
-                reward: r([k, b, 1]),
-                next_obs: r([k, b, crate::env::OBS]),
-                terminated: Tensor::zeros([k, b, 1], d),
-            };
-            let noise = Noise::standard(k, b, d);
-            // Large K are slow on a CPU or a software adapter: one warm-up, fewer repetitions.
-            let (warm, reps) = if k >= 32 { (1, 1) } else { (2, reps) };
-            let t = median_time(warm, reps.max(1), || {
-                let _ = sac.update(&batch, &noise).into_data();
-            });
-            let rate = k as f64 / t;
-            if k == ks[0] {
-                k1 = rate / k as f64;
-            }
-            learners.push(SacRow {
-                backend: name.clone(),
-                k,
-                update_s: t,
-                agent_updates_per_s: rate,
-                over_k1: rate / k1,
-            });
-        }
-    }
-    Ok(SacBench {
-        adapter: ctx.map(|c| c.summary.to_string()),
-        batch_size: b,
-        hidden: config.sac.hidden.clone(),
-        learners,
-    })
-}
-
-impl SacBench {
-    /// As a text table.
-    pub fn table(&self) -> String {
-        let mut s = format!(
-            "SAC updates at batch {} and hidden {:?} (median of repeated updates; statistics read back each update)\n{:<48} {:>5} {:>12} {:>20} {:>8}\n",
-            self.batch_size, self.hidden, "backend", "K", "update (ms)", "agent-updates/s", "vs K=1"
-        );
-        for r in &self.learners {
-            s += &format!(
-                "{:<48} {:>5} {:>12.2} {:>20.1} {:>8.2}\n",
-                r.backend,
-                r.k,
-                1e3 * r.update_s,
-                r.agent_updates_per_s,
-                r.over_k1
-            );
-        }
-        s
-    }
-}
-
 /// One row of the training-loop part of `psac bench`.
 #[derive(Debug, Clone, Serialize)]
 pub struct LoopRow {
@@ -507,6 +385,10 @@ pub struct LoopRow {
     pub backend: String,
     /// Members trained together.
     pub k: usize,
+    /// Env instances per member.
+    pub num_envs: usize,
+    /// Gradient steps per vector step.
+    pub updates_per_step: usize,
     /// Aggregate env steps/s (all members' instances).
     pub env_steps_per_s: f64,
     /// Batched gradient steps/s.
@@ -552,16 +434,21 @@ pub struct EngineBench {
     pub wall_s: f64,
 }
 
-/// The full training loop for `k` members on `backend`: a warm-up epoch, then the rates of a
-/// timed epoch (in a scratch directory, removed afterwards).
+/// The full training loop for `k` members of `num_envs` instances each on `backend`, with
+/// `updates_per_step` gradient steps per vector step: a warm-up epoch, then the rates of a
+/// timed epoch of `vector_steps` vector steps (in a scratch directory, removed afterwards).
 pub fn bench_loop(
     config: &Config,
     backend: &crate::train::Backend,
     k: usize,
+    num_envs: usize,
+    updates_per_step: usize,
     vector_steps: usize,
 ) -> Result<LoopRow, String> {
-    let n = config.env.num_envs;
+    let n = num_envs;
     let mut c = config.clone();
+    c.env.num_envs = n;
+    c.train.updates_per_step = updates_per_step;
     let epoch = n * vector_steps;
     c.run.env_steps = 2 * epoch;
     c.run.epoch_env_steps = epoch;
@@ -573,8 +460,10 @@ pub fn bench_loop(
         crate::train::Backend::Cpu => "cpu".to_string(),
         crate::train::Backend::Gpu(_) => "gpu".to_string(),
     };
-    let dir =
-        std::env::temp_dir().join(format!("psac-bench-loop-{}-{name}-{k}", std::process::id()));
+    let dir = std::env::temp_dir().join(format!(
+        "psac-bench-loop-{}-{name}-{k}-{n}-{updates_per_step}",
+        std::process::id()
+    ));
     let _ = std::fs::remove_dir_all(&dir);
     c.run.out_dir = dir.clone();
     let members = (0..k)
@@ -593,6 +482,8 @@ pub fn bench_loop(
         Ok(LoopRow {
             backend: t.env.backend(),
             k,
+            num_envs: n,
+            updates_per_step,
             env_steps_per_s: r.env_steps_per_s * k as f64,
             updates_per_s: r.updates_per_s,
             agent_updates_per_s: r.updates_per_s * k as f64,
@@ -636,13 +527,21 @@ pub fn bench_engine(ctx: &GpuContext, config: &Config, quick: bool) -> Result<En
         })
         .collect();
     let mut training = Vec::new();
-    let vector_steps = if quick { 4 } else { 16 };
     // Enough vector steps that a minibatch fills in the warm-up epoch.
-    let vector_steps = vector_steps.max(config.sac.batch_size.div_ceil(config.env.num_envs));
+    let steps_for = |n: usize| {
+        let v = if quick { 4 } else { 16 };
+        v.max(config.sac.batch_size.div_ceil(n))
+    };
+    let n = config.env.num_envs;
     for &k in loop_ks {
         for backend in [crate::train::Backend::Cpu, crate::train::Backend::Gpu(ctx)] {
-            training.push(bench_loop(config, &backend, k, vector_steps)?);
+            training.push(bench_loop(config, &backend, k, n, 1, steps_for(n))?);
         }
+    }
+    // The CPU loop as studies run it: 16 envs, one update per vector step and one per env step.
+    for ups in [1, 16] {
+        let cpu = crate::train::Backend::Cpu;
+        training.push(bench_loop(config, &cpu, 1, 16, ups, steps_for(16))?);
     }
     Ok(EngineBench {
         adapter: ctx.summary.to_string(),
@@ -677,13 +576,19 @@ impl EngineBench {
         }
         s += &format!("k32_over_k1 = {:.2}\n", self.k32_over_k1);
         s += &format!(
-            "\nfull training loop (act, env step, replay, update)\n{:<48} {:>4} {:>14} {:>12} {:>18}\n",
-            "backend", "K", "env steps/s", "updates/s", "agent-updates/s"
+            "\nfull training loop (act, env step, replay, update)\n{:<48} {:>4} {:>6} {:>12} {:>14} {:>12} {:>18}\n",
+            "backend", "K", "envs", "updates/step", "env steps/s", "updates/s", "agent-updates/s"
         );
         for r in &self.training {
             s += &format!(
-                "{:<48} {:>4} {:>14.1} {:>12.2} {:>18.2}\n",
-                r.backend, r.k, r.env_steps_per_s, r.updates_per_s, r.agent_updates_per_s
+                "{:<48} {:>4} {:>6} {:>12} {:>14.1} {:>12.2} {:>18.2}\n",
+                r.backend,
+                r.k,
+                r.num_envs,
+                r.updates_per_step,
+                r.env_steps_per_s,
+                r.updates_per_s,
+                r.agent_updates_per_s
             );
         }
         s += &format!("\nbench wall time {:.1} s\n", self.wall_s);

@@ -1,0 +1,344 @@
+//! `psac bench sac`: SAC agent-updates/s at the config's sizes for K batched members, on burn
+//! flex and on the adapter; with `--peer`, the CPU learner beside the PyTorch peer
+//! (`benches/peers/sac_torch.py`, a CleanRL-style update at the same sizes) run in the same
+//! invocation with the same number of threads.
+
+use crate::config::Config;
+use crate::gpu::GpuContext;
+use crate::sac::{Batch, Noise, Sac, ACT};
+use burn::tensor::{Device, Distribution, Tensor};
+use serde::Serialize;
+use std::time::Instant;
+
+/// K learners at the config's sizes with minibatch `batch` (member i seeded i), and a random
+/// minibatch with its noise, on `d`: what every timing of the update runs.
+pub fn bench_learner(config: &Config, k: usize, batch: usize, d: &Device) -> (Sac, Batch, Noise) {
+    let members = (0..k)
+        .map(|i| {
+            let mut m = crate::train::member(config);
+            m.seed = i as u64;
+            m
+        })
+        .collect();
+    let mut shape = crate::train::sac_shape(config);
+    shape.batch_size = batch;
+    let sac = Sac::new(shape, members, d);
+    let r = |s: [usize; 3]| Tensor::<3>::random(s, Distribution::Normal(0.0, 1.0), d);
+    let data = Batch {
+        obs: r([k, batch, crate::env::OBS]),
+        action: r([k, batch, ACT]).tanh(),
+        reward: r([k, batch, 1]),
+        next_obs: r([k, batch, crate::env::OBS]),
+        terminated: Tensor::zeros([k, batch, 1], d),
+    };
+    (sac, data, Noise::standard(k, batch, d))
+}
+
+/// One row of `psac bench sac`.
+#[derive(Debug, Clone, Serialize)]
+pub struct SacRow {
+    /// Where the learner ran.
+    pub backend: String,
+    /// Members updated together.
+    pub k: usize,
+    /// Median wall time of one batched update (s), results on the host.
+    pub update_s: f64,
+    /// Aggregate agent-updates/s (k / update_s).
+    pub agent_updates_per_s: f64,
+    /// Over the same backend's K = 1 rate.
+    pub over_k1: f64,
+}
+
+/// `psac bench sac`: SAC updates/s at the config's sizes (batch, hidden) for each K.
+#[derive(Debug, Clone, Serialize)]
+pub struct SacBench {
+    /// The adapter, when one was measured.
+    pub adapter: Option<String>,
+    /// Minibatch size.
+    pub batch_size: usize,
+    /// Hidden widths.
+    pub hidden: Vec<usize>,
+    /// Rows: every K on the CPU backend, then on the adapter.
+    pub learners: Vec<SacRow>,
+    /// The CPU learner beside the PyTorch peer (`--peer`).
+    pub peer: Option<PeerBench>,
+}
+
+/// Median time of `reps` runs of `f` after `warm` warm-up runs.
+fn median_time(warm: usize, reps: usize, mut f: impl FnMut()) -> f64 {
+    for _ in 0..warm {
+        f();
+    }
+    let mut t: Vec<f64> = (0..reps)
+        .map(|_| {
+            let s = Instant::now();
+            f();
+            s.elapsed().as_secs_f64()
+        })
+        .collect();
+    t.sort_by(f64::total_cmp);
+    t[t.len() / 2]
+}
+
+/// Times batched SAC updates (random data on the device, statistics read back each update, as
+/// a training loop's synchronisation point) on flex and, if given, on `ctx`'s adapter.
+pub fn bench_sac(
+    config: &Config,
+    ks: &[usize],
+    ctx: Option<&GpuContext>,
+    reps: usize,
+) -> Result<SacBench, String> {
+    let mut devices = vec![("cpu (burn flex)".to_string(), Device::flex())];
+    if let Some(c) = ctx {
+        devices.push((format!("{} (burn wgpu)", c.summary), c.burn_device()?));
+    }
+    let b = config.sac.batch_size;
+    let mut learners = Vec::new();
+    for (name, d) in &devices {
+        let mut k1 = f64::NAN;
+        for &k in ks {
+            let (mut sac, batch, noise) = bench_learner(config, k, b, d);
+            // The first few tens of updates are slower (the allocator's arenas fill, caches
+            // warm): about WARMUP member-updates untimed. Large K are slow on a CPU or a
+            // software adapter: one warm-up, fewer repetitions.
+            let (warm, reps) = if k >= 32 {
+                (1, 1)
+            } else {
+                ((WARMUP / k).max(2), reps)
+            };
+            let t = median_time(warm, reps.max(1), || {
+                let _ = sac.update(&batch, &noise).into_data();
+            });
+            let rate = k as f64 / t;
+            if k == ks[0] {
+                k1 = rate / k as f64;
+            }
+            learners.push(SacRow {
+                backend: name.clone(),
+                k,
+                update_s: t,
+                agent_updates_per_s: rate,
+                over_k1: rate / k1,
+            });
+        }
+    }
+    Ok(SacBench {
+        adapter: ctx.map(|c| c.summary.to_string()),
+        batch_size: b,
+        hidden: config.sac.hidden.clone(),
+        learners,
+        peer: None,
+    })
+}
+
+impl SacBench {
+    /// As a text table.
+    pub fn table(&self) -> String {
+        let mut s = format!(
+            "SAC updates at batch {} and hidden {:?} (median of repeated updates; statistics read back each update)\n{:<48} {:>5} {:>12} {:>20} {:>8}\n",
+            self.batch_size, self.hidden, "backend", "K", "update (ms)", "agent-updates/s", "vs K=1"
+        );
+        for r in &self.learners {
+            s += &format!(
+                "{:<48} {:>5} {:>12.2} {:>20.1} {:>8.2}\n",
+                r.backend,
+                r.k,
+                1e3 * r.update_s,
+                r.agent_updates_per_s,
+                r.over_k1
+            );
+        }
+        if let Some(p) = &self.peer {
+            s += "\n";
+            s += &p.table();
+        }
+        s
+    }
+}
+
+/// The PyTorch peer, embedded so that `psac bench --peer` works from any directory.
+pub const TORCH_PEER: &str = include_str!("../../benches/peers/sac_torch.py");
+
+/// One batch size of `--peer`: psac's CPU learner (K = 1) beside the PyTorch peer.
+#[derive(Debug, Clone, Serialize)]
+pub struct PeerRow {
+    /// Minibatch size.
+    pub batch: usize,
+    /// psac's agent-updates/s on burn flex (K = 1, statistics read back each update).
+    pub psac_updates_per_s: f64,
+    /// The peer's updates/s, when it ran.
+    pub peer_updates_per_s: Option<f64>,
+    /// psac over the peer.
+    pub psac_over_peer: Option<f64>,
+}
+
+/// `--peer`: the CPU learner beside the PyTorch peer, same sizes, same threads, one process.
+#[derive(Debug, Clone, Serialize)]
+pub struct PeerBench {
+    /// The peer ("PyTorch 2.x on cpu"), or `None` when no python with torch was found.
+    pub peer: Option<String>,
+    /// Why the peer did not run, and how to get it.
+    pub note: Option<String>,
+    /// Threads on both sides (rayon's pool; torch.set_num_threads).
+    pub threads: usize,
+    /// Hidden widths.
+    pub hidden: Vec<usize>,
+    /// Timed updates per round (after a warm-up); each figure is the median of 3 rounds.
+    pub updates: usize,
+    /// One row per batch size.
+    pub rows: Vec<PeerRow>,
+}
+
+/// The python that runs the peer: `PSAC_PYTHON`, else `python3`.
+fn peer_python() -> String {
+    std::env::var("PSAC_PYTHON").unwrap_or_else(|_| "python3".into())
+}
+
+/// Runs the peer script once; its JSON line's `updates_per_s` and a label, or why it failed.
+fn run_torch_peer(
+    script: &std::path::Path,
+    batch: usize,
+    hidden: &[usize],
+    threads: usize,
+    updates: usize,
+) -> Result<(f64, String), String> {
+    let hidden: Vec<String> = hidden.iter().map(|h| h.to_string()).collect();
+    let out = std::process::Command::new(peer_python())
+        .arg(script)
+        .args(["--json", "--batch", &batch.to_string()])
+        .args(["--hidden", &hidden.join(",")])
+        .args(["--threads", &threads.to_string()])
+        .args(["--updates", &updates.to_string()])
+        .args(["--rounds", &ROUNDS.to_string()])
+        .args(["--warmup", &WARMUP.to_string()])
+        .output()
+        .map_err(|e| format!("could not start {}: {e}", peer_python()))?;
+    if !out.status.success() {
+        let err = String::from_utf8_lossy(&out.stderr);
+        return Err(err.lines().last().unwrap_or("no message").to_string());
+    }
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout)
+        .map_err(|e| format!("the peer printed no JSON line: {e}"))?;
+    let rate = v["updates_per_s"]
+        .as_f64()
+        .ok_or("the peer's JSON has no updates_per_s")?;
+    let label = format!(
+        "PyTorch {} on {} ({} threads)",
+        v["torch"].as_str().unwrap_or("?"),
+        v["device"].as_str().unwrap_or("?"),
+        v["threads"]
+    );
+    Ok((rate, label))
+}
+
+/// Untimed updates before the timed ones, on both sides (the allocator's arenas and the
+/// caches settle over the first few tens).
+const WARMUP: usize = 30;
+
+/// Timed rounds on both sides; each figure is the median round's rate.
+const ROUNDS: usize = 3;
+
+/// psac's CPU learner (K = 1) at `batch`: [`ROUNDS`] rounds of `updates` consecutive updates
+/// after [`WARMUP`] untimed ones, statistics read back after each (as the peer reads its
+/// loss); the median round's rate.
+fn psac_rate(config: &Config, batch: usize, updates: usize) -> f64 {
+    let (mut sac, data, noise) = bench_learner(config, 1, batch, &Device::flex());
+    for _ in 0..WARMUP {
+        let _ = sac.update(&data, &noise).into_data();
+    }
+    let mut rates: Vec<f64> = (0..ROUNDS)
+        .map(|_| {
+            let start = Instant::now();
+            for _ in 0..updates {
+                let _ = sac.update(&data, &noise).into_data();
+            }
+            updates as f64 / start.elapsed().as_secs_f64()
+        })
+        .collect();
+    rates.sort_by(f64::total_cmp);
+    rates[ROUNDS / 2]
+}
+
+/// `--peer`: for each batch size, psac's CPU learner then the PyTorch peer (when a python with
+/// torch is found), with rayon's thread count on both sides.
+pub fn bench_peer(config: &Config, batches: &[usize], updates: usize) -> PeerBench {
+    let threads = rayon::current_num_threads();
+    let hidden = config.sac.hidden.clone();
+    let script = std::env::temp_dir().join(format!("psac-sac-torch-{}.py", std::process::id()));
+    let mut note = std::fs::write(&script, TORCH_PEER).err().map(|e| {
+        format!(
+            "could not write the peer script to {}: {e}",
+            script.display()
+        )
+    });
+    let mut peer = None;
+    let mut rows = Vec::new();
+    for &batch in batches {
+        let psac = psac_rate(config, batch, updates);
+        let theirs = if note.is_none() {
+            match run_torch_peer(&script, batch, &hidden, threads, updates) {
+                Ok((rate, label)) => {
+                    peer = Some(label);
+                    Some(rate)
+                }
+                Err(e) => {
+                    note = Some(format!(
+                        "the PyTorch peer did not run with `{}` ({e}); install it with \
+                         `pip install torch` or point PSAC_PYTHON at a python that has torch. \
+                         psac is measured alone.",
+                        peer_python()
+                    ));
+                    None
+                }
+            }
+        } else {
+            None
+        };
+        rows.push(PeerRow {
+            batch,
+            psac_updates_per_s: psac,
+            peer_updates_per_s: theirs,
+            psac_over_peer: theirs.map(|t| psac / t),
+        });
+    }
+    let _ = std::fs::remove_file(&script);
+    PeerBench {
+        peer,
+        note,
+        threads,
+        hidden,
+        updates,
+        rows,
+    }
+}
+
+impl PeerBench {
+    /// As a text table.
+    pub fn table(&self) -> String {
+        let mut s = format!(
+            "CPU learner beside the PyTorch peer (CleanRL-style SAC update, hidden {:?}, {} threads each, median of {ROUNDS} rounds of {} updates)\n",
+            self.hidden, self.threads, self.updates
+        );
+        if let Some(p) = &self.peer {
+            s += &format!("peer: {p}\n");
+        }
+        s += &format!(
+            "{:>6} {:>22} {:>22} {:>14}\n",
+            "batch", "psac (flex) updates/s", "PyTorch updates/s", "psac/PyTorch"
+        );
+        let opt = |v: Option<f64>, p: usize| v.map_or("-".into(), |x| format!("{x:.p$}"));
+        for r in &self.rows {
+            s += &format!(
+                "{:>6} {:>22.1} {:>22} {:>14}\n",
+                r.batch,
+                r.psac_updates_per_s,
+                opt(r.peer_updates_per_s, 1),
+                opt(r.psac_over_peer, 2)
+            );
+        }
+        if let Some(n) = &self.note {
+            s += &format!("note: {n}\n");
+        }
+        s
+    }
+}

@@ -18,6 +18,17 @@
 #[global_allocator]
 static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
 
+/// Tells the allocator to keep the memory it frees for reuse instead of handing it back to the
+/// kernel after 10 ms (mimalloc's `purge_delay` = −1): the CPU learner frees and allocates the
+/// same tensors every few milliseconds, and each hand-back costs page faults and page
+/// clearing when the memory returns. The learner calls it when it starts its threads.
+pub fn keep_freed_memory() {
+    /// `mi_option_purge_delay` in mimalloc.h (the Rust bindings do not name it).
+    const PURGE_DELAY: libmimalloc_sys::mi_option_t = 15;
+    // SAFETY: setting an option is thread-safe and takes effect at the next purge.
+    unsafe { libmimalloc_sys::mi_option_set(PURGE_DELAY, -1) };
+}
+
 pub mod bench;
 pub mod cli;
 pub mod compare;

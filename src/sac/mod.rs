@@ -396,6 +396,7 @@ pub const MAX_PARTS: usize = 2;
 fn part_pools() -> &'static [rayon::ThreadPool] {
     static POOLS: std::sync::OnceLock<Vec<rayon::ThreadPool>> = std::sync::OnceLock::new();
     POOLS.get_or_init(|| {
+        crate::keep_freed_memory();
         (0..MAX_PARTS)
             .map(|i| {
                 rayon::ThreadPoolBuilder::new()

@@ -112,12 +112,17 @@ fn bench_sac_peer_runs_the_peer_beside_the_cpu_learner() {
     std::fs::write(
         &fake,
         r#"#!/bin/sh
-# $1 is the peer script; the sizes and thread count must be psac's.
+# $1 is the peer script; the sizes and thread count must be psac's, in serve mode.
 grep -q "CleanRL-style SAC update" "$1" || exit 9
 case "$*" in *"--hidden 16,16"*) ;; *) exit 8 ;; esac
 case "$*" in *"--threads "*) ;; *) exit 7 ;; esac
+case "$*" in *"--serve"*) ;; *) exit 6 ;; esac
 batch=$(echo "$*" | sed 's/.*--batch \([0-9]*\).*/\1/')
-echo '{"peer":"pytorch","torch":"fake","device":"cpu","threads":2,"updates_per_s":'"$batch"'.5}'
+echo '{"peer":"pytorch","torch":"fake","device":"cpu","threads":2,"ready":true}'
+while read n; do
+  [ "$n" -gt 0 ] || exit 5
+  echo '{"updates_per_s":'"$batch"'.5}'
+done
 "#,
     )
     .unwrap();
@@ -138,6 +143,17 @@ echo '{"peer":"pytorch","torch":"fake","device":"cpu","threads":2,"updates_per_s
         assert_eq!(theirs, r["batch"].as_f64().unwrap() + 0.5);
         let ratio = r["psac_over_peer"].as_f64().unwrap();
         assert!((ratio - ours / theirs).abs() <= 1e-9 * ratio, "{r}");
+        // Three alternating rounds on each side; psac's figure is its median round.
+        let mut rounds: Vec<f64> = r["psac_rounds"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|x| x.as_f64().unwrap())
+            .collect();
+        assert_eq!(rounds.len(), 3, "{r}");
+        assert_eq!(r["peer_rounds"].as_array().unwrap().len(), 3, "{r}");
+        rounds.sort_by(f64::total_cmp);
+        assert_eq!(rounds[1], ours, "{r}");
     }
     let _ = std::fs::remove_dir_all(&dir);
 }
@@ -153,5 +169,6 @@ fn bench_sac_peer_without_torch_measures_psac_alone_and_says_how_to_get_it() {
     for r in p["rows"].as_array().unwrap() {
         rate(&r["psac_updates_per_s"], "psac updates/s");
         assert!(r["peer_updates_per_s"].is_null() && r["psac_over_peer"].is_null());
+        assert!(r["peer_rounds"].as_array().unwrap().is_empty());
     }
 }

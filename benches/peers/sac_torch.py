@@ -40,6 +40,13 @@ def main():
     p.add_argument("--device", default="cpu", help="torch device (cpu, cuda)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--json", action="store_true", help="one JSON object on stdout")
+    p.add_argument(
+        "--serve",
+        action="store_true",
+        help="after the warm-up print a JSON line {ready, torch, device, threads}, then for "
+        "each line N on stdin time N updates and print {updates_per_s} (psac interleaves its "
+        "own rounds with these, so that both see the same machine)",
+    )
     a = p.parse_args()
 
     try:
@@ -147,26 +154,37 @@ def main():
     for _ in range(a.warmup):
         update()
     sync()
-    rates = []
-    for _ in range(a.rounds):
+
+    def timed(n):
         start = time.perf_counter()
-        for _ in range(a.updates):
+        for _ in range(n):
             loss = update()
         loss.detach().item()  # the statistics on the host, as psac reads them each update
         sync()
-        rates.append(a.updates / (time.perf_counter() - start))
-    out = {
+        return n / (time.perf_counter() - start)
+
+    info = {
         "peer": "pytorch",
         "torch": torch.__version__,
         "device": str(dev),
         "threads": torch.get_num_threads(),
-        "batch": a.batch,
-        "hidden": hidden,
-        "updates": a.updates,
-        "rounds": a.rounds,
-        "round_updates_per_s": rates,
-        "updates_per_s": sorted(rates)[len(rates) // 2],
     }
+    if a.serve:
+        print(json.dumps(dict(info, ready=True)), flush=True)
+        for line in sys.stdin:
+            if line.strip():
+                print(json.dumps({"updates_per_s": timed(int(line))}), flush=True)
+        return
+    rates = [timed(a.updates) for _ in range(a.rounds)]
+    out = dict(
+        info,
+        batch=a.batch,
+        hidden=hidden,
+        updates=a.updates,
+        rounds=a.rounds,
+        round_updates_per_s=rates,
+        updates_per_s=sorted(rates)[len(rates) // 2],
+    )
     if a.json:
         print(json.dumps(out))
     else:

@@ -164,12 +164,17 @@ pub const TORCH_PEER: &str = include_str!("../../benches/peers/sac_torch.py");
 pub struct PeerRow {
     /// Minibatch size.
     pub batch: usize,
-    /// psac's agent-updates/s on burn flex (K = 1, statistics read back each update).
+    /// psac's agent-updates/s on burn flex (K = 1, statistics read back each update): the
+    /// median round.
     pub psac_updates_per_s: f64,
-    /// The peer's updates/s, when it ran.
+    /// The peer's updates/s (the median round), when it ran.
     pub peer_updates_per_s: Option<f64>,
-    /// psac over the peer.
+    /// psac over the peer: the median of the rounds' ratios.
     pub psac_over_peer: Option<f64>,
+    /// psac's rate in each round.
+    pub psac_rounds: Vec<f64>,
+    /// The peer's rate in each round (empty when it did not run).
+    pub peer_rounds: Vec<f64>,
 }
 
 /// `--peer`: the CPU learner beside the PyTorch peer, same sizes, same threads, one process.
@@ -183,7 +188,7 @@ pub struct PeerBench {
     pub threads: usize,
     /// Hidden widths.
     pub hidden: Vec<usize>,
-    /// Timed updates per round (after a warm-up); each figure is the median of 3 rounds.
+    /// Timed updates per round (after a warm-up); psac's and the peer's rounds alternate.
     pub updates: usize,
     /// One row per batch size.
     pub rows: Vec<PeerRow>,
@@ -194,73 +199,116 @@ fn peer_python() -> String {
     std::env::var("PSAC_PYTHON").unwrap_or_else(|_| "python3".into())
 }
 
-/// Runs the peer script once; its JSON line's `updates_per_s` and a label, or why it failed.
-fn run_torch_peer(
-    script: &std::path::Path,
-    batch: usize,
-    hidden: &[usize],
-    threads: usize,
-    updates: usize,
-) -> Result<(f64, String), String> {
-    let hidden: Vec<String> = hidden.iter().map(|h| h.to_string()).collect();
-    let out = std::process::Command::new(peer_python())
-        .arg(script)
-        .args(["--json", "--batch", &batch.to_string()])
-        .args(["--hidden", &hidden.join(",")])
-        .args(["--threads", &threads.to_string()])
-        .args(["--updates", &updates.to_string()])
-        .args(["--rounds", &ROUNDS.to_string()])
-        .args(["--warmup", &WARMUP.to_string()])
-        .output()
-        .map_err(|e| format!("could not start {}: {e}", peer_python()))?;
-    if !out.status.success() {
-        let err = String::from_utf8_lossy(&out.stderr);
-        return Err(err.lines().last().unwrap_or("no message").to_string());
+/// The peer in `--serve` mode for one batch size: started and warmed up once, then timed
+/// round by round on request, so that its rounds interleave with psac's.
+struct Peer {
+    child: std::process::Child,
+    stdin: Option<std::process::ChildStdin>,
+    lines: std::io::Lines<std::io::BufReader<std::process::ChildStdout>>,
+    /// "PyTorch 2.x on cpu (2 threads)".
+    label: String,
+}
+
+impl Peer {
+    /// Starts the peer script and waits for its ready line.
+    fn start(
+        script: &std::path::Path,
+        batch: usize,
+        hidden: &[usize],
+        threads: usize,
+    ) -> Result<Peer, String> {
+        use std::io::BufRead;
+        use std::process::{Command, Stdio};
+        let hidden: Vec<String> = hidden.iter().map(|h| h.to_string()).collect();
+        let mut child = Command::new(peer_python())
+            .arg(script)
+            .args(["--serve", "--batch", &batch.to_string()])
+            .args(["--hidden", &hidden.join(",")])
+            .args(["--threads", &threads.to_string()])
+            .args(["--warmup", &WARMUP.to_string()])
+            .stdin(Stdio::piped())
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .map_err(|e| format!("could not start {}: {e}", peer_python()))?;
+        let stdin = child.stdin.take();
+        let lines = std::io::BufReader::new(child.stdout.take().expect("piped")).lines();
+        let mut peer = Peer {
+            child,
+            stdin,
+            lines,
+            label: String::new(),
+        };
+        let ready = peer.answer()?;
+        peer.label = format!(
+            "PyTorch {} on {} ({} threads)",
+            ready["torch"].as_str().unwrap_or("?"),
+            ready["device"].as_str().unwrap_or("?"),
+            ready["threads"]
+        );
+        Ok(peer)
     }
-    let v: serde_json::Value = serde_json::from_slice(&out.stdout)
-        .map_err(|e| format!("the peer printed no JSON line: {e}"))?;
-    let rate = v["updates_per_s"]
-        .as_f64()
-        .ok_or("the peer's JSON has no updates_per_s")?;
-    let label = format!(
-        "PyTorch {} on {} ({} threads)",
-        v["torch"].as_str().unwrap_or("?"),
-        v["device"].as_str().unwrap_or("?"),
-        v["threads"]
-    );
-    Ok((rate, label))
+
+    /// The next JSON line, or why there is none (the peer's last line on stderr).
+    fn answer(&mut self) -> Result<serde_json::Value, String> {
+        match self.lines.next() {
+            Some(Ok(line)) => serde_json::from_str(&line)
+                .map_err(|e| format!("the peer printed {line:?}, not a JSON line: {e}")),
+            _ => {
+                let _ = self.child.kill();
+                let mut err = String::new();
+                if let Some(mut e) = self.child.stderr.take() {
+                    use std::io::Read;
+                    let _ = e.read_to_string(&mut err);
+                }
+                Err(err.lines().last().unwrap_or("it exited").to_string())
+            }
+        }
+    }
+
+    /// Times `updates` updates of the peer: its updates/s.
+    fn round(&mut self, updates: usize) -> Result<f64, String> {
+        use std::io::Write;
+        let stdin = self.stdin.as_mut().ok_or("the peer's input is closed")?;
+        writeln!(stdin, "{updates}")
+            .and_then(|_| stdin.flush())
+            .map_err(|e| format!("could not talk to the peer: {e}"))?;
+        self.answer()?["updates_per_s"]
+            .as_f64()
+            .ok_or_else(|| "the peer's answer has no updates_per_s".to_string())
+    }
+}
+
+impl Drop for Peer {
+    fn drop(&mut self) {
+        // End of input ends the peer.
+        self.stdin = None;
+        let _ = self.child.wait();
+    }
 }
 
 /// Untimed updates before the timed ones, on both sides (the allocator's arenas and the
 /// caches settle over the first few tens).
 const WARMUP: usize = 30;
 
-/// Timed rounds on both sides; each figure is the median round's rate.
+/// Timed rounds on both sides, alternating psac's and the peer's.
 const ROUNDS: usize = 3;
 
-/// psac's CPU learner (K = 1) at `batch`: [`ROUNDS`] rounds of `updates` consecutive updates
-/// after [`WARMUP`] untimed ones, statistics read back after each (as the peer reads its
-/// loss); the median round's rate.
-fn psac_rate(config: &Config, batch: usize, updates: usize) -> f64 {
-    let (mut sac, data, noise) = bench_learner(config, 1, batch, &Device::flex());
-    for _ in 0..WARMUP {
-        let _ = sac.update(&data, &noise).into_data();
-    }
-    let mut rates: Vec<f64> = (0..ROUNDS)
-        .map(|_| {
-            let start = Instant::now();
-            for _ in 0..updates {
-                let _ = sac.update(&data, &noise).into_data();
-            }
-            updates as f64 / start.elapsed().as_secs_f64()
-        })
-        .collect();
-    rates.sort_by(f64::total_cmp);
-    rates[ROUNDS / 2]
+/// The pause before each timed round.
+const SETTLE: std::time::Duration = std::time::Duration::from_millis(500);
+
+/// The median of `v` (odd lengths; the upper middle otherwise).
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v[v.len() / 2]
 }
 
-/// `--peer`: for each batch size, psac's CPU learner then the PyTorch peer (when a python with
-/// torch is found), with rayon's thread count on both sides.
+/// `--peer`: for each batch size, [`ROUNDS`] rounds of `updates` updates of psac's CPU
+/// learner (K = 1, statistics read back after each update, as the peer reads its loss) and of
+/// the PyTorch peer (when a python with torch is found), alternating, after [`WARMUP`]
+/// untimed updates on both sides, with rayon's thread count on both sides. Each rate is the
+/// median round; the ratio is the median of the rounds' ratios (each pair ran back to back,
+/// so a machine that drifts between rounds does not tilt it).
 pub fn bench_peer(config: &Config, batches: &[usize], updates: usize) -> PeerBench {
     let threads = rayon::current_num_threads();
     let hidden = config.sac.hidden.clone();
@@ -271,39 +319,64 @@ pub fn bench_peer(config: &Config, batches: &[usize], updates: usize) -> PeerBen
             script.display()
         )
     });
-    let mut peer = None;
+    let failed = |e: String| {
+        format!(
+            "the PyTorch peer did not run with `{}` ({e}); install it with `pip install torch` \
+             or point PSAC_PYTHON at a python that has torch. psac is measured alone.",
+            peer_python()
+        )
+    };
+    let mut label = None;
     let mut rows = Vec::new();
     for &batch in batches {
-        let psac = psac_rate(config, batch, updates);
-        let theirs = if note.is_none() {
-            match run_torch_peer(&script, batch, &hidden, threads, updates) {
-                Ok((rate, label)) => {
-                    peer = Some(label);
-                    Some(rate)
-                }
-                Err(e) => {
-                    note = Some(format!(
-                        "the PyTorch peer did not run with `{}` ({e}); install it with \
-                         `pip install torch` or point PSAC_PYTHON at a python that has torch. \
-                         psac is measured alone.",
-                        peer_python()
-                    ));
-                    None
+        let (mut sac, data, noise) = bench_learner(config, 1, batch, &Device::flex());
+        for _ in 0..WARMUP {
+            let _ = sac.update(&data, &noise).into_data();
+        }
+        let mut peer = match note {
+            None => Peer::start(&script, batch, &hidden, threads)
+                .map_err(|e| note = Some(failed(e)))
+                .ok(),
+            Some(_) => None,
+        };
+        let (mut ours, mut theirs) = (Vec::new(), Vec::new());
+        for _ in 0..ROUNDS {
+            // The other side's idle threads may still spin for a while after its round
+            // (OpenMP's and rayon's wait policies): each round starts after a pause.
+            std::thread::sleep(SETTLE);
+            let start = Instant::now();
+            for _ in 0..updates {
+                let _ = sac.update(&data, &noise).into_data();
+            }
+            ours.push(updates as f64 / start.elapsed().as_secs_f64());
+            if let Some(p) = peer.as_mut() {
+                std::thread::sleep(SETTLE);
+                match p.round(updates) {
+                    Ok(r) => theirs.push(r),
+                    Err(e) => {
+                        note = Some(failed(e));
+                        peer = None;
+                    }
                 }
             }
-        } else {
-            None
-        };
+        }
+        let done = peer.is_some();
+        if let Some(p) = peer {
+            label = Some(p.label.clone());
+        }
+        let ratios: Vec<f64> = ours.iter().zip(&theirs).map(|(a, b)| a / b).collect();
         rows.push(PeerRow {
             batch,
-            psac_updates_per_s: psac,
-            peer_updates_per_s: theirs,
-            psac_over_peer: theirs.map(|t| psac / t),
+            psac_updates_per_s: median(ours.clone()),
+            peer_updates_per_s: done.then(|| median(theirs.clone())),
+            psac_over_peer: done.then(|| median(ratios)),
+            psac_rounds: ours,
+            peer_rounds: if done { theirs } else { Vec::new() },
         });
     }
     let _ = std::fs::remove_file(&script);
     PeerBench {
-        peer,
+        peer: label,
         note,
         threads,
         hidden,
@@ -316,7 +389,7 @@ impl PeerBench {
     /// As a text table.
     pub fn table(&self) -> String {
         let mut s = format!(
-            "CPU learner beside the PyTorch peer (CleanRL-style SAC update, hidden {:?}, {} threads each, median of {ROUNDS} rounds of {} updates)\n",
+            "CPU learner beside the PyTorch peer (CleanRL-style SAC update, hidden {:?}, {} threads each, median of {ROUNDS} alternating rounds of {} updates)\n",
             self.hidden, self.threads, self.updates
         );
         if let Some(p) = &self.peer {

@@ -177,14 +177,15 @@ pub struct PeerRow {
     pub peer_rounds: Vec<f64>,
 }
 
-/// `--peer`: the CPU learner beside the PyTorch peer, same sizes, same threads, one process.
+/// `--peer`: the CPU learner beside the PyTorch peer, same sizes, same threads, one invocation.
 #[derive(Debug, Clone, Serialize)]
 pub struct PeerBench {
     /// The peer ("PyTorch 2.x on cpu"), or `None` when no python with torch was found.
     pub peer: Option<String>,
     /// Why the peer did not run, and how to get it.
     pub note: Option<String>,
-    /// Threads on both sides (rayon's pool; torch.set_num_threads).
+    /// Threads on both sides: the learner's parts ([`crate::sac::MAX_PARTS`], one thread
+    /// each) and `torch.set_num_threads`.
     pub threads: usize,
     /// Hidden widths.
     pub hidden: Vec<usize>,
@@ -306,11 +307,12 @@ fn median(mut v: Vec<f64>) -> f64 {
 /// `--peer`: for each batch size, [`ROUNDS`] rounds of `updates` updates of psac's CPU
 /// learner (K = 1, statistics read back after each update, as the peer reads its loss) and of
 /// the PyTorch peer (when a python with torch is found), alternating, after [`WARMUP`]
-/// untimed updates on both sides, with rayon's thread count on both sides. Each rate is the
+/// untimed updates on both sides, with the same number of threads. Each rate is the
 /// median round; the ratio is the median of the rounds' ratios (each pair ran back to back,
 /// so a machine that drifts between rounds does not tilt it).
 pub fn bench_peer(config: &Config, batches: &[usize], updates: usize) -> PeerBench {
-    let threads = rayon::current_num_threads();
+    // psac's update runs its parts on one thread each: the peer gets as many.
+    let threads = crate::sac::MAX_PARTS;
     let hidden = config.sac.hidden.clone();
     let script = std::env::temp_dir().join(format!("psac-sac-torch-{}.py", std::process::id()));
     let mut note = std::fs::write(&script, TORCH_PEER).err().map(|e| {

@@ -295,7 +295,7 @@ impl Sac {
         // ---- critics ----
         let done = over(&parts, |(b, n)| self.critic_part(b, n, samples));
         let (q_loss, g): (Vec<_>, Vec<_>) = done.into_iter().unzip();
-        let q_loss = q_loss.into_iter().reduce(|a, b| a + b).expect("one part");
+        let q_loss = sum_parts(q_loss);
         self.critic = Mlp::from_params(adam_step(&mut self.critic_opt, self.critic.params(), g));
 
         // ---- actor ----
@@ -303,16 +303,9 @@ impl Sac {
         let done = over(&parts, |(b, n)| {
             self.actor_part(b, n, alpha.clone(), samples)
         });
-        let mut pi_loss = Vec::new();
-        let mut logp_sum = Vec::new();
-        let mut g = Vec::new();
-        for (l, p, gi) in done {
-            pi_loss.push(l);
-            logp_sum.push(p);
-            g.push(gi);
-        }
-        let sum = |v: Vec<Tensor<3>>| v.into_iter().reduce(|a, b| a + b).expect("one part");
-        let (pi_loss, logp_mean) = (sum(pi_loss), sum(logp_sum).div_scalar(samples as f64));
+        let ((pi_loss, logp_sum), g): ((Vec<_>, Vec<_>), Vec<_>) = done.into_iter().unzip();
+        let pi_loss = sum_parts(pi_loss);
+        let logp_mean = sum_parts(logp_sum).div_scalar(samples as f64);
         self.actor = Mlp::from_params(adam_step(&mut self.actor_opt, self.actor.params(), g));
 
         // ---- temperature ----
@@ -371,7 +364,7 @@ impl Sac {
         n: &Noise,
         alpha: Tensor<3>,
         samples: usize,
-    ) -> (Tensor<3>, Tensor<3>, Vec<Tensor<3>>) {
+    ) -> ((Tensor<3>, Tensor<3>), Vec<Tensor<3>>) {
         let s = self.features(b.obs.clone());
         let actor = self.actor.tracked();
         let (a, logp) = self.sample(&actor, s.clone(), n.current.clone());
@@ -382,7 +375,7 @@ impl Sac {
         let logp_sum = logp.inner().sum_dim(1);
         let grads = pi_loss.clone().sum().backward();
         let g = gradients(&actor.params(), &grads);
-        (pi_loss.inner(), logp_sum, g)
+        ((pi_loss.inner(), logp_sum), g)
     }
 }
 
@@ -457,11 +450,7 @@ fn adam_step(opt: &mut Adam, params: Vec<Tensor<3>>, grads: Vec<Vec<Tensor<3>>>)
         group
             .iter()
             .map(|&i| {
-                let g = grads
-                    .iter()
-                    .map(|part| part[i].clone())
-                    .reduce(|a, b| a + b)
-                    .expect("one part");
+                let g = sum_parts(grads.iter().map(|part| part[i].clone()));
                 (i, opt_ref.moved(i, params[i].clone(), g))
             })
             .collect::<Vec<_>>()
@@ -469,6 +458,14 @@ fn adam_step(opt: &mut Adam, params: Vec<Tensor<3>>, grads: Vec<Vec<Tensor<3>>>)
     let mut moved: Vec<_> = moved.into_iter().flatten().collect();
     moved.sort_by_key(|(i, _)| *i);
     opt.finish_step(moved.into_iter().map(|(_, m)| m).collect())
+}
+
+/// The parts' shares summed, in the parts' order.
+fn sum_parts(shares: impl IntoIterator<Item = Tensor<3>>) -> Tensor<3> {
+    shares
+        .into_iter()
+        .reduce(|a, b| a + b)
+        .expect("an update has at least one part")
 }
 
 /// Indices `0..sizes.len()` in `n` groups of about equal total size (largest first, each to

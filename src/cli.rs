@@ -105,9 +105,10 @@ pub enum Command {
     /// Train SAC online on the vectorised environment (D-SAC), or P-SAC (PSO-guided).
     Train {
         /// dsac (SAC from scratch) or psac (PSO plans pre-fill the buffer, then pre-training);
-        /// sets train.algo (a resumed run keeps its own).
-        #[arg(long, value_enum, default_value_t = crate::train::Algo::Dsac)]
-        algo: crate::train::Algo,
+        /// sets train.algo over --config and --set (without it, train.algo; a resumed run
+        /// keeps its own).
+        #[arg(long, value_enum)]
+        algo: Option<crate::train::Algo>,
         /// Output directory (sets run.out_dir).
         #[arg(long, value_name = "DIR")]
         out: Option<PathBuf>,
@@ -124,20 +125,35 @@ pub enum Command {
         #[command(flatten)]
         config: ConfigArgs,
     },
-    /// Evaluate a run's checkpoint with the deterministic policy; writes DIR/eval/.
+    /// Evaluate a policy deterministically (mean action): a run's checkpoint (with its
+    /// config.toml, plus any --set) or an exported policy file (on --config / --set).
     Eval {
         /// The run directory (holds config.toml and checkpoint.bin).
-        #[arg(long, value_name = "DIR")]
-        checkpoint: PathBuf,
+        #[arg(long, value_name = "DIR", required_unless_present = "policy", conflicts_with_all = ["policy", "config"])]
+        checkpoint: Option<PathBuf>,
+        /// A policy written by `psac export` (safetensors), evaluated with no checkpoint.
+        #[arg(long, value_name = "FILE")]
+        policy: Option<PathBuf>,
         /// Episodes (default train.eval_episodes).
         #[arg(long, value_name = "E")]
         episodes: Option<usize>,
-        /// Where the outputs go (default DIR/eval).
+        /// Where the outputs go (default DIR/eval, or FILE's directory/eval).
         #[arg(long, value_name = "OUT")]
         out: Option<PathBuf>,
         /// Print JSON instead of text.
         #[arg(long)]
         json: bool,
+        #[command(flatten)]
+        config: ConfigArgs,
+    },
+    /// Write a run's actor alone (member 0) as a safetensors policy file.
+    Export {
+        /// The run directory (holds config.toml and checkpoint.bin).
+        #[arg(long, value_name = "DIR")]
+        checkpoint: PathBuf,
+        /// The policy file to write.
+        #[arg(long, value_name = "FILE")]
+        out: PathBuf,
     },
     /// PSO vs D-SAC vs P-SAC over several seeds on the same budget: DIR/report.md,
     /// DIR/compare.json and figures (an interrupted comparison resumes).
@@ -152,6 +168,16 @@ pub enum Command {
         /// scenario.random.seed (for a randomised scenario distribution).
         #[arg(long, value_name = "SEED")]
         heldout_seed: Option<u64>,
+        /// Another learning method: NAME=FILE, a config file laid over the --config (the same
+        /// --set overrides after it), e.g. psac-paper=configs/psac-paper.toml (repeatable).
+        #[arg(long = "method", value_name = "NAME=FILE")]
+        methods: Vec<String>,
+        /// Start noise (rad) of the noisy-start evaluation of every final policy (0 = none).
+        #[arg(long, default_value_t = 0.05)]
+        noise_eval: f64,
+        /// Episodes per seed of the noisy-start evaluation.
+        #[arg(long, default_value_t = 100)]
+        noise_eval_episodes: usize,
         /// auto, cpu, gpu or software (as for `psac train`).
         #[arg(long, value_enum, default_value_t = Device::Auto)]
         device: Device,
@@ -520,14 +546,29 @@ pub fn run(cli: Cli) -> Result<(), CliError> {
         } => train(algo, &config, out, resume, device, adapter.as_deref()),
         Command::Eval {
             checkpoint,
+            policy,
             episodes,
             out,
             json,
-        } => eval(&checkpoint, episodes, out, json),
+            config,
+        } => eval(checkpoint, policy, &config, episodes, out, json),
+        Command::Export { checkpoint, out } => {
+            let (_, sac) = crate::train::eval::load_policy(&checkpoint, &[])?;
+            crate::train::policy::export(&sac, &out).map_err(CliError::Invalid)?;
+            println!(
+                "wrote {} (the actor of {})",
+                out.display(),
+                checkpoint.display()
+            );
+            Ok(())
+        }
         Command::Compare {
             seeds,
             out,
             heldout_seed,
+            methods,
+            noise_eval,
+            noise_eval_episodes,
             device,
             adapter,
             config,
@@ -535,7 +576,62 @@ pub fn run(cli: Cli) -> Result<(), CliError> {
             if seeds == 0 {
                 return Err(CliError::Invalid("--seeds = 0: must be at least 1".into()));
             }
+            if !(noise_eval.is_finite() && noise_eval >= 0.0) {
+                return Err(CliError::Invalid(format!(
+                    "--noise-eval = {noise_eval}: must be a finite number >= 0"
+                )));
+            }
+            if noise_eval_episodes == 0 {
+                return Err(CliError::Invalid(
+                    "--noise-eval-episodes = 0: must be at least 1".into(),
+                ));
+            }
             let cfg = config.load()?;
+            let mut list = vec![
+                crate::compare::Method {
+                    name: "dsac".into(),
+                    label: "D-SAC".into(),
+                    config: with_algo(&cfg, crate::train::Algo::Dsac),
+                },
+                crate::compare::Method {
+                    name: "psac".into(),
+                    label: "P-SAC".into(),
+                    config: with_algo(&cfg, crate::train::Algo::Psac),
+                },
+            ];
+            for m in &methods {
+                let Some((name, file)) = m.split_once('=') else {
+                    return Err(CliError::Invalid(format!(
+                        "--method {m}: must be NAME=FILE (e.g. psac-paper=configs/psac-paper.toml)"
+                    )));
+                };
+                let ok = !name.is_empty()
+                    && name
+                        .chars()
+                        .all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_')
+                    && !["dsac", "psac", "pso"].contains(&name);
+                if !ok || list.iter().any(|x| x.name == name) {
+                    return Err(CliError::Invalid(format!(
+                        "--method {m}: NAME must be new, not dsac/psac/pso, and only letters, digits, - and _"
+                    )));
+                }
+                let text = match &config.config {
+                    Some(base) => std::fs::read_to_string(base)?,
+                    None => String::new(),
+                };
+                let overlay = std::fs::read_to_string(file).map_err(|e| {
+                    CliError::Invalid(format!("--method {m}: cannot read {file}: {e}"))
+                })?;
+                // The method's file over the base file: its tables replace the base's keys.
+                let merged =
+                    crate::config::Config::from_toml_layers(&text, &overlay, file, &config.set)?;
+                list.push(crate::compare::Method {
+                    name: name.into(),
+                    label: name.into(),
+                    config: merged,
+                });
+            }
+            let cfg = list[0].config.clone();
             if heldout_seed.is_some()
                 && cfg.scenario.distribution != crate::config::Distribution::Random
             {
@@ -545,12 +641,19 @@ pub fn run(cli: Cli) -> Result<(), CliError> {
             }
             let devices = pso_backend(device, adapter.as_deref())?;
             crate::train::stop_on_signals();
-            let command = std::env::args().collect::<Vec<_>>().join(" ");
+            // The command as a user types it (psac, not the binary's path).
+            let command = std::iter::once("psac".to_string())
+                .chain(std::env::args().skip(1))
+                .collect::<Vec<_>>()
+                .join(" ");
             let report = crate::compare::compare(&crate::compare::CompareArgs {
                 config: cfg,
                 seeds,
                 out: out.clone(),
                 heldout_seed,
+                methods: list,
+                noise_eval,
+                noise_eval_episodes,
                 pso_backend: &devices,
                 command,
                 log: &|m| eprintln!("{m}"),
@@ -862,8 +965,15 @@ fn train_config(
     Ok(args.load()?)
 }
 
+/// `config` with train.algo = `algo`.
+fn with_algo(config: &Config, algo: crate::train::Algo) -> Config {
+    let mut c = config.clone();
+    c.train.algo = algo;
+    c
+}
+
 fn train(
-    algo: crate::train::Algo,
+    algo: Option<crate::train::Algo>,
     config: &ConfigArgs,
     out: Option<PathBuf>,
     resume: Option<PathBuf>,
@@ -872,7 +982,7 @@ fn train(
 ) -> Result<(), CliError> {
     use crate::train::{Backend, Trainer};
     let mut args = config.clone();
-    if resume.is_none() {
+    if let (None, Some(algo)) = (&resume, algo) {
         args.set.push(format!(
             "train.algo={}",
             toml::Value::String(match algo {
@@ -951,20 +1061,88 @@ fn train(
             f(r.alpha)
         );
     }
+    // The trained policy, judged as `psac eval` judges it (deterministic, the CPU twin).
+    let episodes = config.train.eval_episodes;
+    let report = crate::train::eval::evaluate(&config, &trainer.sac, episodes)?;
+    let out = summary.dir.join("eval");
+    crate::train::eval::write_eval(&out, &config, &report, "SAC policy")
+        .map_err(|e| CliError::Failed(anyhow::anyhow!(e)))?;
     println!(
-        "wrote {}/{{config.toml,metrics.csv,metrics.jsonl,checkpoint.bin}}",
+        "evaluated policy ({episodes} episodes, mean action): {}",
+        eval_line(&report)
+    );
+    println!(
+        "wrote {}/{{config.toml,metrics.csv,metrics.jsonl,checkpoint.bin{}}} and {}/",
+        summary.dir.display(),
+        if algo == crate::train::Algo::Psac {
+            ",psac.json"
+        } else {
+            ""
+        },
+        out.display()
+    );
+    println!(
+        "next: psac plot {}   psac eval --checkpoint {}   psac export --checkpoint {} --out policy.safetensors",
+        summary.dir.display(),
+        summary.dir.display(),
         summary.dir.display()
     );
     Ok(())
 }
 
+/// One line of an evaluation's outcome: success, collision, out of range, time-out, steps.
+fn eval_line(r: &crate::train::eval::EvalReport) -> String {
+    let count = |o: &str| r.per_episode.iter().filter(|e| e.outcome == o).count();
+    let ok: Vec<usize> = r
+        .per_episode
+        .iter()
+        .filter(|e| e.outcome == "success")
+        .map(|e| e.steps)
+        .collect();
+    let steps = if ok.is_empty() {
+        "-".to_string()
+    } else {
+        format!("{:.1}", ok.iter().sum::<usize>() as f64 / ok.len() as f64)
+    };
+    format!(
+        "success {}/{n}  collision {}/{n}  out of range {}/{n}  time-out {}/{n}  mean steps to the goal {steps}  mean return {:.2}",
+        count("success"),
+        count("collision"),
+        count("out_of_range"),
+        count("timeout"),
+        r.mean_return,
+        n = r.episodes
+    )
+}
+
 fn eval(
-    dir: &std::path::Path,
+    checkpoint: Option<PathBuf>,
+    policy: Option<PathBuf>,
+    args: &ConfigArgs,
     episodes: Option<usize>,
     out: Option<PathBuf>,
     json: bool,
 ) -> Result<(), CliError> {
-    let (config, sac) = crate::train::eval::load_policy(dir)?;
+    let (config, sac, dir) = match (checkpoint, policy) {
+        (Some(dir), _) => {
+            let (config, sac) = crate::train::eval::load_policy(&dir, &args.set)?;
+            (config, sac, dir)
+        }
+        (None, Some(file)) => {
+            let config = args.load()?;
+            let sac = crate::train::policy::load(&file, &config)?;
+            let dir = file
+                .parent()
+                .filter(|d| !d.as_os_str().is_empty())
+                .map_or_else(|| PathBuf::from("."), PathBuf::from);
+            (config, sac, dir)
+        }
+        (None, None) => {
+            return Err(CliError::Invalid(
+                "psac eval needs --checkpoint DIR or --policy FILE".into(),
+            ))
+        }
+    };
     let episodes = episodes.unwrap_or(config.train.eval_episodes);
     if episodes == 0 {
         return Err(CliError::Invalid(
@@ -976,13 +1154,14 @@ fn eval(
     crate::train::eval::write_eval(&out, &config, &report, "SAC policy")
         .map_err(|e| CliError::Failed(anyhow::anyhow!(e)))?;
     let text = format!(
-        "{} episodes: success {:.1}%  collision {:.1}%  mean return {:.2}  path length {:.3} rad  jerk {:.3e}\nwrote {}\n",
+        "{} episodes: success {:.1}%  collision {:.1}%  mean return {:.2}  path length {:.3} rad  jerk {:.3e}\n{}\nwrote {}\n",
         report.episodes,
         100.0 * report.success_rate,
         100.0 * report.collision_rate,
         report.mean_return,
         report.mean_path_length,
         report.mean_jerk,
+        eval_line(&report),
         out.display()
     );
     emit(json, &report, text);

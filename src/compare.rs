@@ -33,9 +33,20 @@ pub struct MethodRow {
     /// Seeds that got there.
     pub seeds_at_90pct: usize,
     /// Success rate of the evaluated (deterministic) trajectories, mean over seeds.
-    pub final_success_rate: f64,
+    pub eval_success_rate: f64,
     /// Collision rate of the evaluated trajectories, mean over seeds.
-    pub final_collision_rate: f64,
+    pub eval_collision_rate: f64,
+    /// Seeds whose evaluated policy succeeded in every episode with no collision.
+    pub seeds_all_success: usize,
+    /// Success rate with starts perturbed by U(±noise_eval_start_noise) per joint
+    /// (`noise_eval_episodes` episodes per seed), mean over seeds (null for PSO).
+    pub noisy_start_success_rate: Option<f64>,
+    /// The same for the best seed (the one exported).
+    pub noisy_start_success_rate_best: Option<f64>,
+    /// The exported policy of the best seed (file name in DIR), for learners.
+    pub policy: Option<String>,
+    /// Which seed it is.
+    pub best_seed: Option<u64>,
     /// Training success rate of the last epoch, mean over seeds (null for PSO).
     pub train_success_rate_last_epoch: Option<f64>,
     /// Path length of the evaluated trajectories (rad), mean over seeds.
@@ -59,6 +70,10 @@ pub struct CompareReport {
     pub seeds: usize,
     /// Env steps per training run.
     pub env_steps: usize,
+    /// The start noise (rad) of the noisy-start evaluation, and its episodes per seed.
+    pub noise_eval_start_noise: f64,
+    /// Episodes per seed.
+    pub noise_eval_episodes: usize,
     /// One row per method.
     pub methods: Vec<MethodRow>,
 }
@@ -105,7 +120,20 @@ struct SeedResult {
     rows: Vec<EpochRow>,
     eval: EvalReport,
     heldout: Option<EvalReport>,
+    noisy: Option<EvalReport>,
     wall_s: f64,
+}
+
+/// A learning method of the comparison: a name (its directory), a label, and its config (the
+/// base config with the method's own file, if any, under the same --set overrides).
+#[derive(Debug, Clone)]
+pub struct Method {
+    /// Directory and JSON name: dsac, psac, or the name given.
+    pub name: String,
+    /// Figure label.
+    pub label: String,
+    /// The config each seed starts from.
+    pub config: Config,
 }
 
 fn mean(v: impl Iterator<Item = f64>) -> f64 {
@@ -136,8 +164,20 @@ fn row_for(method: &str, seeds: &[SeedResult]) -> MethodRow {
         seeds_with_success: n_first,
         steps_to_90pct_success: ninety,
         seeds_at_90pct: n_ninety,
-        final_success_rate: mean(seeds.iter().map(|s| s.eval.success_rate)),
-        final_collision_rate: mean(seeds.iter().map(|s| s.eval.collision_rate)),
+        eval_success_rate: mean(seeds.iter().map(|s| s.eval.success_rate)),
+        eval_collision_rate: mean(seeds.iter().map(|s| s.eval.collision_rate)),
+        seeds_all_success: seeds
+            .iter()
+            .filter(|s| s.eval.success_rate == 1.0 && s.eval.collision_rate == 0.0)
+            .count(),
+        noisy_start_success_rate: seeds
+            .iter()
+            .map(|s| s.noisy.as_ref().map(|h| h.success_rate))
+            .collect::<Option<Vec<f64>>>()
+            .map(|v| mean(v.into_iter())),
+        noisy_start_success_rate_best: None,
+        policy: None,
+        best_seed: None,
         train_success_rate_last_epoch: (!last_train.is_empty())
             .then(|| mean(last_train.into_iter())),
         path_length: mean(seeds.iter().map(|s| s.eval.mean_path_length)),
@@ -166,6 +206,12 @@ pub struct CompareArgs<'a> {
     pub out: PathBuf,
     /// Scenario seed of a held-out evaluation set (randomised scenarios), if any.
     pub heldout_seed: Option<u64>,
+    /// The learning methods, in order (D-SAC and P-SAC first; more from `--method`).
+    pub methods: Vec<Method>,
+    /// Start noise (rad) of the noisy-start evaluation of every final policy (0 = none).
+    pub noise_eval: f64,
+    /// Its episodes per seed.
+    pub noise_eval_episodes: usize,
     /// Where PSO runs (and its device, shared with training).
     pub pso_backend: &'a PsoBackend,
     /// The command line, for the report.
@@ -204,17 +250,15 @@ pub fn compare(a: &CompareArgs) -> Result<CompareReport, String> {
     };
     let base_seed = a.config.run.seed;
     let mut pso_results = Vec::new();
-    let mut results: Vec<(Algo, Vec<SeedResult>)> =
-        vec![(Algo::Dsac, Vec::new()), (Algo::Psac, Vec::new())];
+    let mut results: Vec<(Method, Vec<SeedResult>)> =
+        a.methods.iter().map(|m| (m.clone(), Vec::new())).collect();
     for s in 0..a.seeds as u64 {
         let seed = base_seed + s;
-        for (algo, list) in results.iter_mut() {
-            let name = match algo {
-                Algo::Dsac => "dsac",
-                Algo::Psac => "psac",
-            };
+        for (method, list) in results.iter_mut() {
+            let name = method.name.as_str();
             let dir = a.out.join(name).join(format!("seed-{s}"));
-            let config = seed_config(&a.config, &dir, seed, *algo);
+            let algo = method.config.train.algo;
+            let config = seed_config(&method.config, &dir, seed, algo);
             if !is_finished(&dir, budget) {
                 let resume = dir.join("checkpoint.bin").is_file();
                 (a.log)(&format!(
@@ -231,7 +275,7 @@ pub fn compare(a: &CompareArgs) -> Result<CompareReport, String> {
                 t.run(|_| {}).map_err(|e| e.to_string())?;
             }
             let rows = read_rows(&dir)?;
-            let (_, sac) = crate::train::eval::load_policy(&dir).map_err(|e| e.to_string())?;
+            let (_, sac) = crate::train::eval::load_policy(&dir, &[]).map_err(|e| e.to_string())?;
             let eval =
                 evaluate(&config, &sac, config.train.eval_episodes).map_err(|e| e.to_string())?;
             write_eval(
@@ -251,11 +295,19 @@ pub fn compare(a: &CompareArgs) -> Result<CompareReport, String> {
                 ),
                 None => None,
             };
+            let noisy = if a.noise_eval > 0.0 {
+                let mut c = config.clone();
+                c.env.start_noise = a.noise_eval;
+                Some(evaluate(&c, &sac, a.noise_eval_episodes).map_err(|e| e.to_string())?)
+            } else {
+                None
+            };
             let wall_s = rows.last().map_or(0.0, |r| r.wall_s);
             list.push(SeedResult {
                 rows,
                 eval,
                 heldout,
+                noisy,
                 wall_s,
             });
         }
@@ -319,6 +371,7 @@ pub fn compare(a: &CompareArgs) -> Result<CompareReport, String> {
             rows: vec![row],
             eval,
             heldout: None,
+            noisy: None,
             wall_s,
         });
     }
@@ -328,16 +381,40 @@ pub fn compare(a: &CompareArgs) -> Result<CompareReport, String> {
     pso.train_success_rate_last_epoch = None;
     (pso.steps_to_first_success, pso.seeds_with_success) = (None, 0);
     (pso.steps_to_90pct_success, pso.seeds_at_90pct) = (None, 0);
-    for (algo, list) in &results {
-        methods.push(row_for(
-            if *algo == Algo::Dsac { "dsac" } else { "psac" },
-            list,
-        ));
+    for (method, list) in &results {
+        let mut row = row_for(&method.name, list);
+        // The best seed: most evaluated successes, then fewest collisions, then the best
+        // noisy-start success, then the final AverageEpRet; its actor is exported.
+        let key = |s: &SeedResult| {
+            (
+                s.eval.success_rate,
+                -s.eval.collision_rate,
+                s.noisy.as_ref().map_or(0.0, |n| n.success_rate),
+                final_avg_ep_ret(&s.rows),
+            )
+        };
+        let best = (0..list.len())
+            .max_by(|&i, &j| {
+                key(&list[i])
+                    .partial_cmp(&key(&list[j]))
+                    .unwrap_or(std::cmp::Ordering::Equal)
+            })
+            .unwrap_or(0);
+        let file = format!("{}.safetensors", method.name);
+        let dir = a.out.join(&method.name).join(format!("seed-{best}"));
+        let (_, sac) = crate::train::eval::load_policy(&dir, &[]).map_err(|e| e.to_string())?;
+        crate::train::policy::export(&sac, &a.out.join(&file))?;
+        row.policy = Some(file);
+        row.best_seed = Some(base_seed + best as u64);
+        row.noisy_start_success_rate_best = list[best].noisy.as_ref().map(|n| n.success_rate);
+        methods.push(row);
     }
     let report = CompareReport {
         command: a.command.clone(),
         seeds: a.seeds,
         env_steps: budget,
+        noise_eval_start_noise: a.noise_eval,
+        noise_eval_episodes: a.noise_eval_episodes,
         methods,
     };
     let json = serde_json::to_string_pretty(&report).expect("plain data");
@@ -372,25 +449,16 @@ fn band(seeds: &[SeedResult], f: fn(&EpochRow) -> Option<f64>, label: &str) -> c
 
 fn figures(
     a: &CompareArgs,
-    results: &[(Algo, Vec<SeedResult>)],
+    results: &[(Method, Vec<SeedResult>)],
     pso: &[SeedResult],
 ) -> Result<(), String> {
     use crate::plot::{panels_png, Panel};
-    let label = |algo: &Algo| {
-        if *algo == Algo::Dsac {
-            "D-SAC"
-        } else {
-            "P-SAC"
-        }
-    };
+    let label = |m: &Method| m.label.clone();
     let panel = |title: &str, y: &str, f: fn(&EpochRow) -> Option<f64>| Panel {
         title: title.into(),
         x_desc: "env steps".into(),
         y_desc: y.into(),
-        series: results
-            .iter()
-            .map(|(algo, s)| band(s, f, label(algo)))
-            .collect(),
+        series: results.iter().map(|(m, s)| band(s, f, &label(m))).collect(),
     };
     panels_png(
         &a.out.join("learning_curves.png"),
@@ -426,8 +494,8 @@ fn figures(
             .collect(),
     };
     let mut panels = vec![joint_panel("PSO", &pso[0].eval)];
-    for (algo, s) in results {
-        panels.push(joint_panel(label(algo), &s[0].eval));
+    for (m, s) in results {
+        panels.push(joint_panel(&label(m), &s[0].eval));
     }
     panels_png(
         &a.out.join("joints.png"),
@@ -461,14 +529,14 @@ fn markdown(a: &CompareArgs, r: &CompareReport) -> String {
     let _ = writeln!(
         s,
         "| method | final AverageEpRet ± 95% CI | env steps to first success | env steps to 90% success | \
-         eval success | eval collision | last-epoch train success | path length (rad) | jerk | wall (s) |"
+         eval success | eval collision | seeds all-success | noisy-start success (mean / best seed) | last-epoch train success | path length (rad) | jerk | wall (s) |"
     );
-    let _ = writeln!(s, "|---|---|---|---|---|---|---|---|---|---|");
+    let _ = writeln!(s, "|---|---|---|---|---|---|---|---|---|---|---|---|");
     for m in &r.methods {
         let pso = m.method == "pso";
         let _ = writeln!(
             s,
-            "| {} | {:.1} ± {:.1} | {} | {} | {:.0}% | {:.0}% | {} | {:.3} | {:.2e} | {:.1} |",
+            "| {} | {:.1} ± {:.1} | {} | {} | {:.0}% | {:.0}% | {} | {} | {} | {:.3} | {:.2e} | {:.1} |",
             m.method,
             m.final_avg_ep_ret,
             m.ci95,
@@ -482,8 +550,17 @@ fn markdown(a: &CompareArgs, r: &CompareReport) -> String {
             } else {
                 fmt_opt(m.steps_to_90pct_success, m.seeds_at_90pct, r.seeds)
             },
-            100.0 * m.final_success_rate,
-            100.0 * m.final_collision_rate,
+            100.0 * m.eval_success_rate,
+            100.0 * m.eval_collision_rate,
+            if pso {
+                "n/a".into()
+            } else {
+                format!("{}/{}", m.seeds_all_success, r.seeds)
+            },
+            match (m.noisy_start_success_rate, m.noisy_start_success_rate_best) {
+                (Some(x), Some(b)) => format!("{:.0}% / {:.0}%", 100.0 * x, 100.0 * b),
+                _ => "n/a".into(),
+            },
             m.train_success_rate_last_epoch
                 .map_or("n/a".into(), |v| format!("{:.0}%", 100.0 * v)),
             m.path_length,
@@ -512,7 +589,42 @@ fn markdown(a: &CompareArgs, r: &CompareReport) -> String {
             );
         }
     }
-    let (d, p) = (&r.methods[1], &r.methods[2]);
+    if a.noise_eval > 0.0 {
+        let _ = writeln!(
+            s,
+            "\nNoisy starts: every final policy also runs {} episodes from the start plus U(±{} rad) per joint (`env.start_noise`).",
+            a.noise_eval_episodes, a.noise_eval
+        );
+    }
+    let d = r
+        .methods
+        .iter()
+        .find(|m| m.method == "dsac")
+        .unwrap_or(&r.methods[1]);
+    let p = r
+        .methods
+        .iter()
+        .find(|m| m.method == "psac")
+        .unwrap_or(&r.methods[2]);
+    if let (Some(dn), Some(pn)) = (d.steps_to_90pct_success, p.steps_to_90pct_success) {
+        let _ = writeln!(
+            s,
+            "\nSteps to 90% training success: P-SAC {:.0} vs D-SAC {:.0} (ratio {:.2}).",
+            pn,
+            dn,
+            pn / dn
+        );
+    } else if let (None, Some(pn)) = (d.steps_to_90pct_success, p.steps_to_90pct_success) {
+        let _ = writeln!(
+            s,
+            "\nSteps to 90% training success: P-SAC {:.0} ({}/{} seeds); D-SAC never within the budget of {} ({:.2} of the budget for P-SAC).",
+            pn,
+            p.seeds_at_90pct,
+            r.seeds,
+            r.env_steps,
+            pn / r.env_steps as f64
+        );
+    }
     let higher = p.final_avg_ep_ret - p.ci95 > d.final_avg_ep_ret + d.ci95;
     let overlap = !higher && d.final_avg_ep_ret - d.ci95 <= p.final_avg_ep_ret + p.ci95;
     let earlier = match (p.steps_to_first_success, d.steps_to_first_success) {

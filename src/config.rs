@@ -310,12 +310,15 @@ pub struct EnvConfig {
     /// Observed link–wire distances are capped here (cm): the observation of a scenario with
     /// no wire, or a wire farther away, reads this value.
     pub distance_cap: f64,
+    /// Each episode starts at the scenario's start plus U(−start_noise, start_noise) per
+    /// joint (rad; 0 = the exact start). CPU environment only.
+    pub start_noise: f64,
 }
 
 impl Default for EnvConfig {
     fn default() -> Self {
         EnvConfig {
-            num_envs: 64,
+            num_envs: 16,
             step_size: 0.05,
             success_tolerance: 0.05,
             reward_success: 200.0,
@@ -327,6 +330,7 @@ impl Default for EnvConfig {
             guide_clip_max: 1.0,
             max_episode_steps: 200,
             distance_cap: 200.0,
+            start_noise: 0.0,
         }
     }
 }
@@ -367,8 +371,8 @@ impl Default for SacConfig {
     fn default() -> Self {
         SacConfig {
             gamma: 0.99,
-            tau: 0.005,
-            batch_size: 500,
+            tau: 0.01,
+            batch_size: 256,
             hidden: vec![128, 256, 128],
             actor_lr: 1e-3,
             critic_lr: 1e-3,
@@ -415,7 +419,7 @@ impl Default for TrainConfig {
         TrainConfig {
             algo: Algo::Dsac,
             learning_starts: 2048,
-            updates_per_step: 1,
+            updates_per_step: 4,
             checkpoint_every: 10,
             eval_episodes: 10,
         }
@@ -432,14 +436,59 @@ pub struct PsacConfig {
     pub pretrain_steps: usize,
     /// Keep D1 in a protected region of the buffer (never overwritten) during online learning.
     pub keep_dataset: bool,
+    /// Swarms per scenario, each with its own seed: each gives its best plan to D1.
+    pub plans: usize,
+    /// Clearance (cm) P-SAC's plans keep beyond r_L + r_O + r_safe (the swarm's
+    /// `pso.clearance_guard` is raised to it when smaller), so that a policy that tracks a
+    /// plan with small errors stays clear.
+    pub plan_margin: f64,
+    /// D1's actions stay within ±this: the plans are resampled into waypoints at most
+    /// `demo_action_max · env.step_size` apart per joint (a tanh policy cannot output ±1).
+    pub demo_action_max: f64,
+    /// Corrective demonstrations (DART-style) per waypoint of each plan: the waypoint
+    /// perturbed, then actions that steer back onto the plan and follow it to the goal,
+    /// kept only when they end in success without collision.
+    pub perturb_count: usize,
+    /// Standard deviation (rad, per joint) of those perturbations.
+    pub perturb_scale: f64,
+    /// Share of every minibatch drawn from D1 (RLPD's symmetric sampling; 0 = uniform over
+    /// the whole buffer, the paper). Needs `keep_dataset`.
+    pub demo_ratio: f64,
+    /// Weight of the behaviour-cloning term on a minibatch's D1 rows (0 = off).
+    pub bc_weight: f64,
+    /// The BC weight falls linearly to 0 over this many online env steps (0 = constant).
+    pub bc_decay_steps: usize,
+    /// Clone a D1 row only where the critics value its action at least as much as the
+    /// policy's (the Q-filter).
+    pub q_filter: bool,
+    /// The critic target of a D1 row is at least its Monte-Carlo return-to-go.
+    pub mc_floor: bool,
+    /// Pre-training fits the actor by behaviour cloning alone (with the critics as usual)
+    /// instead of plain SAC steps.
+    pub pretrain_bc: bool,
+    /// α during pre-training and at the hand-over to online learning (held fixed during
+    /// pre-training); 0 = α learns in pre-training as in online learning (the paper).
+    pub pretrain_alpha: f64,
 }
 
 impl Default for PsacConfig {
     fn default() -> Self {
         PsacConfig {
             random_transitions: 2048,
-            pretrain_steps: 1000,
+            pretrain_steps: 3000,
             keep_dataset: true,
+            plans: 2,
+            plan_margin: 1.0,
+            demo_action_max: 0.9,
+            perturb_count: 8,
+            perturb_scale: 0.1,
+            demo_ratio: 0.5,
+            bc_weight: 4.0,
+            bc_decay_steps: 0,
+            q_filter: false,
+            mc_floor: true,
+            pretrain_bc: true,
+            pretrain_alpha: 0.01,
         }
     }
 }
@@ -463,8 +512,8 @@ impl Default for RunConfig {
         RunConfig {
             seed: 0,
             out_dir: PathBuf::from("runs/default"),
-            env_steps: 640_000,
-            epoch_env_steps: 6_400,
+            env_steps: 64_000,
+            epoch_env_steps: 3_200,
         }
     }
 }
@@ -531,17 +580,40 @@ impl Config {
         origin: &str,
         overrides: &[String],
     ) -> Result<Config, ConfigError> {
-        let file: toml::Table = text
-            .parse()
-            .map_err(|e: toml::de::Error| ConfigError::Parse {
-                origin: origin.to_string(),
-                message: e.to_string().trim_end().to_string(),
-            })?;
+        Self::from_layers(&[(text, origin)], origin, overrides)
+    }
+
+    /// A config file `overlay` laid over `base` (its keys replace the base's), then the
+    /// overrides, validated: a method of `psac compare --method`.
+    pub fn from_toml_layers(
+        base: &str,
+        overlay: &str,
+        origin: &str,
+        overrides: &[String],
+    ) -> Result<Config, ConfigError> {
+        let c = Self::from_layers(&[(base, origin), (overlay, origin)], origin, overrides)?;
+        c.validate()?;
+        Ok(c)
+    }
+
+    fn from_layers(
+        layers: &[(&str, &str)],
+        origin: &str,
+        overrides: &[String],
+    ) -> Result<Config, ConfigError> {
         // Start from the defaults so that overrides can address any key, even one the file
         // leaves out (`--set scenario.start.0=1.0`); unknown keys survive the merge and are
         // rejected below.
         let mut table = toml::Table::try_from(Config::default()).expect("defaults serialise");
-        merge(&mut table, file);
+        for (text, from) in layers {
+            let file: toml::Table =
+                text.parse()
+                    .map_err(|e: toml::de::Error| ConfigError::Parse {
+                        origin: from.to_string(),
+                        message: e.to_string().trim_end().to_string(),
+                    })?;
+            merge(&mut table, file);
+        }
         for arg in overrides {
             apply_override(&mut table, arg)?;
         }
@@ -562,6 +634,11 @@ impl Config {
     /// The resolved config as TOML (what every run saves beside its outputs).
     pub fn to_toml(&self) -> String {
         toml::to_string_pretty(self).expect("a Config always serialises")
+    }
+
+    /// D1 rows in every P-SAC minibatch: round(psac.demo_ratio · sac.batch_size).
+    pub fn demo_rows(&self) -> usize {
+        (self.psac.demo_ratio * self.sac.batch_size as f64).round() as usize
     }
 
     /// Checks every value; all problems are reported together.
@@ -800,6 +877,43 @@ impl Config {
             );
         }
         v.positive("sac.distance_scale", a.distance_scale);
+
+        v.non_negative("env.start_noise", e.start_noise);
+
+        let p = &self.psac;
+        v.at_least("psac.plans", p.plans, 1);
+        v.non_negative("psac.plan_margin", p.plan_margin);
+        if !(p.demo_action_max > 0.0 && p.demo_action_max <= 1.0) {
+            v.fail("psac.demo_action_max", p.demo_action_max, "in (0, 1]");
+        }
+        v.non_negative("psac.perturb_scale", p.perturb_scale);
+        if !(p.demo_ratio >= 0.0 && p.demo_ratio < 1.0) {
+            v.fail("psac.demo_ratio", p.demo_ratio, "a share in [0, 1)");
+        } else if p.demo_ratio > 0.0 && !p.keep_dataset {
+            v.fail(
+                "psac.demo_ratio",
+                p.demo_ratio,
+                "0 unless psac.keep_dataset = true (D1 must stay in the buffer)",
+            );
+        } else if p.demo_ratio > 0.0 && self.demo_rows() == 0 {
+            v.fail(
+                "psac.demo_ratio",
+                p.demo_ratio,
+                format!(
+                    "0, or large enough that demo_ratio · sac.batch_size = {} rounds to at least one row",
+                    p.demo_ratio * self.sac.batch_size as f64
+                ),
+            );
+        }
+        v.non_negative("psac.bc_weight", p.bc_weight);
+        if (p.bc_weight > 0.0 || p.pretrain_bc || p.mc_floor) && p.demo_ratio == 0.0 {
+            v.fail(
+                "psac.demo_ratio",
+                p.demo_ratio,
+                "> 0 when psac.bc_weight > 0, psac.pretrain_bc or psac.mc_floor (they act on a minibatch's D1 rows)",
+            );
+        }
+        v.non_negative("psac.pretrain_alpha", p.pretrain_alpha);
 
         let t = &self.train;
         v.at_least("train.checkpoint_every", t.checkpoint_every, 1);

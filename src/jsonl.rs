@@ -388,6 +388,8 @@ pub fn run_gpu(
                     scenarios: valid.iter().map(|(_, s)| s.clone()).collect(),
                     scenario_of: (0..valid.len() as u32).collect(),
                     rejections: 0,
+                    start_noise: 0.0,
+                    noise_seed: 0,
                 };
                 let actions: Vec<[f32; JOINTS]> = valid
                     .iter()

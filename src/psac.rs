@@ -14,13 +14,35 @@ use crate::env::{cpu::CpuEnv, EnvSetup, StepBatch, VecEnv, OBS};
 use crate::model::{RewardKind, JOINTS};
 use crate::planner::{self, Backend};
 use crate::sac::replay::Replay;
-use crate::sac::{Batch, Sac, ACT};
+use crate::sac::{Batch, Guide, Sac, ACT};
 use crate::train::tensor_env::{column_tensor, rows_tensor};
 use crate::train::{PrefillFn, TrainError};
 use burn::tensor::{Distribution, Tensor};
 use rand::{Rng, SeedableRng};
 use serde::Serialize;
 use std::path::Path;
+
+/// Behaviour-cloning targets are clipped to ±this, inside the range of a tanh policy.
+pub const BC_CLIP: f64 = 0.97;
+
+/// How an online P-SAC step uses D1 after `online_steps` env steps (per member).
+pub fn online_guide(config: &Config, online_steps: u64) -> Guide {
+    let p = &config.psac;
+    let decay = if p.bc_decay_steps == 0 {
+        1.0
+    } else {
+        (1.0 - online_steps as f64 / p.bc_decay_steps as f64).max(0.0)
+    };
+    Guide {
+        demos: config.demo_rows(),
+        floor: None,
+        bc_weight: p.bc_weight * decay,
+        q_filter: p.q_filter,
+        bc_clip: BC_CLIP,
+        bc_only: false,
+        freeze_alpha: false,
+    }
+}
 
 /// Host transitions, one row each.
 #[derive(Debug, Clone, Default)]
@@ -54,6 +76,15 @@ impl HostTransitions {
         self.reward.push(b.reward[i]);
         self.next_obs.push(b.next_obs[i]);
         self.terminated.push(b.terminated[i]);
+    }
+
+    /// Appends every row of `other`.
+    pub fn extend(&mut self, other: &HostTransitions) {
+        self.obs.extend_from_slice(&other.obs);
+        self.action.extend_from_slice(&other.action);
+        self.reward.extend_from_slice(&other.reward);
+        self.next_obs.extend_from_slice(&other.next_obs);
+        self.terminated.extend_from_slice(&other.terminated);
     }
 
     /// As a `[1, n, ·]` batch on `device`.
@@ -119,6 +150,134 @@ pub fn plan_transitions(
     Ok((out, kind))
 }
 
+/// The discounted return-to-go of each step of one episode's `rewards` (its last step
+/// terminal): G_t = r_t + γ G_{t+1}, G after the end = 0.
+pub fn returns_to_go(rewards: &[f32], gamma: f64) -> Vec<f32> {
+    let mut g = 0.0f64;
+    let mut out = vec![0.0f32; rewards.len()];
+    for (t, &r) in rewards.iter().enumerate().rev() {
+        g = r as f64 + gamma * g;
+        out[t] = g as f32;
+    }
+    out
+}
+
+/// A standard-normal draw (Box–Muller).
+fn standard_normal(rng: &mut impl Rng) -> f64 {
+    let u1: f64 = 1.0 - rng.random::<f64>(); // (0, 1]
+    let u2: f64 = rng.random();
+    (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
+}
+
+/// One corrective demonstration (DART-style): an episode started at a perturbed waypoint.
+#[derive(Debug, Clone)]
+pub struct Corrective {
+    /// The waypoint it started from.
+    pub waypoint: usize,
+    /// Its start.
+    pub start: [f64; JOINTS],
+    /// Its transitions (the env's own step and reward).
+    pub transitions: HostTransitions,
+    /// How it ended.
+    pub kind: RewardKind,
+}
+
+/// The action that steers from `q` toward waypoint `target` of a plan: each joint's
+/// increment over α_s, clipped to ±`limit`.
+pub fn steer(q: &[f64; JOINTS], target: &[f64; JOINTS], alpha: f64, limit: f64) -> [f32; JOINTS] {
+    std::array::from_fn(|j| ((target[j] - q[j]) / alpha).clamp(-limit, limit) as f32)
+}
+
+/// The index of the waypoint at or after `from` nearest to `q` (Euclidean, joint space).
+pub fn nearest_waypoint(waypoints: &[[f64; JOINTS]], q: &[f64; JOINTS], from: usize) -> usize {
+    let d2 = |w: &[f64; JOINTS]| (0..JOINTS).map(|j| (w[j] - q[j]).powi(2)).sum::<f64>();
+    (from..waypoints.len())
+        .min_by(|&a, &b| d2(&waypoints[a]).total_cmp(&d2(&waypoints[b])))
+        .unwrap_or(from)
+}
+
+/// Corrective demonstrations around the plan `waypoints` of scenario `scenario`: `count`
+/// starts per waypoint (all but the goal), each the waypoint plus N(0, scale²) per joint;
+/// from each, every step aims with [`steer`] at the waypoint after the nearest one ahead
+/// ([`nearest_waypoint`], the goal once the plan is over), for at most the plan's length
+/// plus 100 steps, until the episode ends. All
+/// episodes run as one batched CPU env. Returns every episode (kept or not).
+pub fn corrective_demos(
+    config: &Config,
+    scenario: usize,
+    waypoints: &[[f64; JOINTS]],
+    count: usize,
+    scale: f64,
+    seed: u64,
+) -> Result<Vec<Corrective>, String> {
+    let n_w = waypoints.len();
+    if count == 0 || n_w < 2 || scale <= 0.0 {
+        return Ok(Vec::new());
+    }
+    let mut setup = EnvSetup::from_config(config, 1)?;
+    let base = setup.scenarios[scenario % setup.scenarios.len()].clone();
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    let mut origin = Vec::new();
+    let mut scenarios = Vec::new();
+    for (w, point) in waypoints[..n_w - 1].iter().enumerate() {
+        for _ in 0..count {
+            let start: [f64; JOINTS] =
+                std::array::from_fn(|j| point[j] + scale * standard_normal(&mut rng));
+            origin.push((w, start));
+            let mut sc = base.clone();
+            sc.start = start;
+            scenarios.push(sc);
+        }
+    }
+    let n = scenarios.len();
+    setup.scenario_of = (0..n as u32).collect();
+    setup.scenarios = scenarios;
+    setup.max_steps = u32::MAX;
+    let alpha = setup.step_size;
+    let limit = config.psac.demo_action_max;
+    let mut env = CpuEnv::new(setup);
+    let mut out: Vec<Corrective> = origin
+        .iter()
+        .map(|&(waypoint, start)| Corrective {
+            waypoint,
+            start,
+            transitions: HostTransitions::default(),
+            kind: RewardKind::None,
+        })
+        .collect();
+    let mut live = vec![true; n];
+    // The plan point each episode tracks: never behind the last one, so labels depend on the
+    // state alone (the nearest waypoint ahead), not on the time since the perturbation.
+    let mut along = vec![0usize; n];
+    for _ in 0..n_w + 100 {
+        let obs = env.observations();
+        let q = env.observations_f64();
+        let actions: Vec<[f32; JOINTS]> = (0..n)
+            .map(|i| {
+                let qi: [f64; JOINTS] = std::array::from_fn(|j| q[i][j]);
+                along[i] = nearest_waypoint(waypoints, &qi, along[i]);
+                let target = waypoints[(along[i] + 1).min(n_w - 1)];
+                steer(&qi, &target, alpha, limit)
+            })
+            .collect();
+        let b = env.step(&actions);
+        for i in 0..n {
+            if !live[i] {
+                continue;
+            }
+            out[i].transitions.push(&b, i, &obs[i], &actions[i]);
+            if b.terminated[i] {
+                out[i].kind = b.kind[i];
+                live[i] = false;
+            }
+        }
+        if !live.iter().any(|&l| l) {
+            break;
+        }
+    }
+    Ok(out)
+}
+
 /// `n` random-action transitions from the run's scenarios (seeded by run.seed).
 pub fn random_transitions(config: &Config, n: usize) -> Result<HostTransitions, String> {
     let envs = config.env.num_envs.min(n.max(1));
@@ -150,8 +309,22 @@ pub struct PrefillReport {
     pub plans: Vec<PlanDataset>,
     /// Scenarios whose replayed plan did not reach the goal collision-free (left out of D1).
     pub rejected_plans: usize,
+    /// Swarms per scenario (psac.plans) and the clearance (cm) their plans keep.
+    pub swarms_per_scenario: usize,
+    /// The clearance guard the swarms optimised with (cm beyond the collision threshold).
+    pub plan_clearance: f64,
+    /// D1 rows from the plans themselves.
+    pub plan_rows: usize,
+    /// Corrective demonstrations tried and kept (ended in success without collision).
+    pub corrective_tried: usize,
+    /// Kept.
+    pub corrective_kept: usize,
+    /// Their rows in D1.
+    pub corrective_rows: usize,
     /// |D1|.
     pub dataset: usize,
+    /// D1 rows in every minibatch (round(psac.demo_ratio · sac.batch_size)).
+    pub demo_rows: usize,
     /// Random transitions added.
     pub random: usize,
     /// Pre-training gradient steps.
@@ -168,56 +341,96 @@ pub struct PrefillReport {
 pub struct Prefill {
     config: Config,
     d1: HostTransitions,
+    /// D1's return-to-go, row by row.
+    d1_return: Vec<f32>,
     random: HostTransitions,
     report: PrefillReport,
 }
 
+/// The config P-SAC's swarm `i` (of `psac.plans`) plans with: its own seed (swarm 0 keeps
+/// run.seed) and the clearance guard raised to `psac.plan_margin`.
+pub fn plan_config(config: &Config, i: usize) -> Config {
+    let mut c = config.clone();
+    c.run.seed = config.run.seed ^ (i as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15);
+    c.pso.clearance_guard = c.pso.clearance_guard.max(config.psac.plan_margin);
+    c
+}
+
 impl Prefill {
-    /// Steps 1–2 up to D1: plans every scenario with PSO on `backend`, replays the plans.
+    /// Steps 1–2 up to D1: plans every scenario with PSO on `backend` (`psac.plans` swarms
+    /// each), replays the plans, and adds the corrective demonstrations around each plan that
+    /// reached the goal.
     pub fn plan(config: &Config, backend: &Backend) -> Result<Prefill, String> {
-        let report = planner::plan(config, backend, |_| {})?;
         let batch = crate::scenario::scenarios(config)?;
+        let p = &config.psac;
+        let gamma = config.sac.gamma;
         let mut d1 = HostTransitions::default();
+        let mut d1_return = Vec::new();
         let mut plans = Vec::new();
         let mut rejected = 0;
-        for (p, s) in report.plans.iter().zip(&batch.list) {
-            let w = planner::waypoints(&config.fitness_params_for(s), &p.x, config.env.step_size);
-            let (t, kind) = plan_transitions(config, p.scenario, &w)?;
-            let ok = kind == RewardKind::Success;
-            plans.push(PlanDataset {
-                scenario: p.scenario,
-                waypoints: w.len(),
-                transitions: t.len(),
-                ret: t.reward.iter().map(|&r| r as f64).sum(),
-                outcome: format!("{kind:?}").to_lowercase(),
-            });
-            if ok {
-                for i in 0..t.len() {
-                    d1.obs.push(t.obs[i]);
-                    d1.action.push(t.action[i]);
-                    d1.reward.push(t.reward[i]);
-                    d1.next_obs.push(t.next_obs[i]);
-                    d1.terminated.push(t.terminated[i]);
+        let mut pso_wall_s = 0.0;
+        let mut adapter = String::new();
+        let mut accepted: Vec<(usize, Vec<[f64; JOINTS]>)> = Vec::new();
+        for i in 0..p.plans {
+            let pc = plan_config(config, i);
+            let report = planner::plan(&pc, backend, |_| {})?;
+            pso_wall_s += report.wall_s;
+            adapter = report.adapter.clone();
+            for (plan, sc) in report.plans.iter().zip(&batch.list) {
+                let step = config.env.step_size * p.demo_action_max;
+                let w = planner::waypoints(&config.fitness_params_for(sc), &plan.x, step);
+                let (t, kind) = plan_transitions(config, plan.scenario, &w)?;
+                plans.push(PlanDataset {
+                    scenario: plan.scenario,
+                    waypoints: w.len(),
+                    transitions: t.len(),
+                    ret: t.reward.iter().map(|&r| r as f64).sum(),
+                    outcome: format!("{kind:?}").to_lowercase(),
+                });
+                if kind == RewardKind::Success {
+                    d1_return.extend(returns_to_go(&t.reward, gamma));
+                    d1.extend(&t);
+                    accepted.push((plan.scenario, w));
+                } else {
+                    rejected += 1;
                 }
-            } else {
-                rejected += 1;
             }
         }
         if d1.is_empty() {
             return Err(format!(
                 "P-SAC: no PSO plan reaches the goal collision-free when replayed in the environment \
-                 ({} scenario(s)); see pso.* settings",
-                report.plans.len()
+                 ({} plan(s)); see pso.* and psac.plan_margin",
+                plans.len()
             ));
+        }
+        let plan_rows = d1.len();
+        let (mut tried, mut kept) = (0, 0);
+        for (i, (scenario, w)) in accepted.iter().enumerate() {
+            let seed = config.run.seed ^ 0xDA27_0000 ^ (i as u64).wrapping_mul(0x9E37_79B9);
+            let demos =
+                corrective_demos(config, *scenario, w, p.perturb_count, p.perturb_scale, seed)?;
+            tried += demos.len();
+            for d in demos.iter().filter(|d| d.kind == RewardKind::Success) {
+                kept += 1;
+                d1_return.extend(returns_to_go(&d.transitions.reward, gamma));
+                d1.extend(&d.transitions);
+            }
         }
         let random = random_transitions(config, config.psac.random_transitions)?;
         Ok(Prefill {
             report: PrefillReport {
-                pso_wall_s: report.wall_s,
-                pso_adapter: report.adapter.clone(),
+                pso_wall_s,
+                pso_adapter: adapter,
                 plans,
                 rejected_plans: rejected,
+                swarms_per_scenario: p.plans,
+                plan_clearance: config.pso.clearance_guard.max(p.plan_margin),
+                plan_rows,
+                corrective_tried: tried,
+                corrective_kept: kept,
+                corrective_rows: d1.len() - plan_rows,
                 dataset: d1.len(),
+                demo_rows: config.demo_rows(),
                 random: random.len(),
                 pretrain_steps: config.psac.pretrain_steps,
                 d1_q_loss_before: f64::NAN,
@@ -226,6 +439,7 @@ impl Prefill {
             },
             config: config.clone(),
             d1,
+            d1_return,
             random,
         })
     }
@@ -267,6 +481,9 @@ impl PrefillFn for Prefill {
         replay.insert(&d1);
         if self.config.psac.keep_dataset {
             replay.protect_current();
+            let n = self.d1_return.len();
+            let g = column_tensor(self.d1_return.clone(), &device).reshape([1, n, 1]);
+            replay.demo_return = Some(g.repeat_dim(0, k));
         }
         if !self.random.is_empty() {
             replay.insert(&each(self.random.to_batch(&device)));
@@ -280,8 +497,29 @@ impl PrefillFn for Prefill {
         );
         self.report.d1_q_loss_before = critic_loss_on(sac, &d1, &probe);
         let start = std::time::Instant::now();
-        for _ in 0..self.config.psac.pretrain_steps {
-            sac.learn_from(replay);
+        let p = &self.config.psac;
+        if p.pretrain_alpha > 0.0 {
+            sac.set_alpha(p.pretrain_alpha);
+        }
+        let guide = Guide {
+            demos: self.config.demo_rows(),
+            floor: None,
+            bc_weight: if p.pretrain_bc {
+                p.bc_weight.max(1.0)
+            } else {
+                p.bc_weight
+            },
+            // The critics are not fitted yet: clone every D1 row.
+            q_filter: false,
+            bc_clip: BC_CLIP,
+            bc_only: p.pretrain_bc,
+            freeze_alpha: p.pretrain_alpha > 0.0,
+        };
+        for _ in 0..p.pretrain_steps {
+            sac.learn_guided(replay, guide.clone(), p.mc_floor);
+        }
+        if p.pretrain_bc {
+            sac.reset_actor_optimiser();
         }
         self.report.pretrain_wall_s = start.elapsed().as_secs_f64();
         self.report.d1_q_loss_after = critic_loss_on(sac, &d1, &probe);

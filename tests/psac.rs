@@ -9,12 +9,23 @@ use psac::sac::replay::Replay;
 use psac::sac::Sac;
 use psac::train::PrefillFn;
 
+/// A small P-SAC config with the paper's Algorithm 2 (one plan, no corrective demonstrations,
+/// plain SAC pre-training), as configs/psac-paper.toml.
 fn config(extra: &[&str]) -> Config {
     let mut set: Vec<String> = vec![
         "psac.random_transitions=256".into(),
         "psac.pretrain_steps=300".into(),
         "sac.batch_size=128".into(),
         "sac.hidden=[64,64]".into(),
+        "psac.plans=1".into(),
+        "psac.plan_margin=0".into(),
+        "psac.demo_action_max=1".into(),
+        "psac.perturb_count=0".into(),
+        "psac.demo_ratio=0".into(),
+        "psac.bc_weight=0".into(),
+        "psac.mc_floor=false".into(),
+        "psac.pretrain_bc=false".into(),
+        "psac.pretrain_alpha=0".into(),
     ];
     set.extend(extra.iter().map(|s| s.to_string()));
     Config::load(None, &set).unwrap()

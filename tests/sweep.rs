@@ -423,11 +423,13 @@ seeds = [0, 1]
 "train.algo" = "psac"
 "psac.random_transitions" = 64
 "psac.pretrain_steps" = 20
+"psac.perturb_count" = 0
 "sac.critic_lr" = 1e-3
 [[list]]
 "train.algo" = "psac"
 "psac.random_transitions" = 64
 "psac.pretrain_steps" = 20
+"psac.perturb_count" = 0
 "sac.critic_lr" = 3e-4
 "#,
     );

@@ -23,6 +23,8 @@ const SMALL: &[&str] = &[
     "train.learning_starts=320",
     "--set",
     "train.checkpoint_every=1",
+    "--set",
+    "train.updates_per_step=1",
 ];
 
 fn tmp(name: &str) -> PathBuf {
@@ -267,8 +269,8 @@ fn compare_writes_the_report_and_the_table_as_data() {
         for key in [
             "final_avg_ep_ret",
             "ci95",
-            "final_success_rate",
-            "final_collision_rate",
+            "eval_success_rate",
+            "eval_collision_rate",
         ] {
             assert!(
                 m[key].as_f64().is_some_and(f64::is_finite),
@@ -282,7 +284,15 @@ fn compare_writes_the_report_and_the_table_as_data() {
         }
     }
     // PSO's plan reaches the goal collision-free on every seed.
-    assert_eq!(methods[0]["final_success_rate"], 1.0);
+    assert_eq!(methods[0]["eval_success_rate"], 1.0);
+    // Each learner's best seed is exported and judged from noisy starts too.
+    for m in &methods[1..] {
+        let file = m["policy"].as_str().unwrap();
+        assert!(dir.join(file).is_file(), "{file}");
+        assert!(m["noisy_start_success_rate"].as_f64().is_some());
+        assert!(m["best_seed"].as_u64().is_some());
+    }
+    assert!(methods[0]["policy"].is_null());
     assert!(
         methods[0]["steps_to_first_success"].is_null(),
         "PSO takes no env steps"

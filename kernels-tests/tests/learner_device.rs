@@ -147,6 +147,7 @@ fn the_training_loop_runs_on_the_adapter() {
         "run.epoch_env_steps=160",
         "run.env_steps=320",
         "train.learning_starts=160",
+        "train.updates_per_step=1",
         "train.checkpoint_every=1",
     ]
     .iter()

@@ -11,6 +11,7 @@ pub struct CpuEnv {
     obs: Vec<[f64; OBS]>,
     steps: Vec<u32>,
     returns: Vec<f64>,
+    episodes: Vec<u64>,
 }
 
 impl CpuEnv {
@@ -22,6 +23,7 @@ impl CpuEnv {
             obs: vec![[0.0; OBS]; n],
             steps: vec![0; n],
             returns: vec![0.0; n],
+            episodes: vec![0; n],
         };
         env.reset();
         env
@@ -52,10 +54,8 @@ impl VecEnv for CpuEnv {
 
     fn reset(&mut self) {
         let s = &self.setup;
-        self.obs = s
-            .scenario_of
-            .iter()
-            .map(|&k| s.reset_obs(&s.scenarios[k as usize]))
+        self.obs = (0..s.num_envs())
+            .map(|i| s.reset_obs_of(i, self.episodes[i]))
             .collect();
         self.steps.fill(0);
         self.returns.fill(0.0);
@@ -73,8 +73,9 @@ impl VecEnv for CpuEnv {
             .par_iter()
             .zip(actions)
             .zip(self.steps.par_iter().zip(self.returns.par_iter()))
+            .zip(self.episodes.par_iter())
             .enumerate()
-            .map(|(i, ((obs, a), (&steps, &ret)))| {
+            .map(|(i, (((obs, a), (&steps, &ret)), &episode))| {
                 let sc = &s.scenarios[s.scenario_of[i] as usize];
                 let q_l: [f64; JOINTS] = std::array::from_fn(|j| obs[j]);
                 // eq. 12, the action clipped to the action space.
@@ -95,7 +96,11 @@ impl VecEnv for CpuEnv {
                 let done = out.terminated || truncated;
                 One {
                     next,
-                    obs: if done { s.reset_obs(sc) } else { next },
+                    obs: if done {
+                        s.reset_obs_of(i, episode + 1)
+                    } else {
+                        next
+                    },
                     reward: out.reward,
                     kind: out.kind,
                     terminated: out.terminated,
@@ -115,6 +120,9 @@ impl VecEnv for CpuEnv {
             self.obs[i] = r.obs;
             self.steps[i] = r.steps;
             self.returns[i] = r.ret;
+            if r.episode.is_some() {
+                self.episodes[i] += 1;
+            }
             batch.next_obs.push(r.next.map(|x| x as f32));
             batch.obs.push(r.obs.map(|x| x as f32));
             batch.reward.push(r.reward as f32);
@@ -131,6 +139,7 @@ impl VecEnv for CpuEnv {
             obs: self.obs.iter().flatten().copied().collect(),
             steps: self.steps.clone(),
             returns: self.returns.clone(),
+            episodes: self.episodes.clone(),
         }
     }
 
@@ -141,6 +150,11 @@ impl VecEnv for CpuEnv {
         }
         self.steps.clone_from(&state.steps);
         self.returns.clone_from(&state.returns);
+        self.episodes = if state.episodes.len() == self.obs.len() {
+            state.episodes.clone()
+        } else {
+            vec![0; self.obs.len()]
+        };
         Ok(())
     }
 

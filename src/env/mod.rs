@@ -39,6 +39,11 @@ pub struct EnvSetup {
     pub scenario_of: Vec<u32>,
     /// Rejected scenario draws.
     pub rejections: usize,
+    /// Each episode starts at its scenario's start plus U(−start_noise, start_noise) per joint
+    /// (rad; 0 = the exact start), drawn from (`noise_seed`, instance, episode).
+    pub start_noise: f64,
+    /// Seed of the start noise.
+    pub noise_seed: u64,
 }
 
 impl EnvSetup {
@@ -55,7 +60,38 @@ impl EnvSetup {
             scenario_of: (0..num_envs as u32).map(|i| i % count).collect(),
             scenarios: batch.list,
             rejections: batch.rejections,
+            start_noise: config.env.start_noise,
+            noise_seed: config.run.seed,
         })
+    }
+
+    /// Where episode `episode` of instance `i` starts: its scenario's start, plus the start
+    /// noise (a pure function of the seed, the instance and the episode, so a resumed run
+    /// draws the same starts).
+    pub fn start_of(&self, i: usize, episode: u64) -> [f64; JOINTS] {
+        let s = &self.scenarios[self.scenario_of[i] as usize];
+        if self.start_noise == 0.0 {
+            return s.start;
+        }
+        use rand::{Rng, SeedableRng};
+        let key = self.noise_seed
+            ^ (i as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15)
+            ^ episode.wrapping_mul(0xC2B2_AE3D_27D4_EB4F)
+            ^ 0x57A2_7000;
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(key);
+        let r = self.start_noise;
+        std::array::from_fn(|j| s.start[j] + rng.random_range(-r..=r))
+    }
+
+    /// The first observation of episode `episode` of instance `i` (see [`EnvSetup::start_of`]).
+    pub fn reset_obs_of(&self, i: usize, episode: u64) -> [f64; OBS] {
+        let s = &self.scenarios[self.scenario_of[i] as usize];
+        if self.start_noise == 0.0 {
+            return self.reset_obs(s);
+        }
+        let mut from = s.clone();
+        from.start = self.start_of(i, episode);
+        self.reset_obs(&from)
     }
 
     /// Instances.
@@ -147,6 +183,10 @@ pub struct EnvState {
     pub steps: Vec<u32>,
     /// Return of the current episode so far.
     pub returns: Vec<f64>,
+    /// Episodes each instance has begun before the current one (where the start noise is
+    /// drawn from); empty in environments without start noise.
+    #[serde(default)]
+    pub episodes: Vec<u64>,
 }
 
 impl EnvState {
@@ -155,7 +195,12 @@ impl EnvState {
         EnvState {
             obs: self.obs[range.start * OBS..range.end * OBS].to_vec(),
             steps: self.steps[range.clone()].to_vec(),
-            returns: self.returns[range].to_vec(),
+            returns: self.returns[range.clone()].to_vec(),
+            episodes: self
+                .episodes
+                .get(range)
+                .map(<[u64]>::to_vec)
+                .unwrap_or_default(),
         }
     }
 

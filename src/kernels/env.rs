@@ -134,6 +134,13 @@ impl<'a> GpuEnv<'a> {
     /// Uploads the scenarios and puts every instance at its start. Fails when the instances do
     /// not fit one storage binding of this device.
     pub fn new(ctx: &'a GpuContext, setup: EnvSetup) -> Result<GpuEnv<'a>, String> {
+        if setup.start_noise != 0.0 {
+            return Err(format!(
+                "env.start_noise = {}: the device env starts every episode at the exact start; \
+                 use 0 there, or the CPU env (--device cpu) for noisy starts",
+                setup.start_noise
+            ));
+        }
         let r = &setup.reward;
         let n = setup.num_envs();
         let per_instance = (OBS * 4) as u64;
@@ -358,6 +365,7 @@ impl VecEnv for GpuEnv<'_> {
             obs: obs.iter().map(|&x| x as f64).collect(),
             steps: ep.iter().map(|e| e.steps).collect(),
             returns: ep.iter().map(|e| e.ret as f64).collect(),
+            episodes: Vec::new(),
         }
     }
 

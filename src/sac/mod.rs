@@ -114,6 +114,48 @@ impl Noise {
     }
 }
 
+/// How demonstrations shape one update (P-SAC's D1 rows, the first `demos` rows of every
+/// member's minibatch); [`Guide::none`] is plain SAC, exactly.
+#[derive(Debug, Clone)]
+pub struct Guide {
+    /// D1 rows at the front of each member's minibatch.
+    pub demos: usize,
+    /// The D1 rows' Monte-Carlo return-to-go `[K, demos, 1]`: the critic target of a D1 row is
+    /// max(y, return-to-go) (Cal-QL's floor), when given.
+    pub floor: Option<Tensor<3>>,
+    /// Weight of the behaviour-cloning term on the D1 rows: the mean over them of
+    /// ‖tanh(μ(s)) − clip(a_demo)‖² (0 = off).
+    pub bc_weight: f64,
+    /// Clone a D1 row only where min Q(s, a_demo) ≥ min Q(s, tanh(μ(s))) (Nair et al. 2018).
+    pub q_filter: bool,
+    /// BC targets are clipped to ±this (inside the tanh range).
+    pub bc_clip: f64,
+    /// The actor learns by behaviour cloning alone (pre-training): no SAC actor term.
+    pub bc_only: bool,
+    /// Hold α (no temperature step).
+    pub freeze_alpha: bool,
+}
+
+impl Guide {
+    /// Plain SAC.
+    pub fn none() -> Guide {
+        Guide {
+            demos: 0,
+            floor: None,
+            bc_weight: 0.0,
+            q_filter: false,
+            bc_clip: 1.0,
+            bc_only: false,
+            freeze_alpha: false,
+        }
+    }
+
+    /// Whether it changes anything.
+    pub fn is_plain(&self) -> bool {
+        self.demos == 0 && !self.bc_only && !self.freeze_alpha
+    }
+}
+
 /// Columns of [`Sac::update`]'s statistics.
 pub const STAT_NAMES: [&str; 4] = ["q_loss", "pi_loss", "alpha", "entropy"];
 
@@ -284,24 +326,62 @@ impl Sac {
     /// [`Sac::update`] with the minibatch cut into `parts` (1 or [`MAX_PARTS`]) ranges of
     /// samples: the same step up to float rounding, whatever `parts` is.
     pub fn update_in_parts(&mut self, b: &Batch, noise: &Noise, parts: usize) -> Tensor<2> {
+        self.update_guided(b, noise, &Guide::none(), parts)
+    }
+
+    /// [`Sac::update_in_parts`] with demonstrations shaping the step (see [`Guide`]).
+    pub fn update_guided(
+        &mut self,
+        b: &Batch,
+        noise: &Noise,
+        guide: &Guide,
+        parts: usize,
+    ) -> Tensor<2> {
         assert!(
             (1..=MAX_PARTS).contains(&parts),
             "an update is cut into 1 to {MAX_PARTS} parts, not {parts}"
         );
         let samples = b.obs.dims()[1];
+        assert!(guide.demos <= samples, "more D1 rows than samples");
+        let ranges = part_ranges(samples, parts);
         let parts = shard(b, noise, parts);
+        // Each part's D1 rows (a prefix of the part) and their floor.
+        let demo_parts: Vec<(usize, Option<Tensor<3>>)> = ranges
+            .iter()
+            .map(|r| {
+                let nd = guide.demos.clamp(r.start, r.end) - r.start;
+                let floor = guide
+                    .floor
+                    .as_ref()
+                    .filter(|_| nd > 0)
+                    .map(|f| f.clone().narrow(1, r.start, nd));
+                (nd, floor)
+            })
+            .collect();
+        let parts: Vec<_> = parts.into_iter().zip(demo_parts).collect();
         let alpha = self.log_alpha.clone().exp(); // [K, 1, 1]
 
         // ---- critics ----
-        let done = over(&parts, |(b, n)| self.critic_part(b, n, samples));
-        let (q_loss, g): (Vec<_>, Vec<_>) = done.into_iter().unzip();
+        let done = over(&parts, |((b, n), (nd, floor))| {
+            self.critic_part(b, n, samples, *nd, floor.as_ref())
+        });
+        let ((q_loss, y_abs), g): ((Vec<_>, Vec<_>), Vec<_>) = done.into_iter().unzip();
         let q_loss = sum_parts(q_loss);
+        // With behaviour cloning, the actor's Q term is divided by the minibatch's mean |y|
+        // (at least 1), as TD3+BC does, so that bc_weight means the same at any reward scale
+        // (α then weighs the entropy against that normalised Q).
+        let q_scale = (guide.bc_weight > 0.0 && !guide.bc_only).then(|| {
+            sum_parts(y_abs)
+                .div_scalar(samples as f64)
+                .clamp_min(1.0)
+                .recip()
+        });
         self.critic = Mlp::from_params(adam_step(&mut self.critic_opt, self.critic.params(), g));
 
         // ---- actor ----
         // The updated critics as constants: only π's parameters move here.
-        let done = over(&parts, |(b, n)| {
-            self.actor_part(b, n, alpha.clone(), samples)
+        let done = over(&parts, |((b, n), (nd, _))| {
+            self.actor_part(b, n, (alpha.clone(), q_scale.as_ref()), samples, *nd, guide)
         });
         let ((pi_loss, logp_sum), g): ((Vec<_>, Vec<_>), Vec<_>) = done.into_iter().unzip();
         let pi_loss = sum_parts(pi_loss);
@@ -311,12 +391,14 @@ impl Sac {
         // ---- temperature ----
         // J_α = E[−log α (log π(a|s) + H̄)]: α grows while the entropy is below H̄. Linear in
         // log α, so its gradient is −(E[log π(a|s)] + H̄), with no graph to build.
-        let entropy_gap = logp_mean.clone() + self.target_entropy.clone();
-        let g = vec![entropy_gap.neg()];
-        self.log_alpha = self
-            .alpha_opt
-            .step(vec![self.log_alpha.clone()], g)
-            .remove(0);
+        if !guide.freeze_alpha {
+            let entropy_gap = logp_mean.clone() + self.target_entropy.clone();
+            let g = vec![entropy_gap.neg()];
+            self.log_alpha = self
+                .alpha_opt
+                .step(vec![self.log_alpha.clone()], g)
+                .remove(0);
+        }
 
         // ---- targets ----
         // Polyak averaging θ' ← τ θ + (1 − τ) θ'.
@@ -344,39 +426,185 @@ impl Sac {
     /// One part's share of the critic loss `[K, 1, 1]` and its gradients.
     /// J_Q = E[(Q₁(s,a) − y)²] + E[(Q₂(s,a) − y)²] per member: the part's sums over its
     /// samples, divided by the whole minibatch's `samples`.
-    fn critic_part(&self, b: &Batch, n: &Noise, samples: usize) -> (Tensor<3>, Vec<Tensor<3>>) {
+    /// The first `demos` rows of the part are D1 rows; with `floor`, their target is
+    /// max(y, floor).
+    fn critic_part(
+        &self,
+        b: &Batch,
+        n: &Noise,
+        samples: usize,
+        demos: usize,
+        floor: Option<&Tensor<3>>,
+    ) -> ((Tensor<3>, Tensor<3>), Vec<Tensor<3>>) {
         let s = self.features(b.obs.clone());
-        let y = self.bellman_target(b, n.next.clone());
+        let mut y = self.bellman_target(b, n.next.clone());
+        if let Some(f) = floor {
+            y = floor_prefix(y, f, demos);
+        }
+        let y_abs = y.clone().abs().sum_dim(1);
         let critic = self.critic.tracked();
         let (q1, q2) = self.q(&critic, s, b.action.clone());
         let q_loss = ((q1 - y.clone()).square().sum_dim(1) + (q2 - y).square().sum_dim(1))
             .div_scalar(samples as f64);
         let grads = q_loss.clone().sum().backward();
-        (q_loss.inner(), gradients(&critic.params(), &grads))
+        ((q_loss.inner(), y_abs), gradients(&critic.params(), &grads))
     }
 
     /// One part's share of the actor loss `[K, 1, 1]`, its Σ log π(a|s) `[K, 1, 1]` and the
     /// actor's gradients. J_π = E[α log π(a|s) − min(Q₁, Q₂)(s, a)], a = tanh(μ + σ ε)
     /// reparameterised, with the (updated) critics as constants.
+    ///
+    /// With a [`Guide`], the part's first `demos` rows (D1) add the behaviour-cloning term
+    /// `bc_weight · Σ_demo w ‖tanh(μ(s)) − clip(a)‖² / guide.demos` (w the Q-filter's 0/1, or 1),
+    /// and `bc_only` drops the SAC term (pre-training) and clones with the sampled action as
+    /// well (the same term on tanh(μ + σε)), so that σ shrinks too. With BC on, the Q term is scaled by
+    /// `q_scale` (1 / the minibatch's mean |y|).
     fn actor_part(
         &self,
         b: &Batch,
         n: &Noise,
-        alpha: Tensor<3>,
+        (alpha, q_scale): (Tensor<3>, Option<&Tensor<3>>),
         samples: usize,
+        demos: usize,
+        guide: &Guide,
     ) -> ((Tensor<3>, Tensor<3>), Vec<Tensor<3>>) {
         let s = self.features(b.obs.clone());
         let actor = self.actor.tracked();
         let (a, logp) = self.sample(&actor, s.clone(), n.current.clone());
-        let (q1, q2) = self.q(&self.critic, s, a);
-        let pi_loss = (logp.clone() * alpha - q1.min_pair(q2))
-            .sum_dim(1)
-            .div_scalar(samples as f64);
+        // Pre-training also clones with the sampled action, so that σ shrinks to the
+        // demonstrations' spread instead of staying at its initial value.
+        let sampled_bc = (guide.bc_only && demos > 0 && guide.bc_weight > 0.0).then(|| {
+            let a_d = b
+                .action
+                .clone()
+                .narrow(1, 0, demos)
+                .clamp(-guide.bc_clip, guide.bc_clip);
+            (a.clone().narrow(1, 0, demos) - a_d)
+                .square()
+                .sum_dim(2)
+                .sum_dim(1)
+                .mul_scalar(guide.bc_weight / guide.demos as f64)
+        });
+        let mut pi_loss = if guide.bc_only {
+            // No SAC term; log π times zero keeps every parameter in the graph (a part with
+            // no D1 row then contributes zero gradients).
+            logp.clone().sum_dim(1).mul_scalar(0.0)
+        } else {
+            let (q1, q2) = self.q(&self.critic, s.clone(), a);
+            let q = match q_scale {
+                Some(c) => q1.min_pair(q2) * c.clone(),
+                None => q1.min_pair(q2),
+            };
+            (logp.clone() * alpha - q)
+                .sum_dim(1)
+                .div_scalar(samples as f64)
+        };
+        if demos > 0 && guide.bc_weight > 0.0 {
+            let bc = self.bc_term(&actor, b, s, demos, guide);
+            pi_loss = pi_loss + bc;
+        }
+        if let Some(bc) = sampled_bc {
+            pi_loss = pi_loss + bc;
+        }
         let logp_sum = logp.inner().sum_dim(1);
         let grads = pi_loss.clone().sum().backward();
         let g = gradients(&actor.params(), &grads);
         ((pi_loss.inner(), logp_sum), g)
     }
+}
+
+impl Sac {
+    /// The behaviour-cloning term of a part's first `demos` rows, `[K, 1, 1]` (on `actor`'s
+    /// graph).
+    fn bc_term(
+        &self,
+        actor: &Mlp,
+        b: &Batch,
+        s: Tensor<3>,
+        demos: usize,
+        guide: &Guide,
+    ) -> Tensor<3> {
+        let s_d = s.narrow(1, 0, demos);
+        let a_d = b
+            .action
+            .clone()
+            .narrow(1, 0, demos)
+            .clamp(-guide.bc_clip, guide.bc_clip);
+        let mu = tanh(self.policy(actor, s_d.clone()).0);
+        let err = (mu.clone() - a_d.clone()).square().sum_dim(2); // [K, d, 1]
+        let keep = if guide.q_filter {
+            self.q_filter(s_d, a_d, mu.inner())
+        } else {
+            Tensor::ones(err.dims(), &self.device)
+        };
+        (err * keep)
+            .sum_dim(1)
+            .mul_scalar(guide.bc_weight / guide.demos as f64)
+    }
+
+    /// The Q-filter's 0/1 per row `[K, d, 1]`: 1 where min Q(s, a_demo) ≥ min Q(s, a_pi) under
+    /// the current critics (constants).
+    pub fn q_filter(&self, features: Tensor<3>, a_demo: Tensor<3>, a_pi: Tensor<3>) -> Tensor<3> {
+        let (d1, d2) = self.q(&self.critic, features.clone(), a_demo);
+        let (p1, p2) = self.q(&self.critic, features, a_pi);
+        d1.min_pair(d2).greater_equal(p1.min_pair(p2)).float()
+    }
+
+    /// The Q-filter of [`Guide::q_filter`] on observations: 1 where the demonstration's action
+    /// is worth at least the policy's mean action, `[K, B, 1]`.
+    pub fn q_filter_obs(&self, obs: Tensor<3>, a_demo: Tensor<3>) -> Tensor<3> {
+        let f = self.features(obs);
+        let mu = tanh(self.policy(&self.actor, f.clone()).0);
+        self.q_filter(f, a_demo, mu)
+    }
+
+    /// The behaviour-cloning loss of [`Guide`] on a whole batch of D1 rows (all rows demo
+    /// rows), `[K, 1, 1]`, with its gradient for the actor's parameters: for tests and
+    /// diagnostics.
+    pub fn bc_loss(&self, b: &Batch, guide: &Guide) -> (Tensor<3>, Vec<Tensor<3>>) {
+        let n = b.obs.dims()[1];
+        let guide = Guide {
+            demos: n,
+            ..guide.clone()
+        };
+        let actor = self.actor.tracked();
+        let s = self.features(b.obs.clone());
+        // log π · 0 keeps the log-std half of the last layer in the graph.
+        let (_, logp) = self.sample(
+            &actor,
+            s.clone(),
+            Tensor::zeros([self.k, n, ACT], &self.device),
+        );
+        let bc = self.bc_term(&actor, b, s, n, &guide);
+        let loss = bc + logp.sum_dim(1).mul_scalar(0.0);
+        let grads = loss.clone().sum().backward();
+        (loss.inner(), gradients(&actor.params(), &grads))
+    }
+
+    /// The critics' target of [`Sac::update`] with the MC floor on the first `demos` rows:
+    /// max(y, floor) there, y elsewhere, `[K, B, 1]`.
+    pub fn floored_target(&self, b: &Batch, noise_next: Tensor<3>, floor: &Tensor<3>) -> Tensor<3> {
+        let demos = floor.dims()[1];
+        floor_prefix(self.bellman_target(b, noise_next), floor, demos)
+    }
+}
+
+/// `y` with its first `demos` rows raised to at least `floor` `[K, demos, 1]`.
+fn floor_prefix(y: Tensor<3>, floor: &Tensor<3>, demos: usize) -> Tensor<3> {
+    let b = y.dims()[1];
+    let head = y.clone().narrow(1, 0, demos).max_pair(floor.clone());
+    if demos == b {
+        head
+    } else {
+        Tensor::cat(vec![head, y.narrow(1, demos, b - demos)], 1)
+    }
+}
+
+/// The sample ranges of a minibatch of `samples` cut into `parts`.
+fn part_ranges(samples: usize, parts: usize) -> Vec<std::ops::Range<usize>> {
+    (0..parts)
+        .map(|i| i * samples / parts..(i + 1) * samples / parts)
+        .collect()
 }
 
 /// Fewest samples in one part of a sharded update.
@@ -405,9 +633,10 @@ fn part_pools() -> &'static [rayon::ThreadPool] {
 /// The minibatch and its noise cut into `parts` consecutive ranges of samples (views).
 fn shard(b: &Batch, noise: &Noise, parts: usize) -> Vec<(Batch, Noise)> {
     let samples = b.obs.dims()[1];
-    (0..parts)
-        .map(|i| {
-            let (lo, hi) = (i * samples / parts, (i + 1) * samples / parts);
+    part_ranges(samples, parts)
+        .into_iter()
+        .map(|r| {
+            let (lo, hi) = (r.start, r.end);
             let cut = |t: &Tensor<3>| t.clone().narrow(1, lo, hi - lo);
             let n = Noise {
                 next: cut(&noise.next),
@@ -500,6 +729,45 @@ impl Sac {
         let batch = replay.sample(b);
         let noise = Noise::standard(self.k, b, &self.device);
         self.update(&batch, &noise)
+    }
+
+    /// [`Sac::learn_from`] with D1 rows at the front of every minibatch (`guide.demos` of
+    /// them, from the replay's protected rows) shaping the step; `mc_floor` raises their
+    /// critic targets to their return-to-go (when the replay knows it).
+    pub fn learn_guided(
+        &mut self,
+        replay: &replay::Replay,
+        guide: Guide,
+        mc_floor: bool,
+    ) -> Tensor<2> {
+        if guide.is_plain() {
+            return self.learn_from(replay);
+        }
+        let b = self.shape.batch_size;
+        let (batch, floor) = replay.sample_with_demos(b, guide.demos);
+        let noise = Noise::standard(self.k, b, &self.device);
+        let guide = Guide {
+            floor: if mc_floor { floor } else { None },
+            ..guide
+        };
+        let parts = self.shards(b);
+        self.update_guided(&batch, &noise, &guide, parts)
+    }
+
+    /// Forgets the actor optimiser's moments (P-SAC's hand-over from behaviour cloning: its
+    /// second moments, shrunk by a fitted BC loss, would blow up the first online steps).
+    pub fn reset_actor_optimiser(&mut self) {
+        let lr = self.actor_opt.lr.clone();
+        self.actor_opt = Adam::new(&self.actor.params(), lr);
+    }
+
+    /// Sets every member's temperature α (P-SAC's hand-over value).
+    pub fn set_alpha(&mut self, alpha: f64) {
+        self.log_alpha = self
+            .log_alpha
+            .clone()
+            .mul_scalar(0.0)
+            .add_scalar(alpha.ln());
     }
 
     /// The soft Bellman target of the critics, `[K, B, 1]` (plain tensors: a constant for the

@@ -25,6 +25,9 @@ pub struct Replay {
     pub len: usize,
     /// The columns: s, a, r, s', terminated.
     pub data: Batch,
+    /// The protected rows' Monte-Carlo return-to-go `[K, protected, 1]` (P-SAC's D1), when
+    /// known: the critics' floor on those rows.
+    pub demo_return: Option<Tensor<3>>,
     scratch: Tensor<3>,
 }
 
@@ -45,6 +48,7 @@ impl Replay {
                 next_obs: z(OBS),
                 terminated: z(1),
             },
+            demo_return: None,
             scratch: Tensor::zeros([1, 1, 1], device),
         }
     }
@@ -79,6 +83,7 @@ impl Replay {
             pos: self.pos,
             len: self.len,
             data: self.data.map(one),
+            demo_return: self.demo_return.as_ref().map(one),
             scratch: self.scratch.clone(),
         }
     }
@@ -144,5 +149,57 @@ impl Replay {
     /// A uniform minibatch of `batch` rows per member.
     pub fn sample(&self, batch: usize) -> Batch {
         self.gather(self.sample_indices(batch))
+    }
+
+    /// Uniform indices into rows `[lo, hi)`, `[K, n]`, drawn on the device.
+    fn indices_in(&self, n: usize, lo: usize, hi: usize) -> Tensor<2, Int> {
+        assert!(hi > lo, "sampling an empty range of the replay buffer");
+        let device = self.data.obs.device();
+        let u: Tensor<2> = Tensor::random([self.k, n], Distribution::Default, &device);
+        u.mul_scalar((hi - lo) as f64)
+            .floor()
+            .clamp_max((hi - lo - 1) as f64)
+            .add_scalar(lo as f64)
+            .int()
+    }
+
+    /// A minibatch of `batch` rows per member whose first `demos` rows come from the protected
+    /// rows (D1) and the rest from the others (RLPD's symmetric sampling; all rows while
+    /// nothing else is there). With `demos = 0` it is [`Replay::sample`], draw for draw.
+    /// Returns the batch and, when known, its D1 rows' return-to-go `[K, demos, 1]`.
+    pub fn sample_with_demos(&self, batch: usize, demos: usize) -> (Batch, Option<Tensor<3>>) {
+        if demos == 0 {
+            return (self.sample(batch), None);
+        }
+        assert!(demos <= batch, "{demos} D1 rows in a minibatch of {batch}");
+        assert!(
+            self.protected > 0,
+            "D1 rows asked for, but no row is protected"
+        );
+        let d = self.indices_in(demos, 0, self.protected);
+        let rest = batch - demos;
+        let idx = if rest == 0 {
+            d.clone()
+        } else {
+            let lo = if self.len > self.protected {
+                self.protected
+            } else {
+                0
+            };
+            Tensor::cat(vec![d.clone(), self.indices_in(rest, lo, self.len)], 1)
+        };
+        let floor = self.demo_return.as_ref().map(|r| {
+            let k = self.k;
+            let p = self.protected;
+            let offsets: Tensor<2, Int> = Tensor::<1, Int>::arange(0..k as i64, &d.device())
+                .reshape([k, 1])
+                .mul_scalar(p as i64);
+            let flat = (d + offsets).reshape([k * demos]);
+            r.clone()
+                .reshape([k * p, 1])
+                .select(0, flat)
+                .reshape([k, demos, 1])
+        });
+        (self.gather(idx), floor)
     }
 }

@@ -11,6 +11,7 @@ pub mod checkpoint;
 pub mod device_env;
 pub mod eval;
 pub mod metrics;
+pub mod policy;
 pub mod tensor_env;
 
 use crate::config::Config;
@@ -276,7 +277,18 @@ impl<'e> Trainer<'e> {
         let k = members.len();
         let mut sac = Sac::new(sac_shape(&config), members, &device);
         let prefill_rows = prefill.as_ref().map_or(0, |p| p.0);
-        let mut replay = Replay::new(k, replay_capacity(&config, prefill_rows), &device);
+        let capacity = replay_capacity(&config, prefill_rows);
+        if prefill_rows > 0 && capacity < prefill_rows + config.env.num_envs {
+            return Err(TrainError::Invalid(format!(
+                "sac.buffer_size = {}: P-SAC's pre-fill has {prefill_rows} rows (D1 and random \
+                 transitions) and online learning needs room for env.num_envs = {} more; use at \
+                 least {}",
+                config.sac.buffer_size,
+                config.env.num_envs,
+                prefill_rows + config.env.num_envs
+            )));
+        }
+        let mut replay = Replay::new(k, capacity, &device);
         let mut env = make_env(&config, backend, &device, k)?;
         let mut counters = Counters::default();
         let mut stopped = vec![None; k];
@@ -429,7 +441,14 @@ impl<'e> Trainer<'e> {
             // Learn: a few gradient steps on uniform minibatches of the ring.
             if self.counters.env_steps > learning_starts && self.replay.len >= batch {
                 for _ in 0..updates_per_step {
-                    let s = self.sac.learn_from(&self.replay);
+                    let s = match c.train.algo {
+                        Algo::Psac => self.sac.learn_guided(
+                            &self.replay,
+                            crate::psac::online_guide(c, self.counters.env_steps),
+                            c.psac.mc_floor,
+                        ),
+                        Algo::Dsac => self.sac.learn_from(&self.replay),
+                    };
                     self.counters.updates += 1;
                     stats.add(s, self.counters.updates);
                 }

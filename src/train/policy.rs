@@ -1,0 +1,165 @@
+//! `psac export` / `psac eval --policy`: the actor alone, as a safetensors file.
+//!
+//! Tensors (float32, little-endian): `actor.weight.{l}` `[in, out]` and `actor.bias.{l}`
+//! `[out]` per layer (member 0 of the run), and `input_map` `[30, 30]` (the fixed linear map of
+//! the observation the networks see). Metadata: `format = "psac-actor-1"`, `log_std_min`,
+//! `log_std_max`, `hidden` (the widths, comma-separated). The policy's mean action is
+//! `tanh(μ)` with `μ` the first 6 outputs of the MLP (ReLU between layers) applied to
+//! `obs · input_map`: enough to run it anywhere (PyTorch: `safetensors.torch.load_file`).
+
+use super::{sac_shape, TrainError};
+use crate::config::Config;
+use crate::env::OBS;
+use crate::sac::{net::Mlp, Member, Sac, SacShape, ACT};
+use burn::tensor::{Device, Tensor, TensorData};
+use safetensors::tensor::{Dtype, SafeTensors, TensorView};
+use std::collections::HashMap;
+use std::path::Path;
+
+/// The format tag in the file's metadata.
+pub const FORMAT: &str = "psac-actor-1";
+
+fn host(t: &Tensor<3>) -> Vec<f32> {
+    t.clone()
+        .into_data()
+        .try_into_vec()
+        .expect("float32 tensor")
+}
+
+/// Writes member 0's actor of `sac` to `path`.
+pub fn export(sac: &Sac, path: &Path) -> Result<(), String> {
+    let mut bytes: Vec<(String, Vec<usize>, Vec<u8>)> = Vec::new();
+    let mut put = |name: String, shape: Vec<usize>, v: Vec<f32>| {
+        bytes.push((name, shape, bytemuck::cast_slice(&v).to_vec()));
+    };
+    for (l, (w, b)) in sac.actor.weights.iter().zip(&sac.actor.biases).enumerate() {
+        let [_, i, o] = w.dims();
+        let w0 = w.clone().narrow(0, 0, 1);
+        let b0 = b.clone().narrow(0, 0, 1);
+        put(format!("actor.weight.{l}"), vec![i, o], host(&w0));
+        put(format!("actor.bias.{l}"), vec![o], host(&b0));
+    }
+    put(
+        "input_map".into(),
+        vec![OBS, OBS],
+        sac.shape.input_map.clone(),
+    );
+    let views: Vec<(String, TensorView)> = bytes
+        .iter()
+        .map(|(n, s, d)| {
+            let v = TensorView::new(Dtype::F32, s.clone(), d).expect("consistent sizes");
+            (n.clone(), v)
+        })
+        .collect();
+    let meta = HashMap::from([
+        ("format".to_string(), FORMAT.to_string()),
+        ("log_std_min".to_string(), sac.shape.log_std_min.to_string()),
+        ("log_std_max".to_string(), sac.shape.log_std_max.to_string()),
+        (
+            "hidden".to_string(),
+            sac.shape
+                .hidden
+                .iter()
+                .map(usize::to_string)
+                .collect::<Vec<_>>()
+                .join(","),
+        ),
+    ]);
+    let data = safetensors::serialize(views, Some(meta)).map_err(|e| e.to_string())?;
+    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
+    }
+    let tmp = path.with_extension("safetensors.tmp");
+    std::fs::write(&tmp, data).map_err(|e| format!("{}: {e}", tmp.display()))?;
+    std::fs::rename(&tmp, path).map_err(|e| format!("{}: {e}", path.display()))
+}
+
+/// Loads a policy file as a one-member learner on the CPU whose actor is the file's (critics
+/// fresh, unused): what `psac eval --policy` evaluates. `config` gives everything else.
+pub fn load(path: &Path, config: &Config) -> Result<Sac, TrainError> {
+    let bad = |m: String| TrainError::Invalid(format!("{}: {m}", path.display()));
+    let bytes = std::fs::read(path).map_err(|e| bad(e.to_string()))?;
+    let st = SafeTensors::deserialize(&bytes)
+        .map_err(|e| bad(format!("not a safetensors file ({e})")))?;
+    let (_, header) =
+        SafeTensors::read_metadata(&bytes).map_err(|e| bad(format!("bad header ({e})")))?;
+    let meta = header.metadata().clone().unwrap_or_default();
+    let get = |k: &str| {
+        meta.get(k)
+            .ok_or_else(|| bad(format!("metadata `{k}` missing (not a psac policy?)")))
+    };
+    if get("format")? != FORMAT {
+        return Err(bad(format!(
+            "format `{}`, this psac reads `{FORMAT}`",
+            get("format")?
+        )));
+    }
+    let num = |k: &str| -> Result<f64, TrainError> {
+        get(k)?
+            .parse::<f64>()
+            .map_err(|e| bad(format!("metadata `{k}`: {e}")))
+    };
+    let hidden: Vec<usize> = get("hidden")?
+        .split(',')
+        .map(|w| w.trim().parse::<usize>())
+        .collect::<Result<_, _>>()
+        .map_err(|e| bad(format!("metadata `hidden`: {e}")))?;
+    let tensor = |name: &str, shape: &[usize]| -> Result<Vec<f32>, TrainError> {
+        let v = st
+            .tensor(name)
+            .map_err(|_| bad(format!("tensor `{name}` missing")))?;
+        if v.dtype() != Dtype::F32 || v.shape() != shape {
+            return Err(bad(format!(
+                "tensor `{name}` is {:?} {:?}, expected F32 {shape:?}",
+                v.dtype(),
+                v.shape()
+            )));
+        }
+        Ok(v.data()
+            .chunks_exact(4)
+            .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
+            .collect())
+    };
+    let input_map = tensor("input_map", &[OBS, OBS])?;
+    if input_map.iter().any(|x| !x.is_finite()) {
+        return Err(bad("tensor `input_map` holds non-finite values".into()));
+    }
+    let shape = SacShape {
+        hidden: hidden.clone(),
+        log_std_min: num("log_std_min")?,
+        log_std_max: num("log_std_max")?,
+        input_map,
+        ..sac_shape(config)
+    };
+    let device = Device::flex();
+    let member = Member {
+        seed: 0,
+        ..super::member(config)
+    };
+    let mut sac = Sac::new(shape, vec![member], &device);
+    let mut sizes = vec![OBS];
+    sizes.extend(&hidden);
+    sizes.push(2 * ACT);
+    let mut weights = Vec::new();
+    let mut biases = Vec::new();
+    for (l, pair) in sizes.windows(2).enumerate() {
+        let (i, o) = (pair[0], pair[1]);
+        let w = tensor(&format!("actor.weight.{l}"), &[i, o])?;
+        let b = tensor(&format!("actor.bias.{l}"), &[o])?;
+        if w.iter().chain(&b).any(|x| !x.is_finite()) {
+            return Err(bad(format!("layer {l} holds non-finite weights")));
+        }
+        weights.push(Tensor::from_data(TensorData::new(w, [1, i, o]), &device));
+        biases.push(Tensor::from_data(TensorData::new(b, [1, 1, o]), &device));
+    }
+    if st.names().len() != 2 * weights.len() + 1 {
+        return Err(bad(format!(
+            "{} tensors; a policy with hidden = [{}] has {}",
+            st.names().len(),
+            get("hidden")?,
+            2 * weights.len() + 1
+        )));
+    }
+    sac.actor = Mlp { weights, biases };
+    Ok(sac)
+}

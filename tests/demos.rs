@@ -1,0 +1,554 @@
+//! P-SAC's demonstrations used well: the D1 share of a minibatch, the Q-filter, the
+//! behaviour-cloning gradient, the Monte-Carlo floor, corrective demonstrations, and the
+//! exported policy.
+
+#![allow(clippy::needless_range_loop)] // rows index several parallel arrays
+
+mod common;
+
+use burn::tensor::{Device, Tensor, TensorData};
+use psac::config::Config;
+use psac::env::{cpu::CpuEnv, EnvSetup, VecEnv, OBS};
+use psac::model::{RewardKind, JOINTS};
+use psac::sac::replay::Replay;
+use psac::sac::{Batch, Guide, Member, Noise, Sac, ACT};
+use rand::Rng;
+use rand_chacha::ChaCha8Rng;
+
+fn t3(v: Vec<f32>, shape: [usize; 3], d: &Device) -> Tensor<3> {
+    Tensor::from_data(TensorData::new(v, shape), d)
+}
+
+fn host(t: Tensor<3>) -> Vec<f32> {
+    t.into_data().try_into_vec().unwrap()
+}
+
+fn member(seed: u64) -> Member {
+    Member {
+        seed,
+        ..psac::train::member(&Config::default())
+    }
+}
+
+fn small(batch: usize, k: usize) -> Sac {
+    let mut s = psac::train::sac_shape(&Config::default());
+    s.hidden = vec![16, 16];
+    s.batch_size = batch;
+    Sac::new(s, (0..k as u64).map(member).collect(), &Device::flex())
+}
+
+fn random_batch(rng: &mut ChaCha8Rng, k: usize, b: usize, d: &Device) -> Batch {
+    let mut r = |n: usize, lo: f32, hi: f32| {
+        (0..n)
+            .map(|_| rng.random_range(lo..hi))
+            .collect::<Vec<f32>>()
+    };
+    Batch {
+        obs: t3(r(k * b * OBS, -3.0, 3.0), [k, b, OBS], d),
+        action: t3(r(k * b * ACT, -1.0, 1.0), [k, b, ACT], d),
+        reward: t3(r(k * b, -2.0, 2.0), [k, b, 1], d),
+        next_obs: t3(r(k * b * OBS, -3.0, 3.0), [k, b, OBS], d),
+        terminated: t3(vec![0.0; k * b], [k, b, 1], d),
+    }
+}
+
+fn noise(rng: &mut ChaCha8Rng, k: usize, b: usize, d: &Device) -> Noise {
+    let mut n = || {
+        let v: Vec<f32> = (0..k * b * ACT)
+            .map(|_| rng.random_range(-2.0f32..2.0))
+            .collect();
+        t3(v, [k, b, ACT], d)
+    };
+    Noise {
+        next: n(),
+        current: n(),
+    }
+}
+
+#[test]
+fn the_demo_share_of_a_minibatch_is_exact_and_its_floor_is_the_rows_return() {
+    // Rows tell where they come from: reward = −1 − row for D1 (protected) rows, +1 + row for
+    // the others; the return-to-go of D1 row i is 1000 + i, so the floor can be checked row by
+    // row.
+    let d = Device::flex();
+    let (k, n_demo, n_rest) = (2usize, 37usize, 300usize);
+    let mut replay = Replay::new(k, 1000, &d);
+    let rows = |n: usize, sign: f32, base: f32| {
+        let r: Vec<f32> = (0..k)
+            .flat_map(|m| (0..n).map(move |i| sign * (1.0 + i as f32) + base * m as f32))
+            .collect();
+        Batch {
+            obs: t3(vec![0.0; k * n * OBS], [k, n, OBS], &d),
+            action: t3(vec![0.0; k * n * ACT], [k, n, ACT], &d),
+            reward: t3(r, [k, n, 1], &d),
+            next_obs: t3(vec![0.0; k * n * OBS], [k, n, OBS], &d),
+            terminated: t3(vec![0.0; k * n], [k, n, 1], &d),
+        }
+    };
+    // Member m's rows are offset by 10000·m, so a row from another member's region shows.
+    replay.insert(&rows(n_demo, -1.0, -10_000.0));
+    replay.protect_current();
+    let ret: Vec<f32> = (0..k)
+        .flat_map(|m| (0..n_demo).map(move |i| 1000.0 + i as f32 + 10_000.0 * m as f32))
+        .collect();
+    replay.demo_return = Some(t3(ret, [k, n_demo, 1], &d));
+    replay.insert(&rows(n_rest, 1.0, 10_000.0));
+    for (batch, demos) in [(256usize, 128usize), (256, 1), (100, 99), (64, 64)] {
+        let (b, floor) = replay.sample_with_demos(batch, demos);
+        let r = host(b.reward);
+        let f = host(floor.expect("the replay knows D1's return"));
+        assert_eq!(r.len(), k * batch);
+        assert_eq!(f.len(), k * demos);
+        for m in 0..k {
+            for i in 0..batch {
+                let x = r[m * batch + i] - if i < demos { -10_000.0 } else { 10_000.0 } * m as f32;
+                if i < demos {
+                    assert!(
+                        (-(n_demo as f32)..=-1.0).contains(&x),
+                        "batch {batch}, {demos} D1 rows: member {m} row {i} has reward {x}, not a D1 row"
+                    );
+                    let row = -x - 1.0;
+                    let want = 1000.0 + row + 10_000.0 * m as f32;
+                    assert_eq!(f[m * demos + i], want, "floor of member {m} row {i}");
+                } else {
+                    assert!(
+                        (1.0..=n_rest as f32).contains(&x),
+                        "batch {batch}, {demos} D1 rows: member {m} row {i} has reward {x}, a D1 row"
+                    );
+                }
+            }
+        }
+    }
+    // Without D1 rows it is the plain uniform sample, draw for draw.
+    d.seed(5);
+    let (a, none) = replay.sample_with_demos(64, 0);
+    d.seed(5);
+    let b = replay.sample(64);
+    assert!(none.is_none());
+    assert_eq!(host(a.reward), host(b.reward));
+}
+
+/// A critic pair whose value is Q(s, a) = a₀ + 2 (ReLU never cuts: a₀ ∈ [−1, 1]), both twins.
+fn q_is_first_action_plus_two(sac: &mut Sac) {
+    let d = sac.device().clone();
+    let params = sac.critic.params();
+    let layers = params.len() / 2;
+    let mut out = Vec::new();
+    for (l, w) in params[..layers].iter().enumerate() {
+        let [m, i, o] = w.dims();
+        let mut v = vec![0.0f32; m * i * o];
+        for mm in 0..m {
+            // Layer 0 reads action 0 (input column OBS); later layers pass unit 0 on.
+            let from = if l == 0 { OBS } else { 0 };
+            v[mm * i * o + from * o] = 1.0;
+        }
+        out.push(t3(v, [m, i, o], &d));
+    }
+    for (l, b) in params[layers..].iter().enumerate() {
+        let [m, _, o] = b.dims();
+        let mut v = vec![0.0f32; m * o];
+        if l == 0 {
+            for mm in 0..m {
+                v[mm * o] = 2.0;
+            }
+        }
+        out.push(t3(v, [m, 1, o], &d));
+    }
+    sac.critic = psac::sac::net::Mlp::from_params(out);
+}
+
+#[test]
+fn the_q_filter_keeps_exactly_the_rows_where_the_demo_is_worth_more() {
+    let mut sac = small(8, 1);
+    q_is_first_action_plus_two(&mut sac);
+    let d = sac.device().clone();
+    let demo0 = [0.5f32, -0.5, 0.2, 0.9, -1.0, 0.0];
+    let pi0 = [0.1f32, 0.1, 0.2, -0.9, -0.99, 0.01];
+    let want = [1.0f32, 0.0, 1.0, 1.0, 0.0, 0.0];
+    let n = demo0.len();
+    let mut a_demo = vec![0.3f32; n * ACT];
+    let mut a_pi = vec![-0.3f32; n * ACT];
+    for i in 0..n {
+        a_demo[i * ACT] = demo0[i];
+        a_pi[i * ACT] = pi0[i];
+    }
+    let feats = t3(vec![0.0; n * OBS], [1, n, OBS], &d);
+    let keep = host(sac.q_filter(
+        feats,
+        t3(a_demo, [1, n, ACT], &d),
+        t3(a_pi, [1, n, ACT], &d),
+    ));
+    assert_eq!(keep, want);
+}
+
+#[test]
+fn the_bc_gradient_matches_a_finite_difference() {
+    let d = Device::flex();
+    let mut rng = common::seeded("bc-grad");
+    let (k, b) = (2usize, 24usize);
+    let sac = small(b, k);
+    let batch = random_batch(&mut rng, k, b, &d);
+    let guide = Guide {
+        bc_weight: 0.7,
+        bc_clip: 0.97,
+        ..Guide::none()
+    };
+    let (_, grads) = sac.bc_loss(&batch, &guide);
+    let loss_with = |p: usize, at: usize, h: f32| -> f64 {
+        let mut s = sac.clone();
+        let mut params = s.actor.params();
+        let mut v = host(params[p].clone());
+        v[at] += h;
+        params[p] = t3(v, params[p].dims(), &d);
+        s.actor = psac::sac::net::Mlp::from_params(params);
+        host(s.bc_loss(&batch, &guide).0)
+            .iter()
+            .map(|&x| x as f64)
+            .sum()
+    };
+    let (mut checked, mut kinks) = (0, 0);
+    let n_params = sac.actor.params().len();
+    for p in 0..n_params {
+        let g = host(grads[p].clone());
+        for _ in 0..6 {
+            let at = rng.random_range(0..g.len());
+            let fd = |h: f32| (loss_with(p, at, h) - loss_with(p, at, -h)) / (2.0 * h as f64);
+            let (coarse, fine) = (fd(4e-3), fd(1e-3));
+            // A ReLU kink within ±h makes the two differences disagree: not a smooth point.
+            if (coarse - fine).abs() > 5e-3 + 1e-2 * coarse.abs() {
+                kinks += 1;
+                continue;
+            }
+            let an = g[at] as f64;
+            assert!(
+                (fine - an).abs() <= 3e-3 + 2e-2 * an.abs(),
+                "parameter {p}[{at}]: finite difference {fine}, gradient {an}"
+            );
+            checked += usize::from(an != 0.0);
+        }
+    }
+    assert!(
+        checked > 10,
+        "only {checked} nonzero gradient entries checked"
+    );
+    assert!(
+        kinks <= 6,
+        "{kinks} of {} entries sat on a kink",
+        6 * n_params
+    );
+}
+
+#[test]
+fn the_mc_floor_raises_exactly_the_d1_targets_below_their_return() {
+    let d = Device::flex();
+    let mut rng = common::seeded("mc-floor");
+    let (k, b, demos) = (2usize, 40usize, 16usize);
+    let sac = small(b, k);
+    let batch = random_batch(&mut rng, k, b, &d);
+    let n = noise(&mut rng, k, b, &d);
+    let y = host(sac.bellman_target(&batch, n.next.clone()));
+    // Floors alternately above and below the plain target.
+    let floor: Vec<f32> = (0..k)
+        .flat_map(|m| (0..demos).map(move |i| (m, i)))
+        .map(|(m, i)| y[m * b + i] + if i % 2 == 0 { 3.0 } else { -3.0 })
+        .collect();
+    let got = host(sac.floored_target(
+        &batch,
+        n.next.clone(),
+        &t3(floor.clone(), [k, demos, 1], &d),
+    ));
+    for m in 0..k {
+        for i in 0..b {
+            let want = if i < demos {
+                y[m * b + i].max(floor[m * demos + i])
+            } else {
+                y[m * b + i]
+            };
+            assert_eq!(got[m * b + i], want, "member {m} row {i}");
+            if i < demos && i % 2 == 0 {
+                assert!(got[m * b + i] > y[m * b + i], "row {i} was not raised");
+            }
+        }
+    }
+}
+
+#[test]
+fn a_guided_update_in_two_parts_equals_the_update_in_one() {
+    let d = Device::flex();
+    let mut rng = common::seeded("guided-parts");
+    let (k, b, demos) = (2usize, 201usize, 150usize); // D1 rows in both parts
+    let mut whole = small(b, k);
+    let mut parted = whole.clone();
+    for step in 0..3 {
+        let batch = random_batch(&mut rng, k, b, &d);
+        let n = noise(&mut rng, k, b, &d);
+        let floor: Vec<f32> = (0..k * demos)
+            .map(|_| rng.random_range(-5.0..5.0))
+            .collect();
+        let guide = Guide {
+            demos,
+            floor: Some(t3(floor, [k, demos, 1], &d)),
+            bc_weight: 0.5,
+            q_filter: step % 2 == 0,
+            bc_clip: 0.97,
+            bc_only: step == 2,
+            freeze_alpha: step == 2,
+        };
+        let s1 = host(
+            whole
+                .update_guided(&batch, &n, &guide, 1)
+                .reshape([1, k, 4]),
+        );
+        let s2 = host(
+            parted
+                .update_guided(&batch, &n, &guide, 2)
+                .reshape([1, k, 4]),
+        );
+        for (j, (x, y)) in s1.iter().zip(&s2).enumerate() {
+            assert!(
+                (x - y).abs() <= 1e-4 * (1.0 + y.abs()),
+                "step {step} statistic {j}: {x} in one part vs {y} in two"
+            );
+        }
+    }
+    let all = |s: &Sac| {
+        let mut p = s.actor.params();
+        p.extend(s.critic.params());
+        p.push(s.log_alpha.clone());
+        p.into_iter().flat_map(host).collect::<Vec<f32>>()
+    };
+    for (j, (x, y)) in all(&whole).iter().zip(&all(&parted)).enumerate() {
+        assert!(
+            (x - y).abs() <= 1e-5 + 1e-4 * y.abs(),
+            "parameter {j}: {x} in one part vs {y} in two"
+        );
+    }
+}
+
+#[test]
+fn behaviour_cloning_alone_fits_the_demonstrations() {
+    // The pre-training step (bc_only): the mean action approaches the clipped D1 actions.
+    let d = Device::flex();
+    let mut rng = common::seeded("bc-fit");
+    let (k, b) = (1usize, 64usize);
+    let mut sac = small(b, k);
+    let batch = random_batch(&mut rng, k, b, &d);
+    let guide = Guide {
+        demos: b,
+        bc_weight: 1.0,
+        bc_clip: 0.97,
+        bc_only: true,
+        freeze_alpha: true,
+        ..Guide::none()
+    };
+    let before = host(sac.bc_loss(&batch, &guide).0)[0];
+    let alpha = host(sac.log_alpha.clone());
+    for _ in 0..300 {
+        let n = noise(&mut rng, k, b, &d);
+        sac.update_guided(&batch, &n, &guide, 1);
+    }
+    let after = host(sac.bc_loss(&batch, &guide).0)[0];
+    assert!(after < 0.2 * before, "BC loss {before} -> {after}");
+    assert_eq!(host(sac.log_alpha.clone()), alpha, "α moved while frozen");
+}
+
+#[test]
+fn every_corrective_demonstration_replays_with_its_rewards_and_ends_in_success() {
+    let c = Config::load(None, &["psac.plans=1".into()]).unwrap();
+    let plan = psac::planner::plan(
+        &psac::psac::plan_config(&c, 0),
+        &psac::planner::Backend::Cpu,
+        |_| {},
+    )
+    .unwrap();
+    let sc = &psac::scenario::scenarios(&c).unwrap().list[0];
+    let step = c.env.step_size * c.psac.demo_action_max;
+    let w = psac::planner::waypoints(&c.fitness_params_for(sc), &plan.plans[0].x, step);
+    let demos = psac::psac::corrective_demos(&c, 0, &w, 3, c.psac.perturb_scale, 11).unwrap();
+    assert_eq!(demos.len(), 3 * (w.len() - 1));
+    let kept: Vec<_> = demos
+        .iter()
+        .filter(|d| d.kind == RewardKind::Success)
+        .collect();
+    assert!(
+        kept.len() * 2 > demos.len(),
+        "{} of {} kept",
+        kept.len(),
+        demos.len()
+    );
+    for (n, demo) in kept.iter().enumerate() {
+        let t = &demo.transitions;
+        // Replayed from its start in a fresh env with its own actions.
+        let mut setup = EnvSetup::from_config(&c, 1).unwrap();
+        setup.scenarios[0].start = demo.start;
+        setup.max_steps = u32::MAX;
+        let mut env = CpuEnv::new(setup);
+        for i in 0..t.len() {
+            assert_eq!(env.observations()[0], t.obs[i], "demo {n} step {i}: state");
+            for a in t.action[i] {
+                assert!(a.abs() <= c.psac.demo_action_max as f32 + 1e-6);
+            }
+            let b = env.step(&[t.action[i]]);
+            assert_eq!(b.reward[0], t.reward[i], "demo {n} step {i}: reward");
+            assert_eq!(
+                b.next_obs[0], t.next_obs[i],
+                "demo {n} step {i}: next state"
+            );
+            assert_ne!(b.kind[0], RewardKind::Collision, "demo {n} step {i}");
+            assert_eq!(
+                b.terminated[0],
+                i + 1 == t.len(),
+                "demo {n} step {i}: terminal"
+            );
+            if i + 1 == t.len() {
+                assert_eq!(b.kind[0], RewardKind::Success, "demo {n} ends");
+            }
+        }
+        // Its return-to-go is the discounted sum of its rewards.
+        let g = psac::psac::returns_to_go(&t.reward, c.sac.gamma);
+        let direct: f64 = t
+            .reward
+            .iter()
+            .enumerate()
+            .map(|(i, &r)| c.sac.gamma.powi(i as i32) * r as f64)
+            .sum();
+        assert!((g[0] as f64 - direct).abs() <= 1e-3 * direct.abs().max(1.0));
+    }
+}
+
+#[test]
+fn an_exported_policy_acts_as_the_checkpoint_actor() {
+    let dir = std::env::temp_dir().join(format!("psac-export-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let run = dir.join("run");
+    let out = common::psac(
+        &[
+            "train",
+            "--algo",
+            "dsac",
+            "--device",
+            "cpu",
+            "--out",
+            run.to_str().unwrap(),
+            "--set",
+            "run.env_steps=2304",
+            "--set",
+            "sac.hidden=[32,32]",
+            "--set",
+            "sac.batch_size=64",
+            "--set",
+            "train.eval_episodes=2",
+        ],
+        "",
+    );
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let file = dir.join("policy.safetensors");
+    let out = common::psac(
+        &[
+            "export",
+            "--checkpoint",
+            run.to_str().unwrap(),
+            "--out",
+            file.to_str().unwrap(),
+        ],
+        "",
+    );
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let (config, ckpt) = psac::train::eval::load_policy(&run, &[]).unwrap();
+    let policy = psac::train::policy::load(&file, &config).unwrap();
+    let d = Device::flex();
+    let mut rng = common::seeded("export");
+    let n = 50;
+    let obs: Vec<f32> = (0..n * OBS).map(|_| rng.random_range(-3.0..3.0)).collect();
+    let x = t3(obs, [1, n, OBS], &d);
+    let a = host(ckpt.act(x.clone(), None));
+    let b = host(policy.act(x, None));
+    assert_eq!(a, b, "the exported actor acts differently");
+    // psac eval --policy gives the checkpoint's evaluation.
+    let ev = |args: &[&str]| {
+        let o = common::psac(args, "");
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+        (v["success_rate"].clone(), v["mean_return"].clone())
+    };
+    let by_ckpt = ev(&[
+        "eval",
+        "--checkpoint",
+        run.to_str().unwrap(),
+        "--episodes",
+        "3",
+        "--json",
+    ]);
+    let by_file = ev(&[
+        "eval",
+        "--policy",
+        file.to_str().unwrap(),
+        "--config",
+        run.join("config.toml").to_str().unwrap(),
+        "--episodes",
+        "3",
+        "--json",
+        "--out",
+        dir.join("e").to_str().unwrap(),
+    ]);
+    assert_eq!(by_ckpt, by_file);
+    // A damaged file is refused with its name, not a panic.
+    let bytes = std::fs::read(&file).unwrap();
+    std::fs::write(&file, &bytes[..bytes.len() / 2]).unwrap();
+    let o = common::psac(&["eval", "--policy", file.to_str().unwrap()], "");
+    assert_eq!(
+        o.status.code(),
+        Some(2),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    assert!(String::from_utf8_lossy(&o.stderr).contains("policy.safetensors"));
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn start_noise_moves_each_start_within_its_bound_and_is_reproducible() {
+    let c = Config::load(None, &["env.start_noise=0.05".into()]).unwrap();
+    let setup = EnvSetup::from_config(&c, 8).unwrap();
+    let start = c.start();
+    let mut env = CpuEnv::new(setup.clone());
+    let first = env.observations();
+    let mut moved = 0;
+    for (i, o) in first.iter().enumerate() {
+        for j in 0..JOINTS {
+            let dq = o[j] as f64 - start[j];
+            assert!(dq.abs() <= 0.05 + 1e-6, "instance {i} joint {j}: {dq}");
+            moved += usize::from(dq.abs() > 1e-4);
+            assert_eq!(o[j], o[JOINTS + j], "q_l is the start");
+        }
+    }
+    assert!(moved > 40, "only {moved} of 48 joints moved");
+    // Another env with the same seed starts the same; instances differ from each other.
+    assert_eq!(CpuEnv::new(setup.clone()).observations(), first);
+    assert_ne!(first[0], first[1]);
+    // Episode e of instance i starts at start_of(i, e): the first is what the env shows, the
+    // next a new draw.
+    for i in 0..8 {
+        let s0 = setup.start_of(i, 0);
+        for j in 0..JOINTS {
+            assert_eq!(first[i][j], s0[j] as f32);
+        }
+        assert_ne!(
+            setup.start_of(i, 1),
+            s0,
+            "instance {i}: episode 1 starts where episode 0 did"
+        );
+    }
+    // Without start noise every episode starts at the exact start.
+    let plain = Config::load(None, &[]).unwrap();
+    let exact = EnvSetup::from_config(&plain, 2).unwrap();
+    assert_eq!(exact.start_of(1, 7), start);
+}

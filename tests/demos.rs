@@ -552,3 +552,72 @@ fn start_noise_moves_each_start_within_its_bound_and_is_reproducible() {
     let exact = EnvSetup::from_config(&plain, 2).unwrap();
     assert_eq!(exact.start_of(1, 7), start);
 }
+
+#[test]
+fn a_p_sac_checkpoint_keeps_d1_and_its_return_to_go() {
+    // D1's return-to-go (the MC floor) is part of the checkpoint: loaded back, it is the
+    // discounted return of each protected row's episode (D1 is whole successful episodes).
+    let dir = std::env::temp_dir().join(format!("psac-ckpt-psac-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let args = [
+        "train",
+        "--algo",
+        "psac",
+        "--device",
+        "cpu",
+        "--out",
+        dir.to_str().unwrap(),
+        "--set",
+        "sac.hidden=[32,32]",
+        "--set",
+        "sac.batch_size=64",
+        "--set",
+        "psac.pretrain_steps=20",
+        "--set",
+        "psac.perturb_count=2",
+        "--set",
+        "run.env_steps=320",
+        "--set",
+        "run.epoch_env_steps=320",
+        "--set",
+        "train.eval_episodes=1",
+    ];
+    let out = common::psac(&args, "");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let config = Config::load(Some(&dir.join("config.toml")), &[]).unwrap();
+    let d = Device::flex();
+    let mut sac = Sac::new(
+        psac::train::sac_shape(&config),
+        vec![psac::train::member(&config)],
+        &d,
+    );
+    let mut replay = Replay::new(1, 1, &d);
+    psac::train::checkpoint::load(&dir.join("checkpoint.bin"), &mut sac, Some(&mut replay), &d)
+        .unwrap();
+    let p = replay.protected;
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("psac.json")).unwrap()).unwrap();
+    assert_eq!(p as u64, report["dataset"].as_u64().unwrap());
+    let g = host(replay.demo_return.clone().expect("the floor was saved"));
+    let r = host(replay.data.reward.clone().narrow(1, 0, p));
+    let t = host(replay.data.terminated.clone().narrow(1, 0, p));
+    assert_eq!(g.len(), p);
+    assert_eq!(t[p - 1], 1.0, "D1 ends with a terminal row");
+    let mut want = 0.0f64;
+    for i in (0..p).rev() {
+        if t[i] == 1.0 {
+            want = 0.0;
+        }
+        want = r[i] as f64 + config.sac.gamma * want;
+        assert!(
+            (g[i] as f64 - want).abs() <= 1e-3 * want.abs().max(1.0),
+            "row {i}: floor {} vs return-to-go {want}",
+            g[i]
+        );
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -172,6 +172,9 @@ pub fn save(
         let filled = t.clone().slice([0..k, 0..replay.len, 0..d]);
         push(name.to_string(), filled, &mut tensors);
     }
+    if let Some(r) = &replay.demo_return {
+        push("replay.demo_return".into(), r.clone(), &mut tensors);
+    }
     let header = Header {
         counters: *counters,
         env: env.clone(),
@@ -316,6 +319,10 @@ pub fn load(
     replay.protected = h.replay_protected;
     replay.pos = h.replay_pos;
     replay.len = h.replay_len;
+    replay.demo_return = match h.tensors.contains_key("replay.demo_return") {
+        true => Some(tensor("replay.demo_return", &[k, h.replay_protected, 1])?),
+        false => None,
+    };
     Ok(Restored {
         counters: h.counters,
         env: h.env,

@@ -6,7 +6,9 @@
 
 mod common;
 
-use burn::tensor::{Device, Tensor, TensorData};
+use common::{host, random_batch, t3};
+
+use burn::tensor::Device;
 use psac::config::Config;
 use psac::env::{cpu::CpuEnv, EnvSetup, VecEnv, OBS};
 use psac::model::{RewardKind, JOINTS};
@@ -14,14 +16,6 @@ use psac::sac::replay::Replay;
 use psac::sac::{Batch, Guide, Member, Noise, Sac, ACT};
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
-
-fn t3(v: Vec<f32>, shape: [usize; 3], d: &Device) -> Tensor<3> {
-    Tensor::from_data(TensorData::new(v, shape), d)
-}
-
-fn host(t: Tensor<3>) -> Vec<f32> {
-    t.into_data().try_into_vec().unwrap()
-}
 
 fn member(seed: u64) -> Member {
     Member {
@@ -35,21 +29,6 @@ fn small(batch: usize, k: usize) -> Sac {
     s.hidden = vec![16, 16];
     s.batch_size = batch;
     Sac::new(s, (0..k as u64).map(member).collect(), &Device::flex())
-}
-
-fn random_batch(rng: &mut ChaCha8Rng, k: usize, b: usize, d: &Device) -> Batch {
-    let mut r = |n: usize, lo: f32, hi: f32| {
-        (0..n)
-            .map(|_| rng.random_range(lo..hi))
-            .collect::<Vec<f32>>()
-    };
-    Batch {
-        obs: t3(r(k * b * OBS, -3.0, 3.0), [k, b, OBS], d),
-        action: t3(r(k * b * ACT, -1.0, 1.0), [k, b, ACT], d),
-        reward: t3(r(k * b, -2.0, 2.0), [k, b, 1], d),
-        next_obs: t3(r(k * b * OBS, -3.0, 3.0), [k, b, OBS], d),
-        terminated: t3(vec![0.0; k * b], [k, b, 1], d),
-    }
 }
 
 fn noise(rng: &mut ChaCha8Rng, k: usize, b: usize, d: &Device) -> Noise {
@@ -269,59 +248,6 @@ fn the_mc_floor_raises_exactly_the_d1_targets_below_their_return() {
                 assert!(got[m * b + i] > y[m * b + i], "row {i} was not raised");
             }
         }
-    }
-}
-
-#[test]
-fn a_guided_update_in_two_parts_equals_the_update_in_one() {
-    let d = Device::flex();
-    let mut rng = common::seeded("guided-parts");
-    let (k, b, demos) = (2usize, 201usize, 150usize); // D1 rows in both parts
-    let mut whole = small(b, k);
-    let mut parted = whole.clone();
-    for step in 0..3 {
-        let batch = random_batch(&mut rng, k, b, &d);
-        let n = noise(&mut rng, k, b, &d);
-        let floor: Vec<f32> = (0..k * demos)
-            .map(|_| rng.random_range(-5.0..5.0))
-            .collect();
-        let guide = Guide {
-            demos,
-            floor: Some(t3(floor, [k, demos, 1], &d)),
-            bc_weight: 0.5,
-            q_filter: step % 2 == 0,
-            bc_clip: 0.97,
-            bc_only: step == 2,
-            freeze_alpha: step == 2,
-        };
-        let s1 = host(
-            whole
-                .update_guided(&batch, &n, &guide, 1)
-                .reshape([1, k, 4]),
-        );
-        let s2 = host(
-            parted
-                .update_guided(&batch, &n, &guide, 2)
-                .reshape([1, k, 4]),
-        );
-        for (j, (x, y)) in s1.iter().zip(&s2).enumerate() {
-            assert!(
-                (x - y).abs() <= 1e-4 * (1.0 + y.abs()),
-                "step {step} statistic {j}: {x} in one part vs {y} in two"
-            );
-        }
-    }
-    let all = |s: &Sac| {
-        let mut p = s.actor.params();
-        p.extend(s.critic.params());
-        p.push(s.log_alpha.clone());
-        p.into_iter().flat_map(host).collect::<Vec<f32>>()
-    };
-    for (j, (x, y)) in all(&whole).iter().zip(&all(&parted)).enumerate() {
-        assert!(
-            (x - y).abs() <= 1e-5 + 1e-4 * y.abs(),
-            "parameter {j}: {x} in one part vs {y} in two"
-        );
     }
 }
 

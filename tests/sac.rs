@@ -4,22 +4,16 @@
 
 mod common;
 
+use common::{host, random_batch, t3};
+
 use burn::tensor::{Device, Tensor, TensorData};
 use psac::config::Config;
 use psac::env::OBS;
 use psac::sac::net::Mlp;
 use psac::sac::replay::Replay;
-use psac::sac::{tanh_gaussian, Batch, Member, Noise, Sac, ACT};
+use psac::sac::{tanh_gaussian, Batch, Guide, Member, Noise, Sac, ACT};
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
-
-fn t3(v: Vec<f32>, shape: [usize; 3], d: &Device) -> Tensor<3> {
-    Tensor::from_data(TensorData::new(v, shape), d)
-}
-
-fn host(t: Tensor<3>) -> Vec<f32> {
-    t.into_data().try_into_vec().unwrap()
-}
 
 fn member(seed: u64) -> Member {
     let c = Config::default();
@@ -40,29 +34,6 @@ fn small_shape(batch: usize) -> psac::sac::SacShape {
     s.hidden = vec![16, 16];
     s.batch_size = batch;
     s
-}
-
-fn random_batch(rng: &mut ChaCha8Rng, k: usize, b: usize, d: &Device) -> Batch {
-    let mut r = |n: usize, lo: f32, hi: f32| {
-        (0..n)
-            .map(|_| rng.random_range(lo..hi))
-            .collect::<Vec<f32>>()
-    };
-    let obs = r(k * b * OBS, -3.0, 3.0);
-    let action = r(k * b * ACT, -1.0, 1.0);
-    let reward = r(k * b, -2.0, 2.0);
-    let next_obs = r(k * b * OBS, -3.0, 3.0);
-    let terminated: Vec<f32> = r(k * b, 0.0, 1.0)
-        .into_iter()
-        .map(|u| if u < 0.2 { 1.0 } else { 0.0 })
-        .collect();
-    Batch {
-        obs: t3(obs, [k, b, OBS], d),
-        action: t3(action, [k, b, ACT], d),
-        reward: t3(reward, [k, b, 1], d),
-        next_obs: t3(next_obs, [k, b, OBS], d),
-        terminated: t3(terminated, [k, b, 1], d),
-    }
 }
 
 fn normal(rng: &mut ChaCha8Rng, n: usize) -> Vec<f32> {
@@ -278,19 +249,37 @@ fn an_update_in_two_parts_equals_the_update_in_one() {
     let members = vec![member(7), member(8)];
     let mut whole = Sac::new(small_shape(b), members.clone(), &d);
     let mut parted = Sac::new(small_shape(b), members, &d);
-    for step in 0..4 {
+    // Plain SAC, then P-SAC's guided steps (D1 rows in both parts: 150 of 201): MC floor and
+    // behaviour cloning, with the Q-filter, and BC alone with α held (pre-training).
+    for step in 0..5 {
         let data = random_batch(&mut rng, k, b, &d);
         let noise = Noise {
             next: t3(normal(&mut rng, k * b * ACT), [k, b, ACT], &d),
             current: t3(normal(&mut rng, k * b * ACT), [k, b, ACT], &d),
         };
+        let demos = 150;
+        let floor: Vec<f32> = (0..k * demos)
+            .map(|_| rng.random_range(-5.0..5.0))
+            .collect();
+        let guide = match step {
+            0 | 1 => Guide::none(),
+            _ => Guide {
+                demos,
+                floor: Some(t3(floor, [k, demos, 1], &d)),
+                bc_weight: 0.5,
+                q_filter: step == 3,
+                bc_clip: 0.97,
+                bc_only: step == 4,
+                freeze_alpha: step == 4,
+            },
+        };
         let s1: Vec<f32> = whole
-            .update_in_parts(&data, &noise, 1)
+            .update_guided(&data, &noise, &guide, 1)
             .into_data()
             .try_into_vec()
             .unwrap();
         let s2: Vec<f32> = parted
-            .update_in_parts(&data, &noise, 2)
+            .update_guided(&data, &noise, &guide, 2)
             .into_data()
             .try_into_vec()
             .unwrap();

@@ -92,3 +92,45 @@ set = [
   "train.checkpoint_every=2",
 ]
 "#;
+
+/// A `[·, ·, ·]` tensor from host values.
+pub fn t3(v: Vec<f32>, shape: [usize; 3], d: &burn::tensor::Device) -> burn::tensor::Tensor<3> {
+    burn::tensor::Tensor::from_data(burn::tensor::TensorData::new(v, shape), d)
+}
+
+/// A tensor's values on the host.
+pub fn host(t: burn::tensor::Tensor<3>) -> Vec<f32> {
+    t.into_data().try_into_vec().unwrap()
+}
+
+/// A random minibatch `[k, b, ·]`: observations in ±3, actions in ±1, rewards in ±2, 20% of
+/// next states terminal.
+pub fn random_batch(
+    rng: &mut rand_chacha::ChaCha8Rng,
+    k: usize,
+    b: usize,
+    d: &burn::tensor::Device,
+) -> psac::sac::Batch {
+    use psac::{env::OBS, sac::ACT};
+    use rand::Rng;
+    let mut r = |n: usize, lo: f32, hi: f32| {
+        (0..n)
+            .map(|_| rng.random_range(lo..hi))
+            .collect::<Vec<f32>>()
+    };
+    let obs = r(k * b * OBS, -3.0, 3.0);
+    let action = r(k * b * ACT, -1.0, 1.0);
+    let reward = r(k * b, -2.0, 2.0);
+    let next_obs = r(k * b * OBS, -3.0, 3.0);
+    let terminated: Vec<f32> = r(k * b, 0.0, 1.0)
+        .into_iter()
+        .map(|u| if u < 0.2 { 1.0 } else { 0.0 })
+        .collect();
+    psac::sac::Batch {
+        obs: t3(obs, [k, b, OBS], d),
+        action: t3(action, [k, b, ACT], d),
+        reward: t3(reward, [k, b, 1], d),
+        next_obs: t3(next_obs, [k, b, OBS], d),
+        terminated: t3(terminated, [k, b, 1], d),
+    }
+}

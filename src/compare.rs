@@ -32,6 +32,8 @@ pub struct MethodRow {
     pub steps_to_90pct_success: Option<f64>,
     /// Seeds that got there.
     pub seeds_at_90pct: usize,
+    /// Half-width of the 95% CI of `steps_to_90pct_success` over those seeds (Student t).
+    pub steps_to_90pct_ci95: Option<f64>,
     /// Success rate of the evaluated (deterministic) trajectories, mean over seeds.
     pub eval_success_rate: f64,
     /// Collision rate of the evaluated trajectories, mean over seeds.
@@ -152,6 +154,12 @@ fn row_for(method: &str, seeds: &[SeedResult]) -> MethodRow {
     let (m, ci) = mean_ci95(&finals);
     let (first, n_first) = opt_mean(seeds.iter().map(|s| steps_to(&s.rows, 0.0)).collect());
     let (ninety, n_ninety) = opt_mean(seeds.iter().map(|s| steps_to(&s.rows, 0.9)).collect());
+    let at_90: Vec<f64> = seeds
+        .iter()
+        .filter_map(|s| steps_to(&s.rows, 0.9))
+        .map(|x| x as f64)
+        .collect();
+    let ninety_ci = mean_ci95(&at_90).1;
     let last_train: Vec<f64> = seeds
         .iter()
         .filter_map(|s| s.rows.iter().rev().find_map(|r| r.success_rate))
@@ -164,6 +172,7 @@ fn row_for(method: &str, seeds: &[SeedResult]) -> MethodRow {
         seeds_with_success: n_first,
         steps_to_90pct_success: ninety,
         seeds_at_90pct: n_ninety,
+        steps_to_90pct_ci95: ninety_ci.is_finite().then_some(ninety_ci),
         eval_success_rate: mean(seeds.iter().map(|s| s.eval.success_rate)),
         eval_collision_rate: mean(seeds.iter().map(|s| s.eval.collision_rate)),
         seeds_all_success: seeds
@@ -381,6 +390,7 @@ pub fn compare(a: &CompareArgs) -> Result<CompareReport, String> {
     pso.train_success_rate_last_epoch = None;
     (pso.steps_to_first_success, pso.seeds_with_success) = (None, 0);
     (pso.steps_to_90pct_success, pso.seeds_at_90pct) = (None, 0);
+    pso.steps_to_90pct_ci95 = None;
     for (method, list) in &results {
         let mut row = row_for(&method.name, list);
         // The best seed: most evaluated successes, then fewest collisions, then the best
@@ -517,6 +527,11 @@ fn markdown(a: &CompareArgs, r: &CompareReport) -> String {
     let _ = writeln!(s, "# PSO vs D-SAC vs P-SAC\n");
     let _ = writeln!(
         s,
+        "Regenerate: `{}` (an interrupted comparison resumes).\n",
+        r.command
+    );
+    let _ = writeln!(
+        s,
         "{} seeds per method (run.seed = {}..{}), {} env steps per training run, {} env instances, \
          the same networks and hyperparameters for D-SAC and P-SAC. Produced by:\n\n```\n{}\n```\n",
         r.seeds,
@@ -549,6 +564,8 @@ fn markdown(a: &CompareArgs, r: &CompareReport) -> String {
                 "n/a".into()
             } else {
                 fmt_opt(m.steps_to_90pct_success, m.seeds_at_90pct, r.seeds)
+                    + &m.steps_to_90pct_ci95
+                        .map_or(String::new(), |c| format!(" ± {c:.0}"))
             },
             100.0 * m.eval_success_rate,
             100.0 * m.eval_collision_rate,
@@ -617,8 +634,10 @@ fn markdown(a: &CompareArgs, r: &CompareReport) -> String {
     } else if let (None, Some(pn)) = (d.steps_to_90pct_success, p.steps_to_90pct_success) {
         let _ = writeln!(
             s,
-            "\nSteps to 90% training success: P-SAC {:.0} ({}/{} seeds); D-SAC never within the budget of {} ({:.2} of the budget for P-SAC).",
+            "\nSteps to 90% training success: P-SAC {:.0}{} ({}/{} seeds); D-SAC never within the budget of {} ({:.2} of the budget for P-SAC).",
             pn,
+            p.steps_to_90pct_ci95
+                .map_or(String::new(), |c| format!(" ± {c:.0}")),
             p.seeds_at_90pct,
             r.seeds,
             r.env_steps,

@@ -365,6 +365,11 @@ pub struct SacConfig {
     pub log_std_max: f64,
     /// The networks see the observed distances (cm) multiplied by this (angles as they are).
     pub distance_scale: f64,
+    /// LayerNorm after every hidden layer of the critics.
+    pub critic_layer_norm: bool,
+    /// The networks see each link's clearance above the collision threshold (with
+    /// scenario.wire_radius), clipped to 0..5 cm, instead of the scaled distances.
+    pub clearance_feature: bool,
 }
 
 impl Default for SacConfig {
@@ -383,6 +388,8 @@ impl Default for SacConfig {
             log_std_min: -5.0,
             log_std_max: 2.0,
             distance_scale: 0.01,
+            critic_layer_norm: false,
+            clearance_feature: false,
         }
     }
 }

@@ -547,3 +547,109 @@ fn a_p_sac_checkpoint_keeps_d1_and_its_return_to_go() {
     }
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn layer_norm_and_the_clearance_feature_change_exactly_what_they_say() {
+    let d = Device::flex();
+    // LayerNorm: every hidden row has mean 0 and variance 1 (up to ε).
+    let mut rng = common::seeded("layer-norm");
+    let h: Vec<f32> = (0..2 * 7 * 33)
+        .map(|_| rng.random_range(-4.0..9.0))
+        .collect();
+    let n = host(psac::sac::net::normalise(t3(h, [2, 7, 33], &d)));
+    for row in n.chunks(33) {
+        let m = row.iter().map(|&x| x as f64).sum::<f64>() / 33.0;
+        let v = row.iter().map(|&x| (x as f64 - m).powi(2)).sum::<f64>() / 33.0;
+        assert!(
+            m.abs() < 1e-5 && (v - 1.0).abs() < 1e-3,
+            "mean {m}, variance {v}"
+        );
+    }
+    // The clearance feature: the networks' inputs 18..30 are clip(d − 10, 0, 5) / 5 at the
+    // paper's radii (threshold 5 + 3 + 2 cm); the other 18 are the linear map's.
+    let plain = Config::load(None, &[]).unwrap();
+    let feat = Config::load(None, &["sac.clearance_feature=true".into()]).unwrap();
+    let shape = psac::train::sac_shape(&feat);
+    assert_eq!(shape.clearance, Some((10.0, 5.0)));
+    let a = Sac::new(psac::train::sac_shape(&plain), vec![member(3)], &d);
+    let b = Sac::new(shape, vec![member(3)], &d);
+    let mut obs = vec![0.0f32; 4 * OBS];
+    let ds = [0.0f32, 9.0, 10.0, 10.5, 12.0, 14.9, 15.0, 80.0];
+    for (i, o) in obs.chunks_mut(OBS).enumerate() {
+        for j in 0..OBS {
+            o[j] = if j >= 3 * JOINTS {
+                ds[(i + j) % ds.len()]
+            } else {
+                0.1 * j as f32 - 0.7 * i as f32
+            };
+        }
+    }
+    let fa = host(a.features_of(t3(obs.clone(), [1, 4, OBS], &d)));
+    let fb = host(b.features_of(t3(obs.clone(), [1, 4, OBS], &d)));
+    for i in 0..4 {
+        for j in 0..OBS {
+            let (x, y) = (fa[i * OBS + j], fb[i * OBS + j]);
+            if j < 3 * JOINTS {
+                assert_eq!(x, y, "row {i} feature {j}");
+            } else {
+                let dist = obs[i * OBS + j];
+                let want = ((dist - 10.0).clamp(0.0, 5.0)) / 5.0;
+                assert!(
+                    (y - want).abs() < 1e-6,
+                    "row {i} feature {j}: {y} vs {want} (d = {dist})"
+                );
+                assert!(
+                    (x - 0.01 * dist).abs() < 1e-6,
+                    "row {i} feature {j} without it"
+                );
+            }
+        }
+    }
+}
+
+#[test]
+fn the_critics_layer_norm_is_wired_and_the_clearance_feature_travels_with_a_policy() {
+    let d = Device::flex();
+    let mut rng = common::seeded("ln-wiring");
+    // forward_normed = ReLU(normalise(x W + b)) per hidden layer, plain last layer.
+    let net = psac::sac::net::Mlp::new(&[5, 8, 8, 3], &[1, 2], &d);
+    let x: Vec<f32> = (0..2 * 4 * 5)
+        .map(|_| rng.random_range(-2.0..2.0))
+        .collect();
+    let x = t3(x, [2, 4, 5], &d);
+    let mut h = x.clone();
+    for l in 0..3 {
+        h = h.matmul(net.weights[l].clone()) + net.biases[l].clone();
+        if l < 2 {
+            h = burn::tensor::activation::relu(psac::sac::net::normalise(h));
+        }
+    }
+    assert_eq!(host(net.forward_normed(x.clone(), true)), host(h));
+    assert_ne!(
+        host(net.forward_normed(x.clone(), true)),
+        host(net.forward(x))
+    );
+    // The critics use it when sac.critic_layer_norm is set (same weights, other targets).
+    let with = Config::load(None, &["sac.critic_layer_norm=true".into()]).unwrap();
+    let plain = Config::load(None, &[]).unwrap();
+    let a = Sac::new(psac::train::sac_shape(&plain), vec![member(1)], &d);
+    let b = Sac::new(psac::train::sac_shape(&with), vec![member(1)], &d);
+    let batch = random_batch(&mut rng, 1, 16, &d);
+    let n = noise(&mut rng, 1, 16, &d);
+    assert_ne!(
+        host(a.critic_loss(&batch, n.next.clone())),
+        host(b.critic_loss(&batch, n.next.clone()))
+    );
+    // A policy trained with the clearance feature keeps it when exported and loaded.
+    let feat = Config::load(None, &["sac.clearance_feature=true".into()]).unwrap();
+    let s = Sac::new(psac::train::sac_shape(&feat), vec![member(2)], &d);
+    let file =
+        std::env::temp_dir().join(format!("psac-clearance-{}.safetensors", std::process::id()));
+    psac::train::policy::export(&s, &file).unwrap();
+    let back = psac::train::policy::load(&file, &plain).unwrap();
+    assert_eq!(back.shape.clearance, Some((10.0, 5.0)));
+    let obs: Vec<f32> = (0..20 * OBS).map(|_| rng.random_range(0.0..20.0)).collect();
+    let o = t3(obs, [1, 20, OBS], &d);
+    assert_eq!(host(s.act(o.clone(), None)), host(back.act(o, None)));
+    let _ = std::fs::remove_file(&file);
+}

@@ -36,6 +36,12 @@ pub struct SacShape {
     /// The networks see `obs · input_map` (`[30, 30]`, row-major): a fixed invertible linear
     /// map of the observation (same information, better conditioned features).
     pub input_map: Vec<f32>,
+    /// LayerNorm (no gain or bias) after every hidden layer of the critics, before the ReLU.
+    pub critic_layer_norm: bool,
+    /// When set, `(threshold, cap)` in cm: the 12 distance features (d, d_l) become each
+    /// link's clearance above the collision threshold, clipped to `[0, cap]` and divided by
+    /// `cap`, instead of their linear map.
+    pub clearance: Option<(f32, f32)>,
 }
 
 /// One member's hyperparameters.
@@ -263,9 +269,29 @@ impl Sac {
         &self.device
     }
 
-    /// Network input: the observation through the fixed input map.
+    /// The networks' input features of observations `[K, B, 30]` (see [`SacShape`]).
+    pub fn features_of(&self, obs: Tensor<3>) -> Tensor<3> {
+        self.features(obs)
+    }
+
+    /// Network input: the observation through the fixed input map (and the clearance
+    /// feature, when on).
     fn features(&self, obs: Tensor<3>) -> Tensor<3> {
-        obs.matmul(self.input_map.clone().repeat_dim(0, self.k))
+        let linear = obs
+            .clone()
+            .matmul(self.input_map.clone().repeat_dim(0, self.k));
+        match self.shape.clearance {
+            None => linear,
+            Some((threshold, cap)) => {
+                let d = 3 * JOINTS;
+                let clearance = obs
+                    .narrow(2, d, 2 * JOINTS)
+                    .sub_scalar(threshold as f64)
+                    .clamp(0.0, cap as f64)
+                    .div_scalar(cap as f64);
+                Tensor::cat(vec![linear.narrow(2, 0, d), clearance], 2)
+            }
+        }
     }
 
     /// Mean and log-std of π(·|s), each `[K, B, |A|]`; the log-std squashed smoothly into
@@ -294,7 +320,7 @@ impl Sac {
     fn q(&self, critic: &Mlp, features: Tensor<3>, action: Tensor<3>) -> (Tensor<3>, Tensor<3>) {
         let k = self.k;
         let x = Tensor::cat(vec![features, action], 2).repeat_dim(0, 2);
-        let out = critic.forward(x);
+        let out = critic.forward_normed(x, self.shape.critic_layer_norm);
         let [_, b, _] = out.dims();
         (
             out.clone().slice([0..k, 0..b, 0..1]),

@@ -54,11 +54,20 @@ impl Mlp {
 
     /// `x: [M, B, in]` → `[M, B, out]`.
     pub fn forward(&self, x: Tensor<3>) -> Tensor<3> {
+        self.forward_normed(x, false)
+    }
+
+    /// [`Mlp::forward`], with `layer_norm` a LayerNorm (no gain or bias, ε = 1e-5) over each
+    /// hidden layer's units before its ReLU.
+    pub fn forward_normed(&self, x: Tensor<3>, layer_norm: bool) -> Tensor<3> {
         let last = self.weights.len() - 1;
         let mut h = x;
         for (l, (w, b)) in self.weights.iter().zip(&self.biases).enumerate() {
             h = h.matmul(w.clone()) + b.clone();
             if l < last {
+                if layer_norm {
+                    h = normalise(h);
+                }
                 h = relu(h);
             }
         }
@@ -105,4 +114,12 @@ impl Mlp {
             .map(|(t, o)| blend(t, o))
             .collect();
     }
+}
+
+/// LayerNorm over the last axis without gain or bias: `(h − mean) / sqrt(var + 1e-5)`.
+pub fn normalise(h: Tensor<3>) -> Tensor<3> {
+    let mean = h.clone().mean_dim(2);
+    let centred = h - mean;
+    let var = centred.clone().square().mean_dim(2);
+    centred / var.add_scalar(1e-5).sqrt()
 }

@@ -130,8 +130,19 @@ pub fn sac_shape(config: &Config) -> SacShape {
         log_std_min: a.log_std_min,
         log_std_max: a.log_std_max,
         input_map: m,
+        critic_layer_norm: a.critic_layer_norm,
+        clearance: a.clearance_feature.then(|| {
+            let threshold = config.robot.link_radius
+                + config.scenario.wire_radius
+                + config.scenario.safety_margin;
+            (threshold as f32, CLEARANCE_CAP as f32)
+        }),
     }
 }
+
+/// The clearance feature (`sac.clearance_feature`) is clipped to this many cm above the
+/// collision threshold.
+pub const CLEARANCE_CAP: f64 = 5.0;
 
 /// The single member the config describes.
 pub fn member(config: &Config) -> Member {

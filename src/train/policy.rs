@@ -3,9 +3,12 @@
 //! Tensors (float32, little-endian): `actor.weight.{l}` `[in, out]` and `actor.bias.{l}`
 //! `[out]` per layer (member 0 of the run), and `input_map` `[30, 30]` (the fixed linear map of
 //! the observation the networks see). Metadata: `format = "psac-actor-1"`, `log_std_min`,
-//! `log_std_max`, `hidden` (the widths, comma-separated). The policy's mean action is
-//! `tanh(μ)` with `μ` the first 6 outputs of the MLP (ReLU between layers) applied to
-//! `obs · input_map`: enough to run it anywhere (PyTorch: `safetensors.torch.load_file`).
+//! `log_std_max`, `hidden` (the widths, comma-separated), and with `sac.clearance_feature`
+//! `clearance_threshold` and `clearance_cap` (cm). The policy's mean action is `tanh(μ)` with
+//! `μ` the first 6 outputs of the MLP (ReLU between layers) applied to `obs · input_map` (with
+//! the clearance feature, its last 12 columns replaced by clip(d − threshold, 0, cap) / cap of
+//! the 12 observed distances): enough to run it anywhere (PyTorch:
+//! `safetensors.torch.load_file`).
 
 use super::{sac_shape, TrainError};
 use crate::config::Config;
@@ -51,7 +54,7 @@ pub fn export(sac: &Sac, path: &Path) -> Result<(), String> {
             (n.clone(), v)
         })
         .collect();
-    let meta = HashMap::from([
+    let mut meta = HashMap::from([
         ("format".to_string(), FORMAT.to_string()),
         ("log_std_min".to_string(), sac.shape.log_std_min.to_string()),
         ("log_std_max".to_string(), sac.shape.log_std_max.to_string()),
@@ -65,6 +68,10 @@ pub fn export(sac: &Sac, path: &Path) -> Result<(), String> {
                 .join(","),
         ),
     ]);
+    if let Some((threshold, cap)) = sac.shape.clearance {
+        meta.insert("clearance_threshold".into(), threshold.to_string());
+        meta.insert("clearance_cap".into(), cap.to_string());
+    }
     let data = safetensors::serialize(views, Some(meta)).map_err(|e| e.to_string())?;
     if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
@@ -124,11 +131,19 @@ pub fn load(path: &Path, config: &Config) -> Result<Sac, TrainError> {
     if input_map.iter().any(|x| !x.is_finite()) {
         return Err(bad("tensor `input_map` holds non-finite values".into()));
     }
+    let clearance = match (meta.get("clearance_threshold"), meta.get("clearance_cap")) {
+        (None, None) => None,
+        _ => Some((
+            num("clearance_threshold")? as f32,
+            num("clearance_cap")? as f32,
+        )),
+    };
     let shape = SacShape {
         hidden: hidden.clone(),
         log_std_min: num("log_std_min")?,
         log_std_max: num("log_std_max")?,
         input_map,
+        clearance,
         ..sac_shape(config)
     };
     let device = Device::flex();

@@ -476,6 +476,12 @@ pub struct PsacConfig {
     /// α during pre-training and at the hand-over to online learning (held fixed during
     /// pre-training); 0 = α learns in pre-training as in online learning (the paper).
     pub pretrain_alpha: f64,
+    /// Share of the episodes that restart from a D1 state instead of the start, falling
+    /// linearly to 0 over `demo_reset_steps` online env steps (0 = never; CPU env only).
+    /// Those episodes are left out of the success and outcome statistics.
+    pub demo_reset: f64,
+    /// Env steps over which the D1 restarts fade out.
+    pub demo_reset_steps: usize,
 }
 
 impl Default for PsacConfig {
@@ -496,6 +502,8 @@ impl Default for PsacConfig {
             mc_floor: true,
             pretrain_bc: true,
             pretrain_alpha: 0.01,
+            demo_reset: 0.0,
+            demo_reset_steps: 32_000,
         }
     }
 }
@@ -921,6 +929,18 @@ impl Config {
             );
         }
         v.non_negative("psac.pretrain_alpha", p.pretrain_alpha);
+        if !(p.demo_reset >= 0.0 && p.demo_reset < 1.0) {
+            v.fail("psac.demo_reset", p.demo_reset, "a share in [0, 1)");
+        } else if p.demo_reset > 0.0 && !p.keep_dataset {
+            v.fail(
+                "psac.demo_reset",
+                p.demo_reset,
+                "0 unless psac.keep_dataset = true (the D1 states are read from the buffer)",
+            );
+        }
+        if p.demo_reset > 0.0 {
+            v.at_least("psac.demo_reset_steps", p.demo_reset_steps, 1);
+        }
 
         let t = &self.train;
         v.at_least("train.checkpoint_every", t.checkpoint_every, 1);

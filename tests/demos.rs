@@ -653,3 +653,49 @@ fn the_critics_layer_norm_is_wired_and_the_clearance_feature_travels_with_a_poli
     assert_eq!(host(s.act(o.clone(), None)), host(back.act(o, None)));
     let _ = std::fs::remove_file(&file);
 }
+
+#[test]
+fn demo_resets_start_from_the_given_states_and_are_not_counted() {
+    use psac::train::tensor_env::{HostEnv, TensorEnv};
+    use rand::SeedableRng;
+    let c = Config::load(None, &["env.max_episode_steps=3".into()]).unwrap();
+    let d = Device::flex();
+    let mut env = HostEnv::new(CpuEnv::new(EnvSetup::from_config(&c, 4).unwrap()), &d);
+    let still = || t3(vec![0.0; 4 * ACT], [1, 4, ACT], &d).reshape([4, ACT]);
+    let mut rng = ChaCha8Rng::seed_from_u64(3);
+    // A D1-like state: the start moved by 0.1 rad in joint 1 (its observation as the env
+    // builds it: q, q_l, q_g, d, d_l).
+    let mut state = [0.0f32; OBS];
+    let mut sc = psac::scenario::scenarios(&c).unwrap().list[0].clone();
+    sc.start[0] += 0.1;
+    let o = EnvSetup::from_config(&c, 1).unwrap().reset_obs(&sc);
+    for j in 0..OBS {
+        state[j] = o[j] as f32;
+    }
+    let round = |env: &mut HostEnv<CpuEnv>| {
+        for _ in 0..3 {
+            env.step(still());
+        }
+    };
+    round(&mut env); // four time-outs from the start
+    assert_eq!(env.take_episode_stats(1)[0].episodes, 4);
+    let n = env.demo_reset(1.0, &[state], &mut rng).unwrap();
+    assert_eq!(n, 4);
+    let obs = host(env.observations().reshape([1, 4, OBS]));
+    for i in 0..4 {
+        assert_eq!(&obs[i * OBS..(i + 1) * OBS], &state[..], "instance {i}");
+    }
+    // A step moves from that state.
+    let b = env.step(t3(vec![1.0; 4 * ACT], [1, 4, ACT], &d).reshape([4, ACT]));
+    let next = host(b.next_obs.reshape([1, 4, OBS]));
+    assert!((next[0] - (state[0] + c.env.step_size as f32)).abs() < 1e-6);
+    env.step(still());
+    env.step(still());
+    // The episodes from D1 states are left out; the next ones (from the start) count.
+    assert_eq!(env.take_episode_stats(1)[0].episodes, 0);
+    round(&mut env);
+    let s = env.take_episode_stats(1)[0];
+    assert_eq!(s.episodes, 4);
+    // Nothing ended at the last step but those four; with share 0 nobody restarts.
+    assert_eq!(env.demo_reset(0.0, &[state], &mut rng).unwrap(), 0);
+}

@@ -140,6 +140,7 @@ impl VecEnv for CpuEnv {
             steps: self.steps.clone(),
             returns: self.returns.clone(),
             episodes: self.episodes.clone(),
+            demo_started: Vec::new(),
         }
     }
 
@@ -155,6 +156,16 @@ impl VecEnv for CpuEnv {
         } else {
             vec![0; self.obs.len()]
         };
+        Ok(())
+    }
+
+    fn start_from(&mut self, i: usize, obs: &[f64; OBS]) -> Result<(), String> {
+        if i >= self.obs.len() {
+            return Err(format!("instance {i} of {}", self.obs.len()));
+        }
+        self.obs[i] = *obs;
+        self.steps[i] = 0;
+        self.returns[i] = 0.0;
         Ok(())
     }
 

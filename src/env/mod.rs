@@ -172,6 +172,15 @@ pub trait VecEnv {
     fn save_state(&mut self) -> EnvState;
     /// Puts back a [`VecEnv::save_state`]; fails when the instance count differs.
     fn restore_state(&mut self, state: &EnvState) -> Result<(), String>;
+    /// Restarts instance `i` from the observation `obs` (a new episode: no steps, no return);
+    /// P-SAC's resets to D1 states. Environments that cannot say so.
+    fn start_from(&mut self, i: usize, obs: &[f64; OBS]) -> Result<(), String> {
+        let _ = (i, obs);
+        Err(format!(
+            "{} cannot start an episode from a given state (psac.demo_reset needs the CPU env)",
+            self.backend()
+        ))
+    }
 }
 
 /// The episodes in flight: observations, steps and returns so far, per instance.
@@ -187,6 +196,10 @@ pub struct EnvState {
     /// drawn from); empty in environments without start noise.
     #[serde(default)]
     pub episodes: Vec<u64>,
+    /// Per instance: its episode in flight started from a D1 state (psac.demo_reset), so it
+    /// is not counted in the statistics; empty when none did.
+    #[serde(default)]
+    pub demo_started: Vec<bool>,
 }
 
 impl EnvState {
@@ -198,8 +211,13 @@ impl EnvState {
             returns: self.returns[range.clone()].to_vec(),
             episodes: self
                 .episodes
-                .get(range)
+                .get(range.clone())
                 .map(<[u64]>::to_vec)
+                .unwrap_or_default(),
+            demo_started: self
+                .demo_started
+                .get(range)
+                .map(<[bool]>::to_vec)
                 .unwrap_or_default(),
         }
     }

@@ -366,6 +366,7 @@ impl VecEnv for GpuEnv<'_> {
             steps: ep.iter().map(|e| e.steps).collect(),
             returns: ep.iter().map(|e| e.ret as f64).collect(),
             episodes: Vec::new(),
+            demo_started: Vec::new(),
         }
     }
 

@@ -225,6 +225,16 @@ pub fn make_env<'e>(
 ) -> Result<Box<dyn TensorEnv + 'e>, TrainError> {
     let setup = EnvSetup::from_config(config, config.env.num_envs * members)
         .map_err(TrainError::Invalid)?;
+    if matches!(backend, Backend::Gpu(_))
+        && config.train.algo == Algo::Psac
+        && config.psac.demo_reset > 0.0
+    {
+        return Err(TrainError::Invalid(format!(
+            "psac.demo_reset = {}: restarts from D1 states need the CPU env (--device cpu), \
+             the device env starts every episode at the start",
+            config.psac.demo_reset
+        )));
+    }
     Ok(match backend {
         Backend::Cpu => Box::new(HostEnv::new(CpuEnv::new(setup), device)),
         Backend::Gpu(ctx) => {
@@ -426,6 +436,30 @@ impl<'e> Trainer<'e> {
                 &self.device,
             )
         });
+        // P-SAC's restarts from D1 states (the protected rows' observations, member 0's).
+        let demo_states: Vec<[f32; OBS]> =
+            if c.train.algo == Algo::Psac && c.psac.demo_reset > 0.0 && self.replay.protected > 0 {
+                let p = self.replay.protected;
+                let v: Vec<f32> = self
+                    .replay
+                    .data
+                    .obs
+                    .clone()
+                    .narrow(0, 0, 1)
+                    .narrow(1, 0, p)
+                    .into_data()
+                    .try_into_vec()
+                    .expect("float32");
+                v.chunks_exact(OBS)
+                    .map(|r| r.try_into().expect("30 values"))
+                    .collect()
+            } else {
+                Vec::new()
+            };
+        let mut reset_rng = {
+            use rand::SeedableRng;
+            rand_chacha::ChaCha8Rng::seed_from_u64(epoch_seed(c.run.seed, epoch) ^ 0xD1_5E7)
+        };
         while self.counters.env_steps < target {
             // Act: uniform random actions while warming up, then a sample of π.
             let mut action = if self.counters.env_steps < learning_starts {
@@ -446,6 +480,19 @@ impl<'e> Trainer<'e> {
                 terminated: step.terminated.reshape([k, n, 1]),
             });
             obs = step.obs.reshape([k, n, OBS]);
+            if !demo_states.is_empty() {
+                let fade = 1.0 - self.counters.env_steps as f64 / c.psac.demo_reset_steps as f64;
+                let share = c.psac.demo_reset * fade.max(0.0);
+                if share > 0.0 {
+                    let restarted = self
+                        .env
+                        .demo_reset(share, &demo_states, &mut reset_rng)
+                        .map_err(TrainError::Invalid)?;
+                    if restarted > 0 {
+                        obs = self.env.observations().reshape([k, n, OBS]);
+                    }
+                }
+            }
             // Env steps per member: each member's budget is the config's, whatever K is.
             self.counters.env_steps += n as u64;
             self.counters.vector_steps += 1;

@@ -66,6 +66,21 @@ pub trait TensorEnv {
     fn save_state(&mut self) -> EnvState;
     /// Puts back [`TensorEnv::save_state`].
     fn restore_state(&mut self, state: &EnvState) -> Result<(), String>;
+    /// Restarts the instances whose episode ended at the last step from D1 states: each with
+    /// probability `share` (drawn from `rng`), from `states[j]`, j uniform. Their episodes are
+    /// left out of the statistics. Returns how many were restarted.
+    fn demo_reset(
+        &mut self,
+        share: f64,
+        states: &[[f32; OBS]],
+        rng: &mut rand_chacha::ChaCha8Rng,
+    ) -> Result<usize, String> {
+        let _ = (share, states, rng);
+        Err(format!(
+            "psac.demo_reset needs the CPU env ({} cannot start an episode from a given state)",
+            self.backend()
+        ))
+    }
     /// Where the environment and the learner run.
     fn backend(&self) -> String;
 }
@@ -76,17 +91,24 @@ pub struct HostEnv<E: VecEnv> {
     device: Device,
     obs: Vec<[f32; OBS]>,
     stats: Vec<(usize, Episode)>,
+    /// Instances whose episode ended at the last step.
+    ended: Vec<usize>,
+    /// Instances whose episode in flight started from a D1 state (not counted).
+    demo_started: Vec<bool>,
 }
 
 impl<E: VecEnv> HostEnv<E> {
     /// Wraps `env` for a learner on `device`.
     pub fn new(mut env: E, device: &Device) -> HostEnv<E> {
         let obs = env.observations();
+        let n = obs.len();
         HostEnv {
             env,
             device: device.clone(),
             obs,
             stats: Vec::new(),
+            ended: Vec::new(),
+            demo_started: vec![false; n],
         }
     }
 
@@ -128,9 +150,14 @@ impl<E: VecEnv> TensorEnv for HostEnv<E> {
     fn step(&mut self, actions: Tensor<2>) -> StepTensors {
         let actions: Vec<[f32; JOINTS]> = tensor_rows(actions);
         let b = self.env.step(&actions);
+        self.ended.clear();
         for (i, e) in b.episode.iter().enumerate() {
             if let Some(e) = e {
-                self.stats.push((i, *e));
+                // Success and the rest count only for episodes from the real start.
+                if !std::mem::take(&mut self.demo_started[i]) {
+                    self.stats.push((i, *e));
+                }
+                self.ended.push(i);
             }
         }
         self.obs.clone_from(&b.obs);
@@ -158,13 +185,47 @@ impl<E: VecEnv> TensorEnv for HostEnv<E> {
     }
 
     fn save_state(&mut self) -> EnvState {
-        self.env.save_state()
+        let mut s = self.env.save_state();
+        if self.demo_started.iter().any(|&d| d) {
+            s.demo_started.clone_from(&self.demo_started);
+        }
+        s
     }
 
     fn restore_state(&mut self, state: &EnvState) -> Result<(), String> {
         self.env.restore_state(state)?;
         self.obs = self.env.observations();
+        let n = self.obs.len();
+        self.demo_started = if state.demo_started.len() == n {
+            state.demo_started.clone()
+        } else {
+            vec![false; n]
+        };
+        self.ended.clear();
         Ok(())
+    }
+
+    fn demo_reset(
+        &mut self,
+        share: f64,
+        states: &[[f32; OBS]],
+        rng: &mut rand_chacha::ChaCha8Rng,
+    ) -> Result<usize, String> {
+        use rand::Rng;
+        if states.is_empty() || share <= 0.0 {
+            return Ok(0);
+        }
+        let mut n = 0;
+        for &i in &self.ended {
+            if rng.random::<f64>() < share {
+                let s = states[rng.random_range(0..states.len())];
+                self.env.start_from(i, &s.map(f64::from))?;
+                self.obs[i] = s;
+                self.demo_started[i] = true;
+                n += 1;
+            }
+        }
+        Ok(n)
     }
 
     fn backend(&self) -> String {

@@ -902,15 +902,10 @@ impl Config {
             v.fail("psac.demo_action_max", p.demo_action_max, "in (0, 1]");
         }
         v.non_negative("psac.perturb_scale", p.perturb_scale);
-        if !(p.demo_ratio >= 0.0 && p.demo_ratio < 1.0) {
-            v.fail("psac.demo_ratio", p.demo_ratio, "a share in [0, 1)");
-        } else if p.demo_ratio > 0.0 && !p.keep_dataset {
-            v.fail(
-                "psac.demo_ratio",
-                p.demo_ratio,
-                "0 unless psac.keep_dataset = true (D1 must stay in the buffer)",
-            );
-        } else if p.demo_ratio > 0.0 && self.demo_rows() == 0 {
+        if v.d1_share("psac.demo_ratio", p.demo_ratio, p.keep_dataset)
+            && p.demo_ratio > 0.0
+            && self.demo_rows() == 0
+        {
             v.fail(
                 "psac.demo_ratio",
                 p.demo_ratio,
@@ -929,15 +924,7 @@ impl Config {
             );
         }
         v.non_negative("psac.pretrain_alpha", p.pretrain_alpha);
-        if !(p.demo_reset >= 0.0 && p.demo_reset < 1.0) {
-            v.fail("psac.demo_reset", p.demo_reset, "a share in [0, 1)");
-        } else if p.demo_reset > 0.0 && !p.keep_dataset {
-            v.fail(
-                "psac.demo_reset",
-                p.demo_reset,
-                "0 unless psac.keep_dataset = true (the D1 states are read from the buffer)",
-            );
-        }
+        v.d1_share("psac.demo_reset", p.demo_reset, p.keep_dataset);
         if p.demo_reset > 0.0 {
             v.at_least("psac.demo_reset_steps", p.demo_reset_steps, 1);
         }
@@ -1113,6 +1100,24 @@ impl Validator {
             self.fail(field, x, "a finite number > 0");
         }
         ok
+    }
+
+    /// A share in [0, 1) of something drawn from D1, which must then stay in the buffer
+    /// (`keep_dataset`); returns whether it is fine.
+    fn d1_share(&mut self, field: &str, x: f64, keep_dataset: bool) -> bool {
+        if !(0.0..1.0).contains(&x) {
+            self.fail(field, x, "a share in [0, 1)");
+            false
+        } else if x > 0.0 && !keep_dataset {
+            self.fail(
+                field,
+                x,
+                "0 unless psac.keep_dataset = true (D1 must stay in the buffer)",
+            );
+            false
+        } else {
+            true
+        }
     }
 
     fn at_least(&mut self, field: &str, x: usize, min: usize) {

@@ -194,3 +194,59 @@ fn open_scenario_is_valid() {
     let c = Config::load(None, &["scenario.wires=[]".into()]).unwrap();
     assert!(c.wires().is_empty());
 }
+
+#[test]
+fn p_sac_demonstration_settings_are_checked() {
+    let has = |set: &[&str], want: &str| {
+        let m = invalid("", set);
+        assert!(m.contains(want), "{set:?}: {m}");
+    };
+    has(
+        &["psac.demo_ratio=1.5"],
+        "psac.demo_ratio = 1.5: must be a share in [0, 1)",
+    );
+    has(
+        &["psac.demo_ratio=0.5", "psac.keep_dataset=false"],
+        "psac.demo_ratio = 0.5: must be 0 unless psac.keep_dataset = true",
+    );
+    has(
+        &["psac.demo_ratio=0.001"],
+        "psac.demo_ratio = 0.001: must be 0, or large enough that demo_ratio · sac.batch_size = 0.256",
+    );
+    has(
+        &["psac.demo_ratio=0"],
+        "psac.demo_ratio = 0: must be > 0 when psac.bc_weight > 0, psac.pretrain_bc or psac.mc_floor",
+    );
+    has(
+        &["psac.demo_action_max=0"],
+        "psac.demo_action_max = 0: must be in (0, 1]",
+    );
+    has(&["psac.plans=0"], "psac.plans = 0: must be at least 1");
+    has(
+        &["psac.perturb_scale=-1"],
+        "psac.perturb_scale = -1: must be a finite number >= 0",
+    );
+    has(
+        &["psac.demo_reset=1"],
+        "psac.demo_reset = 1: must be a share in [0, 1)",
+    );
+    has(
+        &["psac.demo_reset=0.2", "psac.demo_reset_steps=0"],
+        "psac.demo_reset_steps = 0: must be at least 1",
+    );
+    has(
+        &["env.start_noise=-0.1"],
+        "env.start_noise = -0.1: must be a finite number >= 0",
+    );
+    // The paper preset is valid on its own.
+    let paper = Config::load(Some(&root("configs/psac-paper.toml")), &[]).unwrap();
+    assert_eq!(paper.train.algo, psac::config::Algo::Psac);
+    assert_eq!(
+        (
+            paper.psac.demo_ratio,
+            paper.psac.perturb_count,
+            paper.psac.plans
+        ),
+        (0.0, 0, 1)
+    );
+}

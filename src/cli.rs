@@ -349,6 +349,7 @@ pub fn auto_device(adapter: Option<&str>) -> Option<GpuContext> {
     let named = adapter
         .map(str::to_string)
         .or_else(|| std::env::var("PSAC_ADAPTER").ok());
+    let asked = named.is_some();
     let choice = named
         .map(|a| AdapterChoice::parse(&a))
         .unwrap_or(AdapterChoice::Gpu);
@@ -356,6 +357,14 @@ pub fn auto_device(adapter: Option<&str>) -> Option<GpuContext> {
         Ok(ctx) => {
             eprintln!("adapter: {}", ctx.summary);
             Some(ctx)
+        }
+        // Nothing was asked for: say what was found, not which setting failed.
+        Err(crate::gpu::DeviceError::NoMatch { available, .. }) if !asked => {
+            eprintln!(
+                "no real GPU (adapters: {}); using the CPU path (--device software runs the GPU path on the software adapter)",
+                available.join("; ")
+            );
+            None
         }
         Err(e) => {
             eprintln!("no real GPU ({e}); using the CPU path");
@@ -1021,8 +1030,11 @@ fn train(
             .map(|p| (p.rows(), p as &mut dyn crate::train::PrefillFn)),
     )?;
     eprintln!(
-        "training {:?} on {} -> {}",
-        algo,
+        "training {} on {} -> {}",
+        match algo {
+            crate::train::Algo::Dsac => "D-SAC",
+            crate::train::Algo::Psac => "P-SAC",
+        },
         trainer.env.backend(),
         trainer.dir.display()
     );

@@ -69,7 +69,7 @@ impl fmt::Display for DeviceError {
             ),
             DeviceError::NoMatch { choice, available } => write!(
                 f,
-                "PSAC_ADAPTER={choice:?} matches no adapter; available: {}",
+                "the adapter choice {choice:?} (--adapter or PSAC_ADAPTER) matches no adapter; available: {}",
                 available.join("; ")
             ),
             DeviceError::Request(m) => write!(f, "the adapter refused the device request: {m}"),

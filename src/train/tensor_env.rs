@@ -229,6 +229,11 @@ impl<E: VecEnv> TensorEnv for HostEnv<E> {
     }
 
     fn backend(&self) -> String {
-        format!("env {}, learner {:?}", self.env.backend(), self.device)
+        let learner = if self.device == Device::flex() {
+            "burn flex (CPU)".to_string()
+        } else {
+            format!("{:?}", self.device)
+        };
+        format!("env {}, learner {learner}", self.env.backend())
     }
 }

@@ -1042,18 +1042,33 @@ fn train(
     let budget = config.run.env_steps as u64;
     let bar = progress_bar(budget, "train");
     bar.set_position(trainer.counters.env_steps);
+    // On a terminal the bar; in a batch job (nohup, Slurm, Kubernetes) one line per epoch.
+    let lines = !std::io::IsTerminal::is_terminal(&std::io::stderr());
+    let started = std::time::Instant::now();
+    let first = trainer.counters.env_steps;
     let summary = trainer.run(|r| {
         bar.set_position(r.env_steps);
         let pct = |x: Option<f64>| x.map_or("-".to_string(), |v| format!("{:.0}%", 100.0 * v));
-        bar.set_message(format!(
-            "epoch {}  AvgEpRet {}  success {}  collision {}  {:.0} steps/s  {:.1} updates/s",
+        let done = r.env_steps.saturating_sub(first) as f64;
+        let left = budget.saturating_sub(r.env_steps) as f64;
+        let eta = started.elapsed().as_secs_f64() * left / done.max(1.0);
+        let msg = format!(
+            "epoch {}  env steps {}/{}  AvgEpRet {}  success {}  collision {}  {:.0} steps/s  {:.1} updates/s  ETA {:.0} s",
             r.epoch,
+            r.env_steps,
+            budget,
             r.avg_ep_ret.map_or("-".to_string(), |v| format!("{v:.1}")),
             pct(r.success_rate),
             pct(r.collision_rate),
             r.env_steps_per_s,
-            r.updates_per_s
-        ));
+            r.updates_per_s,
+            eta
+        );
+        if lines {
+            eprintln!("{msg}");
+        } else {
+            bar.set_message(msg);
+        }
     });
     bar.finish_and_clear();
     let summary = summary?;

@@ -191,10 +191,17 @@ fn the_bc_gradient_matches_a_finite_difference() {
         let g = host(grads[p].clone());
         for _ in 0..6 {
             let at = rng.random_range(0..g.len());
-            let fd = |h: f32| (loss_with(p, at, h) - loss_with(p, at, -h)) / (2.0 * h as f64);
-            let (coarse, fine) = (fd(4e-3), fd(1e-3));
-            // A ReLU kink within ±h makes the two differences disagree: not a smooth point.
-            if (coarse - fine).abs() > 5e-3 + 1e-2 * coarse.abs() {
+            let h = 1e-3f32;
+            let (up, mid, down) = (
+                loss_with(p, at, h),
+                loss_with(p, at, 0.0),
+                loss_with(p, at, -h),
+            );
+            let (fwd, bwd) = ((up - mid) / h as f64, (mid - down) / h as f64);
+            let fine = (up - down) / (2.0 * h as f64);
+            // A ReLU kink within ±h makes the one-sided differences disagree: not a smooth
+            // point, where no finite difference is the gradient.
+            if (fwd - bwd).abs() > 5e-3 + 2e-2 * fine.abs() {
                 kinks += 1;
                 continue;
             }

@@ -2,7 +2,33 @@
 
 use clap::Parser;
 
+/// Mesa's drivers print "XDG_RUNTIME_DIR is invalid or not set" twice per adapter probe when
+/// the variable is missing (containers, cron, CI): give them a private directory first. Runs
+/// before any thread exists.
+#[cfg(unix)]
+fn private_runtime_dir() {
+    use std::os::unix::fs::PermissionsExt;
+    let valid = std::env::var_os("XDG_RUNTIME_DIR")
+        .map(std::path::PathBuf::from)
+        .is_some_and(|d| d.is_dir());
+    if valid {
+        return;
+    }
+    let uid =
+        std::fs::metadata("/proc/self").map_or(0, |m| std::os::unix::fs::MetadataExt::uid(&m));
+    let dir = std::env::temp_dir().join(format!("psac-runtime-{uid}"));
+    if std::fs::create_dir_all(&dir).is_ok()
+        && std::fs::set_permissions(&dir, std::fs::Permissions::from_mode(0o700)).is_ok()
+    {
+        std::env::set_var("XDG_RUNTIME_DIR", &dir);
+    }
+}
+
+#[cfg(not(unix))]
+fn private_runtime_dir() {}
+
 fn main() {
+    private_runtime_dir();
     // RUST_LOG (e.g. RUST_LOG=info or psac=debug) turns on the log lines; warnings by default.
     let _ = tracing_subscriber::fmt()
         .with_env_filter(

@@ -5,7 +5,7 @@ use crate::gpu::{AdapterChoice, GpuContext};
 use crate::jsonl;
 use crate::model::{self, JOINTS};
 use clap::{Args, Parser, Subcommand};
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 /// P-SAC motion planning engine.
 #[derive(Debug, Parser)]
@@ -109,12 +109,19 @@ pub enum Command {
         /// keeps its own).
         #[arg(long, value_enum)]
         algo: Option<crate::train::Algo>,
-        /// Output directory (sets run.out_dir).
+        /// Output directory, used as given (sets run.out_dir). Without it, a fresh numbered
+        /// directory: run.out_dir-1, run.out_dir-2, ... (runs/psac-1 by default).
         #[arg(long, value_name = "DIR")]
         out: Option<PathBuf>,
         /// Continue the run in DIR from its last checkpoint (its config.toml, plus any --set).
         #[arg(long, value_name = "DIR", conflicts_with_all = ["out", "config"])]
         resume: Option<PathBuf>,
+        /// The run's seed (sets run.seed).
+        #[arg(long, value_name = "N")]
+        seed: Option<u64>,
+        /// Env steps to train for (sets run.env_steps; on --resume, extends the budget).
+        #[arg(long, value_name = "N")]
+        env_steps: Option<u64>,
         /// auto (a real GPU, else the CPU path), cpu (burn flex + CPU env), gpu (burn wgpu +
         /// env kernels on one device) or software (the same on lavapipe).
         #[arg(long, value_enum, default_value_t = Device::Auto)]
@@ -388,7 +395,7 @@ fn progress_bar(len: u64, what: &str) -> indicatif::ProgressBar {
     let bar = indicatif::ProgressBar::new(len);
     bar.set_style(
         indicatif::ProgressStyle::with_template(&format!(
-            "{what} {{bar:30}} {{pos}}/{{len}} {{msg}} [{{elapsed}}]"
+            "{what} {{bar:30}} {{pos}}/{{len}} {{msg}} [{{elapsed}}, ETA {{eta}}]"
         ))
         .expect("valid template"),
     );
@@ -549,10 +556,21 @@ pub fn run(cli: Cli) -> Result<(), CliError> {
             algo,
             out,
             resume,
+            seed,
+            env_steps,
             device,
             adapter,
             config,
-        } => train(algo, &config, out, resume, device, adapter.as_deref()),
+        } => {
+            let mut config = config;
+            if let Some(s) = seed {
+                config.set.push(format!("run.seed={s}"));
+            }
+            if let Some(n) = env_steps {
+                config.set.push(format!("run.env_steps={n}"));
+            }
+            train(algo, &config, out, resume, device, adapter.as_deref())
+        }
         Command::Eval {
             checkpoint,
             policy,
@@ -1000,7 +1018,10 @@ fn train(
             })
         ));
     }
-    let config = train_config(&args, out, resume.as_ref())?;
+    let mut config = train_config(&args, out.clone(), resume.as_ref())?;
+    if out.is_none() && resume.is_none() {
+        config.run.out_dir = numbered_dir(&config.run.out_dir)?;
+    }
     let algo = config.train.algo;
     // One device for PSO, the env kernels and burn (or none: the CPU path).
     let devices = pso_backend(device, adapter)?;
@@ -1046,26 +1067,21 @@ fn train(
     let lines = !std::io::IsTerminal::is_terminal(&std::io::stderr());
     let started = std::time::Instant::now();
     let first = trainer.counters.env_steps;
+    let warmup = match algo {
+        crate::train::Algo::Dsac => config.train.learning_starts as u64,
+        crate::train::Algo::Psac => 0,
+    };
+    let mut before = first;
     let summary = trainer.run(|r| {
         bar.set_position(r.env_steps);
-        let pct = |x: Option<f64>| x.map_or("-".to_string(), |v| format!("{:.0}%", 100.0 * v));
-        let done = r.env_steps.saturating_sub(first) as f64;
-        let left = budget.saturating_sub(r.env_steps) as f64;
-        let eta = started.elapsed().as_secs_f64() * left / done.max(1.0);
-        let msg = format!(
-            "epoch {}  env steps {}/{}  AvgEpRet {}  success {}  collision {}  {:.0} steps/s  {:.1} updates/s  ETA {:.0} s",
-            r.epoch,
-            r.env_steps,
-            budget,
-            r.avg_ep_ret.map_or("-".to_string(), |v| format!("{v:.1}")),
-            pct(r.success_rate),
-            pct(r.collision_rate),
-            r.env_steps_per_s,
-            r.updates_per_s,
-            eta
-        );
+        let msg = progress_line(r, budget, before < warmup, {
+            let done = r.env_steps.saturating_sub(first) as f64;
+            let left = budget.saturating_sub(r.env_steps) as f64;
+            started.elapsed().as_secs_f64() * left / done.max(1.0)
+        });
+        before = r.env_steps;
         if lines {
-            eprintln!("{msg}");
+            tracing::info!(target: "psac::progress", "{msg}");
         } else {
             bar.set_message(msg);
         }
@@ -1098,23 +1114,102 @@ fn train(
         "evaluated policy ({episodes} episodes, mean action): {}",
         eval_line(&report)
     );
+    let mut files = vec![
+        "config.toml",
+        "metrics.csv",
+        "metrics.jsonl",
+        "checkpoint.bin",
+    ];
+    if algo == crate::train::Algo::Psac {
+        files.push("psac.json");
+    }
+    if trainer.best_policy_path(0).is_file() {
+        files.push("best.safetensors");
+    }
     println!(
-        "wrote {}/{{config.toml,metrics.csv,metrics.jsonl,checkpoint.bin{}}} and {}/",
+        "wrote {}/{{{}}}, TensorBoard events in {}/ and the evaluation in {}/",
         summary.dir.display(),
-        if algo == crate::train::Algo::Psac {
-            ",psac.json"
-        } else {
-            ""
-        },
+        files.join(","),
+        summary.dir.join("tb").display(),
         out.display()
     );
     println!(
-        "next: psac plot {}   psac eval --checkpoint {}   psac export --checkpoint {} --out policy.safetensors",
-        summary.dir.display(),
-        summary.dir.display(),
-        summary.dir.display()
+        "next: psac plot {d}   psac eval --checkpoint {d}   psac export --checkpoint {d} --out policy.safetensors   tensorboard --logdir {d}/tb",
+        d = summary.dir.display()
     );
     Ok(())
+}
+
+/// The per-epoch progress line: epoch, env steps, outcome rates, AverageEpRet, rates, ETA
+/// (and the eval columns when the epoch was evaluated). `warmup`: the epoch began with
+/// random actions (D-SAC's train.learning_starts), so its steps/s is not the learner's.
+pub fn progress_line(
+    r: &crate::train::metrics::EpochRow,
+    budget: u64,
+    warmup: bool,
+    eta_s: f64,
+) -> String {
+    let pct = |x: Option<f64>| x.map_or("-".to_string(), |v| format!("{:.0}%", 100.0 * v));
+    let mut msg = format!(
+        "epoch {}{}  env steps {}/{}  success {}  collision {}  AvgEpRet {}  {:.0} steps/s  {:.1} updates/s  ETA {}",
+        r.epoch,
+        if warmup { " (warm-up: random actions)" } else { "" },
+        r.env_steps,
+        budget,
+        pct(r.success_rate),
+        pct(r.collision_rate),
+        r.avg_ep_ret.map_or("-".to_string(), |v| format!("{v:.1}")),
+        r.env_steps_per_s,
+        r.updates_per_s,
+        duration(eta_s)
+    );
+    if let (Some(s), Some(ret)) = (r.eval_success_rate, r.eval_return) {
+        msg += &format!("  eval success {}  eval return {ret:.1}", pct(Some(s)));
+    }
+    msg
+}
+
+/// Seconds as `1h02m03s`, `2m05s` or `7s`.
+fn duration(s: f64) -> String {
+    let s = s.max(0.0).round() as u64;
+    match (s / 3600, s % 3600 / 60, s % 60) {
+        (0, 0, sec) => format!("{sec}s"),
+        (0, m, sec) => format!("{m}m{sec:02}s"),
+        (h, m, sec) => format!("{h}h{m:02}m{sec:02}s"),
+    }
+}
+
+/// The first free `base-N` (N = 1, 2, ...), created here so that two runs started at once
+/// never share it.
+fn numbered_dir(base: &Path) -> Result<PathBuf, CliError> {
+    let name = base
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .ok_or_else(|| {
+            CliError::Invalid(format!(
+                "run.out_dir = {}: must end in a directory name",
+                base.display()
+            ))
+        })?;
+    let parent = base.parent().unwrap_or(Path::new(""));
+    if !parent.as_os_str().is_empty() {
+        std::fs::create_dir_all(parent)
+            .map_err(|e| CliError::Invalid(format!("run.out_dir: {}: {e}", parent.display())))?;
+    }
+    for n in 1u64.. {
+        let dir = parent.join(format!("{name}-{n}"));
+        match std::fs::create_dir(&dir) {
+            Ok(()) => return Ok(dir),
+            Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => continue,
+            Err(e) => {
+                return Err(CliError::Invalid(format!(
+                    "run.out_dir: cannot create {}: {e}",
+                    dir.display()
+                )))
+            }
+        }
+    }
+    unreachable!("some N is free")
 }
 
 /// One line of an evaluation's outcome: success, collision, out of range, time-out, steps.

@@ -375,6 +375,8 @@ pub fn compare(a: &CompareArgs) -> Result<CompareReport, String> {
             updates_per_s: 0.0,
             env_steps_per_s: 0.0,
             wall_s,
+            eval_success_rate: None,
+            eval_return: None,
         };
         pso_results.push(SeedResult {
             rows: vec![row],
@@ -469,18 +471,24 @@ fn figures(
         x_desc: "env steps".into(),
         y_desc: y.into(),
         series: results.iter().map(|(m, s)| band(s, f, &label(m))).collect(),
+        // Rates live in [0, 1]: their confidence bands are cut there.
+        y_clip: y.starts_with("fraction").then_some((0.0, 1.0)),
     };
     panels_png(
         &a.out.join("learning_curves.png"),
         &format!("Learning curves, mean ± 95% CI over {} seeds", a.seeds),
         &[
             panel("AverageEpRet", "mean episode return", |r| r.avg_ep_ret),
-            panel("Success rate (training episodes)", "fraction", |r| {
-                r.success_rate
-            }),
-            panel("Collision rate (training episodes)", "fraction", |r| {
-                r.collision_rate
-            }),
+            panel(
+                "Success rate (training episodes)",
+                "fraction of episodes",
+                |r| r.success_rate,
+            ),
+            panel(
+                "Collision rate (training episodes)",
+                "fraction of episodes",
+                |r| r.collision_rate,
+            ),
         ],
         3,
     )?;
@@ -488,7 +496,7 @@ fn figures(
     let joint_panel = |name: &str, e: &EvalReport| Panel {
         title: format!("{name}: joint angles, seed 0 ({} steps)", e.path0.len() - 1),
         x_desc: "env step".into(),
-        y_desc: "rad".into(),
+        y_desc: "joint angle (rad)".into(),
         series: (0..crate::model::JOINTS)
             .map(|j| crate::plot::Series {
                 label: format!("q{}", j + 1),
@@ -502,6 +510,7 @@ fn figures(
                 dots: Vec::new(),
             })
             .collect(),
+        y_clip: None,
     };
     let mut panels = vec![joint_panel("PSO", &pso[0].eval)];
     for (m, s) in results {

@@ -417,8 +417,13 @@ pub struct TrainConfig {
     pub updates_per_step: usize,
     /// Write a checkpoint every this many epochs (and always at the end).
     pub checkpoint_every: usize,
-    /// Evaluation episodes of `psac eval` (deterministic policy).
+    /// Evaluation episodes of `psac eval` (deterministic policy), and of the evaluations
+    /// during training.
     pub eval_episodes: usize,
+    /// Evaluate the deterministic policy every this many env steps during training (at the
+    /// end of the epoch that reaches each multiple, and at the end of the run; 0: never): eval
+    /// columns in the metrics and the best policy so far in `DIR/best.safetensors`.
+    pub eval_every: usize,
 }
 
 impl Default for TrainConfig {
@@ -429,6 +434,7 @@ impl Default for TrainConfig {
             updates_per_step: 4,
             checkpoint_every: 10,
             eval_episodes: 10,
+            eval_every: 0,
         }
     }
 }
@@ -526,7 +532,7 @@ impl Default for RunConfig {
     fn default() -> Self {
         RunConfig {
             seed: 0,
-            out_dir: PathBuf::from("runs/default"),
+            out_dir: PathBuf::from("runs/psac"),
             env_steps: 64_000,
             epoch_env_steps: 3_200,
         }

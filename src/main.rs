@@ -29,13 +29,16 @@ fn private_runtime_dir() {}
 
 fn main() {
     private_runtime_dir();
-    // RUST_LOG (e.g. RUST_LOG=info or psac=debug) turns on the log lines; warnings by default.
+    // RUST_LOG (e.g. RUST_LOG=info or psac=debug) chooses the log lines; by default warnings
+    // and the per-epoch progress lines of a batch job (target psac::progress).
     let _ = tracing_subscriber::fmt()
         .with_env_filter(
             tracing_subscriber::EnvFilter::try_from_default_env()
-                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn")),
+                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn,psac::progress=info")),
         )
         .with_writer(std::io::stderr)
+        // Colour codes only on a terminal: a batch job's log stays plain text.
+        .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
         .try_init();
     let cli = psac::cli::Cli::parse();
     if let Err(e) = psac::cli::run(cli) {

@@ -230,11 +230,18 @@ pub fn write_outputs(dir: &Path, config: &Config, report: &PsoReport) -> Result<
     crate::plot::joints_png(&dir.join("joints.png"), &title, &t, &q)?;
     let frames: Vec<[[f64; 3]; JOINTS + 1]> =
         (0..8).map(|k| pts[k * (pts.len() - 1) / 7]).collect();
+    let times: Vec<f64> = (0..8).map(|k| t[k * (pts.len() - 1) / 7]).collect();
+    let ee: Vec<[f64; 3]> = pts.iter().map(|p| p[JOINTS]).collect();
     crate::plot::motion_png(
         &dir.join("motion.png"),
         "PSO plan, scenario 0: the arm at 8 instants",
-        &frames,
-        &sc.wires,
+        &crate::plot::Motion {
+            frames: &frames,
+            times: &times,
+            time_desc: "t (s)",
+            ee: &ee,
+            wires: &sc.wires,
+        },
     )
 }
 

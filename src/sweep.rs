@@ -688,6 +688,21 @@ fn run_batch(
     }
     let mut trainer = open_run(&config, members, &devices.train, devices.pso, resume)?;
     let k = trials.len();
+    // Each member's varied keys, for the legends of `psac plot` on the batch directory.
+    let labels: Vec<String> = trials
+        .iter()
+        .map(|t| {
+            let mut l: Vec<String> = manifest
+                .keys
+                .iter()
+                .filter_map(|key| Some(format!("{key}={}", value_text(t.params.get(key)?))))
+                .collect();
+            l.push(format!("seed={}", t.seed));
+            l.join(", ")
+        })
+        .collect();
+    let p = dir.join(crate::train::metrics::MEMBER_LABELS);
+    write_atomic(&p, &serde_json::to_vec(&labels).expect("strings")).map_err(io(&p))?;
     log(&format!(
         "batch {}/{}: {k} member(s) (trials {}) on {}{}",
         b + 1,
@@ -725,7 +740,7 @@ fn run_batch(
         for r in &mut own {
             r.member = 0;
         }
-        let mut metrics = MetricsLog::open(&tdir, 0).map_err(io(&tdir))?;
+        let mut metrics = MetricsLog::open(&tdir, 0, 1).map_err(io(&tdir))?;
         for r in &own {
             metrics.append(r).map_err(io(&tdir))?;
         }
@@ -743,6 +758,12 @@ fn run_batch(
         };
         if status == Status::Done {
             trainer.member_checkpoint(m, &tdir)?;
+        }
+        // Its best policy (train.eval_every), as a one-learner run keeps it.
+        let best = trainer.best_policy_path(m);
+        if best.is_file() {
+            let to = tdir.join("best.safetensors");
+            std::fs::copy(&best, &to).map_err(io(&to))?;
         }
         // P-SAC's pre-fill report (the same D1 for every member).
         let psac_json = dir.join("psac.json");
@@ -795,9 +816,9 @@ pub fn sweep(
 }
 
 /// The CSV header for these keys.
-pub fn csv_header(keys: &[String]) -> String {
+pub fn csv_header(keys: &[String]) -> Vec<String> {
     let mut h = vec!["trial".to_string(), "seed".to_string()];
-    h.extend(keys.iter().map(|k| csv_cell(k)));
+    h.extend(keys.iter().cloned());
     h.extend(
         [
             "status",
@@ -812,26 +833,17 @@ pub fn csv_header(keys: &[String]) -> String {
         ]
         .map(String::from),
     );
-    h.join(",")
+    h
 }
 
-fn csv_cell(s: &str) -> String {
-    if s.contains([',', '"', '\n']) {
-        format!("\"{}\"", s.replace('"', "\"\""))
-    } else {
-        s.to_string()
-    }
-}
-
-/// One CSV line of `r` for these keys.
-pub fn csv_row(keys: &[String], r: &TrialResult) -> String {
+/// The CSV cells of `r` for these keys (empty for missing values).
+pub fn csv_row(keys: &[String], r: &TrialResult) -> Vec<String> {
     let opt = |x: Option<f64>| x.map_or(String::new(), |v| v.to_string());
     let mut c = vec![r.trial.to_string(), r.seed.to_string()];
-    c.extend(keys.iter().map(|k| {
-        r.params
-            .get(k)
-            .map_or(String::new(), |v| csv_cell(&value_text(v)))
-    }));
+    c.extend(
+        keys.iter()
+            .map(|k| r.params.get(k).map_or(String::new(), value_text)),
+    );
     c.extend([
         format!("{:?}", r.status).to_lowercase(),
         r.epochs.to_string(),
@@ -843,7 +855,17 @@ pub fn csv_row(keys: &[String], r: &TrialResult) -> String {
         r.batch.map_or(String::new(), |v| v.to_string()),
         r.batch_members.to_string(),
     ]);
-    c.join(",")
+    c
+}
+
+/// `sweep.csv`: the header and a row per trial, quoted by the `csv` crate.
+pub fn sweep_csv(keys: &[String], results: &[TrialResult]) -> Vec<u8> {
+    let mut w = csv::Writer::from_writer(Vec::new());
+    w.write_record(csv_header(keys)).expect("in memory");
+    for r in results {
+        w.write_record(csv_row(keys, r)).expect("in memory");
+    }
+    w.into_inner().expect("in memory")
 }
 
 /// `psac sweep collect`: `out/sweep.csv` and `out/sweep.png` from every trial's result
@@ -882,12 +904,8 @@ pub fn collect(out: &Path) -> Result<Vec<TrialResult>, TrainError> {
             batch_members: 0,
         }));
     }
-    let mut csv = csv_header(&manifest.keys) + "\n";
-    for r in &results {
-        csv += &(csv_row(&manifest.keys, r) + "\n");
-    }
     let p = out.join("sweep.csv");
-    write_atomic(&p, csv.as_bytes()).map_err(io(&p))?;
+    write_atomic(&p, &sweep_csv(&manifest.keys, &results)).map_err(io(&p))?;
     sweep_png(out, &manifest, &results).map_err(TrainError::Io)?;
     Ok(results)
 }
@@ -961,6 +979,7 @@ fn sweep_png(out: &Path, m: &Manifest, results: &[TrialResult]) -> Result<(), St
                     band: Vec::new(),
                     dots,
                 }],
+                y_clip: metric.contains("rate").then_some((0.0, 1.0)),
             });
         }
     }

@@ -46,12 +46,15 @@ fn sweep_cpu(file: impl AsRef<Path>, out: impl AsRef<Path>) -> String {
     ])
 }
 
-/// sweep.csv as (header, rows).
-fn csv(dir: &Path) -> (String, Vec<String>) {
-    let t = std::fs::read_to_string(dir.join("sweep.csv")).unwrap();
-    let mut lines = t.lines().map(str::to_string);
-    let header = lines.next().unwrap();
-    (header, lines.collect())
+/// sweep.csv as (header, rows), read back by the `csv` crate.
+fn csv(dir: &Path) -> (Vec<String>, Vec<Vec<String>>) {
+    let mut r = csv::Reader::from_path(dir.join("sweep.csv")).unwrap();
+    let header = r.headers().unwrap().iter().map(str::to_string).collect();
+    let rows = r
+        .records()
+        .map(|x| x.unwrap().iter().map(str::to_string).collect())
+        .collect();
+    (header, rows)
 }
 
 /// Checks every CSV row against its trial's own files: result.json and the metrics rows.
@@ -192,7 +195,10 @@ fn plan_run_collect_gives_the_batched_sweeps_rows() {
     // Nothing has run: collect lists four pending trials.
     run_ok(&["sweep", "collect", "--out", c]);
     let (_, rows) = csv(&cluster);
-    assert!(rows.iter().all(|r| r.contains(",pending,")), "{rows:?}");
+    assert!(
+        rows.iter().all(|r| r.iter().any(|c| c == "pending")),
+        "{rows:?}"
+    );
     // Each trial alone, as an array job would run it (in reverse order, to show order is free).
     for i in (0..4).rev() {
         let i = i.to_string();
@@ -285,7 +291,7 @@ fn a_non_finite_member_is_stopped_and_the_others_finish() {
         ));
     }
     let (_, rows) = csv(&out);
-    assert!(rows[1].contains(",nonfinite,"), "{}", rows[1]);
+    assert!(rows[1].iter().any(|c| c == "nonfinite"), "{:?}", rows[1]);
     let _ = std::fs::remove_dir_all(&dir);
 }
 
@@ -448,4 +454,54 @@ seeds = [0, 1]
     assert!(report(0)["dataset"].as_u64().unwrap() > 0);
     check_against_trials(&out, true);
     let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// sweep.csv goes through the `csv` crate: values with commas, quotes and newlines (a list
+/// of hidden sizes, a string) come back cell for cell.
+#[test]
+fn sweep_csv_cells_round_trip_through_a_csv_reader() {
+    use std::collections::BTreeMap;
+    let keys = vec!["sac.hidden".to_string(), "note \"x\"".to_string()];
+    let result = |trial: usize, hidden: Vec<i64>, note: &str| TrialResult {
+        trial,
+        seed: trial as u64,
+        params: BTreeMap::from([
+            (
+                "sac.hidden".to_string(),
+                toml::Value::Array(hidden.into_iter().map(toml::Value::Integer).collect()),
+            ),
+            ("note \"x\"".to_string(), toml::Value::String(note.into())),
+        ]),
+        status: Status::Done,
+        message: None,
+        epochs: 3,
+        env_steps: 960,
+        final_avg_ep_ret: Some(-12.345678901234567),
+        final_success_rate: None,
+        steps_to_90: Some(640),
+        wall_s: 1.5,
+        batch: Some(0),
+        batch_members: 2,
+    };
+    let results = vec![
+        result(0, vec![64, 64], "a, \"quoted\"\nline"),
+        result(1, vec![128], "plain"),
+    ];
+    let bytes = psac::sweep::sweep_csv(&keys, &results);
+    let mut r = csv::Reader::from_reader(&bytes[..]);
+    let header: Vec<String> = r.headers().unwrap().iter().map(str::to_string).collect();
+    assert_eq!(header, csv_header(&keys));
+    assert_eq!(header[3], "note \"x\"");
+    let rows: Vec<Vec<String>> = r
+        .records()
+        .map(|x| x.unwrap().iter().map(str::to_string).collect())
+        .collect();
+    assert_eq!(rows.len(), 2);
+    for (row, res) in rows.iter().zip(&results) {
+        assert_eq!(*row, csv_row(&keys, res));
+    }
+    assert_eq!(rows[0][2], "[64, 64]");
+    assert_eq!(rows[0][3], "a, \"quoted\"\nline");
+    assert_eq!(rows[0][7].parse::<f64>().unwrap(), -12.345678901234567);
+    assert_eq!(rows[0][8], "");
 }

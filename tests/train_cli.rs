@@ -99,9 +99,18 @@ fn train_writes_metrics_config_checkpoint_and_eval_and_plot_read_them() {
     let report: Value = serde_json::from_str(&text(&ev.stdout)).unwrap();
     assert_eq!(report["episodes"], 3);
     assert_eq!(report["per_episode"].as_array().unwrap().len(), 3);
-    for f in ["eval.json", "trajectory.csv", "joints.png", "motion.png"] {
+    for f in [
+        "eval.json",
+        "trajectory.csv",
+        "joints.png",
+        "joints.svg",
+        "motion.png",
+        "motion.svg",
+    ] {
         assert!(dir.join("eval").join(f).is_file(), "{f}");
     }
+    let svg = std::fs::read_to_string(dir.join("eval/motion.svg")).unwrap();
+    assert!(svg.starts_with("<svg") && svg.contains("x (cm)") && svg.contains("end-effector path"));
     let traj = std::fs::read_to_string(dir.join("eval/trajectory.csv")).unwrap();
     let steps0 = report["per_episode"][0]["steps"].as_u64().unwrap() as usize;
     assert_eq!(
@@ -113,6 +122,8 @@ fn train_writes_metrics_config_checkpoint_and_eval_and_plot_read_them() {
     let p = psac(&["plot", d], "");
     assert!(p.status.success(), "{}", text(&p.stderr));
     assert!(dir.join("learning_curves.png").is_file());
+    let svg = std::fs::read_to_string(dir.join("learning_curves.svg")).unwrap();
+    assert!(svg.contains("env steps") && svg.contains("fraction of episodes"));
     let _ = std::fs::remove_dir_all(&dir);
 }
 
@@ -367,5 +378,239 @@ fn sigint_checkpoints_the_epoch_and_the_run_resumes() {
         .map(|r| r["epoch"].as_u64().unwrap())
         .collect();
     assert_eq!(epochs, (1..=20).collect::<Vec<u64>>());
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// The algorithm comes from `--algo` when given, else from the config: its file or `--set`.
+#[test]
+fn the_algorithm_is_chosen_by_the_flag_the_config_file_or_set() {
+    let dir = tmp("algo");
+    std::fs::create_dir_all(&dir).unwrap();
+    let file = dir.join("psac.toml");
+    std::fs::write(&file, "[train]\nalgo = \"psac\"\n").unwrap();
+    let f = file.to_str().unwrap();
+    // A cheap P-SAC: one plan, few pre-training steps, one epoch.
+    let cheap = [
+        "--set",
+        "psac.plans=1",
+        "--set",
+        "psac.perturb_count=0",
+        "--set",
+        "psac.pretrain_steps=2",
+        "--set",
+        "psac.random_transitions=64",
+        "--set",
+        "pso.iterations=20",
+        "--set",
+        "pso.population=32",
+    ];
+    let cases: [(&str, &[&str], &str); 4] = [
+        ("flag", &["--algo", "psac"], "psac"),
+        ("file", &["--config", f], "psac"),
+        ("set", &["--set", "train.algo=psac"], "psac"),
+        ("flag-over-file", &["--config", f, "--algo", "dsac"], "dsac"),
+    ];
+    for (name, how, want) in cases {
+        let out = dir.join(name);
+        let mut a = train_args(out.to_str().unwrap(), "run.env_steps=320", how);
+        a.extend_from_slice(&cheap);
+        let o = psac(&a, "");
+        assert!(o.status.success(), "{name}: {}", text(&o.stderr));
+        let saved = std::fs::read_to_string(out.join("config.toml")).unwrap();
+        assert!(
+            saved.contains(&format!("algo = \"{want}\"")),
+            "{name}: config.toml has {}",
+            saved
+                .lines()
+                .find(|l| l.starts_with("algo"))
+                .unwrap_or("no algo")
+        );
+        let label = if want == "psac" {
+            "training P-SAC"
+        } else {
+            "training D-SAC"
+        };
+        assert!(
+            text(&o.stderr).contains(label),
+            "{name}: {}",
+            text(&o.stderr)
+        );
+        assert_eq!(out.join("psac.json").is_file(), want == "psac", "{name}");
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// Without a terminal (a batch job) every epoch is one plain log line on stderr, warm-up
+/// epochs say so, and RUST_LOG can silence them.
+#[test]
+fn without_a_terminal_each_epoch_is_one_progress_line() {
+    let dir = tmp("lines");
+    let d = dir.to_str().unwrap();
+    let o = psac(&train_args(d, "run.env_steps=1000", &[]), "");
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    let err = text(&o.stderr);
+    let lines: Vec<&str> = err
+        .lines()
+        .filter(|l| l.contains("psac::progress"))
+        .collect();
+    assert_eq!(lines.len(), 4, "{err}");
+    for (i, (l, steps)) in lines.iter().zip([320, 640, 960, 1008]).enumerate() {
+        assert!(l.contains(" INFO psac::progress: epoch"), "{l}");
+        assert!(!l.contains('\x1b'), "colour codes in a log file: {l:?}");
+        let epoch = format!("epoch {}", i + 1);
+        assert!(l.contains(&epoch), "{l}");
+        assert!(l.contains(&format!("env steps {steps}/1000")), "{l}");
+        for field in [
+            "success ",
+            "collision ",
+            "AvgEpRet ",
+            "steps/s",
+            "updates/s",
+            "ETA ",
+        ] {
+            assert!(l.contains(field), "{field} missing: {l}");
+        }
+        // Epoch 1 is all random actions (train.learning_starts = 320).
+        assert_eq!(l.contains("(warm-up: random actions)"), i == 0, "{l}");
+    }
+    let quiet = dir.join("quiet");
+    let mut c = Command::new(env!("CARGO_BIN_EXE_psac"));
+    c.args(train_args(
+        quiet.to_str().unwrap(),
+        "run.env_steps=640",
+        &[],
+    ))
+    .env("RUST_LOG", "error");
+    let o = c.output().unwrap();
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    assert!(
+        !text(&o.stderr).contains("psac::progress"),
+        "{}",
+        text(&o.stderr)
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// Without --out each run gets a fresh numbered directory; --seed and --env-steps set
+/// run.seed and run.env_steps.
+#[test]
+fn runs_without_out_get_fresh_numbered_directories() {
+    let dir = tmp("numbered");
+    let base = dir.join("runs/psac");
+    let set = format!("run.out_dir={}", base.display());
+    for n in 1..=2 {
+        let mut a = vec!["train", "--device", "cpu", "--set", &set];
+        a.extend_from_slice(SMALL);
+        a.extend_from_slice(&["--seed", "7", "--env-steps", "320"]);
+        let o = psac(&a, "");
+        assert!(o.status.success(), "{}", text(&o.stderr));
+        let run = dir.join(format!("runs/psac-{n}"));
+        assert!(
+            run.join("checkpoint.bin").is_file(),
+            "run {n} in {}",
+            run.display()
+        );
+        let saved = std::fs::read_to_string(run.join("config.toml")).unwrap();
+        assert!(saved.contains("seed = 7"), "{saved}");
+        assert!(saved.contains("env_steps = 320"), "{saved}");
+        assert!(
+            saved.contains(&format!("out_dir = \"{}\"", run.display())),
+            "{saved}"
+        );
+        assert_eq!(rows(&run).last().unwrap()["env_steps"], 320);
+    }
+    assert!(!dir.join("runs/psac").exists() && !dir.join("runs/psac-3").exists());
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// train.eval_every: eval columns in the metrics at each multiple and at the end, the best
+/// policy kept; metrics.csv reads back to exactly the JSON rows; the TensorBoard file's
+/// records pass their CRCs and hold every row's scalars.
+#[test]
+fn periodic_evaluation_keeps_the_best_policy_and_every_sink_holds_the_rows() {
+    let dir = tmp("evalevery");
+    let d = dir.to_str().unwrap();
+    let o = psac(
+        &train_args(
+            d,
+            "run.env_steps=1000",
+            &[
+                "--set",
+                "train.eval_every=640",
+                "--set",
+                "train.eval_episodes=3",
+            ],
+        ),
+        "",
+    );
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    let r = psac::train::metrics::read_rows(&dir).unwrap();
+    let evaluated: Vec<u64> = r
+        .iter()
+        .filter(|x| x.eval_success_rate.is_some())
+        .map(|x| x.epoch)
+        .collect();
+    // 640 is crossed in epoch 2; epoch 4 ends the run.
+    assert_eq!(evaluated, vec![2, 4]);
+    for x in &r {
+        assert_eq!(x.eval_return.is_some(), x.eval_success_rate.is_some());
+        if let Some(s) = x.eval_success_rate {
+            assert!((0.0..=1.0).contains(&s) && (s * 3.0).fract() == 0.0, "{s}");
+        }
+    }
+    let best = dir.join("best.safetensors");
+    assert!(best.is_file());
+    // The kept policy evaluates to the best evaluation of the run.
+    let ev = psac(
+        &[
+            "eval",
+            "--policy",
+            best.to_str().unwrap(),
+            "--episodes",
+            "3",
+            "--json",
+            "--set",
+            "env.num_envs=16",
+            "--set",
+            "sac.hidden=[32,32]",
+        ],
+        "",
+    );
+    assert!(ev.status.success(), "{}", text(&ev.stderr));
+    let rep: Value = serde_json::from_str(&text(&ev.stdout)).unwrap();
+    let top = r
+        .iter()
+        .filter_map(|x| Some((x.eval_success_rate?, x.eval_return?)))
+        .fold((f64::MIN, f64::MIN), |b, x| {
+            if x.0 > b.0 || (x.0 == b.0 && x.1 > b.1) {
+                x
+            } else {
+                b
+            }
+        });
+    assert_eq!(rep["success_rate"].as_f64().unwrap(), top.0);
+    assert!((rep["mean_return"].as_f64().unwrap() - top.1).abs() < 1e-9 * top.1.abs().max(1.0));
+    // CSV round trip: every cell as the JSON row has it.
+    assert_eq!(psac::train::metrics::read_csv(&dir).unwrap(), r);
+    // TensorBoard: a version record, then one record per row at step = env steps.
+    let tb = std::fs::read(psac::train::metrics::tb_file(&dir, 0, 1)).unwrap();
+    let events = psac::train::tensorboard::read(&tb).unwrap();
+    assert_eq!(events.len(), r.len() + 1);
+    assert_eq!(
+        events[0].file_version.as_deref(),
+        Some(psac::train::tensorboard::FILE_VERSION)
+    );
+    for (e, row) in events[1..].iter().zip(&r) {
+        assert_eq!(e.step as u64, row.env_steps);
+        assert_eq!(e.wall_time, row.wall_s);
+        assert_eq!(e.scalars, psac::train::metrics::tb_scalars(row));
+        let get = |t: &str| e.scalars.iter().find(|(k, _)| k == t).map(|(_, v)| *v);
+        assert_eq!(get("rollout/ep_rew_mean"), row.avg_ep_ret.map(|v| v as f32));
+        assert_eq!(
+            get("eval/success_rate"),
+            row.eval_success_rate.map(|v| v as f32)
+        );
+        assert_eq!(get("train/critic_loss"), row.q_loss.map(|v| v as f32));
+    }
     let _ = std::fs::remove_dir_all(&dir);
 }

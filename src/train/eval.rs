@@ -218,10 +218,17 @@ pub fn write_eval(
         .list
         .swap_remove(0)
         .wires;
+    let times: Vec<f64> = (0..8).map(|k| (k * (pts.len() - 1) / 7) as f64).collect();
+    let ee: Vec<[f64; 3]> = pts.iter().map(|p| p[JOINTS]).collect();
     crate::plot::motion_png(
         &out.join("motion.png"),
         &format!("{label}, episode 0: the arm at 8 instants"),
-        &frames,
-        &wires,
+        &crate::plot::Motion {
+            frames: &frames,
+            times: &times,
+            time_desc: "env step",
+            ee: &ee,
+            wires: &wires,
+        },
     )
 }

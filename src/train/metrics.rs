@@ -10,7 +10,7 @@ use std::io::Write;
 use std::path::{Path, PathBuf};
 
 /// One epoch of one member.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct EpochRow {
     /// Epoch number (1-based).
     pub epoch: u64,
@@ -46,6 +46,13 @@ pub struct EpochRow {
     pub env_steps_per_s: f64,
     /// Wall time of the run so far (s).
     pub wall_s: f64,
+    /// Success rate of the deterministic policy when evaluated after this epoch
+    /// (`train.eval_every`; null when not evaluated).
+    #[serde(default)]
+    pub eval_success_rate: Option<f64>,
+    /// Its mean return.
+    #[serde(default)]
+    pub eval_return: Option<f64>,
 }
 
 impl EpochRow {
@@ -78,35 +85,86 @@ impl EpochRow {
             updates_per_s: updates as f64 / wall.max(1e-9),
             env_steps_per_s: steps as f64 / wall.max(1e-9),
             wall_s: c.wall_s,
+            eval_success_rate: None,
+            eval_return: None,
         }
     }
 }
 
-/// The CSV columns, in order.
-pub const CSV_HEADER: &str = "epoch,member,env_steps,updates,episodes,success_rate,collision_rate,\
-out_of_range_rate,timeout_rate,avg_ep_ret,q_loss,pi_loss,alpha,entropy,updates_per_s,env_steps_per_s,wall_s";
+/// The CSV header: the row's field names, in order.
+pub fn csv_header() -> String {
+    let mut w = csv::Writer::from_writer(Vec::new());
+    w.serialize(EpochRow::default()).expect("plain data");
+    let text = String::from_utf8(w.into_inner().expect("in memory")).expect("ASCII");
+    text.lines().next().expect("a header line").to_string()
+}
 
-fn csv_line(r: &EpochRow) -> String {
-    let o = |x: Option<f64>| x.map(|v| v.to_string()).unwrap_or_default();
-    format!(
-        "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
-        r.epoch,
-        r.member,
-        r.env_steps,
-        r.updates,
-        r.episodes,
-        o(r.success_rate),
-        o(r.collision_rate),
-        o(r.out_of_range_rate),
-        o(r.timeout_rate),
-        o(r.avg_ep_ret),
-        o(r.q_loss),
-        o(r.pi_loss),
-        o(r.alpha),
-        o(r.entropy),
-        r.updates_per_s,
-        r.env_steps_per_s,
-        r.wall_s
+/// One CSV line (no newline): empty cells for missing values, floats in their shortest
+/// round-trip form.
+pub fn csv_line(r: &EpochRow) -> String {
+    let mut w = csv::WriterBuilder::new()
+        .has_headers(false)
+        .from_writer(Vec::new());
+    w.serialize(r).expect("plain data");
+    let text = String::from_utf8(w.into_inner().expect("in memory")).expect("ASCII");
+    text.trim_end().to_string()
+}
+
+/// Reads `DIR/metrics.csv` back (for tools and tests: the run itself reads the JSON lines).
+pub fn read_csv(dir: &Path) -> Result<Vec<EpochRow>, String> {
+    let path = dir.join("metrics.csv");
+    let mut r = csv::Reader::from_path(&path).map_err(|e| format!("{}: {e}", path.display()))?;
+    r.deserialize()
+        .map(|row| row.map_err(|e| format!("{}: {e}", path.display())))
+        .collect()
+}
+
+/// The TensorBoard scalars of a row, tagged as Stable-Baselines3 tags its own.
+pub fn tb_scalars(r: &EpochRow) -> Vec<(String, f32)> {
+    let all = [
+        ("rollout/ep_rew_mean", r.avg_ep_ret),
+        ("rollout/success_rate", r.success_rate),
+        ("rollout/collision_rate", r.collision_rate),
+        ("rollout/out_of_range_rate", r.out_of_range_rate),
+        ("rollout/timeout_rate", r.timeout_rate),
+        ("rollout/episodes", Some(r.episodes as f64)),
+        ("train/critic_loss", r.q_loss),
+        ("train/actor_loss", r.pi_loss),
+        ("train/ent_coef", r.alpha),
+        ("train/entropy", r.entropy),
+        ("train/n_updates", Some(r.updates as f64)),
+        ("eval/success_rate", r.eval_success_rate),
+        ("eval/mean_reward", r.eval_return),
+        ("time/fps", Some(r.env_steps_per_s)),
+        ("time/updates_per_s", Some(r.updates_per_s)),
+    ];
+    all.into_iter()
+        .filter_map(|(t, v)| v.map(|v| (t.to_string(), v as f32)))
+        .collect()
+}
+
+/// The TensorBoard event file of member `m` of `members`: `DIR/tb/` for one learner,
+/// `DIR/tb/member-M/` for each of several (one run each in TensorBoard's list).
+pub fn tb_file(dir: &Path, m: usize, members: usize) -> PathBuf {
+    let tb = dir.join("tb");
+    let d = if members > 1 {
+        tb.join(format!("member-{m}"))
+    } else {
+        tb
+    };
+    d.join(super::tensorboard::FILE_NAME)
+}
+
+/// A row's TensorBoard record (step = env steps, wall time = the run's wall seconds).
+fn tb_record(r: &EpochRow) -> Vec<u8> {
+    super::tensorboard::record(
+        &super::tensorboard::Event {
+            wall_time: r.wall_s,
+            step: r.env_steps as i64,
+            file_version: None,
+            scalars: tb_scalars(r),
+        }
+        .encode(),
     )
 }
 
@@ -123,42 +181,61 @@ pub fn read_rows(dir: &Path) -> Result<Vec<EpochRow>, String> {
         .collect()
 }
 
-/// The two metrics files of a run, appended per epoch.
+/// The metrics files of a run, appended per epoch: `metrics.csv`, `metrics.jsonl` and the
+/// TensorBoard event files under `tb/`.
 pub struct MetricsLog {
     csv: PathBuf,
     jsonl: PathBuf,
+    dir: PathBuf,
+    members: usize,
 }
 
 impl MetricsLog {
-    /// Opens the files for a run that has finished `epochs` epochs: rows of later epochs (written
-    /// after the last checkpoint by a run that was then killed) are dropped, so a resumed run
-    /// continues with no gap and no duplicate.
-    pub fn open(dir: &Path, epochs: u64) -> std::io::Result<MetricsLog> {
+    /// Opens the files of a run of `members` learners that has finished `epochs` epochs: rows
+    /// of later epochs (written after the last checkpoint by a run that was then killed) are
+    /// dropped, so a resumed run continues with no gap and no duplicate; the event files are
+    /// written anew from the rows kept.
+    pub fn open(dir: &Path, epochs: u64, members: usize) -> std::io::Result<MetricsLog> {
         let log = MetricsLog {
             csv: dir.join("metrics.csv"),
             jsonl: dir.join("metrics.jsonl"),
+            dir: dir.to_path_buf(),
+            members: members.max(1),
         };
-        let kept: Vec<EpochRow> = if epochs == 0 {
-            Vec::new()
-        } else {
-            read_rows(dir)
-                .map_err(std::io::Error::other)?
-                .into_iter()
-                .filter(|r| r.epoch <= epochs)
-                .collect()
-        };
-        let mut csv = format!("{CSV_HEADER}\n");
+        let kept = log.kept(epochs)?;
+        let mut csv = csv_header() + "\n";
         let mut jsonl = String::new();
+        let mut tb = vec![super::tensorboard::header(); log.members];
         for r in &kept {
             csv += &(csv_line(r) + "\n");
             jsonl += &(serde_json::to_string(r).expect("plain data") + "\n");
+            if let Some(t) = tb.get_mut(r.member) {
+                t.extend(tb_record(r));
+            }
         }
         write_atomic(&log.csv, csv.as_bytes())?;
         write_atomic(&log.jsonl, jsonl.as_bytes())?;
+        for (m, bytes) in tb.iter().enumerate() {
+            let path = tb_file(dir, m, log.members);
+            std::fs::create_dir_all(path.parent().expect("in tb/"))?;
+            write_atomic(&path, bytes)?;
+        }
         Ok(log)
     }
 
-    /// Appends one row to both files.
+    /// The rows of the first `epochs` epochs already written.
+    fn kept(&self, epochs: u64) -> std::io::Result<Vec<EpochRow>> {
+        if epochs == 0 {
+            return Ok(Vec::new());
+        }
+        Ok(read_rows(&self.dir)
+            .map_err(std::io::Error::other)?
+            .into_iter()
+            .filter(|r| r.epoch <= epochs)
+            .collect())
+    }
+
+    /// Appends one row to every file.
     pub fn append(&mut self, r: &EpochRow) -> std::io::Result<()> {
         for (path, line) in [
             (&self.csv, csv_line(r)),
@@ -167,6 +244,9 @@ impl MetricsLog {
             let mut f = std::fs::OpenOptions::new().append(true).open(path)?;
             writeln!(f, "{line}")?;
             f.sync_data()?;
+        }
+        if r.member < self.members {
+            super::tensorboard::append(&tb_file(&self.dir, r.member, self.members), &tb_record(r))?;
         }
         Ok(())
     }
@@ -240,7 +320,14 @@ impl StatsAccum {
     }
 }
 
-/// `psac plot DIR`: the learning curves of `DIR/metrics.jsonl` as `DIR/learning_curves.png`.
+/// A batched run's member labels (a JSON list of strings, one per member: a sweep writes
+/// each member's varied keys), used by `psac plot` for the legends.
+pub const MEMBER_LABELS: &str = "members.json";
+
+/// `psac plot DIR`: the learning curves of `DIR/metrics.jsonl` as `DIR/learning_curves.png`
+/// (and `.svg`). One learner: every statistic. Several (a batched sweep): one curve per member
+/// in each of AverageEpRet, success rate, Q loss and α, labelled by `DIR/members.json` when
+/// present.
 pub fn plot_run(dir: &Path) -> Result<PathBuf, String> {
     use crate::plot::{panels_png, Panel, Series};
     let rows = read_rows(dir)?;
@@ -248,56 +335,81 @@ pub fn plot_run(dir: &Path) -> Result<PathBuf, String> {
         return Err(format!("{}: no epochs in metrics.jsonl yet", dir.display()));
     }
     let members = rows.iter().map(|r| r.member).max().unwrap_or(0) + 1;
-    let series = |label: &str, m: usize, f: fn(&EpochRow) -> Option<f64>| Series {
-        label: if members > 1 {
-            format!("{label} (member {m})")
-        } else {
-            label.to_string()
-        },
+    let labels: Vec<String> = std::fs::read(dir.join(MEMBER_LABELS))
+        .ok()
+        .and_then(|b| serde_json::from_slice(&b).ok())
+        .filter(|l: &Vec<String>| l.len() == members)
+        .unwrap_or_else(|| (0..members).map(|m| format!("member {m}")).collect());
+    let series = |label: String, m: usize, f: fn(&EpochRow) -> Option<f64>| Series {
+        label,
         points: rows
             .iter()
             .filter(|r| r.member == m)
             .filter_map(|r| f(r).map(|y| (r.env_steps as f64, y)))
             .collect(),
-        band: Vec::new(),
-        dots: Vec::new(),
+        ..Default::default()
     };
-    let panel = |title: &str, y: &str, curves: &[Column]| Panel {
+    let rate = Some((0.0, 1.0));
+    let panel = |title: &str, y: &str, y_clip, curves: &[Column]| Panel {
         title: title.into(),
         x_desc: "env steps".into(),
         y_desc: y.into(),
         series: (0..members)
             .flat_map(|m| curves.iter().map(move |(l, f)| (m, *l, *f)))
-            .map(|(m, l, f)| series(l, m, f))
+            .map(|(m, l, f)| {
+                let label = if members > 1 {
+                    labels[m].clone()
+                } else {
+                    l.to_string()
+                };
+                series(label, m, f)
+            })
             .collect(),
+        y_clip,
     };
-    let panels = [
-        panel(
-            "AverageEpRet",
-            "mean episode return",
-            &[("AverageEpRet", |r| r.avg_ep_ret)],
-        ),
-        panel(
-            "How episodes end",
-            "fraction of episodes",
-            &[
-                ("success", |r| r.success_rate),
-                ("collision", |r| r.collision_rate),
-                ("out of range", |r| r.out_of_range_rate),
-                ("time-out", |r| r.timeout_rate),
-            ],
-        ),
-        panel(
-            "Losses",
-            "loss",
-            &[("Q loss", |r| r.q_loss), ("π loss", |r| r.pi_loss)],
-        ),
-        panel(
-            "Temperature and entropy",
-            "value",
-            &[("α", |r| r.alpha), ("entropy", |r| r.entropy)],
-        ),
-    ];
+    let ret: Column = ("AverageEpRet", |r| r.avg_ep_ret);
+    let success: Column = ("success", |r| r.success_rate);
+    let q: Column = ("Q loss", |r| r.q_loss);
+    let alpha: Column = ("α", |r| r.alpha);
+    let panels = if members > 1 {
+        vec![
+            panel("AverageEpRet", "mean episode return", None, &[ret]),
+            panel("Success rate", "fraction of episodes", rate, &[success]),
+            panel("Critic loss", "Q loss (MSE)", None, &[q]),
+            panel("Temperature α", "α", None, &[alpha]),
+        ]
+    } else {
+        let mut p = vec![
+            panel("AverageEpRet", "mean episode return", None, &[ret]),
+            panel(
+                "How episodes end",
+                "fraction of episodes",
+                rate,
+                &[
+                    success,
+                    ("collision", |r| r.collision_rate),
+                    ("out of range", |r| r.out_of_range_rate),
+                    ("time-out", |r| r.timeout_rate),
+                ],
+            ),
+            panel("Losses", "loss", None, &[q, ("π loss", |r| r.pi_loss)]),
+            panel(
+                "Temperature and entropy",
+                "α, entropy (nats)",
+                None,
+                &[alpha, ("entropy", |r| r.entropy)],
+            ),
+        ];
+        if rows.iter().any(|r| r.eval_success_rate.is_some()) {
+            p.push(panel(
+                "Evaluation (deterministic policy)",
+                "success rate",
+                rate,
+                &[("eval success", |r| r.eval_success_rate)],
+            ));
+        }
+        p
+    };
     let out = dir.join("learning_curves.png");
     panels_png(
         &out,

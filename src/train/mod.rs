@@ -13,6 +13,7 @@ pub mod eval;
 pub mod metrics;
 pub mod policy;
 pub mod tensor_env;
+pub mod tensorboard;
 
 use crate::config::Config;
 use crate::env::{cpu::CpuEnv, EnvSetup, OBS};
@@ -214,6 +215,13 @@ pub struct Trainer<'e> {
     pub stopped: Vec<Option<Stopped>>,
     device: Device,
     log: MetricsLog,
+    /// Per member: the best evaluation so far (success rate, mean return), if any.
+    best: Vec<Option<(f64, f64)>>,
+}
+
+/// Whether evaluation `x` (success rate, mean return) beats `best`.
+fn better(x: (f64, f64), best: Option<(f64, f64)>) -> bool {
+    best.is_none_or(|b| x.0 > b.0 || (x.0 == b.0 && x.1 > b.1))
 }
 
 /// Builds the environment for `backend`.
@@ -328,7 +336,17 @@ impl<'e> Trainer<'e> {
             }
         }
         let log =
-            MetricsLog::open(&dir, counters.epoch).map_err(|e| TrainError::Io(e.to_string()))?;
+            MetricsLog::open(&dir, counters.epoch, k).map_err(|e| TrainError::Io(e.to_string()))?;
+        // The best evaluation so far comes back from the rows kept (a resumed run).
+        let rows = metrics::read_rows(&dir).map_err(TrainError::Io)?;
+        let best = (0..k)
+            .map(|m| {
+                rows.iter()
+                    .filter(|r| r.member == m)
+                    .filter_map(|r| Some((r.eval_success_rate?, r.eval_return?)))
+                    .fold(None, |b, x| if better(x, b) { Some(x) } else { b })
+            })
+            .collect();
         Ok(Trainer {
             config,
             dir,
@@ -339,6 +357,7 @@ impl<'e> Trainer<'e> {
             stopped,
             device,
             log,
+            best,
         })
     }
 
@@ -371,6 +390,38 @@ impl<'e> Trainer<'e> {
             counters: self.counters,
             last,
         })
+    }
+
+    /// Where member `m`'s best policy is kept: `DIR/best.safetensors` (one learner) or
+    /// `DIR/best-member-M.safetensors`.
+    pub fn best_policy_path(&self, m: usize) -> PathBuf {
+        if self.sac.k == 1 {
+            self.dir.join("best.safetensors")
+        } else {
+            self.dir.join(format!("best-member-{m}.safetensors"))
+        }
+    }
+
+    /// `train.eval_every`: evaluates each row's member (deterministic policy,
+    /// `train.eval_episodes` episodes on the CPU twin), fills the row's eval columns and keeps
+    /// a member's policy in [`Trainer::best_policy_path`] when it beats its best so far (higher
+    /// success rate, then higher mean return). Uses no training randomness.
+    fn evaluate_rows(&mut self, rows: &mut [EpochRow]) -> Result<(), TrainError> {
+        let episodes = self.config.train.eval_episodes;
+        for r in rows {
+            let m = r.member;
+            let one = self.sac.select(m);
+            let report = eval::evaluate(&self.config, &one, episodes)?;
+            let score = (report.success_rate, report.mean_return);
+            r.eval_success_rate = Some(score.0);
+            r.eval_return = Some(score.1);
+            if better(score, self.best[m]) {
+                self.best[m] = Some(score);
+                let path = self.best_policy_path(m);
+                policy::export(&one, &path).map_err(TrainError::Io)?;
+            }
+        }
+        Ok(())
     }
 
     /// Writes `DIR/checkpoint.bin`.
@@ -547,7 +598,7 @@ impl<'e> Trainer<'e> {
         }
         let steps = self.counters.env_steps - steps0;
         let updates = self.counters.updates - updates0;
-        let rows: Vec<EpochRow> = (0..k)
+        let mut rows: Vec<EpochRow> = (0..k)
             .filter(|&m| self.stopped[m].is_none())
             .map(|m| {
                 EpochRow::new(
@@ -562,6 +613,11 @@ impl<'e> Trainer<'e> {
             })
             .collect();
         self.counters.episodes += episodes.iter().map(|e| e.episodes).sum::<u64>();
+        let every = c.train.eval_every as u64;
+        let end = self.counters.env_steps >= c.run.env_steps as u64;
+        if every > 0 && (end || self.counters.env_steps / every > steps0 / every) {
+            self.evaluate_rows(&mut rows)?;
+        }
         for r in &rows {
             self.log
                 .append(r)

@@ -345,14 +345,23 @@ pub fn open_device(device: Device, adapter: Option<&str>) -> Result<GpuContext, 
         (_, Some(a)) => AdapterChoice::parse(a),
         _ => AdapterChoice::from_env(),
     };
-    let ctx = GpuContext::new(&choice).map_err(|e| CliError::Failed(e.into()))?;
+    let ctx = GpuContext::new(&choice).map_err(device_error)?;
     eprintln!("adapter: {}", ctx.summary);
     Ok(ctx)
 }
 
+/// An adapter the user named that matches none is their input to fix (exit 2); no adapter
+/// at all, or one that refuses the device, is a failure of the machine (exit 1).
+fn device_error(e: crate::gpu::DeviceError) -> CliError {
+    match e {
+        e @ crate::gpu::DeviceError::NoMatch { .. } => CliError::Invalid(e.to_string()),
+        e => CliError::Failed(e.into()),
+    }
+}
+
 /// `--device auto`: a real GPU (or the adapter named by --adapter / PSAC_ADAPTER), else `None`
 /// for the CPU path.
-pub fn auto_device(adapter: Option<&str>) -> Option<GpuContext> {
+pub fn auto_device(adapter: Option<&str>) -> Result<Option<GpuContext>, CliError> {
     let named = adapter
         .map(str::to_string)
         .or_else(|| std::env::var("PSAC_ADAPTER").ok());
@@ -363,7 +372,7 @@ pub fn auto_device(adapter: Option<&str>) -> Option<GpuContext> {
     match GpuContext::new(&choice) {
         Ok(ctx) => {
             eprintln!("adapter: {}", ctx.summary);
-            Some(ctx)
+            Ok(Some(ctx))
         }
         // Nothing was asked for: say what was found, not which setting failed.
         Err(crate::gpu::DeviceError::NoMatch { available, .. }) if !asked => {
@@ -371,11 +380,14 @@ pub fn auto_device(adapter: Option<&str>) -> Option<GpuContext> {
                 "no real GPU (adapters: {}); using the CPU path (--device software runs the GPU path on the software adapter)",
                 available.join("; ")
             );
-            None
+            Ok(None)
         }
+        // An adapter was named (--adapter, PSAC_ADAPTER) and none matches: refuse, rather
+        // than quietly train somewhere else.
+        Err(e @ crate::gpu::DeviceError::NoMatch { .. }) => Err(device_error(e)),
         Err(e) => {
             eprintln!("no real GPU ({e}); using the CPU path");
-            None
+            Ok(None)
         }
     }
 }
@@ -385,7 +397,7 @@ fn pso_backend(device: Device, adapter: Option<&str>) -> Result<crate::planner::
     use crate::planner::Backend;
     Ok(match device {
         Device::Cpu => Backend::Cpu,
-        Device::Auto => auto_device(adapter).map_or(Backend::Cpu, Backend::Gpu),
+        Device::Auto => auto_device(adapter)?.map_or(Backend::Cpu, Backend::Gpu),
         Device::Gpu | Device::Software => Backend::Gpu(open_device(device, adapter)?),
     })
 }
@@ -900,6 +912,11 @@ fn rollout(
 ) -> Result<(), CliError> {
     use crate::env::{cpu::CpuEnv, EnvSetup, VecEnv};
     use crate::planner::Backend;
+    if steps == Some(0) {
+        return Err(CliError::Invalid(
+            "--steps = 0: a rollout needs at least 1 vector step".into(),
+        ));
+    }
     let mut args = config.clone();
     if let Some(n) = envs {
         args.set.push(format!("env.num_envs={n}"));
@@ -957,6 +974,10 @@ impl From<crate::train::TrainError> for CliError {
     fn from(e: crate::train::TrainError) -> Self {
         match e {
             crate::train::TrainError::Invalid(m) => CliError::Invalid(m),
+            // A checkpoint that fails its checks is the user's file to fix or replace.
+            crate::train::TrainError::Checkpoint(
+                c @ crate::train::checkpoint::CheckpointError::Invalid { .. },
+            ) => CliError::Invalid(c.to_string()),
             e @ crate::train::TrainError::Interrupted { .. } => {
                 CliError::Interrupted(e.to_string())
             }
@@ -974,6 +995,21 @@ fn train_config(
 ) -> Result<Config, CliError> {
     let mut args = config.clone();
     if let Some(dir) = resume {
+        // The config the last checkpoint was written under (an extended budget included).
+        let ckpt = dir.join("checkpoint.bin");
+        if ckpt.is_file() {
+            let text = crate::train::checkpoint::saved_config(&ckpt)
+                .map_err(|e| CliError::Invalid(e.to_string()))?;
+            if !text.is_empty() {
+                args.set.push(format!(
+                    "run.out_dir={}",
+                    toml::Value::String(dir.display().to_string())
+                ));
+                let c = Config::from_toml_str(&text, &ckpt.display().to_string(), &args.set)?;
+                c.validate()?;
+                return Ok(c);
+            }
+        }
         let saved = dir.join("config.toml");
         if !saved.is_file() {
             return Err(CliError::Invalid(format!(
@@ -1022,7 +1058,25 @@ fn train(
     if out.is_none() && resume.is_none() {
         config.run.out_dir = numbered_dir(&config.run.out_dir)?;
     }
+    // The directory is ours before anything is planned or written (P-SAC's PSO included).
+    let _lock = crate::train::lock::acquire(&config.run.out_dir)?;
+    if resume.is_none() && config.run.out_dir.join("checkpoint.bin").exists() {
+        return Err(CliError::Invalid(format!(
+            "{} already holds a run (checkpoint.bin); continue it with `psac train --resume {}` \
+             or choose another --out",
+            config.run.out_dir.display(),
+            config.run.out_dir.display()
+        )));
+    }
     let algo = config.train.algo;
+    let (budget, n) = (config.run.env_steps, config.env.num_envs);
+    if !budget.is_multiple_of(n) {
+        eprintln!(
+            "run.env_steps = {budget} is not a multiple of env.num_envs = {n}: the run steps all \
+             instances together and trains {} env steps",
+            budget.div_ceil(n) * n
+        );
+    }
     // One device for PSO, the env kernels and burn (or none: the CPU path).
     let devices = pso_backend(device, adapter)?;
     let backend = match &devices {

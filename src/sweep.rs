@@ -587,9 +587,13 @@ fn read_result(out: &Path, t: &Trial) -> Result<Option<TrialResult>, TrainError>
         return Ok(None);
     }
     let text = std::fs::read_to_string(&p).map_err(io(&p))?;
-    serde_json::from_str(&text)
-        .map(Some)
-        .map_err(|e| TrainError::Io(format!("{}: {e}", p.display())))
+    serde_json::from_str(&text).map(Some).map_err(|e| {
+        TrainError::Invalid(format!(
+            "{}: not a trial result ({e}); delete it to run trial {} again",
+            p.display(),
+            t.index
+        ))
+    })
 }
 
 /// Where runs execute: the learner's backend and the swarm's (P-SAC's plans).
@@ -620,6 +624,8 @@ pub fn run_trial(
             n.saturating_sub(1)
         ))
     })?;
+    // The trial is ours (a batch or another `sweep run` may hold it) before it is looked at.
+    let _lock = crate::train::lock::acquire(&out.join(&t.dir))?;
     if let Some(r) = read_result(out, t)? {
         log(&format!("trial {index}: already finished ({:?})", r.status));
         return Ok(r);
@@ -669,24 +675,60 @@ fn run_batch(
     devices: &Devices,
     log: Log,
 ) -> Result<(), TrainError> {
-    let trials: Vec<&Trial> = manifest.batches[b]
+    let all: Vec<&Trial> = manifest.batches[b]
         .iter()
         .map(|&i| &manifest.trials[i])
         .collect();
+    // Every trial of the batch is ours for the whole batch: no `sweep run --trial` of the
+    // same trial can run beside it.
+    let _locks = all
+        .iter()
+        .map(|t| crate::train::lock::acquire(&out.join(&t.dir)))
+        .collect::<Result<Vec<_>, _>>()?;
+    let dir = batch_dir(out, b);
+    let resume = dir.join("checkpoint.bin").is_file();
+    // A resumed batch keeps its members; a fresh one trains only the trials not yet finished
+    // (some may have been run alone with `psac sweep run --trial`).
+    let members_file = dir.join(BATCH_TRIALS);
+    let trials: Vec<&Trial> = if resume && members_file.is_file() {
+        let text = std::fs::read_to_string(&members_file).map_err(io(&members_file))?;
+        let ids: Vec<usize> = serde_json::from_str(&text)
+            .map_err(|e| TrainError::Io(format!("{}: {e}", members_file.display())))?;
+        ids.iter()
+            .map(|&i| {
+                manifest.trials.get(i).ok_or_else(|| {
+                    TrainError::Io(format!("{}: no trial {i}", members_file.display()))
+                })
+            })
+            .collect::<Result<_, _>>()?
+    } else {
+        let mut open = Vec::new();
+        for t in &all {
+            if read_result(out, t)?.is_none() {
+                open.push(*t);
+            }
+        }
+        open
+    };
+    if trials.is_empty() {
+        log(&format!("batch {}: every trial already finished", b + 1));
+        return Ok(());
+    }
     let configs: Vec<Config> = trials
         .iter()
         .map(|t| planned_config(out, t))
         .collect::<Result<_, _>>()?;
-    let dir = batch_dir(out, b);
     let mut config = configs[0].clone();
     config.run.out_dir = dir.clone();
     let members = configs.iter().map(member).collect();
-    let resume = dir.join("checkpoint.bin").is_file();
     if !resume && dir.exists() {
         // A batch interrupted before its first checkpoint starts over.
         std::fs::remove_dir_all(&dir).map_err(io(&dir))?;
     }
     let mut trainer = open_run(&config, members, &devices.train, devices.pso, resume)?;
+    let ids: Vec<usize> = trials.iter().map(|t| t.index).collect();
+    write_atomic(&members_file, &serde_json::to_vec(&ids).expect("numbers"))
+        .map_err(io(&members_file))?;
     let k = trials.len();
     // Each member's varied keys, for the legends of `psac plot` on the batch directory.
     let labels: Vec<String> = trials
@@ -707,8 +749,7 @@ fn run_batch(
         "batch {}/{}: {k} member(s) (trials {}) on {}{}",
         b + 1,
         manifest.batches.len(),
-        manifest.batches[b]
-            .iter()
+        ids.iter()
             .map(usize::to_string)
             .collect::<Vec<_>>()
             .join(","),
@@ -736,6 +777,14 @@ fn run_batch(
     let rows = read_rows(&dir).map_err(TrainError::Io)?;
     for (m, t) in trials.iter().enumerate() {
         let tdir = out.join(&t.dir);
+        if read_result(out, t)?.is_some() {
+            // Finished alone while this batch was stopped: its own files are kept as they are.
+            log(&format!(
+                "trial {}: already finished on its own; its files are kept",
+                t.index
+            ));
+            continue;
+        }
         let mut own: Vec<EpochRow> = rows.iter().filter(|r| r.member == m).cloned().collect();
         for r in &mut own {
             r.member = 0;
@@ -788,6 +837,7 @@ pub fn sweep(
     devices: &Devices,
     log: Log,
 ) -> Result<Vec<TrialResult>, TrainError> {
+    let _lock = crate::train::lock::acquire(out)?;
     let manifest = plan(file_path, out)?;
     log(&format!(
         "sweep: {} trial(s) in {} batched run(s) -> {}",
@@ -814,6 +864,9 @@ pub fn sweep(
     }
     collect(out)
 }
+
+/// A batch directory's member trials (a JSON list of trial indices).
+const BATCH_TRIALS: &str = "trials.json";
 
 /// The CSV header for these keys.
 pub fn csv_header(keys: &[String]) -> Vec<String> {

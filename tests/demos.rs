@@ -529,8 +529,14 @@ fn a_p_sac_checkpoint_keeps_d1_and_its_return_to_go() {
         &d,
     );
     let mut replay = Replay::new(1, 1, &d);
-    psac::train::checkpoint::load(&dir.join("checkpoint.bin"), &mut sac, Some(&mut replay), &d)
-        .unwrap();
+    psac::train::checkpoint::load(
+        &dir.join("checkpoint.bin"),
+        &mut sac,
+        Some(&mut replay),
+        None,
+        &d,
+    )
+    .unwrap();
     let p = replay.protected;
     let report: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(dir.join("psac.json")).unwrap()).unwrap();

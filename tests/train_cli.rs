@@ -130,7 +130,6 @@ fn train_writes_metrics_config_checkpoint_and_eval_and_plot_read_them() {
 #[test]
 fn a_run_killed_mid_way_resumes_exactly() {
     let budget = "run.env_steps=6400"; // 20 epochs of 320
-                                       // The uninterrupted run.
     let a = tmp("resume-a");
     // Networks large enough that the run lasts a few seconds (it must be killed mid-way).
     let slow = [
@@ -138,55 +137,77 @@ fn a_run_killed_mid_way_resumes_exactly() {
         "sac.hidden=[128,128]",
         "--set",
         "sac.batch_size=256",
+        "--set",
+        "train.updates_per_step=4",
     ];
+    // The uninterrupted run.
     let out = psac(&train_args(a.to_str().unwrap(), budget, &slow), "");
     assert!(out.status.success(), "{}", text(&out.stderr));
     let want: Vec<Value> = rows(&a).into_iter().map(strip).collect();
     assert_eq!(want.len(), 20);
 
-    // The same run, SIGKILLed once a few checkpoints exist (mid-epoch, at a random instant),
-    // then resumed.
+    // The same run SIGKILLed four times, each at a random instant once it has written a few
+    // more rows (mid-epoch, mid-checkpoint or between), and resumed after each kill.
     let b = tmp("resume-b");
     let bs = b.to_str().unwrap();
-    let mut child = Command::new(env!("CARGO_BIN_EXE_psac"))
-        .args(train_args(bs, budget, &slow))
-        .current_dir(env!("CARGO_MANIFEST_DIR"))
-        .stdout(Stdio::null())
-        .stderr(Stdio::null())
-        .spawn()
-        .unwrap();
-    let t0 = Instant::now();
-    loop {
-        let n = std::fs::read_to_string(b.join("metrics.jsonl")).map_or(0, |s| s.lines().count());
-        if n >= 3 {
-            break;
+    let mut rng = common::seeded("resume-kills");
+    let mut args: Vec<&str> = train_args(bs, budget, &slow);
+    let resume_args = ["train", "--resume", bs];
+    for (kill, after_rows) in [3usize, 7, 11, 15].into_iter().enumerate() {
+        let mut child = Command::new(env!("CARGO_BIN_EXE_psac"))
+            .args(&args)
+            .current_dir(env!("CARGO_MANIFEST_DIR"))
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap();
+        let t0 = Instant::now();
+        loop {
+            let n =
+                std::fs::read_to_string(b.join("metrics.jsonl")).map_or(0, |s| s.lines().count());
+            if n >= after_rows {
+                break;
+            }
+            assert!(
+                t0.elapsed() < Duration::from_secs(300),
+                "the run made no progress"
+            );
+            assert!(
+                child.try_wait().unwrap().is_none(),
+                "the run finished before kill {kill} ({n} rows)"
+            );
+            std::thread::sleep(Duration::from_millis(10));
         }
-        assert!(
-            t0.elapsed() < Duration::from_secs(300),
-            "the run made no progress"
-        );
-        assert!(
-            child.try_wait().unwrap().is_none(),
-            "the run finished before it could be killed"
-        );
-        std::thread::sleep(Duration::from_millis(20));
+        // A random moment within the next epoch.
+        let wait = rand::Rng::random_range(&mut rng, 0..150);
+        std::thread::sleep(Duration::from_millis(wait));
+        child.kill().unwrap(); // SIGKILL
+        child.wait().unwrap();
+        assert!(rows(&b).len() < 20, "kill {kill} came after the end");
+        args = resume_args.to_vec();
     }
-    child.kill().unwrap(); // SIGKILL
-    child.wait().unwrap();
-    let killed_at = rows(&b).len();
-    assert!(killed_at < 20, "killed after {killed_at} epochs");
-
-    let out = psac(&["train", "--resume", bs], "");
+    let out = psac(&resume_args, "");
     assert!(out.status.success(), "{}", text(&out.stderr));
     let got: Vec<Value> = rows(&b).into_iter().map(strip).collect();
-    // No gap, no duplicate, and the same numbers as the run that was never stopped.
+    // No gap, no duplicate, and every cell (but the timing ones) exactly as in the run that
+    // was never stopped: serde_json reads each float back bit for bit.
     let epochs: Vec<u64> = got.iter().map(|r| r["epoch"].as_u64().unwrap()).collect();
     assert_eq!(epochs, (1..=20).collect::<Vec<u64>>());
-    assert_eq!(got, want);
-    let csv = std::fs::read_to_string(b.join("metrics.csv")).unwrap();
-    assert_eq!(csv.lines().count(), 21);
+    for (g, w) in got.iter().zip(&want) {
+        for (k, v) in w.as_object().unwrap() {
+            match (v.as_f64(), g[k].as_f64()) {
+                (Some(x), Some(y)) => assert_eq!(x.to_bits(), y.to_bits(), "{k}: {x} vs {y}"),
+                _ => assert_eq!(&g[k], v, "{k}"),
+            }
+        }
+    }
+    // metrics.csv holds the same rows, cell for cell.
+    let csv = psac::train::metrics::read_csv(&b).unwrap();
+    let json = psac::train::metrics::read_rows(&b).unwrap();
+    assert_eq!(csv, json);
+    assert_eq!(csv.len(), 20);
     // Resuming a finished run has nothing left to do and changes nothing.
-    let out = psac(&["train", "--resume", bs], "");
+    let out = psac(&resume_args, "");
     assert!(out.status.success(), "{}", text(&out.stderr));
     assert_eq!(rows(&b).into_iter().map(strip).collect::<Vec<_>>(), want);
     let _ = std::fs::remove_dir_all(&a);

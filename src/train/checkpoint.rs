@@ -1,8 +1,15 @@
 //! Checkpoints: one file, `DIR/checkpoint.bin`, written to `checkpoint.bin.tmp` and renamed,
 //! so a run killed at any instant leaves the previous checkpoint or the new one, never half
-//! of one. Layout: the magic line, a little-endian u64 header length, a JSON header (counters,
-//! environment state, replay ring positions, optimiser step counts, and the name, shape and
-//! offset of every tensor), then the tensors' float32 values, little-endian.
+//! of one. Layout (format 2): the magic line, three little-endian fields — u64 header length,
+//! u64 payload length, u32 CRC-32C of header and payload — then the JSON header (counters,
+//! environment state, replay ring positions, optimiser step counts, the run's resolved config,
+//! and the name, shape and offset of every tensor), then the tensors' float32 values,
+//! little-endian.
+//!
+//! A checkpoint verifies itself before anything is restored: the lengths are checked against
+//! the file's size before any allocation, the checksum against header and payload, every
+//! tensor's extent against the payload and its shape against the config, and every value must
+//! be finite. A failed check is a named [`CheckpointError::Invalid`]; the file is not touched.
 
 use crate::env::EnvState;
 use crate::sac::adam::Adam;
@@ -15,7 +22,11 @@ use std::collections::BTreeMap;
 use std::io::{Read, Write};
 use std::path::{Path, PathBuf};
 
-const MAGIC: &[u8] = b"PSAC-CHECKPOINT-1\n";
+const MAGIC: &[u8] = b"PSAC-CHECKPOINT-2\n";
+/// The format written before checksums (refused with a clear message).
+const MAGIC_1: &[u8] = b"PSAC-CHECKPOINT-1\n";
+/// Header length, payload length, CRC.
+const FIXED: usize = 8 + 8 + 4;
 
 /// Why a checkpoint could not be written or read.
 #[derive(Debug, thiserror::Error)]
@@ -87,6 +98,9 @@ struct Header {
     /// Per member: `Some` once it was stopped.
     #[serde(default)]
     stopped: Vec<Option<Stopped>>,
+    /// The resolved config the run had when this checkpoint was written (TOML).
+    #[serde(default)]
+    config: String,
     tensors: BTreeMap<String, TensorEntry>,
 }
 
@@ -98,6 +112,10 @@ pub struct Restored {
     pub env: EnvState,
     /// Per member: `Some` when it was stopped (empty in checkpoints written before batching).
     pub stopped: Vec<Option<Stopped>>,
+    /// The replay ring's capacity now (it may have grown for an extended budget).
+    pub replay_capacity: usize,
+    /// Its capacity in the checkpoint.
+    pub saved_replay_capacity: usize,
 }
 
 fn named_nets(sac: &Sac) -> Vec<(String, Tensor<3>)> {
@@ -140,6 +158,7 @@ pub fn save(
     counters: &Counters,
     env: &EnvState,
     stopped: &[Option<Stopped>],
+    config: &str,
 ) -> Result<(), CheckpointError> {
     let io = |source| CheckpointError::Io {
         path: path.to_path_buf(),
@@ -186,9 +205,14 @@ pub fn save(
         sac_updates: sac.updates,
         adam_steps: [sac.actor_opt.t, sac.critic_opt.t, sac.alpha_opt.t],
         stopped: stopped.to_vec(),
+        config: config.to_string(),
         tensors,
     };
     let json = serde_json::to_vec(&header).expect("plain data");
+    let mut crc = crc32c::crc32c(&json);
+    for b in &blobs {
+        crc = crc32c::crc32c_append(crc, bytemuck::cast_slice(b));
+    }
     let tmp = path.with_extension("bin.tmp");
     {
         let file = std::fs::File::create(&tmp).map_err(io)?;
@@ -196,6 +220,8 @@ pub fn save(
         w.write_all(MAGIC).map_err(io)?;
         w.write_all(&(json.len() as u64).to_le_bytes())
             .map_err(io)?;
+        w.write_all(&(offset * 4).to_le_bytes()).map_err(io)?;
+        w.write_all(&crc.to_le_bytes()).map_err(io)?;
         w.write_all(&json).map_err(io)?;
         for b in &blobs {
             w.write_all(bytemuck::cast_slice(b)).map_err(io)?;
@@ -212,13 +238,14 @@ pub fn save(
     Ok(())
 }
 
-/// Loads a checkpoint into `sac` and `replay` (built with the run's config on `device`).
-pub fn load(
-    path: &Path,
-    sac: &mut Sac,
-    replay: Option<&mut Replay>,
-    device: &Device,
-) -> Result<Restored, CheckpointError> {
+/// A checkpoint file read and verified (magic, lengths, checksum, header, tensor extents,
+/// finite values), nothing restored yet.
+struct Verified {
+    header: Header,
+    values: Vec<f32>,
+}
+
+fn read_verified(path: &Path) -> Result<Verified, CheckpointError> {
     let io = |source| CheckpointError::Io {
         path: path.to_path_buf(),
         source,
@@ -227,27 +254,152 @@ pub fn load(
         path: path.to_path_buf(),
         message,
     };
-    let mut f = std::io::BufReader::new(std::fs::File::open(path).map_err(io)?);
-    let mut magic = vec![0u8; MAGIC.len()];
-    f.read_exact(&mut magic).map_err(io)?;
-    if magic != MAGIC {
+    let mut f = std::fs::File::open(path).map_err(io)?;
+    let size = f.metadata().map_err(io)?.len();
+    let mut head = [0u8; MAGIC.len() + FIXED];
+    let got = read_up_to(&mut f, &mut head).map_err(io)?;
+    if got >= MAGIC_1.len() && head[..MAGIC_1.len()] == *MAGIC_1 {
+        return Err(invalid(
+            "written by an older psac (format 1, without a checksum); this psac reads format 2: \
+             start the run again"
+                .into(),
+        ));
+    }
+    if got < MAGIC.len() || head[..MAGIC.len()] != *MAGIC {
         return Err(invalid("not a psac checkpoint (bad magic)".into()));
     }
-    let mut len = [0u8; 8];
-    f.read_exact(&mut len).map_err(io)?;
-    let mut json = vec![0u8; u64::from_le_bytes(len) as usize];
-    f.read_exact(&mut json).map_err(io)?;
-    let h: Header =
-        serde_json::from_slice(&json).map_err(|e| invalid(format!("bad header: {e}")))?;
-    let mut rest = Vec::new();
-    f.read_to_end(&mut rest).map_err(io)?;
-    if rest.len() % 4 != 0 {
-        return Err(invalid("truncated tensor data".into()));
+    if got < head.len() {
+        return Err(invalid(format!(
+            "truncated: the file has {size} bytes, fewer than its {}-byte preamble",
+            head.len()
+        )));
     }
-    let values: Vec<f32> = rest
+    let field = |at: usize| u64::from_le_bytes(head[at..at + 8].try_into().expect("8 bytes"));
+    let (header_len, payload_len) = (field(MAGIC.len()), field(MAGIC.len() + 8));
+    let crc = u32::from_le_bytes(
+        head[MAGIC.len() + 16..MAGIC.len() + 20]
+            .try_into()
+            .expect("4 bytes"),
+    );
+    // The lengths must add up to the file's size before anything is allocated.
+    let body = size - head.len() as u64;
+    if header_len.checked_add(payload_len) != Some(body) {
+        return Err(invalid(format!(
+            "the file has {size} bytes but its preamble announces a {header_len}-byte header and \
+             a {payload_len}-byte payload ({} bytes in all): truncated, extended or corrupted",
+            (head.len() as u64)
+                .saturating_add(header_len)
+                .saturating_add(payload_len)
+        )));
+    }
+    if payload_len % 4 != 0 {
+        return Err(invalid(format!(
+            "payload of {payload_len} bytes is not whole float32 values"
+        )));
+    }
+    let mut json = vec![0u8; header_len as usize];
+    f.read_exact(&mut json).map_err(io)?;
+    let mut payload = vec![0u8; payload_len as usize];
+    f.read_exact(&mut payload).map_err(io)?;
+    let actual = crc32c::crc32c_append(crc32c::crc32c(&json), &payload);
+    if actual != crc {
+        return Err(invalid(format!(
+            "checksum mismatch (stored {crc:#010x}, computed {actual:#010x}): the file was \
+             corrupted or edited"
+        )));
+    }
+    let header: Header =
+        serde_json::from_slice(&json).map_err(|e| invalid(format!("bad header: {e}")))?;
+    let values: Vec<f32> = payload
         .chunks_exact(4)
         .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
         .collect();
+    for (name, e) in &header.tensors {
+        let elems = e
+            .shape
+            .iter()
+            .try_fold(1u64, |a, &d| a.checked_mul(d as u64));
+        let end = e.offset.checked_add(e.len);
+        if e.shape.len() != 3 || elems != Some(e.len) || end.is_none_or(|x| x > values.len() as u64)
+        {
+            return Err(invalid(format!(
+                "tensor {name}: shape {:?}, offset {} and length {} do not fit the payload of {} values",
+                e.shape,
+                e.offset,
+                e.len,
+                values.len()
+            )));
+        }
+        let v = &values[e.offset as usize..(e.offset + e.len) as usize];
+        if let Some(i) = v.iter().position(|x| !x.is_finite()) {
+            let n = v.iter().filter(|x| !x.is_finite()).count();
+            return Err(invalid(format!(
+                "tensor {name} holds {n} non-finite value(s) (the first at index {i}, {}): \
+                 refusing to restore it",
+                v[i]
+            )));
+        }
+    }
+    let r = (
+        header.replay_capacity,
+        header.replay_protected,
+        header.replay_pos,
+        header.replay_len,
+    );
+    if r.3 > r.0 || r.1 > r.3 || r.2 > r.0 {
+        return Err(invalid(format!(
+            "replay ring (capacity {}, protected {}, position {}, length {}) is inconsistent",
+            r.0, r.1, r.2, r.3
+        )));
+    }
+    Ok(Verified { header, values })
+}
+
+/// Reads until `buf` is full or the file ends; the number of bytes read.
+fn read_up_to(f: &mut impl Read, buf: &mut [u8]) -> std::io::Result<usize> {
+    let mut n = 0;
+    while n < buf.len() {
+        match f.read(&mut buf[n..])? {
+            0 => break,
+            k => n += k,
+        }
+    }
+    Ok(n)
+}
+
+/// The resolved config (TOML) a verified checkpoint was written under (empty when it holds
+/// none).
+pub fn saved_config(path: &Path) -> Result<String, CheckpointError> {
+    Ok(read_verified(path)?.header.config)
+}
+
+/// What a resumed run needs of its replay ring: room for the rest of its budget.
+#[derive(Debug, Clone, Copy)]
+pub struct Grow {
+    /// The budget now (`run.env_steps`, perhaps extended).
+    pub env_steps: u64,
+    /// `sac.buffer_size` now.
+    pub buffer_size: usize,
+    /// `env.num_envs`.
+    pub num_envs: usize,
+}
+
+/// Loads a checkpoint into `sac` and `replay` (built with the run's config on `device`),
+/// after verifying it. With `grow`, the ring keeps its saved rows and grows to hold the rest
+/// of the budget (up to `sac.buffer_size`) when it has not wrapped; a `sac.buffer_size` below
+/// the saved capacity is refused.
+pub fn load(
+    path: &Path,
+    sac: &mut Sac,
+    replay: Option<&mut Replay>,
+    grow: Option<Grow>,
+    device: &Device,
+) -> Result<Restored, CheckpointError> {
+    let invalid = |message: String| CheckpointError::Invalid {
+        path: path.to_path_buf(),
+        message,
+    };
+    let Verified { header: h, values } = read_verified(path)?;
     if h.members != sac.k {
         return Err(invalid(format!(
             "it holds {} member(s); the config asks for {}",
@@ -266,11 +418,8 @@ pub fn load(
                 e.shape
             )));
         }
-        let (a, b) = (e.offset as usize, (e.offset + e.len) as usize);
-        let v = values
-            .get(a..b)
-            .ok_or_else(|| invalid(format!("tensor {name} runs past the end")))?
-            .to_vec();
+        // Extents were checked against the payload by read_verified.
+        let v = values[e.offset as usize..(e.offset + e.len) as usize].to_vec();
         Ok(Tensor::from_data(
             TensorData::new(v, [e.shape[0], e.shape[1], e.shape[2]]),
             device,
@@ -301,8 +450,26 @@ pub fn load(
             counters: h.counters,
             env: h.env,
             stopped: h.stopped,
+            replay_capacity: h.replay_capacity,
+            saved_replay_capacity: h.replay_capacity,
         });
     };
+    let mut capacity = h.replay_capacity;
+    if let Some(g) = grow {
+        if g.buffer_size < h.replay_capacity {
+            return Err(invalid(format!(
+                "sac.buffer_size = {}: the run's replay ring has {} rows of capacity ({} filled); \
+                 it cannot shrink on resume: use at least {}",
+                g.buffer_size, h.replay_capacity, h.replay_len, h.replay_capacity
+            )));
+        }
+        // An extended budget: room for the rest of it, when the ring has not wrapped.
+        let rest = g.env_steps.saturating_sub(h.counters.env_steps) as usize;
+        let wanted = g.buffer_size.min(h.replay_len + rest + g.num_envs);
+        if wanted > capacity && h.replay_len < h.replay_capacity {
+            capacity = wanted;
+        }
+    }
     let k = replay.k;
     let filled = |name: &str, d: usize| tensor(name, &[k, h.replay_len, d]);
     let loaded = Batch {
@@ -312,7 +479,7 @@ pub fn load(
         next_obs: filled("replay.next_obs", crate::env::OBS)?,
         terminated: filled("replay.terminated", 1)?,
     };
-    *replay = Replay::new(k, h.replay_capacity, device);
+    *replay = Replay::new(k, capacity, device);
     if h.replay_len > 0 {
         replay.insert(&loaded);
     }
@@ -327,5 +494,7 @@ pub fn load(
         counters: h.counters,
         env: h.env,
         stopped: h.stopped,
+        replay_capacity: capacity,
+        saved_replay_capacity: h.replay_capacity,
     })
 }

@@ -169,7 +169,7 @@ pub fn load_policy(dir: &Path, overrides: &[String]) -> Result<(Config, Sac), Tr
         Config::load(Some(&cfg_path), overrides).map_err(|e| TrainError::Invalid(e.to_string()))?;
     let device = Device::flex();
     let mut sac = Sac::new(sac_shape(&config), vec![member(&config)], &device);
-    checkpoint::load(&dir.join("checkpoint.bin"), &mut sac, None, &device)?;
+    checkpoint::load(&dir.join("checkpoint.bin"), &mut sac, None, None, &device)?;
     Ok((config, sac))
 }
 

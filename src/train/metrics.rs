@@ -223,16 +223,40 @@ impl MetricsLog {
         Ok(log)
     }
 
-    /// The rows of the first `epochs` epochs already written.
+    /// The rows of the first `epochs` epochs already written. A last line cut short by a
+    /// kill is dropped; a missing file loses only its rows (said on stderr), never the run.
     fn kept(&self, epochs: u64) -> std::io::Result<Vec<EpochRow>> {
         if epochs == 0 {
             return Ok(Vec::new());
         }
-        Ok(read_rows(&self.dir)
-            .map_err(std::io::Error::other)?
-            .into_iter()
-            .filter(|r| r.epoch <= epochs)
-            .collect())
+        let text = match std::fs::read_to_string(&self.jsonl) {
+            Ok(t) => t,
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
+                eprintln!(
+                    "{} is missing: the rows of epochs 1..={epochs} are lost; the run goes on",
+                    self.jsonl.display()
+                );
+                return Ok(Vec::new());
+            }
+            Err(e) => return Err(e),
+        };
+        let lines: Vec<&str> = text.lines().filter(|l| !l.trim().is_empty()).collect();
+        let mut rows = Vec::with_capacity(lines.len());
+        for (i, l) in lines.iter().enumerate() {
+            match serde_json::from_str::<EpochRow>(l) {
+                Ok(r) => rows.push(r),
+                // Torn by a kill mid-write: the row of an epoch after the checkpoint.
+                Err(_) if i + 1 == lines.len() && !text.ends_with('\n') => {}
+                Err(e) => {
+                    return Err(std::io::Error::other(format!(
+                        "{} line {}: {e}",
+                        self.jsonl.display(),
+                        i + 1
+                    )))
+                }
+            }
+        }
+        Ok(rows.into_iter().filter(|r| r.epoch <= epochs).collect())
     }
 
     /// Appends one row to every file.

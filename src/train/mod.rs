@@ -10,6 +10,7 @@
 pub mod checkpoint;
 pub mod device_env;
 pub mod eval;
+pub mod lock;
 pub mod metrics;
 pub mod policy;
 pub mod tensor_env;
@@ -217,6 +218,8 @@ pub struct Trainer<'e> {
     log: MetricsLog,
     /// Per member: the best evaluation so far (success rate, mean return), if any.
     best: Vec<Option<(f64, f64)>>,
+    /// The run directory's lock, held as long as the trainer lives.
+    _lock: lock::RunLock,
 }
 
 /// Whether evaluation `x` (success rate, mean return) beats `best`.
@@ -285,6 +288,8 @@ impl<'e> Trainer<'e> {
             ));
         }
         let dir = config.run.out_dir.clone();
+        // One writer per directory, for the whole run.
+        let run_lock = lock::acquire(&dir)?;
         let ckpt = dir.join("checkpoint.bin");
         if !resume && ckpt.exists() {
             return Err(TrainError::Invalid(format!(
@@ -322,7 +327,24 @@ impl<'e> Trainer<'e> {
         let mut counters = Counters::default();
         let mut stopped = vec![None; k];
         if resume {
-            let r = checkpoint::load(&ckpt, &mut sac, Some(&mut replay), &device)?;
+            let grow = checkpoint::Grow {
+                env_steps: config.run.env_steps as u64,
+                buffer_size: config.sac.buffer_size,
+                num_envs: config.env.num_envs,
+            };
+            let r = checkpoint::load(&ckpt, &mut sac, Some(&mut replay), Some(grow), &device)?;
+            if r.replay_capacity != r.saved_replay_capacity {
+                eprintln!(
+                    "the replay ring grows from {} to {} rows for the run's budget of {} env steps",
+                    r.saved_replay_capacity, r.replay_capacity, config.run.env_steps
+                );
+            } else if r.replay_capacity < replay_capacity(&config, 0) {
+                eprintln!(
+                    "the replay ring stays at {} rows (it is full: the oldest rows are replaced, \
+                     as sac.buffer_size would do)",
+                    r.replay_capacity
+                );
+            }
             env.restore_state(&r.env).map_err(TrainError::Invalid)?;
             counters = r.counters;
             if r.stopped.len() == k {
@@ -330,7 +352,8 @@ impl<'e> Trainer<'e> {
             }
             sac.stop_members(&stopped.iter().map(Option::is_none).collect::<Vec<_>>());
         } else {
-            std::fs::write(dir.join("config.toml"), config.to_toml()).map_err(io_err(&dir))?;
+            metrics::write_atomic(&dir.join("config.toml"), config.to_toml().as_bytes())
+                .map_err(io_err(&dir))?;
             if let Some((_, p)) = prefill {
                 p.fill(&mut sac, &mut replay, &dir)?;
             }
@@ -358,6 +381,7 @@ impl<'e> Trainer<'e> {
             device,
             log,
             best,
+            _lock: run_lock,
         })
     }
 
@@ -424,9 +448,12 @@ impl<'e> Trainer<'e> {
         Ok(())
     }
 
-    /// Writes `DIR/checkpoint.bin`.
+    /// Writes `DIR/checkpoint.bin` (with the resolved config inside it), then `DIR/config.toml`
+    /// from the same config, so that an extended budget survives the next resume: a resume
+    /// reads the config the checkpoint holds.
     pub fn checkpoint(&mut self) -> Result<(), TrainError> {
         let state = self.env.save_state();
+        let toml = self.config.to_toml();
         checkpoint::save(
             &self.dir.join("checkpoint.bin"),
             &self.sac,
@@ -434,7 +461,10 @@ impl<'e> Trainer<'e> {
             &self.counters,
             &state,
             &self.stopped,
+            &toml,
         )?;
+        let path = self.dir.join("config.toml");
+        metrics::write_atomic(&path, toml.as_bytes()).map_err(io_err(&path))?;
         Ok(())
     }
 
@@ -445,6 +475,8 @@ impl<'e> Trainer<'e> {
         let n = self.env.num_envs() / self.sac.k;
         let state = self.env.save_state().slice(m * n..(m + 1) * n);
         std::fs::create_dir_all(dir).map_err(io_err(dir))?;
+        // The member's own resolved config (a sweep trial's config.toml), when there is one.
+        let toml = std::fs::read_to_string(dir.join("config.toml")).unwrap_or_default();
         checkpoint::save(
             &dir.join("checkpoint.bin"),
             &self.sac.select(m),
@@ -452,6 +484,7 @@ impl<'e> Trainer<'e> {
             &self.counters,
             &state,
             &self.stopped[m..m + 1],
+            &toml,
         )?;
         Ok(())
     }

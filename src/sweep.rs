@@ -721,6 +721,10 @@ fn run_batch(
     let mut config = configs[0].clone();
     config.run.out_dir = dir.clone();
     let members = configs.iter().map(member).collect();
+    // Validation checked one learner; a batch has K of them.
+    config
+        .check_members(configs.len())
+        .map_err(|e| TrainError::Invalid(e.to_string()))?;
     if !resume && dir.exists() {
         // A batch interrupted before its first checkpoint starts over.
         std::fs::remove_dir_all(&dir).map_err(io(&dir))?;

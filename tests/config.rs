@@ -250,3 +250,304 @@ fn p_sac_demonstration_settings_are_checked() {
         (0.0, 0, 1)
     );
 }
+
+#[test]
+fn narrowed_integers_are_range_checked() {
+    // Each of these was cast `as u32` (or `as i32`) later and wrapped around silently.
+    let m = invalid("", &["env.num_envs=4294967297"]);
+    assert!(
+        m.contains("env.num_envs = 4294967297: must be at most 4294967295 ("),
+        "{m}"
+    );
+    let m = invalid("", &["env.max_episode_steps=4294967296"]);
+    assert!(
+        m.contains("env.max_episode_steps = 4294967296: must be at most 4294967295 ("),
+        "{m}"
+    );
+    for key in [
+        "pso.population",
+        "pso.iterations",
+        "pso.samples",
+        "scenario.count",
+        "psac.perturb_count",
+    ] {
+        let m = invalid("", &[&format!("{key}=4294967296")]);
+        assert!(
+            m.contains(&format!("{key} = 4294967296: must be at most 4294967295 (")),
+            "{key}: {m}"
+        );
+    }
+    // The product that indexes particles: population · count.
+    let m = invalid("", &["pso.population=70000", "scenario.count=70000"]);
+    assert!(
+        m.contains("pso.population = 70000: must be at most 61356 with scenario.count = 70000")
+            && m.contains("4900000000 particles"),
+        "{m}"
+    );
+    // Every scenario's wires laid end to end with u32 offsets.
+    let m = invalid(
+        "",
+        &[
+            "scenario.distribution=\"random\"",
+            "scenario.random.wires_max=2000000000",
+            "scenario.count=3",
+        ],
+    );
+    assert!(
+        m.contains(
+            "scenario.random.wires_max = 2000000000: must be at most 1431655765 wires per scenario"
+        ),
+        "{m}"
+    );
+    // Adam's step count is an i32 exponent.
+    let m = invalid(
+        "",
+        &[
+            "run.env_steps=4294967296",
+            "env.num_envs=1",
+            "train.updates_per_step=1",
+        ],
+    );
+    assert!(
+        m.contains(
+            "train.updates_per_step = 1: must be small enough that the run's gradient steps"
+        ) && m.contains("= 4294967296) stay at most 2147483647"),
+        "{m}"
+    );
+    // At the bound itself nothing is said about the range.
+    let m = invalid("", &["env.max_episode_steps=4294967295", "pso.samples=1"]);
+    assert!(!m.contains("env.max_episode_steps"), "{m}");
+}
+
+/// The `--set` refusals of issue 18 item 8: each names the estimate and the key driving it.
+#[test]
+fn huge_sizes_are_refused_with_the_estimate() {
+    let Some(avail) = psac::config::available_memory() else {
+        eprintln!("no /proc/meminfo: the machine's memory is unknown, nothing to refuse");
+        return;
+    };
+    for (sets, key) in [
+        (&["env.num_envs=100000000"][..], "env.num_envs = 100000000"),
+        (
+            &["sac.hidden=[100000,100000]"][..],
+            "sac.hidden = [100000, 100000]",
+        ),
+        (
+            &["sac.batch_size=50000000", "sac.buffer_size=50000000"][..],
+            "sac.batch_size = 50000000",
+        ),
+        (
+            &["pso.population=1000000000"][..],
+            "pso.population = 1000000000, scenario.count = 1",
+        ),
+        (
+            &["scenario.count=100000000", "pso.population=40"][..],
+            "pso.population = 40, scenario.count = 100000000",
+        ),
+        (
+            &["scenario.count=1000000000", "pso.population=1"][..],
+            "scenario.count = 1000000000",
+        ),
+    ] {
+        let c = Config::from_toml_str(
+            "",
+            "test",
+            &sets.iter().map(|s| s.to_string()).collect::<Vec<_>>(),
+        )
+        .unwrap();
+        let est = c.memory_estimate();
+        assert!(est > 100_000_000_000, "{sets:?}: estimate {est} bytes");
+        if est <= avail.bytes {
+            eprintln!(
+                "{sets:?}: this machine offers {} bytes, more than {est}",
+                avail.bytes
+            );
+            continue;
+        }
+        let e = Config::load(
+            None,
+            &sets.iter().map(|s| s.to_string()).collect::<Vec<_>>(),
+        )
+        .unwrap_err();
+        assert!(matches!(e, ConfigError::Invalid(_)), "{e}");
+        let m = e.to_string();
+        assert!(
+            m.contains(&format!(
+                "{key}: must be small enough for this machine's memory"
+            )),
+            "{sets:?}: {m}"
+        );
+        let want = psac::config::format_bytes(est);
+        assert!(
+            m.contains(&format!("needs an estimated {want} (")),
+            "{sets:?}: {m}"
+        );
+        assert!(
+            m.contains("this machine offers") && m.contains("/proc/meminfo"),
+            "{m}"
+        );
+    }
+}
+
+#[test]
+fn memory_check_is_a_pure_function_of_the_config() {
+    use psac::config::{memory_problem, Available};
+    let eight_gb = Available {
+        bytes: 8_000_000_000,
+        source: "a test".into(),
+    };
+    // Every shipped config fits a 2-core 8 GB CI machine with room to spare.
+    let mut configs = vec![Config::default()];
+    for f in [
+        "configs/paper.toml",
+        "configs/psac-paper.toml",
+        "configs/compare.toml",
+        "configs/generalise.toml",
+        "configs/open.toml",
+    ] {
+        configs.push(Config::load(Some(&root(f)), &[]).unwrap());
+    }
+    for c in &configs {
+        let est = c.memory_estimate();
+        assert!(est < 500_000_000, "{est} bytes");
+        assert_eq!(c.memory_problem(1, &eight_gb), None);
+        assert_eq!(c.memory_estimate_for(1).total(), est);
+    }
+    let paper = Config::default();
+    // The parts, by the documented formula.
+    let e = paper.memory_estimate_for(1);
+    let h = 128 + 256 + 128;
+    assert_eq!(
+        e.env,
+        16 * (psac::config::ENV_INSTANCE_BYTES + 4 * (60 + h + 12))
+    );
+    // 64000 env steps + 16 + 0: the budget caps the 1e6-row buffer.
+    assert_eq!(e.replay, 64016 * 4 * 68);
+    let mlp = |sizes: &[u64]| -> u64 { sizes.windows(2).map(|w| (w[0] + 1) * w[1]).sum() };
+    let params = mlp(&[30, 128, 256, 128, 12]) + 2 * mlp(&[36, 128, 256, 128, 1]);
+    assert_eq!(e.networks, 4 * 5 * params);
+    assert_eq!(e.minibatch, 256 * 4 * (2 * 68 + 24 * (36 + h + 12)));
+    assert_eq!(e.swarms, 200 * psac::config::PARTICLE_BYTES);
+    // K learners: everything but the swarms and scenarios scales with K.
+    let e8 = paper.memory_estimate_for(8);
+    assert_eq!(e8.env, 8 * e.env);
+    assert_eq!(e8.networks, 8 * e.networks);
+    assert_eq!((e8.swarms, e8.scenarios), (e.swarms, e.scenarios));
+    // The replay rows are those training allocates.
+    for sets in [
+        &[][..],
+        &["sac.buffer_size=1000", "sac.batch_size=512"][..],
+        &[
+            "run.env_steps=100",
+            "sac.batch_size=300",
+            "sac.buffer_size=300",
+        ][..],
+    ] {
+        let c = Config::load(
+            None,
+            &sets.iter().map(|s| s.to_string()).collect::<Vec<_>>(),
+        )
+        .unwrap();
+        for prefill in [0, 5000] {
+            assert_eq!(
+                c.replay_rows(prefill),
+                psac::train::replay_capacity(&c, prefill) as u128,
+                "{sets:?}"
+            );
+        }
+    }
+    // A 64 MB machine refuses the paper config, naming the largest part.
+    let tiny = Available {
+        bytes: 64_000_000,
+        source: "a test".into(),
+    };
+    let c = Config::from_toml_str("", "t", &["env.num_envs=100000".into()]).unwrap();
+    let m = c.memory_problem(1, &tiny).expect("refused");
+    assert!(
+        m.starts_with("env.num_envs = 100000: must be small enough for this machine's memory: the run needs an estimated"),
+        "{m}"
+    );
+    assert!(m.contains("env (env.num_envs × sac.hidden) "), "{m}");
+    assert!(
+        m.contains("replay (sac.buffer_size, run.env_steps) "),
+        "{m}"
+    );
+    assert!(
+        m.contains("more than the 64.0 MB this machine offers (a test)"),
+        "{m}"
+    );
+    assert!(c
+        .memory_problem(4, &tiny)
+        .unwrap()
+        .contains("the run with 4 learners"));
+    // A batched sweep's K learners: K · env.num_envs instances are indexed in u32.
+    let c = Config::from_toml_str("", "t", &["env.num_envs=1000000".into()]).unwrap();
+    let m = c.check_members(5000).unwrap_err().to_string();
+    assert!(
+        m.contains("env.num_envs = 1000000: must be at most 858993 with 5000 learners trained together: 5000 · env.num_envs = 5000000000 instances"),
+        "{m}"
+    );
+    assert!(Config::default().check_members(4).is_ok());
+    // Saturating arithmetic: absurd sizes give u64::MAX, not a panic.
+    let c = Config::from_toml_str(
+        "",
+        "t",
+        &[
+            "sac.hidden=[9223372036854775807, 9223372036854775807]".into(),
+            "env.num_envs=9223372036854775807".into(),
+        ],
+    )
+    .unwrap();
+    assert_eq!(c.memory_estimate(), u64::MAX);
+    // The free helper for sizes that are not config keys (`psac pso --scenarios N` on the CLI).
+    let m = memory_problem("--scenarios 1000000000", 140_000_000_000, &eight_gb).unwrap();
+    assert_eq!(
+        m,
+        "--scenarios 1000000000: needs an estimated 140.0 GB of memory, more than the 8.0 GB this machine offers (a test)"
+    );
+    assert_eq!(memory_problem("x", 1000, &eight_gb), None);
+    assert!(psac::config::check_memory("x", 1000).is_ok());
+    assert!(
+        psac::config::check_memory("x", u64::MAX).is_err()
+            || psac::config::available_memory().is_none()
+    );
+}
+
+/// Through the binary: exit 2 with the message, nothing on stdout.
+#[test]
+fn psac_check_refuses_wrapping_and_huge_sizes_with_exit_2() {
+    let check = |set: &str| {
+        let out = std::process::Command::new(env!("CARGO_BIN_EXE_psac"))
+            .args(["check", "--set", set])
+            .current_dir(env!("CARGO_MANIFEST_DIR"))
+            .output()
+            .unwrap();
+        assert!(out.stdout.is_empty(), "{set}");
+        (
+            out.status.code(),
+            String::from_utf8_lossy(&out.stderr).into_owned(),
+        )
+    };
+    let (code, e) = check("env.num_envs=4294967297");
+    assert_eq!(code, Some(2), "{e}");
+    assert!(
+        e.contains("env.num_envs = 4294967297: must be at most 4294967295 ("),
+        "{e}"
+    );
+    let (code, e) = check("env.max_episode_steps=4294967296");
+    assert_eq!(code, Some(2), "{e}");
+    assert!(
+        e.contains("env.max_episode_steps = 4294967296: must be at most 4294967295 ("),
+        "{e}"
+    );
+    let big = Config::from_toml_str("", "t", &["env.num_envs=100000000".into()]).unwrap();
+    if psac::config::available_memory().is_some_and(|a| a.bytes < big.memory_estimate()) {
+        let (code, e) = check("env.num_envs=100000000");
+        assert_eq!(code, Some(2), "{e}");
+        assert!(
+            e.contains("env.num_envs = 100000000: must be small enough for this machine's memory")
+                && e.contains("needs an estimated 364.3 GB"),
+            "{e}"
+        );
+    }
+}

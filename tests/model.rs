@@ -196,3 +196,130 @@ fn reward_order_success_before_range() {
     let out = step_reward(&p, &c.goal(), &c.goal(), &c.goal(), &c.wires());
     assert_eq!(out.kind, RewardKind::Success);
 }
+
+/// Runs `psac model <args>` with raw bytes on stdin; returns the exit code, the output lines as
+/// JSON and stderr.
+fn model_stream(args: &[&str], input: &[u8]) -> (Option<i32>, Vec<serde_json::Value>, String) {
+    use std::io::Write;
+    use std::process::{Command, Stdio};
+    let mut child = Command::new(env!("CARGO_BIN_EXE_psac"))
+        .arg("model")
+        .args(args)
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("run psac");
+    let mut stdin = child.stdin.take().unwrap();
+    let input = input.to_vec();
+    let writer = std::thread::spawn(move || stdin.write_all(&input).unwrap());
+    let out = child.wait_with_output().unwrap();
+    writer.join().unwrap();
+    let lines = String::from_utf8(out.stdout)
+        .expect("psac writes UTF-8")
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap_or_else(|e| panic!("{l}: {e}")))
+        .collect();
+    (
+        out.status.code(),
+        lines,
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
+const FK_GOOD: &[u8] = b"{\"q\":[2.8369,2.1575,0.4422,0,0.5419,-0.3047]}";
+
+fn bad_byte_between_good_lines(args: &[&str]) {
+    let mut input = Vec::new();
+    input.extend_from_slice(FK_GOOD);
+    input.extend_from_slice(b"\n{\"q\":[0,0,\xff\xfe,0,0,0]}\n");
+    input.extend_from_slice(FK_GOOD);
+    input.extend_from_slice(b"\r\n");
+    let (code, lines, err) = model_stream(args, &input);
+    assert_eq!(code, Some(0), "{args:?}: {err}");
+    assert_eq!(lines.len(), 3, "{args:?}: {lines:?}");
+    let e = lines[1]["error"].as_str().expect("an error line");
+    assert!(e.contains("not UTF-8") && e.contains("index 10"), "{e}");
+    for l in [&lines[0], &lines[2]] {
+        let p6 = &l["points"][6];
+        assert!((p6[0].as_f64().unwrap() - 50.0).abs() < 0.01, "{l}");
+    }
+}
+
+#[test]
+fn model_stream_goes_on_after_a_non_utf8_line() {
+    bad_byte_between_good_lines(&["fk"]);
+}
+
+/// The batched kernel path read all lines at once and printed nothing for one bad byte.
+#[test]
+fn model_stream_goes_on_after_a_non_utf8_line_on_the_device() {
+    bad_byte_between_good_lines(&["fk", "--device", "software"]);
+}
+
+#[test]
+fn model_overflow_is_an_error_line_naming_the_field() {
+    let segdist = b"{\"p1\":[0,0,0],\"q1\":[10,0,0],\"p2\":[2,3,4],\"q2\":[12,3,4]}\n\
+{\"p1\":[1e200,0,0],\"q1\":[-1e200,0,0],\"p2\":[0,1e200,0],\"q2\":[0,-1e200,1]}\n\
+{\"p1\":[0,0,0],\"q1\":[10,0,0],\"p2\":[2,3,4],\"q2\":[12,3,4]}\n";
+    let (code, lines, err) = model_stream(&["segdist"], segdist);
+    assert_eq!(code, Some(0), "{err}");
+    assert_eq!(lines.len(), 3);
+    assert_eq!(lines[0]["distance"], 5.0);
+    let e = lines[1]["error"]
+        .as_str()
+        .expect("an error, not a null distance");
+    assert!(e.starts_with("numeric overflow: distance = "), "{e}");
+    assert_eq!(lines[2]["distance"], 5.0);
+
+    let sextic = b"{\"theta0\":0,\"dtheta0\":0,\"ddtheta0\":0,\"thetaT\":1,\"dthetaT\":0,\"ddthetaT\":0,\"a6\":0,\"T\":2,\"t\":[1.0,1e100]}\n";
+    let (_, lines, _) = model_stream(&["sextic"], sextic);
+    let e = lines[0]["error"]
+        .as_str()
+        .expect("an error, not a null theta");
+    assert!(
+        e.contains("theta[1] = inf is not a finite number in float64"),
+        "{e}"
+    );
+
+    // q_l far away: r_q overflows (it was `"reward": null`).
+    let reward = b"{\"q_l\":[1e200,2.1575,0.4422,0,0.5419,1.2661],\"q\":[4.0,2.1575,0.4422,0,0.5419,1.2661]}\n";
+    let (_, lines, _) = model_stream(&["reward"], reward);
+    let e = lines[0]["error"]
+        .as_str()
+        .expect("an error, not a null reward");
+    assert!(e.starts_with("numeric overflow: reward = "), "{e}");
+
+    // A fitness line whose Δθ sum overflows.
+    let (_, lines, _) = model_stream(&["fitness"], b"{\"x\":[1e307,1e307,1e307,0,0,0,5]}\n");
+    let e = lines[0]["error"].as_str().expect("an error line");
+    assert!(e.starts_with("numeric overflow: "), "{e}");
+
+    // A distance that is infinite because there are no wires stays null, as documented.
+    let (_, lines, _) = model_stream(&["fitness"], b"{\"x\":[0,0,0,0,0,0,3],\"wires\":[]}\n");
+    assert!(lines[0]["min_clearance"].is_null(), "{}", lines[0]);
+    assert!(lines[0]["f"].as_f64().unwrap() < 0.0);
+}
+
+#[test]
+fn model_fitness_names_the_real_reason() {
+    let input = b"{\"x\":[0,0,0,0,0,0,1e300]}\n{\"x\":[0,0,0,0,0,0,1e-70]}\n\
+{\"x\":[0,0,0,0,0,0,3],\"q_g\":[2.8369,2.1575,0.4422,0,0.5419,-0.3047]}\n\
+{\"x\":[0,0,0,0,0,0,3]}\n";
+    let (code, lines, err) = model_stream(&["fitness"], input);
+    assert_eq!(code, Some(0), "{err}");
+    assert_eq!(lines.len(), 4);
+    let e = lines[0]["error"].as_str().unwrap();
+    assert!(
+        e.starts_with("x[6] = T = 1e300: too large: the sextic needs T⁶, which overflows float64"),
+        "{e}"
+    );
+    assert!(!e.contains("q_s equals q_g"), "{e}");
+    let e = lines[1]["error"].as_str().unwrap();
+    assert!(e.starts_with("x[6] = T = 1e-70: too small"), "{e}");
+    // q_s = q_g (and a6 = 0) is still refused for that reason.
+    let e = lines[2]["error"].as_str().unwrap();
+    assert!(e.contains("q_s equals q_g"), "{e}");
+    assert_eq!(lines[3]["f_ob"], 0);
+}

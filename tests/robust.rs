@@ -180,12 +180,15 @@ fn tensor_at(b: &[u8], name: &str) -> usize {
     start + hlen + 4 * h["tensors"][name]["offset"].as_u64().unwrap() as usize
 }
 
+/// A damage case: its name, the edit, and what the refusal must say.
+type Case<'a> = (&'a str, Box<dyn Fn(&mut Vec<u8>)>, &'a str);
+
 #[test]
 fn a_damaged_checkpoint_is_refused_by_name_and_left_as_it_is() {
     let dir = common::fresh_dir("ckpt");
     let good = dir.join("good");
     ok(&train(&good, &["--set", "run.env_steps=640"]));
-    let cases: Vec<(&str, Box<dyn Fn(&mut Vec<u8>)>, &str)> = vec![
+    let cases: Vec<Case> = vec![
         (
             "ff-length",
             Box::new(|b| b[MAGIC_LEN..MAGIC_LEN + 8].fill(0xff)),

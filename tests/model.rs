@@ -1,5 +1,7 @@
 //! Fitness (SPEC §4) and reward (SPEC §5) of the float64 model, on the paper scenario.
 
+mod common;
+
 use psac::model::{self, evaluate_fitness, step_reward, RewardKind, JOINTS};
 use psac::Config;
 
@@ -200,22 +202,9 @@ fn reward_order_success_before_range() {
 /// Runs `psac model <args>` with raw bytes on stdin; returns the exit code, the output lines as
 /// JSON and stderr.
 fn model_stream(args: &[&str], input: &[u8]) -> (Option<i32>, Vec<serde_json::Value>, String) {
-    use std::io::Write;
-    use std::process::{Command, Stdio};
-    let mut child = Command::new(env!("CARGO_BIN_EXE_psac"))
-        .arg("model")
-        .args(args)
-        .current_dir(env!("CARGO_MANIFEST_DIR"))
-        .stdin(Stdio::piped())
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .expect("run psac");
-    let mut stdin = child.stdin.take().unwrap();
-    let input = input.to_vec();
-    let writer = std::thread::spawn(move || stdin.write_all(&input).unwrap());
-    let out = child.wait_with_output().unwrap();
-    writer.join().unwrap();
+    let mut all = vec!["model"];
+    all.extend_from_slice(args);
+    let out = common::run_bytes(env!("CARGO_BIN_EXE_psac"), &all, input);
     let lines = String::from_utf8(out.stdout)
         .expect("psac writes UTF-8")
         .lines()

@@ -8,28 +8,11 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Output, Stdio};
 use std::time::{Duration, Instant};
 
-/// A small run: 16 envs, small networks, 320 env steps per epoch, a checkpoint every epoch.
-const SMALL: &[&str] = &[
-    "--device",
-    "cpu",
-    "--set",
-    "env.num_envs=16",
-    "--set",
-    "sac.hidden=[32,32]",
-    "--set",
-    "sac.batch_size=64",
-    "--set",
-    "run.epoch_env_steps=320",
-    "--set",
-    "train.learning_starts=320",
-    "--set",
-    "train.checkpoint_every=1",
-    "--set",
-    "train.updates_per_step=1",
-];
+/// A small run on the CPU (see common::SMALL_TRAIN).
+const SMALL: &[&str] = common::SMALL_TRAIN;
 
 fn train(out: &Path, extra: &[&str]) -> Output {
-    let mut a = vec!["train", "--out", out.to_str().unwrap()];
+    let mut a = vec!["train", "--device", "cpu", "--out", out.to_str().unwrap()];
     a.extend_from_slice(SMALL);
     a.extend_from_slice(extra);
     psac(&a, "")
@@ -68,6 +51,29 @@ impl Drop for Guard {
     }
 }
 
+/// The epoch column of a run's metrics.
+fn epochs(dir: &Path) -> Vec<u64> {
+    rows(dir)
+        .iter()
+        .map(|r| r["epoch"].as_u64().unwrap())
+        .collect()
+}
+
+/// `psac sweep plan` of `file` into `out`.
+fn plan_sweep(file: &Path, out: &str) {
+    ok(&psac(
+        &[
+            "sweep",
+            "plan",
+            "--config",
+            file.to_str().unwrap(),
+            "--out",
+            out,
+        ],
+        "",
+    ));
+}
+
 fn wait_for_rows(dir: &Path, n: usize, child: &mut std::process::Child) {
     let t0 = Instant::now();
     while std::fs::read_to_string(dir.join("metrics.jsonl")).map_or(0, |s| s.lines().count()) < n {
@@ -81,7 +87,7 @@ fn wait_for_rows(dir: &Path, n: usize, child: &mut std::process::Child) {
 fn a_second_writer_is_refused_with_the_holders_pid_and_a_killed_holder_leaves_no_lock() {
     let dir = common::fresh_dir("lock");
     let run = dir.join("run");
-    let mut a = vec!["train", "--out", run.to_str().unwrap()];
+    let mut a = vec!["train", "--device", "cpu", "--out", run.to_str().unwrap()];
     a.extend_from_slice(SMALL);
     a.extend_from_slice(&[
         "--set",
@@ -134,11 +140,8 @@ fn a_second_writer_is_refused_with_the_holders_pid_and_a_killed_holder_leaves_no
         "",
     );
     ok(&resumed);
-    let epochs: Vec<u64> = rows(&run)
-        .iter()
-        .map(|r| r["epoch"].as_u64().unwrap())
-        .collect();
-    assert_eq!(epochs, (1..=epochs.len() as u64).collect::<Vec<_>>());
+    let e = epochs(&run);
+    assert_eq!(e, (1..=e.len() as u64).collect::<Vec<_>>());
     let _ = std::fs::remove_dir_all(&dir);
 }
 
@@ -373,17 +376,7 @@ fn a_trial_finished_alone_is_never_retrained_by_the_sweep() {
     .unwrap();
     let out = dir.join("sweep");
     let o = out.to_str().unwrap();
-    ok(&psac(
-        &[
-            "sweep",
-            "plan",
-            "--config",
-            file.to_str().unwrap(),
-            "--out",
-            o,
-        ],
-        "",
-    ));
+    plan_sweep(&file, o);
     ok(&psac(
         &[
             "sweep", "run", "--out", o, "--trial", "1", "--device", "cpu",
@@ -532,17 +525,7 @@ fn input_errors_exit_2() {
     std::fs::write(&file, format!("{}\nseeds = [0]\n", common::TINY_SWEEP_SET)).unwrap();
     let out = dir.join("sweep");
     let o = out.to_str().unwrap();
-    ok(&psac(
-        &[
-            "sweep",
-            "plan",
-            "--config",
-            file.to_str().unwrap(),
-            "--out",
-            o,
-        ],
-        "",
-    ));
+    plan_sweep(&file, o);
     std::fs::write(out.join("trials/0000/result.json"), "{garbage").unwrap();
     refused(
         &psac(&["sweep", "collect", "--out", o], ""),
@@ -577,11 +560,7 @@ fn a_torn_or_missing_metrics_file_does_not_block_resume_and_the_rounded_budget_i
         ],
         "",
     ));
-    let epochs: Vec<u64> = rows(&run)
-        .iter()
-        .map(|r| r["epoch"].as_u64().unwrap())
-        .collect();
-    assert_eq!(epochs, vec![1, 2, 3, 4, 5]);
+    assert_eq!(epochs(&run), vec![1, 2, 3, 4, 5]);
     // A missing one loses its rows, not the run.
     std::fs::remove_file(run.join("metrics.jsonl")).unwrap();
     let o = psac(
@@ -600,10 +579,6 @@ fn a_torn_or_missing_metrics_file_does_not_block_resume_and_the_rounded_budget_i
         "{}",
         text(&o.stderr)
     );
-    let epochs: Vec<u64> = rows(&run)
-        .iter()
-        .map(|r| r["epoch"].as_u64().unwrap())
-        .collect();
-    assert_eq!(epochs, vec![6]);
+    assert_eq!(epochs(&run), vec![6]);
     let _ = std::fs::remove_dir_all(&dir);
 }

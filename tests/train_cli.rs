@@ -9,23 +9,8 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
-/// A small, quick run: 16 envs, small networks, 320 env steps per epoch.
-const SMALL: &[&str] = &[
-    "--set",
-    "env.num_envs=16",
-    "--set",
-    "sac.hidden=[32,32]",
-    "--set",
-    "sac.batch_size=64",
-    "--set",
-    "run.epoch_env_steps=320",
-    "--set",
-    "train.learning_starts=320",
-    "--set",
-    "train.checkpoint_every=1",
-    "--set",
-    "train.updates_per_step=1",
-];
+/// A small, quick run (see common::SMALL_TRAIN).
+const SMALL: &[&str] = common::SMALL_TRAIN;
 
 fn tmp(name: &str) -> PathBuf {
     let d = std::env::temp_dir().join(format!("psac-test-{name}-{}", std::process::id()));

@@ -8,6 +8,11 @@ use std::process::{Command, Output, Stdio};
 /// Runs `program args` in the crate root with `input` on stdin (written from a thread, so
 /// large inputs cannot deadlock against a full stdout pipe).
 pub fn run(program: &str, args: &[&str], input: &str) -> Output {
+    run_bytes(program, args, input.as_bytes())
+}
+
+/// As [`run`], with any bytes on stdin.
+pub fn run_bytes(program: &str, args: &[&str], input: &[u8]) -> Output {
     let mut child = Command::new(program)
         .args(args)
         .current_dir(env!("CARGO_MANIFEST_DIR"))
@@ -17,12 +22,31 @@ pub fn run(program: &str, args: &[&str], input: &str) -> Output {
         .spawn()
         .unwrap_or_else(|e| panic!("cannot run {program}: {e}"));
     let mut stdin = child.stdin.take().unwrap();
-    let input = input.to_string();
-    let writer = std::thread::spawn(move || stdin.write_all(input.as_bytes()).unwrap());
+    let input = input.to_vec();
+    let writer = std::thread::spawn(move || stdin.write_all(&input).unwrap());
     let out = child.wait_with_output().unwrap();
     writer.join().unwrap();
     out
 }
+
+/// A small, quick training run: 16 envs, small networks, 320 env steps per epoch, a
+/// checkpoint every epoch, one update per vector step.
+pub const SMALL_TRAIN: &[&str] = &[
+    "--set",
+    "env.num_envs=16",
+    "--set",
+    "sac.hidden=[32,32]",
+    "--set",
+    "sac.batch_size=64",
+    "--set",
+    "run.epoch_env_steps=320",
+    "--set",
+    "train.learning_starts=320",
+    "--set",
+    "train.checkpoint_every=1",
+    "--set",
+    "train.updates_per_step=1",
+];
 
 /// Runs the psac binary.
 pub fn psac(args: &[&str], input: &str) -> Output {

@@ -425,6 +425,15 @@ fn bad_places_to_write_are_input_errors() {
     std::fs::write(&file, "x").unwrap();
     let o = train(&file, &["--set", "run.env_steps=320"]);
     refused(&o, "cannot be used as a run directory");
+    // P-SAC learns that before it plans anything, and so for a directory holding a run.
+    let o = train(&file, &["--algo", "psac"]);
+    refused(&o, "cannot be used as a run directory");
+    assert!(!text(&o.stderr).contains("planning"), "{}", text(&o.stderr));
+    let run = dir.join("run");
+    ok(&train(&run, &["--set", "run.env_steps=320"]));
+    let o = train(&run, &["--algo", "psac"]);
+    refused(&o, "already holds a run");
+    assert!(!text(&o.stderr).contains("planning"), "{}", text(&o.stderr));
     let _ = std::fs::remove_dir_all(&dir);
 }
 

@@ -37,6 +37,27 @@ fn bench_measures_kernels_env_learners_and_the_training_loop() {
     let j: Value = serde_json::from_slice(&out.stdout).unwrap();
     let adapter = j["adapter"].as_str().unwrap();
     assert!(adapter.to_lowercase().contains("llvmpipe"), "{adapter}");
+    // The adapter's details travel with the figures: backend, type, limits, subgroups, features.
+    let a = &j["kernels"]["adapter"];
+    assert_eq!(a["backend"], "Vulkan", "{a}");
+    assert_eq!(a["device_type"], "Cpu", "{a}");
+    let binding = a["limits"]["max_storage_buffer_binding_size"]
+        .as_u64()
+        .unwrap();
+    assert!(binding >= 128 << 20, "{a}");
+    assert!(
+        a["limits"]["max_compute_workgroups_per_dimension"]
+            .as_u64()
+            .unwrap()
+            >= 65_535
+    );
+    let [lo, hi] = [0, 1].map(|i| a["subgroup_sizes"][i].as_u64().unwrap());
+    assert!(lo <= hi, "{a}");
+    assert!(a["features"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .all(|f| f.is_string()));
     let learners = j["learners"].as_array().unwrap();
     let ks: Vec<u64> = learners.iter().map(|l| l["k"].as_u64().unwrap()).collect();
     assert_eq!(ks, vec![1, 8, 32]);

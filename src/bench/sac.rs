@@ -54,6 +54,8 @@ pub struct SacRow {
 pub struct SacBench {
     /// The adapter, when one was measured.
     pub adapter: Option<String>,
+    /// Its backend, type, limits, subgroup sizes and features.
+    pub adapter_details: Option<crate::gpu::AdapterSummary>,
     /// Minibatch size.
     pub batch_size: usize,
     /// Hidden widths.
@@ -124,6 +126,7 @@ pub fn bench_sac(
     }
     Ok(SacBench {
         adapter: ctx.map(|c| c.summary.to_string()),
+        adapter_details: ctx.map(|c| c.summary.clone()),
         batch_size: b,
         hidden: config.sac.hidden.clone(),
         learners,

@@ -90,6 +90,42 @@ pub struct AdapterSummary {
     pub device_type: String,
     /// Driver name and version.
     pub driver: String,
+    /// The limits psac plans its buffers and launches with.
+    pub limits: AdapterLimits,
+    /// The smallest and largest subgroup size the adapter reports (0 where it reports none).
+    pub subgroup_sizes: [u32; 2],
+    /// The adapter's features (wgpu's names).
+    pub features: Vec<String>,
+}
+
+/// The adapter limits that bound psac's buffers and launches.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct AdapterLimits {
+    /// Bytes one storage binding may span (a replay column, a swarm's particles).
+    pub max_storage_buffer_binding_size: u64,
+    /// Bytes one buffer may hold.
+    pub max_buffer_size: u64,
+    /// Storage bindings one shader stage may use.
+    pub max_storage_buffers_per_shader_stage: u32,
+    /// Workgroups per dimension of one dispatch.
+    pub max_compute_workgroups_per_dimension: u32,
+    /// Invocations per workgroup.
+    pub max_compute_invocations_per_workgroup: u32,
+    /// Workgroup-shared memory per workgroup (bytes).
+    pub max_compute_workgroup_storage_size: u32,
+}
+
+impl AdapterLimits {
+    fn of(l: &wgpu::Limits) -> AdapterLimits {
+        AdapterLimits {
+            max_storage_buffer_binding_size: l.max_storage_buffer_binding_size,
+            max_buffer_size: l.max_buffer_size,
+            max_storage_buffers_per_shader_stage: l.max_storage_buffers_per_shader_stage,
+            max_compute_workgroups_per_dimension: l.max_compute_workgroups_per_dimension,
+            max_compute_invocations_per_workgroup: l.max_compute_invocations_per_workgroup,
+            max_compute_workgroup_storage_size: l.max_compute_workgroup_storage_size,
+        }
+    }
 }
 
 impl fmt::Display for AdapterSummary {
@@ -135,6 +171,13 @@ fn backend_rank(b: wgpu::Backend) -> u32 {
     }
 }
 
+/// How adapters are preferred (lowest first): real GPUs before software ones; among them
+/// Vulkan, Metal and DX12 before OpenGL (a GL adapter of a GPU whose Vulkan driver is missing
+/// comes after every Vulkan one); then discrete, integrated, virtual.
+pub fn preference(t: wgpu::DeviceType, b: wgpu::Backend) -> (u32, u32, u32) {
+    (u32::from(!is_real_gpu(t)), backend_rank(b), type_rank(t))
+}
+
 fn is_real_gpu(t: wgpu::DeviceType) -> bool {
     matches!(
         t,
@@ -160,7 +203,7 @@ impl GpuContext {
         }
         adapters.sort_by_key(|a| {
             let i = a.get_info();
-            (type_rank(i.device_type), backend_rank(i.backend))
+            preference(i.device_type, i.backend)
         });
         let describe = |a: &wgpu::Adapter| {
             let i = a.get_info();
@@ -201,6 +244,13 @@ impl GpuContext {
             driver: format!("{} {}", info.driver, info.driver_info)
                 .trim()
                 .to_string(),
+            limits: AdapterLimits::of(&device.limits()),
+            subgroup_sizes: [info.subgroup_min_size, info.subgroup_max_size],
+            features: device
+                .features()
+                .iter_names()
+                .map(|(name, _)| name.to_string())
+                .collect(),
         };
         tracing::info!(adapter = %summary, "wgpu device ready");
         Ok(GpuContext {
@@ -374,5 +424,44 @@ pub fn dispatch_size(n: u32) -> (u32, u32) {
     } else {
         let y = groups.div_ceil(MAX_GROUPS_PER_DIM);
         (groups.div_ceil(y), y)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::preference;
+    use wgpu::{Backend, DeviceType};
+
+    #[test]
+    fn real_gpus_on_vulkan_come_before_gl_and_software() {
+        let mut list = vec![
+            ("lavapipe", DeviceType::Cpu, Backend::Vulkan),
+            ("gl discrete", DeviceType::DiscreteGpu, Backend::Gl),
+            ("llvmpipe gl", DeviceType::Cpu, Backend::Gl),
+            (
+                "vulkan integrated",
+                DeviceType::IntegratedGpu,
+                Backend::Vulkan,
+            ),
+            ("vulkan discrete", DeviceType::DiscreteGpu, Backend::Vulkan),
+            (
+                "metal integrated",
+                DeviceType::IntegratedGpu,
+                Backend::Metal,
+            ),
+        ];
+        list.sort_by_key(|(_, t, b)| preference(*t, *b));
+        let order: Vec<&str> = list.iter().map(|x| x.0).collect();
+        assert_eq!(
+            order,
+            [
+                "vulkan discrete",
+                "vulkan integrated",
+                "metal integrated",
+                "gl discrete",
+                "lavapipe",
+                "llvmpipe gl"
+            ]
+        );
     }
 }

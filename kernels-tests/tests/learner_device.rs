@@ -174,3 +174,113 @@ fn the_training_loop_runs_on_the_adapter() {
     assert!(dir.join("checkpoint.bin").is_file());
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// One SAC update on burn's wgpu backend (the adapter) against the same update on flex: the
+/// same weights (host-seeded), minibatch and noise (fresh random, host-drawn). The statistics
+/// (computed before the step) agree to float32 rounding; so do the parameters after the
+/// step, except where Adam's first step, lr · g / (|g| + ε), turns a gradient at the rounding
+/// level into a different sign: those elements (at most 1 in 1000) may differ by up to 2 lr.
+#[test]
+fn one_sac_update_on_the_adapter_equals_the_update_on_flex() {
+    use psac::sac::{Batch, Noise, Sac, ACT};
+    let c = ctx();
+    let gpu = c.burn_device().unwrap();
+    let flex = burn::tensor::Device::flex();
+    let config = Config::load(
+        None,
+        &["sac.hidden=[32,32]".into(), "sac.batch_size=96".into()],
+    )
+    .unwrap();
+    let (k, b) = (2usize, 96usize);
+    let members: Vec<_> = (0..k)
+        .map(|i| {
+            let mut m = psac::train::member(&config);
+            m.seed = 10 + i as u64;
+            m
+        })
+        .collect();
+    let mut r = rng(0x5ac);
+    let mut draw = |n: usize, scale: f32| -> Vec<f32> {
+        (0..n)
+            .map(|_| scale * r.random_range(-1.0f32..1.0))
+            .collect()
+    };
+    let obs = draw(k * b * OBS, 2.0);
+    let action = draw(k * b * ACT, 0.99);
+    let reward = draw(k * b, 3.0);
+    let next_obs = draw(k * b * OBS, 2.0);
+    let terminated: Vec<f32> = draw(k * b, 1.0)
+        .iter()
+        .map(|&x| f32::from(x > 0.8))
+        .collect();
+    let noise_next = draw(k * b * ACT, 1.5);
+    let noise_cur = draw(k * b * ACT, 1.5);
+    let run = |d: &burn::tensor::Device| {
+        let t =
+            |v: &[f32], w: usize| Tensor::<3>::from_data(TensorData::new(v.to_vec(), [k, b, w]), d);
+        let batch = Batch {
+            obs: t(&obs, OBS),
+            action: t(&action, ACT),
+            reward: t(&reward, 1),
+            next_obs: t(&next_obs, OBS),
+            terminated: t(&terminated, 1),
+        };
+        let noise = Noise {
+            next: t(&noise_next, ACT),
+            current: t(&noise_cur, ACT),
+        };
+        let mut sac = Sac::new(psac::train::sac_shape(&config), members.clone(), d);
+        // One part on both backends: the same arithmetic, only the device differs.
+        let stats: Vec<f32> = sac
+            .update_in_parts(&batch, &noise, 1)
+            .into_data()
+            .try_into_vec()
+            .unwrap();
+        let mut params: Vec<Vec<f32>> = sac
+            .actor
+            .params()
+            .into_iter()
+            .chain(sac.critic.params())
+            .chain(sac.critic_target.params())
+            .chain([sac.log_alpha.clone()])
+            .map(|p| p.into_data().try_into_vec().unwrap())
+            .collect();
+        params.push(stats.clone());
+        (stats, params)
+    };
+    let (want_stats, want) = run(&flex);
+    let (got_stats, got) = run(&gpu);
+    // Statistics: Q loss, π loss, α, entropy per member.
+    let mut bad = Vec::new();
+    for (i, (&g, &w)) in got_stats.iter().zip(&want_stats).enumerate() {
+        if !close(g, w as f64, 1e-4, 1e-4) {
+            bad.push((i, g, w));
+        }
+    }
+    assert_no_mismatch(&bad);
+    let lr = config
+        .sac
+        .actor_lr
+        .max(config.sac.critic_lr)
+        .max(config.sac.alpha_lr);
+    let (mut total, mut flipped) = (0usize, 0usize);
+    let mut bad = Vec::new();
+    for (p, (g, w)) in got.iter().zip(&want).enumerate() {
+        assert_eq!(g.len(), w.len());
+        for (i, (&g, &w)) in g.iter().zip(w).enumerate() {
+            total += 1;
+            let d = (g as f64 - w as f64).abs();
+            if d > 1e-5 + 1e-4 * (w as f64).abs() {
+                flipped += 1;
+                if !(g.is_finite() && d <= 2.0 * lr * 1.01 + 1e-5) {
+                    bad.push((p, i, g, w));
+                }
+            }
+        }
+    }
+    assert_no_mismatch(&bad);
+    assert!(
+        flipped * 1000 <= total,
+        "{flipped} of {total} parameters differ by more than rounding"
+    );
+}

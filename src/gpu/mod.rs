@@ -434,7 +434,7 @@ mod tests {
 
     #[test]
     fn real_gpus_on_vulkan_come_before_gl_and_software() {
-        let mut list = vec![
+        let mut list = [
             ("lavapipe", DeviceType::Cpu, Backend::Vulkan),
             ("gl discrete", DeviceType::DiscreteGpu, Backend::Gl),
             ("llvmpipe gl", DeviceType::Cpu, Backend::Gl),

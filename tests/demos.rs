@@ -197,11 +197,15 @@ fn the_bc_gradient_matches_a_finite_difference() {
                 loss_with(p, at, 0.0),
                 loss_with(p, at, -h),
             );
+            let (up2, down2) = (loss_with(p, at, h / 2.0), loss_with(p, at, -h / 2.0));
             let (fwd, bwd) = ((up - mid) / h as f64, (mid - down) / h as f64);
-            let fine = (up - down) / (2.0 * h as f64);
-            // A ReLU kink within ±h makes the one-sided differences disagree: not a smooth
-            // point, where no finite difference is the gradient.
-            if (fwd - bwd).abs() > 5e-3 + 2e-2 * fine.abs() {
+            let coarse = (up - down) / (2.0 * h as f64);
+            let fine = (up2 - down2) / h as f64;
+            // A ReLU kink within ±h makes the one-sided differences disagree, and two kinks
+            // whose effects cancel there still make the central differences over h and h/2
+            // disagree: not a smooth point, where no finite difference is the gradient.
+            let tol = |x: f64| 2e-3 + 1e-2 * x.abs();
+            if (fwd - bwd).abs() > tol(fine) || (coarse - fine).abs() > tol(fine) {
                 kinks += 1;
                 continue;
             }

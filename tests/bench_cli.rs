@@ -37,6 +37,10 @@ fn bench_measures_kernels_env_learners_and_the_training_loop() {
     let j: Value = serde_json::from_slice(&out.stdout).unwrap();
     let adapter = j["adapter"].as_str().unwrap();
     assert!(adapter.to_lowercase().contains("llvmpipe"), "{adapter}");
+    assert_eq!(
+        j["autotune"], false,
+        "CI builds without the autotune feature"
+    );
     // The adapter's details travel with the figures: backend, type, limits, subgroups, features.
     let a = &j["kernels"]["adapter"];
     assert_eq!(a["backend"], "Vulkan", "{a}");

@@ -418,6 +418,8 @@ pub struct LearnerRow {
 pub struct EngineBench {
     /// The adapter the device figures come from.
     pub adapter: String,
+    /// Whether this build has burn's autotune (the `autotune` cargo feature).
+    pub autotune: bool,
     /// Kernels vs the rayon CPU path.
     pub kernels: KernelReport,
     /// Env steps/s vs the CPU twin.
@@ -545,6 +547,7 @@ pub fn bench_engine(ctx: &GpuContext, config: &Config, quick: bool) -> Result<En
     }
     Ok(EngineBench {
         adapter: ctx.summary.to_string(),
+        autotune: cfg!(feature = "autotune"),
         kernels,
         env,
         k32_over_k1: rate(true, 32) / rate(true, 1),
@@ -558,7 +561,15 @@ pub fn bench_engine(ctx: &GpuContext, config: &Config, quick: bool) -> Result<En
 impl EngineBench {
     /// As text: each part's table, then the summary.
     pub fn table(&self) -> String {
-        let mut s = format!("psac bench on {}\n\n", self.adapter);
+        let mut s = format!(
+            "psac bench on {} (burn autotune {})\n\n",
+            self.adapter,
+            if self.autotune {
+                "on"
+            } else {
+                "off: build with --features autotune"
+            }
+        );
         s += &self.kernels.table();
         s += "\n";
         s += &self.env.table();

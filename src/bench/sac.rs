@@ -56,6 +56,8 @@ pub struct SacBench {
     pub adapter: Option<String>,
     /// Its backend, type, limits, subgroup sizes and features.
     pub adapter_details: Option<crate::gpu::AdapterSummary>,
+    /// Whether this build has burn's autotune (the `autotune` cargo feature).
+    pub autotune: bool,
     /// Minibatch size.
     pub batch_size: usize,
     /// Hidden widths.
@@ -127,6 +129,7 @@ pub fn bench_sac(
     Ok(SacBench {
         adapter: ctx.map(|c| c.summary.to_string()),
         adapter_details: ctx.map(|c| c.summary.clone()),
+        autotune: cfg!(feature = "autotune"),
         batch_size: b,
         hidden: config.sac.hidden.clone(),
         learners,

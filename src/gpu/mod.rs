@@ -415,14 +415,30 @@ pub const WORKGROUP_SIZE: u32 = 64;
 /// Workgroups per dimension the WebGPU limits guarantee.
 const MAX_GROUPS_PER_DIM: u32 = 65_535;
 
+/// The per-dimension workgroup count launches are planned with (normally
+/// [`MAX_GROUPS_PER_DIM`]).
+static GROUPS_PER_DIM: std::sync::atomic::AtomicU32 =
+    std::sync::atomic::AtomicU32::new(MAX_GROUPS_PER_DIM);
+
+/// Lowers the workgroups per dimension that launches are planned with, for the whole
+/// process, so that a test reaches the 2-D dispatch path (a launch of more than this many
+/// workgroups) with small inputs on any adapter. Values are clamped to 1..=65,535.
+pub fn plan_launches_with_groups_per_dim(n: u32) {
+    GROUPS_PER_DIM.store(
+        n.clamp(1, MAX_GROUPS_PER_DIM),
+        std::sync::atomic::Ordering::SeqCst,
+    );
+}
+
 /// Workgroup counts `(x, y)` that cover `n` items; the shaders linearise
 /// `i = gid.x + gid.y · (num_workgroups.x · WORKGROUP_SIZE)` and skip `i ≥ n`.
 pub fn dispatch_size(n: u32) -> (u32, u32) {
+    let limit = GROUPS_PER_DIM.load(std::sync::atomic::Ordering::SeqCst);
     let groups = n.div_ceil(WORKGROUP_SIZE).max(1);
-    if groups <= MAX_GROUPS_PER_DIM {
+    if groups <= limit {
         (groups, 1)
     } else {
-        let y = groups.div_ceil(MAX_GROUPS_PER_DIM);
+        let y = groups.div_ceil(limit);
         (groups.div_ceil(y), y)
     }
 }

@@ -1,17 +1,20 @@
-//! The 2-D dispatch path (a launch of more workgroups than one dimension allows), reached with
-//! small inputs by lowering the per-dimension limit launches are planned with (its own test
-//! binary: the limit is process-wide). Every item must still be computed exactly once, with
-//! the same tolerances as the kernels' own tests: outputs are poisoned by the launchers, so an
-//! item the 2-D indexing skips is a NaN mismatch.
+//! The paths a large device run takes, reached with small inputs by lowering the limits psac
+//! plans with (its own test binary: the limits are process-wide): the 2-D dispatch (more
+//! workgroups than one dimension allows), launches chunked to the storage-binding size, and
+//! the refusal of a replay buffer larger than one binding. Every item must still be computed
+//! exactly once, with the same tolerances as the kernels' own tests: outputs are poisoned by
+//! the launchers, so an item the indexing skips is a NaN mismatch.
 
 use kernels_tests::{assert_no_mismatch, close, ctx, random_configs, rng};
-use psac::gpu::{dispatch_size, plan_launches_with_groups_per_dim, WORKGROUP_SIZE};
+use psac::gpu::{
+    dispatch_size, plan_launches_with_groups_per_dim, plan_with_max_binding, WORKGROUP_SIZE,
+};
 use psac::kernels::{FkKernel, SegdistKernel};
 use psac::model::{segment_distance, Robot, V3};
 use rand::Rng;
 
 #[test]
-fn kernels_cover_every_item_on_the_2d_path() {
+fn kernels_cover_every_item_on_the_2d_path_and_in_chunks_and_big_replays_are_refused() {
     plan_launches_with_groups_per_dim(5);
     // 2,000 items: 32 workgroups of 64 as 5 × 7 (three workgroups past the end idle) ...
     let n = 2_000usize;
@@ -57,4 +60,65 @@ fn kernels_cover_every_item_on_the_2d_path() {
             .collect();
         assert_no_mismatch(&bad);
     }
+    // Chunked launches: a 16 KiB binding holds ~100 fk items, so 2,000 take many launches.
+    plan_with_max_binding(16 << 10);
+    let robot = Robot::puma560();
+    let q = random_configs(&mut rng(0xc4), 2_000);
+    let out = FkKernel::new(ctx()).run(ctx(), &robot, &q);
+    let bad: Vec<usize> = (0..q.len())
+        .filter(|&i| {
+            let want = robot.joint_points(&q[i].map(|x| x as f64));
+            (0..7).any(|k| (0..3).any(|c| !close(out[i][k][c], want[k][c], 1e-3, 0.0)))
+        })
+        .collect();
+    assert_no_mismatch(&bad);
+    // A replay buffer whose observation column exceeds one binding is refused before anything
+    // is allocated, with what it needs and what the adapter holds; a smaller one trains.
+    plan_with_max_binding(1 << 20);
+    let dir = std::env::temp_dir().join(format!("psac-bigreplay-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let open = |buffer: usize, members: usize| {
+        let set: Vec<String> = [
+            "env.num_envs=16".to_string(),
+            "sac.hidden=[16,16]".into(),
+            "sac.batch_size=32".into(),
+            format!("sac.buffer_size={buffer}"),
+            "run.env_steps=64000".into(),
+            format!(
+                "run.out_dir={:?}",
+                dir.join(format!("{buffer}-{members}"))
+                    .display()
+                    .to_string()
+            ),
+        ]
+        .to_vec();
+        let config = psac::config::Config::load(None, &set).unwrap();
+        let ms = (0..members)
+            .map(|i| {
+                let mut m = psac::train::member(&config);
+                m.seed = i as u64;
+                m
+            })
+            .collect();
+        psac::train::Trainer::open_members(
+            config,
+            ms,
+            &psac::train::Backend::Gpu(ctx()),
+            false,
+            None,
+        )
+        .map(|_| ())
+    };
+    // 32 members × 2,000 rows × 30 floats × 4 B = 7.3 MiB > 1 MiB.
+    let e = open(2_000, 32).err().expect("refused");
+    let m = e.to_string();
+    assert!(
+        m.contains("32 member(s) × 2000 rows × 30 floats")
+            && m.contains("7.7 MB")
+            && m.contains("1.0 MB"),
+        "{m}"
+    );
+    // 1 member × 2,000 rows: 240 kB fits.
+    open(2_000, 1).expect("a buffer within one binding opens");
+    let _ = std::fs::remove_dir_all(&dir);
 }

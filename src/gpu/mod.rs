@@ -296,12 +296,14 @@ impl GpuContext {
             .expect("the device is lost");
     }
 
-    /// The largest storage-buffer binding this device accepts (bytes).
+    /// The largest storage-buffer binding this device accepts (bytes), or less where a test
+    /// lowered it ([`plan_with_max_binding`]).
     pub fn max_binding(&self) -> u64 {
         self.device
             .limits()
             .max_storage_buffer_binding_size
             .min(self.device.limits().max_buffer_size)
+            .min(BINDING_CAP.load(std::sync::atomic::Ordering::SeqCst))
     }
 
     /// A storage buffer holding `data`.
@@ -428,6 +430,15 @@ pub fn plan_launches_with_groups_per_dim(n: u32) {
         n.clamp(1, MAX_GROUPS_PER_DIM),
         std::sync::atomic::Ordering::SeqCst,
     );
+}
+
+/// A cap on [`GpuContext::max_binding`] (none by default).
+static BINDING_CAP: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(u64::MAX);
+
+/// Caps the storage binding size psac plans with, for the whole process, so that a test
+/// reaches the chunked launches and the size refusals with small inputs on any adapter.
+pub fn plan_with_max_binding(bytes: u64) {
+    BINDING_CAP.store(bytes.max(1), std::sync::atomic::Ordering::SeqCst);
 }
 
 /// Workgroup counts `(x, y)` that cover `n` items; the shaders linearise

@@ -322,6 +322,22 @@ impl<'e> Trainer<'e> {
                 prefill_rows + config.env.num_envs
             )));
         }
+        // On a device every replay column is one storage binding: refuse what cannot be bound
+        // before anything is allocated.
+        if let Backend::Gpu(ctx) = backend {
+            let column = (k * capacity * OBS * 4) as u64;
+            if column > ctx.max_binding() {
+                return Err(TrainError::Invalid(format!(
+                    "the replay buffer's observation column needs {} ({k} member(s) × {capacity} \
+                     rows × {OBS} floats), more than the {} one storage binding of this adapter \
+                     holds ({}): lower sac.buffer_size or run.env_steps, or train fewer members \
+                     at once",
+                    crate::config::format_bytes(column),
+                    crate::config::format_bytes(ctx.max_binding()),
+                    ctx.summary.name
+                )));
+            }
+        }
         let mut replay = Replay::new(k, capacity, &device);
         let mut env = make_env(&config, backend, &device, k)?;
         let mut counters = Counters::default();

@@ -110,7 +110,7 @@ fn kernels_cover_every_item_on_the_2d_path_and_in_chunks_and_big_replays_are_ref
         .map(|_| ())
     };
     // 32 members × 2,000 rows × 30 floats × 4 B = 7.3 MiB > 1 MiB.
-    let e = open(2_000, 32).err().expect("refused");
+    let e = open(2_000, 32).expect_err("refused");
     let m = e.to_string();
     assert!(
         m.contains("32 member(s) × 2000 rows × 30 floats")

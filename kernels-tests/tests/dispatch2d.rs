@@ -73,7 +73,7 @@ fn kernels_cover_every_item_on_the_2d_path_and_in_chunks_and_big_replays_are_ref
         .collect();
     assert_no_mismatch(&bad);
     // A replay buffer whose observation column exceeds one binding is refused before anything
-    // is allocated, with what it needs and what the adapter holds; a smaller one trains.
+    // is allocated, with what it needs and what the adapter holds.
     plan_with_max_binding(1 << 20);
     let dir = std::env::temp_dir().join(format!("psac-bigreplay-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
@@ -118,7 +118,8 @@ fn kernels_cover_every_item_on_the_2d_path_and_in_chunks_and_big_replays_are_ref
             && m.contains("1.0 MB"),
         "{m}"
     );
-    // 1 member × 2,000 rows: 240 kB fits.
-    open(2_000, 1).expect("a buffer within one binding opens");
+    // (That a fitting buffer trains on the device is learner_device.rs's training test, at the
+    // adapter's own limit: opening a device env here and exiting at once crashed lavapipe's
+    // teardown with a cold shader cache.)
     let _ = std::fs::remove_dir_all(&dir);
 }

@@ -601,8 +601,8 @@ fn layer_norm_and_the_clearance_feature_change_exactly_what_they_say() {
             };
         }
     }
-    let fa = host(a.features_of(t3(obs.clone(), [1, 4, OBS], &d)));
-    let fb = host(b.features_of(t3(obs.clone(), [1, 4, OBS], &d)));
+    let fa = host(a.features(t3(obs.clone(), [1, 4, OBS], &d)));
+    let fb = host(b.features(t3(obs.clone(), [1, 4, OBS], &d)));
     for i in 0..4 {
         for j in 0..OBS {
             let (x, y) = (fa[i * OBS + j], fb[i * OBS + j]);

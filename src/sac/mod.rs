@@ -269,14 +269,9 @@ impl Sac {
         &self.device
     }
 
-    /// The networks' input features of observations `[K, B, 30]` (see [`SacShape`]).
-    pub fn features_of(&self, obs: Tensor<3>) -> Tensor<3> {
-        self.features(obs)
-    }
-
-    /// Network input: the observation through the fixed input map (and the clearance
-    /// feature, when on).
-    fn features(&self, obs: Tensor<3>) -> Tensor<3> {
+    /// The networks' input features of observations `[K, B, 30]`: the observation through
+    /// the fixed input map (and the clearance feature, when on; see [`SacShape`]).
+    pub fn features(&self, obs: Tensor<3>) -> Tensor<3> {
         let linear = obs
             .clone()
             .matmul(self.input_map.clone().repeat_dim(0, self.k));
@@ -500,12 +495,7 @@ impl Sac {
         // Pre-training also clones with the sampled action, so that σ shrinks to the
         // demonstrations' spread instead of staying at its initial value.
         let sampled_bc = (guide.bc_only && demos > 0 && guide.bc_weight > 0.0).then(|| {
-            let a_d = b
-                .action
-                .clone()
-                .narrow(1, 0, demos)
-                .clamp(-guide.bc_clip, guide.bc_clip);
-            (a.clone().narrow(1, 0, demos) - a_d)
+            (a.clone().narrow(1, 0, demos) - bc_targets(b, demos, guide))
                 .square()
                 .sum_dim(2)
                 .sum_dim(1)
@@ -539,6 +529,15 @@ impl Sac {
     }
 }
 
+/// The behaviour-cloning targets: the demonstrated actions of a part's first `demos` rows,
+/// clipped inside the tanh range (`Guide::bc_clip`).
+fn bc_targets(b: &Batch, demos: usize, guide: &Guide) -> Tensor<3> {
+    b.action
+        .clone()
+        .narrow(1, 0, demos)
+        .clamp(-guide.bc_clip, guide.bc_clip)
+}
+
 impl Sac {
     /// The behaviour-cloning term of a part's first `demos` rows, `[K, 1, 1]` (on `actor`'s
     /// graph).
@@ -551,11 +550,7 @@ impl Sac {
         guide: &Guide,
     ) -> Tensor<3> {
         let s_d = s.narrow(1, 0, demos);
-        let a_d = b
-            .action
-            .clone()
-            .narrow(1, 0, demos)
-            .clamp(-guide.bc_clip, guide.bc_clip);
+        let a_d = bc_targets(b, demos, guide);
         let mu = tanh(self.policy(actor, s_d.clone()).0);
         let err = (mu.clone() - a_d.clone()).square().sum_dim(2); // [K, d, 1]
         let keep = if guide.q_filter {
@@ -574,14 +569,6 @@ impl Sac {
         let (d1, d2) = self.q(&self.critic, features.clone(), a_demo);
         let (p1, p2) = self.q(&self.critic, features, a_pi);
         d1.min_pair(d2).greater_equal(p1.min_pair(p2)).float()
-    }
-
-    /// The Q-filter of [`Guide::q_filter`] on observations: 1 where the demonstration's action
-    /// is worth at least the policy's mean action, `[K, B, 1]`.
-    pub fn q_filter_obs(&self, obs: Tensor<3>, a_demo: Tensor<3>) -> Tensor<3> {
-        let f = self.features(obs);
-        let mu = tanh(self.policy(&self.actor, f.clone()).0);
-        self.q_filter(f, a_demo, mu)
     }
 
     /// The behaviour-cloning loss of [`Guide`] on a whole batch of D1 rows (all rows demo

@@ -994,6 +994,12 @@ fn train_config(
     resume: Option<&PathBuf>,
 ) -> Result<Config, CliError> {
     let mut args = config.clone();
+    if let Some(dir) = out.as_ref().or(resume) {
+        args.set.push(format!(
+            "run.out_dir={}",
+            toml::Value::String(dir.display().to_string())
+        ));
+    }
     if let Some(dir) = resume {
         // The config the last checkpoint was written under (an extended budget included).
         let ckpt = dir.join("checkpoint.bin");
@@ -1001,10 +1007,6 @@ fn train_config(
             let text = crate::train::checkpoint::saved_config(&ckpt)
                 .map_err(|e| CliError::Invalid(e.to_string()))?;
             if !text.is_empty() {
-                args.set.push(format!(
-                    "run.out_dir={}",
-                    toml::Value::String(dir.display().to_string())
-                ));
                 let c = Config::from_toml_str(&text, &ckpt.display().to_string(), &args.set)?;
                 c.validate()?;
                 return Ok(c);
@@ -1018,12 +1020,6 @@ fn train_config(
             )));
         }
         args.config = Some(saved);
-    }
-    if let Some(dir) = out.as_ref().or(resume) {
-        args.set.push(format!(
-            "run.out_dir={}",
-            toml::Value::String(dir.display().to_string())
-        ));
     }
     Ok(args.load()?)
 }
@@ -1059,15 +1055,7 @@ fn train(
         config.run.out_dir = numbered_dir(&config.run.out_dir)?;
     }
     // The directory is ours before anything is planned or written (P-SAC's PSO included).
-    let _lock = crate::train::lock::acquire(&config.run.out_dir)?;
-    if resume.is_none() && config.run.out_dir.join("checkpoint.bin").exists() {
-        return Err(CliError::Invalid(format!(
-            "{} already holds a run (checkpoint.bin); continue it with `psac train --resume {}` \
-             or choose another --out",
-            config.run.out_dir.display(),
-            config.run.out_dir.display()
-        )));
-    }
+    let _lock = crate::train::claim_run_dir(&config.run.out_dir, resume.is_some())?;
     let algo = config.train.algo;
     let (budget, n) = (config.run.env_steps, config.env.num_envs);
     if !budget.is_multiple_of(n) {

@@ -793,7 +793,7 @@ fn run_batch(
         for r in &mut own {
             r.member = 0;
         }
-        let mut metrics = MetricsLog::open(&tdir, 0, 1).map_err(io(&tdir))?;
+        let (mut metrics, _) = MetricsLog::open(&tdir, 0, 1).map_err(io(&tdir))?;
         for r in &own {
             metrics.append(r).map_err(io(&tdir))?;
         }

@@ -172,13 +172,22 @@ fn tb_record(r: &EpochRow) -> Vec<u8> {
 pub fn read_rows(dir: &Path) -> Result<Vec<EpochRow>, String> {
     let path = dir.join("metrics.jsonl");
     let text = std::fs::read_to_string(&path).map_err(|e| format!("{}: {e}", path.display()))?;
-    text.lines()
-        .filter(|l| !l.trim().is_empty())
-        .enumerate()
-        .map(|(i, l)| {
-            serde_json::from_str(l).map_err(|e| format!("{} line {}: {e}", path.display(), i + 1))
-        })
-        .collect()
+    parse_rows(&text, &path, false)
+}
+
+/// The rows of a metrics.jsonl text (`path` names it in errors). With `torn_tail`, a last
+/// line without its newline that does not parse (cut short by a kill mid-write) is dropped.
+fn parse_rows(text: &str, path: &Path, torn_tail: bool) -> Result<Vec<EpochRow>, String> {
+    let lines: Vec<&str> = text.lines().filter(|l| !l.trim().is_empty()).collect();
+    let mut rows = Vec::with_capacity(lines.len());
+    for (i, l) in lines.iter().enumerate() {
+        match serde_json::from_str::<EpochRow>(l) {
+            Ok(r) => rows.push(r),
+            Err(_) if torn_tail && i + 1 == lines.len() && !text.ends_with('\n') => {}
+            Err(e) => return Err(format!("{} line {}: {e}", path.display(), i + 1)),
+        }
+    }
+    Ok(rows)
 }
 
 /// The metrics files of a run, appended per epoch: `metrics.csv`, `metrics.jsonl` and the
@@ -195,7 +204,12 @@ impl MetricsLog {
     /// of later epochs (written after the last checkpoint by a run that was then killed) are
     /// dropped, so a resumed run continues with no gap and no duplicate; the event files are
     /// written anew from the rows kept.
-    pub fn open(dir: &Path, epochs: u64, members: usize) -> std::io::Result<MetricsLog> {
+    /// Returns the log and the rows kept.
+    pub fn open(
+        dir: &Path,
+        epochs: u64,
+        members: usize,
+    ) -> std::io::Result<(MetricsLog, Vec<EpochRow>)> {
         let log = MetricsLog {
             csv: dir.join("metrics.csv"),
             jsonl: dir.join("metrics.jsonl"),
@@ -220,7 +234,7 @@ impl MetricsLog {
             std::fs::create_dir_all(path.parent().expect("in tb/"))?;
             write_atomic(&path, bytes)?;
         }
-        Ok(log)
+        Ok((log, kept))
     }
 
     /// The rows of the first `epochs` epochs already written. A last line cut short by a
@@ -240,22 +254,8 @@ impl MetricsLog {
             }
             Err(e) => return Err(e),
         };
-        let lines: Vec<&str> = text.lines().filter(|l| !l.trim().is_empty()).collect();
-        let mut rows = Vec::with_capacity(lines.len());
-        for (i, l) in lines.iter().enumerate() {
-            match serde_json::from_str::<EpochRow>(l) {
-                Ok(r) => rows.push(r),
-                // Torn by a kill mid-write: the row of an epoch after the checkpoint.
-                Err(_) if i + 1 == lines.len() && !text.ends_with('\n') => {}
-                Err(e) => {
-                    return Err(std::io::Error::other(format!(
-                        "{} line {}: {e}",
-                        self.jsonl.display(),
-                        i + 1
-                    )))
-                }
-            }
-        }
+        // A torn last row is the row of an epoch after the checkpoint.
+        let rows = parse_rows(&text, &self.jsonl, true).map_err(std::io::Error::other)?;
         Ok(rows.into_iter().filter(|r| r.epoch <= epochs).collect())
     }
 

@@ -222,6 +222,32 @@ pub struct Trainer<'e> {
     _lock: lock::RunLock,
 }
 
+/// Takes `dir` for one training run, for as long as the returned lock lives: locks it
+/// (created if missing) and checks that it holds no run yet (a fresh run) or a checkpoint to
+/// continue (`resume`). `psac train` calls it before P-SAC plans anything; [`Trainer::open`]
+/// calls it again (the lock is shared within the process).
+pub fn claim_run_dir(dir: &Path, resume: bool) -> Result<lock::RunLock, TrainError> {
+    // One writer per directory, for the whole run.
+    let run_lock = lock::acquire(dir)?;
+    let ckpt = dir.join("checkpoint.bin");
+    if !resume && ckpt.exists() {
+        return Err(TrainError::Invalid(format!(
+            "{} already holds a run (checkpoint.bin); continue it with `psac train --resume {}` \
+             or choose another --out",
+            dir.display(),
+            dir.display()
+        )));
+    }
+    if resume && !ckpt.exists() {
+        return Err(TrainError::Invalid(format!(
+            "--resume {}: no checkpoint.bin there (a run writes its first one after \
+             train.checkpoint_every epochs)",
+            dir.display()
+        )));
+    }
+    Ok(run_lock)
+}
+
 /// Whether evaluation `x` (success rate, mean return) beats `best`.
 fn better(x: (f64, f64), best: Option<(f64, f64)>) -> bool {
     best.is_none_or(|b| x.0 > b.0 || (x.0 == b.0 && x.1 > b.1))
@@ -288,25 +314,8 @@ impl<'e> Trainer<'e> {
             ));
         }
         let dir = config.run.out_dir.clone();
-        // One writer per directory, for the whole run.
-        let run_lock = lock::acquire(&dir)?;
+        let run_lock = claim_run_dir(&dir, resume)?;
         let ckpt = dir.join("checkpoint.bin");
-        if !resume && ckpt.exists() {
-            return Err(TrainError::Invalid(format!(
-                "{} already holds a run (checkpoint.bin); continue it with `psac train --resume {}` \
-                 or choose another --out",
-                dir.display(),
-                dir.display()
-            )));
-        }
-        if resume && !ckpt.exists() {
-            return Err(TrainError::Invalid(format!(
-                "--resume {}: no checkpoint.bin there (a run writes its first one after \
-                 train.checkpoint_every epochs)",
-                dir.display()
-            )));
-        }
-        std::fs::create_dir_all(&dir).map_err(io_err(&dir))?;
         let device = backend.device()?;
         let k = members.len();
         let mut sac = Sac::new(sac_shape(&config), members, &device);
@@ -374,10 +383,9 @@ impl<'e> Trainer<'e> {
                 p.fill(&mut sac, &mut replay, &dir)?;
             }
         }
-        let log =
+        let (log, rows) =
             MetricsLog::open(&dir, counters.epoch, k).map_err(|e| TrainError::Io(e.to_string()))?;
         // The best evaluation so far comes back from the rows kept (a resumed run).
-        let rows = metrics::read_rows(&dir).map_err(TrainError::Io)?;
         let best = (0..k)
             .map(|m| {
                 rows.iter()

@@ -497,8 +497,11 @@ impl PrefillFn for Prefill {
             replay.insert(&each(self.random.to_batch(&device)));
         }
         // Pre-training: gradient steps on the filled buffer, seeded apart from the online epochs.
-        device.seed(crate::train::epoch_seed(self.config.run.seed, u64::MAX));
-        let probe = Tensor::random(
+        crate::sac::draw::reseed(
+            &device,
+            crate::train::epoch_seed(self.config.run.seed, u64::MAX),
+        );
+        let probe = crate::sac::draw::random(
             [k, d1.obs.dims()[1], ACT],
             Distribution::Normal(0.0, 1.0),
             &device,

@@ -546,8 +546,8 @@ fn a_p_sac_checkpoint_keeps_d1_and_its_return_to_go() {
         serde_json::from_str(&std::fs::read_to_string(dir.join("psac.json")).unwrap()).unwrap();
     assert_eq!(p as u64, report["dataset"].as_u64().unwrap());
     let g = host(replay.demo_return.clone().expect("the floor was saved"));
-    let r = host(replay.data.reward.clone().narrow(1, 0, p));
-    let t = host(replay.data.terminated.clone().narrow(1, 0, p));
+    let r = host(replay.rows(0..1, 0..p).reward);
+    let t = host(replay.rows(0..1, 0..p).terminated);
     assert_eq!(g.len(), p);
     assert_eq!(t[p - 1], 1.0, "D1 ends with a terminal row");
     let mut want = 0.0f64;

@@ -421,7 +421,7 @@ fn replay_ring_wraps_and_keeps_its_protected_rows() {
     r.insert(&rows(100, 5));
     r.insert(&rows(200, 4)); // 2 fit, 2 wrap to row 3
     assert_eq!(r.len, 10);
-    let reward = host(r.data.reward.clone());
+    let reward = host(r.data().reward);
     assert_eq!(
         reward,
         vec![0.0, 1.0, 2.0, 202.0, 203.0, 102.0, 103.0, 104.0, 200.0, 201.0]
@@ -442,4 +442,108 @@ fn replay_ring_wraps_and_keeps_its_protected_rows() {
         .try_into_vec_as::<i64>()
         .unwrap();
     assert!(s.iter().all(|&i| (0..10).contains(&i)));
+}
+
+/// A buffer kept in parts (a binding cap holding 2 members' columns, 5 members: parts of
+/// 2, 2, 1) holds, samples, selects and returns exactly what the one-part buffer does.
+#[test]
+fn replay_in_parts_equals_the_buffer_in_one_part() {
+    use psac::sac::replay::{member_column_bytes, member_parts};
+    let d = Device::flex();
+    let (k, cap) = (5usize, 40usize);
+    let one = member_column_bytes(cap);
+    assert_eq!(one, (cap * OBS * 4) as u64);
+    assert_eq!(
+        member_parts(k, cap, 2 * one + 7).unwrap(),
+        vec![0..2, 2..4, 4..5]
+    );
+    assert_eq!(member_parts(k, cap, 100 * one).unwrap(), vec![0..5]);
+    assert_eq!(member_parts(k, cap, one).unwrap().len(), 5);
+    let e = member_parts(k, cap, one - 1).unwrap_err();
+    assert!(e.contains("40 rows × 30 floats"), "{e}");
+    let mut whole = Replay::new(k, cap, &d);
+    let mut split = Replay::within_binding(k, cap, &d, 2 * one + 7).unwrap();
+    assert_eq!((whole.parts(), split.parts()), (1, 3));
+    let mut r = <ChaCha8Rng as rand::SeedableRng>::seed_from_u64(0x9a);
+    let mut insert = |n: usize, protect: bool| {
+        let b = random_batch(&mut r, k, n, &d);
+        whole.insert(&b);
+        split.insert(&b);
+        if protect {
+            whole.protect_current();
+            split.protect_current();
+        }
+    };
+    insert(7, true);
+    for n in [16, 16, 9, 16] {
+        insert(n, false); // wraps past the protected rows
+    }
+    assert_eq!((whole.len, whole.pos), (split.len, split.pos));
+    let cols = |b: Batch| {
+        [b.obs, b.action, b.reward, b.next_obs, b.terminated]
+            .into_iter()
+            .map(host)
+            .collect::<Vec<_>>()
+    };
+    assert_eq!(cols(whole.data()), cols(split.data()));
+    assert_eq!(cols(whole.rows(1..4, 3..20)), cols(split.rows(1..4, 3..20)));
+    for m in 0..k {
+        assert_eq!(cols(whole.select(m).data()), cols(split.select(m).data()));
+    }
+    // The same draws give the same minibatch, plain and with D1 rows.
+    for demos in [0usize, 5] {
+        d.seed(77);
+        let (a, _) = whole.sample_with_demos(24, demos);
+        d.seed(77);
+        let (b, _) = split.sample_with_demos(24, demos);
+        assert_eq!(cols(a), cols(b), "demos = {demos}");
+    }
+    // A grown copy keeps the parts; too big a member is refused.
+    assert_eq!(split.emptied(cap).unwrap().parts(), 3);
+    assert!(split.emptied(10 * cap).is_err());
+}
+
+/// The host draw source: the same seed gives the same draws on any device, with the
+/// distributions' moments; the device source is back afterwards.
+#[test]
+fn host_draws_repeat_for_a_seed_and_have_the_right_moments() {
+    use burn::tensor::Distribution;
+    use psac::sac::draw;
+    let d = Device::flex();
+    draw::draw_on_host(5);
+    let a = host(draw::random::<3>(
+        [10, 100, 10],
+        Distribution::Normal(1.0, 2.0),
+        &d,
+    ));
+    draw::reseed(&d, 5);
+    let b = host(draw::random::<3>(
+        [10, 100, 10],
+        Distribution::Normal(1.0, 2.0),
+        &d,
+    ));
+    let u = host(draw::random::<3>(
+        [10, 100, 10],
+        Distribution::Uniform(-1.0, 3.0),
+        &d,
+    ));
+    draw::draw_on_device();
+    assert_eq!(a, b);
+    let mean = |v: &[f32]| v.iter().map(|&x| x as f64).sum::<f64>() / v.len() as f64;
+    let var = |v: &[f32]| {
+        let m = mean(v);
+        v.iter().map(|&x| (x as f64 - m).powi(2)).sum::<f64>() / v.len() as f64
+    };
+    // 10,000 draws: the mean within ~5 standard errors.
+    assert!((mean(&a) - 1.0).abs() < 0.1, "{}", mean(&a));
+    assert!((var(&a) - 4.0).abs() < 0.3, "{}", var(&a));
+    assert!(u.iter().all(|&x| (-1.0..=3.0).contains(&x)));
+    assert!((mean(&u) - 1.0).abs() < 0.06, "{}", mean(&u));
+    d.seed(5);
+    let c = host(draw::random::<3>(
+        [10, 100, 10],
+        Distribution::Normal(1.0, 2.0),
+        &d,
+    ));
+    assert_ne!(a, c, "the device's generator is in use again");
 }

@@ -1,7 +1,8 @@
 //! The paths a large device run takes, reached with small inputs by lowering the limits psac
 //! plans with (its own test binary: the limits are process-wide): the 2-D dispatch (more
 //! workgroups than one dimension allows), launches chunked to the storage-binding size, and
-//! the refusal of a replay buffer larger than one binding. Every item must still be computed
+//! a replay buffer larger than one binding (kept in parts, or refused when one member alone
+//! does not fit). Every item must still be computed
 //! exactly once, with the same tolerances as the kernels' own tests: outputs are poisoned by
 //! the launchers, so an item the indexing skips is a NaN mismatch.
 
@@ -14,7 +15,8 @@ use psac::model::{segment_distance, Robot, V3};
 use rand::Rng;
 
 #[test]
-fn kernels_cover_every_item_on_the_2d_path_and_in_chunks_and_big_replays_are_refused() {
+fn kernels_cover_every_item_on_the_2d_path_and_in_chunks_and_big_replays_go_in_parts_or_are_refused(
+) {
     plan_launches_with_groups_per_dim(5);
     // 2,000 items: 32 workgroups of 64 as 5 × 7 (three workgroups past the end idle) ...
     let n = 2_000usize;
@@ -72,8 +74,9 @@ fn kernels_cover_every_item_on_the_2d_path_and_in_chunks_and_big_replays_are_ref
         })
         .collect();
     assert_no_mismatch(&bad);
-    // A replay buffer whose observation column exceeds one binding is refused before anything
-    // is allocated, with what it needs and what the adapter holds.
+    // Replay buffers under a 1 MiB binding: the members are kept in parts that fit one, and
+    // a buffer whose single member does not fit is refused before anything is allocated, with
+    // what it needs and what the adapter holds.
     plan_with_max_binding(1 << 20);
     let dir = std::env::temp_dir().join(format!("psac-bigreplay-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
@@ -84,6 +87,9 @@ fn kernels_cover_every_item_on_the_2d_path_and_in_chunks_and_big_replays_are_ref
             "sac.batch_size=32".into(),
             format!("sac.buffer_size={buffer}"),
             "run.env_steps=64000".into(),
+            "run.epoch_env_steps=160".into(),
+            "train.learning_starts=80".into(),
+            "train.updates_per_step=1".into(),
             format!(
                 "run.out_dir={:?}",
                 dir.join(format!("{buffer}-{members}"))
@@ -107,19 +113,41 @@ fn kernels_cover_every_item_on_the_2d_path_and_in_chunks_and_big_replays_are_ref
             false,
             None,
         )
-        .map(|_| ())
     };
-    // 32 members × 2,000 rows × 30 floats × 4 B = 7.3 MiB > 1 MiB.
-    let e = open(2_000, 32).expect_err("refused");
+    // 32 members × 2,000 rows × 30 floats × 4 B = 7.7 MB in all, 240 kB a member: parts of
+    // 4 members (960 kB), and an epoch trains (after warm-up, one update per vector step).
+    let mut t = open(2_000, 32).expect("a buffer in parts");
+    assert_eq!(t.replay.parts(), 8);
+    let rows = t.epoch().expect("an epoch on the device");
+    assert_eq!(rows.len(), 32);
+    assert_eq!(t.counters.env_steps, 160);
+    assert_eq!(t.counters.updates, 5);
+    assert!(
+        rows.iter().all(|r| r.q_loss.is_some_and(f64::is_finite)),
+        "{rows:?}"
+    );
+    // Every member's rows were written where its part keeps them.
+    let filled = t.replay.rows(0..32, 0..t.replay.len);
+    let obs: Vec<f32> = filled.obs.into_data().try_into_vec().unwrap();
+    assert_eq!(obs.len(), 32 * 160 * 30);
+    assert!(obs.iter().all(|x| x.is_finite()));
+    for m in 0..32 {
+        let mine = &obs[m * 160 * 30..(m + 1) * 160 * 30];
+        assert!(
+            mine.iter().any(|&x| x != 0.0),
+            "member {m}'s rows are empty"
+        );
+    }
+    drop(t);
+    // 32 members × 10,000 rows: 1.2 MB a member, more than the binding: refused.
+    let e = open(10_000, 32).map(|_| ()).expect_err("refused");
     let m = e.to_string();
     assert!(
-        m.contains("32 member(s) × 2000 rows × 30 floats")
-            && m.contains("7.7 MB")
-            && m.contains("1.0 MB"),
+        m.contains("10000 rows × 30 floats")
+            && m.contains("1.2 MB")
+            && m.contains("1.0 MB")
+            && m.contains("of memory in all (32 member(s)"),
         "{m}"
     );
-    // (That a fitting buffer trains on the device is learner_device.rs's training test, at the
-    // adapter's own limit: opening a device env here and exiting at once crashed lavapipe's
-    // teardown with a cold shader cache.)
     let _ = std::fs::remove_dir_all(&dir);
 }

@@ -1,6 +1,7 @@
 //! The learner on the device: burn on psac's own wgpu device, tensors and kernel buffers
 //! exchanged by device-side copies, the device env as the learner sees it against the CPU
-//! twin, and a few updates of the whole training loop on the adapter (lavapipe in CI).
+//! twin, a few updates of the whole training loop on the adapter (lavapipe in CI), and one
+//! update and a short loop against the same on flex.
 
 use burn::tensor::{Tensor, TensorData};
 use kernels_tests::{assert_no_mismatch, close, ctx, rng};
@@ -282,5 +283,103 @@ fn one_sac_update_on_the_adapter_equals_the_update_on_flex() {
     assert!(
         flipped * 1000 <= total,
         "{flipped} of {total} parameters differ by more than rounding"
+    );
+}
+
+/// A short training loop on the device (the env kernels, the replay ring and the learner all
+/// on the adapter) against the same loop on the CPU (the rayon/float64 twin and flex), every
+/// random draw (warm-up actions, π's noise, minibatch indices, update noise) taken from one
+/// seeded host source so both see the same ones. Per epoch the episode counts and outcomes
+/// agree exactly and the statistics to 1e-4 · (1 + |x|) (float32 against float64 env
+/// arithmetic, carried through 50 updates; seen: 3e-7); a different seed moves them by far more.
+#[test]
+fn a_short_device_training_loop_gives_the_statistics_of_the_cpu_loop() {
+    use psac::sac::draw;
+    use psac::train::{Backend, Trainer};
+    let c = ctx();
+    let run = |backend: &Backend, tag: &str, seed: u64| {
+        let dir = std::env::temp_dir().join(format!("psac-loop-{tag}-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        let set: Vec<String> = [
+            "env.num_envs=16",
+            "env.max_episode_steps=12",
+            "sac.hidden=[32,32]",
+            "sac.batch_size=64",
+            "run.epoch_env_steps=480",
+            "run.env_steps=960",
+            "train.learning_starts=160",
+            "train.updates_per_step=1",
+        ]
+        .iter()
+        .map(|s| s.to_string())
+        .chain([
+            format!("run.seed={seed}"),
+            format!("run.out_dir={:?}", dir.display().to_string()),
+        ])
+        .collect();
+        let config = Config::load(None, &set).unwrap();
+        draw::draw_on_host(seed);
+        let mut t = Trainer::open(config, backend, false, None).unwrap();
+        let mut rows = Vec::new();
+        t.run(|r| rows.push(r.clone())).unwrap();
+        draw::draw_on_device();
+        let _ = std::fs::remove_dir_all(&dir);
+        rows
+    };
+    let want = run(&Backend::Cpu, "cpu", 3);
+    let got = run(&Backend::Gpu(c), "gpu", 3);
+    let other = run(&Backend::Cpu, "cpu-other", 4);
+    assert_eq!((want.len(), got.len()), (2, 2));
+    let stats = |r: &psac::train::metrics::EpochRow| {
+        [
+            ("avg_ep_ret", r.avg_ep_ret),
+            ("q_loss", r.q_loss),
+            ("pi_loss", r.pi_loss),
+            ("alpha", r.alpha),
+            ("entropy", r.entropy),
+        ]
+    };
+    let mut bad = Vec::new();
+    let mut apart = 0.0f64;
+    for ((g, w), o) in got.iter().zip(&want).zip(&other) {
+        assert_eq!(g.episodes, w.episodes, "epoch {}", w.epoch);
+        assert!(
+            w.episodes >= 16,
+            "epoch {}: {} episodes",
+            w.epoch,
+            w.episodes
+        );
+        assert_eq!(g.updates, w.updates);
+        for (name, x, y) in [
+            ("success_rate", g.success_rate, w.success_rate),
+            ("collision_rate", g.collision_rate, w.collision_rate),
+            (
+                "out_of_range_rate",
+                g.out_of_range_rate,
+                w.out_of_range_rate,
+            ),
+            ("timeout_rate", g.timeout_rate, w.timeout_rate),
+        ] {
+            assert_eq!(x, y, "epoch {}: {name}", w.epoch);
+        }
+        for (((name, x), (_, y)), (_, z)) in stats(g).into_iter().zip(stats(w)).zip(stats(o)) {
+            let (x, y) = (x.expect(name), y.expect(name));
+            eprintln!(
+                "epoch {} {name}: device {x} cpu {y} (other seed {z:?})",
+                w.epoch
+            );
+            let near = (x - y).abs() <= 1e-4 * (1.0 + y.abs());
+            if !near {
+                bad.push((w.epoch, name, x, y));
+            }
+            if let Some(z) = z {
+                apart = apart.max((z - y).abs() / (1e-4 * (1.0 + y.abs())));
+            }
+        }
+    }
+    assert_no_mismatch(&bad);
+    assert!(
+        apart > 100.0,
+        "another seed should move the statistics: {apart}"
     );
 }

@@ -9,6 +9,7 @@
 //! Tensors are `[K, B, ·]`: member, sample, feature. The learner sees tensors, never wgpu.
 
 pub mod adam;
+pub mod draw;
 pub mod net;
 pub mod replay;
 
@@ -107,7 +108,7 @@ impl Noise {
     /// Fresh standard-normal draws for K members and B samples, from the device's generator.
     pub fn standard(k: usize, b: usize, device: &Device) -> Noise {
         let draw = || {
-            Tensor::random(
+            draw::random(
                 [k, b, ACT],
                 burn::tensor::Distribution::Normal(0.0, 1.0),
                 device,

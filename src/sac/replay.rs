@@ -2,13 +2,28 @@
 //! (`[K, C, ·]`), filled from the environment's output tensors and sampled with indices drawn
 //! on the device. Rows `[0, protected)` are never overwritten (P-SAC keeps its dataset D₁
 //! there); the ring cycles through `[protected, C)`.
+//!
+//! On a device each column tensor is one storage binding, which adapters cap (about 2 GiB on
+//! NVIDIA, 128 MiB on lavapipe). [`Replay::within_binding`] therefore keeps the members in
+//! parts, each part's columns `[k_p, C, ·]` within the cap; a run is refused only when one
+//! member's column alone exceeds it. Sampling draws the indices of all members at once, so
+//! the parts change where rows live, never which rows are drawn.
 
 use super::{Batch, ACT};
 use crate::env::OBS;
 use burn::tensor::{Device, Distribution, Int, Tensor};
+use std::ops::Range;
 
 /// Transitions of one vector step (or a dataset), `[K, n, ·]`.
 pub type Transitions = Batch;
+
+/// Members `first..first + k` of the buffer, their columns `[k, C, ·]`.
+#[derive(Debug, Clone)]
+struct Part {
+    first: usize,
+    k: usize,
+    data: Batch,
+}
 
 /// A ring of transitions per member.
 #[derive(Debug, Clone)]
@@ -23,34 +38,139 @@ pub struct Replay {
     pub pos: usize,
     /// Rows filled.
     pub len: usize,
-    /// The columns: s, a, r, s', terminated.
-    pub data: Batch,
     /// The protected rows' Monte-Carlo return-to-go `[K, protected, 1]` (P-SAC's D1), when
     /// known: the critics' floor on those rows.
     pub demo_return: Option<Tensor<3>>,
+    parts: Vec<Part>,
+    max_binding: Option<u64>,
+    device: Device,
     scratch: Tensor<3>,
 }
 
+/// Bytes of one member's widest column (the observations) at `capacity` rows.
+pub fn member_column_bytes(capacity: usize) -> u64 {
+    (capacity as u64).saturating_mul((OBS * 4) as u64)
+}
+
+/// The members of each part when no column may exceed `max_binding` bytes: as many members
+/// per part as fit. Refused (with the sizes) when one member's column alone does not fit.
+pub fn member_parts(
+    k: usize,
+    capacity: usize,
+    max_binding: u64,
+) -> Result<Vec<Range<usize>>, String> {
+    let one = member_column_bytes(capacity);
+    if one > max_binding {
+        return Err(format!(
+            "one member's replay observation column needs {} ({capacity} rows × {OBS} floats), \
+             more than one storage binding holds ({})",
+            crate::config::format_bytes(one),
+            crate::config::format_bytes(max_binding)
+        ));
+    }
+    let per = ((max_binding / one.max(1)) as usize).clamp(1, k.max(1));
+    Ok((0..k).step_by(per).map(|f| f..(f + per).min(k)).collect())
+}
+
+fn columns(k: usize, capacity: usize, device: &Device) -> Batch {
+    let z = |d: usize| Tensor::zeros([k, capacity, d], device);
+    Batch {
+        obs: z(OBS),
+        action: z(ACT),
+        reward: z(1),
+        next_obs: z(OBS),
+        terminated: z(1),
+    }
+}
+
 impl Replay {
-    /// An empty ring of `capacity` rows per member.
+    /// An empty ring of `capacity` rows per member, each column one tensor.
     pub fn new(k: usize, capacity: usize, device: &Device) -> Replay {
-        let z = |d: usize| Tensor::zeros([k, capacity, d], device);
+        Replay::from_parts(k, capacity, device, std::iter::once(0..k).collect(), None)
+    }
+
+    /// An empty ring whose column tensors each stay within `max_binding` bytes (members in
+    /// parts, [`member_parts`]); refused when one member's column alone exceeds it.
+    pub fn within_binding(
+        k: usize,
+        capacity: usize,
+        device: &Device,
+        max_binding: u64,
+    ) -> Result<Replay, String> {
+        let parts = member_parts(k, capacity, max_binding)?;
+        Ok(Replay::from_parts(
+            k,
+            capacity,
+            device,
+            parts,
+            Some(max_binding),
+        ))
+    }
+
+    fn from_parts(
+        k: usize,
+        capacity: usize,
+        device: &Device,
+        parts: Vec<Range<usize>>,
+        max_binding: Option<u64>,
+    ) -> Replay {
         Replay {
             k,
             capacity,
             protected: 0,
             pos: 0,
             len: 0,
-            data: Batch {
-                obs: z(OBS),
-                action: z(ACT),
-                reward: z(1),
-                next_obs: z(OBS),
-                terminated: z(1),
-            },
             demo_return: None,
+            parts: parts
+                .into_iter()
+                .map(|r| Part {
+                    first: r.start,
+                    k: r.len(),
+                    data: columns(r.len(), capacity, device),
+                })
+                .collect(),
+            max_binding,
+            device: device.clone(),
             scratch: Tensor::zeros([1, 1, 1], device),
         }
+    }
+
+    /// An empty ring like this one (the same members and binding cap) of `capacity` rows.
+    pub fn emptied(&self, capacity: usize) -> Result<Replay, String> {
+        match self.max_binding {
+            Some(b) => Replay::within_binding(self.k, capacity, &self.device, b),
+            None => Ok(Replay::new(self.k, capacity, &self.device)),
+        }
+    }
+
+    /// How many parts the members are kept in (1 unless a binding cap splits them).
+    pub fn parts(&self) -> usize {
+        self.parts.len()
+    }
+
+    /// Rows `rows` of members `members`, `[|members|, |rows|, ·]` (a copy when they span
+    /// parts).
+    pub fn rows(&self, members: Range<usize>, rows: Range<usize>) -> Batch {
+        let mut pieces: Vec<Batch> = Vec::new();
+        for p in &self.parts {
+            let lo = members.start.max(p.first);
+            let hi = members.end.min(p.first + p.k);
+            if lo >= hi {
+                continue;
+            }
+            let rows = rows.clone();
+            pieces.push(p.data.map(|t| {
+                let d = t.dims()[2];
+                t.clone()
+                    .slice([lo - p.first..hi - p.first, rows.clone(), 0..d])
+            }));
+        }
+        cat_members(pieces)
+    }
+
+    /// Every row of every member, `[K, C, ·]`.
+    pub fn data(&self) -> Batch {
+        self.rows(0..self.k, 0..self.capacity)
     }
 
     /// Appends `[K, n, ·]` rows, overwriting the oldest unprotected ones when full.
@@ -75,15 +195,26 @@ impl Replay {
 
     /// Member `m`'s region alone, as a one-member ring (same rows, same position).
     pub fn select(&self, m: usize) -> Replay {
-        let one = |t: &Tensor<3>| t.clone().narrow(0, m, 1);
+        let one = |t: &Tensor<3>, at: usize| t.clone().narrow(0, at, 1);
+        let p = self
+            .parts
+            .iter()
+            .find(|p| (p.first..p.first + p.k).contains(&m))
+            .expect("a member of the buffer");
         Replay {
             k: 1,
             capacity: self.capacity,
             protected: self.protected,
             pos: self.pos,
             len: self.len,
-            data: self.data.map(one),
-            demo_return: self.demo_return.as_ref().map(one),
+            demo_return: self.demo_return.as_ref().map(|t| one(t, m)),
+            parts: vec![Part {
+                first: 0,
+                k: 1,
+                data: p.data.map(|t| one(t, m - p.first)),
+            }],
+            max_binding: self.max_binding,
+            device: self.device.clone(),
             scratch: self.scratch.clone(),
         }
     }
@@ -99,29 +230,33 @@ impl Replay {
     }
 
     fn write(&mut self, at: usize, t: &Transitions, rows: std::ops::Range<usize>) {
-        let k = self.k;
         let n = rows.len();
         let scratch = self.scratch.clone();
-        // The ring is moved out, written and moved back: held once, it is written in place
-        // (a second holder would make burn copy the whole column).
-        let put = |dst: &mut Tensor<3>, src: &Tensor<3>| {
-            let d = src.dims()[2];
-            let part = src.clone().slice([0..k, rows.clone(), 0..d]);
-            let ring = std::mem::replace(dst, scratch.clone());
-            *dst = ring.slice_assign([0..k, at..at + n, 0..d], part);
-        };
-        put(&mut self.data.obs, &t.obs);
-        put(&mut self.data.action, &t.action);
-        put(&mut self.data.reward, &t.reward);
-        put(&mut self.data.next_obs, &t.next_obs);
-        put(&mut self.data.terminated, &t.terminated);
+        let whole = self.parts.len() == 1;
+        for p in &mut self.parts {
+            let (first, k) = (p.first, p.k);
+            // The ring is moved out, written and moved back: held once, it is written in place
+            // (a second holder would make burn copy the whole column).
+            let put = |dst: &mut Tensor<3>, src: &Tensor<3>| {
+                let d = src.dims()[2];
+                let members = if whole { 0..k } else { first..first + k };
+                let part = src.clone().slice([members, rows.clone(), 0..d]);
+                let ring = std::mem::replace(dst, scratch.clone());
+                *dst = ring.slice_assign([0..k, at..at + n, 0..d], part);
+            };
+            put(&mut p.data.obs, &t.obs);
+            put(&mut p.data.action, &t.action);
+            put(&mut p.data.reward, &t.reward);
+            put(&mut p.data.next_obs, &t.next_obs);
+            put(&mut p.data.terminated, &t.terminated);
+        }
     }
 
     /// Uniform indices into the filled rows, `[K, B]`, drawn on the device.
     pub fn sample_indices(&self, batch: usize) -> Tensor<2, Int> {
         assert!(self.len > 0, "sampling an empty replay buffer");
-        let device = self.data.obs.device();
-        let u: Tensor<2> = Tensor::random([self.k, batch], Distribution::Default, &device);
+        let device = &self.device;
+        let u: Tensor<2> = super::draw::random([self.k, batch], Distribution::Default, device);
         u.mul_scalar(self.len as f64)
             .floor()
             .clamp_max((self.len - 1) as f64)
@@ -130,20 +265,34 @@ impl Replay {
 
     /// The rows `idx: [K, B]` of each member's region.
     pub fn gather(&self, idx: Tensor<2, Int>) -> Batch {
-        let [k, b] = idx.dims();
+        let [_, b] = idx.dims();
         let device = idx.device();
-        let offsets: Tensor<2, Int> = Tensor::<1, Int>::arange(0..k as i64, &device)
-            .reshape([k, 1])
-            .mul_scalar(self.capacity as i64);
-        let flat = (idx + offsets).reshape([k * b]);
-        let take = |src: &Tensor<3>| {
-            let d = src.dims()[2];
-            src.clone()
-                .reshape([k * self.capacity, d])
-                .select(0, flat.clone())
-                .reshape([k, b, d])
-        };
-        self.data.map(take)
+        let whole = self.parts.len() == 1;
+        let pieces = self
+            .parts
+            .iter()
+            .map(|p| {
+                let k = p.k;
+                let idx = if whole {
+                    idx.clone()
+                } else {
+                    idx.clone().narrow(0, p.first, k)
+                };
+                let offsets: Tensor<2, Int> = Tensor::<1, Int>::arange(0..k as i64, &device)
+                    .reshape([k, 1])
+                    .mul_scalar(self.capacity as i64);
+                let flat = (idx + offsets).reshape([k * b]);
+                let take = |src: &Tensor<3>| {
+                    let d = src.dims()[2];
+                    src.clone()
+                        .reshape([k * self.capacity, d])
+                        .select(0, flat.clone())
+                        .reshape([k, b, d])
+                };
+                p.data.map(take)
+            })
+            .collect();
+        cat_members(pieces)
     }
 
     /// A uniform minibatch of `batch` rows per member.
@@ -154,8 +303,8 @@ impl Replay {
     /// Uniform indices into rows `[lo, hi)`, `[K, n]`, drawn on the device.
     fn indices_in(&self, n: usize, lo: usize, hi: usize) -> Tensor<2, Int> {
         assert!(hi > lo, "sampling an empty range of the replay buffer");
-        let device = self.data.obs.device();
-        let u: Tensor<2> = Tensor::random([self.k, n], Distribution::Default, &device);
+        let device = &self.device;
+        let u: Tensor<2> = super::draw::random([self.k, n], Distribution::Default, device);
         u.mul_scalar((hi - lo) as f64)
             .floor()
             .clamp_max((hi - lo - 1) as f64)
@@ -201,5 +350,21 @@ impl Replay {
                 .reshape([k, demos, 1])
         });
         (self.gather(idx), floor)
+    }
+}
+
+/// Batches of consecutive members, joined along the member axis (no copy for one).
+fn cat_members(mut pieces: Vec<Batch>) -> Batch {
+    if pieces.len() == 1 {
+        return pieces.pop().expect("one piece");
+    }
+    let cat =
+        |f: fn(&Batch) -> &Tensor<3>| Tensor::cat(pieces.iter().map(|b| f(b).clone()).collect(), 0);
+    Batch {
+        obs: cat(|b| &b.obs),
+        action: cat(|b| &b.action),
+        reward: cat(|b| &b.reward),
+        next_obs: cat(|b| &b.next_obs),
+        terminated: cat(|b| &b.terminated),
     }
 }

@@ -140,13 +140,13 @@ fn named_nets(sac: &Sac) -> Vec<(String, Tensor<3>)> {
     out
 }
 
-fn replay_columns(r: &Replay) -> Vec<(&'static str, &Tensor<3>)> {
-    vec![
-        ("replay.obs", &r.data.obs),
-        ("replay.action", &r.data.action),
-        ("replay.reward", &r.data.reward),
-        ("replay.next_obs", &r.data.next_obs),
-        ("replay.terminated", &r.data.terminated),
+fn replay_columns(b: Batch) -> [(&'static str, Tensor<3>); 5] {
+    [
+        ("replay.obs", b.obs),
+        ("replay.action", b.action),
+        ("replay.reward", b.reward),
+        ("replay.next_obs", b.next_obs),
+        ("replay.terminated", b.terminated),
     ]
 }
 
@@ -185,10 +185,7 @@ pub fn save(
         push(name, t, &mut tensors);
     }
     // Only the filled rows of the replay ring.
-    let k = replay.k;
-    for (name, t) in replay_columns(replay) {
-        let d = t.dims()[2];
-        let filled = t.clone().slice([0..k, 0..replay.len, 0..d]);
+    for (name, filled) in replay_columns(replay.rows(0..replay.k, 0..replay.len)) {
         push(name.to_string(), filled, &mut tensors);
     }
     if let Some(r) = &replay.demo_return {
@@ -479,7 +476,11 @@ pub fn load(
         next_obs: filled("replay.next_obs", crate::env::OBS)?,
         terminated: filled("replay.terminated", 1)?,
     };
-    *replay = Replay::new(k, capacity, device);
+    *replay = replay.emptied(capacity).map_err(|m| {
+        invalid(format!(
+            "the replay ring of {capacity} rows does not fit this device: {m}"
+        ))
+    })?;
     if h.replay_len > 0 {
         replay.insert(&loaded);
     }

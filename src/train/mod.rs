@@ -318,7 +318,6 @@ impl<'e> Trainer<'e> {
         let ckpt = dir.join("checkpoint.bin");
         let device = backend.device()?;
         let k = members.len();
-        let mut sac = Sac::new(sac_shape(&config), members, &device);
         let prefill_rows = prefill.as_ref().map_or(0, |p| p.0);
         let capacity = replay_capacity(&config, prefill_rows);
         if prefill_rows > 0 && capacity < prefill_rows + config.env.num_envs {
@@ -331,23 +330,23 @@ impl<'e> Trainer<'e> {
                 prefill_rows + config.env.num_envs
             )));
         }
-        // On a device every replay column is one storage binding: refuse what cannot be bound
-        // before anything is allocated.
-        if let Backend::Gpu(ctx) = backend {
-            let column = (k * capacity * OBS * 4) as u64;
-            if column > ctx.max_binding() {
-                return Err(TrainError::Invalid(format!(
-                    "the replay buffer's observation column needs {} ({k} member(s) × {capacity} \
-                     rows × {OBS} floats), more than the {} one storage binding of this adapter \
-                     holds ({}): lower sac.buffer_size or run.env_steps, or train fewer members \
-                     at once",
-                    crate::config::format_bytes(column),
-                    crate::config::format_bytes(ctx.max_binding()),
-                    ctx.summary.name
-                )));
-            }
-        }
-        let mut replay = Replay::new(k, capacity, &device);
+        // On a device every replay column tensor is one storage binding: the members are kept
+        // in parts that fit one, and a run whose single member does not fit is refused here.
+        let mut replay = match backend {
+            Backend::Gpu(ctx) => Replay::within_binding(k, capacity, &device, ctx.max_binding())
+                .map_err(|m| {
+                    TrainError::Invalid(format!(
+                        "{m} on this adapter ({}); the run needs {} of memory in all ({k} \
+                         member(s), {} of it the replay buffer): lower sac.buffer_size or \
+                         run.env_steps",
+                        ctx.summary.name,
+                        crate::config::format_bytes(config.memory_estimate_for(k).total()),
+                        crate::config::format_bytes(config.memory_estimate_for(k).replay),
+                    ))
+                })?,
+            Backend::Cpu => Replay::new(k, capacity, &device),
+        };
+        let mut sac = Sac::new(sac_shape(&config), members, &device);
         let mut env = make_env(&config, backend, &device, k)?;
         let mut counters = Counters::default();
         let mut stopped = vec![None; k];
@@ -530,7 +529,7 @@ impl<'e> Trainer<'e> {
             Algo::Psac => 0,
         };
         let updates_per_step = c.train.updates_per_step;
-        self.device.seed(epoch_seed(c.run.seed, epoch));
+        crate::sac::draw::reseed(&self.device, epoch_seed(c.run.seed, epoch));
         let start = Instant::now();
         let (steps0, updates0) = (self.counters.env_steps, self.counters.updates);
         let mut stats = StatsAccum::new(k, &self.device);
@@ -550,11 +549,8 @@ impl<'e> Trainer<'e> {
                 let p = self.replay.protected;
                 let v: Vec<f32> = self
                     .replay
-                    .data
+                    .rows(0..1, 0..p)
                     .obs
-                    .clone()
-                    .narrow(0, 0, 1)
-                    .narrow(1, 0, p)
                     .into_data()
                     .try_into_vec()
                     .expect("float32");
@@ -571,9 +567,17 @@ impl<'e> Trainer<'e> {
         while self.counters.env_steps < target {
             // Act: uniform random actions while warming up, then a sample of π.
             let mut action = if self.counters.env_steps < learning_starts {
-                Tensor::random([k, n, ACT], Distribution::Uniform(-1.0, 1.0), &self.device)
+                crate::sac::draw::random(
+                    [k, n, ACT],
+                    Distribution::Uniform(-1.0, 1.0),
+                    &self.device,
+                )
             } else {
-                let eps = Tensor::random([k, n, ACT], Distribution::Normal(0.0, 1.0), &self.device);
+                let eps = crate::sac::draw::random(
+                    [k, n, ACT],
+                    Distribution::Normal(0.0, 1.0),
+                    &self.device,
+                );
                 self.sac.act(obs.clone(), Some(eps))
             };
             if let Some(h) = &hold {

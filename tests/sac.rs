@@ -498,6 +498,16 @@ fn replay_in_parts_equals_the_buffer_in_one_part() {
         let (b, _) = split.sample_with_demos(24, demos);
         assert_eq!(cols(a), cols(b), "demos = {demos}");
     }
+    // Host round trip (the checkpoint's path): read back part by part, refilled part by part.
+    let host_cols = split.rows_to_host(split.len);
+    assert_eq!(host_cols, whole.rows_to_host(whole.len));
+    let mut refilled = split.emptied(cap).unwrap();
+    let c: [&[f32]; 5] = std::array::from_fn(|i| host_cols[i].as_slice());
+    refilled.fill_from_host(c, split.len);
+    assert_eq!(
+        cols(refilled.rows(0..k, 0..split.len)),
+        cols(whole.rows(0..k, 0..whole.len))
+    );
     // A grown copy keeps the parts; too big a member is refused.
     assert_eq!(split.emptied(cap).unwrap().parts(), 3);
     assert!(split.emptied(10 * cap).is_err());

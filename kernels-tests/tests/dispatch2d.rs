@@ -138,7 +138,42 @@ fn kernels_cover_every_item_on_the_2d_path_and_in_chunks_and_big_replays_go_in_p
             "member {m}'s rows are empty"
         );
     }
+    // A checkpoint reads the parts back one by one, and a resume refills them the same way.
+    t.checkpoint().expect("a checkpoint of the parts");
+    let before: Vec<f32> = t
+        .replay
+        .rows(0..32, 0..160)
+        .next_obs
+        .into_data()
+        .try_into_vec()
+        .unwrap();
+    let config = t.config.clone();
     drop(t);
+    let ms = (0..32)
+        .map(|i| {
+            let mut m = psac::train::member(&config);
+            m.seed = i as u64;
+            m
+        })
+        .collect();
+    let back = psac::train::Trainer::open_members(
+        config,
+        ms,
+        &psac::train::Backend::Gpu(ctx()),
+        true,
+        None,
+    )
+    .expect("resumed");
+    assert_eq!((back.replay.parts(), back.replay.len), (8, 160));
+    let after: Vec<f32> = back
+        .replay
+        .rows(0..32, 0..160)
+        .next_obs
+        .into_data()
+        .try_into_vec()
+        .unwrap();
+    assert_eq!(before, after, "the parts come back row for row");
+    drop(back);
     // 32 members × 10,000 rows: 1.2 MB a member, more than the binding: refused.
     let e = open(10_000, 32).map(|_| ()).expect_err("refused");
     let m = e.to_string();

@@ -230,26 +230,74 @@ impl Replay {
     }
 
     fn write(&mut self, at: usize, t: &Transitions, rows: std::ops::Range<usize>) {
-        let n = rows.len();
         let scratch = self.scratch.clone();
         let whole = self.parts.len() == 1;
         for p in &mut self.parts {
-            let (first, k) = (p.first, p.k);
-            // The ring is moved out, written and moved back: held once, it is written in place
-            // (a second holder would make burn copy the whole column).
-            let put = |dst: &mut Tensor<3>, src: &Tensor<3>| {
-                let d = src.dims()[2];
-                let members = if whole { 0..k } else { first..first + k };
-                let part = src.clone().slice([members, rows.clone(), 0..d]);
-                let ring = std::mem::replace(dst, scratch.clone());
-                *dst = ring.slice_assign([0..k, at..at + n, 0..d], part);
+            let members = if whole {
+                0..p.k
+            } else {
+                p.first..p.first + p.k
             };
-            put(&mut p.data.obs, &t.obs);
-            put(&mut p.data.action, &t.action);
-            put(&mut p.data.reward, &t.reward);
-            put(&mut p.data.next_obs, &t.next_obs);
-            put(&mut p.data.terminated, &t.terminated);
+            put_rows(p, at, t, members, rows.clone(), &scratch);
         }
+    }
+
+    /// Rows `0..n` of every member from host columns, each `[K, n, ·]` row-major (s, a, r,
+    /// s', terminated), uploaded part by part (no tensor larger than a part's). The ring's
+    /// position and fill are the caller's to set.
+    pub fn fill_from_host(&mut self, columns: [&[f32]; 5], n: usize) {
+        let widths = [OBS, ACT, 1, OBS, 1];
+        for (c, w) in columns.iter().zip(widths) {
+            assert_eq!(
+                c.len(),
+                self.k * n * w,
+                "a column of {n} rows × {w} for {} members",
+                self.k
+            );
+        }
+        let scratch = self.scratch.clone();
+        let device = self.device.clone();
+        for p in &mut self.parts {
+            let col = |c: usize| {
+                let w = widths[c];
+                let v = columns[c][p.first * n * w..(p.first + p.k) * n * w].to_vec();
+                Tensor::from_data(burn::tensor::TensorData::new(v, [p.k, n, w]), &device)
+            };
+            let b = Batch {
+                obs: col(0),
+                action: col(1),
+                reward: col(2),
+                next_obs: col(3),
+                terminated: col(4),
+            };
+            put_rows(p, 0, &b, 0..p.k, 0..n, &scratch);
+        }
+    }
+
+    /// Rows `0..n` of every member read back to the host, each column `[K, n, ·]` row-major
+    /// (s, a, r, s', terminated), part by part.
+    pub fn rows_to_host(&self, n: usize) -> [Vec<f32>; 5] {
+        let mut out: [Vec<f32>; 5] = Default::default();
+        for p in &self.parts {
+            let cols = [
+                &p.data.obs,
+                &p.data.action,
+                &p.data.reward,
+                &p.data.next_obs,
+                &p.data.terminated,
+            ];
+            for (o, t) in out.iter_mut().zip(cols) {
+                let d = t.dims()[2];
+                let v: Vec<f32> = t
+                    .clone()
+                    .slice([0..p.k, 0..n, 0..d])
+                    .into_data()
+                    .try_into_vec()
+                    .expect("float32 replay");
+                o.extend(v);
+            }
+        }
+        out
     }
 
     /// Uniform indices into the filled rows, `[K, B]`, drawn on the device.
@@ -351,6 +399,31 @@ impl Replay {
         });
         (self.gather(idx), floor)
     }
+}
+
+/// Writes rows `rows` of members `members` of `t` at row `at` of part `p`.
+fn put_rows(
+    p: &mut Part,
+    at: usize,
+    t: &Transitions,
+    members: Range<usize>,
+    rows: Range<usize>,
+    scratch: &Tensor<3>,
+) {
+    let (k, n) = (p.k, rows.len());
+    // The ring is moved out, written and moved back: held once, it is written in place (a
+    // second holder would make burn copy the whole column).
+    let put = |dst: &mut Tensor<3>, src: &Tensor<3>| {
+        let d = src.dims()[2];
+        let part = src.clone().slice([members.clone(), rows.clone(), 0..d]);
+        let ring = std::mem::replace(dst, scratch.clone());
+        *dst = ring.slice_assign([0..k, at..at + n, 0..d], part);
+    };
+    put(&mut p.data.obs, &t.obs);
+    put(&mut p.data.action, &t.action);
+    put(&mut p.data.reward, &t.reward);
+    put(&mut p.data.next_obs, &t.next_obs);
+    put(&mut p.data.terminated, &t.terminated);
 }
 
 /// Batches of consecutive members, joined along the member axis (no copy for one).

@@ -15,7 +15,7 @@ use crate::env::EnvState;
 use crate::sac::adam::Adam;
 use crate::sac::net::Mlp;
 use crate::sac::replay::Replay;
-use crate::sac::{Batch, Sac};
+use crate::sac::Sac;
 use burn::tensor::{Device, Tensor, TensorData};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
@@ -140,15 +140,14 @@ fn named_nets(sac: &Sac) -> Vec<(String, Tensor<3>)> {
     out
 }
 
-fn replay_columns(b: Batch) -> [(&'static str, Tensor<3>); 5] {
-    [
-        ("replay.obs", b.obs),
-        ("replay.action", b.action),
-        ("replay.reward", b.reward),
-        ("replay.next_obs", b.next_obs),
-        ("replay.terminated", b.terminated),
-    ]
-}
+/// The replay columns in the checkpoint, with their widths, in [`Replay::rows_to_host`]'s order.
+const REPLAY_COLUMNS: [(&str, usize); 5] = [
+    ("replay.obs", crate::env::OBS),
+    ("replay.action", crate::sac::ACT),
+    ("replay.reward", 1),
+    ("replay.next_obs", crate::env::OBS),
+    ("replay.terminated", 1),
+];
 
 /// Writes the checkpoint atomically (a host read-back of every tensor: a deliberate act).
 pub fn save(
@@ -167,9 +166,10 @@ pub fn save(
     let mut tensors = BTreeMap::new();
     let mut blobs: Vec<Vec<f32>> = Vec::new();
     let mut offset = 0u64;
-    let mut push = |name: String, t: Tensor<3>, tensors: &mut BTreeMap<String, TensorEntry>| {
-        let shape = t.dims().to_vec();
-        let v: Vec<f32> = t.into_data().try_into_vec().expect("float32 tensor");
+    let mut push_values = |name: String,
+                           shape: Vec<usize>,
+                           v: Vec<f32>,
+                           tensors: &mut BTreeMap<String, TensorEntry>| {
         tensors.insert(
             name,
             TensorEntry {
@@ -181,15 +181,23 @@ pub fn save(
         offset += v.len() as u64;
         blobs.push(v);
     };
+    let values = |t: Tensor<3>| -> (Vec<usize>, Vec<f32>) {
+        let shape = t.dims().to_vec();
+        (shape, t.into_data().try_into_vec().expect("float32 tensor"))
+    };
     for (name, t) in named_nets(sac) {
-        push(name, t, &mut tensors);
+        let (shape, v) = values(t);
+        push_values(name, shape, v, &mut tensors);
     }
     // Only the filled rows of the replay ring.
-    for (name, filled) in replay_columns(replay.rows(0..replay.k, 0..replay.len)) {
-        push(name.to_string(), filled, &mut tensors);
+    // Only the filled rows of the replay ring, read back part by part.
+    let (k, n) = (replay.k, replay.len);
+    for ((name, width), v) in REPLAY_COLUMNS.iter().zip(replay.rows_to_host(n)) {
+        push_values(name.to_string(), vec![k, n, *width], v, &mut tensors);
     }
     if let Some(r) = &replay.demo_return {
-        push("replay.demo_return".into(), r.clone(), &mut tensors);
+        let (shape, v) = values(r.clone());
+        push_values("replay.demo_return".into(), shape, v, &mut tensors);
     }
     let header = Header {
         counters: *counters,
@@ -468,21 +476,30 @@ pub fn load(
         }
     }
     let k = replay.k;
-    let filled = |name: &str, d: usize| tensor(name, &[k, h.replay_len, d]);
-    let loaded = Batch {
-        obs: filled("replay.obs", crate::env::OBS)?,
-        action: filled("replay.action", crate::sac::ACT)?,
-        reward: filled("replay.reward", 1)?,
-        next_obs: filled("replay.next_obs", crate::env::OBS)?,
-        terminated: filled("replay.terminated", 1)?,
-    };
+    let mut columns: Vec<&[f32]> = Vec::new();
+    for (name, width) in REPLAY_COLUMNS {
+        let e = h
+            .tensors
+            .get(name)
+            .ok_or_else(|| invalid(format!("tensor {name} missing")))?;
+        let expect = [k, h.replay_len, width];
+        if e.shape != expect {
+            return Err(invalid(format!(
+                "tensor {name} has shape {:?}, the config needs {expect:?}",
+                e.shape
+            )));
+        }
+        // Extents were checked against the payload by read_verified.
+        columns.push(&values[e.offset as usize..(e.offset + e.len) as usize]);
+    }
     *replay = replay.emptied(capacity).map_err(|m| {
         invalid(format!(
             "the replay ring of {capacity} rows does not fit this device: {m}"
         ))
     })?;
     if h.replay_len > 0 {
-        replay.insert(&loaded);
+        let c: [&[f32]; 5] = columns.try_into().expect("five columns");
+        replay.fill_from_host(c, h.replay_len);
     }
     replay.protected = h.replay_protected;
     replay.pos = h.replay_pos;

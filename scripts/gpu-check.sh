@@ -35,7 +35,7 @@ for line in sys.stdin:
     if m.get("reason") != "compiler-artifact" or not m.get("executable"):
         continue
     t = m["target"]
-    if t["kind"] == ["bin"] and t["name"] == "psac":
+    if t["kind"] == ["bin"] and t["name"] == "psac" and not m["profile"]["test"]:
         print("psac", m["executable"])
     elif "kernels-tests" in m["package_id"] and t["kind"] == ["test"]:
         print("kt-" + t["name"], m["executable"])

@@ -5,8 +5,9 @@
 //!   fitness, reward). Every kernel is tested against it.
 //! - [`config`]: typed TOML configuration with validation and `--set` overrides.
 //! - [`jsonl`]: the `psac model` JSON-lines interface.
-//! - [`gpu`]: the device context (adapter choice, read-back, shader assembly).
-//! - [`kernels`]: host side of the WGSL kernels in `shaders/`.
+//! - [`gpu`]: the device context (adapter choice, read-back, launch planning).
+//! - [`kernels`]: host side of the WGSL kernels in `shaders/`, and their assembly with the
+//!   constants injected from Rust (`kernels::shader`).
 //! - [`sac`]: soft actor-critic for K members at once, on burn (no wgpu types).
 //! - [`train`]: the training loop, checkpoints, metrics and evaluation.
 //! - [`cli`]: the command-line front end.

@@ -1,10 +1,10 @@
 //! Host structs (`#[repr(C)]`, bytemuck) have exactly the size and member offsets of the WGSL
 //! structs they mirror, as naga lays the assembled shaders out.
 
-use psac::gpu::shader::{assemble, KernelSource};
 use psac::kernels::clearance::{ClearanceParams, GpuClearance};
 use psac::kernels::fk::FkParams;
 use psac::kernels::sextic_fitness::{GpuFitnessOut, GpuFitnessParams, GpuScenario};
+use psac::kernels::shader::{assemble, KernelSource};
 use psac::kernels::{GpuDhRow, GpuWire};
 use std::mem::{offset_of, size_of};
 
@@ -355,10 +355,10 @@ fn constants_come_from_rust() {
     assert!(src.contains(&format!("const JOINTS: u32 = {}u;", psac::model::JOINTS)));
     // No shader file defines these itself.
     let bodies = KernelSource::ALL.map(|k| k.body());
-    for body in bodies
-        .iter()
-        .chain([&psac::gpu::shader::COMMON, &psac::gpu::shader::WIRES])
-    {
+    for body in bodies.iter().chain([
+        &psac::kernels::shader::COMMON,
+        &psac::kernels::shader::WIRES,
+    ]) {
         for name in [
             "const JOINTS",
             "const POINTS",

@@ -2,8 +2,8 @@
 //! nearest wire, smallest margin and `f_ob`. CPU twin: [`crate::model::link_clearance`].
 
 use super::{chunk_items, fk::POINTS, AsKernel, Batch, ComputeKernel, GpuWire};
-use crate::gpu::shader::{KernelSource, NO_WIRE_DISTANCE};
 use crate::gpu::GpuContext;
+use crate::kernels::shader::{KernelSource, NO_WIRE_DISTANCE};
 use crate::model::JOINTS;
 use bytemuck::{Pod, Zeroable};
 

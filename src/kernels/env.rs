@@ -3,8 +3,8 @@
 
 use super::{AsKernel, ComputeKernel, GpuDhRow, GpuWire};
 use crate::env::{EnvSetup, EnvState, Episode, StepBatch, VecEnv, OBS};
-use crate::gpu::shader::KernelSource;
 use crate::gpu::GpuContext;
+use crate::kernels::shader::KernelSource;
 use crate::model::{RewardKind, JOINTS};
 use bytemuck::{Pod, Zeroable};
 

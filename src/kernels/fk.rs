@@ -2,8 +2,8 @@
 //! CPU twin: [`crate::model::Robot::joint_points`].
 
 use super::{chunk_items, AsKernel, Batch, ComputeKernel, GpuDhRow};
-use crate::gpu::shader::KernelSource;
 use crate::gpu::GpuContext;
+use crate::kernels::shader::KernelSource;
 use crate::model::{Robot, JOINTS};
 use bytemuck::{Pod, Zeroable};
 

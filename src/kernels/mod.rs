@@ -12,16 +12,17 @@ pub mod fk;
 pub mod pso;
 pub mod segdist;
 pub mod sextic_fitness;
+pub mod shader;
 
 pub use clearance::ClearanceKernel;
 pub use fk::FkKernel;
 pub use segdist::SegdistKernel;
 pub use sextic_fitness::SexticFitnessKernel;
 
-use crate::gpu::shader::{self, KernelSource};
 use crate::gpu::{dispatch_size, GpuContext, WORKGROUP_SIZE};
 use crate::model::{Robot, Wire, JOINTS};
 use bytemuck::{Pod, Zeroable};
+use shader::KernelSource;
 
 /// `DhRow` of shaders/common.wgsl: one DH row, sin/cos of the twist computed in float64.
 #[repr(C)]

@@ -4,8 +4,8 @@
 
 use super::sextic_fitness::{GpuFitnessOut, ScenarioSet, SexticFitnessKernel, DIMS};
 use super::{AsKernel, ComputeKernel};
-use crate::gpu::shader::KernelSource;
 use crate::gpu::GpuContext;
+use crate::kernels::shader::KernelSource;
 use crate::model::FitnessParams;
 use crate::pso::{PsoSpec, SwarmBest, Swarms};
 use bytemuck::{Pod, Zeroable};

@@ -2,8 +2,8 @@
 //! CPU twin: [`crate::model::segment_distance`].
 
 use super::{chunk_items, AsKernel, Batch, ComputeKernel};
-use crate::gpu::shader::KernelSource;
 use crate::gpu::GpuContext;
+use crate::kernels::shader::KernelSource;
 use bytemuck::{Pod, Zeroable};
 
 /// One pair: `p1 → q1` and `p2 → q2`.

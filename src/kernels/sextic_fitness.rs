@@ -5,8 +5,8 @@
 use super::{
     chunk_items, clearance::no_wire_to_inf, AsKernel, Batch, ComputeKernel, GpuDhRow, GpuWire,
 };
-use crate::gpu::shader::KernelSource;
 use crate::gpu::GpuContext;
+use crate::kernels::shader::KernelSource;
 use crate::model::{FitnessParams, FitnessResult, JOINTS};
 use bytemuck::{Pod, Zeroable};
 

@@ -101,7 +101,7 @@ pub fn constants() -> String {
          const OUTCOME_TIMEOUT: f32 = {o4:?};\n",
         points = JOINTS + 1,
         dims = JOINTS + 1,
-        wg = super::WORKGROUP_SIZE,
+        wg = crate::gpu::WORKGROUP_SIZE,
         nw = NO_WIRE_DISTANCE,
         unset = UNSET_BEST,
         obs = crate::env::OBS,

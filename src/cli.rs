@@ -70,12 +70,8 @@ pub enum Command {
         /// Output directory (sets run.out_dir).
         #[arg(long, value_name = "DIR")]
         out: Option<PathBuf>,
-        /// auto (a real GPU, else the rayon CPU twin), cpu, gpu or software.
-        #[arg(long, value_enum, default_value_t = Device::Auto)]
-        device: Device,
-        /// Force an adapter: gpu, software, or part of its name (else PSAC_ADAPTER).
-        #[arg(long, value_name = "ADAPTER")]
-        adapter: Option<String>,
+        #[command(flatten)]
+        device: DeviceArgs,
         #[command(flatten)]
         config: ConfigArgs,
     },
@@ -90,12 +86,8 @@ pub enum Command {
         /// Vector steps (default: env.max_episode_steps, one episode each).
         #[arg(long, value_name = "S")]
         steps: Option<usize>,
-        /// auto (a real GPU, else the CPU twin), cpu, gpu or software.
-        #[arg(long, value_enum, default_value_t = Device::Auto)]
-        device: Device,
-        /// Force an adapter: gpu, software, or part of its name (else PSAC_ADAPTER).
-        #[arg(long, value_name = "ADAPTER")]
-        adapter: Option<String>,
+        #[command(flatten)]
+        device: DeviceArgs,
         /// Print JSON instead of text.
         #[arg(long)]
         json: bool,
@@ -122,13 +114,8 @@ pub enum Command {
         /// Env steps to train for (sets run.env_steps; on --resume, extends the budget).
         #[arg(long, value_name = "N")]
         env_steps: Option<u64>,
-        /// auto (a real GPU, else the CPU path), cpu (burn flex + CPU env), gpu (burn wgpu +
-        /// env kernels on one device) or software (the same on lavapipe).
-        #[arg(long, value_enum, default_value_t = Device::Auto)]
-        device: Device,
-        /// Force an adapter: gpu, software, or part of its name (else PSAC_ADAPTER).
-        #[arg(long, value_name = "ADAPTER")]
-        adapter: Option<String>,
+        #[command(flatten)]
+        device: DeviceArgs,
         #[command(flatten)]
         config: ConfigArgs,
     },
@@ -185,12 +172,8 @@ pub enum Command {
         /// Episodes per seed of the noisy-start evaluation.
         #[arg(long, default_value_t = 100)]
         noise_eval_episodes: usize,
-        /// auto, cpu, gpu or software (as for `psac train`).
-        #[arg(long, value_enum, default_value_t = Device::Auto)]
-        device: Device,
-        /// Force an adapter (else PSAC_ADAPTER).
-        #[arg(long, value_name = "ADAPTER")]
-        adapter: Option<String>,
+        #[command(flatten)]
+        device: DeviceArgs,
         #[command(flatten)]
         config: ConfigArgs,
     },
@@ -209,7 +192,7 @@ pub enum Command {
         #[arg(long, value_name = "DIR")]
         out: Option<PathBuf>,
         #[command(flatten)]
-        device: TrainDeviceArgs,
+        device: DeviceArgs,
     },
     /// Draw a run's learning curves (DIR/metrics.jsonl) to DIR/learning_curves.png.
     Plot {
@@ -244,17 +227,6 @@ pub enum Command {
     },
 }
 
-/// Where a training run goes: `--device`, `--adapter`.
-#[derive(Debug, Args, Clone, Default)]
-pub struct TrainDeviceArgs {
-    /// auto (a real GPU, else the CPU path), cpu, gpu or software (as for `psac train`).
-    #[arg(long, value_enum, default_value_t = Device::Auto)]
-    pub device: Device,
-    /// Force an adapter: gpu, software, or part of its name (else PSAC_ADAPTER).
-    #[arg(long, value_name = "ADAPTER")]
-    pub adapter: Option<String>,
-}
-
 /// `psac sweep` stages.
 #[derive(Debug, Subcommand)]
 pub enum SweepAction {
@@ -276,7 +248,7 @@ pub enum SweepAction {
         #[arg(long, value_name = "I")]
         trial: usize,
         #[command(flatten)]
-        device: TrainDeviceArgs,
+        device: DeviceArgs,
     },
     /// Merge the finished trials' results into DIR/sweep.csv and DIR/sweep.png.
     Collect {
@@ -327,15 +299,29 @@ pub enum Device {
     Software,
 }
 
-/// Device selection shared by commands that can run kernels.
+/// Where work runs, `--device` and `--adapter`: the one declaration every command flattens.
 #[derive(Debug, Args, Clone, Default)]
 pub struct DeviceArgs {
-    /// cpu (float64 model), gpu (kernels on the best adapter) or software (kernels on lavapipe).
-    #[arg(long, value_enum, default_value_t = Device::Cpu)]
-    pub device: Device,
-    /// Force an adapter for --device gpu: gpu, software, or part of its name (else PSAC_ADAPTER).
+    /// auto (a real GPU, else the CPU path), cpu, gpu (the WGSL kernels, and burn's wgpu
+    /// backend for training, on the adapter) or software (the same on lavapipe). Default: auto;
+    /// for `psac model`, cpu (the float64 model).
+    #[arg(long, value_enum, value_name = "DEVICE")]
+    pub device: Option<Device>,
+    /// Force an adapter: gpu, software, or part of its name (else PSAC_ADAPTER).
     #[arg(long, value_name = "ADAPTER")]
     pub adapter: Option<String>,
+}
+
+impl DeviceArgs {
+    /// `--device`, else the command's default.
+    pub fn device_or(&self, default: Device) -> Device {
+        self.device.unwrap_or(default)
+    }
+
+    /// `--adapter`.
+    pub fn adapter(&self) -> Option<&str> {
+        self.adapter.as_deref()
+    }
 }
 
 /// Opens the wgpu device for `device` (`--adapter` beats `PSAC_ADAPTER`).
@@ -526,7 +512,7 @@ pub fn run(cli: Cli) -> Result<(), CliError> {
             let config = config.load()?;
             let stdin = std::io::stdin().lock();
             let stdout = std::io::BufWriter::new(std::io::stdout().lock());
-            if device.device == Device::Cpu {
+            if device.device_or(Device::Cpu) == Device::Cpu {
                 jsonl::run(op, &config, stdin, stdout)?;
             } else {
                 if !op.has_kernel() {
@@ -535,7 +521,7 @@ pub fn run(cli: Cli) -> Result<(), CliError> {
                         op.name()
                     )));
                 }
-                let ctx = open_device(device.device, device.adapter.as_deref())?;
+                let ctx = open_device(device.device_or(Device::Cpu), device.adapter())?;
                 jsonl::run_gpu(op, &config, &ctx, stdin, stdout)?;
             }
             Ok(())
@@ -544,15 +530,19 @@ pub fn run(cli: Cli) -> Result<(), CliError> {
             scenarios,
             out,
             device,
-            adapter,
             config,
-        } => pso(&config, scenarios, out, device, adapter.as_deref()),
+        } => pso(
+            &config,
+            scenarios,
+            out,
+            device.device_or(Device::Auto),
+            device.adapter(),
+        ),
         Command::Rollout {
             policy,
             envs,
             steps,
             device,
-            adapter,
             json,
             config,
         } => rollout(
@@ -560,8 +550,8 @@ pub fn run(cli: Cli) -> Result<(), CliError> {
             policy,
             envs,
             steps,
-            device,
-            adapter.as_deref(),
+            device.device_or(Device::Auto),
+            device.adapter(),
             json,
         ),
         Command::Train {
@@ -571,7 +561,6 @@ pub fn run(cli: Cli) -> Result<(), CliError> {
             seed,
             env_steps,
             device,
-            adapter,
             config,
         } => {
             let mut config = config;
@@ -581,7 +570,14 @@ pub fn run(cli: Cli) -> Result<(), CliError> {
             if let Some(n) = env_steps {
                 config.set.push(format!("run.env_steps={n}"));
             }
-            train(algo, &config, out, resume, device, adapter.as_deref())
+            train(
+                algo,
+                &config,
+                out,
+                resume,
+                device.device_or(Device::Auto),
+                device.adapter(),
+            )
         }
         Command::Eval {
             checkpoint,
@@ -609,7 +605,6 @@ pub fn run(cli: Cli) -> Result<(), CliError> {
             noise_eval,
             noise_eval_episodes,
             device,
-            adapter,
             config,
         } => {
             if seeds == 0 {
@@ -678,7 +673,7 @@ pub fn run(cli: Cli) -> Result<(), CliError> {
                     "--heldout-seed needs scenario.distribution = \"random\" (a fixed scenario has no held-out set)".into(),
                 ));
             }
-            let devices = pso_backend(device, adapter.as_deref())?;
+            let devices = pso_backend(device.device_or(Device::Auto), device.adapter())?;
             crate::train::stop_on_signals();
             // The command as a user types it (psac, not the binary's path).
             let command = std::iter::once("psac".to_string())
@@ -1348,11 +1343,11 @@ fn sweep(
     action: Option<SweepAction>,
     config: Option<PathBuf>,
     out: Option<PathBuf>,
-    device: TrainDeviceArgs,
+    device: DeviceArgs,
 ) -> Result<(), CliError> {
     use crate::sweep;
     let log = |m: &str| eprintln!("{m}");
-    let devices = |d: &TrainDeviceArgs| pso_backend(d.device, d.adapter.as_deref());
+    let devices = |d: &DeviceArgs| pso_backend(d.device_or(Device::Auto), d.adapter());
     fn train_backend(p: &crate::planner::Backend) -> crate::train::Backend<'_> {
         match p {
             crate::planner::Backend::Gpu(c) => crate::train::Backend::Gpu(c),

@@ -770,12 +770,19 @@ fn bench(
         eprintln!("measuring the CPU learner beside the PyTorch peer ...");
         crate::bench::sac::bench_peer(&config, &batches, if quick { 30 } else { 100 })
     };
+    // The peer first: once burn's wgpu device exists (the adapter's learner rows), cubecl's
+    // device-server threads wake every 150 µs for the rest of the process, about a quarter
+    // of a core on a 2-core machine, and the CPU learner's rounds would pay for it.
+    let mut peer_report = None;
+    if peer && matches!(what, None | Some(BenchWhat::Sac)) {
+        peer_report = Some(run_peer());
+    }
     match what {
         None => {
             eprintln!("measuring kernels, env, batched learners and the training loop ...");
             let mut report =
                 crate::bench::bench_engine(&ctx, &config, quick).map_err(CliError::Invalid)?;
-            report.sac.peer = peer.then(run_peer);
+            report.sac.peer = peer_report;
             emit(json, &report, report.table());
         }
         Some(BenchWhat::Sac) => {
@@ -786,7 +793,7 @@ fn bench(
             };
             let mut report = crate::bench::bench_sac(&config, ks, Some(&ctx), reps)
                 .map_err(CliError::Invalid)?;
-            report.peer = peer.then(run_peer);
+            report.peer = peer_report;
             emit(json, &report, report.table());
         }
         Some(BenchWhat::Env) => {

@@ -511,6 +511,24 @@ pub fn bench_engine(ctx: &GpuContext, config: &Config, quick: bool) -> Result<En
     };
     let kernels = bench_kernels(ctx, config, configs, particles);
     let env = bench_env(ctx, config, env_sizes)?;
+    // Enough vector steps that a minibatch fills in the warm-up epoch.
+    let steps_for = |n: usize| {
+        let v = if quick { 4 } else { 16 };
+        v.max(config.sac.batch_size.div_ceil(n))
+    };
+    let n = config.env.num_envs;
+    // The CPU loops before burn's wgpu device is opened (by the adapter's learner rows):
+    // from then on cubecl's device-server threads wake every 150 µs, a tax on CPU figures.
+    let cpu = crate::train::Backend::Cpu;
+    let mut cpu_loops = Vec::new();
+    for &k in loop_ks {
+        cpu_loops.push(bench_loop(config, &cpu, k, n, 1, steps_for(n))?);
+    }
+    // The CPU loop as studies run it: 16 envs, one update per vector step and one per env step.
+    let mut study_loops = Vec::new();
+    for ups in [1, 16] {
+        study_loops.push(bench_loop(config, &cpu, 1, 16, ups, steps_for(16))?);
+    }
     let sac = bench_sac(config, ks, Some(ctx), reps)?;
     let rate = |gpu: bool, k: usize| {
         sac.learners
@@ -528,23 +546,14 @@ pub fn bench_engine(ctx: &GpuContext, config: &Config, quick: bool) -> Result<En
             gpu_over_cpu: rate(true, k) / rate(false, k),
         })
         .collect();
+    // Rows in the order: per K, the CPU loop then the device loop; then the study loops.
     let mut training = Vec::new();
-    // Enough vector steps that a minibatch fills in the warm-up epoch.
-    let steps_for = |n: usize| {
-        let v = if quick { 4 } else { 16 };
-        v.max(config.sac.batch_size.div_ceil(n))
-    };
-    let n = config.env.num_envs;
-    for &k in loop_ks {
-        for backend in [crate::train::Backend::Cpu, crate::train::Backend::Gpu(ctx)] {
-            training.push(bench_loop(config, &backend, k, n, 1, steps_for(n))?);
-        }
+    for (&k, cpu_row) in loop_ks.iter().zip(cpu_loops) {
+        training.push(cpu_row);
+        let gpu = crate::train::Backend::Gpu(ctx);
+        training.push(bench_loop(config, &gpu, k, n, 1, steps_for(n))?);
     }
-    // The CPU loop as studies run it: 16 envs, one update per vector step and one per env step.
-    for ups in [1, 16] {
-        let cpu = crate::train::Backend::Cpu;
-        training.push(bench_loop(config, &cpu, 1, 16, ups, steps_for(16))?);
-    }
+    training.extend(study_loops);
     Ok(EngineBench {
         adapter: ctx.summary.to_string(),
         autotune: cfg!(feature = "autotune"),

@@ -92,13 +92,17 @@ pub fn bench_sac(
     ctx: Option<&GpuContext>,
     reps: usize,
 ) -> Result<SacBench, String> {
-    let mut devices = vec![("cpu (burn flex)".to_string(), Device::flex())];
-    if let Some(c) = ctx {
-        devices.push((format!("{} (burn wgpu)", c.summary), c.burn_device()?));
-    }
     let b = config.sac.batch_size;
     let mut learners = Vec::new();
-    for (name, d) in &devices {
+    // flex first, then the adapter: burn's wgpu device is opened only once the CPU rows are
+    // done (from then on cubecl's device-server threads wake every 150 µs, a tax on the CPU).
+    for gpu in [false, true] {
+        let (name, d) = match (gpu, ctx) {
+            (false, _) => ("cpu (burn flex)".to_string(), Device::flex()),
+            (true, Some(c)) => (format!("{} (burn wgpu)", c.summary), c.burn_device()?),
+            (true, None) => break,
+        };
+        let d = &d;
         let mut k1 = f64::NAN;
         for &k in ks {
             let (mut sac, batch, noise) = bench_learner(config, k, b, d);

@@ -99,20 +99,7 @@ fn kernels_cover_every_item_on_the_2d_path_and_in_chunks_and_big_replays_go_in_p
         ]
         .to_vec();
         let config = psac::config::Config::load(None, &set).unwrap();
-        let ms = (0..members)
-            .map(|i| {
-                let mut m = psac::train::member(&config);
-                m.seed = i as u64;
-                m
-            })
-            .collect();
-        psac::train::Trainer::open_members(
-            config,
-            ms,
-            &psac::train::Backend::Gpu(ctx()),
-            false,
-            None,
-        )
+        open_on_device(config, members, false)
     };
     // 32 members × 2,000 rows × 30 floats × 4 B = 7.7 MB in all, 240 kB a member: parts of
     // 4 members (960 kB), and an epoch trains (after warm-up, one update per vector step).
@@ -140,38 +127,19 @@ fn kernels_cover_every_item_on_the_2d_path_and_in_chunks_and_big_replays_go_in_p
     }
     // A checkpoint reads the parts back one by one, and a resume refills them the same way.
     t.checkpoint().expect("a checkpoint of the parts");
-    let before: Vec<f32> = t
-        .replay
-        .rows(0..32, 0..160)
-        .next_obs
-        .into_data()
-        .try_into_vec()
-        .unwrap();
+    let next_obs = |r: &psac::sac::replay::Replay| -> Vec<f32> {
+        r.rows(0..32, 0..160)
+            .next_obs
+            .into_data()
+            .try_into_vec()
+            .unwrap()
+    };
+    let before = next_obs(&t.replay);
     let config = t.config.clone();
     drop(t);
-    let ms = (0..32)
-        .map(|i| {
-            let mut m = psac::train::member(&config);
-            m.seed = i as u64;
-            m
-        })
-        .collect();
-    let back = psac::train::Trainer::open_members(
-        config,
-        ms,
-        &psac::train::Backend::Gpu(ctx()),
-        true,
-        None,
-    )
-    .expect("resumed");
+    let back = open_on_device(config, 32, true).expect("resumed");
     assert_eq!((back.replay.parts(), back.replay.len), (8, 160));
-    let after: Vec<f32> = back
-        .replay
-        .rows(0..32, 0..160)
-        .next_obs
-        .into_data()
-        .try_into_vec()
-        .unwrap();
+    let after = next_obs(&back.replay);
     assert_eq!(before, after, "the parts come back row for row");
     drop(back);
     // 32 members × 10,000 rows: 1.2 MB a member, more than the binding: refused.
@@ -185,4 +153,20 @@ fn kernels_cover_every_item_on_the_2d_path_and_in_chunks_and_big_replays_go_in_p
         "{m}"
     );
     let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// A run of `members` learners (seeds 0, 1, ...) on the adapter, opened fresh or resumed.
+fn open_on_device(
+    config: psac::config::Config,
+    members: usize,
+    resume: bool,
+) -> Result<psac::train::Trainer<'static>, psac::train::TrainError> {
+    let ms = (0..members)
+        .map(|i| {
+            let mut m = psac::train::member(&config);
+            m.seed = i as u64;
+            m
+        })
+        .collect();
+    psac::train::Trainer::open_members(config, ms, &psac::train::Backend::Gpu(ctx()), resume, None)
 }

@@ -69,6 +69,15 @@ fn bench_measures_kernels_env_learners_and_the_training_loop() {
         rate(&l["agent_updates_per_s"], "agent_updates_per_s");
         rate(&l["cpu_agent_updates_per_s"], "cpu_agent_updates_per_s");
     }
+    // Each learner row also has its pipelined rate (one read-back per run of updates).
+    let rows = j["sac"]["learners"].as_array().unwrap();
+    assert_eq!(rows.len(), 6, "K = 1, 8, 32 on flex and on the adapter");
+    for l in rows {
+        rate(
+            &l["pipelined_agent_updates_per_s"],
+            "pipelined_agent_updates_per_s",
+        );
+    }
     let k1 = learners[0]["agent_updates_per_s"].as_f64().unwrap();
     let k32 = learners[2]["agent_updates_per_s"].as_f64().unwrap();
     let ratio = rate(&j["k32_over_k1"], "k32_over_k1");

@@ -47,7 +47,14 @@ pub struct SacRow {
     pub agent_updates_per_s: f64,
     /// Over the same backend's K = 1 rate.
     pub over_k1: f64,
+    /// Aggregate agent-updates/s when only the last of a run of updates is read back, as a
+    /// loop that reads its statistics once an epoch does: on a GPU the updates then queue
+    /// behind one another instead of waiting for each read-back (on flex, the same work).
+    pub pipelined_agent_updates_per_s: f64,
 }
+
+/// Updates per pipelined run (statistics read back once, after the last).
+const PIPELINED: usize = 10;
 
 /// `psac bench sac`: SAC updates/s at the config's sizes (batch, hidden) for each K.
 #[derive(Debug, Clone, Serialize)]
@@ -121,12 +128,21 @@ pub fn bench_sac(
             if k == ks[0] {
                 k1 = rate / k as f64;
             }
+            let run = if k >= 32 { 2 } else { PIPELINED };
+            let tp = median_time(0, reps.max(1), || {
+                let mut last = None;
+                for _ in 0..run {
+                    last = Some(sac.update(&batch, &noise));
+                }
+                let _ = last.expect("a run of updates").into_data();
+            });
             learners.push(SacRow {
                 backend: name.clone(),
                 k,
                 update_s: t,
                 agent_updates_per_s: rate,
                 over_k1: rate / k1,
+                pipelined_agent_updates_per_s: (k * run) as f64 / tp,
             });
         }
     }
@@ -145,17 +161,18 @@ impl SacBench {
     /// As a text table.
     pub fn table(&self) -> String {
         let mut s = format!(
-            "SAC updates at batch {} and hidden {:?} (median of repeated updates; statistics read back each update)\n{:<48} {:>5} {:>12} {:>20} {:>8}\n",
-            self.batch_size, self.hidden, "backend", "K", "update (ms)", "agent-updates/s", "vs K=1"
+            "SAC updates at batch {} and hidden {:?} (median of repeated updates; statistics read back each update, or once per {PIPELINED} when pipelined)\n{:<48} {:>5} {:>12} {:>20} {:>8} {:>14}\n",
+            self.batch_size, self.hidden, "backend", "K", "update (ms)", "agent-updates/s", "vs K=1", "pipelined"
         );
         for r in &self.learners {
             s += &format!(
-                "{:<48} {:>5} {:>12.2} {:>20.1} {:>8.2}\n",
+                "{:<48} {:>5} {:>12.2} {:>20.1} {:>8.2} {:>14.1}\n",
                 r.backend,
                 r.k,
                 1e3 * r.update_s,
                 r.agent_updates_per_s,
-                r.over_k1
+                r.over_k1,
+                r.pipelined_agent_updates_per_s
             );
         }
         if let Some(p) = &self.peer {

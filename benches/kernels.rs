@@ -6,8 +6,9 @@ use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Through
 use psac::config::Config;
 use psac::cpu;
 use psac::gpu::GpuContext;
-use psac::kernels::sextic_fitness::{ScenarioSet, DIMS};
+use psac::kernels::sextic_fitness::ScenarioSet;
 use psac::kernels::{ClearanceKernel, FkKernel, GpuWire, SexticFitnessKernel};
+use psac::model::DIMS;
 use psac::model::{JOINTS, V3};
 use rand::{Rng, SeedableRng};
 use std::time::Duration;

@@ -9,7 +9,7 @@
 use crate::config::{Algo, Config};
 use crate::planner::Backend as PsoBackend;
 use crate::train::eval::{evaluate, path_metrics, write_eval, EvalReport};
-use crate::train::metrics::{read_rows, EpochRow};
+use crate::train::metrics::{final_avg_ep_ret, read_rows, steps_to, EpochRow};
 use crate::train::Backend;
 use serde::Serialize;
 use std::fmt::Write as _;
@@ -101,23 +101,6 @@ pub fn mean_ci95(v: &[f64]) -> (f64, f64) {
     (mean, t * (var / n as f64).sqrt())
 }
 
-/// Final AverageEpRet of one run: the mean over its last (up to 100) epochs that had episodes.
-pub fn final_avg_ep_ret(rows: &[EpochRow]) -> f64 {
-    let v: Vec<f64> = rows.iter().filter_map(|r| r.avg_ep_ret).collect();
-    let tail = &v[v.len().saturating_sub(100)..];
-    tail.iter().sum::<f64>() / tail.len().max(1) as f64
-}
-
-/// Env steps at the end of the first epoch whose success rate reaches `level` (> 0 for "any").
-pub fn steps_to(rows: &[EpochRow], level: f64) -> Option<u64> {
-    rows.iter()
-        .find(|r| {
-            r.success_rate
-                .is_some_and(|s| if level <= 0.0 { s > 0.0 } else { s >= level })
-        })
-        .map(|r| r.env_steps)
-}
-
 struct SeedResult {
     rows: Vec<EpochRow>,
     eval: EvalReport,
@@ -150,7 +133,10 @@ fn opt_mean(v: Vec<Option<u64>>) -> (Option<f64>, usize) {
 }
 
 fn row_for(method: &str, seeds: &[SeedResult]) -> MethodRow {
-    let finals: Vec<f64> = seeds.iter().map(|s| final_avg_ep_ret(&s.rows)).collect();
+    let finals: Vec<f64> = seeds
+        .iter()
+        .map(|s| final_avg_ep_ret(&s.rows).unwrap_or(0.0))
+        .collect();
     let (m, ci) = mean_ci95(&finals);
     let (first, n_first) = opt_mean(seeds.iter().map(|s| steps_to(&s.rows, 0.0)).collect());
     let (ninety, n_ninety) = opt_mean(seeds.iter().map(|s| steps_to(&s.rows, 0.9)).collect());
@@ -402,7 +388,7 @@ pub fn compare(a: &CompareArgs) -> Result<CompareReport, String> {
                 s.eval.success_rate,
                 -s.eval.collision_rate,
                 s.noisy.as_ref().map_or(0.0, |n| n.success_rate),
-                final_avg_ep_ret(&s.rows),
+                final_avg_ep_ret(&s.rows).unwrap_or(0.0),
             )
         };
         let best = (0..list.len())

@@ -1,7 +1,7 @@
 //! The rayon CPU path: the model's batched twins of the kernels, in any precision. `f32` is the
 //! baseline the benches set beside each kernel (the same work, same precision, on the CPU).
 
-use crate::kernels::sextic_fitness::DIMS;
+use crate::model::DIMS;
 use crate::model::{
     evaluate_fitness, link_clearance, segment_distance, Clearance, FitnessParams, FitnessResult,
     Real, Robot, Wire, JOINTS, V3,

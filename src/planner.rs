@@ -5,7 +5,7 @@
 use crate::config::Config;
 use crate::gpu::GpuContext;
 use crate::kernels::pso::GpuSwarms;
-use crate::kernels::sextic_fitness::DIMS;
+use crate::model::DIMS;
 use crate::model::{evaluate_fitness, FitnessParams, Sextic, JOINTS};
 use crate::pso::{cpu::CpuSwarms, optimise, Progress, PsoRun, SwarmProblem, Swarms};
 use crate::scenario::Scenario;

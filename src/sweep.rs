@@ -20,11 +20,12 @@
 //! finished trial (its `result.json`) is never redone, an interrupted run continues from its
 //! checkpoint.
 
-use crate::compare::steps_to;
 use crate::config::{Algo, Config, SacConfig};
 use crate::planner;
 use crate::psac::open_run;
-use crate::train::metrics::{read_rows, write_atomic, EpochRow, MetricsLog};
+use crate::train::metrics::{
+    final_avg_ep_ret, read_rows, steps_to, write_atomic, EpochRow, MetricsLog,
+};
 use crate::train::{member, Backend, TrainError, STOP};
 use rand::{Rng, SeedableRng};
 use serde::{Deserialize, Serialize};
@@ -552,8 +553,6 @@ pub fn result_of(
     batch: Option<usize>,
     batch_members: usize,
 ) -> TrialResult {
-    let rets: Vec<f64> = rows.iter().filter_map(|r| r.avg_ep_ret).collect();
-    let tail = &rets[rets.len().saturating_sub(100)..];
     TrialResult {
         trial: t.index,
         seed: t.seed,
@@ -562,7 +561,7 @@ pub fn result_of(
         message,
         epochs: rows.last().map_or(0, |r| r.epoch),
         env_steps: rows.last().map_or(0, |r| r.env_steps),
-        final_avg_ep_ret: (!tail.is_empty()).then(|| tail.iter().sum::<f64>() / tail.len() as f64),
+        final_avg_ep_ret: final_avg_ep_ret(rows),
         final_success_rate: rows.iter().rev().find_map(|r| r.success_rate),
         steps_to_90: steps_to(rows, 0.9),
         wall_s: rows.last().map_or(0.0, |r| r.wall_s),

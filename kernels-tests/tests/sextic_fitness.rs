@@ -4,7 +4,8 @@
 //! clearance is within 1e-3 cm of the threshold (then f is not compared).
 
 use kernels_tests::{assert_no_mismatch, close, ctx, rng, SIZES};
-use psac::kernels::sextic_fitness::{ScenarioSet, SexticFitnessKernel, DIMS};
+use psac::kernels::sextic_fitness::{ScenarioSet, SexticFitnessKernel};
+use psac::model::DIMS;
 use psac::model::{evaluate_fitness, FitnessParams, Wire};
 use psac::Config;
 use rand::Rng;

@@ -2,11 +2,12 @@
 //! three dispatches (move, `sextic_fitness`, bests) with no host round trip; only the swarm
 //! bests are read back, when the driver asks. CPU twin: [`crate::pso::cpu::CpuSwarms`].
 
-use super::sextic_fitness::{GpuFitnessOut, ScenarioSet, SexticFitnessKernel, DIMS};
+use super::sextic_fitness::{GpuFitnessOut, ScenarioSet, SexticFitnessKernel};
 use super::{AsKernel, ComputeKernel};
 use crate::gpu::GpuContext;
 use crate::kernels::shader::KernelSource;
 use crate::model::FitnessParams;
+use crate::model::DIMS;
 use crate::pso::{PsoSpec, SwarmBest, Swarms};
 use bytemuck::{Pod, Zeroable};
 use wgpu::util::DeviceExt;

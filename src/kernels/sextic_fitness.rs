@@ -7,11 +7,8 @@ use super::{
 };
 use crate::gpu::GpuContext;
 use crate::kernels::shader::KernelSource;
-use crate::model::{FitnessParams, FitnessResult, JOINTS};
+use crate::model::{FitnessParams, FitnessResult, DIMS, JOINTS};
 use bytemuck::{Pod, Zeroable};
-
-/// Decision-vector length: six a_6 and T.
-pub const DIMS: usize = JOINTS + 1;
 
 /// `FitnessParams` of shaders/sextic_fitness.wgsl: what all scenarios of a launch share.
 #[repr(C)]

@@ -100,7 +100,7 @@ pub fn constants() -> String {
          const OUTCOME_OUT_OF_RANGE: f32 = {o3:?};\n\
          const OUTCOME_TIMEOUT: f32 = {o4:?};\n",
         points = JOINTS + 1,
-        dims = JOINTS + 1,
+        dims = crate::model::DIMS,
         wg = crate::gpu::WORKGROUP_SIZE,
         nw = NO_WIRE_DISTANCE,
         unset = UNSET_BEST,

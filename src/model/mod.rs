@@ -15,7 +15,7 @@ pub use fitness::{evaluate_fitness, FitnessParams, FitnessResult};
 pub use geometry::{link_clearance, point_segment_distance, segment_distance, Clearance, Wire};
 pub use reward::{step_reward, RewardKind, RewardParams, StepOutcome};
 pub use robot::{DhRow, Robot, JOINTS};
-pub use trajectory::{Boundary, Sextic};
+pub use trajectory::{Boundary, Sextic, DIMS};
 
 /// The float type a model core runs in: `f64` for the reference, `f32` for the CPU twin of the
 /// kernels.

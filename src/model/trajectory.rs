@@ -13,6 +13,10 @@
 
 use super::Real;
 
+/// Length of PSO's decision vector for one trajectory: the six free sextic coefficients
+/// a_6 (one per joint) and the duration T.
+pub const DIMS: usize = crate::model::JOINTS + 1;
+
 /// Position, velocity and acceleration of one joint at both ends of the trajectory.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct Boundary {

@@ -2,7 +2,7 @@
 //! (`crate::rng`), the same order of operations, on rayon over the model in float32.
 
 use super::{PsoSpec, SwarmBest, Swarms};
-use crate::kernels::sextic_fitness::DIMS;
+use crate::model::DIMS;
 use crate::model::{evaluate_fitness, FitnessParams};
 use crate::rng::rand_unit;
 use rayon::prelude::*;

@@ -14,7 +14,7 @@
 pub mod cpu;
 
 use crate::config::Config;
-use crate::kernels::sextic_fitness::DIMS;
+use crate::model::DIMS;
 use crate::model::{FitnessParams, JOINTS};
 use std::time::Instant;
 

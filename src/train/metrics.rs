@@ -443,3 +443,21 @@ pub fn plot_run(dir: &Path) -> Result<PathBuf, String> {
     )?;
     Ok(out)
 }
+
+/// Final AverageEpRet of one run: the mean over its last (up to 100) epochs that had
+/// episodes (`None` when none had).
+pub fn final_avg_ep_ret(rows: &[EpochRow]) -> Option<f64> {
+    let v: Vec<f64> = rows.iter().filter_map(|r| r.avg_ep_ret).collect();
+    let tail = &v[v.len().saturating_sub(100)..];
+    (!tail.is_empty()).then(|| tail.iter().sum::<f64>() / tail.len() as f64)
+}
+
+/// Env steps at the end of the first epoch whose success rate reaches `level` (> 0 for "any").
+pub fn steps_to(rows: &[EpochRow], level: f64) -> Option<u64> {
+    rows.iter()
+        .find(|r| {
+            r.success_rate
+                .is_some_and(|s| if level <= 0.0 { s > 0.0 } else { s >= level })
+        })
+        .map(|r| r.env_steps)
+}

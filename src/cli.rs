@@ -773,10 +773,7 @@ fn bench(
     // The peer first: once burn's wgpu device exists (the adapter's learner rows), cubecl's
     // device-server threads wake every 150 µs for the rest of the process, about a quarter
     // of a core on a 2-core machine, and the CPU learner's rounds would pay for it.
-    let mut peer_report = None;
-    if peer && matches!(what, None | Some(BenchWhat::Sac)) {
-        peer_report = Some(run_peer());
-    }
+    let peer_report = peer.then(run_peer);
     match what {
         None => {
             eprintln!("measuring kernels, env, batched learners and the training loop ...");

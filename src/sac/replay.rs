@@ -17,6 +17,10 @@ use std::ops::Range;
 /// Transitions of one vector step (or a dataset), `[K, n, ·]`.
 pub type Transitions = Batch;
 
+/// The widths of the columns, in the order of [`Replay::rows_to_host`] and
+/// [`Replay::fill_from_host`]: s, a, r, s', terminated.
+pub const COLUMN_WIDTHS: [usize; 5] = [OBS, ACT, 1, OBS, 1];
+
 /// Members `first..first + k` of the buffer, their columns `[k, C, ·]`.
 #[derive(Debug, Clone)]
 struct Part {
@@ -231,13 +235,8 @@ impl Replay {
 
     fn write(&mut self, at: usize, t: &Transitions, rows: std::ops::Range<usize>) {
         let scratch = self.scratch.clone();
-        let whole = self.parts.len() == 1;
         for p in &mut self.parts {
-            let members = if whole {
-                0..p.k
-            } else {
-                p.first..p.first + p.k
-            };
+            let members = p.first..p.first + p.k;
             put_rows(p, at, t, members, rows.clone(), &scratch);
         }
     }
@@ -246,7 +245,7 @@ impl Replay {
     /// s', terminated), uploaded part by part (no tensor larger than a part's). The ring's
     /// position and fill are the caller's to set.
     pub fn fill_from_host(&mut self, columns: [&[f32]; 5], n: usize) {
-        let widths = [OBS, ACT, 1, OBS, 1];
+        let widths = COLUMN_WIDTHS;
         for (c, w) in columns.iter().zip(widths) {
             assert_eq!(
                 c.len(),
@@ -315,17 +314,12 @@ impl Replay {
     pub fn gather(&self, idx: Tensor<2, Int>) -> Batch {
         let [_, b] = idx.dims();
         let device = idx.device();
-        let whole = self.parts.len() == 1;
         let pieces = self
             .parts
             .iter()
             .map(|p| {
                 let k = p.k;
-                let idx = if whole {
-                    idx.clone()
-                } else {
-                    idx.clone().narrow(0, p.first, k)
-                };
+                let idx = idx.clone().narrow(0, p.first, k);
                 let offsets: Tensor<2, Int> = Tensor::<1, Int>::arange(0..k as i64, &device)
                     .reshape([k, 1])
                     .mul_scalar(self.capacity as i64);

@@ -14,7 +14,7 @@
 use crate::env::EnvState;
 use crate::sac::adam::Adam;
 use crate::sac::net::Mlp;
-use crate::sac::replay::Replay;
+use crate::sac::replay::{Replay, COLUMN_WIDTHS};
 use crate::sac::Sac;
 use burn::tensor::{Device, Tensor, TensorData};
 use serde::{Deserialize, Serialize};
@@ -140,13 +140,13 @@ fn named_nets(sac: &Sac) -> Vec<(String, Tensor<3>)> {
     out
 }
 
-/// The replay columns in the checkpoint, with their widths, in [`Replay::rows_to_host`]'s order.
-const REPLAY_COLUMNS: [(&str, usize); 5] = [
-    ("replay.obs", crate::env::OBS),
-    ("replay.action", crate::sac::ACT),
-    ("replay.reward", 1),
-    ("replay.next_obs", crate::env::OBS),
-    ("replay.terminated", 1),
+/// The replay columns' names in the checkpoint, in the order of [`COLUMN_WIDTHS`].
+const REPLAY_COLUMNS: [&str; 5] = [
+    "replay.obs",
+    "replay.action",
+    "replay.reward",
+    "replay.next_obs",
+    "replay.terminated",
 ];
 
 /// Writes the checkpoint atomically (a host read-back of every tensor: a deliberate act).
@@ -189,11 +189,11 @@ pub fn save(
         let (shape, v) = values(t);
         push_values(name, shape, v, &mut tensors);
     }
-    // Only the filled rows of the replay ring.
     // Only the filled rows of the replay ring, read back part by part.
     let (k, n) = (replay.k, replay.len);
-    for ((name, width), v) in REPLAY_COLUMNS.iter().zip(replay.rows_to_host(n)) {
-        push_values(name.to_string(), vec![k, n, *width], v, &mut tensors);
+    let columns = REPLAY_COLUMNS.iter().zip(COLUMN_WIDTHS);
+    for ((name, width), v) in columns.zip(replay.rows_to_host(n)) {
+        push_values(name.to_string(), vec![k, n, width], v, &mut tensors);
     }
     if let Some(r) = &replay.demo_return {
         let (shape, v) = values(r.clone());
@@ -477,7 +477,7 @@ pub fn load(
     }
     let k = replay.k;
     let mut columns: Vec<&[f32]> = Vec::new();
-    for (name, width) in REPLAY_COLUMNS {
+    for (name, width) in REPLAY_COLUMNS.into_iter().zip(COLUMN_WIDTHS) {
         let e = h
             .tensors
             .get(name)

@@ -19,13 +19,9 @@ case "$mode" in record | check) ;; *) echo "usage: scripts/golden.sh record|chec
 export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-/var/tmp/psac-ci-target}"
 export XDG_RUNTIME_DIR="${XDG_RUNTIME_DIR:-$(mktemp -d)}"
 chmod 0700 "$XDG_RUNTIME_DIR"
-# The CI build (cargo test's profile builds the psac binary too): no second build of burn.
-psac=$(cargo test --workspace --no-run --message-format=json 2>/dev/null | python3 -c '
-import json, sys
-for line in sys.stdin:
-    m = json.loads(line)
-    if m.get("reason") == "compiler-artifact" and m["target"]["kind"] == ["bin"] and m["target"]["name"] == "psac" and not m["profile"]["test"]:
-        print(m["executable"])')
+# shellcheck source=scripts/lib.sh
+. scripts/lib.sh
+psac=$(build_executables | awk '$1 == "psac" { print $2 }')
 [ -x "$psac" ] || { echo "no psac binary from the build" >&2; exit 1; }
 work=$(mktemp -d /tmp/psac-golden.XXXX)
 trap 'rm -rf "$work"' EXIT

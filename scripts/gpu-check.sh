@@ -23,23 +23,12 @@ case "${1:-}" in
 esac
 export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-/var/tmp/psac-ci-target}"
 limit=$((60 << 20))
+# shellcheck source=scripts/lib.sh
+. scripts/lib.sh
 
 if $pack; then
-# The build CI makes (cargo test's profile, which also builds the psac binary): no second
-# feature set, so no second build of burn.
 echo "building (cargo test --workspace --no-run) ..." >&2
-exes=$(cargo test --workspace --no-run --message-format=json 2>/dev/null | python3 -c '
-import json, sys
-for line in sys.stdin:
-    m = json.loads(line)
-    if m.get("reason") != "compiler-artifact" or not m.get("executable"):
-        continue
-    t = m["target"]
-    if t["kind"] == ["bin"] and t["name"] == "psac" and not m["profile"]["test"]:
-        print("psac", m["executable"])
-    elif "kernels-tests" in m["package_id"] and t["kind"] == ["test"]:
-        print("kt-" + t["name"], m["executable"])
-')
+exes=$(build_executables)
 [ -n "$exes" ] || { echo "the build listed no executables" >&2; exit 1; }
 
 stage=$(mktemp -d)

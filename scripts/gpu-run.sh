@@ -120,8 +120,8 @@ for algo in dsac psac; do
 done
 wait
 for algo in dsac psac; do
-  d=$(ls -d "$res"/train-$algo* 2>/dev/null | grep -v '\.\(out\|err\)$' | head -1)
-  if [ -n "$d" ] && [ -f "$d/checkpoint.bin" ]; then
+  d="$res/train-$algo"
+  if [ -f "$d/checkpoint.bin" ]; then
     step "eval-$algo" 60 "$bin/psac" eval --checkpoint "$d" --json
   else
     log "eval-$algo: no checkpoint (the run stopped before its first epoch ended)"
@@ -131,7 +131,7 @@ done
 
 # The summary and the archive (no checkpoints: they are large and rebuilt by a rerun).
 python3 - "$res" <<'PY' >"$out/summary.txt"
-import glob, json, os, sys
+import json, os, sys
 res = sys.argv[1]
 def load(n):
     try:
@@ -156,7 +156,8 @@ for algo in ("dsac", "psac"):
     e = load(f"eval-{algo}.out")
     if e:
         print(f"{algo} eval: {json.dumps(e)[:400]}")
-    for m in glob.glob(os.path.join(res, f"train-{algo}*", "metrics.jsonl")):
+    m = os.path.join(res, f"train-{algo}", "metrics.jsonl")
+    if os.path.isfile(m):
         rows = open(m).read().splitlines()
         if rows:
             print(f"{algo}: {len(rows)} epochs; last: {rows[-1][:400]}")

@@ -1,9 +1,11 @@
 //! The `psac` command line: argument parsing and the commands' bodies.
 
 use crate::config::{Config, ConfigError};
+use crate::env::Outcome;
 use crate::gpu::{AdapterChoice, GpuContext};
 use crate::jsonl;
 use crate::model::{self, JOINTS};
+use crate::problem::Problem;
 use clap::{Args, Parser, Subcommand};
 use std::path::{Path, PathBuf};
 
@@ -418,9 +420,10 @@ fn pso(
         ));
     }
     let config = args.load()?;
+    let problem = Problem::resolve(&config).map_err(CliError::Invalid)?;
     let backend = pso_backend(device, adapter)?;
     let bar = progress_bar(config.pso.iterations as u64, "pso");
-    let report = crate::planner::plan(&config, &backend, |p| {
+    let report = crate::planner::plan(&config, &problem, &backend, |p| {
         bar.set_position(p.iteration as u64);
         bar.set_message(format!(
             "best f {:.5}  feasible {:.1}%",
@@ -431,7 +434,7 @@ fn pso(
     .map_err(CliError::Invalid)?;
     bar.finish_and_clear();
     let dir = &config.run.out_dir;
-    crate::planner::write_outputs(dir, &config, &report)
+    crate::planner::write_outputs(dir, &config, &problem, &report)
         .map_err(|e| CliError::Failed(anyhow::anyhow!(e)))?;
     println!(
         "planned {} scenario(s) on {}: {} iterations, {} evaluations in {:.2} s ({:.3e} evaluations/s), {} rejected draws",
@@ -921,16 +924,18 @@ fn rollout(
         args.set.push(format!("env.num_envs={n}"));
     }
     let config = args.load()?;
-    let setup = EnvSetup::from_config(&config, config.env.num_envs).map_err(CliError::Invalid)?;
+    let problem = Problem::resolve(&config).map_err(CliError::Invalid)?;
+    let setup = EnvSetup::new(&config, &problem, config.env.num_envs);
     let backend = pso_backend(device, adapter)?;
     let plans: Vec<Vec<[f64; JOINTS]>> = if policy == crate::rollout::Policy::Pso {
-        let report = crate::planner::plan(&config, &backend, |_| {}).map_err(CliError::Invalid)?;
+        let report =
+            crate::planner::plan(&config, &problem, &backend, |_| {}).map_err(CliError::Invalid)?;
         report
             .plans
             .iter()
-            .zip(&setup.scenarios)
+            .zip(&problem.scenarios)
             .map(|(p, s)| {
-                crate::planner::waypoints(&config.fitness_params_for(s), &p.x, config.env.step_size)
+                crate::planner::waypoints(&problem.fitness_for(s), &p.x, config.env.step_size)
             })
             .collect()
     } else {
@@ -1070,11 +1075,13 @@ fn train(
         crate::planner::Backend::Gpu(c) => Backend::Gpu(c),
         crate::planner::Backend::Cpu => Backend::Cpu,
     };
+    let problem = Problem::resolve(&config).map_err(CliError::Invalid)?;
     // P-SAC's steps 1–2 (PSO plans → D1 → pre-training) run for a fresh run only.
     let mut prefill = match (algo, &resume) {
         (crate::train::Algo::Psac, None) => {
             eprintln!("P-SAC: planning with PSO ...");
-            let p = crate::psac::Prefill::plan(&config, &devices).map_err(CliError::Invalid)?;
+            let p = crate::psac::Prefill::plan(&config, &problem, &devices)
+                .map_err(CliError::Invalid)?;
             eprintln!(
                 "P-SAC: D1 has {} transitions from {} plan(s) ({} rejected); {} random transitions; {} pre-training steps",
                 p.report().dataset, p.report().plans.len(), p.report().rejected_plans, p.report().random, config.psac.pretrain_steps
@@ -1085,6 +1092,7 @@ fn train(
     };
     let mut trainer = Trainer::open(
         config.clone(),
+        problem,
         &backend,
         resume.is_some(),
         prefill
@@ -1147,9 +1155,9 @@ fn train(
     }
     // The trained policy, judged as `psac eval` judges it (deterministic, the CPU twin).
     let episodes = config.train.eval_episodes;
-    let report = crate::train::eval::evaluate(&config, &trainer.sac, episodes)?;
+    let report = crate::train::eval::evaluate(&config, &trainer.problem, &trainer.sac, episodes)?;
     let out = summary.dir.join("eval");
-    crate::train::eval::write_eval(&out, &config, &report, "SAC policy")
+    crate::train::eval::write_eval(&out, &config, &trainer.problem, &report, "SAC policy")
         .map_err(|e| CliError::Failed(anyhow::anyhow!(e)))?;
     println!(
         "evaluated policy ({episodes} episodes, mean action): {}",
@@ -1255,11 +1263,11 @@ fn numbered_dir(base: &Path) -> Result<PathBuf, CliError> {
 
 /// One line of an evaluation's outcome: success, collision, out of range, time-out, steps.
 fn eval_line(r: &crate::train::eval::EvalReport) -> String {
-    let count = |o: &str| r.per_episode.iter().filter(|e| e.outcome == o).count();
+    let count = |o: Outcome| r.per_episode.iter().filter(|e| e.outcome == o).count();
     let ok: Vec<usize> = r
         .per_episode
         .iter()
-        .filter(|e| e.outcome == "success")
+        .filter(|e| e.outcome == Outcome::Success)
         .map(|e| e.steps)
         .collect();
     let steps = if ok.is_empty() {
@@ -1269,10 +1277,10 @@ fn eval_line(r: &crate::train::eval::EvalReport) -> String {
     };
     format!(
         "success {}/{n}  collision {}/{n}  out of range {}/{n}  time-out {}/{n}  mean steps to the goal {steps}  mean return {:.2}",
-        count("success"),
-        count("collision"),
-        count("out_of_range"),
-        count("timeout"),
+        count(Outcome::Success),
+        count(Outcome::Collision),
+        count(Outcome::OutOfRange),
+        count(Outcome::Timeout),
         r.mean_return,
         n = r.episodes
     )
@@ -1312,9 +1320,10 @@ fn eval(
             "--episodes = 0: must be at least 1".into(),
         ));
     }
-    let report = crate::train::eval::evaluate(&config, &sac, episodes)?;
+    let problem = Problem::resolve(&config).map_err(CliError::Invalid)?;
+    let report = crate::train::eval::evaluate(&config, &problem, &sac, episodes)?;
     let out = out.unwrap_or_else(|| dir.join("eval"));
-    crate::train::eval::write_eval(&out, &config, &report, "SAC policy")
+    crate::train::eval::write_eval(&out, &config, &problem, &report, "SAC policy")
         .map_err(|e| CliError::Failed(anyhow::anyhow!(e)))?;
     let text = format!(
         "{} episodes: success {:.1}%  collision {:.1}%  mean return {:.2}  path length {:.3} rad  jerk {:.3e}\n{}\nwrote {}\n",

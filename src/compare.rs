@@ -8,6 +8,7 @@
 
 use crate::config::{Algo, Config};
 use crate::planner::Backend as PsoBackend;
+use crate::problem::Problem;
 use crate::train::eval::{evaluate, path_metrics, write_eval, EvalReport};
 use crate::train::metrics::{final_avg_ep_ret, read_rows, steps_to, EpochRow};
 use crate::train::Backend;
@@ -254,6 +255,7 @@ pub fn compare(a: &CompareArgs) -> Result<CompareReport, String> {
             let dir = a.out.join(name).join(format!("seed-{s}"));
             let algo = method.config.train.algo;
             let config = seed_config(&method.config, &dir, seed, algo);
+            let problem = Problem::resolve(&config)?;
             if !is_finished(&dir, budget) {
                 let resume = dir.join("checkpoint.bin").is_file();
                 (a.log)(&format!(
@@ -264,36 +266,46 @@ pub fn compare(a: &CompareArgs) -> Result<CompareReport, String> {
                     let _ = std::fs::remove_dir_all(&dir);
                 }
                 let members = vec![crate::train::member(&config)];
-                let mut t =
-                    crate::psac::open_run(&config, members, &backend, a.pso_backend, resume)
-                        .map_err(|e| e.to_string())?;
+                let mut t = crate::psac::open_run(
+                    &config,
+                    problem.clone(),
+                    members,
+                    &backend,
+                    a.pso_backend,
+                    resume,
+                )
+                .map_err(|e| e.to_string())?;
                 t.run(|_| {}).map_err(|e| e.to_string())?;
             }
             let rows = read_rows(&dir)?;
             let (_, sac) = crate::train::eval::load_policy(&dir, &[]).map_err(|e| e.to_string())?;
-            let eval =
-                evaluate(&config, &sac, config.train.eval_episodes).map_err(|e| e.to_string())?;
+            let eval = evaluate(&config, &problem, &sac, config.train.eval_episodes)
+                .map_err(|e| e.to_string())?;
             write_eval(
                 &dir.join("eval"),
                 &config,
+                &problem,
                 &eval,
                 &format!("{name} seed {seed}"),
             )?;
             let heldout = match a.heldout_seed {
-                Some(h) => Some(
-                    evaluate(
-                        &heldout_config(&config, h),
-                        &sac,
-                        config.train.eval_episodes,
+                Some(h) => {
+                    let held = heldout_config(&config, h);
+                    let problem = Problem::resolve(&held)?;
+                    Some(
+                        evaluate(&held, &problem, &sac, config.train.eval_episodes)
+                            .map_err(|e| e.to_string())?,
                     )
-                    .map_err(|e| e.to_string())?,
-                ),
+                }
                 None => None,
             };
             let noisy = if a.noise_eval > 0.0 {
                 let mut c = config.clone();
                 c.env.start_noise = a.noise_eval;
-                Some(evaluate(&c, &sac, a.noise_eval_episodes).map_err(|e| e.to_string())?)
+                Some(
+                    evaluate(&c, &problem, &sac, a.noise_eval_episodes)
+                        .map_err(|e| e.to_string())?,
+                )
             } else {
                 None
             };
@@ -311,26 +323,22 @@ pub fn compare(a: &CompareArgs) -> Result<CompareReport, String> {
         let mut config = a.config.clone();
         config.run.seed = seed;
         let t0 = std::time::Instant::now();
-        let report = crate::planner::plan(&config, a.pso_backend, |_| {})?;
-        let batch = crate::scenario::scenarios(&config)?;
+        let problem = Problem::resolve(&config)?;
+        let report = crate::planner::plan(&config, &problem, a.pso_backend, |_| {})?;
         let mut per = Vec::new();
         let mut paths = Vec::new();
         for (p, sc) in report
             .plans
             .iter()
-            .zip(&batch.list)
+            .zip(&problem.scenarios)
             .take(config.train.eval_episodes)
         {
-            let w = crate::planner::waypoints(
-                &config.fitness_params_for(sc),
-                &p.x,
-                config.env.step_size,
-            );
-            let (t, kind) = crate::psac::plan_transitions(&config, p.scenario, &w)?;
+            let w = crate::planner::waypoints(&problem.fitness_for(sc), &p.x, config.env.step_size);
+            let (t, outcome) = crate::psac::plan_transitions(&config, &problem, p.scenario, &w);
             let (len, jerk) = path_metrics(&w[..t.len() + 1]);
             per.push(crate::train::eval::EvalEpisode {
                 instance: p.scenario,
-                outcome: crate::train::eval::outcome(kind).into(),
+                outcome,
                 ret: t.reward.iter().map(|&r| r as f64).sum(),
                 steps: t.len(),
                 path_length: len,
@@ -341,7 +349,13 @@ pub fn compare(a: &CompareArgs) -> Result<CompareReport, String> {
         let eval = EvalReport::from_episodes(per, paths.swap_remove(0));
         let wall_s = t0.elapsed().as_secs_f64();
         let pso_dir = a.out.join("pso").join(format!("seed-{s}"));
-        write_eval(&pso_dir, &config, &eval, &format!("pso seed {seed}"))?;
+        write_eval(
+            &pso_dir,
+            &config,
+            &problem,
+            &eval,
+            &format!("pso seed {seed}"),
+        )?;
         // PSO does not learn: its "epochs" are the one replayed episode.
         let row = EpochRow {
             epoch: 1,

@@ -42,6 +42,7 @@ pub mod kernels;
 pub mod model;
 pub mod planner;
 pub mod plot;
+pub mod problem;
 pub mod psac;
 pub mod pso;
 pub mod rng;

@@ -7,6 +7,7 @@ use crate::gpu::GpuContext;
 use crate::kernels::pso::GpuSwarms;
 use crate::model::DIMS;
 use crate::model::{evaluate_fitness, FitnessParams, Sextic, JOINTS};
+use crate::problem::Problem;
 use crate::pso::{cpu::CpuSwarms, optimise, Progress, PsoRun, SwarmProblem, Swarms};
 use crate::scenario::Scenario;
 use serde::Serialize;
@@ -85,18 +86,19 @@ pub enum Backend {
     Gpu(GpuContext),
 }
 
-/// Plans every scenario of `config`, reporting progress through `on_progress`.
+/// Plans every scenario of `problem` with the `[pso]` settings of `config` (seeded by its
+/// `run.seed`), reporting progress through `on_progress`.
 pub fn plan(
     config: &Config,
+    problem: &Problem,
     backend: &Backend,
     on_progress: impl FnMut(&Progress),
 ) -> Result<PsoReport, String> {
     let SwarmProblem {
-        batch,
         params,
         swarm_params,
         spec,
-    } = SwarmProblem::from_config(config)?;
+    } = SwarmProblem::new(config, problem);
     let (run, adapter): (PsoRun, String) = match backend {
         Backend::Cpu => {
             let mut s = CpuSwarms::new(&spec, swarm_params);
@@ -112,7 +114,7 @@ pub fn plan(
     let plans: Vec<PlanRecord> = run
         .bests
         .iter()
-        .zip(&batch.list)
+        .zip(&problem.scenarios)
         .zip(&params)
         .enumerate()
         .map(|(k, ((best, sc), p))| record(k, sc, p, best.x, best.f, &run, &adapter))
@@ -121,7 +123,7 @@ pub fn plan(
         adapter,
         seed: config.run.seed,
         scenarios: plans.len(),
-        rejections: batch.rejections,
+        rejections: problem.rejections,
         population: spec.population,
         iterations: run.iterations,
         evaluations: run.evaluations,
@@ -196,7 +198,12 @@ fn sample_plan_joints(
 
 /// Writes `pso.json`, `trajectory.csv` (plan of scenario 0), `joints.png`, `motion.png` and
 /// `config.toml` (the resolved config) into `dir`.
-pub fn write_outputs(dir: &Path, config: &Config, report: &PsoReport) -> Result<(), String> {
+pub fn write_outputs(
+    dir: &Path,
+    config: &Config,
+    problem: &Problem,
+    report: &PsoReport,
+) -> Result<(), String> {
     let io = |e: std::io::Error| format!("cannot write to {}: {e}", dir.display());
     std::fs::create_dir_all(dir).map_err(io)?;
     std::fs::write(dir.join("config.toml"), config.to_toml()).map_err(io)?;
@@ -212,7 +219,7 @@ pub fn write_outputs(dir: &Path, config: &Config, report: &PsoReport) -> Result<
             .map(|&(from, to, radius)| crate::model::Wire { from, to, radius })
             .collect(),
     };
-    let p = config.fitness_params_for(&sc);
+    let p = problem.fitness_for(&sc);
     let (t, q, pts) = sample_plan(&p, &first.x, 401);
     let mut csv =
         std::io::BufWriter::new(std::fs::File::create(dir.join("trajectory.csv")).map_err(io)?);

@@ -18,16 +18,19 @@
 //! plain SAC pre-training) it is the paper's algorithm exactly.
 
 use crate::config::Config;
-use crate::env::{cpu::CpuEnv, EnvSetup, StepBatch, VecEnv, OBS};
-use crate::model::{RewardKind, JOINTS};
+use crate::env::drive::{drive, Observed, Transition};
+use crate::env::tensor::{column_tensor, rows_tensor};
+use crate::env::{cpu::CpuEnv, EnvSetup, Outcome, StepBatch};
+use crate::model::{JOINTS, OBS};
 use crate::planner::{self, Backend};
+use crate::problem::Problem;
 use crate::sac::replay::Replay;
 use crate::sac::{Batch, Guide, Sac, ACT};
-use crate::train::tensor_env::{column_tensor, rows_tensor};
 use crate::train::{PrefillFn, TrainError};
 use burn::tensor::{Distribution, Tensor};
 use rand::{Rng, SeedableRng};
 use serde::Serialize;
+use std::ops::ControlFlow;
 use std::path::Path;
 
 /// Behaviour-cloning targets are clipped to ±this, inside the range of a tanh policy.
@@ -78,9 +81,11 @@ impl HostTransitions {
         self.obs.is_empty()
     }
 
-    fn push(&mut self, b: &StepBatch, i: usize, obs: &[f32; OBS], action: &[f32; JOINTS]) {
-        self.obs.push(*obs);
-        self.action.push(*action);
+    /// Instance `i`'s row of transition `t`.
+    fn push(&mut self, t: &Transition, i: usize) {
+        let b: &StepBatch = t.step;
+        self.obs.push(t.obs[i]);
+        self.action.push(t.actions[i]);
         self.reward.push(b.reward[i]);
         self.next_obs.push(b.next_obs[i]);
         self.terminated.push(b.terminated[i]);
@@ -124,38 +129,44 @@ pub struct PlanDataset {
     pub transitions: usize,
     /// Its return under the env's reward.
     pub ret: f64,
-    /// How the replayed plan ended.
-    pub outcome: String,
+    /// How the replayed plan ended (`timeout`: its waypoints ran out first).
+    pub outcome: Outcome,
 }
 
 /// SPEC §7 step 2 for one scenario: the env's own step and reward on the waypoint actions.
 /// The episode limit is lifted (a long plan is not cut off); the replay stops at the first
-/// terminal step. Returns the transitions and how the replay ended.
+/// terminal step. Returns the transitions and how the replay ended (`Timeout` when the
+/// waypoints ran out first).
 pub fn plan_transitions(
     config: &Config,
+    problem: &Problem,
     scenario: usize,
     waypoints: &[[f64; JOINTS]],
-) -> Result<(HostTransitions, RewardKind), String> {
-    let mut setup = EnvSetup::from_config(config, 1)?;
-    setup.scenario_of = vec![scenario as u32];
+) -> (HostTransitions, Outcome) {
+    let mut setup = EnvSetup::on(config, problem, vec![problem.scenarios[scenario].clone()]);
     setup.max_steps = u32::MAX;
     let alpha = setup.step_size;
     let mut env = CpuEnv::new(setup);
     let mut out = HostTransitions::default();
-    let mut kind = RewardKind::None;
-    for pair in waypoints.windows(2) {
-        let obs = env.observations()[0];
-        // a = (q_{k+1} − q_k) / α_s, from the env's current q (float64) so errors do not add up.
+    let mut outcome = Outcome::Timeout;
+    let steps = waypoints.len().saturating_sub(1);
+    // a = (q_{k+1} − q_k) / α_s, from the env's current q (float64) so errors do not add up.
+    let act = |env: &CpuEnv, o: &Observed| {
         let q = env.observations_f64()[0];
-        let a: [f32; JOINTS] = std::array::from_fn(|j| ((pair[1][j] - q[j]) / alpha) as f32);
-        let b = env.step(&[a]);
-        out.push(&b, 0, &obs, &a);
-        kind = b.kind[0];
-        if b.terminated[0] {
-            break;
+        let next = waypoints[o.episode_steps[0] as usize + 1];
+        vec![std::array::from_fn(|j| ((next[j] - q[j]) / alpha) as f32)]
+    };
+    drive(&mut env, steps, act, |t| {
+        out.push(t, 0);
+        match t.step.episode[0] {
+            Some(e) => {
+                outcome = e.outcome;
+                ControlFlow::Break(())
+            }
+            None => ControlFlow::Continue(()),
         }
-    }
-    Ok((out, kind))
+    });
+    (out, outcome)
 }
 
 /// The discounted return-to-go of each step of one episode's `rewards` (its last step
@@ -186,8 +197,8 @@ pub struct Corrective {
     pub start: [f64; JOINTS],
     /// Its transitions (the env's own step and reward).
     pub transitions: HostTransitions,
-    /// How it ended.
-    pub kind: RewardKind,
+    /// How it ended (`Timeout`: not within the step limit).
+    pub outcome: Outcome,
 }
 
 /// The action that steers from `q` toward waypoint `target` of a plan: each joint's
@@ -212,18 +223,18 @@ pub fn nearest_waypoint(waypoints: &[[f64; JOINTS]], q: &[f64; JOINTS], from: us
 /// episodes run as one batched CPU env. Returns every episode (kept or not).
 pub fn corrective_demos(
     config: &Config,
+    problem: &Problem,
     scenario: usize,
     waypoints: &[[f64; JOINTS]],
     count: usize,
     scale: f64,
     seed: u64,
-) -> Result<Vec<Corrective>, String> {
+) -> Vec<Corrective> {
     let n_w = waypoints.len();
     if count == 0 || n_w < 2 || scale <= 0.0 {
-        return Ok(Vec::new());
+        return Vec::new();
     }
-    let mut setup = EnvSetup::from_config(config, 1)?;
-    let base = setup.scenarios[scenario % setup.scenarios.len()].clone();
+    let base = &problem.scenarios[scenario % problem.scenarios.len()];
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
     let mut origin = Vec::new();
     let mut scenarios = Vec::new();
@@ -238,8 +249,7 @@ pub fn corrective_demos(
         }
     }
     let n = scenarios.len();
-    setup.scenario_of = (0..n as u32).collect();
-    setup.scenarios = scenarios;
+    let mut setup = EnvSetup::on(config, problem, scenarios);
     setup.max_steps = u32::MAX;
     let alpha = setup.step_size;
     let limit = config.psac.demo_action_max;
@@ -250,60 +260,66 @@ pub fn corrective_demos(
             waypoint,
             start,
             transitions: HostTransitions::default(),
-            kind: RewardKind::None,
+            outcome: Outcome::Timeout,
         })
         .collect();
     let mut live = vec![true; n];
     // The plan point each episode tracks: never behind the last one, so labels depend on the
     // state alone (the nearest waypoint ahead), not on the time since the perturbation.
     let mut along = vec![0usize; n];
-    for _ in 0..n_w + 100 {
-        let obs = env.observations();
+    let act = |env: &CpuEnv, _: &Observed| -> Vec<[f32; JOINTS]> {
         let q = env.observations_f64();
-        let actions: Vec<[f32; JOINTS]> = (0..n)
+        (0..n)
             .map(|i| {
                 let qi: [f64; JOINTS] = std::array::from_fn(|j| q[i][j]);
                 along[i] = nearest_waypoint(waypoints, &qi, along[i]);
                 let target = waypoints[(along[i] + 1).min(n_w - 1)];
                 steer(&qi, &target, alpha, limit)
             })
-            .collect();
-        let b = env.step(&actions);
+            .collect()
+    };
+    drive(&mut env, n_w + 100, act, |t| {
         for i in 0..n {
             if !live[i] {
                 continue;
             }
-            out[i].transitions.push(&b, i, &obs[i], &actions[i]);
-            if b.terminated[i] {
-                out[i].kind = b.kind[i];
+            out[i].transitions.push(t, i);
+            if let Some(e) = t.step.episode[i] {
+                out[i].outcome = e.outcome;
                 live[i] = false;
             }
         }
-        if !live.iter().any(|&l| l) {
-            break;
+        if live.iter().any(|&l| l) {
+            ControlFlow::Continue(())
+        } else {
+            ControlFlow::Break(())
         }
-    }
-    Ok(out)
+    });
+    out
 }
 
-/// `n` random-action transitions from the run's scenarios (seeded by run.seed).
-pub fn random_transitions(config: &Config, n: usize) -> Result<HostTransitions, String> {
+/// `n` random-action transitions from the problem's scenarios (seeded by run.seed).
+pub fn random_transitions(config: &Config, problem: &Problem, n: usize) -> HostTransitions {
     let envs = config.env.num_envs.min(n.max(1));
-    let setup = EnvSetup::from_config(config, envs)?;
-    let mut env = CpuEnv::new(setup);
+    let mut env = CpuEnv::new(EnvSetup::new(config, problem, envs));
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(config.run.seed ^ 0x005E_EDD1);
     let mut out = HostTransitions::default();
-    while out.len() < n {
-        let obs = env.observations();
-        let a: Vec<[f32; JOINTS]> = (0..envs)
+    let act = |_: &CpuEnv, _: &Observed| -> Vec<[f32; JOINTS]> {
+        (0..envs)
             .map(|_| std::array::from_fn(|_| rng.random_range(-1.0f32..=1.0)))
-            .collect();
-        let b = env.step(&a);
+            .collect()
+    };
+    drive(&mut env, usize::MAX, act, |t| {
         for i in 0..envs.min(n - out.len()) {
-            out.push(&b, i, &obs[i], &a[i]);
+            out.push(t, i);
         }
-    }
-    Ok(out)
+        if out.len() < n {
+            ControlFlow::Continue(())
+        } else {
+            ControlFlow::Break(())
+        }
+    });
+    out
 }
 
 /// What P-SAC's steps 1–2 produced (written to `DIR/psac.json`).
@@ -368,8 +384,7 @@ impl Prefill {
     /// Steps 1–2 up to D1: plans every scenario with PSO on `backend` (`psac.plans` swarms
     /// each), replays the plans, and adds the corrective demonstrations around each plan that
     /// reached the goal.
-    pub fn plan(config: &Config, backend: &Backend) -> Result<Prefill, String> {
-        let batch = crate::scenario::scenarios(config)?;
+    pub fn plan(config: &Config, problem: &Problem, backend: &Backend) -> Result<Prefill, String> {
         let p = &config.psac;
         let gamma = config.sac.gamma;
         let mut d1 = HostTransitions::default();
@@ -381,21 +396,21 @@ impl Prefill {
         let mut accepted: Vec<(usize, Vec<[f64; JOINTS]>)> = Vec::new();
         for i in 0..p.plans {
             let pc = plan_config(config, i);
-            let report = planner::plan(&pc, backend, |_| {})?;
+            let report = planner::plan(&pc, problem, backend, |_| {})?;
             pso_wall_s += report.wall_s;
             adapter = report.adapter.clone();
-            for (plan, sc) in report.plans.iter().zip(&batch.list) {
+            for (plan, sc) in report.plans.iter().zip(&problem.scenarios) {
                 let step = config.env.step_size * p.demo_action_max;
-                let w = planner::waypoints(&config.fitness_params_for(sc), &plan.x, step);
-                let (t, kind) = plan_transitions(config, plan.scenario, &w)?;
+                let w = planner::waypoints(&problem.fitness_for(sc), &plan.x, step);
+                let (t, outcome) = plan_transitions(config, problem, plan.scenario, &w);
                 plans.push(PlanDataset {
                     scenario: plan.scenario,
                     waypoints: w.len(),
                     transitions: t.len(),
                     ret: t.reward.iter().map(|&r| r as f64).sum(),
-                    outcome: format!("{kind:?}").to_lowercase(),
+                    outcome,
                 });
-                if kind == RewardKind::Success {
+                if outcome == Outcome::Success {
                     d1_return.extend(returns_to_go(&t.reward, gamma));
                     d1.extend(&t);
                     accepted.push((plan.scenario, w));
@@ -415,16 +430,23 @@ impl Prefill {
         let (mut tried, mut kept) = (0, 0);
         for (i, (scenario, w)) in accepted.iter().enumerate() {
             let seed = config.run.seed ^ 0xDA27_0000 ^ (i as u64).wrapping_mul(0x9E37_79B9);
-            let demos =
-                corrective_demos(config, *scenario, w, p.perturb_count, p.perturb_scale, seed)?;
+            let demos = corrective_demos(
+                config,
+                problem,
+                *scenario,
+                w,
+                p.perturb_count,
+                p.perturb_scale,
+                seed,
+            );
             tried += demos.len();
-            for d in demos.iter().filter(|d| d.kind == RewardKind::Success) {
+            for d in demos.iter().filter(|d| d.outcome == Outcome::Success) {
                 kept += 1;
                 d1_return.extend(returns_to_go(&d.transitions.reward, gamma));
                 d1.extend(&d.transitions);
             }
         }
-        let random = random_transitions(config, config.psac.random_transitions)?;
+        let random = random_transitions(config, problem, config.psac.random_transitions);
         Ok(Prefill {
             report: PrefillReport {
                 pso_wall_s,
@@ -545,6 +567,7 @@ impl PrefillFn for Prefill {
 /// P-SAC run, PSO on `pso`) or resumed from its checkpoint.
 pub fn open_run<'e>(
     config: &Config,
+    problem: Problem,
     members: Vec<crate::sac::Member>,
     train: &crate::train::Backend<'e>,
     pso: &Backend,
@@ -552,12 +575,13 @@ pub fn open_run<'e>(
 ) -> Result<crate::train::Trainer<'e>, TrainError> {
     let mut prefill = match (config.train.algo, resume) {
         (crate::config::Algo::Psac, false) => {
-            Some(Prefill::plan(config, pso).map_err(TrainError::Invalid)?)
+            Some(Prefill::plan(config, &problem, pso).map_err(TrainError::Invalid)?)
         }
         _ => None,
     };
     crate::train::Trainer::open_members(
         config.clone(),
+        problem,
         members,
         train,
         resume,

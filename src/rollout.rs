@@ -4,10 +4,13 @@
 //! the goal in joint space: `a = clip((q_g − q)/α_s, −1, 1)`), `pso` (replays the PSO plan of
 //! each instance's scenario, resampled into waypoints at most α_s apart on every joint).
 
-use crate::env::{VecEnv, OBS};
-use crate::model::{RewardKind, JOINTS};
+use crate::env::drive::{drive, Observed};
+use crate::env::{Outcome, VecEnv};
+use crate::model::JOINTS;
 use rand::{Rng, SeedableRng};
 use serde::Serialize;
+use std::collections::HashMap;
+use std::ops::ControlFlow;
 use std::time::Instant;
 
 /// A fixed policy.
@@ -62,53 +65,54 @@ pub fn rollout(
 ) -> RolloutReport {
     let n = env.num_envs();
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
-    let mut obs: Vec<[f32; OBS]> = env.observations();
-    let mut k = vec![0usize; n];
-    let mut counts = [0usize; 4];
+    let mut counts: HashMap<Outcome, usize> = HashMap::new();
     let mut returns = 0.0f64;
     let start = Instant::now();
-    for _ in 0..steps {
-        let actions: Vec<[f32; JOINTS]> = (0..n)
+    let mut act = |o: &Observed| -> Vec<[f32; JOINTS]> {
+        (0..n)
             .map(|i| match policy {
                 Policy::Random => std::array::from_fn(|_| rng.random_range(-1.0..=1.0)),
                 Policy::Straight => std::array::from_fn(|j| {
-                    ((obs[i][2 * JOINTS + j] - obs[i][j]) as f64 / step_size).clamp(-1.0, 1.0)
+                    ((o.obs[i][2 * JOINTS + j] - o.obs[i][j]) as f64 / step_size).clamp(-1.0, 1.0)
                         as f32
                 }),
                 Policy::Pso => {
                     let w = &plans[scenario_of[i] as usize];
-                    if k[i] + 1 < w.len() {
-                        std::array::from_fn(|j| ((w[k[i] + 1][j] - w[k[i]][j]) / step_size) as f32)
+                    let k = o.episode_steps[i] as usize;
+                    if k + 1 < w.len() {
+                        std::array::from_fn(|j| ((w[k + 1][j] - w[k][j]) / step_size) as f32)
                     } else {
                         [0.0; JOINTS]
                     }
                 }
             })
-            .collect();
-        let b = env.step(&actions);
-        for (ki, episode) in k.iter_mut().zip(&b.episode) {
-            *ki += 1;
-            if let Some(e) = episode {
-                counts[e.kind.code() as usize] += 1;
+            .collect()
+    };
+    drive(
+        env,
+        steps,
+        |_, o| act(o),
+        |t| {
+            for e in t.step.episode.iter().flatten() {
+                *counts.entry(e.outcome).or_default() += 1;
                 returns += e.ret as f64;
-                *ki = 0;
             }
-        }
-        obs = b.obs;
-    }
+            ControlFlow::Continue(())
+        },
+    );
     let wall = start.elapsed().as_secs_f64();
-    let episodes: usize = counts.iter().sum();
-    let rate = |kind: RewardKind| counts[kind.code() as usize] as f64 / episodes.max(1) as f64;
+    let episodes: usize = counts.values().sum();
+    let rate = |o: Outcome| counts.get(&o).copied().unwrap_or(0) as f64 / episodes.max(1) as f64;
     RolloutReport {
         backend: env.backend(),
         policy,
         envs: n,
         steps,
         episodes,
-        success_rate: rate(RewardKind::Success),
-        collision_rate: rate(RewardKind::Collision),
-        out_of_range_rate: rate(RewardKind::OutOfRange),
-        timeout_rate: rate(RewardKind::None),
+        success_rate: rate(Outcome::Success),
+        collision_rate: rate(Outcome::Collision),
+        out_of_range_rate: rate(Outcome::OutOfRange),
+        timeout_rate: rate(Outcome::Timeout),
         mean_return: returns / episodes.max(1) as f64,
         env_steps_per_s: (n * steps) as f64 / wall,
     }

@@ -1,8 +1,9 @@
 //! The scenarios a run plans or trains on: the configured one, or draws from the seeded
-//! distribution of `[scenario.random]`, infeasible draws rejected and counted.
+//! distribution of `[scenario.random]`, infeasible draws rejected and counted. They are drawn
+//! once, by `crate::problem::Problem::resolve`.
 
 use crate::config::{Config, Distribution, StartGoal};
-use crate::model::{self, FitnessParams, Wire, JOINTS};
+use crate::model::{self, Wire, JOINTS};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
@@ -103,17 +104,6 @@ pub fn scenarios(config: &Config) -> Result<ScenarioBatch, String> {
         list.push(s);
     }
     Ok(ScenarioBatch { list, rejections })
-}
-
-impl Config {
-    /// Fitness parameters of one scenario (the config's trajectory and fitness settings).
-    pub fn fitness_params_for(&self, s: &Scenario) -> FitnessParams {
-        let mut p = self.fitness_params();
-        p.start = s.start;
-        p.goal = s.goal;
-        p.wires = s.wires.clone();
-        p
-    }
 }
 
 #[cfg(test)]

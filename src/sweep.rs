@@ -22,6 +22,7 @@
 
 use crate::config::{Algo, Config, SacConfig};
 use crate::planner;
+use crate::problem::Problem;
 use crate::psac::open_run;
 use crate::train::metrics::{
     final_avg_ep_ret, read_rows, steps_to, write_atomic, EpochRow, MetricsLog,
@@ -632,8 +633,10 @@ pub fn run_trial(
     let config = planned_config(out, t)?;
     let dir = config.run.out_dir.clone();
     let resume = dir.join("checkpoint.bin").is_file();
+    let problem = Problem::resolve(&config).map_err(TrainError::Invalid)?;
     let mut trainer = open_run(
         &config,
+        problem,
         vec![member(&config)],
         &devices.train,
         devices.pso,
@@ -728,7 +731,15 @@ fn run_batch(
         // A batch interrupted before its first checkpoint starts over.
         std::fs::remove_dir_all(&dir).map_err(io(&dir))?;
     }
-    let mut trainer = open_run(&config, members, &devices.train, devices.pso, resume)?;
+    let problem = Problem::resolve(&config).map_err(TrainError::Invalid)?;
+    let mut trainer = open_run(
+        &config,
+        problem,
+        members,
+        &devices.train,
+        devices.pso,
+        resume,
+    )?;
     let ids: Vec<usize> = trials.iter().map(|t| t.index).collect();
     write_atomic(&members_file, &serde_json::to_vec(&ids).expect("numbers"))
         .map_err(io(&members_file))?;

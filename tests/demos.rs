@@ -10,7 +10,8 @@ use common::{host, random_batch, t3};
 
 use burn::tensor::Device;
 use psac::config::Config;
-use psac::env::{cpu::CpuEnv, EnvSetup, VecEnv, OBS};
+use psac::env::{cpu::CpuEnv, EnvSetup, VecEnv};
+use psac::model::OBS;
 use psac::model::{RewardKind, JOINTS};
 use psac::sac::replay::Replay;
 use psac::sac::{Batch, Guide, Member, Noise, Sac, ACT};
@@ -292,20 +293,22 @@ fn behaviour_cloning_alone_fits_the_demonstrations() {
 #[test]
 fn every_corrective_demonstration_replays_with_its_rewards_and_ends_in_success() {
     let c = Config::load(None, &["psac.plans=1".into()]).unwrap();
+    let problem = psac::problem::Problem::resolve(&c).unwrap();
     let plan = psac::planner::plan(
         &psac::psac::plan_config(&c, 0),
+        &problem,
         &psac::planner::Backend::Cpu,
         |_| {},
     )
     .unwrap();
-    let sc = &psac::scenario::scenarios(&c).unwrap().list[0];
+    let sc = &problem.scenarios[0];
     let step = c.env.step_size * c.psac.demo_action_max;
-    let w = psac::planner::waypoints(&c.fitness_params_for(sc), &plan.plans[0].x, step);
-    let demos = psac::psac::corrective_demos(&c, 0, &w, 3, c.psac.perturb_scale, 11).unwrap();
+    let w = psac::planner::waypoints(&problem.fitness_for(sc), &plan.plans[0].x, step);
+    let demos = psac::psac::corrective_demos(&c, &problem, 0, &w, 3, c.psac.perturb_scale, 11);
     assert_eq!(demos.len(), 3 * (w.len() - 1));
     let kept: Vec<_> = demos
         .iter()
-        .filter(|d| d.kind == RewardKind::Success)
+        .filter(|d| d.outcome == psac::env::Outcome::Success)
         .collect();
     assert!(
         kept.len() * 2 > demos.len(),
@@ -316,7 +319,7 @@ fn every_corrective_demonstration_replays_with_its_rewards_and_ends_in_success()
     for (n, demo) in kept.iter().enumerate() {
         let t = &demo.transitions;
         // Replayed from its start in a fresh env with its own actions.
-        let mut setup = EnvSetup::from_config(&c, 1).unwrap();
+        let mut setup = EnvSetup::new(&c, &problem, 1);
         setup.scenarios[0].start = demo.start;
         setup.max_steps = u32::MAX;
         let mut env = CpuEnv::new(setup);
@@ -454,7 +457,7 @@ fn an_exported_policy_acts_as_the_checkpoint_actor() {
 #[test]
 fn start_noise_moves_each_start_within_its_bound_and_is_reproducible() {
     let c = Config::load(None, &["env.start_noise=0.05".into()]).unwrap();
-    let setup = EnvSetup::from_config(&c, 8).unwrap();
+    let setup = EnvSetup::new(&c, &psac::problem::Problem::resolve(&c).unwrap(), 8);
     let start = c.start();
     let mut env = CpuEnv::new(setup.clone());
     let first = env.observations();
@@ -486,7 +489,7 @@ fn start_noise_moves_each_start_within_its_bound_and_is_reproducible() {
     }
     // Without start noise every episode starts at the exact start.
     let plain = Config::load(None, &[]).unwrap();
-    let exact = EnvSetup::from_config(&plain, 2).unwrap();
+    let exact = EnvSetup::new(&plain, &psac::problem::Problem::resolve(&plain).unwrap(), 2);
     assert_eq!(exact.start_of(1, 7), start);
 }
 
@@ -673,19 +676,20 @@ fn the_critics_layer_norm_is_wired_and_the_clearance_feature_travels_with_a_poli
 
 #[test]
 fn demo_resets_start_from_the_given_states_and_are_not_counted() {
-    use psac::train::tensor_env::{HostEnv, TensorEnv};
+    use psac::env::tensor::{HostEnv, TensorEnv};
     use rand::SeedableRng;
     let c = Config::load(None, &["env.max_episode_steps=3".into()]).unwrap();
     let d = Device::flex();
-    let mut env = HostEnv::new(CpuEnv::new(EnvSetup::from_config(&c, 4).unwrap()), &d);
+    let problem = psac::problem::Problem::resolve(&c).unwrap();
+    let mut env = HostEnv::new(CpuEnv::new(EnvSetup::new(&c, &problem, 4)), &d);
     let still = || t3(vec![0.0; 4 * ACT], [1, 4, ACT], &d).reshape([4, ACT]);
     let mut rng = ChaCha8Rng::seed_from_u64(3);
     // A D1-like state: the start moved by 0.1 rad in joint 1 (its observation as the env
     // builds it: q, q_l, q_g, d, d_l).
     let mut state = [0.0f32; OBS];
-    let mut sc = psac::scenario::scenarios(&c).unwrap().list[0].clone();
+    let mut sc = problem.scenarios[0].clone();
     sc.start[0] += 0.1;
-    let o = EnvSetup::from_config(&c, 1).unwrap().reset_obs(&sc);
+    let o = EnvSetup::new(&c, &problem, 1).reset_obs(&sc);
     for j in 0..OBS {
         state[j] = o[j] as f32;
     }

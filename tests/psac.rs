@@ -34,7 +34,12 @@ fn config(extra: &[&str]) -> Config {
 #[test]
 fn d1_reaches_the_goal_collision_free_with_the_envs_own_rewards() {
     let c = config(&[]);
-    let p = Prefill::plan(&c, &Backend::Cpu).unwrap();
+    let p = Prefill::plan(
+        &c,
+        &psac::problem::Problem::resolve(&c).unwrap(),
+        &Backend::Cpu,
+    )
+    .unwrap();
     let d1 = p.dataset();
     assert!(d1.len() > 10, "{} transitions", d1.len());
     assert_eq!(p.report().rejected_plans, 0);
@@ -98,7 +103,12 @@ fn d1_reaches_the_goal_collision_free_with_the_envs_own_rewards() {
 #[test]
 fn pretraining_lowers_the_critic_loss_on_d1_and_protects_it() {
     let c = config(&[]);
-    let mut p = Prefill::plan(&c, &Backend::Cpu).unwrap();
+    let mut p = Prefill::plan(
+        &c,
+        &psac::problem::Problem::resolve(&c).unwrap(),
+        &Backend::Cpu,
+    )
+    .unwrap();
     let d = Device::flex();
     let mut sac = Sac::new(
         psac::train::sac_shape(&c),

@@ -8,7 +8,7 @@ use common::{host, random_batch, t3};
 
 use burn::tensor::{Device, Tensor, TensorData};
 use psac::config::Config;
-use psac::env::OBS;
+use psac::model::OBS;
 use psac::sac::net::Mlp;
 use psac::sac::replay::Replay;
 use psac::sac::{tanh_gaussian, Batch, Guide, Member, Noise, Sac, ACT};

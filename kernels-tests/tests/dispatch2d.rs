@@ -168,5 +168,13 @@ fn open_on_device(
             m
         })
         .collect();
-    psac::train::Trainer::open_members(config, ms, &psac::train::Backend::Gpu(ctx()), resume, None)
+    let problem = psac::problem::Problem::resolve(&config).unwrap();
+    psac::train::Trainer::open_members(
+        config,
+        problem,
+        ms,
+        &psac::train::Backend::Gpu(ctx()),
+        resume,
+        None,
+    )
 }

@@ -11,14 +11,16 @@
 
 use kernels_tests::{ctx, rng, SIZES};
 use psac::config::Config;
-use psac::env::{cpu::CpuEnv, EnvSetup, StepBatch, VecEnv, OBS};
+use psac::env::{cpu::CpuEnv, EnvSetup, StepBatch, VecEnv};
 use psac::kernels::env::GpuEnv;
+use psac::model::OBS;
 use psac::model::{link_clearance, RewardKind, JOINTS};
 use rand::Rng;
 
 fn setup(sets: &[&str], n: usize) -> EnvSetup {
     let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
-    EnvSetup::from_config(&Config::load(None, &sets).unwrap(), n).unwrap()
+    let c = Config::load(None, &sets).unwrap();
+    EnvSetup::new(&c, &psac::problem::Problem::resolve(&c).unwrap(), n)
 }
 
 /// Distance of instance i's float64 next state to the nearest decision boundary.
@@ -119,7 +121,7 @@ fn compare(s: &EnvSetup, g: &StepBatch, c: &StepBatch, live: &[bool], step: usiz
             (None, None) => {}
             (Some(a), Some(b)) => {
                 assert_eq!(a.length, b.length, "{}", ctx("episode length".into()));
-                assert_eq!(a.kind, b.kind);
+                assert_eq!(a.outcome, b.outcome);
                 assert!(
                     close(a.ret, b.ret, 0.5, 1e-3),
                     "{}",
@@ -140,7 +142,7 @@ fn env_should_match_cpu_twin_over_1000_steps_with_resets() {
     let mut gpu = GpuEnv::new(ctx(), s.clone()).unwrap();
     let mut cpu = CpuEnv::new(s.clone());
     let mut live = vec![true; n];
-    let mut episodes = [0usize; 4];
+    let mut episodes = std::collections::BTreeMap::<&str, usize>::new();
     let mut obs = cpu.observations();
     for step in 0..1000 {
         // Random actions, beyond the action space too (they are clipped); every 16th instance
@@ -166,30 +168,30 @@ fn env_should_match_cpu_twin_over_1000_steps_with_resets() {
             live[i] = false;
         }
         for e in c.episode.iter().flatten() {
-            episodes[e.kind.code() as usize] += 1;
+            *episodes.entry(e.outcome.name()).or_default() += 1;
         }
         obs = c.obs.clone();
     }
     let aside = live.iter().filter(|l| !**l).count();
-    eprintln!("episodes by end (none=timeout, success, out of range, collision): {episodes:?}; set aside: {aside}");
+    eprintln!("episodes by end: {episodes:?}; set aside: {aside}");
     assert!(
         aside * 100 <= n,
         "{aside} of {n} instances hit a decision boundary"
     );
     assert!(
-        episodes[RewardKind::Collision.code() as usize] > 100,
+        episodes.get("collision").copied().unwrap_or(0) > 100,
         "resets after collisions: {episodes:?}"
     );
     assert!(
-        episodes[RewardKind::None.code() as usize] > 100,
+        episodes.get("timeout").copied().unwrap_or(0) > 100,
         "resets after time-outs: {episodes:?}"
     );
     assert!(
-        episodes[RewardKind::OutOfRange.code() as usize] > 100,
+        episodes.get("out_of_range").copied().unwrap_or(0) > 100,
         "out-of-range episodes: {episodes:?}"
     );
     assert!(
-        episodes[RewardKind::Success.code() as usize] > 100,
+        episodes.get("success").copied().unwrap_or(0) > 100,
         "successful episodes: {episodes:?}"
     );
 }
@@ -305,7 +307,10 @@ fn open_scenario_observes_the_distance_cap_and_times_out() {
         last.truncated[0] && !last.terminated[0],
         "a time-out truncates"
     );
-    assert_eq!(last.episode[0].unwrap().kind, RewardKind::None);
+    assert_eq!(
+        last.episode[0].unwrap().outcome,
+        psac::env::Outcome::Timeout
+    );
     assert_eq!(last.episode[0].unwrap().length, 3);
     assert!((last.episode[0].unwrap().ret + 3.0).abs() < 1e-6);
 }

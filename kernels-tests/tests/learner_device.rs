@@ -6,10 +6,12 @@
 use burn::tensor::{Tensor, TensorData};
 use kernels_tests::{assert_no_mismatch, close, ctx, rng};
 use psac::config::Config;
-use psac::env::{cpu::CpuEnv, EnvSetup, OBS};
+use psac::env::tensor::{rows_tensor, tensor_rows, HostEnv, TensorEnv};
+use psac::env::{cpu::CpuEnv, EnvSetup};
+use psac::gpu::bridge::wgpu_view;
+use psac::kernels::env::GpuEnv;
 use psac::model::JOINTS;
-use psac::train::device_env::{wgpu_view, DeviceEnv};
-use psac::train::tensor_env::{rows_tensor, tensor_rows, HostEnv, TensorEnv};
+use psac::model::OBS;
 use rand::Rng;
 
 #[test]
@@ -67,8 +69,12 @@ fn device_env_matches_the_cpu_twin_through_tensors() {
     let flex = burn::tensor::Device::flex();
     let config = Config::load(None, &["env.max_episode_steps=7".into()]).unwrap();
     let n = 300;
-    let setup = EnvSetup::from_config(&config, n).unwrap();
-    let mut gpu = DeviceEnv::new(c, setup.clone(), &device).unwrap();
+    let setup = EnvSetup::new(
+        &config,
+        &psac::problem::Problem::resolve(&config).unwrap(),
+        n,
+    );
+    let mut gpu = GpuEnv::with_learner(c, setup.clone(), &device).unwrap();
     let mut cpu = HostEnv::new(CpuEnv::new(setup), &flex);
     let mut r = rng(72);
     let mut bad = Vec::new();
@@ -156,7 +162,8 @@ fn the_training_loop_runs_on_the_adapter() {
     .chain([format!("run.out_dir={:?}", dir.display().to_string())])
     .collect();
     let config = Config::load(None, &set).unwrap();
-    let mut t = Trainer::open(config, &Backend::Gpu(c), false, None).unwrap();
+    let problem = psac::problem::Problem::resolve(&config).unwrap();
+    let mut t = Trainer::open(config, problem, &Backend::Gpu(c), false, None).unwrap();
     let mut seen = Vec::new();
     let summary = t.run(|r| seen.push(r.clone())).unwrap();
     assert_eq!(seen.len(), 2);
@@ -319,7 +326,8 @@ fn a_short_device_training_loop_gives_the_statistics_of_the_cpu_loop() {
         .collect();
         let config = Config::load(None, &set).unwrap();
         draw::draw_on_host(seed);
-        let mut t = Trainer::open(config, backend, false, None).unwrap();
+        let problem = psac::problem::Problem::resolve(&config).unwrap();
+        let mut t = Trainer::open(config, problem, backend, false, None).unwrap();
         let mut rows = Vec::new();
         t.run(|r| rows.push(r.clone())).unwrap();
         draw::draw_on_device();

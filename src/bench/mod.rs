@@ -258,8 +258,9 @@ pub struct PsoBench {
 pub fn bench_pso(ctx: &GpuContext, config: &Config) -> Result<PsoBench, String> {
     use crate::kernels::pso::GpuSwarms;
     use crate::pso::{cpu::CpuSwarms, optimise, SwarmProblem};
-    let problem = SwarmProblem::from_config(config)?;
-    let (spec, params) = (problem.spec, problem.swarm_params);
+    let problem = crate::problem::Problem::resolve(config)?;
+    let swarms = SwarmProblem::new(config, &problem);
+    let (spec, params) = (swarms.spec, swarms.swarm_params);
     let mut gpu = GpuSwarms::new(ctx, &spec, &params)?;
     let g = optimise(&mut gpu, &spec, |_| {});
     let mut cpu = CpuSwarms::new(&spec, params);
@@ -268,7 +269,7 @@ pub fn bench_pso(ctx: &GpuContext, config: &Config) -> Result<PsoBench, String> 
     Ok(PsoBench {
         adapter: ctx.summary.clone(),
         cpu_threads: rayon::current_num_threads(),
-        scenarios: problem.batch.list.len(),
+        scenarios: problem.scenarios.len(),
         population: spec.population,
         iterations: g.iterations,
         evaluations: g.evaluations,
@@ -330,8 +331,9 @@ pub fn bench_env(ctx: &GpuContext, config: &Config, sizes: &[usize]) -> Result<E
     use crate::kernels::env::GpuEnv;
     let mut seed = config.run.seed;
     let mut rows = Vec::new();
+    let problem = crate::problem::Problem::resolve(config)?;
     for &n in sizes {
-        let setup = EnvSetup::from_config(config, n)?;
+        let setup = EnvSetup::new(config, &problem, n);
         let actions: Vec<[f32; JOINTS]> = (0..n)
             .map(|_| std::array::from_fn(|_| uniform(&mut seed, -1.0, 1.0) as f32))
             .collect();
@@ -477,7 +479,8 @@ pub fn bench_loop(
         })
         .collect();
     let result = (|| {
-        let mut t = crate::train::Trainer::open_members(c, members, backend, false, None)
+        let problem = crate::problem::Problem::resolve(&c)?;
+        let mut t = crate::train::Trainer::open_members(c, problem, members, backend, false, None)
             .map_err(|e| e.to_string())?;
         t.epoch().map_err(|e| e.to_string())?;
         let rows = t.epoch().map_err(|e| e.to_string())?;

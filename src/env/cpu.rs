@@ -1,8 +1,8 @@
 //! The CPU twin of `shaders/env.wgsl`: rayon over the float64 model, the same step, reward,
 //! termination and auto-reset.
 
-use super::{EnvSetup, EnvState, Episode, StepBatch, VecEnv, OBS};
-use crate::model::{step_reward, RewardKind, JOINTS};
+use super::{EnvSetup, EnvState, Episode, Outcome, StepBatch, VecEnv};
+use crate::model::{step_reward, RewardKind, JOINTS, OBS};
 use rayon::prelude::*;
 
 /// Environment instances on the CPU, state in float64.
@@ -108,7 +108,7 @@ impl VecEnv for CpuEnv {
                     episode: done.then_some(Episode {
                         ret: ret as f32,
                         length: steps,
-                        kind: out.kind,
+                        outcome: Outcome::of_last_step(out.kind),
                     }),
                     steps: if done { 0 } else { steps },
                     ret: if done { 0.0 } else { ret },

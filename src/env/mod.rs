@@ -8,17 +8,23 @@
 //! step: the step returns the true final observation (`next_obs`, for the replay buffer) and
 //! the reset one (`obs`, what the agent sees next). Instance i plays scenario `i mod count`.
 //!
-//! Two implementations behind [`VecEnv`]: [`cpu::CpuEnv`] (rayon over the float64 model, the
-//! fast path without a real GPU) and the device env in `crate::kernels::env` (`shaders/env.wgsl`).
+//! Two implementations behind [`VecEnv`] (host actions and observations): [`cpu::CpuEnv`]
+//! (rayon over the float64 model, the fast path without a real GPU) and the device env
+//! `crate::kernels::env::GpuEnv` (`shaders/env.wgsl`). The learner sees either through
+//! [`tensor::TensorEnv`] (observations and actions as tensors on its device): the CPU env
+//! wrapped in [`tensor::HostEnv`], or the device env itself, which shares its wgpu device with
+//! burn.
 
 pub mod cpu;
+pub mod drive;
+pub mod tensor;
 
 use crate::config::Config;
 use crate::model::{link_clearance, RewardKind, RewardParams, JOINTS};
-use crate::scenario::{scenarios, Scenario};
-
-/// Observation length: q, q_l, q_g, d, d_l.
-pub const OBS: usize = 5 * JOINTS;
+// TODO(refactor): config's memory estimate still names `env::OBS`; goes with the config split.
+pub use crate::model::OBS;
+use crate::problem::Problem;
+use crate::scenario::Scenario;
 
 /// Everything an environment batch needs.
 #[derive(Debug, Clone)]
@@ -37,8 +43,6 @@ pub struct EnvSetup {
     pub scenarios: Vec<Scenario>,
     /// Scenario of each instance.
     pub scenario_of: Vec<u32>,
-    /// Rejected scenario draws.
-    pub rejections: usize,
     /// Each episode starts at its scenario's start plus U(−start_noise, start_noise) per joint
     /// (rad; 0 = the exact start), drawn from (`noise_seed`, instance, episode).
     pub start_noise: f64,
@@ -47,22 +51,30 @@ pub struct EnvSetup {
 }
 
 impl EnvSetup {
-    /// `num_envs` instances over the config's scenarios (instance i plays scenario i mod count).
-    pub fn from_config(config: &Config, num_envs: usize) -> Result<EnvSetup, String> {
-        let batch = scenarios(config)?;
-        let count = batch.list.len() as u32;
-        Ok(EnvSetup {
-            reward: config.reward_params(),
+    /// `num_envs` instances over the problem's scenarios (instance i plays scenario i mod
+    /// count).
+    pub fn new(config: &Config, problem: &Problem, num_envs: usize) -> EnvSetup {
+        let count = problem.scenarios.len() as u32;
+        EnvSetup {
+            scenario_of: (0..num_envs as u32).map(|i| i % count).collect(),
+            ..EnvSetup::on(config, problem, problem.scenarios.clone())
+        }
+    }
+
+    /// One instance per scenario of `scenarios` (the problem's arm, reward and limits): a
+    /// plan's replay, corrective demonstrations.
+    pub fn on(config: &Config, problem: &Problem, scenarios: Vec<Scenario>) -> EnvSetup {
+        EnvSetup {
+            reward: problem.reward.clone(),
             step_size: config.env.step_size,
             action_limit: 1.0,
             max_steps: config.env.max_episode_steps as u32,
             distance_cap: config.env.distance_cap,
-            scenario_of: (0..num_envs as u32).map(|i| i % count).collect(),
-            scenarios: batch.list,
-            rejections: batch.rejections,
+            scenario_of: (0..scenarios.len() as u32).collect(),
+            scenarios,
             start_noise: config.env.start_noise,
             noise_seed: config.run.seed,
-        })
+        }
     }
 
     /// Where episode `episode` of instance `i` starts: its scenario's start, plus the start
@@ -126,6 +138,71 @@ impl EnvSetup {
     }
 }
 
+/// How an episode ends: the one name for it in reports, statistics and the env kernel.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Outcome {
+    /// Reached the goal.
+    Success,
+    /// A link touched a wire.
+    Collision,
+    /// Left the joint range.
+    OutOfRange,
+    /// Hit the time limit (`env.max_episode_steps`) without any of the above.
+    Timeout,
+}
+
+impl Outcome {
+    /// Every outcome, in the order of their codes.
+    pub const ALL: [Outcome; 4] = [
+        Outcome::Success,
+        Outcome::Collision,
+        Outcome::OutOfRange,
+        Outcome::Timeout,
+    ];
+
+    /// `StepOut::outcome` while the episode goes on (`OUTCOME_NONE` in the shaders).
+    pub const ONGOING_CODE: f32 = 0.0;
+
+    /// The code the env kernel writes into `StepOut::outcome` when the episode ends
+    /// (`OUTCOME_*` in the shaders).
+    pub const fn code(self) -> f32 {
+        match self {
+            Outcome::Success => 1.0,
+            Outcome::Collision => 2.0,
+            Outcome::OutOfRange => 3.0,
+            Outcome::Timeout => 4.0,
+        }
+    }
+
+    /// The outcome of an episode whose last step took reward branch `kind` (an ordinary step
+    /// ends an episode only at the time limit).
+    pub fn of_last_step(kind: RewardKind) -> Outcome {
+        match kind {
+            RewardKind::Success => Outcome::Success,
+            RewardKind::Collision => Outcome::Collision,
+            RewardKind::OutOfRange => Outcome::OutOfRange,
+            RewardKind::None => Outcome::Timeout,
+        }
+    }
+
+    /// Its name in reports: `success`, `collision`, `out_of_range`, `timeout`.
+    pub fn name(self) -> &'static str {
+        match self {
+            Outcome::Success => "success",
+            Outcome::Collision => "collision",
+            Outcome::OutOfRange => "out_of_range",
+            Outcome::Timeout => "timeout",
+        }
+    }
+}
+
+impl std::fmt::Display for Outcome {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
 /// A finished episode.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Episode {
@@ -133,8 +210,8 @@ pub struct Episode {
     pub ret: f32,
     /// Its length (steps).
     pub length: u32,
-    /// How it ended: success, out of range, collision, or `None` for a time-out.
-    pub kind: RewardKind,
+    /// How it ended.
+    pub outcome: Outcome,
 }
 
 /// The outcome of one step of every instance.

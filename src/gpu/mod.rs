@@ -1,11 +1,14 @@
 //! The device context: adapter choice (a real GPU first, else the software fallback), the one
-//! host read-back site, and launch planning (workgroups, bindings). No domain code: shader
-//! assembly with its injected constants is `kernels::shader`.
+//! host read-back site, launch planning (workgroups, bindings), and the burn ↔ wgpu buffer
+//! bridge ([`bridge`]). No domain code: shader assembly with its injected constants is
+//! `kernels::shader`.
 //!
 //! The context keeps the wgpu instance, adapter, device and queue together so that burn's wgpu
 //! backend can later be initialised on the very same device (`WgpuSetup { instance, adapter,
 //! device, queue, backend }`): the device is requested the way cubecl requests its own (the
 //! adapter's features minus `MAPPABLE_PRIMARY_BUFFERS`, the adapter's limits).
+
+pub mod bridge;
 
 use std::fmt;
 use wgpu::util::DeviceExt;

@@ -1,11 +1,22 @@
 //! Launcher of `shaders/env.wgsl`: N environment instances stepping on the device, state
 //! (observations, episode counters) resident there. CPU twin: [`crate::env::cpu::CpuEnv`].
+//!
+//! [`GpuEnv`] is the one device env: host actions and read-backs through [`VecEnv`] (tests,
+//! rollouts, benches), and, opened with [`GpuEnv::with_learner`], the learner's view through
+//! [`TensorEnv`], where burn's wgpu backend shares the device: actions go from the policy's
+//! tensor to the env's actions buffer, and observations, rewards and terminal flags from the
+//! env's buffers into fresh burn tensors, by `copy_buffer_to_buffer` in the same command
+//! encoder as the env step (no host round trip). Episode statistics are summed on the device
+//! and read back once per epoch.
 
 use super::{AsKernel, ComputeKernel, GpuDhRow, GpuWire};
-use crate::env::{EnvSetup, EnvState, Episode, StepBatch, VecEnv, OBS};
+use crate::env::tensor::{EpisodeStats, StepTensors, TensorEnv};
+use crate::env::{EnvSetup, EnvState, Episode, Outcome, StepBatch, VecEnv};
+use crate::gpu::bridge::{wgpu_view, WgpuView};
 use crate::gpu::GpuContext;
 use crate::kernels::shader::KernelSource;
-use crate::model::{RewardKind, JOINTS};
+use crate::model::{RewardKind, JOINTS, OBS};
+use burn::tensor::{DType, Device, Tensor};
 use bytemuck::{Pod, Zeroable};
 
 /// `EnvParams` of shaders/env.wgsl.
@@ -94,22 +105,26 @@ pub struct GpuStepOut {
     pub episode_length: u32,
     /// 1.0 when terminated, else 0.0.
     pub terminal: f32,
-    /// 0 while the episode goes on, else an `OUTCOME_*` code as a float.
+    /// [`Outcome::ONGOING_CODE`] while the episode goes on, else [`Outcome::code`].
     pub outcome: f32,
 }
 
-/// `StepOut::outcome` codes (generated into the shaders as `OUTCOME_*`).
-pub mod outcome {
-    /// The episode goes on.
-    pub const NONE: f32 = 0.0;
-    /// Reached the goal.
-    pub const SUCCESS: f32 = 1.0;
-    /// Hit a wire.
-    pub const COLLISION: f32 = 2.0;
-    /// Left the joint range.
-    pub const OUT_OF_RANGE: f32 = 3.0;
-    /// Hit the time limit.
-    pub const TIMEOUT: f32 = 4.0;
+impl GpuStepOut {
+    /// 32-bit words of one `StepOut`: the columns of the step-out buffer seen as `[N, WORDS]`.
+    pub const WORDS: usize = std::mem::size_of::<GpuStepOut>() / 4;
+    /// Column of `reward`.
+    pub const REWARD: usize = std::mem::offset_of!(GpuStepOut, reward) / 4;
+    /// Column of `episode_return`.
+    pub const EPISODE_RETURN: usize = std::mem::offset_of!(GpuStepOut, episode_return) / 4;
+    /// Column of `terminal`.
+    pub const TERMINAL: usize = std::mem::offset_of!(GpuStepOut, terminal) / 4;
+    /// Column of `outcome`.
+    pub const OUTCOME: usize = std::mem::offset_of!(GpuStepOut, outcome) / 4;
+
+    /// How the episode ended at this step, if it did.
+    pub fn ended(&self) -> Option<Outcome> {
+        Outcome::ALL.into_iter().find(|o| o.code() == self.outcome)
+    }
 }
 
 /// Environment instances on the device.
@@ -124,7 +139,20 @@ pub struct GpuEnv<'a> {
     next_obs: wgpu::Buffer,
     step_out: wgpu::Buffer,
     _keep: Vec<wgpu::Buffer>,
+    /// The learner's side, when opened with [`GpuEnv::with_learner`].
+    learner: Option<Learner>,
 }
+
+/// What the tensor view needs: the learner's burn device (on this env's wgpu device) and the
+/// per-instance episode sums `[N, 6]`: episodes, success, collision, out of range, time-out
+/// counts and returns, reduced per member at read time.
+struct Learner {
+    device: Device,
+    stats: Tensor<2>,
+}
+
+/// Columns of [`Learner::stats`].
+const STATS: usize = 6;
 
 fn pad8(v: &[f64; JOINTS]) -> [f32; 8] {
     std::array::from_fn(|j| if j < JOINTS { v[j] as f32 } else { 0.0 })
@@ -221,9 +249,54 @@ impl<'a> GpuEnv<'a> {
             next_obs,
             step_out,
             _keep: vec![uniform, sc, wire_buf, idx],
+            learner: None,
         };
         env.reset();
         Ok(env)
+    }
+
+    /// The env on `ctx` for a learner on `device` (`ctx`'s burn device), seen through
+    /// [`TensorEnv`].
+    pub fn with_learner(
+        ctx: &'a GpuContext,
+        setup: EnvSetup,
+        device: &Device,
+    ) -> Result<GpuEnv<'a>, String> {
+        let n = setup.num_envs();
+        let mut env = GpuEnv::new(ctx, setup)?;
+        env.learner = Some(Learner {
+            device: device.clone(),
+            stats: Tensor::zeros([n, STATS], device),
+        });
+        Ok(env)
+    }
+
+    fn learner(&mut self) -> &mut Learner {
+        self.learner
+            .as_mut()
+            .expect("the tensor view of GpuEnv needs GpuEnv::with_learner")
+    }
+
+    /// A fresh `[n, c]` tensor on the learner's device filled from `src` (bytes from offset 0)
+    /// by the encoder.
+    fn copy_in(
+        &mut self,
+        enc: &mut wgpu::CommandEncoder,
+        src: Buffer,
+        c: usize,
+        keep: &mut Vec<WgpuView>,
+    ) -> Tensor<2> {
+        let n = self.setup.num_envs();
+        let t = Tensor::<2>::empty([n, c], (&self.learner().device, DType::F32));
+        let v = wgpu_view(&t).expect("a tensor on the learner's wgpu device");
+        let src = match src {
+            Buffer::Obs => &self.obs,
+            Buffer::NextObs => &self.next_obs,
+            Buffer::StepOut => &self.step_out,
+        };
+        enc.copy_buffer_to_buffer(src, 0, &v.buffer, v.offset, v.size);
+        keep.push(v);
+        t
     }
 
     /// The observation buffer (`[N, 30]` f32, post-reset), for consumers on the device.
@@ -274,6 +347,14 @@ impl<'a> GpuEnv<'a> {
     }
 }
 
+/// The env's buffers a tensor is copied from.
+#[derive(Clone, Copy)]
+enum Buffer {
+    Obs,
+    NextObs,
+    StepOut,
+}
+
 impl AsKernel for GpuEnv<'_> {
     fn kernel(&self) -> &ComputeKernel {
         &self.kernel
@@ -303,13 +384,13 @@ impl VecEnv for GpuEnv<'_> {
 
     fn observations(&mut self) -> Vec<[f32; OBS]> {
         self.ctx
-            .read_back(&self.obs, (self.num_envs() * OBS * 4) as u64)
+            .read_back(&self.obs, (self.setup.num_envs() * OBS * 4) as u64)
     }
 
     fn step(&mut self, actions: &[[f32; JOINTS]]) -> StepBatch {
         self.write_actions(actions);
         self.step_resident(1);
-        let n = self.num_envs();
+        let n = self.setup.num_envs();
         let obs_bytes = (n * OBS * 4) as u64;
         let out_bytes = (n * std::mem::size_of::<GpuStepOut>()) as u64;
         // One copy, one wait for all three.
@@ -328,6 +409,19 @@ impl VecEnv for GpuEnv<'_> {
                     .unwrap_or_else(|| panic!("env kernel wrote kind {:#x}", o.kind))
             })
             .collect();
+        let ended = |o: &GpuStepOut| {
+            let done = o.terminated == 1 || o.truncated == 1;
+            let outcome = o.ended();
+            assert_eq!(
+                done,
+                outcome.is_some(),
+                "env kernel wrote outcome {} (terminated {}, truncated {})",
+                o.outcome,
+                o.terminated,
+                o.truncated
+            );
+            outcome
+        };
         StepBatch {
             next_obs,
             obs,
@@ -336,12 +430,11 @@ impl VecEnv for GpuEnv<'_> {
             truncated: out.iter().map(|o| o.truncated == 1).collect(),
             episode: out
                 .iter()
-                .zip(&kind)
-                .map(|(o, &k)| {
-                    (o.terminated == 1 || o.truncated == 1).then_some(Episode {
+                .map(|o| {
+                    ended(o).map(|outcome| Episode {
                         ret: o.episode_return,
                         length: o.episode_length,
-                        kind: k,
+                        outcome,
                     })
                 })
                 .collect(),
@@ -354,7 +447,7 @@ impl VecEnv for GpuEnv<'_> {
     }
 
     fn save_state(&mut self) -> EnvState {
-        let n = self.num_envs();
+        let n = self.setup.num_envs();
         let words = self.ctx.read_back_many::<u32>(&[
             (&self.obs, (n * OBS * 4) as u64),
             (&self.episodes, (n * 8) as u64),
@@ -371,7 +464,7 @@ impl VecEnv for GpuEnv<'_> {
     }
 
     fn restore_state(&mut self, state: &EnvState) -> Result<(), String> {
-        state.check(self.num_envs())?;
+        state.check(self.setup.num_envs())?;
         let obs: Vec<f32> = state.obs.iter().map(|&x| x as f32).collect();
         let ep: Vec<GpuEpisodeState> = state
             .steps
@@ -389,5 +482,98 @@ impl VecEnv for GpuEnv<'_> {
             .queue
             .write_buffer(&self.episodes, 0, bytemuck::cast_slice(&ep));
         Ok(())
+    }
+}
+
+impl TensorEnv for GpuEnv<'_> {
+    fn num_envs(&self) -> usize {
+        self.setup.num_envs()
+    }
+
+    fn observations(&mut self) -> Tensor<2> {
+        let mut enc = self.ctx.device.create_command_encoder(&Default::default());
+        let mut keep = Vec::new();
+        let obs = self.copy_in(&mut enc, Buffer::Obs, OBS, &mut keep);
+        self.ctx.queue.submit([enc.finish()]);
+        drop(keep);
+        obs
+    }
+
+    fn step(&mut self, actions: Tensor<2>) -> StepTensors {
+        let n = self.setup.num_envs();
+        let act = wgpu_view(&actions).expect("actions on the learner's wgpu device");
+        let mut enc = self.ctx.device.create_command_encoder(&Default::default());
+        enc.copy_buffer_to_buffer(
+            &act.buffer,
+            act.offset,
+            &self.actions,
+            0,
+            (n * JOINTS * 4) as u64,
+        );
+        self.encode_step(&mut enc);
+        let mut keep = vec![act];
+        let next_obs = self.copy_in(&mut enc, Buffer::NextObs, OBS, &mut keep);
+        let obs = self.copy_in(&mut enc, Buffer::Obs, OBS, &mut keep);
+        let out = self.copy_in(&mut enc, Buffer::StepOut, GpuStepOut::WORDS, &mut keep);
+        self.ctx.queue.submit([enc.finish()]);
+        drop(keep);
+        // The float columns of StepOut.
+        let col = |j: usize| out.clone().slice([0..n, j..j + 1]);
+        let outcome_col = col(GpuStepOut::OUTCOME);
+        let ended = outcome_col
+            .clone()
+            .greater_elem(Outcome::ONGOING_CODE)
+            .float();
+        let is = |o: Outcome| outcome_col.clone().equal_elem(o.code()).float();
+        let mut sums = vec![ended.clone()];
+        sums.extend(Outcome::ALL.map(is));
+        sums.push(col(GpuStepOut::EPISODE_RETURN) * ended);
+        let learner = self.learner();
+        learner.stats = learner.stats.clone() + Tensor::cat(sums, 1);
+        StepTensors {
+            obs,
+            next_obs,
+            reward: col(GpuStepOut::REWARD),
+            terminated: col(GpuStepOut::TERMINAL),
+        }
+    }
+
+    fn take_episode_stats(&mut self, members: usize) -> Vec<EpisodeStats> {
+        let n = self.setup.num_envs();
+        let per = n / members;
+        let learner = self.learner();
+        let sums = learner
+            .stats
+            .clone()
+            .reshape([members, per, STATS])
+            .sum_dim(1)
+            .reshape([members, STATS]);
+        let v: Vec<f32> = sums.into_data().try_into_vec().expect("float32");
+        learner.stats = Tensor::zeros([n, STATS], &learner.device);
+        v.chunks_exact(STATS)
+            .map(|r| {
+                let mut s = EpisodeStats {
+                    episodes: r[0] as u64,
+                    return_sum: r[STATS - 1] as f64,
+                    ..EpisodeStats::default()
+                };
+                for (k, o) in Outcome::ALL.into_iter().enumerate() {
+                    *s.count_of(o) = r[1 + k] as u64;
+                }
+                s
+            })
+            .collect()
+    }
+
+    fn save_state(&mut self) -> EnvState {
+        VecEnv::save_state(self)
+    }
+
+    fn restore_state(&mut self, state: &EnvState) -> Result<(), String> {
+        VecEnv::restore_state(self, state)
+    }
+
+    fn backend(&self) -> String {
+        format!("env and learner on {} (one wgpu device)", self.ctx.summary)
     }
 }

@@ -3,6 +3,7 @@
 //! WGSL lives only in `shaders/`; the sizes and sentinels the shaders use are defined once, here
 //! in Rust, and written into the source as `const` declarations.
 
+use crate::env::Outcome;
 use crate::model::{RewardKind, JOINTS};
 
 /// Shared WGSL: the DH transform, segment distances, the sextic basis, the RNG.
@@ -104,16 +105,16 @@ pub fn constants() -> String {
         wg = crate::gpu::WORKGROUP_SIZE,
         nw = NO_WIRE_DISTANCE,
         unset = UNSET_BEST,
-        obs = crate::env::OBS,
+        obs = crate::model::OBS,
         k0 = RewardKind::None.code(),
         k1 = RewardKind::Success.code(),
         k2 = RewardKind::OutOfRange.code(),
         k3 = RewardKind::Collision.code(),
-        o0 = crate::kernels::env::outcome::NONE,
-        o1 = crate::kernels::env::outcome::SUCCESS,
-        o2 = crate::kernels::env::outcome::COLLISION,
-        o3 = crate::kernels::env::outcome::OUT_OF_RANGE,
-        o4 = crate::kernels::env::outcome::TIMEOUT,
+        o0 = Outcome::ONGOING_CODE,
+        o1 = Outcome::Success.code(),
+        o2 = Outcome::Collision.code(),
+        o3 = Outcome::OutOfRange.code(),
+        o4 = Outcome::Timeout.code(),
     )
 }
 

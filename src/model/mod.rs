@@ -17,6 +17,9 @@ pub use reward::{step_reward, RewardKind, RewardParams, StepOutcome};
 pub use robot::{DhRow, Robot, JOINTS};
 pub use trajectory::{Boundary, Sextic, DIMS};
 
+/// The environment's observation length (SPEC §5): q, q_l, q_g, d, d_l.
+pub const OBS: usize = 5 * JOINTS;
+
 /// The float type a model core runs in: `f64` for the reference, `f32` for the CPU twin of the
 /// kernels.
 pub trait Real: nalgebra::RealField + Copy {

@@ -16,6 +16,7 @@ pub mod cpu;
 use crate::config::Config;
 use crate::model::DIMS;
 use crate::model::{FitnessParams, JOINTS};
+use crate::problem::Problem;
 use std::time::Instant;
 
 /// The swarm's constants.
@@ -85,13 +86,11 @@ pub fn guarded(params: &[FitnessParams], guard: f64) -> Vec<FitnessParams> {
         .collect()
 }
 
-/// Everything a run of the config's swarms needs: the scenarios, their fitness parameters as
-/// the float64 model scores plans, the same with the clearance guard (what the swarms see),
-/// and the swarm constants.
+/// Everything a run of the problem's swarms needs: their fitness parameters as the float64
+/// model scores plans, the same with the clearance guard (what the swarms see), and the swarm
+/// constants.
 #[derive(Debug, Clone)]
 pub struct SwarmProblem {
-    /// The scenarios, one swarm each.
-    pub batch: crate::scenario::ScenarioBatch,
     /// Fitness parameters per scenario (no guard): how plans are reported.
     pub params: Vec<FitnessParams>,
     /// The same with `pso.clearance_guard` added: what the swarms optimise.
@@ -101,18 +100,20 @@ pub struct SwarmProblem {
 }
 
 impl SwarmProblem {
-    /// Draws (or repeats) the config's scenarios and sets up their swarms.
-    pub fn from_config(c: &Config) -> Result<SwarmProblem, String> {
-        let batch = crate::scenario::scenarios(c)?;
-        let params: Vec<FitnessParams> =
-            batch.list.iter().map(|s| c.fitness_params_for(s)).collect();
-        let swarm_params = guarded(&params, c.pso.clearance_guard);
-        Ok(SwarmProblem {
-            batch,
+    /// A swarm per scenario of `problem`, with the `[pso]` settings of `config` (its seed
+    /// `run.seed`, its guard `pso.clearance_guard`).
+    pub fn new(config: &Config, problem: &Problem) -> SwarmProblem {
+        let params: Vec<FitnessParams> = problem
+            .scenarios
+            .iter()
+            .map(|s| problem.fitness_for(s))
+            .collect();
+        let swarm_params = guarded(&params, config.pso.clearance_guard);
+        SwarmProblem {
             params,
             swarm_params,
-            spec: PsoSpec::from_config(c),
-        })
+            spec: PsoSpec::from_config(config),
+        }
     }
 }
 

@@ -13,8 +13,8 @@ pub mod draw;
 pub mod net;
 pub mod replay;
 
-use crate::env::OBS;
 use crate::model::JOINTS;
+use crate::model::OBS;
 use adam::Adam;
 use burn::tensor::activation::{softplus, tanh};
 use burn::tensor::{Device, Tensor, TensorData};

@@ -10,7 +10,7 @@
 //! the parts change where rows live, never which rows are drawn.
 
 use super::{Batch, ACT};
-use crate::env::OBS;
+use crate::model::OBS;
 use burn::tensor::{Device, Distribution, Int, Tensor};
 use std::ops::Range;
 

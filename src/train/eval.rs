@@ -4,15 +4,18 @@
 //! Path length is Σ_k ‖q_{k+1} − q_k‖₂ (rad, joint space); jerk is the mean over the path of
 //! ‖q_{k+3} − 3q_{k+2} + 3q_{k+1} − q_k‖₂² (rad² per step³, the squared third difference).
 
-use super::tensor_env::{rows_tensor, tensor_rows};
 use super::{checkpoint, member, sac_shape, TrainError};
 use crate::config::Config;
-use crate::env::{cpu::CpuEnv, EnvSetup, VecEnv, OBS};
-use crate::model::{RewardKind, JOINTS};
+use crate::env::drive::{drive, Observed};
+use crate::env::tensor::{rows_tensor, tensor_rows};
+use crate::env::{cpu::CpuEnv, EnvSetup, Outcome};
+use crate::model::{JOINTS, OBS};
+use crate::problem::Problem;
 use crate::sac::Sac;
 use burn::tensor::Device;
 use serde::Serialize;
 use std::io::Write;
+use std::ops::ControlFlow;
 use std::path::Path;
 
 /// One evaluated episode.
@@ -20,8 +23,8 @@ use std::path::Path;
 pub struct EvalEpisode {
     /// Instance (and scenario index mod count).
     pub instance: usize,
-    /// How it ended: success, collision, out_of_range or timeout.
-    pub outcome: String,
+    /// How it ended.
+    pub outcome: Outcome,
     /// Its return.
     pub ret: f64,
     /// Steps.
@@ -77,19 +80,14 @@ pub fn path_metrics(q: &[[f64; JOINTS]]) -> (f64, f64) {
     (length, jerk)
 }
 
-/// The outcome's name.
-pub fn outcome(kind: RewardKind) -> &'static str {
-    match kind {
-        RewardKind::Success => "success",
-        RewardKind::Collision => "collision",
-        RewardKind::OutOfRange => "out_of_range",
-        _ => "timeout",
-    }
-}
-
-/// Runs `episodes` deterministic episodes of `sac` on `config`'s scenarios.
-pub fn evaluate(config: &Config, sac: &Sac, episodes: usize) -> Result<EvalReport, TrainError> {
-    let setup = EnvSetup::from_config(config, episodes).map_err(TrainError::Invalid)?;
+/// Runs `episodes` deterministic episodes of `sac` on the problem's scenarios.
+pub fn evaluate(
+    config: &Config,
+    problem: &Problem,
+    sac: &Sac,
+    episodes: usize,
+) -> Result<EvalReport, TrainError> {
+    let setup = EnvSetup::new(config, problem, episodes);
     let device = sac.device().clone();
     let mut env = CpuEnv::new(setup);
     let mut paths: Vec<Vec<[f64; JOINTS]>> = env
@@ -98,12 +96,12 @@ pub fn evaluate(config: &Config, sac: &Sac, episodes: usize) -> Result<EvalRepor
         .map(|o| vec![std::array::from_fn(|j| o[j])])
         .collect();
     let mut done: Vec<Option<EvalEpisode>> = vec![None; episodes];
-    let mut obs = env.observations();
-    for _ in 0..config.env.max_episode_steps {
-        let x = rows_tensor::<OBS>(&obs, &device).reshape([1, episodes, OBS]);
-        let a = sac.act(x, None).reshape([episodes, JOINTS]);
-        let actions: Vec<[f32; JOINTS]> = tensor_rows(a);
-        let b = env.step(&actions);
+    let act = |_: &CpuEnv, o: &Observed| -> Vec<[f32; JOINTS]> {
+        let x = rows_tensor::<OBS>(o.obs, &device).reshape([1, episodes, OBS]);
+        tensor_rows(sac.act(x, None).reshape([episodes, JOINTS]))
+    };
+    drive(&mut env, config.env.max_episode_steps, act, |t| {
+        let b = t.step;
         for i in 0..episodes {
             if done[i].is_some() {
                 continue;
@@ -113,7 +111,7 @@ pub fn evaluate(config: &Config, sac: &Sac, episodes: usize) -> Result<EvalRepor
                 let (path_length, jerk) = path_metrics(&paths[i]);
                 done[i] = Some(EvalEpisode {
                     instance: i,
-                    outcome: outcome(e.kind).into(),
+                    outcome: e.outcome,
                     ret: e.ret as f64,
                     steps: e.length as usize,
                     path_length,
@@ -121,11 +119,12 @@ pub fn evaluate(config: &Config, sac: &Sac, episodes: usize) -> Result<EvalRepor
                 });
             }
         }
-        obs = b.obs;
         if done.iter().all(Option::is_some) {
-            break;
+            ControlFlow::Break(())
+        } else {
+            ControlFlow::Continue(())
         }
-    }
+    });
     let per_episode: Vec<EvalEpisode> = done
         .into_iter()
         .map(|e| e.expect("every episode ends by the time limit"))
@@ -137,10 +136,10 @@ impl EvalReport {
     /// The summary of `per_episode`; `path0` is the first episode's joint path.
     pub fn from_episodes(per_episode: Vec<EvalEpisode>, path0: Vec<[f64; JOINTS]>) -> EvalReport {
         let n = per_episode.len() as f64;
-        let count = |what: &str| per_episode.iter().filter(|e| e.outcome == what).count() as f64;
+        let count = |what: Outcome| per_episode.iter().filter(|e| e.outcome == what).count() as f64;
         let succeeded: Vec<&EvalEpisode> = per_episode
             .iter()
-            .filter(|e| e.outcome == "success")
+            .filter(|e| e.outcome == Outcome::Success)
             .collect();
         let pool: Vec<&EvalEpisode> = if succeeded.is_empty() {
             per_episode.iter().collect()
@@ -151,8 +150,8 @@ impl EvalReport {
             |f: fn(&EvalEpisode) -> f64| pool.iter().map(|e| f(e)).sum::<f64>() / pool.len() as f64;
         EvalReport {
             episodes: per_episode.len(),
-            success_rate: count("success") / n,
-            collision_rate: count("collision") / n,
+            success_rate: count(Outcome::Success) / n,
+            collision_rate: count(Outcome::Collision) / n,
             mean_return: per_episode.iter().map(|e| e.ret).sum::<f64>() / n,
             mean_path_length: mean(|e| e.path_length),
             mean_jerk: mean(|e| e.jerk),
@@ -177,6 +176,7 @@ pub fn load_policy(dir: &Path, overrides: &[String]) -> Result<(Config, Sac), Tr
 pub fn write_eval(
     out: &Path,
     config: &Config,
+    problem: &Problem,
     report: &EvalReport,
     label: &str,
 ) -> Result<(), String> {
@@ -184,7 +184,7 @@ pub fn write_eval(
     std::fs::create_dir_all(out).map_err(io)?;
     let json = serde_json::to_string_pretty(report).expect("plain data");
     std::fs::write(out.join("eval.json"), json + "\n").map_err(io)?;
-    let robot = config.robot_model();
+    let robot = &problem.robot;
     let pts: Vec<[[f64; 3]; JOINTS + 1]> = report
         .path0
         .iter()
@@ -214,10 +214,7 @@ pub fn write_eval(
     )?;
     let frames: Vec<[[f64; 3]; JOINTS + 1]> =
         (0..8).map(|k| pts[k * (pts.len() - 1) / 7]).collect();
-    let wires = crate::scenario::scenarios(config)?
-        .list
-        .swap_remove(0)
-        .wires;
+    let wires = &problem.scenarios[0].wires;
     let times: Vec<f64> = (0..8).map(|k| (k * (pts.len() - 1) / 7) as f64).collect();
     let ee: Vec<[f64; 3]> = pts.iter().map(|p| p[JOINTS]).collect();
     crate::plot::motion_png(
@@ -228,7 +225,7 @@ pub fn write_eval(
             times: &times,
             time_desc: "env step",
             ee: &ee,
-            wires: &wires,
+            wires,
         },
     )
 }

@@ -2,7 +2,7 @@
 //! Learner statistics are summed on the device and read back once per epoch.
 
 use super::checkpoint::Counters;
-use super::tensor_env::EpisodeStats;
+use crate::env::tensor::EpisodeStats;
 use crate::sac::STAT_NAMES;
 use burn::tensor::{Device, Tensor};
 use serde::{Deserialize, Serialize};

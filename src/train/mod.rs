@@ -8,17 +8,18 @@
 //! by (run.seed, epoch), so a run resumed from a checkpoint continues as if never stopped.
 
 pub mod checkpoint;
-pub mod device_env;
 pub mod eval;
 pub mod lock;
 pub mod metrics;
 pub mod policy;
-pub mod tensor_env;
 pub mod tensorboard;
 
 use crate::config::Config;
-use crate::env::{cpu::CpuEnv, EnvSetup, OBS};
-use crate::model::JOINTS;
+use crate::env::tensor::{HostEnv, TensorEnv};
+use crate::env::{cpu::CpuEnv, EnvSetup};
+use crate::kernels::env::GpuEnv;
+use crate::model::{JOINTS, OBS};
+use crate::problem::Problem;
 use crate::sac::replay::Replay;
 use crate::sac::{Batch, Member, Sac, SacShape, ACT};
 use burn::tensor::{Device, Distribution, Tensor};
@@ -26,7 +27,6 @@ use checkpoint::{Counters, Stopped};
 use metrics::{EpochRow, MetricsLog, StatsAccum};
 use std::path::{Path, PathBuf};
 use std::time::Instant;
-use tensor_env::{HostEnv, TensorEnv};
 
 pub use crate::config::Algo;
 
@@ -103,7 +103,7 @@ impl Backend<'_> {
     pub fn device(&self) -> Result<Device, TrainError> {
         match self {
             Backend::Cpu => Ok(Device::flex()),
-            Backend::Gpu(ctx) => device_env::burn_device(ctx).map_err(TrainError::Invalid),
+            Backend::Gpu(ctx) => ctx.burn_device().map_err(TrainError::Invalid),
         }
     }
 }
@@ -202,6 +202,8 @@ pub type Prefill<'p> = &'p mut dyn PrefillFn;
 pub struct Trainer<'e> {
     /// The run's config (resolved, saved as `DIR/config.toml`).
     pub config: Config,
+    /// Its problem (the scenarios the env plays and the evaluation uses).
+    pub problem: Problem,
     /// The run directory.
     pub dir: PathBuf,
     /// The learners.
@@ -256,12 +258,12 @@ fn better(x: (f64, f64), best: Option<(f64, f64)>) -> bool {
 /// Builds the environment for `backend`.
 pub fn make_env<'e>(
     config: &Config,
+    problem: &Problem,
     backend: &Backend<'e>,
     device: &Device,
     members: usize,
 ) -> Result<Box<dyn TensorEnv + 'e>, TrainError> {
-    let setup = EnvSetup::from_config(config, config.env.num_envs * members)
-        .map_err(TrainError::Invalid)?;
+    let setup = EnvSetup::new(config, problem, config.env.num_envs * members);
     if matches!(backend, Backend::Gpu(_))
         && config.train.algo == Algo::Psac
         && config.psac.demo_reset > 0.0
@@ -275,7 +277,7 @@ pub fn make_env<'e>(
     Ok(match backend {
         Backend::Cpu => Box::new(HostEnv::new(CpuEnv::new(setup), device)),
         Backend::Gpu(ctx) => {
-            Box::new(device_env::DeviceEnv::new(ctx, setup, device).map_err(TrainError::Invalid)?)
+            Box::new(GpuEnv::with_learner(ctx, setup, device).map_err(TrainError::Invalid)?)
         }
     })
 }
@@ -289,12 +291,13 @@ impl<'e> Trainer<'e> {
     /// a checkpoint already), or the continuation of the one there (`resume`).
     pub fn open(
         config: Config,
+        problem: Problem,
         backend: &Backend<'e>,
         resume: bool,
         prefill: Option<(usize, Prefill<'_>)>,
     ) -> Result<Trainer<'e>, TrainError> {
         let members = vec![member(&config)];
-        Trainer::open_members(config, members, backend, resume, prefill)
+        Trainer::open_members(config, problem, members, backend, resume, prefill)
     }
 
     /// As [`Trainer::open`] for K = `members.len()` learners trained together in the same
@@ -303,6 +306,7 @@ impl<'e> Trainer<'e> {
     /// (architecture, minibatch, env and reward constants, budget) is the config's.
     pub fn open_members(
         config: Config,
+        problem: Problem,
         members: Vec<Member>,
         backend: &Backend<'e>,
         resume: bool,
@@ -347,7 +351,7 @@ impl<'e> Trainer<'e> {
             Backend::Cpu => Replay::new(k, capacity, &device),
         };
         let mut sac = Sac::new(sac_shape(&config), members, &device);
-        let mut env = make_env(&config, backend, &device, k)?;
+        let mut env = make_env(&config, &problem, backend, &device, k)?;
         let mut counters = Counters::default();
         let mut stopped = vec![None; k];
         if resume {
@@ -395,6 +399,7 @@ impl<'e> Trainer<'e> {
             .collect();
         Ok(Trainer {
             config,
+            problem,
             dir,
             sac,
             replay,
@@ -458,7 +463,7 @@ impl<'e> Trainer<'e> {
         for r in rows {
             let m = r.member;
             let one = self.sac.select(m);
-            let report = eval::evaluate(&self.config, &one, episodes)?;
+            let report = eval::evaluate(&self.config, &self.problem, &one, episodes)?;
             let score = (report.success_rate, report.mean_return);
             r.eval_success_rate = Some(score.0);
             r.eval_return = Some(score.1);

@@ -12,7 +12,7 @@
 
 use super::{sac_shape, TrainError};
 use crate::config::Config;
-use crate::env::OBS;
+use crate::model::OBS;
 use crate::sac::{net::Mlp, Member, Sac, SacShape, ACT};
 use burn::tensor::{Device, Tensor, TensorData};
 use safetensors::tensor::{Dtype, SafeTensors, TensorView};

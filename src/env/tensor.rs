@@ -1,10 +1,11 @@
 //! The environment as the learner sees it: observations in, actions out, as tensors on the
 //! learner's device. Two implementations: [`HostEnv`] over the CPU twin (the learner on a CPU
-//! backend, where host memory *is* the device) and `DeviceEnv` (in `device_env.rs`), where the
-//! env kernels and burn share one wgpu device and data moves by device-side copies only.
+//! backend, where host memory *is* the device) and the device env
+//! `crate::kernels::env::GpuEnv`, where the env kernels and burn share one wgpu device and
+//! data moves by device-side copies only.
 
-use crate::env::{EnvState, Episode, VecEnv, OBS};
-use crate::model::{RewardKind, JOINTS};
+use super::{EnvState, Episode, Outcome, VecEnv};
+use crate::model::{JOINTS, OBS};
 use burn::tensor::{Device, Tensor, TensorData};
 
 /// One step's tensors, `[N, ·]` over all instances.
@@ -38,15 +39,20 @@ pub struct EpisodeStats {
 }
 
 impl EpisodeStats {
+    /// The counter of `outcome`.
+    pub fn count_of(&mut self, outcome: Outcome) -> &mut u64 {
+        match outcome {
+            Outcome::Success => &mut self.success,
+            Outcome::Collision => &mut self.collision,
+            Outcome::OutOfRange => &mut self.out_of_range,
+            Outcome::Timeout => &mut self.timeout,
+        }
+    }
+
     /// Counts one episode.
     pub fn add(&mut self, e: &Episode) {
         self.episodes += 1;
-        match e.kind {
-            RewardKind::Success => self.success += 1,
-            RewardKind::Collision => self.collision += 1,
-            RewardKind::OutOfRange => self.out_of_range += 1,
-            _ => self.timeout += 1,
-        }
+        *self.count_of(e.outcome) += 1;
         self.return_sum += e.ret as f64;
     }
 }

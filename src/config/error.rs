@@ -1,0 +1,41 @@
+//! Why a config could not be used.
+
+use std::fmt;
+use std::path::PathBuf;
+
+/// Why a config could not be used.
+#[derive(Debug)]
+pub enum ConfigError {
+    /// The file could not be read.
+    Io {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    /// The TOML is malformed, has an unknown key or a value of the wrong type.
+    Parse { origin: String, message: String },
+    /// A `--set` override is malformed or addresses nothing.
+    Override { arg: String, message: String },
+    /// Values are out of range; one message per problem.
+    Invalid(Vec<String>),
+}
+
+impl fmt::Display for ConfigError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            ConfigError::Io { path, source } => {
+                write!(f, "cannot read config {}: {source}", path.display())
+            }
+            ConfigError::Parse { origin, message } => write!(f, "{origin}: {message}"),
+            ConfigError::Override { arg, message } => write!(f, "--set {arg}: {message}"),
+            ConfigError::Invalid(list) => {
+                write!(f, "invalid config:")?;
+                for m in list {
+                    write!(f, "\n  {m}")?;
+                }
+                Ok(())
+            }
+        }
+    }
+}
+
+impl std::error::Error for ConfigError {}

@@ -1,0 +1,141 @@
+//! Typed run configuration: one TOML section per struct, defaults in one place.
+//!
+//! Each `Default` impl in `sections.rs` is the paper scenario (SPEC §1–7 with its [choice]
+//! values), and `configs/paper.toml` spells the same values out (a test keeps them equal). A
+//! config is loaded as TOML, `--set section.key=value` overrides are applied to the TOML tree
+//! (`overrides.rs`), the tree is deserialized with `deny_unknown_fields` (errors name the key
+//! path), and [`Config::validate`] (`validate.rs`, `ranges.rs`) checks every value, naming the
+//! field, the value and what is allowed: ranges, the ranges of the integer types the engine later
+//! narrows a value to (no silent wrap-around), and the run's estimated memory against what the
+//! machine offers ([`Config::memory_estimate_for`], `memory.rs`). `derived.rs` turns a validated
+//! config into the model's parameters.
+
+mod derived;
+mod error;
+mod memory;
+mod overrides;
+mod ranges;
+mod sections;
+mod validate;
+
+pub use error::ConfigError;
+pub use memory::{
+    available_memory, check_memory, format_bytes, memory_problem, Available, MemoryEstimate,
+    ENV_INSTANCE_BYTES, PARTICLE_BYTES, REPLAY_ROW_FLOATS, SCENARIO_BYTES,
+    UPDATE_ACTIVATION_COPIES, WIRE_BYTES,
+};
+pub use overrides::apply_override;
+pub use sections::{
+    Algo, Distribution, EnvConfig, PsacConfig, PsoConfig, RandomScenarioConfig, RobotConfig,
+    RunConfig, SacConfig, ScenarioConfig, StartGoal, TrainConfig, TrajectoryConfig, WireConfig,
+};
+
+use overrides::merge;
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+
+/// A whole run's configuration.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields, default)]
+pub struct Config {
+    /// The arm: DH table, joint limits, link radius.
+    pub robot: RobotConfig,
+    /// Start, goal and obstacles.
+    pub scenario: ScenarioConfig,
+    /// The sextic trajectory family PSO searches.
+    pub trajectory: TrajectoryConfig,
+    /// Particle swarm and its fitness.
+    pub pso: PsoConfig,
+    /// Environment dynamics and reward.
+    pub env: EnvConfig,
+    /// Soft actor-critic learner.
+    pub sac: SacConfig,
+    /// The training loop.
+    pub train: TrainConfig,
+    /// P-SAC's pre-fill and pre-training (SPEC §7).
+    pub psac: PsacConfig,
+    /// Seed and output location.
+    pub run: RunConfig,
+}
+
+impl Config {
+    /// Loads `path` (or the built-in paper defaults when `None`), applies `--set` overrides and
+    /// validates the result.
+    pub fn load(path: Option<&Path>, overrides: &[String]) -> Result<Config, ConfigError> {
+        let (text, origin) = match path {
+            Some(p) => (
+                std::fs::read_to_string(p).map_err(|source| ConfigError::Io {
+                    path: p.to_path_buf(),
+                    source,
+                })?,
+                p.display().to_string(),
+            ),
+            None => (String::new(), "built-in defaults".to_string()),
+        };
+        let config = Self::from_toml_str(&text, &origin, overrides)?;
+        config.validate()?;
+        Ok(config)
+    }
+
+    /// Parses TOML text and applies overrides, without validating values.
+    pub fn from_toml_str(
+        text: &str,
+        origin: &str,
+        overrides: &[String],
+    ) -> Result<Config, ConfigError> {
+        Self::from_layers(&[(text, origin)], origin, overrides)
+    }
+
+    /// A config file `overlay` laid over `base` (its keys replace the base's), then the
+    /// overrides, validated: a method of `psac compare --method`.
+    pub fn from_toml_layers(
+        base: &str,
+        overlay: &str,
+        origin: &str,
+        overrides: &[String],
+    ) -> Result<Config, ConfigError> {
+        let c = Self::from_layers(&[(base, origin), (overlay, origin)], origin, overrides)?;
+        c.validate()?;
+        Ok(c)
+    }
+
+    fn from_layers(
+        layers: &[(&str, &str)],
+        origin: &str,
+        overrides: &[String],
+    ) -> Result<Config, ConfigError> {
+        // Start from the defaults so that overrides can address any key, even one the file
+        // leaves out (`--set scenario.start.0=1.0`); unknown keys survive the merge and are
+        // rejected below.
+        let mut table = toml::Table::try_from(Config::default()).expect("defaults serialise");
+        for (text, from) in layers {
+            let file: toml::Table =
+                text.parse()
+                    .map_err(|e: toml::de::Error| ConfigError::Parse {
+                        origin: from.to_string(),
+                        message: e.to_string().trim_end().to_string(),
+                    })?;
+            merge(&mut table, file);
+        }
+        for arg in overrides {
+            apply_override(&mut table, arg)?;
+        }
+        let value = toml::Value::Table(table);
+        serde_path_to_error::deserialize(value).map_err(|e| {
+            let path = e.path().to_string();
+            ConfigError::Parse {
+                origin: origin.to_string(),
+                message: if path == "." {
+                    e.into_inner().to_string()
+                } else {
+                    format!("key `{path}`: {}", e.into_inner())
+                },
+            }
+        })
+    }
+
+    /// The resolved config as TOML (what every run saves beside its outputs).
+    pub fn to_toml(&self) -> String {
+        toml::to_string_pretty(self).expect("a Config always serialises")
+    }
+}

@@ -263,7 +263,7 @@ pub fn compare(a: &CompareArgs) -> Result<CompareReport, String> {
                 if !resume {
                     let _ = std::fs::remove_dir_all(&dir);
                 }
-                let members = vec![crate::train::member(&config)];
+                let members = vec![crate::sac::config::member(&config)];
                 let mut t =
                     crate::psac::open_run(&config, members, &backend, a.pso_backend, resume)
                         .map_err(|e| e.to_string())?;

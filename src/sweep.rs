@@ -23,10 +23,11 @@
 use crate::config::{Algo, Config, SacConfig};
 use crate::planner;
 use crate::psac::open_run;
+use crate::sac::config::member;
 use crate::train::metrics::{
     final_avg_ep_ret, read_rows, steps_to, write_atomic, EpochRow, MetricsLog,
 };
-use crate::train::{member, Backend, TrainError, STOP};
+use crate::train::{Backend, TrainError, STOP};
 use rand::{Rng, SeedableRng};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;

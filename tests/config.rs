@@ -451,7 +451,7 @@ fn memory_check_is_a_pure_function_of_the_config() {
         for prefill in [0, 5000] {
             assert_eq!(
                 c.replay_rows(prefill),
-                psac::train::replay_capacity(&c, prefill) as u128,
+                psac::sac::config::replay_capacity(&c, prefill) as u128,
                 "{sets:?}"
             );
         }

@@ -20,12 +20,12 @@ use rand_chacha::ChaCha8Rng;
 fn member(seed: u64) -> Member {
     Member {
         seed,
-        ..psac::train::member(&Config::default())
+        ..psac::sac::config::member(&Config::default())
     }
 }
 
 fn small(batch: usize, k: usize) -> Sac {
-    let mut s = psac::train::sac_shape(&Config::default());
+    let mut s = psac::sac::config::sac_shape(&Config::default());
     s.hidden = vec![16, 16];
     s.batch_size = batch;
     Sac::new(s, (0..k as u64).map(member).collect(), &Device::flex())
@@ -528,8 +528,8 @@ fn a_p_sac_checkpoint_keeps_d1_and_its_return_to_go() {
     let config = Config::load(Some(&dir.join("config.toml")), &[]).unwrap();
     let d = Device::flex();
     let mut sac = Sac::new(
-        psac::train::sac_shape(&config),
-        vec![psac::train::member(&config)],
+        psac::sac::config::sac_shape(&config),
+        vec![psac::sac::config::member(&config)],
         &d,
     );
     let mut replay = Replay::new(1, 1, &d);
@@ -586,9 +586,9 @@ fn layer_norm_and_the_clearance_feature_change_exactly_what_they_say() {
     // paper's radii (threshold 5 + 3 + 2 cm); the other 18 are the linear map's.
     let plain = Config::load(None, &[]).unwrap();
     let feat = Config::load(None, &["sac.clearance_feature=true".into()]).unwrap();
-    let shape = psac::train::sac_shape(&feat);
+    let shape = psac::sac::config::sac_shape(&feat);
     assert_eq!(shape.clearance, Some((10.0, 5.0)));
-    let a = Sac::new(psac::train::sac_shape(&plain), vec![member(3)], &d);
+    let a = Sac::new(psac::sac::config::sac_shape(&plain), vec![member(3)], &d);
     let b = Sac::new(shape, vec![member(3)], &d);
     let mut obs = vec![0.0f32; 4 * OBS];
     let ds = [0.0f32, 9.0, 10.0, 10.5, 12.0, 14.9, 15.0, 80.0];
@@ -649,8 +649,8 @@ fn the_critics_layer_norm_is_wired_and_the_clearance_feature_travels_with_a_poli
     // The critics use it when sac.critic_layer_norm is set (same weights, other targets).
     let with = Config::load(None, &["sac.critic_layer_norm=true".into()]).unwrap();
     let plain = Config::load(None, &[]).unwrap();
-    let a = Sac::new(psac::train::sac_shape(&plain), vec![member(1)], &d);
-    let b = Sac::new(psac::train::sac_shape(&with), vec![member(1)], &d);
+    let a = Sac::new(psac::sac::config::sac_shape(&plain), vec![member(1)], &d);
+    let b = Sac::new(psac::sac::config::sac_shape(&with), vec![member(1)], &d);
     let batch = random_batch(&mut rng, 1, 16, &d);
     let n = noise(&mut rng, 1, 16, &d);
     assert_ne!(
@@ -659,7 +659,7 @@ fn the_critics_layer_norm_is_wired_and_the_clearance_feature_travels_with_a_poli
     );
     // A policy trained with the clearance feature keeps it when exported and loaded.
     let feat = Config::load(None, &["sac.clearance_feature=true".into()]).unwrap();
-    let s = Sac::new(psac::train::sac_shape(&feat), vec![member(2)], &d);
+    let s = Sac::new(psac::sac::config::sac_shape(&feat), vec![member(2)], &d);
     let file =
         std::env::temp_dir().join(format!("psac-clearance-{}.safetensors", std::process::id()));
     psac::train::policy::export(&s, &file).unwrap();

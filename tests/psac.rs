@@ -101,8 +101,8 @@ fn pretraining_lowers_the_critic_loss_on_d1_and_protects_it() {
     let mut p = Prefill::plan(&c, &Backend::Cpu).unwrap();
     let d = Device::flex();
     let mut sac = Sac::new(
-        psac::train::sac_shape(&c),
-        vec![psac::train::member(&c)],
+        psac::sac::config::sac_shape(&c),
+        vec![psac::sac::config::member(&c)],
         &d,
     );
     let rows = p.rows();

@@ -456,8 +456,8 @@ fn fuzzing_the_checkpoint_loader_finds_no_panic() {
     let load = |bytes: &[u8]| {
         std::fs::write(&path, bytes).unwrap();
         let mut sac = psac::sac::Sac::new(
-            psac::train::sac_shape(&config),
-            vec![psac::train::member(&config)],
+            psac::sac::config::sac_shape(&config),
+            vec![psac::sac::config::member(&config)],
             &d,
         );
         let mut replay = psac::sac::replay::Replay::new(1, 400, &d);

@@ -30,7 +30,7 @@ fn member(seed: u64) -> Member {
 }
 
 fn small_shape(batch: usize) -> psac::sac::SacShape {
-    let mut s = psac::train::sac_shape(&Config::default());
+    let mut s = psac::sac::config::sac_shape(&Config::default());
     s.hidden = vec![16, 16];
     s.batch_size = batch;
     s

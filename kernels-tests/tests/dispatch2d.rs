@@ -163,7 +163,7 @@ fn open_on_device(
 ) -> Result<psac::train::Trainer<'static>, psac::train::TrainError> {
     let ms = (0..members)
         .map(|i| {
-            let mut m = psac::train::member(&config);
+            let mut m = psac::sac::config::member(&config);
             m.seed = i as u64;
             m
         })

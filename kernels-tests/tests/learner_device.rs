@@ -195,7 +195,7 @@ fn one_sac_update_on_the_adapter_equals_the_update_on_flex() {
     let (k, b) = (2usize, 96usize);
     let members: Vec<_> = (0..k)
         .map(|i| {
-            let mut m = psac::train::member(&config);
+            let mut m = psac::sac::config::member(&config);
             m.seed = 10 + i as u64;
             m
         })
@@ -230,7 +230,7 @@ fn one_sac_update_on_the_adapter_equals_the_update_on_flex() {
             next: t(&noise_next, ACT),
             current: t(&noise_cur, ACT),
         };
-        let mut sac = Sac::new(psac::train::sac_shape(&config), members.clone(), d);
+        let mut sac = Sac::new(psac::sac::config::sac_shape(&config), members.clone(), d);
         // One part on both backends: the same arithmetic, only the device differs.
         let stats: Vec<f32> = sac
             .update_in_parts(&batch, &noise, 1)

@@ -471,7 +471,7 @@ pub fn bench_loop(
     c.run.out_dir = dir.clone();
     let members = (0..k)
         .map(|i| {
-            let mut m = crate::train::member(&c);
+            let mut m = crate::sac::config::member(&c);
             m.seed = i as u64;
             m
         })

@@ -15,12 +15,12 @@ use std::time::Instant;
 pub fn bench_learner(config: &Config, k: usize, batch: usize, d: &Device) -> (Sac, Batch, Noise) {
     let members = (0..k)
         .map(|i| {
-            let mut m = crate::train::member(config);
+            let mut m = crate::sac::config::member(config);
             m.seed = i as u64;
             m
         })
         .collect();
-    let mut shape = crate::train::sac_shape(config);
+    let mut shape = crate::sac::config::sac_shape(config);
     shape.batch_size = batch;
     let sac = Sac::new(shape, members, d);
     let r = |s: [usize; 3]| Tensor::<3>::random(s, Distribution::Normal(0.0, 1.0), d);

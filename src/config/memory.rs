@@ -189,7 +189,7 @@ fn mlp_params(sizes: &[u128], layer_norm: bool) -> u128 {
 impl Config {
     /// Replay rows per member: `sac.buffer_size`, capped by what the run can fill
     /// (`run.env_steps + env.num_envs + prefill`), at least `sac.batch_size`; the same as
-    /// `train::replay_capacity`.
+    /// `sac::config::replay_capacity`.
     pub fn replay_rows(&self, prefill: usize) -> u128 {
         let run = (self.run.env_steps as u128)
             .saturating_add(self.env.num_envs as u128)

@@ -9,6 +9,7 @@
 //! Tensors are `[K, B, ·]`: member, sample, feature. The learner sees tensors, never wgpu.
 
 pub mod adam;
+pub mod config;
 pub mod draw;
 pub mod net;
 pub mod replay;

@@ -5,10 +5,11 @@
 //! ‖q_{k+3} − 3q_{k+2} + 3q_{k+1} − q_k‖₂² (rad² per step³, the squared third difference).
 
 use super::tensor_env::{rows_tensor, tensor_rows};
-use super::{checkpoint, member, sac_shape, TrainError};
+use super::{checkpoint, TrainError};
 use crate::config::Config;
 use crate::env::{cpu::CpuEnv, EnvSetup, VecEnv, OBS};
 use crate::model::{RewardKind, JOINTS};
+use crate::sac::config::{member, sac_shape};
 use crate::sac::Sac;
 use burn::tensor::Device;
 use serde::Serialize;

@@ -10,9 +10,10 @@
 //! the 12 observed distances): enough to run it anywhere (PyTorch:
 //! `safetensors.torch.load_file`).
 
-use super::{sac_shape, TrainError};
+use super::TrainError;
 use crate::config::Config;
 use crate::env::OBS;
+use crate::sac::config::sac_shape;
 use crate::sac::{net::Mlp, Member, Sac, SacShape, ACT};
 use burn::tensor::{Device, Tensor, TensorData};
 use safetensors::tensor::{Dtype, SafeTensors, TensorView};
@@ -149,7 +150,7 @@ pub fn load(path: &Path, config: &Config) -> Result<Sac, TrainError> {
     let device = Device::flex();
     let member = Member {
         seed: 0,
-        ..super::member(config)
+        ..crate::sac::config::member(config)
     };
     let mut sac = Sac::new(shape, vec![member], &device);
     let mut sizes = vec![OBS];

@@ -125,7 +125,14 @@ fn a_second_writer_is_refused_with_the_holders_pid_and_a_killed_holder_leaves_no
         after.starts_with(&before),
         "rows were rewritten by the refused runs"
     );
-    // SIGKILL leaves the lock file but not the lock: the run resumes.
+    // SIGKILL leaves the lock file but not the lock: the run resumes (from its first
+    // checkpoint, which a loaded machine may write well after the first row).
+    let t0 = Instant::now();
+    while !run.join("checkpoint.bin").is_file() {
+        assert!(t0.elapsed() < Duration::from_secs(300), "no checkpoint");
+        assert!(first.try_wait().unwrap().is_none(), "finished too soon");
+        std::thread::sleep(Duration::from_millis(10));
+    }
     first.kill().unwrap();
     first.wait().unwrap();
     assert!(run.join(".psac.lock").is_file());
@@ -456,8 +463,8 @@ fn fuzzing_the_checkpoint_loader_finds_no_panic() {
     let load = |bytes: &[u8]| {
         std::fs::write(&path, bytes).unwrap();
         let mut sac = psac::sac::Sac::new(
-            psac::train::sac_shape(&config),
-            vec![psac::train::member(&config)],
+            psac::sac::config::sac_shape(&config),
+            vec![psac::sac::config::member(&config)],
             &d,
         );
         let mut replay = psac::sac::replay::Replay::new(1, 400, &d);

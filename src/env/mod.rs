@@ -20,9 +20,7 @@ pub mod drive;
 pub mod tensor;
 
 use crate::config::Config;
-use crate::model::{link_clearance, RewardKind, RewardParams, JOINTS};
-// TODO(refactor): config's memory estimate still names `env::OBS`; goes with the config split.
-pub use crate::model::OBS;
+use crate::model::{link_clearance, RewardKind, RewardParams, JOINTS, OBS};
 use crate::problem::Problem;
 use crate::scenario::Scenario;
 

@@ -4,13 +4,14 @@
 //! Path length is Σ_k ‖q_{k+1} − q_k‖₂ (rad, joint space); jerk is the mean over the path of
 //! ‖q_{k+3} − 3q_{k+2} + 3q_{k+1} − q_k‖₂² (rad² per step³, the squared third difference).
 
-use super::{checkpoint, member, sac_shape, TrainError};
+use super::{checkpoint, TrainError};
 use crate::config::Config;
 use crate::env::drive::{drive, Observed};
 use crate::env::tensor::{rows_tensor, tensor_rows};
 use crate::env::{cpu::CpuEnv, EnvSetup, Outcome};
 use crate::model::{JOINTS, OBS};
 use crate::problem::Problem;
+use crate::sac::config::{member, sac_shape};
 use crate::sac::Sac;
 use burn::tensor::Device;
 use serde::Serialize;

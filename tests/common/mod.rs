@@ -135,7 +135,7 @@ pub fn random_batch(
     b: usize,
     d: &burn::tensor::Device,
 ) -> psac::sac::Batch {
-    use psac::{env::OBS, sac::ACT};
+    use psac::{model::OBS, sac::ACT};
     use rand::Rng;
     let mut r = |n: usize, lo: f32, hi: f32| {
         (0..n)

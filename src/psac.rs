@@ -12,7 +12,7 @@
 //!    transitions fill the replay buffer, and the agent takes `psac.pretrain_steps` gradient
 //!    steps on it (behaviour cloning for the actor with `psac.pretrain_bc`);
 //! 3. online SAC as D-SAC (the trainer), D1 still in the buffer and, with `psac.demo_ratio`,
-//!    in every minibatch ([`online_guide`]: BC term, MC floor).
+//!    in every minibatch (`sac::config::online_guide`: BC term, MC floor).
 //!
 //! With `configs/psac-paper.toml` (one plan, no corrective demonstrations, uniform sampling,
 //! plain SAC pre-training) it is the paper's algorithm exactly.
@@ -24,6 +24,7 @@ use crate::env::{cpu::CpuEnv, EnvSetup, Outcome, StepBatch};
 use crate::model::{JOINTS, OBS};
 use crate::planner::{self, Backend};
 use crate::problem::Problem;
+use crate::sac::config::BC_CLIP;
 use crate::sac::replay::Replay;
 use crate::sac::{Batch, Guide, Sac, ACT};
 use crate::train::{PrefillFn, TrainError};
@@ -32,28 +33,6 @@ use rand::{Rng, SeedableRng};
 use serde::Serialize;
 use std::ops::ControlFlow;
 use std::path::Path;
-
-/// Behaviour-cloning targets are clipped to ±this, inside the range of a tanh policy.
-pub const BC_CLIP: f64 = 0.97;
-
-/// How an online P-SAC step uses D1 after `online_steps` env steps (per member).
-pub fn online_guide(config: &Config, online_steps: u64) -> Guide {
-    let p = &config.psac;
-    let decay = if p.bc_decay_steps == 0 {
-        1.0
-    } else {
-        (1.0 - online_steps as f64 / p.bc_decay_steps as f64).max(0.0)
-    };
-    Guide {
-        demos: config.demo_rows(),
-        floor: None,
-        bc_weight: p.bc_weight * decay,
-        q_filter: p.q_filter,
-        bc_clip: BC_CLIP,
-        bc_only: false,
-        freeze_alpha: false,
-    }
-}
 
 /// Host transitions, one row each.
 #[derive(Debug, Clone, Default)]

@@ -1,7 +1,7 @@
 //! The learner's configuration glue: what the [`Config`] says of the SAC types (the shape,
-//! the member, the replay capacity).
+//! the member, the replay capacity, P-SAC's online guidance).
 
-use super::{Member, SacShape};
+use super::{Guide, Member, SacShape};
 use crate::config::Config;
 use crate::model::JOINTS;
 use crate::model::OBS;
@@ -64,4 +64,26 @@ pub fn member(config: &Config) -> Member {
 pub fn replay_capacity(config: &Config, prefill: usize) -> usize {
     let run = config.run.env_steps + config.env.num_envs + prefill;
     config.sac.buffer_size.min(run).max(config.sac.batch_size)
+}
+
+/// Behaviour-cloning targets are clipped to ±this, inside the range of a tanh policy.
+pub const BC_CLIP: f64 = 0.97;
+
+/// How an online P-SAC step uses D1 after `online_steps` env steps (per member).
+pub fn online_guide(config: &Config, online_steps: u64) -> Guide {
+    let p = &config.psac;
+    let decay = if p.bc_decay_steps == 0 {
+        1.0
+    } else {
+        (1.0 - online_steps as f64 / p.bc_decay_steps as f64).max(0.0)
+    };
+    Guide {
+        demos: config.demo_rows(),
+        floor: None,
+        bc_weight: p.bc_weight * decay,
+        q_filter: p.q_filter,
+        bc_clip: BC_CLIP,
+        bc_only: false,
+        freeze_alpha: false,
+    }
 }

@@ -11,8 +11,16 @@
 pub mod adam;
 pub mod config;
 pub mod draw;
+mod guide;
+mod members;
 pub mod net;
+mod parts;
 pub mod replay;
+
+pub use guide::Guide;
+use guide::{bc_targets, floor_prefix};
+use parts::{adam_step, over, part_ranges, shard, sum_parts};
+pub use parts::{MAX_PARTS, MIN_PART};
 
 use crate::model::JOINTS;
 use crate::model::OBS;
@@ -119,48 +127,6 @@ impl Noise {
             next: draw(),
             current: draw(),
         }
-    }
-}
-
-/// How demonstrations shape one update (P-SAC's D1 rows, the first `demos` rows of every
-/// member's minibatch); [`Guide::none`] is plain SAC, exactly.
-#[derive(Debug, Clone)]
-pub struct Guide {
-    /// D1 rows at the front of each member's minibatch.
-    pub demos: usize,
-    /// The D1 rows' Monte-Carlo return-to-go `[K, demos, 1]`: the critic target of a D1 row is
-    /// max(y, return-to-go) (Cal-QL's floor), when given.
-    pub floor: Option<Tensor<3>>,
-    /// Weight of the behaviour-cloning term on the D1 rows: the mean over them of
-    /// ‖tanh(μ(s)) − clip(a_demo)‖² (0 = off).
-    pub bc_weight: f64,
-    /// Clone a D1 row only where min Q(s, a_demo) ≥ min Q(s, tanh(μ(s))) (Nair et al. 2018).
-    pub q_filter: bool,
-    /// BC targets are clipped to ±this (inside the tanh range).
-    pub bc_clip: f64,
-    /// The actor learns by behaviour cloning alone (pre-training): no SAC actor term.
-    pub bc_only: bool,
-    /// Hold α (no temperature step).
-    pub freeze_alpha: bool,
-}
-
-impl Guide {
-    /// Plain SAC.
-    pub fn none() -> Guide {
-        Guide {
-            demos: 0,
-            floor: None,
-            bc_weight: 0.0,
-            q_filter: false,
-            bc_clip: 1.0,
-            bc_only: false,
-            freeze_alpha: false,
-        }
-    }
-
-    /// Whether it changes anything.
-    pub fn is_plain(&self) -> bool {
-        self.demos == 0 && !self.bc_only && !self.freeze_alpha
     }
 }
 
@@ -531,210 +497,6 @@ impl Sac {
     }
 }
 
-/// The behaviour-cloning targets: the demonstrated actions of a part's first `demos` rows,
-/// clipped inside the tanh range (`Guide::bc_clip`).
-fn bc_targets(b: &Batch, demos: usize, guide: &Guide) -> Tensor<3> {
-    b.action
-        .clone()
-        .narrow(1, 0, demos)
-        .clamp(-guide.bc_clip, guide.bc_clip)
-}
-
-impl Sac {
-    /// The behaviour-cloning term of a part's first `demos` rows, `[K, 1, 1]` (on `actor`'s
-    /// graph).
-    fn bc_term(
-        &self,
-        actor: &Mlp,
-        b: &Batch,
-        s: Tensor<3>,
-        demos: usize,
-        guide: &Guide,
-    ) -> Tensor<3> {
-        let s_d = s.narrow(1, 0, demos);
-        let a_d = bc_targets(b, demos, guide);
-        let mu = tanh(self.policy(actor, s_d.clone()).0);
-        let err = (mu.clone() - a_d.clone()).square().sum_dim(2); // [K, d, 1]
-        let keep = if guide.q_filter {
-            self.q_filter(s_d, a_d, mu.inner())
-        } else {
-            Tensor::ones(err.dims(), &self.device)
-        };
-        (err * keep)
-            .sum_dim(1)
-            .mul_scalar(guide.bc_weight / guide.demos as f64)
-    }
-
-    /// The Q-filter's 0/1 per row `[K, d, 1]`: 1 where min Q(s, a_demo) ≥ min Q(s, a_pi) under
-    /// the current critics (constants).
-    pub fn q_filter(&self, features: Tensor<3>, a_demo: Tensor<3>, a_pi: Tensor<3>) -> Tensor<3> {
-        let (d1, d2) = self.q(&self.critic, features.clone(), a_demo);
-        let (p1, p2) = self.q(&self.critic, features, a_pi);
-        d1.min_pair(d2).greater_equal(p1.min_pair(p2)).float()
-    }
-
-    /// The behaviour-cloning loss of [`Guide`] on a whole batch of D1 rows (all rows demo
-    /// rows), `[K, 1, 1]`, with its gradient for the actor's parameters: for tests and
-    /// diagnostics.
-    pub fn bc_loss(&self, b: &Batch, guide: &Guide) -> (Tensor<3>, Vec<Tensor<3>>) {
-        let n = b.obs.dims()[1];
-        let guide = Guide {
-            demos: n,
-            ..guide.clone()
-        };
-        let actor = self.actor.tracked();
-        let s = self.features(b.obs.clone());
-        // log π · 0 keeps the log-std half of the last layer in the graph.
-        let (_, logp) = self.sample(
-            &actor,
-            s.clone(),
-            Tensor::zeros([self.k, n, ACT], &self.device),
-        );
-        let bc = self.bc_term(&actor, b, s, n, &guide);
-        let loss = bc + logp.sum_dim(1).mul_scalar(0.0);
-        let grads = loss.clone().sum().backward();
-        (loss.inner(), gradients(&actor.params(), &grads))
-    }
-
-    /// The critics' target of [`Sac::update`] with the MC floor on the first `demos` rows:
-    /// max(y, floor) there, y elsewhere, `[K, B, 1]`.
-    pub fn floored_target(&self, b: &Batch, noise_next: Tensor<3>, floor: &Tensor<3>) -> Tensor<3> {
-        let demos = floor.dims()[1];
-        floor_prefix(self.bellman_target(b, noise_next), floor, demos)
-    }
-}
-
-/// `y` with its first `demos` rows raised to at least `floor` `[K, demos, 1]`.
-fn floor_prefix(y: Tensor<3>, floor: &Tensor<3>, demos: usize) -> Tensor<3> {
-    let b = y.dims()[1];
-    let head = y.clone().narrow(1, 0, demos).max_pair(floor.clone());
-    if demos == b {
-        head
-    } else {
-        Tensor::cat(vec![head, y.narrow(1, demos, b - demos)], 1)
-    }
-}
-
-/// The sample ranges of a minibatch of `samples` cut into `parts`.
-fn part_ranges(samples: usize, parts: usize) -> Vec<std::ops::Range<usize>> {
-    (0..parts)
-        .map(|i| i * samples / parts..(i + 1) * samples / parts)
-        .collect()
-}
-
-/// Fewest samples in one part of a sharded update.
-pub const MIN_PART: usize = 64;
-
-/// Parts of a sharded update on the CPU.
-pub const MAX_PARTS: usize = 2;
-
-/// One single-thread rayon pool per part, built once.
-fn part_pools() -> &'static [rayon::ThreadPool] {
-    static POOLS: std::sync::OnceLock<Vec<rayon::ThreadPool>> = std::sync::OnceLock::new();
-    POOLS.get_or_init(|| {
-        crate::keep_freed_memory();
-        (0..MAX_PARTS)
-            .map(|i| {
-                rayon::ThreadPoolBuilder::new()
-                    .num_threads(1)
-                    .thread_name(move |_| format!("psac-learner-{i}"))
-                    .build()
-                    .expect("a thread for the learner")
-            })
-            .collect()
-    })
-}
-
-/// The minibatch and its noise cut into `parts` consecutive ranges of samples (views).
-fn shard(b: &Batch, noise: &Noise, parts: usize) -> Vec<(Batch, Noise)> {
-    let samples = b.obs.dims()[1];
-    part_ranges(samples, parts)
-        .into_iter()
-        .map(|r| {
-            let (lo, hi) = (r.start, r.end);
-            let cut = |t: &Tensor<3>| t.clone().narrow(1, lo, hi - lo);
-            let n = Noise {
-                next: cut(&noise.next),
-                current: cut(&noise.current),
-            };
-            (b.map(cut), n)
-        })
-        .collect()
-}
-
-/// `f` on every part (one or two), each on its own single-thread pool so that the ops
-/// inside run inline (a BLAS call splitting itself across the same two cores would cost
-/// more in wake-ups than it gains); results in the parts' order.
-fn over<P: Sync, T: Send>(parts: &[P], f: impl Fn(&P) -> T + Sync) -> Vec<T> {
-    let pools = part_pools();
-    match parts {
-        [one] => vec![f(one)],
-        [first, second] => {
-            let mut other = None;
-            let f = &f;
-            let mine = pools[1].in_place_scope(|s| {
-                s.spawn(|_| other = Some(f(second)));
-                pools[0].install(|| f(first))
-            });
-            vec![mine, other.expect("the second part ran")]
-        }
-        _ => unreachable!("at most {MAX_PARTS} parts"),
-    }
-}
-
-/// One Adam step of `params` on the sum of the parts' gradients (`grads[part][param]`).
-/// With several parts, the parameters are split into as many groups of about equal size
-/// that move in parallel (each parameter's step is element-wise and its own).
-fn adam_step(opt: &mut Adam, params: Vec<Tensor<3>>, grads: Vec<Vec<Tensor<3>>>) -> Vec<Tensor<3>> {
-    opt.begin_step();
-    let sizes: Vec<usize> = params.iter().map(|p| p.shape().num_elements()).collect();
-    let groups = balanced_groups(&sizes, grads.len());
-    let opt_ref = &*opt;
-    let moved = over(&groups, |group| {
-        group
-            .iter()
-            .map(|&i| {
-                let g = sum_parts(grads.iter().map(|part| part[i].clone()));
-                (i, opt_ref.moved(i, params[i].clone(), g))
-            })
-            .collect::<Vec<_>>()
-    });
-    let mut moved: Vec<_> = moved.into_iter().flatten().collect();
-    moved.sort_by_key(|(i, _)| *i);
-    opt.finish_step(moved.into_iter().map(|(_, m)| m).collect())
-}
-
-/// The parts' shares summed, in the parts' order.
-fn sum_parts(shares: impl IntoIterator<Item = Tensor<3>>) -> Tensor<3> {
-    shares
-        .into_iter()
-        .reduce(|a, b| a + b)
-        .expect("an update has at least one part")
-}
-
-/// Indices `0..sizes.len()` in `n` groups of about equal total size (largest first, each to
-/// the lightest group), each group in increasing order.
-fn balanced_groups(sizes: &[usize], n: usize) -> Vec<Vec<usize>> {
-    let mut order: Vec<usize> = (0..sizes.len()).collect();
-    order.sort_by_key(|&i| std::cmp::Reverse(sizes[i]));
-    let mut groups = vec![(0usize, Vec::new()); n.max(1)];
-    for i in order {
-        let lightest = groups
-            .iter_mut()
-            .min_by_key(|(total, _)| *total)
-            .expect("one group");
-        lightest.0 += sizes[i];
-        lightest.1.push(i);
-    }
-    groups
-        .into_iter()
-        .map(|(_, mut g)| {
-            g.sort_unstable();
-            g
-        })
-        .collect()
-}
-
 impl Sac {
     /// One gradient step of every member on a uniform minibatch of `replay` (its own region),
     /// with fresh noise from the device's generator: the training loop's and P-SAC
@@ -807,61 +569,6 @@ impl Sac {
         let y = self.bellman_target(b, noise_next);
         let (q1, q2) = self.q(&self.critic, s, b.action.clone());
         ((q1 - y.clone()).square().mean_dim(1) + (q2 - y).square().mean_dim(1)).mul_scalar(0.5)
-    }
-}
-
-/// Rows `rows` (dim 0) of `t`, in that order.
-fn pick(t: &Tensor<3>, rows: &[usize]) -> Tensor<3> {
-    Tensor::cat(rows.iter().map(|&r| t.clone().narrow(0, r, 1)).collect(), 0)
-}
-
-impl Sac {
-    /// Stops the members whose `alive` entry is false: their learning rates become 0, so their
-    /// parameters no longer move (the others are untouched: members never mix).
-    pub fn stop_members(&mut self, alive: &[bool]) {
-        assert_eq!(alive.len(), self.k, "one flag per member");
-        let mask = |twice: bool| {
-            let v = alive.iter().chain(if twice { alive } else { &[] });
-            per_member(v.map(|&a| if a { 1.0 } else { 0.0 }), &self.device)
-        };
-        self.actor_opt.lr = self.actor_opt.lr.clone() * mask(false);
-        self.critic_opt.lr = self.critic_opt.lr.clone() * mask(true);
-        self.alpha_opt.lr = self.alpha_opt.lr.clone() * mask(false);
-    }
-
-    /// Member `m` alone, as a K = 1 learner (weights, optimiser state and hyperparameters):
-    /// what a sweep saves as one trial's checkpoint.
-    pub fn select(&self, m: usize) -> Sac {
-        assert!(m < self.k, "member {m} of {}", self.k);
-        let one = [m];
-        let two = [m, self.k + m];
-        let net = |n: &Mlp, rows: &[usize]| {
-            Mlp::from_params(n.params().iter().map(|t| pick(t, rows)).collect())
-        };
-        let opt = |o: &Adam, rows: &[usize]| Adam {
-            m: o.m.iter().map(|t| pick(t, rows)).collect(),
-            v: o.v.iter().map(|t| pick(t, rows)).collect(),
-            t: o.t,
-            lr: pick(&o.lr, rows),
-        };
-        Sac {
-            k: 1,
-            shape: self.shape.clone(),
-            members: vec![self.members[m].clone()],
-            actor: net(&self.actor, &one),
-            critic: net(&self.critic, &two),
-            critic_target: net(&self.critic_target, &two),
-            log_alpha: pick(&self.log_alpha, &one),
-            actor_opt: opt(&self.actor_opt, &one),
-            critic_opt: opt(&self.critic_opt, &two),
-            alpha_opt: opt(&self.alpha_opt, &one),
-            updates: self.updates,
-            gamma: pick(&self.gamma, &one),
-            tau: pick(&self.tau, &two),
-            target_entropy: pick(&self.target_entropy, &one),
-            input_map: self.input_map.clone(),
-            device: self.device.clone(),
-        }
     }
 }
 

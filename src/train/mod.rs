@@ -560,7 +560,7 @@ impl<'e> Trainer<'e> {
                     let s = match c.train.algo {
                         Algo::Psac => self.sac.learn_guided(
                             &self.replay,
-                            crate::psac::online_guide(c, self.counters.env_steps),
+                            crate::sac::config::online_guide(c, self.counters.env_steps),
                             c.psac.mc_floor,
                         ),
                         Algo::Dsac => self.sac.learn_from(&self.replay),

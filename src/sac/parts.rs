@@ -1,0 +1,130 @@
+//! A sharded update on the CPU: the minibatch cut into parts, each part's graph on its own
+//! single-thread pool, the parts' gradients summed, and Adam's step in parallel groups.
+
+use super::adam::Adam;
+use super::{Batch, Noise};
+use burn::tensor::Tensor;
+
+/// The sample ranges of a minibatch of `samples` cut into `parts`.
+pub(super) fn part_ranges(samples: usize, parts: usize) -> Vec<std::ops::Range<usize>> {
+    (0..parts)
+        .map(|i| i * samples / parts..(i + 1) * samples / parts)
+        .collect()
+}
+
+/// Fewest samples in one part of a sharded update.
+pub const MIN_PART: usize = 64;
+
+/// Parts of a sharded update on the CPU.
+pub const MAX_PARTS: usize = 2;
+
+/// One single-thread rayon pool per part, built once.
+pub(super) fn part_pools() -> &'static [rayon::ThreadPool] {
+    static POOLS: std::sync::OnceLock<Vec<rayon::ThreadPool>> = std::sync::OnceLock::new();
+    POOLS.get_or_init(|| {
+        crate::keep_freed_memory();
+        (0..MAX_PARTS)
+            .map(|i| {
+                rayon::ThreadPoolBuilder::new()
+                    .num_threads(1)
+                    .thread_name(move |_| format!("psac-learner-{i}"))
+                    .build()
+                    .expect("a thread for the learner")
+            })
+            .collect()
+    })
+}
+
+/// The minibatch and its noise cut into `parts` consecutive ranges of samples (views).
+pub(super) fn shard(b: &Batch, noise: &Noise, parts: usize) -> Vec<(Batch, Noise)> {
+    let samples = b.obs.dims()[1];
+    part_ranges(samples, parts)
+        .into_iter()
+        .map(|r| {
+            let (lo, hi) = (r.start, r.end);
+            let cut = |t: &Tensor<3>| t.clone().narrow(1, lo, hi - lo);
+            let n = Noise {
+                next: cut(&noise.next),
+                current: cut(&noise.current),
+            };
+            (b.map(cut), n)
+        })
+        .collect()
+}
+
+/// `f` on every part (one or two), each on its own single-thread pool so that the ops
+/// inside run inline (a BLAS call splitting itself across the same two cores would cost
+/// more in wake-ups than it gains); results in the parts' order.
+pub(super) fn over<P: Sync, T: Send>(parts: &[P], f: impl Fn(&P) -> T + Sync) -> Vec<T> {
+    let pools = part_pools();
+    match parts {
+        [one] => vec![f(one)],
+        [first, second] => {
+            let mut other = None;
+            let f = &f;
+            let mine = pools[1].in_place_scope(|s| {
+                s.spawn(|_| other = Some(f(second)));
+                pools[0].install(|| f(first))
+            });
+            vec![mine, other.expect("the second part ran")]
+        }
+        _ => unreachable!("at most {MAX_PARTS} parts"),
+    }
+}
+
+/// One Adam step of `params` on the sum of the parts' gradients (`grads[part][param]`).
+/// With several parts, the parameters are split into as many groups of about equal size
+/// that move in parallel (each parameter's step is element-wise and its own).
+pub(super) fn adam_step(
+    opt: &mut Adam,
+    params: Vec<Tensor<3>>,
+    grads: Vec<Vec<Tensor<3>>>,
+) -> Vec<Tensor<3>> {
+    opt.begin_step();
+    let sizes: Vec<usize> = params.iter().map(|p| p.shape().num_elements()).collect();
+    let groups = balanced_groups(&sizes, grads.len());
+    let opt_ref = &*opt;
+    let moved = over(&groups, |group| {
+        group
+            .iter()
+            .map(|&i| {
+                let g = sum_parts(grads.iter().map(|part| part[i].clone()));
+                (i, opt_ref.moved(i, params[i].clone(), g))
+            })
+            .collect::<Vec<_>>()
+    });
+    let mut moved: Vec<_> = moved.into_iter().flatten().collect();
+    moved.sort_by_key(|(i, _)| *i);
+    opt.finish_step(moved.into_iter().map(|(_, m)| m).collect())
+}
+
+/// The parts' shares summed, in the parts' order.
+pub(super) fn sum_parts(shares: impl IntoIterator<Item = Tensor<3>>) -> Tensor<3> {
+    shares
+        .into_iter()
+        .reduce(|a, b| a + b)
+        .expect("an update has at least one part")
+}
+
+/// Indices `0..sizes.len()` in `n` groups of about equal total size (largest first, each to
+/// the lightest group), each group in increasing order.
+pub(super) fn balanced_groups(sizes: &[usize], n: usize) -> Vec<Vec<usize>> {
+    let mut order: Vec<usize> = (0..sizes.len()).collect();
+    order.sort_by_key(|&i| std::cmp::Reverse(sizes[i]));
+    let mut groups = vec![(0usize, Vec::new()); n.max(1)];
+    for i in order {
+        let lightest = groups
+            .iter_mut()
+            .min_by_key(|(total, _)| *total)
+            .expect("one group");
+        lightest.0 += sizes[i];
+        lightest.1.push(i);
+    }
+    groups
+        .into_iter()
+        .map(|(_, mut g)| {
+            g.sort_unstable();
+            g
+        })
+        .collect()
+}

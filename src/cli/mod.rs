@@ -1,10 +1,18 @@
-//! The `psac` command line: argument parsing and the commands' bodies.
+//! The `psac` command line: the commands ([`Command`]), their dispatch ([`run`]) and how a
+//! failure maps to an exit code ([`CliError`]); the shared arguments are in `args`, the device
+//! opening in `device`.
+
+mod args;
+mod device;
+
+pub use args::{BenchWhat, ConfigArgs, Device, DeviceArgs, SweepAction};
+pub(crate) use device::pso_backend;
+pub use device::{auto_device, open_device};
 
 use crate::config::{Config, ConfigError};
-use crate::gpu::{AdapterChoice, GpuContext};
 use crate::jsonl;
 use crate::model::{self, JOINTS};
-use clap::{Args, Parser, Subcommand};
+use clap::{Parser, Subcommand};
 use std::path::{Path, PathBuf};
 
 /// P-SAC motion planning engine.
@@ -14,24 +22,6 @@ pub struct Cli {
     /// The command to run.
     #[command(subcommand)]
     pub command: Command,
-}
-
-/// Where the configuration comes from; shared by every command.
-#[derive(Debug, Args, Clone, Default)]
-pub struct ConfigArgs {
-    /// Config file (TOML). Without it, the built-in defaults (the same as configs/paper.toml).
-    #[arg(long, short = 'c', value_name = "FILE")]
-    pub config: Option<PathBuf>,
-    /// Override any key: --set section.key=value (repeatable; arrays by index: robot.dh.2.a=2).
-    #[arg(long = "set", value_name = "KEY=VALUE")]
-    pub set: Vec<String>,
-}
-
-impl ConfigArgs {
-    /// Loads and validates the config.
-    pub fn load(&self) -> Result<Config, ConfigError> {
-        Config::load(self.config.as_deref(), &self.set)
-    }
 }
 
 /// The commands.
@@ -225,167 +215,6 @@ pub enum Command {
         #[command(flatten)]
         config: ConfigArgs,
     },
-}
-
-/// `psac sweep` stages.
-#[derive(Debug, Subcommand)]
-pub enum SweepAction {
-    /// Write DIR/manifest.json and one resolved config per trial (DIR/trials/NNNN/config.toml).
-    Plan {
-        /// The sweep file (TOML).
-        #[arg(long, short = 'c', value_name = "SWEEP.toml")]
-        config: PathBuf,
-        /// The sweep directory.
-        #[arg(long, value_name = "DIR")]
-        out: PathBuf,
-    },
-    /// Run exactly one planned trial alone (resumes it; does nothing if it has finished).
-    Run {
-        /// The sweep directory (from `psac sweep plan`).
-        #[arg(long, value_name = "DIR")]
-        out: PathBuf,
-        /// The trial's index (0-based: SLURM_ARRAY_TASK_ID, JOB_COMPLETION_INDEX ...).
-        #[arg(long, value_name = "I")]
-        trial: usize,
-        #[command(flatten)]
-        device: DeviceArgs,
-    },
-    /// Merge the finished trials' results into DIR/sweep.csv and DIR/sweep.png.
-    Collect {
-        /// The sweep directory.
-        #[arg(long, value_name = "DIR")]
-        out: PathBuf,
-    },
-    /// Print one run directory's result (from its metrics): for Optuna's ask/tell loop.
-    Score {
-        /// A run directory (psac train --out, or a sweep's trials/NNNN).
-        dir: PathBuf,
-        /// Which figure to print: final_avg_ep_ret, final_success_rate or steps_to_90.
-        #[arg(long, default_value = "final_avg_ep_ret")]
-        metric: String,
-        /// Print the whole result as JSON instead.
-        #[arg(long)]
-        json: bool,
-    },
-}
-
-/// What `psac bench` measures.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
-pub enum BenchWhat {
-    /// fk, clearance and sextic_fitness kernels vs the rayon float32 CPU path.
-    Kernels,
-    /// The device swarm vs its CPU twin on the same scenarios (--scenarios, pso.iterations).
-    Pso,
-    /// Env-steps/s at N = 1, 64, 1024, 16384, 65536 on the device and on the CPU twin.
-    Env,
-    /// SAC updates/s at the config's sizes for K = 1, 8, 32 members, on burn flex and on the
-    /// adapter (`--quick`: K = 1, 8 and fewer repetitions).
-    Sac,
-}
-
-/// Where work runs.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, clap::ValueEnum)]
-pub enum Device {
-    /// A real GPU when there is one (or the adapter PSAC_ADAPTER / --adapter names), else the
-    /// rayon CPU path.
-    Auto,
-    /// The CPU path (the float64 model for `model`, rayon float32 for `pso`).
-    #[default]
-    Cpu,
-    /// The WGSL kernels on the adapter PSAC_ADAPTER (or --adapter) picks: a real GPU if there
-    /// is one, else the software adapter.
-    Gpu,
-    /// The WGSL kernels on the software adapter (Mesa lavapipe).
-    Software,
-}
-
-/// Where work runs, `--device` and `--adapter`: the one declaration every command flattens.
-#[derive(Debug, Args, Clone, Default)]
-pub struct DeviceArgs {
-    /// auto (a real GPU, else the CPU path), cpu, gpu (the WGSL kernels, and burn's wgpu
-    /// backend for training, on the adapter) or software (the same on lavapipe). Default: auto;
-    /// for `psac model`, cpu (the float64 model).
-    #[arg(long, value_enum, value_name = "DEVICE")]
-    pub device: Option<Device>,
-    /// Force an adapter: gpu, software, or part of its name (else PSAC_ADAPTER).
-    #[arg(long, value_name = "ADAPTER")]
-    pub adapter: Option<String>,
-}
-
-impl DeviceArgs {
-    /// `--device`, else the command's default.
-    pub fn device_or(&self, default: Device) -> Device {
-        self.device.unwrap_or(default)
-    }
-
-    /// `--adapter`.
-    pub fn adapter(&self) -> Option<&str> {
-        self.adapter.as_deref()
-    }
-}
-
-/// Opens the wgpu device for `device` (`--adapter` beats `PSAC_ADAPTER`).
-pub fn open_device(device: Device, adapter: Option<&str>) -> Result<GpuContext, CliError> {
-    let choice = match (device, adapter) {
-        (Device::Software, _) => AdapterChoice::Software,
-        (_, Some(a)) => AdapterChoice::parse(a),
-        _ => AdapterChoice::from_env(),
-    };
-    let ctx = GpuContext::new(&choice).map_err(device_error)?;
-    eprintln!("adapter: {}", ctx.summary);
-    Ok(ctx)
-}
-
-/// An adapter the user named that matches none is their input to fix (exit 2); no adapter
-/// at all, or one that refuses the device, is a failure of the machine (exit 1).
-fn device_error(e: crate::gpu::DeviceError) -> CliError {
-    match e {
-        e @ crate::gpu::DeviceError::NoMatch { .. } => CliError::Invalid(e.to_string()),
-        e => CliError::Failed(e.into()),
-    }
-}
-
-/// `--device auto`: a real GPU (or the adapter named by --adapter / PSAC_ADAPTER), else `None`
-/// for the CPU path.
-pub fn auto_device(adapter: Option<&str>) -> Result<Option<GpuContext>, CliError> {
-    let named = adapter
-        .map(str::to_string)
-        .or_else(|| std::env::var("PSAC_ADAPTER").ok());
-    let asked = named.is_some();
-    let choice = named
-        .map(|a| AdapterChoice::parse(&a))
-        .unwrap_or(AdapterChoice::Gpu);
-    match GpuContext::new(&choice) {
-        Ok(ctx) => {
-            eprintln!("adapter: {}", ctx.summary);
-            Ok(Some(ctx))
-        }
-        // Nothing was asked for: say what was found, not which setting failed.
-        Err(crate::gpu::DeviceError::NoMatch { available, .. }) if !asked => {
-            eprintln!(
-                "no real GPU (adapters: {}); using the CPU path (--device software runs the GPU path on the software adapter)",
-                available.join("; ")
-            );
-            Ok(None)
-        }
-        // An adapter was named (--adapter, PSAC_ADAPTER) and none matches: refuse, rather
-        // than quietly train somewhere else.
-        Err(e @ crate::gpu::DeviceError::NoMatch { .. }) => Err(device_error(e)),
-        Err(e) => {
-            eprintln!("no real GPU ({e}); using the CPU path");
-            Ok(None)
-        }
-    }
-}
-
-/// The swarm backend for `device`.
-fn pso_backend(device: Device, adapter: Option<&str>) -> Result<crate::planner::Backend, CliError> {
-    use crate::planner::Backend;
-    Ok(match device {
-        Device::Cpu => Backend::Cpu,
-        Device::Auto => auto_device(adapter)?.map_or(Backend::Cpu, Backend::Gpu),
-        Device::Gpu | Device::Software => Backend::Gpu(open_device(device, adapter)?),
-    })
 }
 
 /// A progress bar on stderr (hidden when stderr is not a terminal).

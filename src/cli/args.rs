@@ -1,0 +1,123 @@
+//! The `psac` arguments the commands share or nest: where the config comes from
+//! ([`ConfigArgs`]), where work runs ([`Device`], and [`DeviceArgs`], the one declaration of
+//! `--device` / `--adapter`), the `psac sweep` stages ([`SweepAction`]) and the parts of
+//! `psac bench` ([`BenchWhat`]).
+
+use crate::config::{Config, ConfigError};
+use clap::{Args, Subcommand};
+use std::path::PathBuf;
+
+/// Where the configuration comes from; shared by every command.
+#[derive(Debug, Args, Clone, Default)]
+pub struct ConfigArgs {
+    /// Config file (TOML). Without it, the built-in defaults (the same as configs/paper.toml).
+    #[arg(long, short = 'c', value_name = "FILE")]
+    pub config: Option<PathBuf>,
+    /// Override any key: --set section.key=value (repeatable; arrays by index: robot.dh.2.a=2).
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub set: Vec<String>,
+}
+
+impl ConfigArgs {
+    /// Loads and validates the config.
+    pub fn load(&self) -> Result<Config, ConfigError> {
+        Config::load(self.config.as_deref(), &self.set)
+    }
+}
+
+/// `psac sweep` stages.
+#[derive(Debug, Subcommand)]
+pub enum SweepAction {
+    /// Write DIR/manifest.json and one resolved config per trial (DIR/trials/NNNN/config.toml).
+    Plan {
+        /// The sweep file (TOML).
+        #[arg(long, short = 'c', value_name = "SWEEP.toml")]
+        config: PathBuf,
+        /// The sweep directory.
+        #[arg(long, value_name = "DIR")]
+        out: PathBuf,
+    },
+    /// Run exactly one planned trial alone (resumes it; does nothing if it has finished).
+    Run {
+        /// The sweep directory (from `psac sweep plan`).
+        #[arg(long, value_name = "DIR")]
+        out: PathBuf,
+        /// The trial's index (0-based: SLURM_ARRAY_TASK_ID, JOB_COMPLETION_INDEX ...).
+        #[arg(long, value_name = "I")]
+        trial: usize,
+        #[command(flatten)]
+        device: DeviceArgs,
+    },
+    /// Merge the finished trials' results into DIR/sweep.csv and DIR/sweep.png.
+    Collect {
+        /// The sweep directory.
+        #[arg(long, value_name = "DIR")]
+        out: PathBuf,
+    },
+    /// Print one run directory's result (from its metrics): for Optuna's ask/tell loop.
+    Score {
+        /// A run directory (psac train --out, or a sweep's trials/NNNN).
+        dir: PathBuf,
+        /// Which figure to print: final_avg_ep_ret, final_success_rate or steps_to_90.
+        #[arg(long, default_value = "final_avg_ep_ret")]
+        metric: String,
+        /// Print the whole result as JSON instead.
+        #[arg(long)]
+        json: bool,
+    },
+}
+
+/// What `psac bench` measures.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum BenchWhat {
+    /// fk, clearance and sextic_fitness kernels vs the rayon float32 CPU path.
+    Kernels,
+    /// The device swarm vs its CPU twin on the same scenarios (--scenarios, pso.iterations).
+    Pso,
+    /// Env-steps/s at N = 1, 64, 1024, 16384, 65536 on the device and on the CPU twin.
+    Env,
+    /// SAC updates/s at the config's sizes for K = 1, 8, 32 members, on burn flex and on the
+    /// adapter (`--quick`: K = 1, 8 and fewer repetitions).
+    Sac,
+}
+
+/// Where work runs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, clap::ValueEnum)]
+pub enum Device {
+    /// A real GPU when there is one (or the adapter PSAC_ADAPTER / --adapter names), else the
+    /// rayon CPU path.
+    Auto,
+    /// The CPU path (the float64 model for `model`, rayon float32 for `pso`).
+    #[default]
+    Cpu,
+    /// The WGSL kernels on the adapter PSAC_ADAPTER (or --adapter) picks: a real GPU if there
+    /// is one, else the software adapter.
+    Gpu,
+    /// The WGSL kernels on the software adapter (Mesa lavapipe).
+    Software,
+}
+
+/// Where work runs, `--device` and `--adapter`: the one declaration every command flattens.
+#[derive(Debug, Args, Clone, Default)]
+pub struct DeviceArgs {
+    /// auto (a real GPU, else the CPU path), cpu, gpu (the WGSL kernels, and burn's wgpu
+    /// backend for training, on the adapter) or software (the same on lavapipe). Default: auto;
+    /// for `psac model`, cpu (the float64 model).
+    #[arg(long, value_enum, value_name = "DEVICE")]
+    pub device: Option<Device>,
+    /// Force an adapter: gpu, software, or part of its name (else PSAC_ADAPTER).
+    #[arg(long, value_name = "ADAPTER")]
+    pub adapter: Option<String>,
+}
+
+impl DeviceArgs {
+    /// `--device`, else the command's default.
+    pub fn device_or(&self, default: Device) -> Device {
+        self.device.unwrap_or(default)
+    }
+
+    /// `--adapter`.
+    pub fn adapter(&self) -> Option<&str> {
+        self.adapter.as_deref()
+    }
+}

@@ -5,7 +5,7 @@
 
 use burn::tensor::Device;
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
-use psac::bench::sac::bench_learner;
+use psac::app::bench::sac::bench_learner;
 use psac::config::Config;
 use std::time::Duration;
 

@@ -1,16 +1,26 @@
 //! psac: P-SAC manipulator motion planning (PSO-planned sextic trajectories + soft actor-critic),
 //! batched in WGSL compute shaders.
 //!
+//! The engine's core, at the top level:
 //! - [`model`]: the float64 CPU reference of SPEC.md (kinematics, clearance, trajectory,
 //!   fitness, reward). Every kernel is tested against it.
 //! - [`config`]: typed TOML configuration with validation and `--set` overrides.
-//! - [`jsonl`]: the `psac model` JSON-lines interface.
 //! - [`gpu`]: the device context (adapter choice, read-back, launch planning).
 //! - [`kernels`]: host side of the WGSL kernels in `shaders/`, and their assembly with the
 //!   constants injected from Rust (`kernels::shader`).
+//! - [`cpu`], [`rng`]: the rayon CPU twins of the kernels; the counter-based random numbers
+//!   shared with WGSL.
+//! - [`scenario`], [`env`], [`pso`]: the scenarios, the vectorised environment, the swarm.
+//! - [`planner`], [`rollout`], [`plot`]: PSO plans and their waypoints, fixed-policy
+//!   rollouts, figures.
 //! - [`sac`]: soft actor-critic for K members at once, on burn (no wgpu types).
 //! - [`train`]: the training loop, checkpoints, metrics and evaluation.
-//! - [`cli`]: the command-line front end.
+//! - [`psac`]: P-SAC's pre-fill (PSO plans into the buffer, then pre-training).
+//!
+//! The application above it:
+//! - [`app`]: the commands' bodies and what only they use: the `psac model` JSON-lines
+//!   interface (`app::jsonl`), `psac compare`, `psac sweep` and `psac bench`.
+//! - [`cli`]: the command-line front end (the arguments, the dispatch to [`app`], exit codes).
 
 /// mimalloc for every binary that links psac (the CLI, the tests, the benches): the CPU
 /// learner allocates and frees hundreds of tensors per update, and glibc's malloc hands the
@@ -30,14 +40,12 @@ pub fn keep_freed_memory() {
     unsafe { libmimalloc_sys::mi_option_set(PURGE_DELAY, -1) };
 }
 
-pub mod bench;
+pub mod app;
 pub mod cli;
-pub mod compare;
 pub mod config;
 pub mod cpu;
 pub mod env;
 pub mod gpu;
-pub mod jsonl;
 pub mod kernels;
 pub mod model;
 pub mod planner;
@@ -48,7 +56,6 @@ pub mod rng;
 pub mod rollout;
 pub mod sac;
 pub mod scenario;
-pub mod sweep;
 pub mod train;
 
 pub use config::{Config, ConfigError};

@@ -7,8 +7,8 @@
 
 use proptest::prelude::*;
 use proptest::test_runner::{Config as ProptestConfig, TestRunner};
+use psac::app::jsonl::{self, Op};
 use psac::config::Config;
-use psac::jsonl::{self, Op};
 
 /// Cases per property (five properties): the whole file runs in about 5 s on 2 cores.
 const CASES: u32 = 8000;

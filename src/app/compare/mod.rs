@@ -6,6 +6,8 @@
 //! policies are evaluated deterministically. Finished runs are reused and unfinished ones resumed,
 //! so an interrupted comparison continues where it stopped.
 
+pub mod command;
+
 use crate::config::{Algo, Config};
 use crate::planner::Backend as PsoBackend;
 use crate::train::eval::{evaluate, path_metrics, write_eval, EvalReport};

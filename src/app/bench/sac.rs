@@ -184,7 +184,7 @@ impl SacBench {
 }
 
 /// The PyTorch peer, embedded so that `psac bench --peer` works from any directory.
-pub const TORCH_PEER: &str = include_str!("../../benches/peers/sac_torch.py");
+pub const TORCH_PEER: &str = include_str!("../../../benches/peers/sac_torch.py");
 
 /// One batch size of `--peer`: psac's CPU learner (K = 1) beside the PyTorch peer.
 #[derive(Debug, Clone, Serialize)]

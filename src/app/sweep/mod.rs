@@ -20,6 +20,8 @@
 //! finished trial (its `result.json`) is never redone, an interrupted run continues from its
 //! checkpoint.
 
+pub mod command;
+
 use crate::config::{Algo, Config, SacConfig};
 use crate::planner;
 use crate::psac::open_run;

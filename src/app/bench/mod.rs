@@ -7,6 +7,7 @@
 //! and read-back: `end_to_end`), and for the kernel alone on data already on the device
 //! (`kernel_only`: submit and poll). Each figure is the median of repeated runs after a warm-up.
 
+pub mod command;
 pub mod sac;
 
 pub use sac::{bench_sac, PeerBench, SacBench, SacRow};

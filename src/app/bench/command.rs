@@ -1,0 +1,93 @@
+//! `psac bench [PART]` on the command line: the sizes each part measures (`--quick`: fewer,
+//! smaller ones), the PyTorch peer under `--peer`, and the report as a table or JSON.
+
+use crate::app::emit;
+use crate::cli::{open_device, BenchWhat, CliError, ConfigArgs, Device};
+
+/// `psac bench [PART]`: loads the config, opens the adapter, measures and prints.
+pub fn run(
+    what: Option<BenchWhat>,
+    json: bool,
+    quick: bool,
+    peer: bool,
+    adapter: Option<&str>,
+    scenarios: Option<usize>,
+    config: ConfigArgs,
+) -> Result<(), CliError> {
+    let mut args = config;
+    if what == Some(BenchWhat::Pso) {
+        args.set.push(format!(
+            "scenario.count={}",
+            scenarios.unwrap_or(if quick { 10 } else { 100 })
+        ));
+        if quick {
+            args.set.push("pso.iterations=10".into());
+        }
+    }
+    let config = args.load()?;
+    if peer && !matches!(what, None | Some(BenchWhat::Sac)) {
+        return Err(CliError::Invalid(
+            "--peer compares the learner: use it with `psac bench` or `psac bench sac`".into(),
+        ));
+    }
+    let ctx = open_device(Device::Gpu, adapter)?;
+    // The CPU learner beside the PyTorch peer, at the config's batch and at 256.
+    let run_peer = || {
+        let mut batches = vec![config.sac.batch_size];
+        if config.sac.batch_size != 256 {
+            batches.push(256);
+        }
+        eprintln!("measuring the CPU learner beside the PyTorch peer ...");
+        super::sac::bench_peer(&config, &batches, if quick { 30 } else { 100 })
+    };
+    // The peer first: once burn's wgpu device exists (the adapter's learner rows), cubecl's
+    // device-server threads wake every 150 µs for the rest of the process, about a quarter
+    // of a core on a 2-core machine, and the CPU learner's rounds would pay for it.
+    let peer_report = peer.then(run_peer);
+    match what {
+        None => {
+            eprintln!("measuring kernels, env, batched learners and the training loop ...");
+            let mut report =
+                super::bench_engine(&ctx, &config, quick).map_err(CliError::Invalid)?;
+            report.sac.peer = peer_report;
+            emit(json, &report, report.table());
+        }
+        Some(BenchWhat::Sac) => {
+            let (ks, reps): (&[usize], usize) = if quick {
+                (&[1, 8], 3)
+            } else {
+                (&[1, 8, 32], 7)
+            };
+            let mut report =
+                super::bench_sac(&config, ks, Some(&ctx), reps).map_err(CliError::Invalid)?;
+            report.peer = peer_report;
+            emit(json, &report, report.table());
+        }
+        Some(BenchWhat::Env) => {
+            let sizes: &[usize] = if quick {
+                &[64, 16_384]
+            } else {
+                &[1, 64, 1024, 16_384, 65_536]
+            };
+            let report = super::bench_env(&ctx, &config, sizes).map_err(CliError::Invalid)?;
+            emit(json, &report, report.table());
+        }
+        Some(BenchWhat::Pso) => {
+            let report = super::bench_pso(&ctx, &config).map_err(CliError::Invalid)?;
+            emit(json, &report, report.table());
+        }
+        Some(BenchWhat::Kernels) => {
+            let (configs, particles): (&[usize], &[usize]) = if quick {
+                (&[1_000, 100_000], &[200, 20_000])
+            } else {
+                (
+                    &[1_000, 10_000, 100_000, 1_000_000],
+                    &[200, 2_000, 20_000, 200_000],
+                )
+            };
+            let report = super::bench_kernels(&ctx, &config, configs, particles);
+            emit(json, &report, report.table());
+        }
+    }
+    Ok(())
+}

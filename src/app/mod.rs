@@ -1,0 +1,44 @@
+//! The application layer: the `psac` commands' bodies and what only they use, above the
+//! engine's core (`model`, `config`, `gpu`, `kernels`, `env`, `pso`, `sac`, `train`, `psac`):
+//!
+//! - [`check`]: `psac check`, `psac fk` and `psac model`;
+//! - [`jsonl`]: the JSON-lines interface of `psac model`;
+//! - [`pso`]: `psac pso` and `psac rollout`;
+//! - [`train`]: `psac train`, `psac eval`, `psac export` and `psac plot`;
+//! - [`compare`]: `psac compare`, PSO vs D-SAC vs P-SAC over seeds;
+//! - [`sweep`]: `psac sweep`, hyperparameter sweeps as batched learners;
+//! - [`bench`]: `psac bench`, throughput beside the CPU baselines.
+//!
+//! The command line itself (arguments, dispatch, exit codes) is [`crate::cli`].
+
+pub mod bench;
+pub mod check;
+pub mod compare;
+pub mod jsonl;
+pub mod pso;
+pub mod sweep;
+pub mod train;
+
+/// A progress bar on stderr (hidden when stderr is not a terminal).
+fn progress_bar(len: u64, what: &str) -> indicatif::ProgressBar {
+    let bar = indicatif::ProgressBar::new(len);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template(&format!(
+            "{what} {{bar:30}} {{pos}}/{{len}} {{msg}} [{{elapsed}}, ETA {{eta}}]"
+        ))
+        .expect("valid template"),
+    );
+    bar
+}
+
+/// Prints a report as pretty JSON or as its text table.
+fn emit(json: bool, report: &impl serde::Serialize, table: String) {
+    if json {
+        println!(
+            "{}",
+            serde_json::to_string_pretty(report).expect("plain data")
+        );
+    } else {
+        print!("{table}");
+    }
+}

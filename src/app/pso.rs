@@ -1,0 +1,125 @@
+//! `psac pso` (the swarm's collision-free plans, a swarm per scenario) and `psac rollout` (a
+//! fixed policy in the vectorised environment).
+
+use super::{emit, progress_bar};
+use crate::cli::{pso_backend, CliError, ConfigArgs, Device};
+use crate::model::JOINTS;
+use std::path::PathBuf;
+
+/// `psac pso`: plans every scenario, writes the outputs to run.out_dir and prints the plans.
+pub fn pso(
+    config: &ConfigArgs,
+    scenarios: Option<usize>,
+    out: Option<PathBuf>,
+    device: Device,
+    adapter: Option<&str>,
+) -> Result<(), CliError> {
+    let mut args = config.clone();
+    if let Some(n) = scenarios {
+        args.set.push(format!("scenario.count={n}"));
+    }
+    if let Some(dir) = &out {
+        args.set.push(format!(
+            "run.out_dir={}",
+            toml::Value::String(dir.display().to_string())
+        ));
+    }
+    let config = args.load()?;
+    let backend = pso_backend(device, adapter)?;
+    let bar = progress_bar(config.pso.iterations as u64, "pso");
+    let report = crate::planner::plan(&config, &backend, |p| {
+        bar.set_position(p.iteration as u64);
+        bar.set_message(format!(
+            "best f {:.5}  feasible {:.1}%",
+            p.best_f,
+            100.0 * p.feasible_fraction
+        ));
+    })
+    .map_err(CliError::Invalid)?;
+    bar.finish_and_clear();
+    let dir = &config.run.out_dir;
+    crate::planner::write_outputs(dir, &config, &report)
+        .map_err(|e| CliError::Failed(anyhow::anyhow!(e)))?;
+    println!(
+        "planned {} scenario(s) on {}: {} iterations, {} evaluations in {:.2} s ({:.3e} evaluations/s), {} rejected draws",
+        report.scenarios, report.adapter, report.iterations, report.evaluations, report.wall_s, report.evaluations_per_s, report.rejections
+    );
+    println!(
+        "{:>8}  {:>12}  {:>5}  {:>10}  {:>10}  {:>13}",
+        "scenario", "f", "f_ob", "sum_dθ", "dL_cm", "clearance_cm"
+    );
+    for p in report.plans.iter().take(10) {
+        println!(
+            "{:>8}  {:>12.6}  {:>5}  {:>10.4}  {:>10.3}  {:>13.4}",
+            p.scenario, p.f, p.f_ob, p.sum_dtheta, p.d_l, p.min_clearance
+        );
+    }
+    if report.plans.len() > 10 {
+        println!("     ...  ({} more in pso.json)", report.plans.len() - 10);
+    }
+    println!(
+        "collision-free: {}/{}; wrote {}",
+        report.collision_free,
+        report.scenarios,
+        dir.display()
+    );
+    Ok(())
+}
+
+/// `psac rollout`: runs `policy` in the vectorised env and reports how its episodes end.
+pub fn rollout(
+    config: &ConfigArgs,
+    policy: crate::rollout::Policy,
+    envs: Option<usize>,
+    steps: Option<usize>,
+    device: Device,
+    adapter: Option<&str>,
+    json: bool,
+) -> Result<(), CliError> {
+    use crate::env::{cpu::CpuEnv, EnvSetup, VecEnv};
+    use crate::planner::Backend;
+    if steps == Some(0) {
+        return Err(CliError::Invalid(
+            "--steps = 0: a rollout needs at least 1 vector step".into(),
+        ));
+    }
+    let mut args = config.clone();
+    if let Some(n) = envs {
+        args.set.push(format!("env.num_envs={n}"));
+    }
+    let config = args.load()?;
+    let setup = EnvSetup::from_config(&config, config.env.num_envs).map_err(CliError::Invalid)?;
+    let backend = pso_backend(device, adapter)?;
+    let plans: Vec<Vec<[f64; JOINTS]>> = if policy == crate::rollout::Policy::Pso {
+        let report = crate::planner::plan(&config, &backend, |_| {}).map_err(CliError::Invalid)?;
+        report
+            .plans
+            .iter()
+            .zip(&setup.scenarios)
+            .map(|(p, s)| {
+                crate::planner::waypoints(&config.fitness_params_for(s), &p.x, config.env.step_size)
+            })
+            .collect()
+    } else {
+        Vec::new()
+    };
+    let steps = steps.unwrap_or(config.env.max_episode_steps);
+    let scenario_of = setup.scenario_of.clone();
+    let mut env: Box<dyn VecEnv + '_> = match &backend {
+        Backend::Cpu => Box::new(CpuEnv::new(setup)),
+        Backend::Gpu(ctx) => {
+            Box::new(crate::kernels::env::GpuEnv::new(ctx, setup).map_err(CliError::Invalid)?)
+        }
+    };
+    let report = crate::rollout::rollout(
+        env.as_mut(),
+        policy,
+        steps,
+        config.env.step_size,
+        config.run.seed,
+        &plans,
+        &scenario_of,
+    );
+    emit(json, &report, report.table());
+    Ok(())
+}

@@ -1,0 +1,173 @@
+//! `psac sweep` on the command line: the whole sweep on this machine, or one of its stages
+//! (`plan`, `run --trial I`, `collect`, `score`), with the results table and how to continue
+//! an interrupted stage.
+
+use crate::cli::{pso_backend, CliError, Device, DeviceArgs, SweepAction};
+use std::path::PathBuf;
+
+/// An interrupted sweep stage says how to continue it (finished trials are kept, the run in
+/// progress has its checkpoint).
+fn resumable(e: crate::train::TrainError, again: &str) -> CliError {
+    match e {
+        crate::train::TrainError::Interrupted { .. } => CliError::Interrupted(format!(
+            "interrupted; finished trials are kept and the run in progress is checkpointed: \
+             continue with `{again}`"
+        )),
+        other => other.into(),
+    }
+}
+
+/// `psac sweep [STAGE]`: opens the device, runs the stage and prints its outcome.
+pub fn run(
+    action: Option<SweepAction>,
+    config: Option<PathBuf>,
+    out: Option<PathBuf>,
+    device: DeviceArgs,
+) -> Result<(), CliError> {
+    use crate::app::sweep;
+    let log = |m: &str| eprintln!("{m}");
+    let devices = |d: &DeviceArgs| pso_backend(d.device_or(Device::Auto), d.adapter());
+    fn train_backend(p: &crate::planner::Backend) -> crate::train::Backend<'_> {
+        match p {
+            crate::planner::Backend::Gpu(c) => crate::train::Backend::Gpu(c),
+            crate::planner::Backend::Cpu => crate::train::Backend::Cpu,
+        }
+    }
+    let table = |out: &std::path::Path, results: &[sweep::TrialResult]| {
+        let done = results
+            .iter()
+            .filter(|r| r.status == sweep::Status::Done)
+            .count();
+        let bad = results
+            .iter()
+            .filter(|r| r.status == sweep::Status::Nonfinite)
+            .count();
+        let mut best: Vec<&sweep::TrialResult> = results
+            .iter()
+            .filter(|r| r.final_avg_ep_ret.is_some())
+            .collect();
+        best.sort_by(|a, b| {
+            b.final_avg_ep_ret
+                .partial_cmp(&a.final_avg_ep_ret)
+                .unwrap_or(std::cmp::Ordering::Equal)
+        });
+        println!(
+            "{} trials: {done} done, {bad} stopped (non-finite), {} pending",
+            results.len(),
+            results.len() - done - bad
+        );
+        for r in best.iter().take(5) {
+            let p: Vec<String> = r.params.iter().map(|(k, v)| format!("{k}={v}")).collect();
+            println!(
+                "  trial {:>4}  seed {:>3}  final AverageEpRet {:>10.3}  success {}  {}",
+                r.trial,
+                r.seed,
+                r.final_avg_ep_ret.unwrap_or(f64::NAN),
+                r.final_success_rate
+                    .map_or("-".into(), |s| format!("{:.0}%", 100.0 * s)),
+                p.join(" ")
+            );
+        }
+        println!("wrote {}/{{sweep.csv,sweep.png}}", out.display());
+    };
+    match action {
+        None => {
+            let Some(file) = config else {
+                return Err(CliError::Invalid(
+                    "psac sweep needs --config SWEEP.toml (or one of plan, run, collect, score)"
+                        .into(),
+                ));
+            };
+            let out = out.unwrap_or_else(|| {
+                PathBuf::from(format!(
+                    "runs/sweep-{}",
+                    file.file_stem()
+                        .map_or("sweep".into(), |s| s.to_string_lossy())
+                ))
+            });
+            let pso = devices(&device)?;
+            crate::train::stop_on_signals();
+            let d = sweep::Devices {
+                train: train_backend(&pso),
+                pso: &pso,
+            };
+            let results = sweep::sweep(&file, &out, &d, &log).map_err(|e| {
+                resumable(
+                    e,
+                    &format!(
+                        "psac sweep --config {} --out {}",
+                        file.display(),
+                        out.display()
+                    ),
+                )
+            })?;
+            table(&out, &results);
+            Ok(())
+        }
+        Some(SweepAction::Plan { config, out }) => {
+            let m = sweep::plan(&config, &out)?;
+            println!(
+                "planned {} trial(s) ({} batched run(s) for `psac sweep`) in {}; run one with `psac sweep run --out {} --trial I` (I = 0..{})",
+                m.trials.len(),
+                m.batches.len(),
+                out.display(),
+                out.display(),
+                m.trials.len().saturating_sub(1)
+            );
+            Ok(())
+        }
+        Some(SweepAction::Run { out, trial, device }) => {
+            let pso = devices(&device)?;
+            crate::train::stop_on_signals();
+            let d = sweep::Devices {
+                train: train_backend(&pso),
+                pso: &pso,
+            };
+            let r = sweep::run_trial(&out, trial, &d, &log).map_err(|e| {
+                resumable(
+                    e,
+                    &format!("psac sweep run --out {} --trial {trial}", out.display()),
+                )
+            })?;
+            println!(
+                "trial {}: {:?}, final AverageEpRet {}",
+                r.trial,
+                r.status,
+                r.final_avg_ep_ret.map_or("-".into(), |v| format!("{v:.3}"))
+            );
+            Ok(())
+        }
+        Some(SweepAction::Collect { out }) => {
+            let results = sweep::collect(&out)?;
+            table(&out, &results);
+            Ok(())
+        }
+        Some(SweepAction::Score { dir, metric, json }) => {
+            let r = sweep::score(&dir)?;
+            if json {
+                println!("{}", serde_json::to_string_pretty(&r).expect("plain data"));
+                return Ok(());
+            }
+            let v = match metric.as_str() {
+                "final_avg_ep_ret" => r.final_avg_ep_ret,
+                "final_success_rate" => r.final_success_rate,
+                "steps_to_90" => r.steps_to_90.map(|s| s as f64),
+                other => {
+                    return Err(CliError::Invalid(format!(
+                    "--metric {other}: must be final_avg_ep_ret, final_success_rate or steps_to_90"
+                )))
+                }
+            };
+            match v {
+                Some(v) => {
+                    println!("{v}");
+                    Ok(())
+                }
+                None => Err(CliError::Failed(anyhow::anyhow!(
+                    "{}: {metric} is undefined (no episode ended, or the level was never reached)",
+                    dir.display()
+                ))),
+            }
+        }
+    }
+}

@@ -1,0 +1,369 @@
+//! `psac train` (fresh or resumed, with its progress lines and the closing evaluation),
+//! `psac eval` (a checkpoint or an exported policy), `psac export` and `psac plot`.
+
+use super::{emit, progress_bar};
+use crate::cli::{pso_backend, CliError, ConfigArgs, Device};
+use crate::config::Config;
+use std::path::{Path, PathBuf};
+
+/// Loads the config of `psac train`: fresh (`--config`, `--set`, `--out`) or resumed
+/// (`DIR/config.toml` plus `--set`).
+fn train_config(
+    config: &ConfigArgs,
+    out: Option<PathBuf>,
+    resume: Option<&PathBuf>,
+) -> Result<Config, CliError> {
+    let mut args = config.clone();
+    if let Some(dir) = out.as_ref().or(resume) {
+        args.set.push(format!(
+            "run.out_dir={}",
+            toml::Value::String(dir.display().to_string())
+        ));
+    }
+    if let Some(dir) = resume {
+        // The config the last checkpoint was written under (an extended budget included).
+        let ckpt = dir.join("checkpoint.bin");
+        if ckpt.is_file() {
+            let text = crate::train::checkpoint::saved_config(&ckpt)
+                .map_err(|e| CliError::Invalid(e.to_string()))?;
+            if !text.is_empty() {
+                let c = Config::from_toml_str(&text, &ckpt.display().to_string(), &args.set)?;
+                c.validate()?;
+                return Ok(c);
+            }
+        }
+        let saved = dir.join("config.toml");
+        if !saved.is_file() {
+            return Err(CliError::Invalid(format!(
+                "--resume {}: no config.toml there (is it a psac train directory?)",
+                dir.display()
+            )));
+        }
+        args.config = Some(saved);
+    }
+    Ok(args.load()?)
+}
+
+/// `psac train`: opens the run (P-SAC's pre-fill first on a fresh run), trains it to its
+/// budget with a progress bar or lines, then evaluates the policy and says what it wrote.
+pub fn train(
+    algo: Option<crate::train::Algo>,
+    config: &ConfigArgs,
+    out: Option<PathBuf>,
+    resume: Option<PathBuf>,
+    device: Device,
+    adapter: Option<&str>,
+) -> Result<(), CliError> {
+    use crate::train::{Backend, Trainer};
+    let mut args = config.clone();
+    if let (None, Some(algo)) = (&resume, algo) {
+        args.set.push(format!(
+            "train.algo={}",
+            toml::Value::String(match algo {
+                crate::train::Algo::Dsac => "dsac".into(),
+                crate::train::Algo::Psac => "psac".into(),
+            })
+        ));
+    }
+    let mut config = train_config(&args, out.clone(), resume.as_ref())?;
+    if out.is_none() && resume.is_none() {
+        config.run.out_dir = numbered_dir(&config.run.out_dir)?;
+    }
+    // The directory is ours before anything is planned or written (P-SAC's PSO included).
+    let _lock = crate::train::claim_run_dir(&config.run.out_dir, resume.is_some())?;
+    let algo = config.train.algo;
+    let (budget, n) = (config.run.env_steps, config.env.num_envs);
+    if !budget.is_multiple_of(n) {
+        eprintln!(
+            "run.env_steps = {budget} is not a multiple of env.num_envs = {n}: the run steps all \
+             instances together and trains {} env steps",
+            budget.div_ceil(n) * n
+        );
+    }
+    // One device for PSO, the env kernels and burn (or none: the CPU path).
+    let devices = pso_backend(device, adapter)?;
+    let backend = match &devices {
+        crate::planner::Backend::Gpu(c) => Backend::Gpu(c),
+        crate::planner::Backend::Cpu => Backend::Cpu,
+    };
+    // P-SAC's steps 1–2 (PSO plans → D1 → pre-training) run for a fresh run only.
+    let mut prefill = match (algo, &resume) {
+        (crate::train::Algo::Psac, None) => {
+            eprintln!("P-SAC: planning with PSO ...");
+            let p = crate::psac::Prefill::plan(&config, &devices).map_err(CliError::Invalid)?;
+            eprintln!(
+                "P-SAC: D1 has {} transitions from {} plan(s) ({} rejected); {} random transitions; {} pre-training steps",
+                p.report().dataset, p.report().plans.len(), p.report().rejected_plans, p.report().random, config.psac.pretrain_steps
+            );
+            Some(p)
+        }
+        _ => None,
+    };
+    let mut trainer = Trainer::open(
+        config.clone(),
+        &backend,
+        resume.is_some(),
+        prefill
+            .as_mut()
+            .map(|p| (p.rows(), p as &mut dyn crate::train::PrefillFn)),
+    )?;
+    eprintln!(
+        "training {} on {} -> {}",
+        match algo {
+            crate::train::Algo::Dsac => "D-SAC",
+            crate::train::Algo::Psac => "P-SAC",
+        },
+        trainer.env.backend(),
+        trainer.dir.display()
+    );
+    crate::train::stop_on_signals();
+    let budget = config.run.env_steps as u64;
+    let bar = progress_bar(budget, "train");
+    bar.set_position(trainer.counters.env_steps);
+    // On a terminal the bar; in a batch job (nohup, Slurm, Kubernetes) one line per epoch.
+    let lines = !std::io::IsTerminal::is_terminal(&std::io::stderr());
+    let started = std::time::Instant::now();
+    let first = trainer.counters.env_steps;
+    let warmup = match algo {
+        crate::train::Algo::Dsac => config.train.learning_starts as u64,
+        crate::train::Algo::Psac => 0,
+    };
+    let mut before = first;
+    let summary = trainer.run(|r| {
+        bar.set_position(r.env_steps);
+        let msg = progress_line(r, budget, before < warmup, {
+            let done = r.env_steps.saturating_sub(first) as f64;
+            let left = budget.saturating_sub(r.env_steps) as f64;
+            started.elapsed().as_secs_f64() * left / done.max(1.0)
+        });
+        before = r.env_steps;
+        if lines {
+            tracing::info!(target: "psac::progress", "{msg}");
+        } else {
+            bar.set_message(msg);
+        }
+    });
+    bar.finish_and_clear();
+    let summary = summary?;
+    let c = summary.counters;
+    println!(
+        "trained {} epochs: {} env steps, {} episodes, {} updates in {:.1} s on {}",
+        c.epoch, c.env_steps, c.episodes, c.updates, c.wall_s, summary.backend
+    );
+    if let Some(r) = &summary.last {
+        let f = |x: Option<f64>| x.map_or("-".to_string(), |v| format!("{v:.3}"));
+        println!(
+            "last epoch: AverageEpRet {}  success {}  collision {}  Q loss {}  α {}",
+            f(r.avg_ep_ret),
+            f(r.success_rate),
+            f(r.collision_rate),
+            f(r.q_loss),
+            f(r.alpha)
+        );
+    }
+    // The trained policy, judged as `psac eval` judges it (deterministic, the CPU twin).
+    let episodes = config.train.eval_episodes;
+    let report = crate::train::eval::evaluate(&config, &trainer.sac, episodes)?;
+    let out = summary.dir.join("eval");
+    crate::train::eval::write_eval(&out, &config, &report, "SAC policy")
+        .map_err(|e| CliError::Failed(anyhow::anyhow!(e)))?;
+    println!(
+        "evaluated policy ({episodes} episodes, mean action): {}",
+        eval_line(&report)
+    );
+    let mut files = vec![
+        "config.toml",
+        "metrics.csv",
+        "metrics.jsonl",
+        "checkpoint.bin",
+    ];
+    if algo == crate::train::Algo::Psac {
+        files.push("psac.json");
+    }
+    if trainer.best_policy_path(0).is_file() {
+        files.push("best.safetensors");
+    }
+    println!(
+        "wrote {}/{{{}}}, TensorBoard events in {}/ and the evaluation in {}/",
+        summary.dir.display(),
+        files.join(","),
+        summary.dir.join("tb").display(),
+        out.display()
+    );
+    println!(
+        "next: psac plot {d}   psac eval --checkpoint {d}   psac export --checkpoint {d} --out policy.safetensors   tensorboard --logdir {d}/tb",
+        d = summary.dir.display()
+    );
+    Ok(())
+}
+
+/// The per-epoch progress line: epoch, env steps, outcome rates, AverageEpRet, rates, ETA
+/// (and the eval columns when the epoch was evaluated). `warmup`: the epoch began with
+/// random actions (D-SAC's train.learning_starts), so its steps/s is not the learner's.
+pub fn progress_line(
+    r: &crate::train::metrics::EpochRow,
+    budget: u64,
+    warmup: bool,
+    eta_s: f64,
+) -> String {
+    let pct = |x: Option<f64>| x.map_or("-".to_string(), |v| format!("{:.0}%", 100.0 * v));
+    let mut msg = format!(
+        "epoch {}{}  env steps {}/{}  success {}  collision {}  AvgEpRet {}  {:.0} steps/s  {:.1} updates/s  ETA {}",
+        r.epoch,
+        if warmup { " (warm-up: random actions)" } else { "" },
+        r.env_steps,
+        budget,
+        pct(r.success_rate),
+        pct(r.collision_rate),
+        r.avg_ep_ret.map_or("-".to_string(), |v| format!("{v:.1}")),
+        r.env_steps_per_s,
+        r.updates_per_s,
+        duration(eta_s)
+    );
+    if let (Some(s), Some(ret)) = (r.eval_success_rate, r.eval_return) {
+        msg += &format!("  eval success {}  eval return {ret:.1}", pct(Some(s)));
+    }
+    msg
+}
+
+/// Seconds as `1h02m03s`, `2m05s` or `7s`.
+fn duration(s: f64) -> String {
+    let s = s.max(0.0).round() as u64;
+    match (s / 3600, s % 3600 / 60, s % 60) {
+        (0, 0, sec) => format!("{sec}s"),
+        (0, m, sec) => format!("{m}m{sec:02}s"),
+        (h, m, sec) => format!("{h}h{m:02}m{sec:02}s"),
+    }
+}
+
+/// The first free `base-N` (N = 1, 2, ...), created here so that two runs started at once
+/// never share it.
+fn numbered_dir(base: &Path) -> Result<PathBuf, CliError> {
+    let name = base
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .ok_or_else(|| {
+            CliError::Invalid(format!(
+                "run.out_dir = {}: must end in a directory name",
+                base.display()
+            ))
+        })?;
+    let parent = base.parent().unwrap_or(Path::new(""));
+    if !parent.as_os_str().is_empty() {
+        std::fs::create_dir_all(parent)
+            .map_err(|e| CliError::Invalid(format!("run.out_dir: {}: {e}", parent.display())))?;
+    }
+    for n in 1u64.. {
+        let dir = parent.join(format!("{name}-{n}"));
+        match std::fs::create_dir(&dir) {
+            Ok(()) => return Ok(dir),
+            Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => continue,
+            Err(e) => {
+                return Err(CliError::Invalid(format!(
+                    "run.out_dir: cannot create {}: {e}",
+                    dir.display()
+                )))
+            }
+        }
+    }
+    unreachable!("some N is free")
+}
+
+/// One line of an evaluation's outcome: success, collision, out of range, time-out, steps.
+fn eval_line(r: &crate::train::eval::EvalReport) -> String {
+    let count = |o: &str| r.per_episode.iter().filter(|e| e.outcome == o).count();
+    let ok: Vec<usize> = r
+        .per_episode
+        .iter()
+        .filter(|e| e.outcome == "success")
+        .map(|e| e.steps)
+        .collect();
+    let steps = if ok.is_empty() {
+        "-".to_string()
+    } else {
+        format!("{:.1}", ok.iter().sum::<usize>() as f64 / ok.len() as f64)
+    };
+    format!(
+        "success {}/{n}  collision {}/{n}  out of range {}/{n}  time-out {}/{n}  mean steps to the goal {steps}  mean return {:.2}",
+        count("success"),
+        count("collision"),
+        count("out_of_range"),
+        count("timeout"),
+        r.mean_return,
+        n = r.episodes
+    )
+}
+
+/// `psac eval`: evaluates a run's checkpoint or an exported policy, writes the outputs and
+/// prints the outcome (or JSON).
+pub fn eval(
+    checkpoint: Option<PathBuf>,
+    policy: Option<PathBuf>,
+    args: &ConfigArgs,
+    episodes: Option<usize>,
+    out: Option<PathBuf>,
+    json: bool,
+) -> Result<(), CliError> {
+    let (config, sac, dir) = match (checkpoint, policy) {
+        (Some(dir), _) => {
+            let (config, sac) = crate::train::eval::load_policy(&dir, &args.set)?;
+            (config, sac, dir)
+        }
+        (None, Some(file)) => {
+            let config = args.load()?;
+            let sac = crate::train::policy::load(&file, &config)?;
+            let dir = file
+                .parent()
+                .filter(|d| !d.as_os_str().is_empty())
+                .map_or_else(|| PathBuf::from("."), PathBuf::from);
+            (config, sac, dir)
+        }
+        (None, None) => {
+            return Err(CliError::Invalid(
+                "psac eval needs --checkpoint DIR or --policy FILE".into(),
+            ))
+        }
+    };
+    let episodes = episodes.unwrap_or(config.train.eval_episodes);
+    if episodes == 0 {
+        return Err(CliError::Invalid(
+            "--episodes = 0: must be at least 1".into(),
+        ));
+    }
+    let report = crate::train::eval::evaluate(&config, &sac, episodes)?;
+    let out = out.unwrap_or_else(|| dir.join("eval"));
+    crate::train::eval::write_eval(&out, &config, &report, "SAC policy")
+        .map_err(|e| CliError::Failed(anyhow::anyhow!(e)))?;
+    let text = format!(
+        "{} episodes: success {:.1}%  collision {:.1}%  mean return {:.2}  path length {:.3} rad  jerk {:.3e}\n{}\nwrote {}\n",
+        report.episodes,
+        100.0 * report.success_rate,
+        100.0 * report.collision_rate,
+        report.mean_return,
+        report.mean_path_length,
+        report.mean_jerk,
+        eval_line(&report),
+        out.display()
+    );
+    emit(json, &report, text);
+    Ok(())
+}
+
+/// `psac export`: writes the actor of the run in `checkpoint` (member 0) to `out`.
+pub fn export(checkpoint: PathBuf, out: PathBuf) -> Result<(), CliError> {
+    let (_, sac) = crate::train::eval::load_policy(&checkpoint, &[])?;
+    crate::train::policy::export(&sac, &out).map_err(CliError::Invalid)?;
+    println!(
+        "wrote {} (the actor of {})",
+        out.display(),
+        checkpoint.display()
+    );
+    Ok(())
+}
+
+/// `psac plot DIR`: draws the run's learning curves to DIR/learning_curves.png.
+pub fn plot(dir: PathBuf) -> Result<(), CliError> {
+    let png = crate::train::metrics::plot_run(&dir).map_err(CliError::Invalid)?;
+    println!("wrote {}", png.display());
+    Ok(())
+}

@@ -1,0 +1,271 @@
+//! The outputs of `psac compare` beside `compare.json`: the learning curves (mean ± 95% CI
+//! over seeds) and the evaluated joint curves as figures, and `report.md` (the table, the
+//! held-out and noisy-start results, the verdict and the config).
+
+use super::{mean_ci95, CompareArgs, CompareReport, Method, SeedResult};
+use crate::train::eval::EvalReport;
+use crate::train::metrics::EpochRow;
+use std::fmt::Write as _;
+
+/// Mean ± CI band of a per-epoch quantity over seeds (epochs aligned by index).
+fn band(seeds: &[SeedResult], f: fn(&EpochRow) -> Option<f64>, label: &str) -> crate::plot::Series {
+    let epochs = seeds.iter().map(|s| s.rows.len()).min().unwrap_or(0);
+    let mut s = crate::plot::Series {
+        label: label.into(),
+        ..Default::default()
+    };
+    for e in 0..epochs {
+        let v: Vec<f64> = seeds.iter().filter_map(|r| f(&r.rows[e])).collect();
+        if v.is_empty() {
+            continue;
+        }
+        let x = seeds[0].rows[e].env_steps as f64;
+        let (m, ci) = mean_ci95(&v);
+        s.points.push((x, m));
+        if ci.is_finite() {
+            s.band.push((x, m - ci, m + ci));
+        }
+    }
+    s
+}
+
+pub(super) fn figures(
+    a: &CompareArgs,
+    results: &[(Method, Vec<SeedResult>)],
+    pso: &[SeedResult],
+) -> Result<(), String> {
+    use crate::plot::{panels_png, Panel};
+    let label = |m: &Method| m.label.clone();
+    let panel = |title: &str, y: &str, f: fn(&EpochRow) -> Option<f64>| Panel {
+        title: title.into(),
+        x_desc: "env steps".into(),
+        y_desc: y.into(),
+        series: results.iter().map(|(m, s)| band(s, f, &label(m))).collect(),
+        // Rates live in [0, 1]: their confidence bands are cut there.
+        y_clip: y.starts_with("fraction").then_some((0.0, 1.0)),
+    };
+    panels_png(
+        &a.out.join("learning_curves.png"),
+        &format!("Learning curves, mean ± 95% CI over {} seeds", a.seeds),
+        &[
+            panel("AverageEpRet", "mean episode return", |r| r.avg_ep_ret),
+            panel(
+                "Success rate (training episodes)",
+                "fraction of episodes",
+                |r| r.success_rate,
+            ),
+            panel(
+                "Collision rate (training episodes)",
+                "fraction of episodes",
+                |r| r.collision_rate,
+            ),
+        ],
+        3,
+    )?;
+    // Joint curves of each method's evaluated trajectory (seed 0), as the paper's Fig. 9.
+    let joint_panel = |name: &str, e: &EvalReport| Panel {
+        title: format!("{name}: joint angles, seed 0 ({} steps)", e.path0.len() - 1),
+        x_desc: "env step".into(),
+        y_desc: "joint angle (rad)".into(),
+        series: (0..crate::model::JOINTS)
+            .map(|j| crate::plot::Series {
+                label: format!("q{}", j + 1),
+                points: e
+                    .path0
+                    .iter()
+                    .enumerate()
+                    .map(|(k, q)| (k as f64, q[j]))
+                    .collect(),
+                band: Vec::new(),
+                dots: Vec::new(),
+            })
+            .collect(),
+        y_clip: None,
+    };
+    let mut panels = vec![joint_panel("PSO", &pso[0].eval)];
+    for (m, s) in results {
+        panels.push(joint_panel(&label(m), &s[0].eval));
+    }
+    panels_png(
+        &a.out.join("joints.png"),
+        "Evaluated trajectories (Fig. 9)",
+        &panels,
+        3,
+    )
+}
+
+fn fmt_opt(x: Option<f64>, n: usize, of: usize) -> String {
+    match x {
+        Some(v) => format!("{v:.0} ({n}/{of})"),
+        None => format!("never (0/{of})"),
+    }
+}
+
+pub(super) fn markdown(a: &CompareArgs, r: &CompareReport) -> String {
+    let mut s = String::new();
+    let _ = writeln!(s, "# PSO vs D-SAC vs P-SAC\n");
+    let _ = writeln!(
+        s,
+        "Regenerate: `{}` (an interrupted comparison resumes).\n",
+        r.command
+    );
+    let _ = writeln!(
+        s,
+        "{} seeds per method (run.seed = {}..{}), {} env steps per training run, {} env instances, \
+         the same networks and hyperparameters for D-SAC and P-SAC. Produced by:\n\n```\n{}\n```\n",
+        r.seeds,
+        a.config.run.seed,
+        a.config.run.seed + r.seeds as u64 - 1,
+        r.env_steps,
+        a.config.env.num_envs,
+        r.command
+    );
+    let _ = writeln!(
+        s,
+        "| method | final AverageEpRet ± 95% CI | env steps to first success | env steps to 90% success | \
+         eval success | eval collision | seeds all-success | noisy-start success (mean / best seed) | last-epoch train success | path length (rad) | jerk | wall (s) |"
+    );
+    let _ = writeln!(s, "|---|---|---|---|---|---|---|---|---|---|---|---|");
+    for m in &r.methods {
+        let pso = m.method == "pso";
+        let _ = writeln!(
+            s,
+            "| {} | {:.1} ± {:.1} | {} | {} | {:.0}% | {:.0}% | {} | {} | {} | {:.3} | {:.2e} | {:.1} |",
+            m.method,
+            m.final_avg_ep_ret,
+            m.ci95,
+            if pso {
+                "n/a".into()
+            } else {
+                fmt_opt(m.steps_to_first_success, m.seeds_with_success, r.seeds)
+            },
+            if pso {
+                "n/a".into()
+            } else {
+                fmt_opt(m.steps_to_90pct_success, m.seeds_at_90pct, r.seeds)
+                    + &m.steps_to_90pct_ci95
+                        .map_or(String::new(), |c| format!(" ± {c:.0}"))
+            },
+            100.0 * m.eval_success_rate,
+            100.0 * m.eval_collision_rate,
+            if pso {
+                "n/a".into()
+            } else {
+                format!("{}/{}", m.seeds_all_success, r.seeds)
+            },
+            match (m.noisy_start_success_rate, m.noisy_start_success_rate_best) {
+                (Some(x), Some(b)) => format!("{:.0}% / {:.0}%", 100.0 * x, 100.0 * b),
+                _ => "n/a".into(),
+            },
+            m.train_success_rate_last_epoch
+                .map_or("n/a".into(), |v| format!("{:.0}%", 100.0 * v)),
+            m.path_length,
+            m.jerk,
+            m.wall_s
+        );
+    }
+    if r.methods.iter().any(|m| m.heldout_success_rate.is_some()) {
+        let _ = writeln!(
+            s,
+            "\nHeld-out scenarios (drawn with scenario.random.seed = {}), deterministic policy:\n",
+            a.heldout_seed.map_or("-".to_string(), |h| h.to_string())
+        );
+        let _ = writeln!(s, "| method | success | collision |\n|---|---|---|");
+        for m in r
+            .methods
+            .iter()
+            .filter(|m| m.heldout_success_rate.is_some())
+        {
+            let _ = writeln!(
+                s,
+                "| {} | {:.0}% | {:.0}% |",
+                m.method,
+                100.0 * m.heldout_success_rate.unwrap_or(f64::NAN),
+                100.0 * m.heldout_collision_rate.unwrap_or(f64::NAN)
+            );
+        }
+    }
+    if a.noise_eval > 0.0 {
+        let _ = writeln!(
+            s,
+            "\nNoisy starts: every final policy also runs {} episodes from the start plus U(±{} rad) per joint (`env.start_noise`).",
+            a.noise_eval_episodes, a.noise_eval
+        );
+    }
+    let d = r
+        .methods
+        .iter()
+        .find(|m| m.method == "dsac")
+        .unwrap_or(&r.methods[1]);
+    let p = r
+        .methods
+        .iter()
+        .find(|m| m.method == "psac")
+        .unwrap_or(&r.methods[2]);
+    if let (Some(dn), Some(pn)) = (d.steps_to_90pct_success, p.steps_to_90pct_success) {
+        let _ = writeln!(
+            s,
+            "\nSteps to 90% training success: P-SAC {:.0} vs D-SAC {:.0} (ratio {:.2}).",
+            pn,
+            dn,
+            pn / dn
+        );
+    } else if let (None, Some(pn)) = (d.steps_to_90pct_success, p.steps_to_90pct_success) {
+        let _ = writeln!(
+            s,
+            "\nSteps to 90% training success: P-SAC {:.0}{} ({}/{} seeds); D-SAC never within the budget of {} ({:.2} of the budget for P-SAC).",
+            pn,
+            p.steps_to_90pct_ci95
+                .map_or(String::new(), |c| format!(" ± {c:.0}")),
+            p.seeds_at_90pct,
+            r.seeds,
+            r.env_steps,
+            pn / r.env_steps as f64
+        );
+    }
+    let higher = p.final_avg_ep_ret - p.ci95 > d.final_avg_ep_ret + d.ci95;
+    let overlap = !higher && d.final_avg_ep_ret - d.ci95 <= p.final_avg_ep_ret + p.ci95;
+    let earlier = match (p.steps_to_first_success, d.steps_to_first_success) {
+        (Some(a), Some(b)) => a < b,
+        (Some(_), None) => true,
+        _ => false,
+    };
+    let _ = writeln!(s, "\n## Verdict\n");
+    let _ = writeln!(
+        s,
+        "- Higher: {}",
+        if higher {
+            format!(
+                "yes: P-SAC's final AverageEpRet {:.1} ± {:.1} lies above D-SAC's {:.1} ± {:.1} (the intervals do not overlap).",
+                p.final_avg_ep_ret, p.ci95, d.final_avg_ep_ret, d.ci95
+            )
+        } else if overlap {
+            format!(
+                "not shown: the 95% intervals overlap (P-SAC {:.1} ± {:.1}, D-SAC {:.1} ± {:.1}).",
+                p.final_avg_ep_ret, p.ci95, d.final_avg_ep_ret, d.ci95
+            )
+        } else {
+            format!(
+                "no: D-SAC ends higher ({:.1} ± {:.1} vs P-SAC {:.1} ± {:.1}).",
+                d.final_avg_ep_ret, d.ci95, p.final_avg_ep_ret, p.ci95
+            )
+        }
+    );
+    let _ = writeln!(
+        s,
+        "- Earlier: {} (first success: P-SAC {}, D-SAC {}).",
+        if earlier { "yes" } else { "no" },
+        fmt_opt(p.steps_to_first_success, p.seeds_with_success, r.seeds),
+        fmt_opt(d.steps_to_first_success, d.seeds_with_success, r.seeds)
+    );
+    let _ = writeln!(
+        s,
+        "\nP-SAC's buffer starts with D1 and psac.random_transitions = {} random transitions and it takes \
+         psac.pretrain_steps = {} gradient steps before its first env step; those are not counted in the \
+         env-step budget. D-SAC spends train.learning_starts = {} of its budget on random actions.\n",
+        a.config.psac.random_transitions, a.config.psac.pretrain_steps, a.config.train.learning_starts
+    );
+    let _ = writeln!(s, "Figures: `learning_curves.png` (mean ± 95% CI over seeds, the paper's Fig. 7), `joints.png` (Fig. 9), and per run `*/seed-*/motion.png` (Fig. 8).\n");
+    let _ = writeln!(s, "## Config\n\n```toml\n{}```", a.config.to_toml());
+    s
+}

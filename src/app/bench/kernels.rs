@@ -1,0 +1,182 @@
+//! `psac bench kernels`: the fk, clearance and sextic_fitness kernels, end to end and alone,
+//! beside the rayon float32 CPU path at each batch size.
+
+use super::{time_it, uniform};
+use crate::config::Config;
+use crate::cpu;
+use crate::gpu::{AdapterSummary, GpuContext};
+use crate::kernels::sextic_fitness::ScenarioSet;
+use crate::kernels::{ClearanceKernel, FkKernel, GpuWire, SexticFitnessKernel};
+use crate::model::DIMS;
+use crate::model::{Wire, JOINTS, V3};
+use serde::Serialize;
+use std::f64::consts::TAU;
+
+/// One measurement row.
+#[derive(Debug, Clone, Serialize)]
+pub struct KernelRow {
+    /// Kernel name.
+    pub kernel: &'static str,
+    /// Items in the batch (configurations or particles).
+    pub n: usize,
+    /// What `*_per_s` counts.
+    pub unit: &'static str,
+    /// Units of work in one batch.
+    pub work: f64,
+    /// GPU, upload + dispatch + read-back (units/s).
+    pub gpu_end_to_end_per_s: f64,
+    /// GPU, dispatch + poll on resident data (units/s).
+    pub gpu_kernel_only_per_s: f64,
+    /// rayon float32 CPU path (units/s).
+    pub cpu_f32_per_s: f64,
+    /// gpu_end_to_end_per_s / cpu_f32_per_s.
+    pub gpu_over_cpu: f64,
+}
+
+/// The whole report.
+#[derive(Debug, Clone, Serialize)]
+pub struct KernelReport {
+    /// The adapter the GPU figures come from.
+    pub adapter: AdapterSummary,
+    /// rayon threads of the CPU baseline.
+    pub cpu_threads: usize,
+    /// Rows, kernel by kernel and size by size.
+    pub rows: Vec<KernelRow>,
+}
+
+fn row(
+    kernel: &'static str,
+    n: usize,
+    unit: &'static str,
+    work: f64,
+    e2e: f64,
+    kern: f64,
+    cpu: f64,
+) -> KernelRow {
+    KernelRow {
+        kernel,
+        n,
+        unit,
+        work,
+        gpu_end_to_end_per_s: work / e2e,
+        gpu_kernel_only_per_s: work / kern,
+        cpu_f32_per_s: work / cpu,
+        gpu_over_cpu: cpu / e2e,
+    }
+}
+
+/// Runs every kernel at `config_sizes` (fk, clearance) and `particle_sizes` (fitness).
+pub fn bench_kernels(
+    ctx: &GpuContext,
+    config: &Config,
+    config_sizes: &[usize],
+    particle_sizes: &[usize],
+) -> KernelReport {
+    let robot = config.robot_model();
+    let mut seed = config.run.seed;
+    let mut rows = Vec::new();
+    let fk = FkKernel::new(ctx);
+    let clearance = ClearanceKernel::new(ctx);
+    let fitness = SexticFitnessKernel::new(ctx);
+
+    // Four wires: the paper's and three more.
+    let mut wires = config.wires();
+    while wires.len() < 4 {
+        let mut p = || std::array::from_fn(|_| uniform(&mut seed, -80.0, 80.0));
+        wires.push(Wire {
+            from: p(),
+            to: p(),
+            radius: config.scenario.wire_radius,
+        });
+    }
+    let (lr, safety) = (config.robot.link_radius, config.scenario.safety_margin);
+    let gpu_wires: Vec<GpuWire> = wires.iter().map(|w| GpuWire::new(w, lr, safety)).collect();
+
+    for &n in config_sizes {
+        let q: Vec<[f32; JOINTS]> = (0..n)
+            .map(|_| std::array::from_fn(|_| uniform(&mut seed, -TAU, TAU) as f32))
+            .collect();
+        let batch = fk.prepare(ctx, &robot, &q);
+        let e2e = time_it(|| drop(fk.run(ctx, &robot, &q)));
+        let kern = time_it(|| ctx.wait(batch.submit_kernel(ctx, &fk)));
+        let cpu = time_it(|| drop(cpu::fk_batch(&robot, &q)));
+        rows.push(row("fk", n, "configs", n as f64, e2e, kern, cpu));
+
+        let points = fk.run(ctx, &robot, &q);
+        let cpu_points: Vec<[V3<f32>; JOINTS + 1]> = points
+            .iter()
+            .map(|p| p.map(|c| V3::new(c[0], c[1], c[2])))
+            .collect();
+        let pairs = (n * JOINTS * wires.len()) as f64;
+        let batch = clearance.prepare(ctx, &points, &gpu_wires);
+        let e2e = time_it(|| drop(clearance.run(ctx, &points, &gpu_wires)));
+        let kern = time_it(|| ctx.wait(batch.submit_kernel(ctx, &clearance)));
+        let cpu = time_it(|| drop(cpu::clearance_batch(&cpu_points, &wires, lr, safety)));
+        rows.push(row(
+            "clearance",
+            n,
+            "link-wire pairs",
+            pairs,
+            e2e,
+            kern,
+            cpu,
+        ));
+    }
+
+    let params = config.fitness_params();
+    let set = ScenarioSet::new(std::slice::from_ref(&params)).expect("one scenario");
+    let t = &config.trajectory;
+    for &n in particle_sizes {
+        let x: Vec<[f32; DIMS]> = (0..n)
+            .map(|_| {
+                let mut x: [f32; DIMS] =
+                    std::array::from_fn(|_| uniform(&mut seed, t.a6_min, t.a6_max) as f32);
+                x[JOINTS] = uniform(&mut seed, t.duration_min, t.duration_max) as f32;
+                x
+            })
+            .collect();
+        let idx = vec![0u32; n];
+        let batch = fitness.prepare(ctx, &set, &x, &idx);
+        let e2e = time_it(|| drop(fitness.run(ctx, &set, &x, &idx)));
+        let kern = time_it(|| ctx.wait(batch.submit_kernel(ctx, &fitness)));
+        let scenarios = std::slice::from_ref(&params);
+        let cpu = time_it(|| drop(cpu::fitness_batch(scenarios, &x, &idx)));
+        rows.push(row(
+            "sextic_fitness",
+            n,
+            "particle-evaluations",
+            n as f64,
+            e2e,
+            kern,
+            cpu,
+        ));
+    }
+    KernelReport {
+        adapter: ctx.summary.clone(),
+        cpu_threads: rayon::current_num_threads(),
+        rows,
+    }
+}
+
+impl KernelReport {
+    /// The report as an aligned text table.
+    pub fn table(&self) -> String {
+        let mut s = format!(
+            "adapter: {}\nCPU baseline: rayon float32, {} threads\n\n{:<15} {:>9} {:<21} {:>14} {:>14} {:>14} {:>9}\n",
+            self.adapter, self.cpu_threads, "kernel", "n", "unit", "GPU e2e/s", "GPU kernel/s", "CPU f32/s", "GPU/CPU"
+        );
+        for r in &self.rows {
+            s += &format!(
+                "{:<15} {:>9} {:<21} {:>14.4e} {:>14.4e} {:>14.4e} {:>9.2}\n",
+                r.kernel,
+                r.n,
+                r.unit,
+                r.gpu_end_to_end_per_s,
+                r.gpu_kernel_only_per_s,
+                r.cpu_f32_per_s,
+                r.gpu_over_cpu
+            );
+        }
+        s
+    }
+}

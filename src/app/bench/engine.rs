@@ -1,5 +1,6 @@
-//! `psac bench` without a part: every part at smaller sizes, the batched learners per K on the
-//! adapter beside the CPU, and the full training loop ([`bench_loop`]) on both paths.
+//! `psac bench` without a part ([`bench_engine`]): the kernels, the env and the learner at
+//! their own sizes, the batched learners per K on the adapter beside the CPU, and the full
+//! training loop ([`bench_loop`]) on both paths.
 
 use super::{bench_env, bench_kernels, bench_sac, EnvReport, KernelReport, SacBench};
 use crate::config::Config;

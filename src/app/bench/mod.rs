@@ -2,7 +2,7 @@
 //! baseline measured in the same process: the kernels (`psac bench kernels`, `kernels.rs`),
 //! the device swarm (`bench pso`, `pso.rs`), the env (`bench env`, `env.rs`), the learner
 //! (`bench sac`, in [`sac`], with the PyTorch peer under `--peer`) and the full training loop
-//! (`engine.rs`, which runs them all); the command line's side is [`command`].
+//! (`engine.rs`, with what `psac bench` alone measures); the command line's side is [`command`].
 //!
 //! Kernel GPU times are from submit to results available on the host (upload, dispatch, poll
 //! and read-back: `end_to_end`), and for the kernel alone on data already on the device

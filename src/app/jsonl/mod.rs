@@ -1,0 +1,97 @@
+//! `psac model <op>`: a JSON-lines scripting and cross-checking interface to the model.
+//!
+//! One JSON object per input line, one JSON object per output line, in order. A line that does
+//! not parse or fails a check gets `{"error": "..."}` and the rest go on: a line that is not
+//! UTF-8, a value out of range, a result that overflows (a non-finite number anywhere but an
+//! infinite distance with no wires, which is written as `null`). All numbers are plain JSON
+//! floats (shortest round-trip form).
+//!
+//! The parts: the input lines' types and how they resolve against the config (`input.rs`),
+//! the checks on inputs and results (`check.rs`), the float64 model's evaluation
+//! ([`eval_line`], [`run`]) and the kernels' batched one ([`run_gpu`]).
+
+mod check;
+mod cpu;
+mod gpu;
+mod input;
+
+pub use cpu::{eval_line, run};
+pub use gpu::run_gpu;
+pub use input::{
+    line_fitness_params, line_wires, parse_line, FitnessIn, FitnessOut, FkIn, RewardIn, SegdistIn,
+};
+
+use std::io::BufRead;
+
+/// The lines of `input`, one item per line (ended by `\n` or `\r\n`; the last one may be
+/// unterminated), read as bytes: a line that is not UTF-8 is an `Err` with the reason and the
+/// lines after it are read as usual. Only I/O errors end it.
+pub struct Lines<R> {
+    input: R,
+    buf: Vec<u8>,
+}
+
+/// The lines of `input` (see [`Lines`]).
+pub fn lines<R: BufRead>(input: R) -> Lines<R> {
+    Lines {
+        input,
+        buf: Vec::new(),
+    }
+}
+
+impl<R: BufRead> Iterator for Lines<R> {
+    type Item = std::io::Result<Result<String, String>>;
+
+    fn next(&mut self) -> Option<Self::Item> {
+        self.buf.clear();
+        match self.input.read_until(b'\n', &mut self.buf) {
+            Err(e) => Some(Err(e)),
+            Ok(0) => None,
+            Ok(_) => {
+                if self.buf.last() == Some(&b'\n') {
+                    self.buf.pop();
+                    if self.buf.last() == Some(&b'\r') {
+                        self.buf.pop();
+                    }
+                }
+                let bytes = std::mem::take(&mut self.buf);
+                Some(Ok(String::from_utf8(bytes).map_err(|e| {
+                    format!("malformed input: the line is not UTF-8 ({e})")
+                })))
+            }
+        }
+    }
+}
+
+/// The operations `psac model` offers.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum Op {
+    /// `{"q":[6]}` → `{"points":[[x,y,z] ×7]}`.
+    Fk,
+    /// `{"p1","q1","p2","q2"}` → `{"distance":d}`.
+    Segdist,
+    /// Boundary conditions, `a6`, `T`, `t:[...]` → coefficients and θ, θ̇, θ̈ at each t.
+    Sextic,
+    /// `{"x":[7]}` (optional `q_s`, `q_g`, `wires`) → eq. 10 and its parts.
+    Fitness,
+    /// `{"q_l":[6],"q":[6]}` (optional `q_g`, `wires`) → reward, kind, terminated, d.
+    Reward,
+}
+
+impl Op {
+    /// The op's name on the command line.
+    pub fn name(self) -> &'static str {
+        match self {
+            Op::Fk => "fk",
+            Op::Segdist => "segdist",
+            Op::Sextic => "sextic",
+            Op::Fitness => "fitness",
+            Op::Reward => "reward",
+        }
+    }
+
+    /// Whether `--device gpu` evaluates this op with a kernel.
+    pub fn has_kernel(self) -> bool {
+        matches!(self, Op::Fk | Op::Segdist | Op::Fitness | Op::Reward)
+    }
+}

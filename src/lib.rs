@@ -44,6 +44,7 @@ pub mod app;
 pub mod cli;
 pub mod config;
 pub mod cpu;
+pub mod device;
 pub mod env;
 pub mod gpu;
 pub mod kernels;

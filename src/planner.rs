@@ -3,7 +3,7 @@
 //! figures (`joints.png`, `motion.png`) beside the resolved config.
 
 use crate::config::Config;
-use crate::gpu::GpuContext;
+use crate::device::Backend;
 use crate::kernels::pso::GpuSwarms;
 use crate::model::DIMS;
 use crate::model::{evaluate_fitness, FitnessParams, Sextic, JOINTS};
@@ -75,15 +75,6 @@ pub struct PsoReport {
     pub collision_free: usize,
     /// One record per scenario.
     pub plans: Vec<PlanRecord>,
-}
-
-/// Where the swarms run.
-#[allow(clippy::large_enum_variant)] // one per process; moved, never copied in bulk
-pub enum Backend {
-    /// rayon over the float32 model.
-    Cpu,
-    /// The WGSL kernels on this device.
-    Gpu(GpuContext),
 }
 
 /// Plans every scenario of `problem` with the `[pso]` settings of `config` (seeded by its

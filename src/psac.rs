@@ -18,11 +18,12 @@
 //! plain SAC pre-training) it is the paper's algorithm exactly.
 
 use crate::config::Config;
+use crate::device::Backend;
 use crate::env::drive::{drive, Observed, Transition};
 use crate::env::tensor::{column_tensor, rows_tensor};
 use crate::env::{cpu::CpuEnv, EnvSetup, Outcome, StepBatch};
 use crate::model::{JOINTS, OBS};
-use crate::planner::{self, Backend};
+use crate::planner;
 use crate::problem::Problem;
 use crate::sac::config::BC_CLIP;
 use crate::sac::replay::Replay;
@@ -543,18 +544,17 @@ impl PrefillFn for Prefill {
 }
 
 /// Opens a training run of `config` for `members`: fresh (P-SAC's pre-fill first when it is a
-/// P-SAC run, PSO on `pso`) or resumed from its checkpoint.
+/// P-SAC run, PSO on `backend` too) or resumed from its checkpoint.
 pub fn open_run<'e>(
     config: &Config,
     problem: Problem,
     members: Vec<crate::sac::Member>,
-    train: &crate::train::Backend<'e>,
-    pso: &Backend,
+    backend: &'e Backend,
     resume: bool,
 ) -> Result<crate::train::Trainer<'e>, TrainError> {
     let mut prefill = match (config.train.algo, resume) {
         (crate::config::Algo::Psac, false) => {
-            Some(Prefill::plan(config, &problem, pso).map_err(TrainError::Invalid)?)
+            Some(Prefill::plan(config, &problem, backend).map_err(TrainError::Invalid)?)
         }
         _ => None,
     };
@@ -562,7 +562,7 @@ pub fn open_run<'e>(
         config.clone(),
         problem,
         members,
-        train,
+        backend,
         resume,
         prefill
             .as_mut()

@@ -297,7 +297,7 @@ fn every_corrective_demonstration_replays_with_its_rewards_and_ends_in_success()
     let plan = psac::planner::plan(
         &psac::psac::plan_config(&c, 0),
         &problem,
-        &psac::planner::Backend::Cpu,
+        &psac::device::Backend::Cpu,
         |_| {},
     )
     .unwrap();

@@ -2,8 +2,8 @@
 
 use burn::tensor::Device;
 use psac::config::Config;
+use psac::device::Backend;
 use psac::model::{step_reward, RewardKind, JOINTS};
-use psac::planner::Backend;
 use psac::psac::Prefill;
 use psac::sac::replay::Replay;
 use psac::sac::Sac;

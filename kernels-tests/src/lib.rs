@@ -4,6 +4,7 @@
 //! poisoned with NaN before each launch (see `psac::gpu::GpuContext::poisoned_output`), so an
 //! element a kernel fails to write can never pass. No adapter is a test failure, never a skip.
 
+use psac::device::Backend;
 use psac::gpu::GpuContext;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -15,13 +16,18 @@ pub const SIZES: [usize; 4] = [1, 16, 1000, 100_003];
 
 /// The device of this test binary (`PSAC_ADAPTER` picks it; default: best GPU, else software).
 pub fn ctx() -> &'static GpuContext {
-    static CTX: OnceLock<GpuContext> = OnceLock::new();
-    CTX.get_or_init(|| {
+    backend().context().expect("the GPU path")
+}
+
+/// The same device as the training runs' backend (kernels and burn on one wgpu device).
+pub fn backend() -> &'static Backend {
+    static BACKEND: OnceLock<Backend> = OnceLock::new();
+    BACKEND.get_or_init(|| {
         let c = GpuContext::from_env().unwrap_or_else(|e| {
             panic!("kernel tests need a wgpu adapter and found none usable: {e}")
         });
         eprintln!("adapter: {}", c.summary);
-        c
+        Backend::Gpu(c)
     })
 }
 

@@ -169,12 +169,5 @@ fn open_on_device(
         })
         .collect();
     let problem = psac::problem::Problem::resolve(&config).unwrap();
-    psac::train::Trainer::open_members(
-        config,
-        problem,
-        ms,
-        &psac::train::Backend::Gpu(ctx()),
-        resume,
-        None,
-    )
+    psac::train::Trainer::open_members(config, problem, ms, kernels_tests::backend(), resume, None)
 }

@@ -143,8 +143,7 @@ fn device_env_matches_the_cpu_twin_through_tensors() {
 
 #[test]
 fn the_training_loop_runs_on_the_adapter() {
-    use psac::train::{Backend, Trainer};
-    let c = ctx();
+    use psac::train::Trainer;
     let dir = std::env::temp_dir().join(format!("psac-device-train-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     let set: Vec<String> = [
@@ -163,7 +162,7 @@ fn the_training_loop_runs_on_the_adapter() {
     .collect();
     let config = Config::load(None, &set).unwrap();
     let problem = psac::problem::Problem::resolve(&config).unwrap();
-    let mut t = Trainer::open(config, problem, &Backend::Gpu(c), false, None).unwrap();
+    let mut t = Trainer::open(config, problem, kernels_tests::backend(), false, None).unwrap();
     let mut seen = Vec::new();
     let summary = t.run(|r| seen.push(r.clone())).unwrap();
     assert_eq!(seen.len(), 2);
@@ -301,9 +300,9 @@ fn one_sac_update_on_the_adapter_equals_the_update_on_flex() {
 /// arithmetic, carried through 50 updates; seen: 3e-7); a different seed moves them by far more.
 #[test]
 fn a_short_device_training_loop_gives_the_statistics_of_the_cpu_loop() {
+    use psac::device::Backend;
     use psac::sac::draw;
-    use psac::train::{Backend, Trainer};
-    let c = ctx();
+    use psac::train::Trainer;
     let run = |backend: &Backend, tag: &str, seed: u64| {
         let dir = std::env::temp_dir().join(format!("psac-loop-{tag}-{}", std::process::id()));
         let _ = std::fs::remove_dir_all(&dir);
@@ -335,7 +334,7 @@ fn a_short_device_training_loop_gives_the_statistics_of_the_cpu_loop() {
         rows
     };
     let want = run(&Backend::Cpu, "cpu", 3);
-    let got = run(&Backend::Gpu(c), "gpu", 3);
+    let got = run(kernels_tests::backend(), "gpu", 3);
     let other = run(&Backend::Cpu, "cpu-other", 4);
     assert_eq!((want.len(), got.len()), (2, 2));
     let stats = |r: &psac::train::metrics::EpochRow| {

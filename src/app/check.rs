@@ -3,8 +3,9 @@
 //! model or the kernels).
 
 use super::jsonl;
-use crate::cli::{open_device, CliError, ConfigArgs, Device, DeviceArgs};
+use crate::cli::{open_context, CliError, ConfigArgs, DeviceArgs};
 use crate::config::Config;
+use crate::device::Device;
 use crate::model::{self, JOINTS};
 
 /// `psac check`: prints the resolved config and the clearance of every link at start and goal.
@@ -101,7 +102,7 @@ pub fn model(op: jsonl::Op, device: &DeviceArgs, config: &ConfigArgs) -> Result<
                 op.name()
             )));
         }
-        let ctx = open_device(device.device_or(Device::Cpu), device.adapter())?;
+        let ctx = open_context(device.device_or(Device::Cpu), device.adapter())?;
         jsonl::run_gpu(op, &config, &ctx, stdin, stdout)?;
     }
     Ok(())

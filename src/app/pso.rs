@@ -2,7 +2,8 @@
 //! fixed policy in the vectorised environment).
 
 use super::{emit, progress_bar};
-use crate::cli::{pso_backend, CliError, ConfigArgs, Device};
+use crate::cli::{CliError, ConfigArgs, DeviceArgs};
+use crate::device::{Backend, Device};
 use crate::model::JOINTS;
 use crate::problem::Problem;
 use std::path::PathBuf;
@@ -12,8 +13,7 @@ pub fn pso(
     config: &ConfigArgs,
     scenarios: Option<usize>,
     out: Option<PathBuf>,
-    device: Device,
-    adapter: Option<&str>,
+    device: &DeviceArgs,
 ) -> Result<(), CliError> {
     let mut args = config.clone();
     if let Some(n) = scenarios {
@@ -27,7 +27,7 @@ pub fn pso(
     }
     let config = args.load()?;
     let problem = Problem::resolve(&config).map_err(CliError::Invalid)?;
-    let backend = pso_backend(device, adapter)?;
+    let backend = device.backend(Device::Auto)?;
     let bar = progress_bar(config.pso.iterations as u64, "pso");
     let report = crate::planner::plan(&config, &problem, &backend, |p| {
         bar.set_position(p.iteration as u64);
@@ -74,12 +74,10 @@ pub fn rollout(
     policy: crate::rollout::Policy,
     envs: Option<usize>,
     steps: Option<usize>,
-    device: Device,
-    adapter: Option<&str>,
+    device: &DeviceArgs,
     json: bool,
 ) -> Result<(), CliError> {
     use crate::env::{cpu::CpuEnv, EnvSetup, VecEnv};
-    use crate::planner::Backend;
     if steps == Some(0) {
         return Err(CliError::Invalid(
             "--steps = 0: a rollout needs at least 1 vector step".into(),
@@ -92,7 +90,7 @@ pub fn rollout(
     let config = args.load()?;
     let problem = Problem::resolve(&config).map_err(CliError::Invalid)?;
     let setup = EnvSetup::new(&config, &problem, config.env.num_envs);
-    let backend = pso_backend(device, adapter)?;
+    let backend = device.backend(Device::Auto)?;
     let plans: Vec<Vec<[f64; JOINTS]>> = if policy == crate::rollout::Policy::Pso {
         let report =
             crate::planner::plan(&config, &problem, &backend, |_| {}).map_err(CliError::Invalid)?;

@@ -2,8 +2,9 @@
 //! `psac eval` (a checkpoint or an exported policy), `psac export` and `psac plot`.
 
 use super::{emit, progress_bar};
-use crate::cli::{pso_backend, CliError, ConfigArgs, Device};
+use crate::cli::{CliError, ConfigArgs, DeviceArgs};
 use crate::config::Config;
+use crate::device::Device;
 use crate::env::Outcome;
 use crate::problem::Problem;
 use std::path::{Path, PathBuf};
@@ -53,10 +54,9 @@ pub fn train(
     config: &ConfigArgs,
     out: Option<PathBuf>,
     resume: Option<PathBuf>,
-    device: Device,
-    adapter: Option<&str>,
+    device: &DeviceArgs,
 ) -> Result<(), CliError> {
-    use crate::train::{Backend, Trainer};
+    use crate::train::Trainer;
     let mut args = config.clone();
     if let (None, Some(algo)) = (&resume, algo) {
         args.set.push(format!(
@@ -83,17 +83,13 @@ pub fn train(
         );
     }
     // One device for PSO, the env kernels and burn (or none: the CPU path).
-    let devices = pso_backend(device, adapter)?;
-    let backend = match &devices {
-        crate::planner::Backend::Gpu(c) => Backend::Gpu(c),
-        crate::planner::Backend::Cpu => Backend::Cpu,
-    };
+    let backend = device.backend(Device::Auto)?;
     let problem = Problem::resolve(&config).map_err(CliError::Invalid)?;
     // P-SAC's steps 1–2 (PSO plans → D1 → pre-training) run for a fresh run only.
     let mut prefill = match (algo, &resume) {
         (crate::train::Algo::Psac, None) => {
             eprintln!("P-SAC: planning with PSO ...");
-            let p = crate::psac::Prefill::plan(&config, &problem, &devices)
+            let p = crate::psac::Prefill::plan(&config, &problem, &backend)
                 .map_err(CliError::Invalid)?;
             eprintln!(
                 "P-SAC: D1 has {} transitions from {} plan(s) ({} rejected); {} random transitions; {} pre-training steps",

@@ -1,9 +1,10 @@
 //! The `psac` arguments the commands share or nest: where the config comes from
-//! ([`ConfigArgs`]), where work runs ([`Device`], and [`DeviceArgs`], the one declaration of
+//! ([`ConfigArgs`]), where work runs (`crate::device::Device`, and [`DeviceArgs`], the one declaration of
 //! `--device` / `--adapter`), the `psac sweep` stages ([`SweepAction`]) and the parts of
 //! `psac bench` ([`BenchWhat`]).
 
 use crate::config::{Config, ConfigError};
+use crate::device::Device;
 use clap::{Args, Subcommand};
 use std::path::PathBuf;
 
@@ -79,22 +80,6 @@ pub enum BenchWhat {
     /// SAC updates/s at the config's sizes for K = 1, 8, 32 members, on burn flex and on the
     /// adapter (`--quick`: K = 1, 8 and fewer repetitions).
     Sac,
-}
-
-/// Where work runs.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, clap::ValueEnum)]
-pub enum Device {
-    /// A real GPU when there is one (or the adapter PSAC_ADAPTER / --adapter names), else the
-    /// rayon CPU path.
-    Auto,
-    /// The CPU path (the float64 model for `model`, rayon float32 for `pso`).
-    #[default]
-    Cpu,
-    /// The WGSL kernels on the adapter PSAC_ADAPTER (or --adapter) picks: a real GPU if there
-    /// is one, else the software adapter.
-    Gpu,
-    /// The WGSL kernels on the software adapter (Mesa lavapipe).
-    Software,
 }
 
 /// Where work runs, `--device` and `--adapter`: the one declaration every command flattens.

@@ -1,14 +1,13 @@
 //! The `psac` command line: the commands ([`Command`]), their dispatch to the bodies in
 //! [`crate::app`] ([`run`]) and how a failure maps to an exit code ([`CliError`]). The
 //! arguments the commands share are in `args` ([`ConfigArgs`], [`DeviceArgs`] ...), the device
-//! opening in `device` ([`open_device`], [`auto_device`]).
+//! opening in `device` ([`DeviceArgs::backend`], [`open_context`]).
 
 mod args;
 mod device;
 
-pub use args::{BenchWhat, ConfigArgs, Device, DeviceArgs, SweepAction};
-pub(crate) use device::pso_backend;
-pub use device::{auto_device, open_device};
+pub use args::{BenchWhat, ConfigArgs, DeviceArgs, SweepAction};
+pub use device::open_context;
 
 use crate::app::{self, jsonl};
 use crate::config::ConfigError;
@@ -288,13 +287,7 @@ pub fn run(cli: Cli) -> Result<(), CliError> {
             out,
             device,
             config,
-        } => app::pso::pso(
-            &config,
-            scenarios,
-            out,
-            device.device_or(Device::Auto),
-            device.adapter(),
-        ),
+        } => app::pso::pso(&config, scenarios, out, &device),
         Command::Rollout {
             policy,
             envs,
@@ -302,15 +295,7 @@ pub fn run(cli: Cli) -> Result<(), CliError> {
             device,
             json,
             config,
-        } => app::pso::rollout(
-            &config,
-            policy,
-            envs,
-            steps,
-            device.device_or(Device::Auto),
-            device.adapter(),
-            json,
-        ),
+        } => app::pso::rollout(&config, policy, envs, steps, &device, json),
         Command::Train {
             algo,
             out,
@@ -327,14 +312,7 @@ pub fn run(cli: Cli) -> Result<(), CliError> {
             if let Some(n) = env_steps {
                 config.set.push(format!("run.env_steps={n}"));
             }
-            app::train::train(
-                algo,
-                &config,
-                out,
-                resume,
-                device.device_or(Device::Auto),
-                device.adapter(),
-            )
+            app::train::train(algo, &config, out, resume, &device)
         }
         Command::Eval {
             checkpoint,

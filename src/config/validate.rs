@@ -46,11 +46,10 @@ impl Config {
         v.joint_vec("robot.q_max", &r.q_max);
         if r.q_min.len() == JOINTS && r.q_max.len() == JOINTS {
             for i in 0..JOINTS {
-                if r.q_min[i].is_finite() && r.q_max[i].is_finite() && r.q_min[i] >= r.q_max[i] {
-                    v.fail(
-                        &format!("robot.q_min[{i}]"),
-                        r.q_min[i],
-                        format!("less than robot.q_max[{i}] = {}", r.q_max[i]),
+                if r.q_min[i].is_finite() && r.q_max[i].is_finite() {
+                    v.below(
+                        (&format!("robot.q_min[{i}]"), r.q_min[i]),
+                        (&format!("robot.q_max[{i}]"), r.q_max[i]),
                     );
                 }
             }
@@ -137,24 +136,18 @@ impl Config {
         v.joint_vec("trajectory.start_acceleration", &t.start_acceleration);
         v.joint_vec("trajectory.goal_velocity", &t.goal_velocity);
         v.joint_vec("trajectory.goal_acceleration", &t.goal_acceleration);
-        if v.finite("trajectory.a6_min", t.a6_min)
-            && v.finite("trajectory.a6_max", t.a6_max)
-            && t.a6_min >= t.a6_max
-        {
-            v.fail(
-                "trajectory.a6_min",
-                t.a6_min,
-                format!("less than trajectory.a6_max = {}", t.a6_max),
+        if v.finite("trajectory.a6_min", t.a6_min) && v.finite("trajectory.a6_max", t.a6_max) {
+            v.below(
+                ("trajectory.a6_min", t.a6_min),
+                ("trajectory.a6_max", t.a6_max),
             );
         }
         if v.positive("trajectory.duration_min", t.duration_min)
             && v.positive("trajectory.duration_max", t.duration_max)
-            && t.duration_min >= t.duration_max
         {
-            v.fail(
-                "trajectory.duration_min",
-                t.duration_min,
-                format!("less than trajectory.duration_max = {}", t.duration_max),
+            v.below(
+                ("trajectory.duration_min", t.duration_min),
+                ("trajectory.duration_max", t.duration_max),
             );
         }
 
@@ -357,6 +350,13 @@ impl Validator {
     ) {
         self.errors
             .push(format!("{field} = {value}: must be {allowed}"));
+    }
+
+    /// `lo` (name, value) must be less than `hi`.
+    pub(super) fn below(&mut self, lo: (&str, f64), hi: (&str, f64)) {
+        if lo.1 >= hi.1 {
+            self.fail(lo.0, lo.1, format!("less than {} = {}", hi.0, hi.1));
+        }
     }
 
     pub(super) fn finite(&mut self, field: &str, x: f64) -> bool {

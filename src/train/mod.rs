@@ -15,6 +15,7 @@ pub mod policy;
 pub mod tensorboard;
 
 use crate::config::Config;
+use crate::device::Backend;
 use crate::env::tensor::{HostEnv, TensorEnv};
 use crate::env::{cpu::CpuEnv, EnvSetup};
 use crate::kernels::env::GpuEnv;
@@ -89,24 +90,6 @@ pub fn stop_on_signals() {
             eprintln!("\nstopping after this epoch (a second Ctrl-C stops at once) ...");
         });
     });
-}
-
-/// Where the learner and the environment run.
-pub enum Backend<'a> {
-    /// burn's flex CPU backend with the rayon/float64 CPU env.
-    Cpu,
-    /// burn's wgpu backend on this context's device, with the env kernels on the same device.
-    Gpu(&'a crate::gpu::GpuContext),
-}
-
-impl Backend<'_> {
-    /// The burn device for the learner.
-    pub fn device(&self) -> Result<Device, TrainError> {
-        match self {
-            Backend::Cpu => Ok(Device::flex()),
-            Backend::Gpu(ctx) => ctx.burn_device().map_err(TrainError::Invalid),
-        }
-    }
 }
 
 /// The seed of epoch `epoch`'s random stream.
@@ -200,7 +183,7 @@ fn better(x: (f64, f64), best: Option<(f64, f64)>) -> bool {
 pub fn make_env<'e>(
     config: &Config,
     problem: &Problem,
-    backend: &Backend<'e>,
+    backend: &'e Backend,
     device: &Device,
     members: usize,
 ) -> Result<Box<dyn TensorEnv + 'e>, TrainError> {
@@ -233,7 +216,7 @@ impl<'e> Trainer<'e> {
     pub fn open(
         config: Config,
         problem: Problem,
-        backend: &Backend<'e>,
+        backend: &'e Backend,
         resume: bool,
         prefill: Option<(usize, Prefill<'_>)>,
     ) -> Result<Trainer<'e>, TrainError> {
@@ -249,7 +232,7 @@ impl<'e> Trainer<'e> {
         config: Config,
         problem: Problem,
         members: Vec<Member>,
-        backend: &Backend<'e>,
+        backend: &'e Backend,
         resume: bool,
         prefill: Option<(usize, Prefill<'_>)>,
     ) -> Result<Trainer<'e>, TrainError> {
@@ -261,7 +244,7 @@ impl<'e> Trainer<'e> {
         let dir = config.run.out_dir.clone();
         let run_lock = claim_run_dir(&dir, resume)?;
         let ckpt = dir.join("checkpoint.bin");
-        let device = backend.device()?;
+        let device = backend.burn_device().map_err(TrainError::Invalid)?;
         let k = members.len();
         let prefill_rows = prefill.as_ref().map_or(0, |p| p.0);
         let capacity = replay_capacity(&config, prefill_rows);

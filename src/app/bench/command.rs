@@ -2,7 +2,8 @@
 //! smaller ones), the PyTorch peer under `--peer`, and the report as a table or JSON.
 
 use crate::app::emit;
-use crate::cli::{open_device, BenchWhat, CliError, ConfigArgs, Device};
+use crate::cli::{open_context, BenchWhat, CliError, ConfigArgs};
+use crate::device::{Backend, Device};
 
 /// `psac bench [PART]`: loads the config, opens the adapter, measures and prints.
 pub fn run(
@@ -30,7 +31,8 @@ pub fn run(
             "--peer compares the learner: use it with `psac bench` or `psac bench sac`".into(),
         ));
     }
-    let ctx = open_device(Device::Gpu, adapter)?;
+    let gpu = Backend::Gpu(open_context(Device::Gpu, adapter)?);
+    let ctx = gpu.context().expect("the GPU path");
     // The CPU learner beside the PyTorch peer, at the config's batch and at 256.
     let run_peer = || {
         let mut batches = vec![config.sac.batch_size];
@@ -48,7 +50,7 @@ pub fn run(
         None => {
             eprintln!("measuring kernels, env, batched learners and the training loop ...");
             let mut report =
-                super::bench_engine(&ctx, &config, quick).map_err(CliError::Invalid)?;
+                super::bench_engine(&gpu, &config, quick).map_err(CliError::Invalid)?;
             report.sac.peer = peer_report;
             emit(json, &report, report.table());
         }
@@ -59,7 +61,7 @@ pub fn run(
                 (&[1, 8, 32], 7)
             };
             let mut report =
-                super::bench_sac(&config, ks, Some(&ctx), reps).map_err(CliError::Invalid)?;
+                super::bench_sac(&config, ks, Some(ctx), reps).map_err(CliError::Invalid)?;
             report.peer = peer_report;
             emit(json, &report, report.table());
         }
@@ -69,11 +71,11 @@ pub fn run(
             } else {
                 &[1, 64, 1024, 16_384, 65_536]
             };
-            let report = super::bench_env(&ctx, &config, sizes).map_err(CliError::Invalid)?;
+            let report = super::bench_env(ctx, &config, sizes).map_err(CliError::Invalid)?;
             emit(json, &report, report.table());
         }
         Some(BenchWhat::Pso) => {
-            let report = super::bench_pso(&ctx, &config).map_err(CliError::Invalid)?;
+            let report = super::bench_pso(ctx, &config).map_err(CliError::Invalid)?;
             emit(json, &report, report.table());
         }
         Some(BenchWhat::Kernels) => {
@@ -85,7 +87,7 @@ pub fn run(
                     &[200, 2_000, 20_000, 200_000],
                 )
             };
-            let report = super::bench_kernels(&ctx, &config, configs, particles);
+            let report = super::bench_kernels(ctx, &config, configs, particles);
             emit(json, &report, report.table());
         }
     }

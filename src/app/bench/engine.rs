@@ -4,7 +4,7 @@
 
 use super::{bench_env, bench_kernels, bench_sac, EnvReport, KernelReport, SacBench};
 use crate::config::Config;
-use crate::gpu::GpuContext;
+use crate::device::Backend;
 use serde::Serialize;
 use std::time::Instant;
 
@@ -71,7 +71,7 @@ pub struct EngineBench {
 /// timed epoch of `vector_steps` vector steps (in a scratch directory, removed afterwards).
 pub fn bench_loop(
     config: &Config,
-    backend: &crate::train::Backend,
+    backend: &Backend,
     k: usize,
     num_envs: usize,
     updates_per_step: usize,
@@ -89,8 +89,8 @@ pub fn bench_loop(
     c.train.checkpoint_every = 1_000_000;
     c.train.algo = crate::config::Algo::Dsac;
     let name = match backend {
-        crate::train::Backend::Cpu => "cpu".to_string(),
-        crate::train::Backend::Gpu(_) => "gpu".to_string(),
+        Backend::Cpu => "cpu".to_string(),
+        Backend::Gpu(_) => "gpu".to_string(),
     };
     let dir = std::env::temp_dir().join(format!(
         "psac-bench-loop-{}-{name}-{k}-{n}-{updates_per_step}",
@@ -127,7 +127,10 @@ pub fn bench_loop(
 }
 
 /// Everything `psac bench` measures; `quick` for a smoke run (smaller batches, K up to 32).
-pub fn bench_engine(ctx: &GpuContext, config: &Config, quick: bool) -> Result<EngineBench, String> {
+pub fn bench_engine(gpu: &Backend, config: &Config, quick: bool) -> Result<EngineBench, String> {
+    let ctx = gpu
+        .context()
+        .ok_or("the engine bench needs an adapter (the GPU path)")?;
     let start = Instant::now();
     // Sizes: kernel batches, env instances, learner K, training-loop K, repetitions.
     let (configs, particles, env_sizes): (&[usize], &[usize], &[usize]) = if quick {
@@ -150,7 +153,7 @@ pub fn bench_engine(ctx: &GpuContext, config: &Config, quick: bool) -> Result<En
     let n = config.env.num_envs;
     // The CPU loops before burn's wgpu device is opened (by the adapter's learner rows):
     // from then on cubecl's device-server threads wake every 150 µs, a tax on CPU figures.
-    let cpu = crate::train::Backend::Cpu;
+    let cpu = Backend::Cpu;
     let mut cpu_loops = Vec::new();
     for &k in loop_ks {
         cpu_loops.push(bench_loop(config, &cpu, k, n, 1, steps_for(n))?);
@@ -181,8 +184,7 @@ pub fn bench_engine(ctx: &GpuContext, config: &Config, quick: bool) -> Result<En
     let mut training = Vec::new();
     for (&k, cpu_row) in loop_ks.iter().zip(cpu_loops) {
         training.push(cpu_row);
-        let gpu = crate::train::Backend::Gpu(ctx);
-        training.push(bench_loop(config, &gpu, k, n, 1, steps_for(n))?);
+        training.push(bench_loop(config, gpu, k, n, 1, steps_for(n))?);
     }
     training.extend(study_loops);
     Ok(EngineBench {

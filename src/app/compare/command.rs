@@ -1,8 +1,9 @@
 //! `psac compare` on the command line: checks the flags, builds the methods (D-SAC, P-SAC and
 //! every `--method NAME=FILE`), runs the comparison and prints the report's summary.
 
-use crate::cli::{pso_backend, CliError, ConfigArgs, Device, DeviceArgs};
+use crate::cli::{CliError, ConfigArgs, DeviceArgs};
 use crate::config::Config;
+use crate::device::Device;
 use std::path::PathBuf;
 
 /// The flags of `psac compare` (see [`crate::cli::Command::Compare`]).
@@ -101,14 +102,14 @@ pub fn run(flags: CompareFlags, device: &DeviceArgs, config: &ConfigArgs) -> Res
             "--heldout-seed needs scenario.distribution = \"random\" (a fixed scenario has no held-out set)".into(),
         ));
     }
-    let devices = pso_backend(device.device_or(Device::Auto), device.adapter())?;
+    let backend = device.backend(Device::Auto)?;
     crate::train::stop_on_signals();
     // The command as a user types it (psac, not the binary's path).
     let command = std::iter::once("psac".to_string())
         .chain(std::env::args().skip(1))
         .collect::<Vec<_>>()
         .join(" ");
-    let report = super::compare(&super::CompareArgs {
+    super::compare(&super::CompareArgs {
         config: cfg,
         seeds,
         out: out.clone(),
@@ -116,7 +117,7 @@ pub fn run(flags: CompareFlags, device: &DeviceArgs, config: &ConfigArgs) -> Res
         methods: list,
         noise_eval,
         noise_eval_episodes,
-        pso_backend: &devices,
+        backend: &backend,
         command,
         log: &|m| eprintln!("{m}"),
     })
@@ -128,6 +129,5 @@ pub fn run(flags: CompareFlags, device: &DeviceArgs, config: &ConfigArgs) -> Res
             .next()
             .unwrap_or("")
     );
-    let _ = report;
     Ok(())
 }

@@ -13,11 +13,10 @@ pub mod command;
 mod report;
 
 use crate::config::{Algo, Config};
-use crate::planner::Backend as PsoBackend;
+use crate::device::Backend;
 use crate::problem::Problem;
 use crate::train::eval::{evaluate, path_metrics, write_eval, EvalReport};
 use crate::train::metrics::{final_avg_ep_ret, read_rows, steps_to, EpochRow};
-use crate::train::Backend;
 use report::{figures, markdown};
 use serde::Serialize;
 use std::path::{Path, PathBuf};
@@ -214,8 +213,8 @@ pub struct CompareArgs<'a> {
     pub noise_eval: f64,
     /// Its episodes per seed.
     pub noise_eval_episodes: usize,
-    /// Where PSO runs (and its device, shared with training).
-    pub pso_backend: &'a PsoBackend,
+    /// Where PSO and training run (one device for both).
+    pub backend: &'a Backend,
     /// The command line, for the report.
     pub command: String,
     /// Progress messages.
@@ -246,10 +245,6 @@ pub fn compare(a: &CompareArgs) -> Result<CompareReport, String> {
     let budget = a.config.run.env_steps;
     std::fs::create_dir_all(&a.out).map_err(|e| format!("{}: {e}", a.out.display()))?;
     std::fs::write(a.out.join("config.toml"), a.config.to_toml()).map_err(|e| e.to_string())?;
-    let backend = match a.pso_backend {
-        PsoBackend::Gpu(c) => Backend::Gpu(c),
-        PsoBackend::Cpu => Backend::Cpu,
-    };
     let base_seed = a.config.run.seed;
     let mut pso_results = Vec::new();
     let mut results: Vec<(Method, Vec<SeedResult>)> =
@@ -272,15 +267,9 @@ pub fn compare(a: &CompareArgs) -> Result<CompareReport, String> {
                     let _ = std::fs::remove_dir_all(&dir);
                 }
                 let members = vec![crate::sac::config::member(&config)];
-                let mut t = crate::psac::open_run(
-                    &config,
-                    problem.clone(),
-                    members,
-                    &backend,
-                    a.pso_backend,
-                    resume,
-                )
-                .map_err(|e| e.to_string())?;
+                let mut t =
+                    crate::psac::open_run(&config, problem.clone(), members, a.backend, resume)
+                        .map_err(|e| e.to_string())?;
                 t.run(|_| {}).map_err(|e| e.to_string())?;
             }
             let rows = read_rows(&dir)?;
@@ -330,7 +319,7 @@ pub fn compare(a: &CompareArgs) -> Result<CompareReport, String> {
         config.run.seed = seed;
         let t0 = std::time::Instant::now();
         let problem = Problem::resolve(&config)?;
-        let report = crate::planner::plan(&config, &problem, a.pso_backend, |_| {})?;
+        let report = crate::planner::plan(&config, &problem, a.backend, |_| {})?;
         let mut per = Vec::new();
         let mut paths = Vec::new();
         for (p, sc) in report

@@ -2,7 +2,8 @@
 //! (`plan`, `run --trial I`, `collect`, `score`), with the results table and how to continue
 //! an interrupted stage.
 
-use crate::cli::{pso_backend, CliError, Device, DeviceArgs, SweepAction};
+use crate::cli::{CliError, DeviceArgs, SweepAction};
+use crate::device::Device;
 use std::path::PathBuf;
 
 /// An interrupted sweep stage says how to continue it (finished trials are kept, the run in
@@ -26,13 +27,6 @@ pub fn run(
 ) -> Result<(), CliError> {
     use crate::app::sweep;
     let log = |m: &str| eprintln!("{m}");
-    let devices = |d: &DeviceArgs| pso_backend(d.device_or(Device::Auto), d.adapter());
-    fn train_backend(p: &crate::planner::Backend) -> crate::train::Backend<'_> {
-        match p {
-            crate::planner::Backend::Gpu(c) => crate::train::Backend::Gpu(c),
-            crate::planner::Backend::Cpu => crate::train::Backend::Cpu,
-        }
-    }
     let table = |out: &std::path::Path, results: &[sweep::TrialResult]| {
         let done = results
             .iter()
@@ -85,13 +79,9 @@ pub fn run(
                         .map_or("sweep".into(), |s| s.to_string_lossy())
                 ))
             });
-            let pso = devices(&device)?;
+            let backend = device.backend(Device::Auto)?;
             crate::train::stop_on_signals();
-            let d = sweep::Devices {
-                train: train_backend(&pso),
-                pso: &pso,
-            };
-            let results = sweep::sweep(&file, &out, &d, &log).map_err(|e| {
+            let results = sweep::sweep(&file, &out, &backend, &log).map_err(|e| {
                 resumable(
                     e,
                     &format!(
@@ -117,13 +107,9 @@ pub fn run(
             Ok(())
         }
         Some(SweepAction::Run { out, trial, device }) => {
-            let pso = devices(&device)?;
+            let backend = device.backend(Device::Auto)?;
             crate::train::stop_on_signals();
-            let d = sweep::Devices {
-                train: train_backend(&pso),
-                pso: &pso,
-            };
-            let r = sweep::run_trial(&out, trial, &d, &log).map_err(|e| {
+            let r = sweep::run_trial(&out, trial, &backend, &log).map_err(|e| {
                 resumable(
                     e,
                     &format!("psac sweep run --out {} --trial {trial}", out.display()),

@@ -33,7 +33,7 @@ mod run;
 pub use file::{Draw, SweepFile};
 pub use plan::{load_manifest, plan, Manifest, Trial, MEMBER_KEYS};
 pub use results::{collect, csv_header, csv_row, result_of, score, sweep_csv, Status, TrialResult};
-pub use run::{run_trial, sweep, Devices, Log};
+pub use run::{run_trial, sweep, Log};
 
 use crate::train::TrainError;
 use std::path::Path;

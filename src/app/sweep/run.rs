@@ -8,22 +8,14 @@ use super::plan::{batch_dir, load_manifest, plan, planned_config, Manifest, Tria
 use super::results::{collect, read_result, result_of, write_result, Status, TrialResult};
 use super::{invalid, io};
 use crate::config::Config;
-use crate::planner;
+use crate::device::Backend;
 use crate::problem::Problem;
 use crate::psac::open_run;
 use crate::sac::config::member;
 use crate::train::metrics::{read_rows, write_atomic, EpochRow, MetricsLog};
-use crate::train::{Backend, TrainError, STOP};
+use crate::train::{TrainError, STOP};
 use std::path::Path;
 use std::sync::atomic::Ordering;
-
-/// Where runs execute: the learner's backend and the swarm's (P-SAC's plans).
-pub struct Devices<'a> {
-    /// The learner and env.
-    pub train: Backend<'a>,
-    /// PSO for P-SAC's pre-fill.
-    pub pso: &'a planner::Backend,
-}
 
 /// Progress lines.
 pub type Log<'a> = &'a dyn Fn(&str);
@@ -33,7 +25,7 @@ pub type Log<'a> = &'a dyn Fn(&str);
 pub fn run_trial(
     out: &Path,
     index: usize,
-    devices: &Devices,
+    backend: &Backend,
     log: Log,
 ) -> Result<TrialResult, TrainError> {
     let manifest = load_manifest(out)?;
@@ -55,14 +47,7 @@ pub fn run_trial(
     let dir = config.run.out_dir.clone();
     let resume = dir.join("checkpoint.bin").is_file();
     let problem = Problem::resolve(&config).map_err(TrainError::Invalid)?;
-    let mut trainer = open_run(
-        &config,
-        problem,
-        vec![member(&config)],
-        &devices.train,
-        devices.pso,
-        resume,
-    )?;
+    let mut trainer = open_run(&config, problem, vec![member(&config)], backend, resume)?;
     log(&format!(
         "trial {index}: {} on {}{}",
         dir.display(),
@@ -95,7 +80,7 @@ fn run_batch(
     out: &Path,
     manifest: &Manifest,
     b: usize,
-    devices: &Devices,
+    backend: &Backend,
     log: Log,
 ) -> Result<(), TrainError> {
     let all: Vec<&Trial> = manifest.batches[b]
@@ -153,14 +138,7 @@ fn run_batch(
         std::fs::remove_dir_all(&dir).map_err(io(&dir))?;
     }
     let problem = Problem::resolve(&config).map_err(TrainError::Invalid)?;
-    let mut trainer = open_run(
-        &config,
-        problem,
-        members,
-        &devices.train,
-        devices.pso,
-        resume,
-    )?;
+    let mut trainer = open_run(&config, problem, members, backend, resume)?;
     let ids: Vec<usize> = trials.iter().map(|t| t.index).collect();
     write_atomic(&members_file, &serde_json::to_vec(&ids).expect("numbers"))
         .map_err(io(&members_file))?;
@@ -269,7 +247,7 @@ fn run_batch(
 pub fn sweep(
     file_path: &Path,
     out: &Path,
-    devices: &Devices,
+    backend: &Backend,
     log: Log,
 ) -> Result<Vec<TrialResult>, TrainError> {
     let _lock = crate::train::lock::acquire(out)?;
@@ -289,7 +267,7 @@ pub fn sweep(
             log(&format!("batch {}: already finished", b + 1));
             continue;
         }
-        run_batch(out, &manifest, b, devices, log)?;
+        run_batch(out, &manifest, b, backend, log)?;
         if STOP.load(Ordering::SeqCst) && b + 1 < manifest.batches.len() {
             return Err(TrainError::Interrupted {
                 epoch: 0,

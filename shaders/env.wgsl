@@ -5,7 +5,9 @@
 //   reward and kind per SPEC §5 (success, out of range, collision, progress);
 //   next_obs = [q, q_l, q_g, d, d_l] is the true next observation (for the replay buffer);
 //   terminated = kind ≠ none; truncated = the time limit without termination;
-//   a finished instance resets: obs = [q_s, q_s, q_g, d_s, d_s], its episode counters zeroed.
+//   a finished instance moves on to its next scenario (scenario_of[i] + scenario_stride, mod
+//   scenario_count; a stride of 0 keeps it) and resets there: obs = [q_s, q_s, q_g, d_s, d_s],
+//   its episode counters zeroed.
 // Observation layout: OBS = 30 floats per instance, row-major [N, 30].
 
 struct EnvParams {
@@ -14,8 +16,8 @@ struct EnvParams {
     q_max: array<vec4<f32>, 2>,
     n: u32,
     max_steps: u32,
-    _pad0: u32,
-    _pad1: u32,
+    scenario_count: u32,
+    scenario_stride: u32,
     step_size: f32,
     action_limit: f32,
     success_tolerance: f32,
@@ -60,7 +62,7 @@ struct StepOut {
 @group(0) @binding(0) var<uniform> params: EnvParams;
 @group(0) @binding(1) var<storage, read> scenarios: array<EnvScenario>;
 @group(0) @binding(2) var<storage, read> wires: array<Wire>;
-@group(0) @binding(3) var<storage, read> scenario_of: array<u32>;
+@group(0) @binding(3) var<storage, read_write> scenario_of: array<u32>;
 @group(0) @binding(4) var<storage, read> actions: array<f32>;
 @group(0) @binding(5) var<storage, read_write> obs: array<f32>;
 @group(0) @binding(6) var<storage, read_write> episodes: array<EpisodeState>;
@@ -160,13 +162,20 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
     result.outcome = outcome;
     step_out[i] = result;
     if (terminated || truncated) {
-        // Masked auto-reset: the next observation the agent sees is the new episode's first.
+        // Masked auto-reset: the next observation the agent sees is the new episode's first,
+        // on the next scenario in turn.
+        var k = scenario_of[i];
+        if (params.scenario_stride > 0u) {
+            k = (k + params.scenario_stride) % params.scenario_count;
+            scenario_of[i] = k;
+        }
+        let nsc = scenarios[k];
         for (var j = 0u; j < JOINTS; j = j + 1u) {
-            obs[o + j] = sc.start[j];
-            obs[o + JOINTS + j] = sc.start[j];
-            obs[o + 2u * JOINTS + j] = sc.goal[j];
-            obs[o + 3u * JOINTS + j] = sc.start_distance[j];
-            obs[o + 4u * JOINTS + j] = sc.start_distance[j];
+            obs[o + j] = nsc.start[j];
+            obs[o + JOINTS + j] = nsc.start[j];
+            obs[o + 2u * JOINTS + j] = nsc.goal[j];
+            obs[o + 3u * JOINTS + j] = nsc.start_distance[j];
+            obs[o + 4u * JOINTS + j] = nsc.start_distance[j];
         }
         ep.steps = 0u;
         ep.ret = 0.0;

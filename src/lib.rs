@@ -1,26 +1,31 @@
 //! psac: P-SAC manipulator motion planning (PSO-planned sextic trajectories + soft actor-critic),
 //! batched in WGSL compute shaders.
 //!
-//! The engine's core, at the top level:
+//! The engine's core, at the top level, each module above the ones it builds on:
 //! - [`model`]: the float64 CPU reference of SPEC.md (kinematics, clearance, trajectory,
 //!   fitness, reward). Every kernel is tested against it.
-//! - [`config`]: typed TOML configuration with validation and `--set` overrides.
-//! - [`gpu`]: the device context (adapter choice, read-back, launch planning).
+//! - [`config`]: typed TOML configuration with validation, `--set` overrides and derived
+//!   sizes; [`error`]: bad input as one type (field, value, rule) and the one exit-code mapping.
+//! - [`scenario`], [`problem`]: the scenarios, and the resolved problem (robot, scenarios drawn
+//!   once, reward and fitness parameters) that every consumer takes.
+//! - [`gpu`]: the wgpu context (adapter choice, read-back, launch planning, the burn ↔ wgpu
+//!   buffer bridge), free of domain code; [`device`]: where work runs (`Device`, `Backend`).
 //! - [`kernels`]: host side of the WGSL kernels in `shaders/`, and their assembly with the
 //!   constants injected from Rust (`kernels::shader`).
 //! - [`cpu`], [`rng`]: the rayon CPU twins of the kernels; the counter-based random numbers
 //!   shared with WGSL.
-//! - [`scenario`], [`env`], [`pso`]: the scenarios, the vectorised environment, the swarm.
-//! - [`planner`], [`rollout`], [`plot`]: PSO plans and their waypoints, fixed-policy
-//!   rollouts, figures.
+//! - [`env`], [`pso`]: the vectorised environment (its CPU twin, the device env, the tensor
+//!   view the learner reads, one driving loop) and the swarm.
+//! - [`planner`], [`plot`]: PSO plans and their waypoints; figures.
 //! - [`sac`]: soft actor-critic for K members at once, on burn (no wgpu types).
 //! - [`train`]: the training loop, checkpoints, metrics and evaluation.
 //! - [`psac`]: P-SAC's pre-fill (PSO plans into the buffer, then pre-training).
 //!
 //! The application above it:
-//! - [`app`]: the commands' bodies and what only they use: the `psac model` JSON-lines
-//!   interface (`app::jsonl`), `psac compare`, `psac sweep` and `psac bench`.
-//! - [`cli`]: the command-line front end (the arguments, the dispatch to [`app`], exit codes).
+//! - [`app`]: the commands' bodies, the arguments they take (`app::args`) and what only they
+//!   use: fixed-policy rollouts, the `psac model` JSON-lines interface, `psac compare`,
+//!   `psac sweep` and `psac bench`.
+//! - [`cli`]: the command line (the commands and their flags, the dispatch to [`app`]).
 
 /// mimalloc for every binary that links psac (the CLI, the tests, the benches): the CPU
 /// learner allocates and frees hundreds of tensors per update, and glibc's malloc hands the
@@ -46,6 +51,7 @@ pub mod config;
 pub mod cpu;
 pub mod device;
 pub mod env;
+pub mod error;
 pub mod gpu;
 pub mod kernels;
 pub mod model;
@@ -55,7 +61,6 @@ pub mod problem;
 pub mod psac;
 pub mod pso;
 pub mod rng;
-pub mod rollout;
 pub mod sac;
 pub mod scenario;
 pub mod train;

@@ -4,6 +4,7 @@
 
 use crate::config::Config;
 use crate::device::Backend;
+use crate::error::InputError;
 use crate::kernels::pso::GpuSwarms;
 use crate::model::DIMS;
 use crate::model::{evaluate_fitness, FitnessParams, Sextic, JOINTS};
@@ -84,7 +85,7 @@ pub fn plan(
     problem: &Problem,
     backend: &Backend,
     on_progress: impl FnMut(&Progress),
-) -> Result<PsoReport, String> {
+) -> Result<PsoReport, InputError> {
     let SwarmProblem {
         params,
         swarm_params,

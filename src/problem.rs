@@ -4,6 +4,7 @@
 //! instead of re-deriving scenarios from the config, so planning N scenarios costs O(N).
 
 use crate::config::Config;
+use crate::error::InputError;
 use crate::model::{FitnessParams, RewardParams, Robot};
 use crate::scenario::{scenarios, Scenario};
 
@@ -25,7 +26,7 @@ pub struct Problem {
 
 impl Problem {
     /// Resolves a validated `config`: draws (or repeats) its scenarios once.
-    pub fn resolve(config: &Config) -> Result<Problem, String> {
+    pub fn resolve(config: &Config) -> Result<Problem, InputError> {
         let batch = scenarios(config)?;
         Ok(Problem {
             robot: config.robot_model(),

@@ -22,6 +22,7 @@ use crate::device::Backend;
 use crate::env::drive::{drive, Observed, Transition};
 use crate::env::tensor::{column_tensor, rows_tensor};
 use crate::env::{cpu::CpuEnv, EnvSetup, Outcome, StepBatch};
+use crate::error::InputError;
 use crate::model::{JOINTS, OBS};
 use crate::planner;
 use crate::problem::Problem;
@@ -364,7 +365,11 @@ impl Prefill {
     /// Steps 1–2 up to D1: plans every scenario with PSO on `backend` (`psac.plans` swarms
     /// each), replays the plans, and adds the corrective demonstrations around each plan that
     /// reached the goal.
-    pub fn plan(config: &Config, problem: &Problem, backend: &Backend) -> Result<Prefill, String> {
+    pub fn plan(
+        config: &Config,
+        problem: &Problem,
+        backend: &Backend,
+    ) -> Result<Prefill, InputError> {
         let p = &config.psac;
         let gamma = config.sac.gamma;
         let mut d1 = HostTransitions::default();
@@ -400,10 +405,13 @@ impl Prefill {
             }
         }
         if d1.is_empty() {
-            return Err(format!(
-                "P-SAC: no PSO plan reaches the goal collision-free when replayed in the environment \
-                 ({} plan(s)); see pso.* and psac.plan_margin",
-                plans.len()
+            return Err(InputError::about(
+                "P-SAC",
+                format!(
+                    "no PSO plan reaches the goal collision-free when replayed in the environment \
+                     ({} plan(s)); see pso.* and psac.plan_margin",
+                    plans.len()
+                ),
             ));
         }
         let plan_rows = d1.len();
@@ -553,9 +561,7 @@ pub fn open_run<'e>(
     resume: bool,
 ) -> Result<crate::train::Trainer<'e>, TrainError> {
     let mut prefill = match (config.train.algo, resume) {
-        (crate::config::Algo::Psac, false) => {
-            Some(Prefill::plan(config, &problem, backend).map_err(TrainError::Invalid)?)
-        }
+        (crate::config::Algo::Psac, false) => Some(Prefill::plan(config, &problem, backend)?),
         _ => None,
     };
     crate::train::Trainer::open_members(

@@ -3,6 +3,7 @@
 //! once, by `crate::problem::Problem::resolve`.
 
 use crate::config::{Config, Distribution, StartGoal};
+use crate::error::InputError;
 use crate::model::{self, Wire, JOINTS};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -47,7 +48,7 @@ fn infeasible(config: &Config, s: &Scenario, margin: f64) -> bool {
 }
 
 /// Draws (or repeats) the configured scenarios.
-pub fn scenarios(config: &Config) -> Result<ScenarioBatch, String> {
+pub fn scenarios(config: &Config) -> Result<ScenarioBatch, InputError> {
     let fixed = Scenario {
         start: config.start(),
         goal: config.goal(),
@@ -92,11 +93,14 @@ pub fn scenarios(config: &Config) -> Result<ScenarioBatch, String> {
         if infeasible(config, &s, config.pso.clearance_guard) {
             rejections += 1;
             if rejections >= r.max_rejections {
-                return Err(format!(
-                    "scenario.random: {rejections} draws rejected (start or goal touching a wire, or \
-                     outside the limits) after {} accepted; widen the distribution or raise \
-                     scenario.random.max_rejections",
-                    list.len()
+                return Err(InputError::about(
+                    "scenario.random",
+                    format!(
+                        "{rejections} draws rejected (start or goal touching a wire, or outside \
+                         the limits) after {} accepted; widen the distribution or raise \
+                         scenario.random.max_rejections",
+                        list.len()
+                    ),
                 ));
             }
             continue;
@@ -163,6 +167,6 @@ mod tests {
         ]
         .map(String::from);
         let e = scenarios(&Config::load(None, &sets).unwrap()).unwrap_err();
-        assert!(e.contains("50 draws rejected"), "{e}");
+        assert!(e.to_string().contains("50 draws rejected"), "{e}");
     }
 }

@@ -76,7 +76,12 @@ fn fk_prints_seven_points() {
     ); // header + 7
     let bad = psac(&["fk", "--q", "1,2,3"], "");
     assert_eq!(bad.status.code(), Some(2));
-    assert!(text(&bad.stderr).contains("--q has 3 values"));
+    assert!(
+        text(&bad.stderr)
+            .contains("--q = 1,2,3: must be 6 joint angles (rad), comma-separated; 3 given"),
+        "{}",
+        text(&bad.stderr)
+    );
 }
 
 #[test]

@@ -462,7 +462,7 @@ fn memory_check_is_a_pure_function_of_the_config() {
         source: "a test".into(),
     };
     let c = Config::from_toml_str("", "t", &["env.num_envs=100000".into()]).unwrap();
-    let m = c.memory_problem(1, &tiny).expect("refused");
+    let m = c.memory_problem(1, &tiny).expect("refused").to_string();
     assert!(
         m.starts_with("env.num_envs = 100000: must be small enough for this machine's memory: the run needs an estimated"),
         "{m}"
@@ -479,6 +479,7 @@ fn memory_check_is_a_pure_function_of_the_config() {
     assert!(c
         .memory_problem(4, &tiny)
         .unwrap()
+        .to_string()
         .contains("the run with 4 learners"));
     // A batched sweep's K learners: K · env.num_envs instances are indexed in u32.
     let c = Config::from_toml_str("", "t", &["env.num_envs=1000000".into()]).unwrap();
@@ -500,7 +501,9 @@ fn memory_check_is_a_pure_function_of_the_config() {
     .unwrap();
     assert_eq!(c.memory_estimate(), u64::MAX);
     // The free helper for sizes that are not config keys (`psac pso --scenarios N` on the CLI).
-    let m = memory_problem("--scenarios 1000000000", 140_000_000_000, &eight_gb).unwrap();
+    let m = memory_problem("--scenarios 1000000000", 140_000_000_000, &eight_gb)
+        .unwrap()
+        .to_string();
     assert_eq!(
         m,
         "--scenarios 1000000000: needs an estimated 140.0 GB of memory, more than the 8.0 GB this machine offers (a test)"

@@ -477,12 +477,12 @@ fn start_noise_moves_each_start_within_its_bound_and_is_reproducible() {
     // Episode e of instance i starts at start_of(i, e): the first is what the env shows, the
     // next a new draw.
     for i in 0..8 {
-        let s0 = setup.start_of(i, 0);
+        let s0 = setup.start_of(i, 0, 0);
         for j in 0..JOINTS {
             assert_eq!(first[i][j], s0[j] as f32);
         }
         assert_ne!(
-            setup.start_of(i, 1),
+            setup.start_of(i, 0, 1),
             s0,
             "instance {i}: episode 1 starts where episode 0 did"
         );
@@ -490,7 +490,7 @@ fn start_noise_moves_each_start_within_its_bound_and_is_reproducible() {
     // Without start noise every episode starts at the exact start.
     let plain = Config::load(None, &[]).unwrap();
     let exact = EnvSetup::new(&plain, &psac::problem::Problem::resolve(&plain).unwrap(), 2);
-    assert_eq!(exact.start_of(1, 7), start);
+    assert_eq!(exact.start_of(1, 0, 7), start);
 }
 
 #[test]
@@ -719,4 +719,125 @@ fn demo_resets_start_from_the_given_states_and_are_not_counted() {
     assert_eq!(s.episodes, 4);
     // Nothing ended at the last step but those four; with share 0 nobody restarts.
     assert_eq!(env.demo_reset(0.0, &[state], &mut rng).unwrap(), 0);
+}
+
+#[test]
+fn heldout_eval_of_a_policy_file_is_fixed_by_its_scenario_seed_and_plans_the_same_scenarios() {
+    let dir = common::fresh_dir("heldout");
+    let cfg = dir.join("config.toml");
+    let sets = [
+        "scenario.distribution=random",
+        "scenario.count=4",
+        "sac.hidden=[16, 16]",
+        "pso.iterations=15",
+        "pso.population=40",
+    ]
+    .map(String::from);
+    let config = Config::load(None, &sets).unwrap();
+    std::fs::write(&cfg, config.to_toml()).unwrap();
+    let sac = Sac::new(
+        psac::sac::config::sac_shape(&config),
+        vec![psac::sac::config::member(&config)],
+        &Device::flex(),
+    );
+    let file = dir.join("policy.safetensors");
+    psac::train::policy::export(&sac, &file).unwrap();
+    let heldout = |seed: &str, out: &str| -> serde_json::Value {
+        let o = common::psac(
+            &[
+                "eval",
+                "--policy",
+                file.to_str().unwrap(),
+                "--config",
+                cfg.to_str().unwrap(),
+                "--scenarios",
+                "12",
+                "--scenario-seed",
+                seed,
+                "--pso",
+                "--device",
+                "cpu",
+                "--json",
+                "--out",
+                dir.join(out).to_str().unwrap(),
+            ],
+            "",
+        );
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+        let file: serde_json::Value = serde_json::from_str(
+            &std::fs::read_to_string(dir.join(out).join("heldout.json")).unwrap(),
+        )
+        .unwrap();
+        assert_eq!(v, file, "stdout and heldout.json agree");
+        v
+    };
+    let a = heldout("5", "a");
+    let b = heldout("5", "b");
+    let c = heldout("6", "c");
+    for (v, seed) in [(&a, 5), (&c, 6)] {
+        assert_eq!(v["scenario_seed"], seed);
+        assert_eq!(v["scenarios"], 12);
+        for who in ["policy", "pso"] {
+            let o = &v[who];
+            assert_eq!(o["episodes"], 12, "{who}");
+            let counts: u64 = ["success", "collision", "out_of_range", "timeout"]
+                .iter()
+                .map(|k| {
+                    let r = &o[*k];
+                    let (rate, lo, hi) = (
+                        r["rate"].as_f64().unwrap(),
+                        r["lo"].as_f64().unwrap(),
+                        r["hi"].as_f64().unwrap(),
+                    );
+                    assert!(lo <= rate && rate <= hi && (0.0..=1.0).contains(&lo) && hi <= 1.0);
+                    assert!(hi - lo > 0.05, "12 episodes cannot pin a rate down: {r}");
+                    r["count"].as_u64().unwrap()
+                })
+                .sum();
+            assert_eq!(counts, 12, "{who}: every episode ends one way");
+        }
+    }
+    // The same seed, the same scenarios and the same outcomes (timings aside).
+    for who in ["policy", "pso"] {
+        for k in [
+            "success",
+            "collision",
+            "out_of_range",
+            "timeout",
+            "mean_steps_to_goal",
+        ] {
+            assert_eq!(a[who][k], b[who][k], "{who}.{k}");
+        }
+    }
+    // An untrained policy does not reach these goals; the swarm plans most of them.
+    assert_eq!(a["policy"]["success"]["count"], 0);
+    let e: Vec<serde_json::Value> = serde_json::from_str::<serde_json::Value>(
+        &std::fs::read_to_string(dir.join("c").join("eval.json")).unwrap(),
+    )
+    .unwrap()["per_episode"]
+        .as_array()
+        .unwrap()
+        .clone();
+    assert_eq!(e.len(), 12);
+    // A fixed distribution has no held-out set: exit 2, naming the flag.
+    let fixed = dir.join("fixed.toml");
+    std::fs::write(&fixed, Config::default().to_toml()).unwrap();
+    let o = common::psac(
+        &[
+            "eval",
+            "--policy",
+            file.to_str().unwrap(),
+            "--config",
+            fixed.to_str().unwrap(),
+            "--scenarios",
+            "4",
+            "--scenario-seed",
+            "1",
+        ],
+        "",
+    );
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("--scenario-seed = 1"));
+    let _ = std::fs::remove_dir_all(&dir);
 }

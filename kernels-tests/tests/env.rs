@@ -23,9 +23,10 @@ fn setup(sets: &[&str], n: usize) -> EnvSetup {
     EnvSetup::new(&c, &psac::problem::Problem::resolve(&c).unwrap(), n)
 }
 
-/// Distance of instance i's float64 next state to the nearest decision boundary.
-fn boundary_gap(s: &EnvSetup, i: usize, cpu_next: &[f64]) -> f64 {
-    let sc = &s.scenarios[s.scenario_of[i] as usize];
+/// Distance of instance i's float64 next state to the nearest decision boundary, in
+/// scenario `scenario`.
+fn boundary_gap(s: &EnvSetup, scenario: u32, cpu_next: &[f64]) -> f64 {
+    let sc = &s.scenarios[scenario as usize];
     let q: [f64; JOINTS] = std::array::from_fn(|j| cpu_next[j]);
     let r = &s.reward;
     let err = q
@@ -70,8 +71,16 @@ fn obs_close(g: &[f32; OBS], c: &[f32; OBS]) -> Result<(), String> {
     Ok(())
 }
 
-/// Compares one step; returns the instances to set aside (boundary cases).
-fn compare(s: &EnvSetup, g: &StepBatch, c: &StepBatch, live: &[bool], step: usize) -> Vec<usize> {
+/// Compares one step; returns the instances to set aside (boundary cases). `scenarios` are
+/// the instances' scenarios during the step.
+fn compare(
+    s: &EnvSetup,
+    scenarios: &[u32],
+    g: &StepBatch,
+    c: &StepBatch,
+    live: &[bool],
+    step: usize,
+) -> Vec<usize> {
     let mut aside = Vec::new();
     for i in 0..s.num_envs() {
         if !live[i] {
@@ -82,7 +91,7 @@ fn compare(s: &EnvSetup, g: &StepBatch, c: &StepBatch, live: &[bool], step: usiz
             || g.terminated[i] != c.terminated[i]
             || g.truncated[i] != c.truncated[i]
         {
-            let gap = boundary_gap(s, i, &c.next_obs[i].map(f64::from));
+            let gap = boundary_gap(s, scenarios[i], &c.next_obs[i].map(f64::from));
             assert!(
                 gap < 1e-3,
                 "{}",
@@ -162,9 +171,10 @@ fn env_should_match_cpu_twin_over_1000_steps_with_resets() {
                 a
             })
             .collect();
+        let before = cpu.scenarios().to_vec();
         let g = gpu.step(&actions);
         let c = cpu.step(&actions);
-        for i in compare(&s, &g, &c, &live, step) {
+        for i in compare(&s, &before, &g, &c, &live, step) {
             live[i] = false;
         }
         for e in c.episode.iter().flatten() {
@@ -208,9 +218,10 @@ fn env_should_match_cpu_twin_at_every_size() {
             let actions: Vec<[f32; JOINTS]> = (0..n)
                 .map(|_| std::array::from_fn(|_| rng.random_range(-1.0..1.0f32)))
                 .collect();
+            let before = cpu.scenarios().to_vec();
             let (g, c) = (gpu.step(&actions), cpu.step(&actions));
             assert_eq!(g.next_obs.len(), n);
-            let aside = compare(&s, &g, &c, &live, step);
+            let aside = compare(&s, &before, &g, &c, &live, step);
             assert!(
                 aside.len() <= n / 1000,
                 "n = {n}: {} boundary cases",
@@ -221,6 +232,84 @@ fn env_should_match_cpu_twin_at_every_size() {
             }
         }
     }
+}
+
+#[test]
+fn instances_cycle_through_more_scenarios_than_instances_as_the_cpu_twin_does() {
+    // 16 instances, 100 scenarios, 4-step episodes: every reset moves an instance 16
+    // scenarios on (mod 100), on the device as on the CPU; the observation after a reset
+    // holds the new scenario's start and goal.
+    let mut rng = rng(12);
+    let n = 16;
+    let s = setup(
+        &[
+            "scenario.count=100",
+            "scenario.distribution=random",
+            "env.max_episode_steps=4",
+        ],
+        n,
+    );
+    assert_eq!(s.scenario_stride, 16);
+    let mut gpu = GpuEnv::new(ctx(), s.clone()).unwrap();
+    let mut cpu = CpuEnv::new(s.clone());
+    let mut live = vec![true; n];
+    let mut played = std::collections::BTreeSet::new();
+    let mut expect: Vec<u32> = s.scenario_of.clone();
+    for step in 0..120 {
+        played.extend(cpu.scenarios().iter().copied());
+        assert_eq!(cpu.scenarios(), &expect[..], "step {step}");
+        let actions: Vec<[f32; JOINTS]> = (0..n)
+            .map(|_| std::array::from_fn(|_| rng.random_range(-0.2..0.2f32)))
+            .collect();
+        let before = cpu.scenarios().to_vec();
+        let (g, c) = (gpu.step(&actions), cpu.step(&actions));
+        for i in compare(&s, &before, &g, &c, &live, step) {
+            live[i] = false;
+        }
+        for i in 0..n {
+            if c.episode[i].is_some() {
+                expect[i] = (expect[i] + 16) % 100;
+                if !live[i] {
+                    continue;
+                }
+                let sc = &s.scenarios[expect[i] as usize];
+                for j in 0..JOINTS {
+                    assert_eq!(g.obs[i][j], sc.start[j] as f32, "step {step} instance {i}");
+                    assert_eq!(g.obs[i][2 * JOINTS + j], sc.goal[j] as f32);
+                }
+            }
+        }
+        // The device's scenarios are the CPU's, step by step.
+        let on_device = VecEnv::save_state(&mut gpu).scenarios;
+        for i in (0..n).filter(|&i| live[i]) {
+            assert_eq!(on_device[i], cpu.scenarios()[i], "step {step} instance {i}");
+        }
+    }
+    assert!(
+        live.iter().filter(|&&l| !l).count() <= 1,
+        "boundary cases stay rare"
+    );
+    assert_eq!(played.len(), 100, "every scenario is played");
+    // A checkpoint carries the scenarios: a restored env goes on where the first one is.
+    let state = VecEnv::save_state(&mut gpu);
+    let mut back = GpuEnv::new(ctx(), s.clone()).unwrap();
+    assert_ne!(VecEnv::save_state(&mut back).scenarios, state.scenarios);
+    back.restore_state(&state).unwrap();
+    let a: Vec<[f32; JOINTS]> = vec![[0.1; JOINTS]; n];
+    let (x, y) = (gpu.step(&a), back.step(&a));
+    assert_eq!(x.obs, y.obs);
+    let moved: Vec<u32> = (0..n)
+        .map(|i| match x.episode[i] {
+            Some(_) => s.next_scenario(state.scenarios[i]),
+            None => state.scenarios[i],
+        })
+        .collect();
+    assert_eq!(VecEnv::save_state(&mut back).scenarios, moved);
+    // A saved scenario beyond this run's count is refused, naming scenario.count.
+    let mut bad = state.clone();
+    bad.scenarios[3] = 100;
+    let e = back.restore_state(&bad).unwrap_err();
+    assert_eq!(e.field, "scenario.count");
 }
 
 #[test]

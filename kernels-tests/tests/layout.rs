@@ -279,8 +279,8 @@ fn env_structs_match() {
             ("q_max", offset_of!(GpuEnvParams, q_max)),
             ("n", offset_of!(GpuEnvParams, n)),
             ("max_steps", offset_of!(GpuEnvParams, max_steps)),
-            ("_pad0", offset_of!(GpuEnvParams, _pad0)),
-            ("_pad1", offset_of!(GpuEnvParams, _pad0) + 4),
+            ("scenario_count", offset_of!(GpuEnvParams, scenario_count)),
+            ("scenario_stride", offset_of!(GpuEnvParams, scenario_stride)),
             ("step_size", offset_of!(GpuEnvParams, step_size)),
             ("action_limit", offset_of!(GpuEnvParams, action_limit)),
             (

@@ -3,13 +3,14 @@
 //! model or the kernels).
 
 use super::jsonl;
-use crate::cli::{open_context, CliError, ConfigArgs, DeviceArgs};
+use crate::app::args::{open_context, ConfigArgs, DeviceArgs};
+use crate::app::error::{Error, InputError};
 use crate::config::Config;
 use crate::device::Device;
 use crate::model::{self, JOINTS};
 
 /// `psac check`: prints the resolved config and the clearance of every link at start and goal.
-pub fn check(config: &Config) -> Result<(), CliError> {
+pub fn check(config: &Config) -> Result<(), Error> {
     println!("# resolved config");
     print!("{}", config.to_toml());
     println!();
@@ -58,18 +59,22 @@ pub fn check(config: &Config) -> Result<(), CliError> {
 }
 
 /// `psac fk --q ...`: prints the 7 joint origins of `q`.
-pub fn fk(config: &Config, q: &[f64]) -> Result<(), CliError> {
+pub fn fk(config: &Config, q: &[f64]) -> Result<(), Error> {
     let q: [f64; JOINTS] = q.try_into().map_err(|_| {
-        CliError::Invalid(format!(
-            "--q has {} values: must be 6 joint angles (rad), comma-separated",
-            q.len()
-        ))
+        let given: Vec<String> = q.iter().map(f64::to_string).collect();
+        InputError::new(
+            "--q",
+            given.join(","),
+            format!(
+                "must be 6 joint angles (rad), comma-separated; {} given",
+                q.len()
+            ),
+        )
     })?;
     if let Some(i) = q.iter().position(|x| !x.is_finite()) {
-        return Err(CliError::Invalid(format!(
-            "--q[{i}] = {}: must be a finite angle (rad)",
-            q[i]
-        )));
+        return Err(
+            InputError::new(format!("--q[{i}]"), q[i], "must be a finite angle (rad)").into(),
+        );
     }
     println!(
         "{:>6}  {:>14}  {:>14}  {:>14}",
@@ -89,7 +94,7 @@ pub fn fk(config: &Config, q: &[f64]) -> Result<(), CliError> {
 
 /// `psac model OP`: JSON lines from stdin to stdout, on the float64 model (`--device cpu`,
 /// the default) or the kernels in one batched launch.
-pub fn model(op: jsonl::Op, device: &DeviceArgs, config: &ConfigArgs) -> Result<(), CliError> {
+pub fn model(op: jsonl::Op, device: &DeviceArgs, config: &ConfigArgs) -> Result<(), Error> {
     let config = config.load()?;
     let stdin = std::io::stdin().lock();
     let stdout = std::io::BufWriter::new(std::io::stdout().lock());
@@ -97,10 +102,11 @@ pub fn model(op: jsonl::Op, device: &DeviceArgs, config: &ConfigArgs) -> Result<
         jsonl::run(op, &config, stdin, stdout)?;
     } else {
         if !op.has_kernel() {
-            return Err(CliError::Invalid(format!(
-                "`psac model {}` has no GPU kernel (kernels: fk, segdist, fitness, reward); use --device cpu",
-                op.name()
-            )));
+            return Err(InputError::about(
+                format!("`psac model {}`", op.name()),
+                "has no GPU kernel (kernels: fk, segdist, fitness, reward); use --device cpu",
+            )
+            .into());
         }
         let ctx = open_context(device.device_or(Device::Cpu), device.adapter())?;
         jsonl::run_gpu(op, &config, &ctx, stdin, stdout)?;

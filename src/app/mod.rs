@@ -1,21 +1,31 @@
 //! The application layer: the `psac` commands' bodies and what only they use, above the
 //! engine's core (`model`, `config`, `gpu`, `kernels`, `env`, `pso`, `sac`, `train`, `psac`):
 //!
+//! - [`args`]: the arguments the bodies take (the config, the device, the sweep stages, the
+//!   bench parts), declared once and flattened by every command of [`crate::cli`];
+//! - [`error`]: what a command returns, and the one mapping of failures to exit codes;
 //! - [`check`]: `psac check`, `psac fk` and `psac model`;
 //! - [`jsonl`]: the JSON-lines interface of `psac model`;
-//! - [`pso`]: `psac pso` and `psac rollout`;
+//! - [`pso`], [`rollout`]: `psac pso` and `psac rollout` (fixed policies in the env);
 //! - [`train`]: `psac train`, `psac eval`, `psac export` and `psac plot`;
+//! - [`heldout`]: `psac eval --scenarios N --scenario-seed S`, a policy (and PSO) on fresh
+//!   scenarios, rates with 95% intervals;
 //! - [`compare`]: `psac compare`, PSO vs D-SAC vs P-SAC over seeds;
 //! - [`sweep`]: `psac sweep`, hyperparameter sweeps as batched learners;
 //! - [`bench`]: `psac bench`, throughput beside the CPU baselines.
 //!
-//! The command line itself (arguments, dispatch, exit codes) is [`crate::cli`].
+//! The command line itself (the commands, their flags, the dispatch) is [`crate::cli`], the
+//! one module above this one; exit codes are decided by [`crate::app::error::Error::exit_code`].
 
+pub mod args;
 pub mod bench;
 pub mod check;
 pub mod compare;
+pub mod error;
+pub mod heldout;
 pub mod jsonl;
 pub mod pso;
+pub mod rollout;
 pub mod sweep;
 pub mod train;
 

@@ -2,7 +2,8 @@
 //! fixed policy in the vectorised environment).
 
 use super::{emit, progress_bar};
-use crate::cli::{CliError, ConfigArgs, DeviceArgs};
+use crate::app::args::{ConfigArgs, DeviceArgs};
+use crate::app::error::{Error, InputError};
 use crate::device::{Backend, Device};
 use crate::model::JOINTS;
 use crate::problem::Problem;
@@ -14,7 +15,7 @@ pub fn pso(
     scenarios: Option<usize>,
     out: Option<PathBuf>,
     device: &DeviceArgs,
-) -> Result<(), CliError> {
+) -> Result<(), Error> {
     let mut args = config.clone();
     if let Some(n) = scenarios {
         args.set.push(format!("scenario.count={n}"));
@@ -26,7 +27,7 @@ pub fn pso(
         ));
     }
     let config = args.load()?;
-    let problem = Problem::resolve(&config).map_err(CliError::Invalid)?;
+    let problem = Problem::resolve(&config)?;
     let backend = device.backend(Device::Auto)?;
     let bar = progress_bar(config.pso.iterations as u64, "pso");
     let report = crate::planner::plan(&config, &problem, &backend, |p| {
@@ -36,12 +37,10 @@ pub fn pso(
             p.best_f,
             100.0 * p.feasible_fraction
         ));
-    })
-    .map_err(CliError::Invalid)?;
+    })?;
     bar.finish_and_clear();
     let dir = &config.run.out_dir;
-    crate::planner::write_outputs(dir, &config, &problem, &report)
-        .map_err(|e| CliError::Failed(anyhow::anyhow!(e)))?;
+    crate::planner::write_outputs(dir, &config, &problem, &report).map_err(Error::failed)?;
     println!(
         "planned {} scenario(s) on {}: {} iterations, {} evaluations in {:.2} s ({:.3e} evaluations/s), {} rejected draws",
         report.scenarios, report.adapter, report.iterations, report.evaluations, report.wall_s, report.evaluations_per_s, report.rejections
@@ -71,29 +70,26 @@ pub fn pso(
 /// `psac rollout`: runs `policy` in the vectorised env and reports how its episodes end.
 pub fn rollout(
     config: &ConfigArgs,
-    policy: crate::rollout::Policy,
+    policy: crate::app::rollout::Policy,
     envs: Option<usize>,
     steps: Option<usize>,
     device: &DeviceArgs,
     json: bool,
-) -> Result<(), CliError> {
+) -> Result<(), Error> {
     use crate::env::{cpu::CpuEnv, EnvSetup, VecEnv};
     if steps == Some(0) {
-        return Err(CliError::Invalid(
-            "--steps = 0: a rollout needs at least 1 vector step".into(),
-        ));
+        return Err(InputError::new("--steps", 0, "a rollout needs at least 1 vector step").into());
     }
     let mut args = config.clone();
     if let Some(n) = envs {
         args.set.push(format!("env.num_envs={n}"));
     }
     let config = args.load()?;
-    let problem = Problem::resolve(&config).map_err(CliError::Invalid)?;
+    let problem = Problem::resolve(&config)?;
     let setup = EnvSetup::new(&config, &problem, config.env.num_envs);
     let backend = device.backend(Device::Auto)?;
-    let plans: Vec<Vec<[f64; JOINTS]>> = if policy == crate::rollout::Policy::Pso {
-        let report =
-            crate::planner::plan(&config, &problem, &backend, |_| {}).map_err(CliError::Invalid)?;
+    let plans: Vec<Vec<[f64; JOINTS]>> = if policy == crate::app::rollout::Policy::Pso {
+        let report = crate::planner::plan(&config, &problem, &backend, |_| {})?;
         report
             .plans
             .iter()
@@ -106,21 +102,18 @@ pub fn rollout(
         Vec::new()
     };
     let steps = steps.unwrap_or(config.env.max_episode_steps);
-    let scenario_of = setup.scenario_of.clone();
     let mut env: Box<dyn VecEnv + '_> = match &backend {
-        Backend::Cpu => Box::new(CpuEnv::new(setup)),
-        Backend::Gpu(ctx) => {
-            Box::new(crate::kernels::env::GpuEnv::new(ctx, setup).map_err(CliError::Invalid)?)
-        }
+        Backend::Cpu => Box::new(CpuEnv::new(setup.clone())),
+        Backend::Gpu(ctx) => Box::new(crate::kernels::env::GpuEnv::new(ctx, setup.clone())?),
     };
-    let report = crate::rollout::rollout(
+    let report = crate::app::rollout::rollout(
         env.as_mut(),
         policy,
         steps,
         config.env.step_size,
         config.run.seed,
         &plans,
-        &scenario_of,
+        &setup,
     );
     emit(json, &report, report.table());
     Ok(())

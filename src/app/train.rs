@@ -1,8 +1,10 @@
 //! `psac train` (fresh or resumed, with its progress lines and the closing evaluation),
 //! `psac eval` (a checkpoint or an exported policy), `psac export` and `psac plot`.
 
+use super::heldout::{self, HeldoutFlags};
 use super::{emit, progress_bar};
-use crate::cli::{CliError, ConfigArgs, DeviceArgs};
+use crate::app::args::{ConfigArgs, DeviceArgs};
+use crate::app::error::{Error, InputError};
 use crate::config::Config;
 use crate::device::Device;
 use crate::env::Outcome;
@@ -15,7 +17,7 @@ fn train_config(
     config: &ConfigArgs,
     out: Option<PathBuf>,
     resume: Option<&PathBuf>,
-) -> Result<Config, CliError> {
+) -> Result<Config, Error> {
     let mut args = config.clone();
     if let Some(dir) = out.as_ref().or(resume) {
         args.set.push(format!(
@@ -28,7 +30,7 @@ fn train_config(
         let ckpt = dir.join("checkpoint.bin");
         if ckpt.is_file() {
             let text = crate::train::checkpoint::saved_config(&ckpt)
-                .map_err(|e| CliError::Invalid(e.to_string()))?;
+                .map_err(|e| InputError::about("--resume", e.to_string()))?;
             if !text.is_empty() {
                 let c = Config::from_toml_str(&text, &ckpt.display().to_string(), &args.set)?;
                 c.validate()?;
@@ -37,10 +39,12 @@ fn train_config(
         }
         let saved = dir.join("config.toml");
         if !saved.is_file() {
-            return Err(CliError::Invalid(format!(
-                "--resume {}: no config.toml there (is it a psac train directory?)",
-                dir.display()
-            )));
+            return Err(InputError::new(
+                "--resume",
+                dir.display(),
+                "no config.toml there (is it a psac train directory?)",
+            )
+            .into());
         }
         args.config = Some(saved);
     }
@@ -55,7 +59,7 @@ pub fn train(
     out: Option<PathBuf>,
     resume: Option<PathBuf>,
     device: &DeviceArgs,
-) -> Result<(), CliError> {
+) -> Result<(), Error> {
     use crate::train::Trainer;
     let mut args = config.clone();
     if let (None, Some(algo)) = (&resume, algo) {
@@ -84,13 +88,12 @@ pub fn train(
     }
     // One device for PSO, the env kernels and burn (or none: the CPU path).
     let backend = device.backend(Device::Auto)?;
-    let problem = Problem::resolve(&config).map_err(CliError::Invalid)?;
+    let problem = Problem::resolve(&config)?;
     // P-SAC's steps 1–2 (PSO plans → D1 → pre-training) run for a fresh run only.
     let mut prefill = match (algo, &resume) {
         (crate::train::Algo::Psac, None) => {
             eprintln!("P-SAC: planning with PSO ...");
-            let p = crate::psac::Prefill::plan(&config, &problem, &backend)
-                .map_err(CliError::Invalid)?;
+            let p = crate::psac::Prefill::plan(&config, &problem, &backend)?;
             eprintln!(
                 "P-SAC: D1 has {} transitions from {} plan(s) ({} rejected); {} random transitions; {} pre-training steps",
                 p.report().dataset, p.report().plans.len(), p.report().rejected_plans, p.report().random, config.psac.pretrain_steps
@@ -167,7 +170,7 @@ pub fn train(
     let report = crate::train::eval::evaluate(&config, &trainer.problem, &trainer.sac, episodes)?;
     let out = summary.dir.join("eval");
     crate::train::eval::write_eval(&out, &config, &trainer.problem, &report, "SAC policy")
-        .map_err(|e| CliError::Failed(anyhow::anyhow!(e)))?;
+        .map_err(Error::failed)?;
     println!(
         "evaluated policy ({episodes} episodes, mean action): {}",
         eval_line(&report)
@@ -239,20 +242,21 @@ fn duration(s: f64) -> String {
 
 /// The first free `base-N` (N = 1, 2, ...), created here so that two runs started at once
 /// never share it.
-fn numbered_dir(base: &Path) -> Result<PathBuf, CliError> {
+fn numbered_dir(base: &Path) -> Result<PathBuf, Error> {
     let name = base
         .file_name()
         .map(|n| n.to_string_lossy().into_owned())
         .ok_or_else(|| {
-            CliError::Invalid(format!(
-                "run.out_dir = {}: must end in a directory name",
-                base.display()
+            Error::from(InputError::new(
+                "run.out_dir",
+                base.display(),
+                "must end in a directory name",
             ))
         })?;
     let parent = base.parent().unwrap_or(Path::new(""));
     if !parent.as_os_str().is_empty() {
         std::fs::create_dir_all(parent)
-            .map_err(|e| CliError::Invalid(format!("run.out_dir: {}: {e}", parent.display())))?;
+            .map_err(|e| InputError::about("run.out_dir", format!("{}: {e}", parent.display())))?;
     }
     for n in 1u64.. {
         let dir = parent.join(format!("{name}-{n}"));
@@ -260,10 +264,11 @@ fn numbered_dir(base: &Path) -> Result<PathBuf, CliError> {
             Ok(()) => return Ok(dir),
             Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => continue,
             Err(e) => {
-                return Err(CliError::Invalid(format!(
-                    "run.out_dir: cannot create {}: {e}",
-                    dir.display()
-                )))
+                return Err(InputError::about(
+                    "run.out_dir",
+                    format!("cannot create {}: {e}", dir.display()),
+                )
+                .into())
             }
         }
     }
@@ -295,16 +300,37 @@ fn eval_line(r: &crate::train::eval::EvalReport) -> String {
     )
 }
 
+/// The flags of `psac eval` besides the held-out ones.
+#[derive(Debug, Clone)]
+pub struct EvalFlags {
+    /// `--checkpoint DIR`.
+    pub checkpoint: Option<PathBuf>,
+    /// `--policy FILE`.
+    pub policy: Option<PathBuf>,
+    /// `--episodes E`.
+    pub episodes: Option<usize>,
+    /// `--out OUT`.
+    pub out: Option<PathBuf>,
+    /// `--json`.
+    pub json: bool,
+}
+
 /// `psac eval`: evaluates a run's checkpoint or an exported policy, writes the outputs and
-/// prints the outcome (or JSON).
+/// prints the outcome (or JSON). With `--scenarios N --scenario-seed S`, on N fresh scenarios
+/// (and with `--pso`, the swarm on the same ones), written to `heldout.json` as well.
 pub fn eval(
-    checkpoint: Option<PathBuf>,
-    policy: Option<PathBuf>,
+    flags: EvalFlags,
+    heldout: &HeldoutFlags,
+    device: &DeviceArgs,
     args: &ConfigArgs,
-    episodes: Option<usize>,
-    out: Option<PathBuf>,
-    json: bool,
-) -> Result<(), CliError> {
+) -> Result<(), Error> {
+    let EvalFlags {
+        checkpoint,
+        policy,
+        episodes,
+        out,
+        json,
+    } = flags;
     let (config, sac, dir) = match (checkpoint, policy) {
         (Some(dir), _) => {
             let (config, sac) = crate::train::eval::load_policy(&dir, &args.set)?;
@@ -320,24 +346,30 @@ pub fn eval(
             (config, sac, dir)
         }
         (None, None) => {
-            return Err(CliError::Invalid(
-                "psac eval needs --checkpoint DIR or --policy FILE".into(),
-            ))
+            return Err(
+                InputError::about("psac eval", "needs --checkpoint DIR or --policy FILE").into(),
+            )
         }
     };
-    let episodes = episodes.unwrap_or(config.train.eval_episodes);
+    let (config, episodes) = match (heldout.scenarios, heldout.scenario_seed) {
+        (Some(n), Some(seed)) => (heldout::heldout_config(&config, n, seed)?, n),
+        _ => {
+            let e = episodes.unwrap_or(config.train.eval_episodes);
+            (config, e)
+        }
+    };
     if episodes == 0 {
-        return Err(CliError::Invalid(
-            "--episodes = 0: must be at least 1".into(),
-        ));
+        return Err(InputError::new("--episodes", 0, "must be at least 1").into());
     }
-    let problem = Problem::resolve(&config).map_err(CliError::Invalid)?;
+    let problem = Problem::resolve(&config)?;
+    let t0 = std::time::Instant::now();
     let report = crate::train::eval::evaluate(&config, &problem, &sac, episodes)?;
+    let policy_s = t0.elapsed().as_secs_f64();
     let out = out.unwrap_or_else(|| dir.join("eval"));
     crate::train::eval::write_eval(&out, &config, &problem, &report, "SAC policy")
-        .map_err(|e| CliError::Failed(anyhow::anyhow!(e)))?;
-    let text = format!(
-        "{} episodes: success {:.1}%  collision {:.1}%  mean return {:.2}  path length {:.3} rad  jerk {:.3e}\n{}\nwrote {}\n",
+        .map_err(Error::failed)?;
+    let mut text = format!(
+        "{} episodes: success {:.1}%  collision {:.1}%  mean return {:.2}  path length {:.3} rad  jerk {:.3e}\n{}\n",
         report.episodes,
         100.0 * report.success_rate,
         100.0 * report.collision_rate,
@@ -345,16 +377,48 @@ pub fn eval(
         report.mean_path_length,
         report.mean_jerk,
         eval_line(&report),
-        out.display()
     );
+    if let Some(seed) = heldout.scenario_seed {
+        let pso = if heldout.pso {
+            let backend = device.backend(Device::Auto)?;
+            let plans = crate::planner::plan(&config, &problem, &backend, |_| {})?;
+            let replayed = heldout::plan_episodes(&config, &problem, &plans, episodes);
+            Some(heldout::Outcomes::of(&replayed, plans.wall_s))
+        } else {
+            None
+        };
+        let held = heldout::HeldoutReport {
+            scenario_seed: seed,
+            scenarios: episodes,
+            rejections: problem.rejections,
+            policy: heldout::Outcomes::of(&report, policy_s),
+            pso,
+        };
+        let json_text = serde_json::to_string_pretty(&held).expect("plain data");
+        let path = out.join("heldout.json");
+        std::fs::write(&path, json_text + "\n")
+            .map_err(|e| Error::failed(format!("{}: {e}", path.display())))?;
+        text += &format!(
+            "held out ({episodes} scenarios, scenario seed {seed}, 95% intervals):\n  policy  {}\n",
+            held.policy.line()
+        );
+        if let Some(p) = &held.pso {
+            text += &format!("  pso     {}\n", p.line());
+        }
+        if json {
+            emit(true, &held, String::new());
+            return Ok(());
+        }
+    }
+    text += &format!("wrote {}\n", out.display());
     emit(json, &report, text);
     Ok(())
 }
 
 /// `psac export`: writes the actor of the run in `checkpoint` (member 0) to `out`.
-pub fn export(checkpoint: PathBuf, out: PathBuf) -> Result<(), CliError> {
+pub fn export(checkpoint: PathBuf, out: PathBuf) -> Result<(), Error> {
     let (_, sac) = crate::train::eval::load_policy(&checkpoint, &[])?;
-    crate::train::policy::export(&sac, &out).map_err(CliError::Invalid)?;
+    crate::train::policy::export(&sac, &out).map_err(Error::failed)?;
     println!(
         "wrote {} (the actor of {})",
         out.display(),
@@ -364,8 +428,8 @@ pub fn export(checkpoint: PathBuf, out: PathBuf) -> Result<(), CliError> {
 }
 
 /// `psac plot DIR`: draws the run's learning curves to DIR/learning_curves.png.
-pub fn plot(dir: PathBuf) -> Result<(), CliError> {
-    let png = crate::train::metrics::plot_run(&dir).map_err(CliError::Invalid)?;
+pub fn plot(dir: PathBuf) -> Result<(), Error> {
+    let png = crate::train::metrics::plot_run(&dir).map_err(Error::failed)?;
     println!("wrote {}", png.display());
     Ok(())
 }

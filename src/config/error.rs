@@ -15,8 +15,8 @@ pub enum ConfigError {
     Parse { origin: String, message: String },
     /// A `--set` override is malformed or addresses nothing.
     Override { arg: String, message: String },
-    /// Values are out of range; one message per problem.
-    Invalid(Vec<String>),
+    /// Values are out of range; one problem each.
+    Invalid(Vec<crate::error::InputError>),
 }
 
 impl fmt::Display for ConfigError {

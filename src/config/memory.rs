@@ -1,6 +1,7 @@
 //! A run's estimated memory, by part, against what the machine offers.
 
 use super::{Algo, Config, ConfigError, Distribution};
+use crate::error::InputError;
 use crate::model::JOINTS;
 
 /// Bytes per environment instance besides the actor's activations: the CPU env's state (30
@@ -141,13 +142,16 @@ pub fn format_bytes(bytes: u64) -> String {
 
 /// The message refusing `what`, which needs an estimated `bytes`, when that is more than
 /// `available` (a pure function: see [`check_memory`]).
-pub fn memory_problem(what: &str, bytes: u64, available: &Available) -> Option<String> {
+pub fn memory_problem(what: &str, bytes: u64, available: &Available) -> Option<InputError> {
     (bytes > available.bytes).then(|| {
-        format!(
-            "{what}: needs an estimated {} of memory, more than the {} this machine offers ({})",
-            format_bytes(bytes),
-            format_bytes(available.bytes),
-            available.source
+        InputError::about(
+            what,
+            format!(
+                "needs an estimated {} of memory, more than the {} this machine offers ({})",
+                format_bytes(bytes),
+                format_bytes(available.bytes),
+                available.source
+            ),
         )
     })
 }
@@ -285,23 +289,26 @@ impl Config {
     /// [`Config::memory_estimate_for`] is more than `available` (a pure function): it names the
     /// largest part's key and value, the estimate, every part with its bytes, and what the
     /// machine offers.
-    pub fn memory_problem(&self, members: usize, available: &Available) -> Option<String> {
+    pub fn memory_problem(&self, members: usize, available: &Available) -> Option<InputError> {
         let est = self.memory_estimate_for(members);
         let total = est.total();
         if total <= available.bytes {
             return None;
         }
         let parts = est.parts();
-        let named = match parts[0].1 {
-            "env.num_envs" => format!("env.num_envs = {}", self.env.num_envs),
-            "sac.buffer_size" => format!("sac.buffer_size = {}", self.sac.buffer_size),
-            "sac.hidden" => format!("sac.hidden = {:?}", self.sac.hidden),
-            "sac.batch_size" => format!("sac.batch_size = {}", self.sac.batch_size),
-            "pso.population" => format!(
-                "pso.population = {}, scenario.count = {}",
-                self.pso.population, self.scenario.count
+        let (field, value) = match parts[0].1 {
+            "env.num_envs" => ("env.num_envs", self.env.num_envs.to_string()),
+            "sac.buffer_size" => ("sac.buffer_size", self.sac.buffer_size.to_string()),
+            "sac.hidden" => ("sac.hidden", format!("{:?}", self.sac.hidden)),
+            "sac.batch_size" => ("sac.batch_size", self.sac.batch_size.to_string()),
+            "pso.population" => (
+                "pso.population",
+                format!(
+                    "{}, scenario.count = {}",
+                    self.pso.population, self.scenario.count
+                ),
             ),
-            _ => format!("scenario.count = {}", self.scenario.count),
+            _ => ("scenario.count", self.scenario.count.to_string()),
         };
         let list: Vec<String> = parts
             .iter()
@@ -322,13 +329,17 @@ impl Config {
         } else {
             String::new()
         };
-        Some(format!(
-            "{named}: must be small enough for this machine's memory: the run{members} \
-             needs an estimated {} ({}), more than the {} this machine offers ({})",
-            format_bytes(total),
-            list.join(", "),
-            format_bytes(available.bytes),
-            available.source
+        Some(InputError::new(
+            field,
+            value,
+            format!(
+                "must be small enough for this machine's memory: the run{members} needs an \
+                 estimated {} ({}), more than the {} this machine offers ({})",
+                format_bytes(total),
+                list.join(", "),
+                format_bytes(available.bytes),
+                available.source
+            ),
         ))
     }
 
@@ -348,13 +359,16 @@ impl Config {
     pub fn check_members(&self, members: usize) -> Result<(), ConfigError> {
         let n = (members as u128) * (self.env.num_envs as u128);
         if n > u32::MAX as u128 {
-            return Err(ConfigError::Invalid(vec![format!(
-                "env.num_envs = {}: must be at most {} with {members} learners trained together: \
-                 {members} · env.num_envs = {n} instances, more than {} (instances are indexed \
-                 in u32 by the env and its kernel)",
+            return Err(ConfigError::Invalid(vec![InputError::new(
+                "env.num_envs",
                 self.env.num_envs,
-                u32::MAX as usize / members.max(1),
-                u32::MAX
+                format!(
+                    "must be at most {} with {members} learners trained together: {members} · \
+                     env.num_envs = {n} instances, more than {} (instances are indexed in u32 by \
+                     the env and its kernel)",
+                    u32::MAX as usize / members.max(1),
+                    u32::MAX
+                ),
             )]));
         }
         self.check_memory_for(members)

@@ -2,6 +2,7 @@
 
 use super::memory::{available_memory, Available};
 use super::{Config, ConfigError};
+use crate::error::InputError;
 use crate::model::{self, JOINTS};
 use std::fmt;
 
@@ -99,13 +100,10 @@ impl Config {
                 "a finite number >= 0 (rad)",
             );
         }
-        if r.wires_min > r.wires_max {
-            v.fail(
-                "scenario.random.wires_min",
-                r.wires_min,
-                format!("at most scenario.random.wires_max = {}", r.wires_max),
-            );
-        }
+        v.not_above(
+            ("scenario.random.wires_min", r.wires_min as f64),
+            ("scenario.random.wires_max", r.wires_max as f64),
+        );
         for c in 0..3 {
             let (lo, hi) = (r.wire_box_min[c], r.wire_box_max[c]);
             if !(lo.is_finite() && hi.is_finite() && lo < hi) {
@@ -118,15 +116,10 @@ impl Config {
         }
         if v.non_negative("scenario.random.wire_radius_min", r.wire_radius_min)
             && v.non_negative("scenario.random.wire_radius_max", r.wire_radius_max)
-            && r.wire_radius_min > r.wire_radius_max
         {
-            v.fail(
-                "scenario.random.wire_radius_min",
-                r.wire_radius_min,
-                format!(
-                    "at most scenario.random.wire_radius_max = {}",
-                    r.wire_radius_max
-                ),
+            v.not_above(
+                ("scenario.random.wire_radius_min", r.wire_radius_min),
+                ("scenario.random.wire_radius_max", r.wire_radius_max),
             );
         }
         v.at_least("scenario.random.max_rejections", r.max_rejections, 1);
@@ -187,12 +180,10 @@ impl Config {
         v.positive("env.guide_gain", e.guide_gain);
         if v.positive("env.guide_clip_min", e.guide_clip_min)
             && v.positive("env.guide_clip_max", e.guide_clip_max)
-            && e.guide_clip_min > e.guide_clip_max
         {
-            v.fail(
-                "env.guide_clip_min",
-                e.guide_clip_min,
-                format!("at most env.guide_clip_max = {}", e.guide_clip_max),
+            v.not_above(
+                ("env.guide_clip_min", e.guide_clip_min),
+                ("env.guide_clip_max", e.guide_clip_max),
             );
         }
         v.at_least("env.max_episode_steps", e.max_episode_steps, 1);
@@ -314,16 +305,19 @@ impl Config {
                     let w = c.nearest_wire[i].expect("a negative margin has a wire");
                     let threshold =
                         self.robot.link_radius + wires[w].radius + self.scenario.safety_margin;
-                    v.errors.push(format!(
-                        "{name}: link {} is too close to scenario.wires[{w}]: distance {:.2} < \
+                    v.errors.push(InputError::about(
+                        name,
+                        format!(
+                            "link {} is too close to scenario.wires[{w}]: distance {:.2} < \
                          threshold {:.2} cm (r_L {} + r_O {} + r_safe {}); choose a collision-free \
                          {name} or smaller radii",
-                        i + 1,
-                        c.margin[i] + threshold,
-                        threshold,
-                        self.robot.link_radius,
-                        wires[w].radius,
-                        self.scenario.safety_margin,
+                            i + 1,
+                            c.margin[i] + threshold,
+                            threshold,
+                            self.robot.link_radius,
+                            wires[w].radius,
+                            self.scenario.safety_margin,
+                        ),
                     ));
                 }
             }
@@ -338,7 +332,7 @@ fn fmt_vec(v: &[f64]) -> String {
 /// Collects "field = value: allowed" messages.
 #[derive(Default)]
 pub(super) struct Validator {
-    pub(super) errors: Vec<String>,
+    pub(super) errors: Vec<InputError>,
 }
 
 impl Validator {
@@ -349,13 +343,20 @@ impl Validator {
         allowed: impl fmt::Display,
     ) {
         self.errors
-            .push(format!("{field} = {value}: must be {allowed}"));
+            .push(InputError::new(field, value, format!("must be {allowed}")));
     }
 
     /// `lo` (name, value) must be less than `hi`.
     pub(super) fn below(&mut self, lo: (&str, f64), hi: (&str, f64)) {
         if lo.1 >= hi.1 {
             self.fail(lo.0, lo.1, format!("less than {} = {}", hi.0, hi.1));
+        }
+    }
+
+    /// `lo.1 ≤ hi.1`, else `lo` fails with "at most {hi}".
+    pub(super) fn not_above(&mut self, lo: (&str, f64), hi: (&str, f64)) {
+        if lo.1 > hi.1 {
+            self.fail(lo.0, lo.1, format!("at most {} = {}", hi.0, hi.1));
         }
     }
 

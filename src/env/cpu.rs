@@ -2,6 +2,7 @@
 //! termination and auto-reset.
 
 use super::{EnvSetup, EnvState, Episode, Outcome, StepBatch, VecEnv};
+use crate::error::InputError;
 use crate::model::{step_reward, RewardKind, JOINTS, OBS};
 use rayon::prelude::*;
 
@@ -12,6 +13,8 @@ pub struct CpuEnv {
     steps: Vec<u32>,
     returns: Vec<f64>,
     episodes: Vec<u64>,
+    /// The scenario of each instance's episode in flight.
+    scenario: Vec<u32>,
 }
 
 impl CpuEnv {
@@ -19,11 +22,12 @@ impl CpuEnv {
     pub fn new(setup: EnvSetup) -> CpuEnv {
         let n = setup.num_envs();
         let mut env = CpuEnv {
-            setup,
             obs: vec![[0.0; OBS]; n],
             steps: vec![0; n],
             returns: vec![0.0; n],
             episodes: vec![0; n],
+            scenario: setup.scenario_of.clone(),
+            setup,
         };
         env.reset();
         env
@@ -32,6 +36,11 @@ impl CpuEnv {
     /// The float64 observations.
     pub fn observations_f64(&self) -> &[[f64; OBS]] {
         &self.obs
+    }
+
+    /// The scenario of each instance's episode in flight.
+    pub fn scenarios(&self) -> &[u32] {
+        &self.scenario
     }
 }
 
@@ -45,6 +54,7 @@ struct One {
     episode: Option<Episode>,
     steps: u32,
     ret: f64,
+    scenario: u32,
 }
 
 impl VecEnv for CpuEnv {
@@ -54,8 +64,9 @@ impl VecEnv for CpuEnv {
 
     fn reset(&mut self) {
         let s = &self.setup;
+        self.scenario.clone_from(&s.scenario_of);
         self.obs = (0..s.num_envs())
-            .map(|i| s.reset_obs_of(i, self.episodes[i]))
+            .map(|i| s.reset_obs_of(i, self.scenario[i], self.episodes[i]))
             .collect();
         self.steps.fill(0);
         self.returns.fill(0.0);
@@ -73,10 +84,10 @@ impl VecEnv for CpuEnv {
             .par_iter()
             .zip(actions)
             .zip(self.steps.par_iter().zip(self.returns.par_iter()))
-            .zip(self.episodes.par_iter())
+            .zip(self.episodes.par_iter().zip(self.scenario.par_iter()))
             .enumerate()
-            .map(|(i, (((obs, a), (&steps, &ret)), &episode))| {
-                let sc = &s.scenarios[s.scenario_of[i] as usize];
+            .map(|(i, (((obs, a), (&steps, &ret)), (&episode, &scenario)))| {
+                let sc = &s.scenarios[scenario as usize];
                 let q_l: [f64; JOINTS] = std::array::from_fn(|j| obs[j]);
                 // eq. 12, the action clipped to the action space.
                 let q: [f64; JOINTS] = std::array::from_fn(|j| {
@@ -94,13 +105,20 @@ impl VecEnv for CpuEnv {
                 let (steps, ret) = (steps + 1, ret + out.reward);
                 let truncated = !out.terminated && steps >= s.max_steps;
                 let done = out.terminated || truncated;
+                // The next episode plays the next scenario in turn (the kernel does the same).
+                let scenario = if done {
+                    s.next_scenario(scenario)
+                } else {
+                    scenario
+                };
                 One {
                     next,
                     obs: if done {
-                        s.reset_obs_of(i, episode + 1)
+                        s.reset_obs_of(i, scenario, episode + 1)
                     } else {
                         next
                     },
+                    scenario,
                     reward: out.reward,
                     kind: out.kind,
                     terminated: out.terminated,
@@ -120,6 +138,7 @@ impl VecEnv for CpuEnv {
             self.obs[i] = r.obs;
             self.steps[i] = r.steps;
             self.returns[i] = r.ret;
+            self.scenario[i] = r.scenario;
             if r.episode.is_some() {
                 self.episodes[i] += 1;
             }
@@ -141,10 +160,11 @@ impl VecEnv for CpuEnv {
             returns: self.returns.clone(),
             episodes: self.episodes.clone(),
             demo_started: Vec::new(),
+            scenarios: self.scenario.clone(),
         }
     }
 
-    fn restore_state(&mut self, state: &EnvState) -> Result<(), String> {
+    fn restore_state(&mut self, state: &EnvState) -> Result<(), InputError> {
         state.check(self.obs.len())?;
         for (o, chunk) in self.obs.iter_mut().zip(state.obs.chunks_exact(OBS)) {
             o.copy_from_slice(chunk);
@@ -156,13 +176,12 @@ impl VecEnv for CpuEnv {
         } else {
             vec![0; self.obs.len()]
         };
+        self.scenario = state.scenarios_or(&self.setup)?;
         Ok(())
     }
 
-    fn start_from(&mut self, i: usize, obs: &[f64; OBS]) -> Result<(), String> {
-        if i >= self.obs.len() {
-            return Err(format!("instance {i} of {}", self.obs.len()));
-        }
+    fn start_from(&mut self, i: usize, obs: &[f64; OBS]) -> Result<(), InputError> {
+        assert!(i < self.obs.len(), "instance {i} of {}", self.obs.len());
         self.obs[i] = *obs;
         self.steps[i] = 0;
         self.returns[i] = 0.0;

@@ -20,6 +20,7 @@ pub mod drive;
 pub mod tensor;
 
 use crate::config::Config;
+use crate::error::InputError;
 use crate::model::{link_clearance, RewardKind, RewardParams, JOINTS, OBS};
 use crate::problem::Problem;
 use crate::scenario::Scenario;
@@ -39,8 +40,11 @@ pub struct EnvSetup {
     pub distance_cap: f64,
     /// The scenarios.
     pub scenarios: Vec<Scenario>,
-    /// Scenario of each instance.
+    /// Scenario of each instance's first episode.
     pub scenario_of: Vec<u32>,
+    /// After each episode an instance moves on by this many scenarios (mod their count), so
+    /// that N instances cycle through more than N scenarios; 0 keeps each on its own.
+    pub scenario_stride: u32,
     /// Each episode starts at its scenario's start plus U(−start_noise, start_noise) per joint
     /// (rad; 0 = the exact start), drawn from (`noise_seed`, instance, episode).
     pub start_noise: f64,
@@ -49,13 +53,35 @@ pub struct EnvSetup {
 }
 
 impl EnvSetup {
-    /// `num_envs` instances over the problem's scenarios (instance i plays scenario i mod
-    /// count).
+    /// `num_envs` instances over the problem's scenarios: instance i starts on scenario
+    /// i mod count, and with more scenarios than instances, each episode of an instance plays
+    /// the scenario `num_envs` on from its last one, so that every scenario is played in turn.
     pub fn new(config: &Config, problem: &Problem, num_envs: usize) -> EnvSetup {
         let count = problem.scenarios.len() as u32;
         EnvSetup {
             scenario_of: (0..num_envs as u32).map(|i| i % count).collect(),
+            scenario_stride: if count as usize > num_envs {
+                num_envs as u32
+            } else {
+                0
+            },
             ..EnvSetup::on(config, problem, problem.scenarios.clone())
+        }
+    }
+
+    /// `members` groups of `num_envs` instances (a batched run's), each group over the
+    /// scenarios as [`EnvSetup::new`] puts one run's instances: every member plays what it
+    /// would play alone.
+    pub fn for_members(
+        config: &Config,
+        problem: &Problem,
+        num_envs: usize,
+        members: usize,
+    ) -> EnvSetup {
+        let one = EnvSetup::new(config, problem, num_envs);
+        EnvSetup {
+            scenario_of: one.scenario_of.repeat(members),
+            ..one
         }
     }
 
@@ -69,17 +95,28 @@ impl EnvSetup {
             max_steps: config.env.max_episode_steps as u32,
             distance_cap: config.env.distance_cap,
             scenario_of: (0..scenarios.len() as u32).collect(),
+            scenario_stride: 0,
             scenarios,
             start_noise: config.env.start_noise,
             noise_seed: config.run.seed,
         }
     }
 
-    /// Where episode `episode` of instance `i` starts: its scenario's start, plus the start
-    /// noise (a pure function of the seed, the instance and the episode, so a resumed run
-    /// draws the same starts).
-    pub fn start_of(&self, i: usize, episode: u64) -> [f64; JOINTS] {
-        let s = &self.scenarios[self.scenario_of[i] as usize];
+    /// The scenario an instance plays after one on `scenario` (see
+    /// [`EnvSetup::scenario_stride`]); the env kernel does the same.
+    pub fn next_scenario(&self, scenario: u32) -> u32 {
+        if self.scenario_stride == 0 {
+            scenario
+        } else {
+            (scenario + self.scenario_stride) % self.scenarios.len() as u32
+        }
+    }
+
+    /// Where episode `episode` of instance `i` starts when it plays `scenario`: the scenario's
+    /// start, plus the start noise (a pure function of the seed, the instance and the
+    /// episode, so a resumed run draws the same starts).
+    pub fn start_of(&self, i: usize, scenario: u32, episode: u64) -> [f64; JOINTS] {
+        let s = &self.scenarios[scenario as usize];
         if self.start_noise == 0.0 {
             return s.start;
         }
@@ -93,14 +130,15 @@ impl EnvSetup {
         std::array::from_fn(|j| s.start[j] + rng.random_range(-r..=r))
     }
 
-    /// The first observation of episode `episode` of instance `i` (see [`EnvSetup::start_of`]).
-    pub fn reset_obs_of(&self, i: usize, episode: u64) -> [f64; OBS] {
-        let s = &self.scenarios[self.scenario_of[i] as usize];
+    /// The first observation of episode `episode` of instance `i`, on `scenario` (see
+    /// [`EnvSetup::start_of`]).
+    pub fn reset_obs_of(&self, i: usize, scenario: u32, episode: u64) -> [f64; OBS] {
+        let s = &self.scenarios[scenario as usize];
         if self.start_noise == 0.0 {
             return self.reset_obs(s);
         }
         let mut from = s.clone();
-        from.start = self.start_of(i, episode);
+        from.start = self.start_of(i, scenario, episode);
         self.reset_obs(&from)
     }
 
@@ -246,14 +284,17 @@ pub trait VecEnv {
     /// Everything a checkpoint needs to continue the episodes in flight.
     fn save_state(&mut self) -> EnvState;
     /// Puts back a [`VecEnv::save_state`]; fails when the instance count differs.
-    fn restore_state(&mut self, state: &EnvState) -> Result<(), String>;
+    fn restore_state(&mut self, state: &EnvState) -> Result<(), InputError>;
     /// Restarts instance `i` from the observation `obs` (a new episode: no steps, no return);
     /// P-SAC's resets to D1 states. Environments that cannot say so.
-    fn start_from(&mut self, i: usize, obs: &[f64; OBS]) -> Result<(), String> {
+    fn start_from(&mut self, i: usize, obs: &[f64; OBS]) -> Result<(), InputError> {
         let _ = (i, obs);
-        Err(format!(
-            "{} cannot start an episode from a given state (psac.demo_reset needs the CPU env)",
-            self.backend()
+        Err(InputError::about(
+            "psac.demo_reset",
+            format!(
+                "needs the CPU env ({} cannot start an episode from a given state)",
+                self.backend()
+            ),
         ))
     }
 }
@@ -275,6 +316,10 @@ pub struct EnvState {
     /// is not counted in the statistics; empty when none did.
     #[serde(default)]
     pub demo_started: Vec<bool>,
+    /// Per instance: the scenario of its episode in flight; empty when every instance is on
+    /// its first scenario (`EnvSetup::scenario_of`, as in checkpoints older than cycling).
+    #[serde(default)]
+    pub scenarios: Vec<u32>,
 }
 
 impl EnvState {
@@ -291,18 +336,54 @@ impl EnvState {
                 .unwrap_or_default(),
             demo_started: self
                 .demo_started
-                .get(range)
+                .get(range.clone())
                 .map(<[bool]>::to_vec)
+                .unwrap_or_default(),
+            scenarios: self
+                .scenarios
+                .get(range)
+                .map(<[u32]>::to_vec)
                 .unwrap_or_default(),
         }
     }
 
+    /// The scenario of each instance's episode in flight: the saved ones (each checked
+    /// against `setup`'s scenario count), else `setup`'s first ones.
+    pub fn scenarios_or(&self, setup: &EnvSetup) -> Result<Vec<u32>, InputError> {
+        if self.scenarios.is_empty() {
+            return Ok(setup.scenario_of.clone());
+        }
+        let count = setup.scenarios.len();
+        if self.scenarios.len() != setup.num_envs() {
+            return Err(InputError::new(
+                "env.num_envs (all members)",
+                setup.num_envs(),
+                format!(
+                    "the saved environment has scenarios for {} instances",
+                    self.scenarios.len()
+                ),
+            ));
+        }
+        if let Some(&s) = self.scenarios.iter().find(|&&s| s as usize >= count) {
+            return Err(InputError::new(
+                "scenario.count",
+                count,
+                format!("the saved environment plays scenario {s}; this run has {count}"),
+            ));
+        }
+        Ok(self.scenarios.clone())
+    }
+
     /// Checks that the state is for `n` instances.
-    pub fn check(&self, n: usize) -> Result<(), String> {
+    pub fn check(&self, n: usize) -> Result<(), InputError> {
         if self.steps.len() != n || self.returns.len() != n || self.obs.len() != n * OBS {
-            return Err(format!(
-                "the saved environment has {} instances, this one {n}",
-                self.steps.len()
+            return Err(InputError::new(
+                "env.num_envs (all members)",
+                n,
+                format!(
+                    "the saved environment has {} instances, this one {n}",
+                    self.steps.len()
+                ),
             ));
         }
         Ok(())

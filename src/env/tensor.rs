@@ -5,6 +5,7 @@
 //! data moves by device-side copies only.
 
 use super::{EnvState, Episode, Outcome, VecEnv};
+use crate::error::InputError;
 use crate::model::{JOINTS, OBS};
 use burn::tensor::{Device, Tensor, TensorData};
 
@@ -71,7 +72,7 @@ pub trait TensorEnv {
     /// The episodes in flight (for a checkpoint).
     fn save_state(&mut self) -> EnvState;
     /// Puts back [`TensorEnv::save_state`].
-    fn restore_state(&mut self, state: &EnvState) -> Result<(), String>;
+    fn restore_state(&mut self, state: &EnvState) -> Result<(), InputError>;
     /// Restarts the instances whose episode ended at the last step from D1 states: each with
     /// probability `share` (drawn from `rng`), from `states[j]`, j uniform. Their episodes are
     /// left out of the statistics. Returns how many were restarted.
@@ -80,11 +81,14 @@ pub trait TensorEnv {
         share: f64,
         states: &[[f32; OBS]],
         rng: &mut rand_chacha::ChaCha8Rng,
-    ) -> Result<usize, String> {
+    ) -> Result<usize, InputError> {
         let _ = (share, states, rng);
-        Err(format!(
-            "psac.demo_reset needs the CPU env ({} cannot start an episode from a given state)",
-            self.backend()
+        Err(InputError::about(
+            "psac.demo_reset",
+            format!(
+                "needs the CPU env ({} cannot start an episode from a given state)",
+                self.backend()
+            ),
         ))
     }
     /// Where the environment and the learner run.
@@ -198,7 +202,7 @@ impl<E: VecEnv> TensorEnv for HostEnv<E> {
         s
     }
 
-    fn restore_state(&mut self, state: &EnvState) -> Result<(), String> {
+    fn restore_state(&mut self, state: &EnvState) -> Result<(), InputError> {
         self.env.restore_state(state)?;
         self.obs = self.env.observations();
         let n = self.obs.len();
@@ -216,7 +220,7 @@ impl<E: VecEnv> TensorEnv for HostEnv<E> {
         share: f64,
         states: &[[f32; OBS]],
         rng: &mut rand_chacha::ChaCha8Rng,
-    ) -> Result<usize, String> {
+    ) -> Result<usize, InputError> {
         use rand::Rng;
         if states.is_empty() || share <= 0.0 {
             return Ok(0);

@@ -12,6 +12,7 @@
 use super::{AsKernel, ComputeKernel, GpuDhRow, GpuWire};
 use crate::env::tensor::{EpisodeStats, StepTensors, TensorEnv};
 use crate::env::{EnvSetup, EnvState, Episode, Outcome, StepBatch, VecEnv};
+use crate::error::InputError;
 use crate::gpu::bridge::{wgpu_view, WgpuView};
 use crate::gpu::GpuContext;
 use crate::kernels::shader::KernelSource;
@@ -33,8 +34,10 @@ pub struct GpuEnvParams {
     pub n: u32,
     /// Episode limit.
     pub max_steps: u32,
-    /// Padding.
-    pub _pad0: [u32; 2],
+    /// Scenarios (`EnvSetup::scenarios`).
+    pub scenario_count: u32,
+    /// `EnvSetup::scenario_stride`: how far an instance moves on after an episode (0: not).
+    pub scenario_stride: u32,
     /// α_s.
     pub step_size: f32,
     /// Action clip.
@@ -137,6 +140,8 @@ pub struct GpuEnv<'a> {
     obs: wgpu::Buffer,
     episodes: wgpu::Buffer,
     next_obs: wgpu::Buffer,
+    /// The scenario of each instance's episode in flight (`[N]` u32).
+    scenario: wgpu::Buffer,
     step_out: wgpu::Buffer,
     _keep: Vec<wgpu::Buffer>,
     /// The learner's side, when opened with [`GpuEnv::with_learner`].
@@ -161,24 +166,29 @@ fn pad8(v: &[f64; JOINTS]) -> [f32; 8] {
 impl<'a> GpuEnv<'a> {
     /// Uploads the scenarios and puts every instance at its start. Fails when the instances do
     /// not fit one storage binding of this device.
-    pub fn new(ctx: &'a GpuContext, setup: EnvSetup) -> Result<GpuEnv<'a>, String> {
+    pub fn new(ctx: &'a GpuContext, setup: EnvSetup) -> Result<GpuEnv<'a>, InputError> {
         if setup.start_noise != 0.0 {
-            return Err(format!(
-                "env.start_noise = {}: the device env starts every episode at the exact start; \
-                 use 0 there, or the CPU env (--device cpu) for noisy starts",
-                setup.start_noise
+            return Err(InputError::new(
+                "env.start_noise",
+                setup.start_noise,
+                "the device env starts every episode at the exact start; use 0 there, or the CPU \
+                 env (--device cpu) for noisy starts",
             ));
         }
         let r = &setup.reward;
         let n = setup.num_envs();
         let per_instance = (OBS * 4) as u64;
         if n as u64 * per_instance > ctx.max_binding() {
-            return Err(format!(
-                "env.num_envs = {n}: the observations need {} bytes, more than this device's {}-byte \
-                 storage binding; at most {} instances fit",
-                n as u64 * per_instance,
-                ctx.max_binding(),
-                ctx.max_binding() / per_instance
+            return Err(InputError::new(
+                "env.num_envs",
+                n,
+                format!(
+                    "the observations need {} bytes, more than this device's {}-byte storage \
+                     binding; at most {} instances fit",
+                    n as u64 * per_instance,
+                    ctx.max_binding(),
+                    ctx.max_binding() / per_instance
+                ),
             ));
         }
         let params = GpuEnvParams {
@@ -187,7 +197,8 @@ impl<'a> GpuEnv<'a> {
             q_max: pad8(&r.q_max),
             n: n as u32,
             max_steps: setup.max_steps,
-            _pad0: [0; 2],
+            scenario_count: setup.scenarios.len() as u32,
+            scenario_stride: setup.scenario_stride,
             step_size: setup.step_size as f32,
             action_limit: setup.action_limit as f32,
             success_tolerance: r.success_tolerance as f32,
@@ -225,7 +236,9 @@ impl<'a> GpuEnv<'a> {
         let uniform = ctx.uniform_from("env params", &params);
         let sc = ctx.storage_from("env scenarios", &scenarios);
         let wire_buf = ctx.storage_from("env wires", &wires);
-        let idx = ctx.storage_from("env scenario index", &setup.scenario_of);
+        // The scenario of each instance's episode in flight, moved on by the kernel (written
+        // by `reset`).
+        let scenario = ctx.poisoned_output("env scenario", n);
         let actions = ctx.poisoned_output("env actions", n * JOINTS);
         let obs = ctx.poisoned_output("env obs", n * OBS);
         let episodes = ctx.poisoned_output("env episodes", n * 2);
@@ -235,7 +248,8 @@ impl<'a> GpuEnv<'a> {
         let bind_group = kernel.bind(
             ctx,
             &[
-                &uniform, &sc, &wire_buf, &idx, &actions, &obs, &episodes, &next_obs, &step_out,
+                &uniform, &sc, &wire_buf, &scenario, &actions, &obs, &episodes, &next_obs,
+                &step_out,
             ],
         );
         let mut env = GpuEnv {
@@ -248,7 +262,8 @@ impl<'a> GpuEnv<'a> {
             episodes,
             next_obs,
             step_out,
-            _keep: vec![uniform, sc, wire_buf, idx],
+            scenario,
+            _keep: vec![uniform, sc, wire_buf],
             learner: None,
         };
         env.reset();
@@ -261,7 +276,7 @@ impl<'a> GpuEnv<'a> {
         ctx: &'a GpuContext,
         setup: EnvSetup,
         device: &Device,
-    ) -> Result<GpuEnv<'a>, String> {
+    ) -> Result<GpuEnv<'a>, InputError> {
         let n = setup.num_envs();
         let mut env = GpuEnv::new(ctx, setup)?;
         env.learner = Some(Learner {
@@ -380,6 +395,9 @@ impl VecEnv for GpuEnv<'_> {
         self.ctx
             .queue
             .write_buffer(&self.episodes, 0, bytemuck::cast_slice(&zero));
+        self.ctx
+            .queue
+            .write_buffer(&self.scenario, 0, bytemuck::cast_slice(&s.scenario_of));
     }
 
     fn observations(&mut self) -> Vec<[f32; OBS]> {
@@ -451,6 +469,7 @@ impl VecEnv for GpuEnv<'_> {
         let words = self.ctx.read_back_many::<u32>(&[
             (&self.obs, (n * OBS * 4) as u64),
             (&self.episodes, (n * 8) as u64),
+            (&self.scenario, (n * 4) as u64),
         ]);
         let obs: &[f32] = bytemuck::cast_slice(&words[0]);
         let ep: &[GpuEpisodeState] = bytemuck::cast_slice(&words[1]);
@@ -460,11 +479,13 @@ impl VecEnv for GpuEnv<'_> {
             returns: ep.iter().map(|e| e.ret as f64).collect(),
             episodes: Vec::new(),
             demo_started: Vec::new(),
+            scenarios: words[2].clone(),
         }
     }
 
-    fn restore_state(&mut self, state: &EnvState) -> Result<(), String> {
+    fn restore_state(&mut self, state: &EnvState) -> Result<(), InputError> {
         state.check(self.setup.num_envs())?;
+        let scenario = state.scenarios_or(&self.setup)?;
         let obs: Vec<f32> = state.obs.iter().map(|&x| x as f32).collect();
         let ep: Vec<GpuEpisodeState> = state
             .steps
@@ -481,6 +502,9 @@ impl VecEnv for GpuEnv<'_> {
         self.ctx
             .queue
             .write_buffer(&self.episodes, 0, bytemuck::cast_slice(&ep));
+        self.ctx
+            .queue
+            .write_buffer(&self.scenario, 0, bytemuck::cast_slice(&scenario));
         Ok(())
     }
 }
@@ -569,7 +593,7 @@ impl TensorEnv for GpuEnv<'_> {
         VecEnv::save_state(self)
     }
 
-    fn restore_state(&mut self, state: &EnvState) -> Result<(), String> {
+    fn restore_state(&mut self, state: &EnvState) -> Result<(), InputError> {
         VecEnv::restore_state(self, state)
     }
 

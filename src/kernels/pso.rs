@@ -4,6 +4,7 @@
 
 use super::sextic_fitness::{GpuFitnessOut, ScenarioSet, SexticFitnessKernel};
 use super::{AsKernel, ComputeKernel};
+use crate::error::InputError;
 use crate::gpu::GpuContext;
 use crate::kernels::shader::KernelSource;
 use crate::model::FitnessParams;
@@ -89,18 +90,22 @@ impl<'a> GpuSwarms<'a> {
         ctx: &'a GpuContext,
         spec: &PsoSpec,
         scenarios: &[FitnessParams],
-    ) -> Result<GpuSwarms<'a>, String> {
-        let set = ScenarioSet::new(scenarios)?;
+    ) -> Result<GpuSwarms<'a>, InputError> {
+        let set = ScenarioSet::new(scenarios).map_err(|m| InputError::about("scenarios", m))?;
         let n = spec.population * scenarios.len();
         let bytes = (n * std::mem::size_of::<GpuFitnessOut>()) as u64;
         if bytes > ctx.max_binding() {
-            return Err(format!(
-                "{} swarms × pso.population {} = {n} particles: their fitness results need {bytes} \
-                 bytes, more than this device's {}-byte storage binding; use fewer scenarios or \
-                 particles per run",
-                scenarios.len(),
-                spec.population,
-                ctx.max_binding()
+            return Err(InputError::about(
+                format!(
+                    "{} swarms × pso.population {} = {n} particles",
+                    scenarios.len(),
+                    spec.population
+                ),
+                format!(
+                    "their fitness results need {bytes} bytes, more than this device's {}-byte \
+                     storage binding; use fewer scenarios or particles per run",
+                    ctx.max_binding()
+                ),
             ));
         }
         let params = GpuPsoParams {

@@ -165,8 +165,7 @@ impl EvalReport {
 /// Loads the policy of run `dir` (its config.toml and checkpoint.bin) on the CPU backend.
 pub fn load_policy(dir: &Path, overrides: &[String]) -> Result<(Config, Sac), TrainError> {
     let cfg_path = dir.join("config.toml");
-    let config =
-        Config::load(Some(&cfg_path), overrides).map_err(|e| TrainError::Invalid(e.to_string()))?;
+    let config = Config::load(Some(&cfg_path), overrides)?;
     let device = Device::flex();
     let mut sac = Sac::new(sac_shape(&config), vec![member(&config)], &device);
     checkpoint::load(&dir.join("checkpoint.bin"), &mut sac, None, None, &device)?;

@@ -8,6 +8,7 @@
 //! that holds a trial directory and then opens the trial's run).
 
 use super::TrainError;
+use crate::error::InputError;
 use std::collections::BTreeMap;
 use std::fs::{File, OpenOptions};
 use std::io::{Read, Seek, Write};
@@ -30,9 +31,9 @@ static HELD: Mutex<BTreeMap<PathBuf, Weak<File>>> = Mutex::new(BTreeMap::new());
 pub fn acquire(dir: &Path) -> Result<RunLock, TrainError> {
     // A directory that cannot be created or written (a file, read-only) is the user's to fix.
     let io = |e: std::io::Error| {
-        TrainError::Invalid(format!(
-            "{}: cannot be used as a run directory: {e}",
-            dir.display()
+        TrainError::Input(InputError::about(
+            dir.display().to_string(),
+            format!("cannot be used as a run directory: {e}"),
         ))
     };
     std::fs::create_dir_all(dir).map_err(io)?;
@@ -58,11 +59,13 @@ pub fn acquire(dir: &Path) -> Result<RunLock, TrainError> {
                 Ok(pid) => format!("pid {pid}"),
                 Err(_) => "another process".to_string(),
             };
-            return Err(TrainError::Invalid(format!(
-                "{} is in use by another psac ({holder}, lock {}): wait for it to finish, stop \
-                 it, or choose another directory",
-                dir.display(),
-                path.display()
+            return Err(TrainError::Input(InputError::about(
+                dir.display().to_string(),
+                format!(
+                    "in use by another psac ({holder}, lock {}): wait for it to finish, stop it, \
+                     or choose another directory",
+                    path.display()
+                ),
             )));
         }
         Err(std::fs::TryLockError::Error(e)) => return Err(io(e)),
@@ -74,4 +77,35 @@ pub fn acquire(dir: &Path) -> Result<RunLock, TrainError> {
     held.retain(|_, w| w.strong_count() > 0);
     held.insert(key, Arc::downgrade(&file));
     Ok(RunLock { _file: file })
+}
+
+/// Takes `dir` for one training run, for as long as the returned lock lives: locks it
+/// (created if missing) and checks that it holds no run yet (a fresh run) or a checkpoint to
+/// continue (`resume`). `psac train` calls it before P-SAC plans anything; [`super::Trainer::open`]
+/// calls it again (the lock is shared within the process).
+pub fn claim_run_dir(dir: &Path, resume: bool) -> Result<RunLock, TrainError> {
+    // One writer per directory, for the whole run.
+    let run_lock = acquire(dir)?;
+    let ckpt = dir.join("checkpoint.bin");
+    if !resume && ckpt.exists() {
+        return Err(InputError::about(
+            dir.display().to_string(),
+            format!(
+                "already holds a run (checkpoint.bin); continue it with `psac train --resume {}` \
+                 or choose another --out",
+                dir.display()
+            ),
+        )
+        .into());
+    }
+    if resume && !ckpt.exists() {
+        return Err(InputError::new(
+            "--resume",
+            dir.display(),
+            "no checkpoint.bin there (a run writes its first one after \
+             train.checkpoint_every epochs)",
+        )
+        .into());
+    }
+    Ok(run_lock)
 }

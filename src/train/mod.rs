@@ -8,16 +8,21 @@
 //! by (run.seed, epoch), so a run resumed from a checkpoint continues as if never stopped.
 
 pub mod checkpoint;
+mod error;
 pub mod eval;
 pub mod lock;
 pub mod metrics;
 pub mod policy;
 pub mod tensorboard;
 
+pub use error::{stop_on_signals, TrainError, STOP};
+pub use lock::claim_run_dir;
+
 use crate::config::Config;
 use crate::device::Backend;
 use crate::env::tensor::{HostEnv, TensorEnv};
 use crate::env::{cpu::CpuEnv, EnvSetup};
+use crate::error::InputError;
 use crate::kernels::env::GpuEnv;
 use crate::model::OBS;
 use crate::problem::Problem;
@@ -31,66 +36,6 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 pub use crate::config::Algo;
-
-/// Why training stopped early.
-#[derive(Debug, thiserror::Error)]
-pub enum TrainError {
-    /// Bad input (config, resume directory).
-    #[error("{0}")]
-    Invalid(String),
-    /// A loss or statistic became NaN or infinite.
-    #[error(
-        "{quantity} of member {member} became non-finite at gradient step {update} (epoch {epoch}); \
-         the run stopped, the last good checkpoint is kept in {dir}"
-    )]
-    NonFinite {
-        /// Which statistic.
-        quantity: &'static str,
-        /// Which member.
-        member: usize,
-        /// The first gradient step at which it was non-finite.
-        update: u64,
-        /// The epoch it happened in.
-        epoch: u64,
-        /// The run directory.
-        dir: String,
-    },
-    /// A checkpoint could not be written or read.
-    #[error(transparent)]
-    Checkpoint(#[from] checkpoint::CheckpointError),
-    /// Filesystem trouble.
-    #[error("{0}")]
-    Io(String),
-    /// Stopped by SIGINT / SIGTERM after a checkpoint.
-    #[error(
-        "interrupted after epoch {epoch}; the checkpoint is written, continue with \
-         `psac train --resume {dir}`"
-    )]
-    Interrupted {
-        /// Epochs finished.
-        epoch: u64,
-        /// The run directory.
-        dir: String,
-    },
-}
-
-/// Set when the process is asked to stop (Ctrl-C, SIGTERM): the trainer finishes its epoch,
-/// writes a checkpoint and returns [`TrainError::Interrupted`].
-pub static STOP: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
-
-/// Routes SIGINT and SIGTERM to [`STOP`] (once per process; later calls do nothing).
-pub fn stop_on_signals() {
-    static ONCE: std::sync::Once = std::sync::Once::new();
-    ONCE.call_once(|| {
-        let _ = ctrlc::set_handler(|| {
-            if STOP.swap(true, std::sync::atomic::Ordering::SeqCst) {
-                // A second signal: stop now (the last checkpoint stays valid).
-                std::process::exit(130);
-            }
-            eprintln!("\nstopping after this epoch (a second Ctrl-C stops at once) ...");
-        });
-    });
-}
 
 /// The seed of epoch `epoch`'s random stream.
 pub fn epoch_seed(seed: u64, epoch: u64) -> u64 {
@@ -148,32 +93,6 @@ pub struct Trainer<'e> {
     _lock: lock::RunLock,
 }
 
-/// Takes `dir` for one training run, for as long as the returned lock lives: locks it
-/// (created if missing) and checks that it holds no run yet (a fresh run) or a checkpoint to
-/// continue (`resume`). `psac train` calls it before P-SAC plans anything; [`Trainer::open`]
-/// calls it again (the lock is shared within the process).
-pub fn claim_run_dir(dir: &Path, resume: bool) -> Result<lock::RunLock, TrainError> {
-    // One writer per directory, for the whole run.
-    let run_lock = lock::acquire(dir)?;
-    let ckpt = dir.join("checkpoint.bin");
-    if !resume && ckpt.exists() {
-        return Err(TrainError::Invalid(format!(
-            "{} already holds a run (checkpoint.bin); continue it with `psac train --resume {}` \
-             or choose another --out",
-            dir.display(),
-            dir.display()
-        )));
-    }
-    if resume && !ckpt.exists() {
-        return Err(TrainError::Invalid(format!(
-            "--resume {}: no checkpoint.bin there (a run writes its first one after \
-             train.checkpoint_every epochs)",
-            dir.display()
-        )));
-    }
-    Ok(run_lock)
-}
-
 /// Whether evaluation `x` (success rate, mean return) beats `best`.
 fn better(x: (f64, f64), best: Option<(f64, f64)>) -> bool {
     best.is_none_or(|b| x.0 > b.0 || (x.0 == b.0 && x.1 > b.1))
@@ -187,22 +106,22 @@ pub fn make_env<'e>(
     device: &Device,
     members: usize,
 ) -> Result<Box<dyn TensorEnv + 'e>, TrainError> {
-    let setup = EnvSetup::new(config, problem, config.env.num_envs * members);
+    let setup = EnvSetup::for_members(config, problem, config.env.num_envs, members);
     if matches!(backend, Backend::Gpu(_))
         && config.train.algo == Algo::Psac
         && config.psac.demo_reset > 0.0
     {
-        return Err(TrainError::Invalid(format!(
-            "psac.demo_reset = {}: restarts from D1 states need the CPU env (--device cpu), \
-             the device env starts every episode at the start",
-            config.psac.demo_reset
-        )));
+        return Err(InputError::new(
+            "psac.demo_reset",
+            config.psac.demo_reset,
+            "restarts from D1 states need the CPU env (--device cpu), the device env starts \
+             every episode at the start",
+        )
+        .into());
     }
     Ok(match backend {
         Backend::Cpu => Box::new(HostEnv::new(CpuEnv::new(setup), device)),
-        Backend::Gpu(ctx) => {
-            Box::new(GpuEnv::with_learner(ctx, setup, device).map_err(TrainError::Invalid)?)
-        }
+        Backend::Gpu(ctx) => Box::new(GpuEnv::with_learner(ctx, setup, device)?),
     })
 }
 
@@ -237,40 +156,44 @@ impl<'e> Trainer<'e> {
         prefill: Option<(usize, Prefill<'_>)>,
     ) -> Result<Trainer<'e>, TrainError> {
         if members.is_empty() {
-            return Err(TrainError::Invalid(
-                "a training run needs at least one member".into(),
-            ));
+            return Err(InputError::about("members", "a training run needs at least one").into());
         }
         let dir = config.run.out_dir.clone();
         let run_lock = claim_run_dir(&dir, resume)?;
         let ckpt = dir.join("checkpoint.bin");
-        let device = backend.burn_device().map_err(TrainError::Invalid)?;
+        let device = backend.burn_device().map_err(TrainError::Device)?;
         let k = members.len();
         let prefill_rows = prefill.as_ref().map_or(0, |p| p.0);
         let capacity = replay_capacity(&config, prefill_rows);
         if prefill_rows > 0 && capacity < prefill_rows + config.env.num_envs {
-            return Err(TrainError::Invalid(format!(
-                "sac.buffer_size = {}: P-SAC's pre-fill has {prefill_rows} rows (D1 and random \
-                 transitions) and online learning needs room for env.num_envs = {} more; use at \
-                 least {}",
+            return Err(InputError::new(
+                "sac.buffer_size",
                 config.sac.buffer_size,
-                config.env.num_envs,
-                prefill_rows + config.env.num_envs
-            )));
+                format!(
+                    "P-SAC's pre-fill has {prefill_rows} rows (D1 and random transitions) and \
+                     online learning needs room for env.num_envs = {} more; use at least {}",
+                    config.env.num_envs,
+                    prefill_rows + config.env.num_envs
+                ),
+            )
+            .into());
         }
         // On a device every replay column tensor is one storage binding: the members are kept
         // in parts that fit one, and a run whose single member does not fit is refused here.
         let mut replay = match backend {
             Backend::Gpu(ctx) => Replay::within_binding(k, capacity, &device, ctx.max_binding())
                 .map_err(|m| {
-                    TrainError::Invalid(format!(
-                        "{m} on this adapter ({}); the run needs {} of memory in all ({k} \
-                         member(s), {} of it the replay buffer): lower sac.buffer_size or \
-                         run.env_steps",
-                        ctx.summary.name,
-                        crate::config::format_bytes(config.memory_estimate_for(k).total()),
-                        crate::config::format_bytes(config.memory_estimate_for(k).replay),
-                    ))
+                    InputError::about(
+                        "sac.buffer_size (and run.env_steps)",
+                        format!(
+                            "{m} on this adapter ({}); the run needs {} of memory in all ({k} \
+                             member(s), {} of it the replay buffer): lower sac.buffer_size or \
+                             run.env_steps",
+                            ctx.summary.name,
+                            crate::config::format_bytes(config.memory_estimate_for(k).total()),
+                            crate::config::format_bytes(config.memory_estimate_for(k).replay),
+                        ),
+                    )
                 })?,
             Backend::Cpu => Replay::new(k, capacity, &device),
         };
@@ -297,7 +220,7 @@ impl<'e> Trainer<'e> {
                     r.replay_capacity
                 );
             }
-            env.restore_state(&r.env).map_err(TrainError::Invalid)?;
+            env.restore_state(&r.env)?;
             counters = r.counters;
             if r.stopped.len() == k {
                 stopped = r.stopped;
@@ -525,10 +448,7 @@ impl<'e> Trainer<'e> {
                 let fade = 1.0 - self.counters.env_steps as f64 / c.psac.demo_reset_steps as f64;
                 let share = c.psac.demo_reset * fade.max(0.0);
                 if share > 0.0 {
-                    let restarted = self
-                        .env
-                        .demo_reset(share, &demo_states, &mut reset_rng)
-                        .map_err(TrainError::Invalid)?;
+                    let restarted = self.env.demo_reset(share, &demo_states, &mut reset_rng)?;
                     if restarted > 0 {
                         obs = self.env.observations().reshape([k, n, OBS]);
                     }

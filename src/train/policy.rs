@@ -12,6 +12,7 @@
 
 use super::TrainError;
 use crate::config::Config;
+use crate::error::InputError;
 use crate::model::OBS;
 use crate::sac::config::sac_shape;
 use crate::sac::{net::Mlp, Member, Sac, SacShape, ACT};
@@ -85,7 +86,7 @@ pub fn export(sac: &Sac, path: &Path) -> Result<(), String> {
 /// Loads a policy file as a one-member learner on the CPU whose actor is the file's (critics
 /// fresh, unused): what `psac eval --policy` evaluates. `config` gives everything else.
 pub fn load(path: &Path, config: &Config) -> Result<Sac, TrainError> {
-    let bad = |m: String| TrainError::Invalid(format!("{}: {m}", path.display()));
+    let bad = |m: String| TrainError::Input(InputError::about(path.display().to_string(), m));
     let bytes = std::fs::read(path).map_err(|e| bad(e.to_string()))?;
     let st = SafeTensors::deserialize(&bytes)
         .map_err(|e| bad(format!("not a safetensors file ({e})")))?;

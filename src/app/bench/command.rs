@@ -1,8 +1,9 @@
 //! `psac bench [PART]` on the command line: the sizes each part measures (`--quick`: fewer,
 //! smaller ones), the PyTorch peer under `--peer`, and the report as a table or JSON.
 
+use crate::app::args::{open_context, BenchWhat, ConfigArgs};
 use crate::app::emit;
-use crate::cli::{open_context, BenchWhat, CliError, ConfigArgs};
+use crate::app::error::{Error, InputError};
 use crate::device::{Backend, Device};
 
 /// `psac bench [PART]`: loads the config, opens the adapter, measures and prints.
@@ -14,7 +15,7 @@ pub fn run(
     adapter: Option<&str>,
     scenarios: Option<usize>,
     config: ConfigArgs,
-) -> Result<(), CliError> {
+) -> Result<(), Error> {
     let mut args = config;
     if what == Some(BenchWhat::Pso) {
         args.set.push(format!(
@@ -27,9 +28,11 @@ pub fn run(
     }
     let config = args.load()?;
     if peer && !matches!(what, None | Some(BenchWhat::Sac)) {
-        return Err(CliError::Invalid(
-            "--peer compares the learner: use it with `psac bench` or `psac bench sac`".into(),
-        ));
+        return Err(InputError::about(
+            "--peer",
+            "compares the learner: use it with `psac bench` or `psac bench sac`",
+        )
+        .into());
     }
     let gpu = Backend::Gpu(open_context(Device::Gpu, adapter)?);
     let ctx = gpu.context().expect("the GPU path");
@@ -49,8 +52,8 @@ pub fn run(
     match what {
         None => {
             eprintln!("measuring kernels, env, batched learners and the training loop ...");
-            let mut report =
-                super::bench_engine(&gpu, &config, quick).map_err(CliError::Invalid)?;
+            let mut report = super::bench_engine(&gpu, &config, quick)
+                .map_err(|m| InputError::about("psac bench", m))?;
             report.sac.peer = peer_report;
             emit(json, &report, report.table());
         }
@@ -60,8 +63,8 @@ pub fn run(
             } else {
                 (&[1, 8, 32], 7)
             };
-            let mut report =
-                super::bench_sac(&config, ks, Some(ctx), reps).map_err(CliError::Invalid)?;
+            let mut report = super::bench_sac(&config, ks, Some(ctx), reps)
+                .map_err(|m| InputError::about("psac bench", m))?;
             report.peer = peer_report;
             emit(json, &report, report.table());
         }
@@ -71,11 +74,13 @@ pub fn run(
             } else {
                 &[1, 64, 1024, 16_384, 65_536]
             };
-            let report = super::bench_env(ctx, &config, sizes).map_err(CliError::Invalid)?;
+            let report = super::bench_env(ctx, &config, sizes)
+                .map_err(|m| InputError::about("psac bench", m))?;
             emit(json, &report, report.table());
         }
         Some(BenchWhat::Pso) => {
-            let report = super::bench_pso(ctx, &config).map_err(CliError::Invalid)?;
+            let report =
+                super::bench_pso(ctx, &config).map_err(|m| InputError::about("psac bench", m))?;
             emit(json, &report, report.table());
         }
         Some(BenchWhat::Kernels) => {

@@ -1,25 +1,34 @@
 //! `psac compare` on the command line: checks the flags, builds the methods (D-SAC, P-SAC and
 //! every `--method NAME=FILE`), runs the comparison and prints the report's summary.
 
-use crate::cli::{CliError, ConfigArgs, DeviceArgs};
+use crate::app::args::{ConfigArgs, DeviceArgs};
+use crate::app::error::{Error, InputError};
 use crate::config::Config;
 use crate::device::Device;
 use std::path::PathBuf;
 
-/// The flags of `psac compare` (see [`crate::cli::Command::Compare`]).
-#[derive(Debug, Clone)]
+/// The flags of `psac compare`.
+#[derive(Debug, Clone, clap::Args)]
 pub struct CompareFlags {
-    /// `--seeds`.
+    /// Seeds per method (run.seed, run.seed + 1, ...).
+    #[arg(long, default_value_t = 5)]
     pub seeds: usize,
-    /// `--out`.
+    /// Output directory.
+    #[arg(long, value_name = "DIR", default_value = "runs/compare")]
     pub out: PathBuf,
-    /// `--heldout-seed`.
+    /// Also evaluate every final policy on held-out scenarios drawn with this
+    /// scenario.random.seed (for a randomised scenario distribution).
+    #[arg(long, value_name = "SEED")]
     pub heldout_seed: Option<u64>,
-    /// `--method NAME=FILE`, in order.
+    /// Another learning method: NAME=FILE, a config file laid over the --config (the same
+    /// --set overrides after it), e.g. psac-paper=configs/psac-paper.toml (repeatable).
+    #[arg(long = "method", value_name = "NAME=FILE")]
     pub methods: Vec<String>,
-    /// `--noise-eval`.
+    /// Start noise (rad) of the noisy-start evaluation of every final policy (0 = none).
+    #[arg(long, default_value_t = 0.05)]
     pub noise_eval: f64,
-    /// `--noise-eval-episodes`.
+    /// Episodes per seed of the noisy-start evaluation.
+    #[arg(long, default_value_t = 100)]
     pub noise_eval_episodes: usize,
 }
 
@@ -31,7 +40,7 @@ fn with_algo(config: &Config, algo: crate::train::Algo) -> Config {
 }
 
 /// `psac compare`: every method and PSO over the seeds, then the report's summary on stdout.
-pub fn run(flags: CompareFlags, device: &DeviceArgs, config: &ConfigArgs) -> Result<(), CliError> {
+pub fn run(flags: CompareFlags, device: &DeviceArgs, config: &ConfigArgs) -> Result<(), Error> {
     let CompareFlags {
         seeds,
         out,
@@ -41,17 +50,15 @@ pub fn run(flags: CompareFlags, device: &DeviceArgs, config: &ConfigArgs) -> Res
         noise_eval_episodes,
     } = flags;
     if seeds == 0 {
-        return Err(CliError::Invalid("--seeds = 0: must be at least 1".into()));
+        return Err(InputError::new("--seeds", 0, "must be at least 1").into());
     }
     if !(noise_eval.is_finite() && noise_eval >= 0.0) {
-        return Err(CliError::Invalid(format!(
-            "--noise-eval = {noise_eval}: must be a finite number >= 0"
-        )));
+        return Err(
+            InputError::new("--noise-eval", noise_eval, "must be a finite number >= 0").into(),
+        );
     }
     if noise_eval_episodes == 0 {
-        return Err(CliError::Invalid(
-            "--noise-eval-episodes = 0: must be at least 1".into(),
-        ));
+        return Err(InputError::new("--noise-eval-episodes", 0, "must be at least 1").into());
     }
     let cfg = config.load()?;
     let mut list = vec![
@@ -68,9 +75,12 @@ pub fn run(flags: CompareFlags, device: &DeviceArgs, config: &ConfigArgs) -> Res
     ];
     for m in &methods {
         let Some((name, file)) = m.split_once('=') else {
-            return Err(CliError::Invalid(format!(
-                "--method {m}: must be NAME=FILE (e.g. psac-paper=configs/psac-paper.toml)"
-            )));
+            return Err(InputError::new(
+                "--method",
+                m,
+                "must be NAME=FILE (e.g. psac-paper=configs/psac-paper.toml)",
+            )
+            .into());
         };
         let ok = !name.is_empty()
             && name
@@ -78,16 +88,19 @@ pub fn run(flags: CompareFlags, device: &DeviceArgs, config: &ConfigArgs) -> Res
                 .all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_')
             && !["dsac", "psac", "pso"].contains(&name);
         if !ok || list.iter().any(|x| x.name == name) {
-            return Err(CliError::Invalid(format!(
-                "--method {m}: NAME must be new, not dsac/psac/pso, and only letters, digits, - and _"
-            )));
+            return Err(InputError::new(
+                "--method",
+                m,
+                "NAME must be new, not dsac/psac/pso, and only letters, digits, - and _",
+            )
+            .into());
         }
         let text = match &config.config {
             Some(base) => std::fs::read_to_string(base)?,
             None => String::new(),
         };
         let overlay = std::fs::read_to_string(file)
-            .map_err(|e| CliError::Invalid(format!("--method {m}: cannot read {file}: {e}")))?;
+            .map_err(|e| InputError::new("--method", m, format!("cannot read {file}: {e}")))?;
         // The method's file over the base file: its tables replace the base's keys.
         let merged = crate::config::Config::from_toml_layers(&text, &overlay, file, &config.set)?;
         list.push(super::Method {
@@ -98,9 +111,11 @@ pub fn run(flags: CompareFlags, device: &DeviceArgs, config: &ConfigArgs) -> Res
     }
     let cfg = list[0].config.clone();
     if heldout_seed.is_some() && cfg.scenario.distribution != crate::config::Distribution::Random {
-        return Err(CliError::Invalid(
-            "--heldout-seed needs scenario.distribution = \"random\" (a fixed scenario has no held-out set)".into(),
-        ));
+        return Err(InputError::about(
+            "--heldout-seed",
+            "needs scenario.distribution = \"random\" (a fixed scenario has no held-out set)",
+        )
+        .into());
     }
     let backend = device.backend(Device::Auto)?;
     crate::train::stop_on_signals();
@@ -121,7 +136,7 @@ pub fn run(flags: CompareFlags, device: &DeviceArgs, config: &ConfigArgs) -> Res
         command,
         log: &|m| eprintln!("{m}"),
     })
-    .map_err(|e| CliError::Failed(anyhow::anyhow!(e)))?;
+    .map_err(Error::failed)?;
     print!(
         "{}",
         std::fs::read_to_string(out.join("report.md"))?

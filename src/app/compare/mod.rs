@@ -15,7 +15,7 @@ mod report;
 use crate::config::{Algo, Config};
 use crate::device::Backend;
 use crate::problem::Problem;
-use crate::train::eval::{evaluate, path_metrics, write_eval, EvalReport};
+use crate::train::eval::{evaluate, write_eval, EvalReport};
 use crate::train::metrics::{final_avg_ep_ret, read_rows, steps_to, EpochRow};
 use report::{figures, markdown};
 use serde::Serialize;
@@ -234,12 +234,6 @@ fn is_finished(dir: &Path, budget: usize) -> bool {
         && dir.join("checkpoint.bin").is_file()
 }
 
-fn heldout_config(config: &Config, seed: u64) -> Config {
-    let mut c = config.clone();
-    c.scenario.random.seed = seed;
-    c
-}
-
 /// Runs the comparison and writes its outputs; returns the report.
 pub fn compare(a: &CompareArgs) -> Result<CompareReport, String> {
     let budget = a.config.run.env_steps;
@@ -285,7 +279,8 @@ pub fn compare(a: &CompareArgs) -> Result<CompareReport, String> {
             )?;
             let heldout = match a.heldout_seed {
                 Some(h) => {
-                    let held = heldout_config(&config, h);
+                    let held =
+                        crate::app::heldout::heldout_config(&config, config.scenario.count, h)?;
                     let problem = Problem::resolve(&held)?;
                     Some(
                         evaluate(&held, &problem, &sac, config.train.eval_episodes)
@@ -320,28 +315,12 @@ pub fn compare(a: &CompareArgs) -> Result<CompareReport, String> {
         let t0 = std::time::Instant::now();
         let problem = Problem::resolve(&config)?;
         let report = crate::planner::plan(&config, &problem, a.backend, |_| {})?;
-        let mut per = Vec::new();
-        let mut paths = Vec::new();
-        for (p, sc) in report
-            .plans
-            .iter()
-            .zip(&problem.scenarios)
-            .take(config.train.eval_episodes)
-        {
-            let w = crate::planner::waypoints(&problem.fitness_for(sc), &p.x, config.env.step_size);
-            let (t, outcome) = crate::psac::plan_transitions(&config, &problem, p.scenario, &w);
-            let (len, jerk) = path_metrics(&w[..t.len() + 1]);
-            per.push(crate::train::eval::EvalEpisode {
-                instance: p.scenario,
-                outcome,
-                ret: t.reward.iter().map(|&r| r as f64).sum(),
-                steps: t.len(),
-                path_length: len,
-                jerk,
-            });
-            paths.push(w[..t.len() + 1].to_vec());
-        }
-        let eval = EvalReport::from_episodes(per, paths.swap_remove(0));
+        let eval = crate::app::heldout::plan_episodes(
+            &config,
+            &problem,
+            &report,
+            config.train.eval_episodes,
+        );
         let wall_s = t0.elapsed().as_secs_f64();
         let pso_dir = a.out.join("pso").join(format!("seed-{s}"));
         write_eval(

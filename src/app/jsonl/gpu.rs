@@ -170,6 +170,7 @@ pub fn run_gpu(
                     distance_cap: f32::MAX as f64,
                     scenarios: valid.iter().map(|(_, s)| s.clone()).collect(),
                     scenario_of: (0..count(valid.len())?).collect(),
+                    scenario_stride: 0,
                     start_noise: 0.0,
                     noise_seed: 0,
                 };

@@ -2,15 +2,16 @@
 //! (`plan`, `run --trial I`, `collect`, `score`), with the results table and how to continue
 //! an interrupted stage.
 
-use crate::cli::{CliError, DeviceArgs, SweepAction};
+use crate::app::args::{DeviceArgs, SweepAction};
+use crate::app::error::{Error, InputError};
 use crate::device::Device;
 use std::path::PathBuf;
 
 /// An interrupted sweep stage says how to continue it (finished trials are kept, the run in
 /// progress has its checkpoint).
-fn resumable(e: crate::train::TrainError, again: &str) -> CliError {
+fn resumable(e: crate::train::TrainError, again: &str) -> Error {
     match e {
-        crate::train::TrainError::Interrupted { .. } => CliError::Interrupted(format!(
+        crate::train::TrainError::Interrupted { .. } => Error::Interrupted(format!(
             "interrupted; finished trials are kept and the run in progress is checkpointed: \
              continue with `{again}`"
         )),
@@ -24,7 +25,7 @@ pub fn run(
     config: Option<PathBuf>,
     out: Option<PathBuf>,
     device: DeviceArgs,
-) -> Result<(), CliError> {
+) -> Result<(), Error> {
     use crate::app::sweep;
     let log = |m: &str| eprintln!("{m}");
     let table = |out: &std::path::Path, results: &[sweep::TrialResult]| {
@@ -67,10 +68,11 @@ pub fn run(
     match action {
         None => {
             let Some(file) = config else {
-                return Err(CliError::Invalid(
-                    "psac sweep needs --config SWEEP.toml (or one of plan, run, collect, score)"
-                        .into(),
-                ));
+                return Err(InputError::about(
+                    "psac sweep",
+                    "needs --config SWEEP.toml (or one of plan, run, collect, score)",
+                )
+                .into());
             };
             let out = out.unwrap_or_else(|| {
                 PathBuf::from(format!(
@@ -139,9 +141,12 @@ pub fn run(
                 "final_success_rate" => r.final_success_rate,
                 "steps_to_90" => r.steps_to_90.map(|s| s as f64),
                 other => {
-                    return Err(CliError::Invalid(format!(
-                    "--metric {other}: must be final_avg_ep_ret, final_success_rate or steps_to_90"
-                )))
+                    return Err(InputError::new(
+                        "--metric",
+                        other,
+                        "must be final_avg_ep_ret, final_success_rate or steps_to_90",
+                    )
+                    .into())
                 }
             };
             match v {
@@ -149,7 +154,7 @@ pub fn run(
                     println!("{v}");
                     Ok(())
                 }
-                None => Err(CliError::Failed(anyhow::anyhow!(
+                None => Err(Error::Failed(anyhow::anyhow!(
                     "{}: {metric} is undefined (no episode ended, or the level was never reached)",
                     dir.display()
                 ))),

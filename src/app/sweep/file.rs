@@ -67,11 +67,11 @@ impl SweepFile {
     /// Reads and checks a sweep file.
     pub fn load(path: &Path) -> Result<SweepFile, TrainError> {
         let text = std::fs::read_to_string(path)
-            .map_err(|e| invalid(format!("cannot read sweep file {}: {e}", path.display())))?;
+            .map_err(|e| invalid("sweep file", format!("cannot read {}: {e}", path.display())))?;
         let file: SweepFile = toml::from_str(&text)
-            .map_err(|e| invalid(format!("{}: {}", path.display(), e.to_string().trim_end())))?;
+            .map_err(|e| invalid(path.display().to_string(), e.to_string().trim_end()))?;
         file.check()
-            .map_err(|m| invalid(format!("{}: {m}", path.display())))?;
+            .map_err(|m| invalid(path.display().to_string(), m))?;
         Ok(file)
     }
 

@@ -38,8 +38,9 @@ pub use run::{run_trial, sweep, Log};
 use crate::train::TrainError;
 use std::path::Path;
 
-fn invalid(m: impl Into<String>) -> TrainError {
-    TrainError::Invalid(m.into())
+/// Bad input about `field` (a sweep file, a sweep directory, a trial).
+fn invalid(field: impl Into<String>, rule: impl Into<String>) -> TrainError {
+    TrainError::Input(crate::error::InputError::about(field, rule))
 }
 
 fn io(path: &Path) -> impl Fn(std::io::Error) -> TrainError + '_ {

@@ -62,12 +62,10 @@ fn trial_config(
         Some(b) => {
             let p = file_path.parent().unwrap_or(Path::new(".")).join(b);
             let text = std::fs::read_to_string(&p).map_err(|e| {
-                invalid(format!(
-                    "{}: base = {}: cannot read {}: {e}",
-                    file_path.display(),
-                    b.display(),
-                    p.display()
-                ))
+                invalid(
+                    file_path.display().to_string(),
+                    format!("base = {}: cannot read {}: {e}", b.display(), p.display()),
+                )
             })?;
             (text, p.display().to_string())
         }
@@ -93,7 +91,7 @@ fn trial_config(
     };
     let config = Config::from_toml_str(&text, &origin, &set)
         .and_then(|c| c.validate().map(|_| c))
-        .map_err(|e| invalid(format!("{}: {e}", describe())))?;
+        .map_err(|e| invalid(describe(), e.to_string()))?;
     Ok(config)
 }
 
@@ -180,11 +178,11 @@ pub fn plan(file_path: &Path, out: &Path) -> Result<Manifest, TrainError> {
     if path.is_file() {
         let old = load_manifest(out)?;
         if old.trials != manifest.trials || old.batches != manifest.batches {
-            return Err(invalid(format!(
-                "{} holds another sweep (its manifest.json lists other trials); choose another \
+            return Err(invalid(
+                out.display().to_string(),
+                "holds another sweep (its manifest.json lists other trials); choose another \
                  --out or remove it",
-                out.display()
-            )));
+            ));
         }
     }
     std::fs::create_dir_all(out).map_err(io(out))?;
@@ -205,13 +203,15 @@ pub fn plan(file_path: &Path, out: &Path) -> Result<Manifest, TrainError> {
 pub fn load_manifest(out: &Path) -> Result<Manifest, TrainError> {
     let path = out.join("manifest.json");
     let text = std::fs::read_to_string(&path).map_err(|e| {
-        invalid(format!(
-            "{}: {e} (is {} a sweep directory? `psac sweep plan` writes it)",
-            path.display(),
-            out.display()
-        ))
+        invalid(
+            path.display().to_string(),
+            format!(
+                "{e} (is {} a sweep directory? `psac sweep plan` writes it)",
+                out.display()
+            ),
+        )
     })?;
-    serde_json::from_str(&text).map_err(|e| invalid(format!("{}: {e}", path.display())))
+    serde_json::from_str(&text).map_err(|e| invalid(path.display().to_string(), e.to_string()))
 }
 
 /// A trial's config as planned, to run in `out/<its dir>` wherever `out` is now.
@@ -224,5 +224,5 @@ pub(super) fn planned_config(out: &Path, t: &Trial) -> Result<Config, TrainError
             toml::Value::String(dir.display().to_string())
         )],
     )
-    .map_err(|e| invalid(format!("trial {}: {e}", t.index)))
+    .map_err(|e| invalid(format!("trial {}", t.index), e.to_string()))
 }

@@ -6,6 +6,7 @@ use super::file::value_text;
 use super::plan::{load_manifest, Manifest, Trial};
 use super::{invalid, io};
 use crate::config::Config;
+use crate::error::InputError;
 use crate::train::metrics::{final_avg_ep_ret, read_rows, steps_to, write_atomic, EpochRow};
 use crate::train::TrainError;
 use serde::{Deserialize, Serialize};
@@ -100,10 +101,12 @@ pub(super) fn read_result(out: &Path, t: &Trial) -> Result<Option<TrialResult>, 
     }
     let text = std::fs::read_to_string(&p).map_err(io(&p))?;
     serde_json::from_str(&text).map(Some).map_err(|e| {
-        TrainError::Invalid(format!(
-            "{}: not a trial result ({e}); delete it to run trial {} again",
-            p.display(),
-            t.index
+        TrainError::Input(InputError::about(
+            p.display().to_string(),
+            format!(
+                "not a trial result ({e}); delete it to run trial {} again",
+                t.index
+            ),
         ))
     })
 }
@@ -287,12 +290,12 @@ fn sweep_png(out: &Path, m: &Manifest, results: &[TrialResult]) -> Result<(), St
 /// `psac sweep score RUN_DIR`: a run directory's result from its own metrics (for Optuna's
 /// ask/tell loop and other external searchers).
 pub fn score(dir: &Path) -> Result<TrialResult, TrainError> {
-    let rows = read_rows(dir).map_err(invalid)?;
+    let rows = read_rows(dir).map_err(|m| invalid(dir.display().to_string(), m))?;
     if rows.is_empty() {
-        return Err(invalid(format!(
-            "{}: no epochs in metrics.jsonl yet",
-            dir.display()
-        )));
+        return Err(invalid(
+            dir.display().to_string(),
+            "no epochs in metrics.jsonl yet",
+        ));
     }
     let config = Config::load(Some(&dir.join("config.toml")), &[]).ok();
     let t = Trial {

@@ -31,11 +31,14 @@ pub fn run_trial(
     let manifest = load_manifest(out)?;
     let n = manifest.trials.len();
     let t = manifest.trials.get(index).ok_or_else(|| {
-        invalid(format!(
-            "--trial {index}: the sweep in {} has {n} trials (0..={})",
-            out.display(),
-            n.saturating_sub(1)
-        ))
+        invalid(
+            format!("--trial {index}"),
+            format!(
+                "the sweep in {} has {n} trials (0..={})",
+                out.display(),
+                n.saturating_sub(1)
+            ),
+        )
     })?;
     // The trial is ours (a batch or another `sweep run` may hold it) before it is looked at.
     let _lock = crate::train::lock::acquire(&out.join(&t.dir))?;
@@ -46,7 +49,7 @@ pub fn run_trial(
     let config = planned_config(out, t)?;
     let dir = config.run.out_dir.clone();
     let resume = dir.join("checkpoint.bin").is_file();
-    let problem = Problem::resolve(&config).map_err(TrainError::Invalid)?;
+    let problem = Problem::resolve(&config)?;
     let mut trainer = open_run(&config, problem, vec![member(&config)], backend, resume)?;
     log(&format!(
         "trial {index}: {} on {}{}",
@@ -130,14 +133,12 @@ fn run_batch(
     config.run.out_dir = dir.clone();
     let members = configs.iter().map(member).collect();
     // Validation checked one learner; a batch has K of them.
-    config
-        .check_members(configs.len())
-        .map_err(|e| TrainError::Invalid(e.to_string()))?;
+    config.check_members(configs.len())?;
     if !resume && dir.exists() {
         // A batch interrupted before its first checkpoint starts over.
         std::fs::remove_dir_all(&dir).map_err(io(&dir))?;
     }
-    let problem = Problem::resolve(&config).map_err(TrainError::Invalid)?;
+    let problem = Problem::resolve(&config)?;
     let mut trainer = open_run(&config, problem, members, backend, resume)?;
     let ids: Vec<usize> = trials.iter().map(|t| t.index).collect();
     write_atomic(&members_file, &serde_json::to_vec(&ids).expect("numbers"))

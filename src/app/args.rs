@@ -1,10 +1,14 @@
-//! The `psac` arguments the commands share or nest: where the config comes from
-//! ([`ConfigArgs`]), where work runs (`crate::device::Device`, and [`DeviceArgs`], the one declaration of
-//! `--device` / `--adapter`), the `psac sweep` stages ([`SweepAction`]) and the parts of
-//! `psac bench` ([`BenchWhat`]).
+//! The arguments the command bodies take, shared or nested by the commands of
+//! [`crate::cli`]: where the config comes from ([`ConfigArgs`]), where work runs
+//! (`crate::device::Device`, and [`DeviceArgs`], the one declaration of `--device` /
+//! `--adapter`, opened once by [`DeviceArgs::backend`]), the `psac sweep` stages
+//! ([`SweepAction`]) and the parts of `psac bench` ([`BenchWhat`]). An adapter the user named
+//! that matches none is bad input (`Error::from(DeviceError)`).
 
+use crate::app::error::Error;
 use crate::config::{Config, ConfigError};
-use crate::device::Device;
+use crate::device::{Backend, Device};
+use crate::gpu::GpuContext;
 use clap::{Args, Subcommand};
 use std::path::PathBuf;
 
@@ -105,4 +109,16 @@ impl DeviceArgs {
     pub fn adapter(&self) -> Option<&str> {
         self.adapter.as_deref()
     }
+}
+
+impl DeviceArgs {
+    /// The backend of `--device` (else the command's `default`) and `--adapter`, opened once.
+    pub fn backend(&self, default: Device) -> Result<Backend, Error> {
+        Ok(Backend::open(self.device_or(default), self.adapter())?)
+    }
+}
+
+/// The wgpu context for `device` (`gpu` or `software`; `adapter` beats `PSAC_ADAPTER`).
+pub fn open_context(device: Device, adapter: Option<&str>) -> Result<GpuContext, Error> {
+    Ok(crate::device::open_context(device, adapter)?)
 }

@@ -1,16 +1,12 @@
-//! The `psac` command line: the commands ([`Command`]), their dispatch to the bodies in
-//! [`crate::app`] ([`run`]) and how a failure maps to an exit code ([`CliError`]). The
-//! arguments the commands share are in `args` ([`ConfigArgs`], [`DeviceArgs`] ...), the device
-//! opening in `device` ([`DeviceArgs::backend`], [`open_context`]).
+//! The `psac` command line: the commands and their flags ([`Command`]) and their dispatch to
+//! the bodies in [`crate::app`] ([`run`]); a failure is a [`crate::app::error::Error`], whose exit
+//! code is decided in one place ([`crate::app::error::Error::exit_code`]). The arguments the
+//! commands share ([`ConfigArgs`], [`DeviceArgs`] ...) are the bodies' own, in
+//! [`crate::app::args`]: the command line sits above the application, never below it.
 
-mod args;
-mod device;
-
-pub use args::{BenchWhat, ConfigArgs, DeviceArgs, SweepAction};
-pub use device::open_context;
-
+use crate::app::args::{BenchWhat, ConfigArgs, DeviceArgs, SweepAction};
+use crate::app::error::Error;
 use crate::app::{self, jsonl};
-use crate::config::ConfigError;
 use clap::{Parser, Subcommand};
 use std::path::PathBuf;
 
@@ -67,8 +63,8 @@ pub enum Command {
     /// Run a fixed policy in the vectorised environment and report how its episodes end.
     Rollout {
         /// random, straight (to the goal in joint space) or pso (replay the PSO plan).
-        #[arg(long, value_enum, default_value_t = crate::rollout::Policy::Random)]
-        policy: crate::rollout::Policy,
+        #[arg(long, value_enum, default_value_t = crate::app::rollout::Policy::Random)]
+        policy: crate::app::rollout::Policy,
         /// Instances (sets env.num_envs).
         #[arg(long, value_name = "N")]
         envs: Option<usize>,
@@ -123,6 +119,12 @@ pub enum Command {
         /// Where the outputs go (default DIR/eval, or FILE's directory/eval).
         #[arg(long, value_name = "OUT")]
         out: Option<PathBuf>,
+        #[command(flatten)]
+        heldout: app::heldout::HeldoutFlags,
+        /// Where the swarm plans the held-out scenarios (with --pso); the policy runs on the
+        /// CPU twin.
+        #[command(flatten)]
+        device: DeviceArgs,
         /// Print JSON instead of text.
         #[arg(long)]
         json: bool,
@@ -141,26 +143,8 @@ pub enum Command {
     /// PSO vs D-SAC vs P-SAC over several seeds on the same budget: DIR/report.md,
     /// DIR/compare.json and figures (an interrupted comparison resumes).
     Compare {
-        /// Seeds per method (run.seed, run.seed + 1, ...).
-        #[arg(long, default_value_t = 5)]
-        seeds: usize,
-        /// Output directory.
-        #[arg(long, value_name = "DIR", default_value = "runs/compare")]
-        out: PathBuf,
-        /// Also evaluate every final policy on held-out scenarios drawn with this
-        /// scenario.random.seed (for a randomised scenario distribution).
-        #[arg(long, value_name = "SEED")]
-        heldout_seed: Option<u64>,
-        /// Another learning method: NAME=FILE, a config file laid over the --config (the same
-        /// --set overrides after it), e.g. psac-paper=configs/psac-paper.toml (repeatable).
-        #[arg(long = "method", value_name = "NAME=FILE")]
-        methods: Vec<String>,
-        /// Start noise (rad) of the noisy-start evaluation of every final policy (0 = none).
-        #[arg(long, default_value_t = 0.05)]
-        noise_eval: f64,
-        /// Episodes per seed of the noisy-start evaluation.
-        #[arg(long, default_value_t = 100)]
-        noise_eval_episodes: usize,
+        #[command(flatten)]
+        flags: app::compare::command::CompareFlags,
         #[command(flatten)]
         device: DeviceArgs,
         #[command(flatten)]
@@ -216,68 +200,8 @@ pub enum Command {
     },
 }
 
-/// A command's failure: invalid input (exit 2) or anything else (exit 1).
-#[derive(Debug)]
-pub enum CliError {
-    /// Bad config, bad arguments: the user's to fix.
-    Invalid(String),
-    /// Everything else.
-    Failed(anyhow::Error),
-    /// Stopped by a signal after writing a checkpoint (exit code 130).
-    Interrupted(String),
-}
-
-impl From<ConfigError> for CliError {
-    /// Every config problem, an unreadable file included, is the user's input to fix.
-    fn from(e: ConfigError) -> Self {
-        CliError::Invalid(e.to_string())
-    }
-}
-
-impl From<std::io::Error> for CliError {
-    fn from(e: std::io::Error) -> Self {
-        CliError::Failed(e.into())
-    }
-}
-
-impl CliError {
-    /// The process exit code for this error.
-    pub fn exit_code(&self) -> i32 {
-        match self {
-            CliError::Invalid(_) => 2,
-            CliError::Failed(_) => 1,
-            CliError::Interrupted(_) => 130,
-        }
-    }
-}
-
-impl std::fmt::Display for CliError {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        match self {
-            CliError::Invalid(m) | CliError::Interrupted(m) => write!(f, "{m}"),
-            CliError::Failed(e) => write!(f, "{e:#}"),
-        }
-    }
-}
-
-impl From<crate::train::TrainError> for CliError {
-    fn from(e: crate::train::TrainError) -> Self {
-        match e {
-            crate::train::TrainError::Invalid(m) => CliError::Invalid(m),
-            // A checkpoint that fails its checks is the user's file to fix or replace.
-            crate::train::TrainError::Checkpoint(
-                c @ crate::train::checkpoint::CheckpointError::Invalid { .. },
-            ) => CliError::Invalid(c.to_string()),
-            e @ crate::train::TrainError::Interrupted { .. } => {
-                CliError::Interrupted(e.to_string())
-            }
-            other => CliError::Failed(anyhow::anyhow!(other)),
-        }
-    }
-}
-
 /// Runs a parsed command.
-pub fn run(cli: Cli) -> Result<(), CliError> {
+pub fn run(cli: Cli) -> Result<(), Error> {
     match cli.command {
         Command::Check { config } => app::check::check(&config.load()?),
         Command::Fk { q, config } => app::check::fk(&config.load()?, &q),
@@ -319,31 +243,28 @@ pub fn run(cli: Cli) -> Result<(), CliError> {
             policy,
             episodes,
             out,
+            heldout,
+            device,
             json,
             config,
-        } => app::train::eval(checkpoint, policy, &config, episodes, out, json),
-        Command::Export { checkpoint, out } => app::train::export(checkpoint, out),
-        Command::Compare {
-            seeds,
-            out,
-            heldout_seed,
-            methods,
-            noise_eval,
-            noise_eval_episodes,
-            device,
-            config,
-        } => app::compare::command::run(
-            app::compare::command::CompareFlags {
-                seeds,
+        } => app::train::eval(
+            app::train::EvalFlags {
+                checkpoint,
+                policy,
+                episodes,
                 out,
-                heldout_seed,
-                methods,
-                noise_eval,
-                noise_eval_episodes,
+                json,
             },
+            &heldout,
             &device,
             &config,
         ),
+        Command::Export { checkpoint, out } => app::train::export(checkpoint, out),
+        Command::Compare {
+            flags,
+            device,
+            config,
+        } => app::compare::command::run(flags, &device, &config),
         Command::Plot { dir } => app::train::plot(dir),
         Command::Sweep {
             action,

@@ -5,7 +5,7 @@
 //! each instance's scenario, resampled into waypoints at most α_s apart on every joint).
 
 use crate::env::drive::{drive, Observed};
-use crate::env::{Outcome, VecEnv};
+use crate::env::{EnvSetup, Outcome, VecEnv};
 use crate::model::JOINTS;
 use rand::{Rng, SeedableRng};
 use serde::Serialize;
@@ -53,7 +53,8 @@ pub struct RolloutReport {
 }
 
 /// Runs `policy` for `steps` vector steps. `plans[s]` are the waypoints of scenario s (for
-/// `Policy::Pso`), `scenario_of[i]` the scenario of instance i.
+/// `Policy::Pso`); `setup` is the env's (the scenario of each instance's first episode, and
+/// the ones it moves on to).
 pub fn rollout(
     env: &mut dyn VecEnv,
     policy: Policy,
@@ -61,8 +62,9 @@ pub fn rollout(
     step_size: f64,
     seed: u64,
     plans: &[Vec<[f64; JOINTS]>],
-    scenario_of: &[u32],
+    setup: &EnvSetup,
 ) -> RolloutReport {
+    let scenario = std::cell::RefCell::new(setup.scenario_of.clone());
     let n = env.num_envs();
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
     let mut counts: HashMap<Outcome, usize> = HashMap::new();
@@ -77,7 +79,7 @@ pub fn rollout(
                         as f32
                 }),
                 Policy::Pso => {
-                    let w = &plans[scenario_of[i] as usize];
+                    let w = &plans[scenario.borrow()[i] as usize];
                     let k = o.episode_steps[i] as usize;
                     if k + 1 < w.len() {
                         std::array::from_fn(|j| ((w[k + 1][j] - w[k][j]) / step_size) as f32)
@@ -93,9 +95,13 @@ pub fn rollout(
         steps,
         |_, o| act(o),
         |t| {
-            for e in t.step.episode.iter().flatten() {
-                *counts.entry(e.outcome).or_default() += 1;
-                returns += e.ret as f64;
+            let mut scenario = scenario.borrow_mut();
+            for (i, e) in t.step.episode.iter().enumerate() {
+                if let Some(e) = e {
+                    *counts.entry(e.outcome).or_default() += 1;
+                    returns += e.ret as f64;
+                    scenario[i] = setup.next_scenario(scenario[i]);
+                }
             }
             ControlFlow::Continue(())
         },

@@ -1,0 +1,61 @@
+//! Bad input, typed: [`InputError`], the field (a config key, a flag, a file the user named),
+//! the value it holds and the rule it breaks, decided where the problem is known. It sits
+//! below every other module (it imports none); a config that does not load is a
+//! `config::ConfigError` (every validation problem an `InputError`), and what a command
+//! returns is `app::Error`, whose `exit_code` is the one place a failure becomes an exit code.
+
+use std::fmt;
+
+/// Bad input: `field` holds `value` (when there is one to show), which breaks `rule`.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct InputError {
+    /// The config key, flag or file, e.g. `env.num_envs`, `--steps`, a checkpoint's path.
+    pub field: String,
+    /// What it holds, as the user wrote it (`None` when there is nothing to show, e.g. a
+    /// flag that is missing).
+    pub value: Option<String>,
+    /// What is allowed, or what is wrong with it.
+    pub rule: String,
+}
+
+impl InputError {
+    /// `field = value: rule`.
+    pub fn new(
+        field: impl Into<String>,
+        value: impl fmt::Display,
+        rule: impl Into<String>,
+    ) -> Self {
+        InputError {
+            field: field.into(),
+            value: Some(value.to_string()),
+            rule: rule.into(),
+        }
+    }
+
+    /// `field: rule` (no value to show).
+    pub fn about(field: impl Into<String>, rule: impl Into<String>) -> Self {
+        InputError {
+            field: field.into(),
+            value: None,
+            rule: rule.into(),
+        }
+    }
+}
+
+impl fmt::Display for InputError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match &self.value {
+            Some(v) => write!(f, "{} = {v}: {}", self.field, self.rule),
+            None => write!(f, "{}: {}", self.field, self.rule),
+        }
+    }
+}
+
+impl std::error::Error for InputError {}
+
+impl From<InputError> for String {
+    /// For the reports that collect their failures as text (bench, compare).
+    fn from(e: InputError) -> String {
+        e.to_string()
+    }
+}

@@ -135,8 +135,7 @@ pub fn run(flags: CompareFlags, device: &DeviceArgs, config: &ConfigArgs) -> Res
         backend: &backend,
         command,
         log: &|m| eprintln!("{m}"),
-    })
-    .map_err(Error::failed)?;
+    })?;
     print!(
         "{}",
         std::fs::read_to_string(out.join("report.md"))?

@@ -12,6 +12,7 @@
 pub mod command;
 mod report;
 
+use crate::app::error::Error;
 use crate::config::{Algo, Config};
 use crate::device::Backend;
 use crate::problem::Problem;
@@ -235,10 +236,11 @@ fn is_finished(dir: &Path, budget: usize) -> bool {
 }
 
 /// Runs the comparison and writes its outputs; returns the report.
-pub fn compare(a: &CompareArgs) -> Result<CompareReport, String> {
+pub fn compare(a: &CompareArgs) -> Result<CompareReport, Error> {
     let budget = a.config.run.env_steps;
-    std::fs::create_dir_all(&a.out).map_err(|e| format!("{}: {e}", a.out.display()))?;
-    std::fs::write(a.out.join("config.toml"), a.config.to_toml()).map_err(|e| e.to_string())?;
+    std::fs::create_dir_all(&a.out)
+        .map_err(|e| Error::failed(format!("{}: {e}", a.out.display())))?;
+    std::fs::write(a.out.join("config.toml"), a.config.to_toml()).map_err(Error::failed)?;
     let base_seed = a.config.run.seed;
     let mut pso_results = Vec::new();
     let mut results: Vec<(Method, Vec<SeedResult>)> =
@@ -262,40 +264,33 @@ pub fn compare(a: &CompareArgs) -> Result<CompareReport, String> {
                 }
                 let members = vec![crate::sac::config::member(&config)];
                 let mut t =
-                    crate::psac::open_run(&config, problem.clone(), members, a.backend, resume)
-                        .map_err(|e| e.to_string())?;
-                t.run(|_| {}).map_err(|e| e.to_string())?;
+                    crate::psac::open_run(&config, problem.clone(), members, a.backend, resume)?;
+                t.run(|_| {})?;
             }
-            let rows = read_rows(&dir)?;
-            let (_, sac) = crate::train::eval::load_policy(&dir, &[]).map_err(|e| e.to_string())?;
-            let eval = evaluate(&config, &problem, &sac, config.train.eval_episodes)
-                .map_err(|e| e.to_string())?;
+            let rows = read_rows(&dir).map_err(Error::failed)?;
+            let (_, sac) = crate::train::eval::load_policy(&dir, &[])?;
+            let eval = evaluate(&config, &problem, &sac, config.train.eval_episodes)?;
             write_eval(
                 &dir.join("eval"),
                 &config,
                 &problem,
                 &eval,
                 &format!("{name} seed {seed}"),
-            )?;
+            )
+            .map_err(Error::failed)?;
             let heldout = match a.heldout_seed {
                 Some(h) => {
                     let held =
                         crate::app::heldout::heldout_config(&config, config.scenario.count, h)?;
                     let problem = Problem::resolve(&held)?;
-                    Some(
-                        evaluate(&held, &problem, &sac, config.train.eval_episodes)
-                            .map_err(|e| e.to_string())?,
-                    )
+                    Some(evaluate(&held, &problem, &sac, config.train.eval_episodes)?)
                 }
                 None => None,
             };
             let noisy = if a.noise_eval > 0.0 {
                 let mut c = config.clone();
                 c.env.start_noise = a.noise_eval;
-                Some(
-                    evaluate(&c, &problem, &sac, a.noise_eval_episodes)
-                        .map_err(|e| e.to_string())?,
-                )
+                Some(evaluate(&c, &problem, &sac, a.noise_eval_episodes)?)
             } else {
                 None
             };
@@ -329,7 +324,8 @@ pub fn compare(a: &CompareArgs) -> Result<CompareReport, String> {
             &problem,
             &eval,
             &format!("pso seed {seed}"),
-        )?;
+        )
+        .map_err(Error::failed)?;
         // PSO does not learn: its "epochs" are the one replayed episode.
         let row = EpochRow {
             epoch: 1,
@@ -388,8 +384,8 @@ pub fn compare(a: &CompareArgs) -> Result<CompareReport, String> {
             .unwrap_or(0);
         let file = format!("{}.safetensors", method.name);
         let dir = a.out.join(&method.name).join(format!("seed-{best}"));
-        let (_, sac) = crate::train::eval::load_policy(&dir, &[]).map_err(|e| e.to_string())?;
-        crate::train::policy::export(&sac, &a.out.join(&file))?;
+        let (_, sac) = crate::train::eval::load_policy(&dir, &[])?;
+        crate::train::policy::export(&sac, &a.out.join(&file)).map_err(Error::failed)?;
         row.policy = Some(file);
         row.best_seed = Some(base_seed + best as u64);
         row.noisy_start_success_rate_best = list[best].noisy.as_ref().map(|n| n.success_rate);
@@ -404,9 +400,9 @@ pub fn compare(a: &CompareArgs) -> Result<CompareReport, String> {
         methods,
     };
     let json = serde_json::to_string_pretty(&report).expect("plain data");
-    std::fs::write(a.out.join("compare.json"), json + "\n").map_err(|e| e.to_string())?;
-    figures(a, &results, &pso_results)?;
+    std::fs::write(a.out.join("compare.json"), json + "\n").map_err(Error::failed)?;
+    figures(a, &results, &pso_results).map_err(Error::failed)?;
     let md = markdown(a, &report);
-    std::fs::write(a.out.join("report.md"), md).map_err(|e| e.to_string())?;
+    std::fs::write(a.out.join("report.md"), md).map_err(Error::failed)?;
     Ok(report)
 }

@@ -4,7 +4,7 @@
 //! commands share ([`ConfigArgs`], [`DeviceArgs`] ...) are the bodies' own, in
 //! [`crate::app::args`]: the command line sits above the application, never below it.
 
-use crate::app::args::{BenchWhat, ConfigArgs, DeviceArgs, SweepAction};
+use crate::app::args::{AdapterArg, BenchWhat, ConfigArgs, DeviceArgs, SweepAction};
 use crate::app::error::Error;
 use crate::app::{self, jsonl};
 use clap::{Parser, Subcommand};
@@ -184,9 +184,9 @@ pub enum Command {
         /// Fewer, smaller batch sizes (a smoke run).
         #[arg(long)]
         quick: bool,
-        /// Adapter for the GPU figures (as PSAC_ADAPTER: auto, gpu, software or a name).
-        #[arg(long, value_name = "ADAPTER")]
-        adapter: Option<String>,
+        /// The adapter of the GPU figures.
+        #[command(flatten)]
+        adapter: AdapterArg,
         /// Scenarios for `bench pso` (sets scenario.count).
         #[arg(long, value_name = "N")]
         scenarios: Option<usize>,
@@ -285,7 +285,7 @@ pub fn run(cli: Cli) -> Result<(), Error> {
             json,
             quick,
             peer,
-            adapter.as_deref(),
+            adapter.adapter.as_deref(),
             scenarios,
             config,
         ),

@@ -94,6 +94,14 @@ pub struct DeviceArgs {
     /// for `psac model`, cpu (the float64 model).
     #[arg(long, value_enum, value_name = "DEVICE")]
     pub device: Option<Device>,
+    #[command(flatten)]
+    pub adapter: AdapterArg,
+}
+
+/// `--adapter` alone, for `psac bench` (which measures the CPU and the adapter side by side,
+/// so it has no `--device`); [`DeviceArgs`] flattens it.
+#[derive(Debug, Args, Clone, Default)]
+pub struct AdapterArg {
     /// Force an adapter: gpu, software, or part of its name (else PSAC_ADAPTER).
     #[arg(long, value_name = "ADAPTER")]
     pub adapter: Option<String>,
@@ -107,7 +115,7 @@ impl DeviceArgs {
 
     /// `--adapter`.
     pub fn adapter(&self) -> Option<&str> {
-        self.adapter.as_deref()
+        self.adapter.adapter.as_deref()
     }
 }
 

@@ -114,14 +114,11 @@ impl Config {
                 );
             }
         }
-        if v.non_negative("scenario.random.wire_radius_min", r.wire_radius_min)
-            && v.non_negative("scenario.random.wire_radius_max", r.wire_radius_max)
-        {
-            v.not_above(
-                ("scenario.random.wire_radius_min", r.wire_radius_min),
-                ("scenario.random.wire_radius_max", r.wire_radius_max),
-            );
-        }
+        v.ordered(
+            ("scenario.random.wire_radius_min", r.wire_radius_min),
+            ("scenario.random.wire_radius_max", r.wire_radius_max),
+            Validator::non_negative,
+        );
         v.at_least("scenario.random.max_rejections", r.max_rejections, 1);
 
         let t = &self.trajectory;
@@ -178,14 +175,11 @@ impl Config {
         v.finite("env.reward_collision", e.reward_collision);
         v.finite("env.reward_no_progress", e.reward_no_progress);
         v.positive("env.guide_gain", e.guide_gain);
-        if v.positive("env.guide_clip_min", e.guide_clip_min)
-            && v.positive("env.guide_clip_max", e.guide_clip_max)
-        {
-            v.not_above(
-                ("env.guide_clip_min", e.guide_clip_min),
-                ("env.guide_clip_max", e.guide_clip_max),
-            );
-        }
+        v.ordered(
+            ("env.guide_clip_min", e.guide_clip_min),
+            ("env.guide_clip_max", e.guide_clip_max),
+            Validator::positive,
+        );
         v.at_least("env.max_episode_steps", e.max_episode_steps, 1);
         v.positive("env.distance_cap", e.distance_cap);
 
@@ -350,6 +344,18 @@ impl Validator {
     pub(super) fn below(&mut self, lo: (&str, f64), hi: (&str, f64)) {
         if lo.1 >= hi.1 {
             self.fail(lo.0, lo.1, format!("less than {} = {}", hi.0, hi.1));
+        }
+    }
+
+    /// `lo` and `hi` each pass `each` (lo checked first), and then `lo.1 ≤ hi.1`.
+    pub(super) fn ordered(
+        &mut self,
+        lo: (&str, f64),
+        hi: (&str, f64),
+        each: fn(&mut Self, &str, f64) -> bool,
+    ) {
+        if each(self, lo.0, lo.1) && each(self, hi.0, hi.1) {
+            self.not_above(lo, hi);
         }
     }
 

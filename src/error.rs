@@ -6,8 +6,10 @@
 
 use std::fmt;
 
-/// Bad input: `field` holds `value` (when there is one to show), which breaks `rule`.
-#[derive(Debug, Clone, PartialEq, Eq)]
+/// Bad input: `field` holds `value` (when there is one to show), which breaks `rule`;
+/// shown as `field = value: rule` (or `field: rule`).
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("{field}{}: {rule}", value.as_ref().map(|v| format!(" = {v}")).unwrap_or_default())]
 pub struct InputError {
     /// The config key, flag or file, e.g. `env.num_envs`, `--steps`, a checkpoint's path.
     pub field: String,
@@ -42,20 +44,25 @@ impl InputError {
     }
 }
 
-impl fmt::Display for InputError {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        match &self.value {
-            Some(v) => write!(f, "{} = {v}: {}", self.field, self.rule),
-            None => write!(f, "{}: {}", self.field, self.rule),
-        }
-    }
-}
-
-impl std::error::Error for InputError {}
-
 impl From<InputError> for String {
     /// For the reports that collect their failures as text (bench, compare).
     fn from(e: InputError) -> String {
         e.to_string()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn an_input_error_names_the_field_the_value_and_the_rule() {
+        let e = InputError::new("env.num_envs", 0, "must be at least 1");
+        assert_eq!(e.to_string(), "env.num_envs = 0: must be at least 1");
+        let e = InputError::about("psac eval", "needs --checkpoint DIR or --policy FILE");
+        assert_eq!(
+            e.to_string(),
+            "psac eval: needs --checkpoint DIR or --policy FILE"
+        );
     }
 }

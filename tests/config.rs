@@ -403,6 +403,7 @@ fn memory_check_is_a_pure_function_of_the_config() {
         "configs/psac-paper.toml",
         "configs/compare.toml",
         "configs/generalise.toml",
+        "configs/generalise-1024.toml",
         "configs/open.toml",
     ] {
         configs.push(Config::load(Some(&root(f)), &[]).unwrap());

@@ -92,11 +92,16 @@ pub fn train(
     // P-SAC's steps 1–2 (PSO plans → D1 → pre-training) run for a fresh run only.
     let mut prefill = match (algo, &resume) {
         (crate::train::Algo::Psac, None) => {
-            eprintln!("P-SAC: planning with PSO ...");
-            let p = crate::psac::Prefill::plan(&config, &problem, &backend)?;
             eprintln!(
-                "P-SAC: D1 has {} transitions from {} plan(s) ({} rejected); {} random transitions; {} pre-training steps",
-                p.report().dataset, p.report().plans.len(), p.report().rejected_plans, p.report().random, config.psac.pretrain_steps
+                "P-SAC: planning {} scenario(s) with PSO ({} swarm(s) each) ...",
+                problem.scenarios.len(),
+                config.psac.plans
+            );
+            let p = crate::psac::Prefill::plan(&config, &problem, &backend)?;
+            let r = p.report();
+            eprintln!(
+                "P-SAC: PSO took {:.1} s on {}; D1 has {} transitions ({} from {} plan(s), {} rejected; {} corrective); {} random transitions; {} pre-training steps",
+                r.pso_wall_s, r.pso_adapter, r.dataset, r.plan_rows, r.plans.len(), r.rejected_plans, r.corrective_rows, r.random, config.psac.pretrain_steps
             );
             Some(p)
         }

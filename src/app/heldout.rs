@@ -114,26 +114,14 @@ impl Outcomes {
     /// The outcomes of `report`'s episodes, which took `seconds` in all.
     pub fn of(report: &EvalReport, seconds: f64) -> Outcomes {
         let n = report.per_episode.len();
-        let rate = |o: Outcome| {
-            Rate::wilson(
-                report.per_episode.iter().filter(|e| e.outcome == o).count(),
-                n,
-            )
-        };
-        let ok: Vec<usize> = report
-            .per_episode
-            .iter()
-            .filter(|e| e.outcome == Outcome::Success)
-            .map(|e| e.steps)
-            .collect();
+        let rate = |o: Outcome| Rate::wilson(report.count_of(o), n);
         Outcomes {
             episodes: n,
             success: rate(Outcome::Success),
             collision: rate(Outcome::Collision),
             out_of_range: rate(Outcome::OutOfRange),
             timeout: rate(Outcome::Timeout),
-            mean_steps_to_goal: (!ok.is_empty())
-                .then(|| ok.iter().sum::<usize>() as f64 / ok.len() as f64),
+            mean_steps_to_goal: report.mean_steps_to_goal(),
             seconds_per_episode: seconds / n as f64,
         }
     }

@@ -282,18 +282,10 @@ fn numbered_dir(base: &Path) -> Result<PathBuf, Error> {
 
 /// One line of an evaluation's outcome: success, collision, out of range, time-out, steps.
 fn eval_line(r: &crate::train::eval::EvalReport) -> String {
-    let count = |o: Outcome| r.per_episode.iter().filter(|e| e.outcome == o).count();
-    let ok: Vec<usize> = r
-        .per_episode
-        .iter()
-        .filter(|e| e.outcome == Outcome::Success)
-        .map(|e| e.steps)
-        .collect();
-    let steps = if ok.is_empty() {
-        "-".to_string()
-    } else {
-        format!("{:.1}", ok.iter().sum::<usize>() as f64 / ok.len() as f64)
-    };
+    let count = |o: Outcome| r.count_of(o);
+    let steps = r
+        .mean_steps_to_goal()
+        .map_or("-".to_string(), |s| format!("{s:.1}"));
     format!(
         "success {}/{n}  collision {}/{n}  out of range {}/{n}  time-out {}/{n}  mean steps to the goal {steps}  mean return {:.2}",
         count(Outcome::Success),

@@ -134,6 +134,25 @@ pub fn evaluate(
 }
 
 impl EvalReport {
+    /// Episodes that ended as `outcome`.
+    pub fn count_of(&self, outcome: Outcome) -> usize {
+        self.per_episode
+            .iter()
+            .filter(|e| e.outcome == outcome)
+            .count()
+    }
+
+    /// Mean steps to the goal over the successful episodes (`None` without one).
+    pub fn mean_steps_to_goal(&self) -> Option<f64> {
+        let ok: Vec<usize> = self
+            .per_episode
+            .iter()
+            .filter(|e| e.outcome == Outcome::Success)
+            .map(|e| e.steps)
+            .collect();
+        (!ok.is_empty()).then(|| ok.iter().sum::<usize>() as f64 / ok.len() as f64)
+    }
+
     /// The summary of `per_episode`; `path0` is the first episode's joint path.
     pub fn from_episodes(per_episode: Vec<EvalEpisode>, path0: Vec<[f64; JOINTS]>) -> EvalReport {
         let n = per_episode.len() as f64;

@@ -107,27 +107,14 @@ pub enum Command {
     /// Evaluate a policy deterministically (mean action): a run's checkpoint (with its
     /// config.toml, plus any --set) or an exported policy file (on --config / --set).
     Eval {
-        /// The run directory (holds config.toml and checkpoint.bin).
-        #[arg(long, value_name = "DIR", required_unless_present = "policy", conflicts_with_all = ["policy", "config"])]
-        checkpoint: Option<PathBuf>,
-        /// A policy written by `psac export` (safetensors), evaluated with no checkpoint.
-        #[arg(long, value_name = "FILE")]
-        policy: Option<PathBuf>,
-        /// Episodes (default train.eval_episodes).
-        #[arg(long, value_name = "E")]
-        episodes: Option<usize>,
-        /// Where the outputs go (default DIR/eval, or FILE's directory/eval).
-        #[arg(long, value_name = "OUT")]
-        out: Option<PathBuf>,
+        #[command(flatten)]
+        flags: app::train::EvalFlags,
         #[command(flatten)]
         heldout: app::heldout::HeldoutFlags,
         /// Where the swarm plans the held-out scenarios (with --pso); the policy runs on the
         /// CPU twin.
         #[command(flatten)]
         device: DeviceArgs,
-        /// Print JSON instead of text.
-        #[arg(long)]
-        json: bool,
         #[command(flatten)]
         config: ConfigArgs,
     },
@@ -239,26 +226,11 @@ pub fn run(cli: Cli) -> Result<(), Error> {
             app::train::train(algo, &config, out, resume, &device)
         }
         Command::Eval {
-            checkpoint,
-            policy,
-            episodes,
-            out,
+            flags,
             heldout,
             device,
-            json,
             config,
-        } => app::train::eval(
-            app::train::EvalFlags {
-                checkpoint,
-                policy,
-                episodes,
-                out,
-                json,
-            },
-            &heldout,
-            &device,
-            &config,
-        ),
+        } => app::train::eval(flags, &heldout, &device, &config),
         Command::Export { checkpoint, out } => app::train::export(checkpoint, out),
         Command::Compare {
             flags,

@@ -156,16 +156,28 @@ pub struct HeldoutReport {
     pub pso: Option<Outcomes>,
 }
 
-/// `config` with `scenarios` scenarios drawn with `seed`: the held-out set. A fixed
-/// distribution has nothing to hold out.
-pub fn heldout_config(config: &Config, scenarios: usize, seed: u64) -> Result<Config, InputError> {
+/// A held-out draw with `seed`, asked for by `flag`, needs a random distribution: a fixed
+/// scenario has nothing to hold out.
+pub fn check_heldout(config: &Config, flag: &str, seed: u64) -> Result<(), InputError> {
     if config.scenario.distribution != Distribution::Random {
         return Err(InputError::new(
-            "--scenario-seed",
+            flag,
             seed,
             "needs scenario.distribution = \"random\" (a fixed scenario has nothing to hold out)",
         ));
     }
+    Ok(())
+}
+
+/// `config` with `scenarios` scenarios drawn with `seed` (given by `flag`): the held-out set
+/// ([`check_heldout`]).
+pub fn heldout_config(
+    config: &Config,
+    flag: &str,
+    scenarios: usize,
+    seed: u64,
+) -> Result<Config, InputError> {
+    check_heldout(config, flag, seed)?;
     if scenarios == 0 {
         return Err(InputError::new("--scenarios", 0, "must be at least 1"));
     }
@@ -225,11 +237,16 @@ mod tests {
     #[test]
     fn a_fixed_distribution_has_no_heldout_set() {
         let c = Config::load(None, &[]).unwrap();
-        let e = heldout_config(&c, 8, 1).unwrap_err();
+        let e = heldout_config(&c, "--scenario-seed", 8, 1).unwrap_err();
         assert_eq!(e.field, "--scenario-seed");
         let r = Config::load(None, &["scenario.distribution=random".into()]).unwrap();
-        assert_eq!(heldout_config(&r, 0, 1).unwrap_err().field, "--scenarios");
-        let h = heldout_config(&r, 8, 7).unwrap();
+        assert_eq!(
+            heldout_config(&r, "--scenario-seed", 0, 1)
+                .unwrap_err()
+                .field,
+            "--scenarios"
+        );
+        let h = heldout_config(&r, "--scenario-seed", 8, 7).unwrap();
         assert_eq!((h.scenario.count, h.scenario.random.seed), (8, 7));
     }
 
@@ -240,7 +257,7 @@ mod tests {
         let trained = Problem::resolve(&train).unwrap().scenarios;
         assert_eq!(trained.len(), 1024);
         let held = |seed| {
-            Problem::resolve(&heldout_config(&train, 256, seed).unwrap())
+            Problem::resolve(&heldout_config(&train, "--scenario-seed", 256, seed).unwrap())
                 .unwrap()
                 .scenarios
         };

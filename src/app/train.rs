@@ -297,18 +297,23 @@ fn eval_line(r: &crate::train::eval::EvalReport) -> String {
     )
 }
 
-/// The flags of `psac eval` besides the held-out ones.
-#[derive(Debug, Clone)]
+/// The flags of `psac eval` besides the held-out ones, the device and the config.
+#[derive(Debug, Clone, clap::Args)]
 pub struct EvalFlags {
-    /// `--checkpoint DIR`.
+    /// The run directory (holds config.toml and checkpoint.bin).
+    #[arg(long, value_name = "DIR", required_unless_present = "policy", conflicts_with_all = ["policy", "config"])]
     pub checkpoint: Option<PathBuf>,
-    /// `--policy FILE`.
+    /// A policy written by `psac export` (safetensors), evaluated with no checkpoint.
+    #[arg(long, value_name = "FILE")]
     pub policy: Option<PathBuf>,
-    /// `--episodes E`.
+    /// Episodes (default train.eval_episodes).
+    #[arg(long, value_name = "E")]
     pub episodes: Option<usize>,
-    /// `--out OUT`.
+    /// Where the outputs go (default DIR/eval, or FILE's directory/eval).
+    #[arg(long, value_name = "OUT")]
     pub out: Option<PathBuf>,
-    /// `--json`.
+    /// Print JSON instead of text.
+    #[arg(long)]
     pub json: bool,
 }
 
@@ -349,7 +354,10 @@ pub fn eval(
         }
     };
     let (config, episodes) = match (heldout.scenarios, heldout.scenario_seed) {
-        (Some(n), Some(seed)) => (heldout::heldout_config(&config, n, seed)?, n),
+        (Some(n), Some(seed)) => (
+            heldout::heldout_config(&config, "--scenario-seed", n, seed)?,
+            n,
+        ),
         _ => {
             let e = episodes.unwrap_or(config.train.eval_episodes);
             (config, e)

@@ -273,7 +273,7 @@ pub struct StepBatch {
 pub trait VecEnv {
     /// Instances.
     fn num_envs(&self) -> usize;
-    /// Restarts every instance from its scenario's start.
+    /// Restarts every instance from the start of its first scenario (`EnvSetup::scenario_of`).
     fn reset(&mut self);
     /// The current observations (a read-back on the device).
     fn observations(&mut self) -> Vec<[f32; OBS]>;

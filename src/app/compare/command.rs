@@ -110,12 +110,8 @@ pub fn run(flags: CompareFlags, device: &DeviceArgs, config: &ConfigArgs) -> Res
         });
     }
     let cfg = list[0].config.clone();
-    if heldout_seed.is_some() && cfg.scenario.distribution != crate::config::Distribution::Random {
-        return Err(InputError::about(
-            "--heldout-seed",
-            "needs scenario.distribution = \"random\" (a fixed scenario has no held-out set)",
-        )
-        .into());
+    if let Some(h) = heldout_seed {
+        crate::app::heldout::check_heldout(&cfg, "--heldout-seed", h)?;
     }
     let backend = device.backend(Device::Auto)?;
     crate::train::stop_on_signals();

@@ -280,8 +280,12 @@ pub fn compare(a: &CompareArgs) -> Result<CompareReport, Error> {
             .map_err(Error::failed)?;
             let heldout = match a.heldout_seed {
                 Some(h) => {
-                    let held =
-                        crate::app::heldout::heldout_config(&config, config.scenario.count, h)?;
+                    let held = crate::app::heldout::heldout_config(
+                        &config,
+                        "--heldout-seed",
+                        config.scenario.count,
+                        h,
+                    )?;
                     let problem = Problem::resolve(&held)?;
                     Some(evaluate(&held, &problem, &sac, config.train.eval_episodes)?)
                 }

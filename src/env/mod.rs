@@ -289,14 +289,17 @@ pub trait VecEnv {
     /// P-SAC's resets to D1 states. Environments that cannot say so.
     fn start_from(&mut self, i: usize, obs: &[f64; OBS]) -> Result<(), InputError> {
         let _ = (i, obs);
-        Err(InputError::about(
-            "psac.demo_reset",
-            format!(
-                "needs the CPU env ({} cannot start an episode from a given state)",
-                self.backend()
-            ),
-        ))
+        Err(no_given_starts(&self.backend()))
     }
+}
+
+/// Why an environment on `backend` cannot restart episodes from given states (P-SAC's
+/// `psac.demo_reset`): only the CPU env can.
+pub fn no_given_starts(backend: &str) -> InputError {
+    InputError::about(
+        "psac.demo_reset",
+        format!("needs the CPU env ({backend} cannot start an episode from a given state)"),
+    )
 }
 
 /// The episodes in flight: observations, steps and returns so far, per instance.

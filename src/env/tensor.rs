@@ -83,13 +83,7 @@ pub trait TensorEnv {
         rng: &mut rand_chacha::ChaCha8Rng,
     ) -> Result<usize, InputError> {
         let _ = (share, states, rng);
-        Err(InputError::about(
-            "psac.demo_reset",
-            format!(
-                "needs the CPU env ({} cannot start an episode from a given state)",
-                self.backend()
-            ),
-        ))
+        Err(super::no_given_starts(&self.backend()))
     }
     /// Where the environment and the learner run.
     fn backend(&self) -> String;

@@ -107,6 +107,52 @@ fn segment_distance(p1: vec3<f32>, q1: vec3<f32>, p2: vec3<f32>, q2: vec3<f32>) 
     return best;
 }
 
+// The point of a → b nearest p.
+fn segment_nearest(p: vec3<f32>, a: vec3<f32>, b: vec3<f32>) -> vec3<f32> {
+    let ab = b - a;
+    let len2 = dot(ab, ab);
+    var t = 0.0;
+    if (len2 > 0.0) {
+        t = clamp(dot(p - a, ab) / len2, 0.0, 1.0);
+    }
+    return a + ab * t;
+}
+
+// The shortest vector from segment p1 → q1 to segment p2 → q2 (its length is
+// segment_distance): the candidates of segment_distance, the shortest kept, the first of equal
+// ones. Twin: src/model/geometry.rs (segment_vector).
+fn segment_vector(p1: vec3<f32>, q1: vec3<f32>, p2: vec3<f32>, q2: vec3<f32>) -> vec3<f32> {
+    var best = segment_nearest(p1, p2, q2) - p1;
+    var c = segment_nearest(q1, p2, q2) - q1;
+    if (dot(c, c) < dot(best, best)) {
+        best = c;
+    }
+    c = p2 - segment_nearest(p2, p1, q1);
+    if (dot(c, c) < dot(best, best)) {
+        best = c;
+    }
+    c = q2 - segment_nearest(q2, p1, q1);
+    if (dot(c, c) < dot(best, best)) {
+        best = c;
+    }
+    let d1 = q1 - p1;
+    let d2 = q2 - p2;
+    let n = cross(d1, d2);
+    let nn = dot(n, n);
+    if (nn > 0.0) {
+        let w = p2 - p1;
+        let s = dot(cross(w, d2), n) / nn;
+        let t = dot(cross(w, d1), n) / nn;
+        if (s > 0.0 && s < 1.0 && t > 0.0 && t < 1.0) {
+            c = p2 + d2 * t - p1 - d1 * s;
+            if (dot(c, c) < dot(best, best)) {
+                best = c;
+            }
+        }
+    }
+    return best;
+}
+
 // θ at normalised time s = t/T of a sextic given in the scaled boundary form
 // (θ0, θT, V0 = θ̇0·T, A0 = θ̈0·T², VT = θ̇T·T, AT = θ̈T·T², B = a6·T⁶): the quintic Hermite
 // basis plus B·(s(s−1))³. Every term stays O(its own size), so float32 keeps its precision.

@@ -3,12 +3,15 @@
 //   q_l = obs.q, q = q_l + step_size · clamp(a, −action_limit, action_limit);
 //   d = per-link distance to the nearest wire at q (capped for the observation);
 //   reward and kind per SPEC §5 (success, out of range, collision, progress);
-//   next_obs = [q, q_l, q_g, d, d_l] is the true next observation (for the replay buffer);
+//   next_obs = [q, q_l, q_g, d, d_l] is the true next observation (for the replay buffer),
+//   with obs_width = OBS + WIRE_VECTORS (extended) then per link the capped vector to its
+//   nearest wire point at q;
 //   terminated = kind ≠ none; truncated = the time limit without termination;
 //   a finished instance moves on to its next scenario (scenario_of[i] + scenario_stride, mod
-//   scenario_count; a stride of 0 keeps it) and resets there: obs = [q_s, q_s, q_g, d_s, d_s],
-//   its episode counters zeroed.
-// Observation layout: OBS = 30 floats per instance, row-major [N, 30].
+//   scenario_count; a stride of 0 keeps it) and resets there: obs = [q_s, q_s, q_g, d_s, d_s]
+//   (and the start's vectors, extended), its episode counters zeroed.
+// Observation layout: obs_width floats per instance (OBS = 30, or OBS + WIRE_VECTORS = 48
+// extended), row-major [N, obs_width].
 
 struct EnvParams {
     dh: array<DhRow, JOINTS>,
@@ -29,13 +32,14 @@ struct EnvParams {
     guide_gain: f32,
     guide_clip_min: f32,
     guide_clip_max: f32,
-    _pad2: f32,
+    obs_width: u32,
 }
 
 struct EnvScenario {
     start: array<f32, JOINTS>,
     goal: array<f32, JOINTS>,
     start_distance: array<f32, JOINTS>,
+    start_vectors: array<f32, WIRE_VECTORS>,
     wire_offset: u32,
     wire_count: u32,
 }
@@ -78,7 +82,8 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
         return;
     }
     let sc = scenarios[scenario_of[i]];
-    let o = i * OBS;
+    let o = i * params.obs_width;
+    let extended = params.obs_width > OBS;
     var q: array<f32, JOINTS>;
     var q_l: array<f32, JOINTS>;
     var out_of_range = false;
@@ -136,6 +141,14 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
         next_obs[o + 3u * JOINTS + j] = d[j];
         next_obs[o + 4u * JOINTS + j] = obs[o + 3u * JOINTS + j];
     }
+    if (extended) {
+        for (var link = 0u; link < JOINTS; link = link + 1u) {
+            let v = link_wire_vector(pts[link], pts[link + 1u], sc.wire_offset, sc.wire_count, params.distance_cap);
+            for (var c = 0u; c < 3u; c = c + 1u) {
+                next_obs[o + OBS + 3u * link + c] = v[c];
+            }
+        }
+    }
     var ep = episodes[i];
     ep.steps = ep.steps + 1u;
     ep.ret = ep.ret + reward;
@@ -177,10 +190,15 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
             obs[o + 3u * JOINTS + j] = nsc.start_distance[j];
             obs[o + 4u * JOINTS + j] = nsc.start_distance[j];
         }
+        if (extended) {
+            for (var k = 0u; k < WIRE_VECTORS; k = k + 1u) {
+                obs[o + OBS + k] = nsc.start_vectors[k];
+            }
+        }
         ep.steps = 0u;
         ep.ret = 0.0;
     } else {
-        for (var j = 0u; j < OBS; j = j + 1u) {
+        for (var j = 0u; j < params.obs_width; j = j + 1u) {
             obs[o + j] = next_obs[o + j];
         }
     }

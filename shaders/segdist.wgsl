@@ -1,16 +1,18 @@
-// segdist: pairs of segments → exact minimum distance. Twin: src/model/geometry.rs
-// (segment_distance). Input: n × 12 floats (p1, q1, p2, q2). Output: n floats.
+// segdist: pairs of segments → exact minimum distance (mode 0: n floats) or the shortest
+// vector from the first segment to the second (mode 1: n × 3 floats). Twin:
+// src/model/geometry.rs (segment_distance, segment_vector). Input: n × 12 floats (p1, q1, p2,
+// q2).
 
 struct SegdistParams {
     n: u32,
-    _pad0: u32,
+    mode: u32,
     _pad1: u32,
     _pad2: u32,
 }
 
 @group(0) @binding(0) var<uniform> params: SegdistParams;
 @group(0) @binding(1) var<storage, read> pairs: array<f32>;
-@group(0) @binding(2) var<storage, read_write> distance_out: array<f32>;
+@group(0) @binding(2) var<storage, read_write> out: array<f32>;
 
 fn corner(i: u32, c: u32) -> vec3<f32> {
     let o = i * 12u + c * 3u;
@@ -23,5 +25,12 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
     if (i >= params.n) {
         return;
     }
-    distance_out[i] = segment_distance(corner(i, 0u), corner(i, 1u), corner(i, 2u), corner(i, 3u));
+    if (params.mode == 1u) {
+        let v = segment_vector(corner(i, 0u), corner(i, 1u), corner(i, 2u), corner(i, 3u));
+        out[3u * i] = v.x;
+        out[3u * i + 1u] = v.y;
+        out[3u * i + 2u] = v.z;
+    } else {
+        out[i] = segment_distance(corner(i, 0u), corner(i, 1u), corner(i, 2u), corner(i, 3u));
+    }
 }

@@ -24,3 +24,24 @@ fn link_clearance(a: vec3<f32>, b: vec3<f32>, first: u32, count: u32) -> LinkCle
     }
     return c;
 }
+
+// The extended observation's vector from link a → b to its nearest wire of the slice (by
+// distance, the first of equally near ones), scaled to length `cap` when longer; zero for an
+// empty slice. Twin: src/model/geometry.rs (link_wire_vectors).
+fn link_wire_vector(a: vec3<f32>, b: vec3<f32>, first: u32, count: u32, cap: f32) -> vec3<f32> {
+    var best = vec3<f32>(0.0, 0.0, 0.0);
+    var best_d = NO_WIRE_DISTANCE;
+    for (var w = 0u; w < count; w = w + 1u) {
+        let wire = wires[first + w];
+        let v = segment_vector(a, b, wire.p, wire.q);
+        let d = length(v);
+        if (d < best_d) {
+            best_d = d;
+            best = v;
+        }
+    }
+    if (count > 0u && best_d > cap) {
+        best = best * (cap / best_d);
+    }
+    return best;
+}

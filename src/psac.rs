@@ -20,10 +20,11 @@
 use crate::config::Config;
 use crate::device::Backend;
 use crate::env::drive::{drive, Observed, Transition};
-use crate::env::tensor::{column_tensor, rows_tensor};
+use crate::env::tensor::{column_tensor, obs_tensor, rows_tensor};
+use crate::env::Rows;
 use crate::env::{cpu::CpuEnv, EnvSetup, Outcome, StepBatch};
 use crate::error::InputError;
-use crate::model::{JOINTS, OBS};
+use crate::model::JOINTS;
 use crate::planner;
 use crate::problem::Problem;
 use crate::sac::config::BC_CLIP;
@@ -37,21 +38,32 @@ use std::ops::ControlFlow;
 use std::path::Path;
 
 /// Host transitions, one row each.
-#[derive(Debug, Clone, Default)]
+#[derive(Debug, Clone)]
 pub struct HostTransitions {
     /// s.
-    pub obs: Vec<[f32; OBS]>,
+    pub obs: Rows<f32>,
     /// a.
     pub action: Vec<[f32; JOINTS]>,
     /// r.
     pub reward: Vec<f32>,
     /// s'.
-    pub next_obs: Vec<[f32; OBS]>,
+    pub next_obs: Rows<f32>,
     /// terminated.
     pub terminated: Vec<bool>,
 }
 
 impl HostTransitions {
+    /// None yet, of observations of `obs_width` values.
+    pub fn new(obs_width: usize) -> HostTransitions {
+        HostTransitions {
+            obs: Rows::new(obs_width),
+            action: Vec::new(),
+            reward: Vec::new(),
+            next_obs: Rows::new(obs_width),
+            terminated: Vec::new(),
+        }
+    }
+
     /// Rows.
     pub fn len(&self) -> usize {
         self.obs.len()
@@ -65,19 +77,19 @@ impl HostTransitions {
     /// Instance `i`'s row of transition `t`.
     fn push(&mut self, t: &Transition, i: usize) {
         let b: &StepBatch = t.step;
-        self.obs.push(t.obs[i]);
+        self.obs.push(&t.obs[i]);
         self.action.push(t.actions[i]);
         self.reward.push(b.reward[i]);
-        self.next_obs.push(b.next_obs[i]);
+        self.next_obs.push(&b.next_obs[i]);
         self.terminated.push(b.terminated[i]);
     }
 
     /// Appends every row of `other`.
     pub fn extend(&mut self, other: &HostTransitions) {
-        self.obs.extend_from_slice(&other.obs);
+        self.obs.extend(&other.obs);
         self.action.extend_from_slice(&other.action);
         self.reward.extend_from_slice(&other.reward);
-        self.next_obs.extend_from_slice(&other.next_obs);
+        self.next_obs.extend(&other.next_obs);
         self.terminated.extend_from_slice(&other.terminated);
     }
 
@@ -86,10 +98,10 @@ impl HostTransitions {
         let n = self.len();
         let col = |v: Vec<f32>| column_tensor(v, device).reshape([1, n, 1]);
         Batch {
-            obs: rows_tensor(&self.obs, device).reshape([1, n, OBS]),
+            obs: obs_tensor(&self.obs, device).reshape([1, n, self.obs.width()]),
             action: rows_tensor(&self.action, device).reshape([1, n, ACT]),
             reward: col(self.reward.clone()),
-            next_obs: rows_tensor(&self.next_obs, device).reshape([1, n, OBS]),
+            next_obs: obs_tensor(&self.next_obs, device).reshape([1, n, self.obs.width()]),
             terminated: col(self
                 .terminated
                 .iter()
@@ -128,12 +140,12 @@ pub fn plan_transitions(
     setup.max_steps = u32::MAX;
     let alpha = setup.step_size;
     let mut env = CpuEnv::new(setup);
-    let mut out = HostTransitions::default();
+    let mut out = HostTransitions::new(config.env.observation.width());
     let mut outcome = Outcome::Timeout;
     let steps = waypoints.len().saturating_sub(1);
     // a = (q_{k+1} − q_k) / α_s, from the env's current q (float64) so errors do not add up.
     let act = |env: &CpuEnv, o: &Observed| {
-        let q = env.observations_f64()[0];
+        let q = &env.observations_f64()[0];
         let next = waypoints[o.episode_steps[0] as usize + 1];
         vec![std::array::from_fn(|j| ((next[j] - q[j]) / alpha) as f32)]
     };
@@ -240,7 +252,7 @@ pub fn corrective_demos(
         .map(|&(waypoint, start)| Corrective {
             waypoint,
             start,
-            transitions: HostTransitions::default(),
+            transitions: HostTransitions::new(config.env.observation.width()),
             outcome: Outcome::Timeout,
         })
         .collect();
@@ -284,7 +296,7 @@ pub fn random_transitions(config: &Config, problem: &Problem, n: usize) -> HostT
     let envs = config.env.num_envs.min(n.max(1));
     let mut env = CpuEnv::new(EnvSetup::new(config, problem, envs));
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(config.run.seed ^ 0x005E_EDD1);
-    let mut out = HostTransitions::default();
+    let mut out = HostTransitions::new(config.env.observation.width());
     let act = |_: &CpuEnv, _: &Observed| -> Vec<[f32; JOINTS]> {
         (0..envs)
             .map(|_| std::array::from_fn(|_| rng.random_range(-1.0f32..=1.0)))
@@ -372,7 +384,7 @@ impl Prefill {
     ) -> Result<Prefill, InputError> {
         let p = &config.psac;
         let gamma = config.sac.gamma;
-        let mut d1 = HostTransitions::default();
+        let mut d1 = HostTransitions::new(config.env.observation.width());
         let mut d1_return = Vec::new();
         let mut plans = Vec::new();
         let mut rejected = 0;

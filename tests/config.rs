@@ -92,6 +92,12 @@ fn wrong_types_are_named() {
         &[],
     );
     assert!(m.contains("scenario.wires[0].from"), "{m}");
+    // An observation psac does not have: the key, the value and the two it has.
+    let m = invalid("[env]\nobservation = \"full\"\n", &[]);
+    assert!(
+        m.contains("env.observation") && m.contains("full") && m.contains("extended"),
+        "{m}"
+    );
 }
 
 #[test]
@@ -420,8 +426,10 @@ fn memory_check_is_a_pure_function_of_the_config() {
     let h = 128 + 256 + 128;
     assert_eq!(
         e.env,
-        16 * (psac::config::ENV_INSTANCE_BYTES + 4 * (60 + h + 12))
+        16 * (psac::config::env_instance_bytes(30) + 4 * (60 + h + 12))
     );
+    assert_eq!(psac::config::env_instance_bytes(30), 1304);
+    assert_eq!(psac::config::replay_row_floats(30), 68);
     // 64000 env steps + 16 + 0: the budget caps the 1e6-row buffer.
     assert_eq!(e.replay, 64016 * 4 * 68);
     let mlp = |sizes: &[u64]| -> u64 { sizes.windows(2).map(|w| (w[0] + 1) * w[1]).sum() };

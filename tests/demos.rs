@@ -52,7 +52,7 @@ fn the_demo_share_of_a_minibatch_is_exact_and_its_floor_is_the_rows_return() {
     // row.
     let d = Device::flex();
     let (k, n_demo, n_rest) = (2usize, 37usize, 300usize);
-    let mut replay = Replay::new(k, 1000, &d);
+    let mut replay = Replay::new(k, 1000, OBS, &d);
     let rows = |n: usize, sign: f32, base: f32| {
         let r: Vec<f32> = (0..k)
             .flat_map(|m| (0..n).map(move |i| sign * (1.0 + i as f32) + base * m as f32))
@@ -455,6 +455,131 @@ fn an_exported_policy_acts_as_the_checkpoint_actor() {
 }
 
 #[test]
+fn an_extended_observation_run_trains_exports_and_evaluates_with_its_own_observation() {
+    let dir = std::env::temp_dir().join(format!("psac-extended-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let run = dir.join("run");
+    let ok = |o: std::process::Output| {
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        o
+    };
+    ok(common::psac(
+        &[
+            "train",
+            "--algo",
+            "dsac",
+            "--device",
+            "cpu",
+            "--out",
+            run.to_str().unwrap(),
+            "--set",
+            "env.observation=extended",
+            "--set",
+            "sac.clearance_feature=true",
+            "--set",
+            "run.env_steps=2304",
+            "--set",
+            "sac.hidden=[32,32]",
+            "--set",
+            "sac.batch_size=64",
+            "--set",
+            "train.eval_episodes=2",
+        ],
+        "",
+    ));
+    let file = dir.join("policy.safetensors");
+    ok(common::psac(
+        &[
+            "export",
+            "--checkpoint",
+            run.to_str().unwrap(),
+            "--out",
+            file.to_str().unwrap(),
+        ],
+        "",
+    ));
+    let (config, ckpt) = psac::train::eval::load_policy(&run, &[]).unwrap();
+    assert_eq!(ckpt.shape.obs_width, 48);
+    // Loaded on the paper's config, the policy still takes its own 48 values.
+    let policy = psac::train::policy::load(&file, &Config::default()).unwrap();
+    assert_eq!(
+        psac::train::policy::observation_of(&policy),
+        psac::model::Observation::Extended
+    );
+    let d = Device::flex();
+    let mut rng = common::seeded("extended");
+    let n = 40;
+    let obs: Vec<f32> = (0..n * 48).map(|_| rng.random_range(-3.0..3.0)).collect();
+    let x = t3(obs.clone(), [1, n, 48], &d);
+    assert_eq!(
+        host(ckpt.act(x.clone(), None)),
+        host(policy.act(x.clone(), None))
+    );
+    // The features keep the wire vectors (times sac.distance_scale) after the clearance ones.
+    let f = host(ckpt.features(x));
+    for i in 0..n {
+        for k in 30..48 {
+            let want = obs[i * 48 + k] * config.sac.distance_scale as f32;
+            assert!((f[i * 48 + k] - want).abs() < 1e-6, "row {i} feature {k}");
+        }
+    }
+    // psac eval --policy on the default (paper) config evaluates it as the checkpoint does.
+    let ev = |args: &[&str]| {
+        let o = ok(common::psac(args, ""));
+        let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+        (v["success_rate"].clone(), v["mean_return"].clone())
+    };
+    let by_ckpt = ev(&[
+        "eval",
+        "--checkpoint",
+        run.to_str().unwrap(),
+        "--episodes",
+        "3",
+        "--json",
+    ]);
+    let by_file = ev(&[
+        "eval",
+        "--policy",
+        file.to_str().unwrap(),
+        "--episodes",
+        "3",
+        "--json",
+        "--out",
+        dir.join("e").to_str().unwrap(),
+    ]);
+    assert_eq!(by_ckpt, by_file);
+    // Resuming with the paper's observation is refused, naming the key.
+    let o = common::psac(
+        &[
+            "train",
+            "--algo",
+            "dsac",
+            "--device",
+            "cpu",
+            "--resume",
+            run.to_str().unwrap(),
+            "--set",
+            "env.observation=paper",
+            "--set",
+            "run.env_steps=3000",
+        ],
+        "",
+    );
+    assert_eq!(
+        o.status.code(),
+        Some(2),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    assert!(
+        String::from_utf8_lossy(&o.stderr).contains("env.observation"),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
 fn start_noise_moves_each_start_within_its_bound_and_is_reproducible() {
     let c = Config::load(None, &["env.start_noise=0.05".into()]).unwrap();
     let setup = EnvSetup::new(&c, &psac::problem::Problem::resolve(&c).unwrap(), 8);
@@ -535,7 +660,7 @@ fn a_p_sac_checkpoint_keeps_d1_and_its_return_to_go() {
         vec![psac::sac::config::member(&config)],
         &d,
     );
-    let mut replay = Replay::new(1, 1, &d);
+    let mut replay = Replay::new(1, 1, OBS, &d);
     psac::train::checkpoint::load(
         &dir.join("checkpoint.bin"),
         &mut sac,
@@ -700,7 +825,8 @@ fn demo_resets_start_from_the_given_states_and_are_not_counted() {
     };
     round(&mut env); // four time-outs from the start
     assert_eq!(env.take_episode_stats(1)[0].episodes, 4);
-    let n = env.demo_reset(1.0, &[state], &mut rng).unwrap();
+    let states = psac::env::Rows::from_flat(OBS, state.to_vec());
+    let n = env.demo_reset(1.0, &states, &mut rng).unwrap();
     assert_eq!(n, 4);
     let obs = host(env.observations().reshape([1, 4, OBS]));
     for i in 0..4 {
@@ -718,7 +844,7 @@ fn demo_resets_start_from_the_given_states_and_are_not_counted() {
     let s = env.take_episode_stats(1)[0];
     assert_eq!(s.episodes, 4);
     // Nothing ended at the last step but those four; with share 0 nobody restarts.
-    assert_eq!(env.demo_reset(0.0, &[state], &mut rng).unwrap(), 0);
+    assert_eq!(env.demo_reset(0.0, &states, &mut rng).unwrap(), 0);
 }
 
 #[test]

@@ -116,7 +116,7 @@ fn pretraining_lowers_the_critic_loss_on_d1_and_protects_it() {
         &d,
     );
     let rows = p.rows();
-    let mut replay = Replay::new(1, rows + 1000, &d);
+    let mut replay = Replay::new(1, rows + 1000, psac::model::OBS, &d);
     let dir = std::env::temp_dir().join(format!("psac-pretrain-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     p.fill(&mut sac, &mut replay, &dir).unwrap();

@@ -467,7 +467,7 @@ fn fuzzing_the_checkpoint_loader_finds_no_panic() {
             vec![psac::sac::config::member(&config)],
             &d,
         );
-        let mut replay = psac::sac::replay::Replay::new(1, 400, &d);
+        let mut replay = psac::sac::replay::Replay::new(1, 400, psac::model::OBS, &d);
         psac::train::checkpoint::load(&path, &mut sac, Some(&mut replay), None, &d)
     };
     assert!(load(&good).is_ok(), "the intact file loads");

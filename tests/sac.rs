@@ -401,7 +401,7 @@ fn batched_members_match_separate_learners_at(b: usize) {
 #[test]
 fn replay_ring_wraps_and_keeps_its_protected_rows() {
     let d = Device::flex();
-    let mut r = Replay::new(1, 10, &d);
+    let mut r = Replay::new(1, 10, OBS, &d);
     let rows = |start: usize, n: usize| {
         let v = |c: usize| {
             (start..start + n)
@@ -451,18 +451,18 @@ fn replay_in_parts_equals_the_buffer_in_one_part() {
     use psac::sac::replay::{member_column_bytes, member_parts};
     let d = Device::flex();
     let (k, cap) = (5usize, 40usize);
-    let one = member_column_bytes(cap);
+    let one = member_column_bytes(cap, OBS);
     assert_eq!(one, (cap * OBS * 4) as u64);
     assert_eq!(
-        member_parts(k, cap, 2 * one + 7).unwrap(),
+        member_parts(k, cap, OBS, 2 * one + 7).unwrap(),
         vec![0..2, 2..4, 4..5]
     );
-    assert_eq!(member_parts(k, cap, 100 * one).unwrap(), vec![0..5]);
-    assert_eq!(member_parts(k, cap, one).unwrap().len(), 5);
-    let e = member_parts(k, cap, one - 1).unwrap_err();
+    assert_eq!(member_parts(k, cap, OBS, 100 * one).unwrap(), vec![0..5]);
+    assert_eq!(member_parts(k, cap, OBS, one).unwrap().len(), 5);
+    let e = member_parts(k, cap, OBS, one - 1).unwrap_err();
     assert!(e.contains("40 rows × 30 floats"), "{e}");
-    let mut whole = Replay::new(k, cap, &d);
-    let mut split = Replay::within_binding(k, cap, &d, 2 * one + 7).unwrap();
+    let mut whole = Replay::new(k, cap, OBS, &d);
+    let mut split = Replay::within_binding(k, cap, OBS, &d, 2 * one + 7).unwrap();
     assert_eq!((whole.parts(), split.parts()), (1, 3));
     let mut r = <ChaCha8Rng as rand::SeedableRng>::seed_from_u64(0x9a);
     let mut insert = |n: usize, protect: bool| {

@@ -57,9 +57,40 @@ fn close(a: f32, b: f32, abs: f32, rel: f32) -> bool {
     a.is_finite() && (a - b).abs() <= abs + rel * b.abs()
 }
 
-fn obs_close(g: &[f32; OBS], c: &[f32; OBS]) -> Result<(), String> {
-    for k in 0..OBS {
-        let tol = if (3 * JOINTS..5 * JOINTS).contains(&k) {
+/// The kernel's observation against the twin's, in scenario `sc`: 2e-4 on joint values,
+/// 0.02 cm on distances, and on the extended observation's wire vectors 0.02 cm + 1e-3 of the
+/// vector's length (float32 may keep another of two candidates equally near to its precision;
+/// see the segdist test), except on a link whose two nearest wires are equally near to 0.05 cm
+/// (in float64 at the twin's q), where either wire's vector is right.
+fn obs_close(s: &EnvSetup, scenario: u32, g: &[f32], c: &[f32]) -> Result<(), String> {
+    let sc = &s.scenarios[scenario as usize];
+    if g.len() != c.len() {
+        return Err(format!("{} values vs {}", g.len(), c.len()));
+    }
+    let tie = |link: usize| {
+        let q: [f64; JOINTS] = std::array::from_fn(|j| c[j] as f64);
+        let pts = s.reward.robot.joint_points(&q);
+        let mut d: Vec<f64> = sc
+            .wires
+            .iter()
+            .map(|w| {
+                let (a, b) = (psac::model::v3(w.from), psac::model::v3(w.to));
+                psac::model::segment_distance(pts[link], pts[link + 1], a, b)
+            })
+            .collect();
+        d.sort_by(f64::total_cmp);
+        d.len() > 1 && d[1] - d[0] < 0.05
+    };
+    for k in 0..g.len() {
+        let tol = if k >= OBS {
+            let link = (k - OBS) / 3;
+            let u = &c[OBS + 3 * link..OBS + 3 * link + 3];
+            let tol = 0.02 + 1e-3 * u.iter().map(|x| x * x).sum::<f32>().sqrt();
+            if !close(g[k], c[k], tol, 0.0) && tie(link) {
+                continue;
+            }
+            tol
+        } else if k >= 3 * JOINTS {
             0.02
         } else {
             2e-4
@@ -91,7 +122,8 @@ fn compare(
             || g.terminated[i] != c.terminated[i]
             || g.truncated[i] != c.truncated[i]
         {
-            let gap = boundary_gap(s, scenarios[i], &c.next_obs[i].map(f64::from));
+            let next64: Vec<f64> = c.next_obs[i].iter().map(|&x| f64::from(x)).collect();
+            let gap = boundary_gap(s, scenarios[i], &next64);
             assert!(
                 gap < 1e-3,
                 "{}",
@@ -103,9 +135,15 @@ fn compare(
             aside.push(i);
             continue;
         }
-        obs_close(&g.next_obs[i], &c.next_obs[i])
+        obs_close(s, scenarios[i], &g.next_obs[i], &c.next_obs[i])
             .unwrap_or_else(|e| panic!("{}", ctx(format!("next_obs {e}"))));
-        obs_close(&g.obs[i], &c.obs[i]).unwrap_or_else(|e| panic!("{}", ctx(format!("obs {e}"))));
+        // After a reset the observation is of the next scenario.
+        let now = match c.episode[i] {
+            Some(_) => s.next_scenario(scenarios[i]),
+            None => scenarios[i],
+        };
+        obs_close(s, now, &g.obs[i], &c.obs[i])
+            .unwrap_or_else(|e| panic!("{}", ctx(format!("obs {e}"))));
         if !close(g.reward[i], c.reward[i], 0.02, 1e-3) {
             // The no-progress penalty r⁻ applies when r_q ≤ 0: at r_q ≈ 0 the two may differ by
             // exactly r⁻ (a boundary of its own); the episode returns then differ by r⁻ too.
@@ -360,8 +398,8 @@ fn env_reward_branches_and_reset() {
             assert_eq!(g.obs[i][2 * JOINTS + j], q_g[j] as f32);
         }
         assert_eq!(g.episode[i].unwrap().length, 1);
-        obs_close(&g.next_obs[i], &c.next_obs[i]).unwrap();
-        obs_close(&g.obs[i], &c.obs[i]).unwrap();
+        obs_close(&s, 0, &g.next_obs[i], &c.next_obs[i]).unwrap();
+        obs_close(&s, 0, &g.obs[i], &c.obs[i]).unwrap();
     }
     // The reset observation's distances are the start's (d = d_l).
     assert_eq!(&g.obs[0][3 * JOINTS..4 * JOINTS], &g.obs[0][4 * JOINTS..]);
@@ -402,4 +440,132 @@ fn open_scenario_observes_the_distance_cap_and_times_out() {
     );
     assert_eq!(last.episode[0].unwrap().length, 3);
     assert!((last.episode[0].unwrap().ret + 3.0).abs() < 1e-6);
+    // Extended, with no wire: the capped distances, then zero vectors, at the start, after a
+    // step and after a reset (the poisoned buffers are all written).
+    let s = setup(
+        &[
+            "scenario.wires=[]",
+            "env.max_episode_steps=1",
+            "env.observation=extended",
+        ],
+        2,
+    );
+    let mut gpu = GpuEnv::new(ctx(), s).unwrap();
+    let obs = gpu.observations();
+    assert_eq!(obs.width(), OBS + psac::model::WIRE_VECTORS);
+    let b = gpu.step(&still);
+    for o in [&obs[1], &b.next_obs[1], &b.obs[1]] {
+        assert!(o[3 * JOINTS..OBS].iter().all(|&d| d == 200.0), "{o:?}");
+        assert!(o[OBS..].iter().all(|&v| v == 0.0), "{o:?}");
+    }
+}
+
+#[test]
+fn extended_observation_matches_the_float64_model_on_the_device_and_in_the_twin() {
+    // 1024 instances over 64 random scenarios (1–3 wires), 300 random steps with resets. The
+    // extended observation's first 30 values are the paper's (a twin observing the paper's
+    // alone, driven alike, gives them exactly); its wire vectors are the float64 model's
+    // `link_wire_vectors` at the twin's float64 state (to float32 rounding); the kernel's
+    // observations agree with the twin's (`obs_close`), resets included.
+    use psac::model::{link_wire_vectors, WIRE_VECTORS};
+    let mut rng = rng(13);
+    let n = 1024;
+    let sets = [
+        "scenario.count=64",
+        "scenario.distribution=random",
+        "env.observation=extended",
+    ];
+    let s = setup(&sets, n);
+    let paper = setup(&sets[..2], n);
+    assert_eq!(
+        (s.obs_width(), paper.obs_width()),
+        (OBS + WIRE_VECTORS, OBS)
+    );
+    let mut gpu = GpuEnv::new(ctx(), s.clone()).unwrap();
+    let mut cpu = CpuEnv::new(s.clone());
+    let mut cpu_paper = CpuEnv::new(paper);
+    obs_close(
+        &s,
+        s.scenario_of[7],
+        &gpu.observations()[7],
+        &cpu.observations()[7],
+    )
+    .unwrap();
+    let mut live = vec![true; n];
+    let (mut checked, mut near, mut ties) = (0usize, 0usize, 0usize);
+    for step in 0..300 {
+        let actions: Vec<[f32; JOINTS]> = (0..n)
+            .map(|_| std::array::from_fn(|_| rng.random_range(-1.0..1.0f32)))
+            .collect();
+        let before = cpu.scenarios().to_vec();
+        let (g, c, p) = (
+            gpu.step(&actions),
+            cpu.step(&actions),
+            cpu_paper.step(&actions),
+        );
+        for i in compare(&s, &before, &g, &c, &live, step) {
+            live[i] = false;
+        }
+        let state = cpu.observations_f64();
+        for i in 0..n {
+            assert_eq!(&c.next_obs[i][..OBS], &p.next_obs[i][..], "step {step} {i}");
+            assert_eq!(&c.obs[i][..OBS], &p.obs[i][..], "step {step} {i}");
+            if c.episode[i].is_some() {
+                continue;
+            }
+            // The twin's state after the step, in float64, against the model.
+            let q: [f64; JOINTS] = std::array::from_fn(|j| state[i][j]);
+            let sc = &s.scenarios[before[i] as usize];
+            let pts = s.reward.robot.joint_points(&q);
+            let want = link_wire_vectors(&pts, &sc.wires, s.distance_cap);
+            for (link, u) in want.iter().enumerate() {
+                // Two wires equally near (to 1e-6 cm) may be picked either way.
+                let mut d: Vec<f64> = sc
+                    .wires
+                    .iter()
+                    .map(|w| {
+                        psac::model::segment_distance(
+                            pts[link],
+                            pts[link + 1],
+                            psac::model::v3(w.from),
+                            psac::model::v3(w.to),
+                        )
+                    })
+                    .collect();
+                d.sort_by(f64::total_cmp);
+                if d.len() > 1 && d[1] - d[0] < 1e-6 {
+                    ties += 1;
+                    continue;
+                }
+                for k in 0..3 {
+                    let got = state[i][OBS + 3 * link + k];
+                    assert!(
+                        (got - u[k]).abs() <= 1e-9 * (1.0 + u.norm()),
+                        "step {step} instance {i} link {link}: {got} vs {}",
+                        u[k]
+                    );
+                    let stored = c.next_obs[i][OBS + 3 * link + k];
+                    assert!((stored - u[k] as f32).abs() <= 1e-5 * (1.0 + u.norm() as f32));
+                }
+                checked += 1;
+                near += usize::from(u.norm() < 30.0);
+            }
+        }
+    }
+    let aside = live.iter().filter(|l| !**l).count();
+    eprintln!("{checked} link vectors checked ({near} within 30 cm, {ties} ties); {aside} aside");
+    assert!(
+        aside * 100 <= n,
+        "{aside} of {n} instances hit a decision boundary"
+    );
+    assert!(
+        checked > 100_000 && near > 1000,
+        "{checked} checked, {near} near"
+    );
+    // A saved paper environment does not fit an extended one: refused, naming the key.
+    let saved = VecEnv::save_state(&mut cpu_paper);
+    let e = gpu.restore_state(&saved).unwrap_err();
+    assert_eq!(e.field, "env.observation");
+    let e = cpu.restore_state(&saved).unwrap_err();
+    assert_eq!(e.field, "env.observation");
 }

@@ -185,9 +185,9 @@ fn segdist_structs_match() {
         size_of::<SegdistParams>(),
         &[
             ("n", offset_of!(SegdistParams, n)),
-            ("_pad0", offset_of!(SegdistParams, _pad)),
-            ("_pad1", offset_of!(SegdistParams, _pad) + 4),
-            ("_pad2", offset_of!(SegdistParams, _pad) + 8),
+            ("mode", offset_of!(SegdistParams, mode)),
+            ("_pad1", offset_of!(SegdistParams, _pad)),
+            ("_pad2", offset_of!(SegdistParams, _pad) + 4),
         ],
     );
 }
@@ -304,7 +304,7 @@ fn env_structs_match() {
             ("guide_gain", offset_of!(GpuEnvParams, guide_gain)),
             ("guide_clip_min", offset_of!(GpuEnvParams, guide_clip_min)),
             ("guide_clip_max", offset_of!(GpuEnvParams, guide_clip_max)),
-            ("_pad2", offset_of!(GpuEnvParams, _pad2)),
+            ("obs_width", offset_of!(GpuEnvParams, obs_width)),
         ],
     );
     check(
@@ -315,6 +315,7 @@ fn env_structs_match() {
             ("start", offset_of!(GpuEnvScenario, start)),
             ("goal", offset_of!(GpuEnvScenario, goal)),
             ("start_distance", offset_of!(GpuEnvScenario, start_distance)),
+            ("start_vectors", offset_of!(GpuEnvScenario, start_vectors)),
             ("wire_offset", offset_of!(GpuEnvScenario, wire_offset)),
             ("wire_count", offset_of!(GpuEnvScenario, wire_count)),
         ],
@@ -364,6 +365,7 @@ fn constants_come_from_rust() {
             "const POINTS",
             "const DIMS",
             "const OBS",
+            "const WIRE_VECTORS",
             "const WORKGROUP_SIZE",
             "const NO_WIRE_DISTANCE",
             "const UNSET_BEST",

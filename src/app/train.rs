@@ -32,8 +32,24 @@ fn train_config(
             let text = crate::train::checkpoint::saved_config(&ckpt)
                 .map_err(|e| InputError::about("--resume", e.to_string()))?;
             if !text.is_empty() {
-                let c = Config::from_toml_str(&text, &ckpt.display().to_string(), &args.set)?;
+                let name = ckpt.display().to_string();
+                let c = Config::from_toml_str(&text, &name, &args.set)?;
                 c.validate()?;
+                // What the networks see cannot change within a run.
+                let was = Config::from_toml_str(&text, &name, &[])?.env.observation;
+                if was != c.env.observation {
+                    return Err(InputError::new(
+                        "env.observation",
+                        c.env.observation.name(),
+                        format!(
+                            "the checkpoint was trained observing \"{}\" ({} values); a run \
+                             keeps what it observes",
+                            was.name(),
+                            was.width()
+                        ),
+                    )
+                    .into());
+                }
                 return Ok(c);
             }
         }
@@ -339,8 +355,10 @@ pub fn eval(
             (config, sac, dir)
         }
         (None, Some(file)) => {
-            let config = args.load()?;
+            let mut config = args.load()?;
             let sac = crate::train::policy::load(&file, &config)?;
+            // The policy can only see what it was trained on.
+            config.env.observation = crate::train::policy::observation_of(&sac);
             let dir = file
                 .parent()
                 .filter(|d| !d.as_os_str().is_empty())

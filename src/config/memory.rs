@@ -4,15 +4,21 @@ use super::{Algo, Config, ConfigError, Distribution};
 use crate::error::InputError;
 use crate::model::JOINTS;
 
-/// Bytes per environment instance besides the actor's activations: the CPU env's state (30
-/// float64 observations, a u32 step count, a float64 return, a u64 episode count, a u32
-/// scenario index: 264) and one step's transients (the float64 next and reset observations:
-/// 480; the float32 observations the agent sees and the true next ones: 240; the action, the
-/// reward, the flags and the finished episode: 48; the transition as tensors, 68 floats: 272).
-pub const ENV_INSTANCE_BYTES: u64 = 264 + 480 + 240 + 48 + 272;
+/// Bytes per environment instance besides the actor's activations, for observations of
+/// `w` values: the CPU env's state (w float64 observations, a u32 step count, a float64
+/// return, a u64 episode count, a u32 scenario index: 8w + 24) and one step's transients (the
+/// float64 next and reset observations: 16w; the float32 observations the agent sees and the
+/// true next ones: 8w; the action, the reward, the flags and the finished episode: 48; the
+/// transition as tensors, 2w + 8 floats). 1304 for the paper's w = 30.
+pub const fn env_instance_bytes(w: u64) -> u64 {
+    (8 * w + 24) + 16 * w + 8 * w + 48 + 4 * (2 * w + ACT + 2)
+}
 
-/// Floats in one replay row: s and s' (30 each), a (6), r and terminated.
-pub const REPLAY_ROW_FLOATS: u64 = 2 * OBS + ACT + 2;
+/// Floats in one replay row for observations of `w` values: s and s' (w each), a (6), r and
+/// terminated. 68 for the paper's w = 30.
+pub const fn replay_row_floats(w: u64) -> u64 {
+    2 * w + ACT + 2
+}
 
 /// Bytes per particle: x, v and the personal best (7 float32 each), the personal best's
 /// fitness, the fitness result (48 bytes on the device) and the particle's scenario index.
@@ -30,7 +36,6 @@ pub const WIRE_BYTES: u64 = 128;
 /// (s', a') and (s, ã), the target critics on (s', a').
 pub const UPDATE_ACTIVATION_COPIES: u64 = 8 * 3;
 
-const OBS: u64 = crate::model::OBS as u64;
 const ACT: u64 = JOINTS as u64;
 
 /// A run's memory, estimated from its config by part (bytes; see [`Config::memory_estimate_for`]).
@@ -214,17 +219,19 @@ impl Config {
     /// K = `members`, N = K · `env.num_envs`, H = Σ `sac.hidden`, B = `sac.batch_size`,
     /// S = `scenario.count`:
     ///
-    /// - env = N · ([`ENV_INSTANCE_BYTES`] + 4 · (2·30 + H + 2·6)): each instance's state and
-    ///   step, and the actor's activations over it when acting;
-    /// - replay = (K · C + P) · 4 · [`REPLAY_ROW_FLOATS`] (68): C = min(`sac.buffer_size`,
+    /// W = `env.observation`'s width (30, or 48 extended):
+    ///
+    /// - env = N · ([`env_instance_bytes`]`(W)` + 4 · (2·W + H + 2·6)): each instance's state
+    ///   and step, and the actor's activations over it when acting;
+    /// - replay = (K · C + P) · 4 · [`replay_row_floats`]`(W)` (68 for W = 30): C = min(`sac.buffer_size`,
     ///   `run.env_steps` + `env.num_envs` + P), at least B, rows per member
     ///   ([`Config::replay_rows`]); P = `psac.random_transitions` for `train.algo = "psac"`
     ///   (the pre-fill, also held on the host); D1's plans are found at run time and left out
     ///   (typically a few thousand rows);
     /// - networks = K · 4 · 5 · (actor + 2 critics): weights, gradients, Adam's m and v and the
-    ///   target critics, the actor 30 → `sac.hidden` → 12 and each critic 36 → `sac.hidden` → 1
+    ///   target critics, the actor W → `sac.hidden` → 12 and each critic W + 6 → `sac.hidden` → 1
     ///   (weights and biases, LayerNorm with `sac.critic_layer_norm`);
-    /// - minibatch = K · B · 4 · (2 · 68 + [`UPDATE_ACTIVATION_COPIES`] (24) · (36 + H + 12)):
+    /// - minibatch = K · B · 4 · (2 · row + [`UPDATE_ACTIVATION_COPIES`] (24) · (W + 6 + H + 12)):
     ///   the sampled rows and the activations and gradients of one update;
     /// - swarms = `pso.population` · S · [`PARTICLE_BYTES`] (140);
     /// - scenarios = S · ([`SCENARIO_BYTES`] + [`WIRE_BYTES`] · wires per scenario), the wires
@@ -240,9 +247,10 @@ impl Config {
             .hidden
             .iter()
             .fold(0u128, |t, &w| t.saturating_add(w as u128));
-        let (obs, act) = (OBS as u128, ACT as u128);
+        let w = self.env.observation.width() as u64;
+        let (obs, act) = (w as u128, ACT as u128);
         let n = mul(&[k, self.env.num_envs as u128]);
-        let per_env = (ENV_INSTANCE_BYTES as u128)
+        let per_env = (env_instance_bytes(w) as u128)
             .saturating_add(mul(&[4, (2 * obs + 2 * act).saturating_add(h)]));
         let prefill = if self.train.algo == Algo::Psac {
             self.psac.random_transitions
@@ -261,7 +269,7 @@ impl Config {
             mlp_params(&sizes(obs + act, 1), a.critic_layer_norm),
         ]));
         let widths = (obs + act + 2 * act).saturating_add(h);
-        let minibatch_row = (2 * REPLAY_ROW_FLOATS as u128)
+        let minibatch_row = (2 * replay_row_floats(w) as u128)
             .saturating_add(mul(&[UPDATE_ACTIVATION_COPIES as u128, widths]));
         let s = &self.scenario;
         let wires = match s.distribution {
@@ -270,7 +278,7 @@ impl Config {
         } as u128;
         MemoryEstimate {
             env: to_u64(mul(&[n, per_env])),
-            replay: to_u64(mul(&[rows, 4, REPLAY_ROW_FLOATS as u128])),
+            replay: to_u64(mul(&[rows, 4, replay_row_floats(w) as u128])),
             networks: to_u64(mul(&[k, 4, 5, params])),
             minibatch: to_u64(mul(&[k, a.batch_size as u128, 4, minibatch_row])),
             swarms: to_u64(mul(&[

@@ -20,8 +20,8 @@ mod validate;
 
 pub use error::ConfigError;
 pub use memory::{
-    available_memory, check_memory, format_bytes, memory_problem, Available, MemoryEstimate,
-    ENV_INSTANCE_BYTES, PARTICLE_BYTES, REPLAY_ROW_FLOATS, SCENARIO_BYTES,
+    available_memory, check_memory, env_instance_bytes, format_bytes, memory_problem,
+    replay_row_floats, Available, MemoryEstimate, PARTICLE_BYTES, SCENARIO_BYTES,
     UPDATE_ACTIVATION_COPIES, WIRE_BYTES,
 };
 pub use overrides::apply_override;

@@ -282,6 +282,9 @@ pub struct EnvConfig {
     /// Each episode starts at the scenario's start plus U(−start_noise, start_noise) per
     /// joint (rad; 0 = the exact start). CPU environment only.
     pub start_noise: f64,
+    /// What the agent observes: `"paper"` (the paper's 30 values) or `"extended"` (those, then
+    /// per link the vector to its nearest wire point, capped at `distance_cap`: 48 values).
+    pub observation: crate::model::Observation,
 }
 
 impl Default for EnvConfig {
@@ -300,6 +303,7 @@ impl Default for EnvConfig {
             max_episode_steps: 200,
             distance_cap: 200.0,
             start_noise: 0.0,
+            observation: crate::model::Observation::Paper,
         }
     }
 }

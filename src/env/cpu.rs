@@ -1,15 +1,15 @@
 //! The CPU twin of `shaders/env.wgsl`: rayon over the float64 model, the same step, reward,
 //! termination and auto-reset.
 
-use super::{EnvSetup, EnvState, Episode, Outcome, StepBatch, VecEnv};
+use super::{EnvSetup, EnvState, Episode, Outcome, Rows, StepBatch, VecEnv};
 use crate::error::InputError;
-use crate::model::{step_reward, RewardKind, JOINTS, OBS};
+use crate::model::{step_reward, RewardKind, JOINTS};
 use rayon::prelude::*;
 
 /// Environment instances on the CPU, state in float64.
 pub struct CpuEnv {
     setup: EnvSetup,
-    obs: Vec<[f64; OBS]>,
+    obs: Rows<f64>,
     steps: Vec<u32>,
     returns: Vec<f64>,
     episodes: Vec<u64>,
@@ -22,7 +22,7 @@ impl CpuEnv {
     pub fn new(setup: EnvSetup) -> CpuEnv {
         let n = setup.num_envs();
         let mut env = CpuEnv {
-            obs: vec![[0.0; OBS]; n],
+            obs: Rows::filled(n, setup.obs_width(), 0.0),
             steps: vec![0; n],
             returns: vec![0.0; n],
             episodes: vec![0; n],
@@ -34,7 +34,7 @@ impl CpuEnv {
     }
 
     /// The float64 observations.
-    pub fn observations_f64(&self) -> &[[f64; OBS]] {
+    pub fn observations_f64(&self) -> &Rows<f64> {
         &self.obs
     }
 
@@ -45,8 +45,8 @@ impl CpuEnv {
 }
 
 struct One {
-    next: [f64; OBS],
-    obs: [f64; OBS],
+    next: Vec<f64>,
+    obs: Vec<f64>,
     reward: f64,
     kind: RewardKind,
     terminated: bool,
@@ -65,15 +65,20 @@ impl VecEnv for CpuEnv {
     fn reset(&mut self) {
         let s = &self.setup;
         self.scenario.clone_from(&s.scenario_of);
-        self.obs = (0..s.num_envs())
-            .map(|i| s.reset_obs_of(i, self.scenario[i], self.episodes[i]))
-            .collect();
+        for i in 0..s.num_envs() {
+            let o = s.reset_obs_of(i, self.scenario[i], self.episodes[i]);
+            self.obs[i].copy_from_slice(&o);
+        }
         self.steps.fill(0);
         self.returns.fill(0.0);
     }
 
-    fn observations(&mut self) -> Vec<[f32; OBS]> {
-        self.obs.iter().map(|o| o.map(|x| x as f32)).collect()
+    fn observations(&mut self) -> Rows<f32> {
+        self.obs.map(|x| x as f32)
+    }
+
+    fn obs_width(&self) -> usize {
+        self.setup.obs_width()
     }
 
     fn step(&mut self, actions: &[[f32; JOINTS]]) -> StepBatch {
@@ -81,7 +86,8 @@ impl VecEnv for CpuEnv {
         let s = &self.setup;
         let results: Vec<One> = self
             .obs
-            .par_iter()
+            .as_flat()
+            .par_chunks_exact(self.obs.width())
             .zip(actions)
             .zip(self.steps.par_iter().zip(self.returns.par_iter()))
             .zip(self.episodes.par_iter().zip(self.scenario.par_iter()))
@@ -94,14 +100,10 @@ impl VecEnv for CpuEnv {
                     q_l[j] + s.step_size * (a[j] as f64).clamp(-s.action_limit, s.action_limit)
                 });
                 let out = step_reward(&s.reward, &q_l, &q, &sc.goal, &sc.wires);
-                let mut next = [0.0; OBS];
-                for j in 0..JOINTS {
-                    next[j] = q[j];
-                    next[JOINTS + j] = q_l[j];
-                    next[2 * JOINTS + j] = sc.goal[j];
-                    next[3 * JOINTS + j] = out.distance[j].min(s.distance_cap);
-                    next[4 * JOINTS + j] = obs[3 * JOINTS + j];
-                }
+                let d = out.distance.map(|d| d.min(s.distance_cap));
+                let d_l: [f64; JOINTS] = std::array::from_fn(|j| obs[3 * JOINTS + j]);
+                let mut next = vec![0.0; obs.len()];
+                s.observe(sc, &q, &q_l, &d, &d_l, &mut next);
                 let (steps, ret) = (steps + 1, ret + out.reward);
                 let truncated = !out.terminated && steps >= s.max_steps;
                 let done = out.terminated || truncated;
@@ -112,12 +114,12 @@ impl VecEnv for CpuEnv {
                     scenario
                 };
                 One {
-                    next,
                     obs: if done {
                         s.reset_obs_of(i, scenario, episode + 1)
                     } else {
-                        next
+                        next.clone()
                     },
+                    next,
                     scenario,
                     reward: out.reward,
                     kind: out.kind,
@@ -133,17 +135,30 @@ impl VecEnv for CpuEnv {
                 }
             })
             .collect();
-        let mut batch = StepBatch::default();
+        let w = self.obs.width();
+        let mut batch = StepBatch {
+            next_obs: Rows::new(w),
+            obs: Rows::new(w),
+            reward: Vec::new(),
+            kind: Vec::new(),
+            terminated: Vec::new(),
+            truncated: Vec::new(),
+            episode: Vec::new(),
+        };
         for (i, r) in results.into_iter().enumerate() {
-            self.obs[i] = r.obs;
+            self.obs[i].copy_from_slice(&r.obs);
             self.steps[i] = r.steps;
             self.returns[i] = r.ret;
             self.scenario[i] = r.scenario;
             if r.episode.is_some() {
                 self.episodes[i] += 1;
             }
-            batch.next_obs.push(r.next.map(|x| x as f32));
-            batch.obs.push(r.obs.map(|x| x as f32));
+            batch
+                .next_obs
+                .push(&r.next.iter().map(|&x| x as f32).collect::<Vec<_>>());
+            batch
+                .obs
+                .push(&r.obs.iter().map(|&x| x as f32).collect::<Vec<_>>());
             batch.reward.push(r.reward as f32);
             batch.kind.push(r.kind);
             batch.terminated.push(r.terminated);
@@ -155,7 +170,7 @@ impl VecEnv for CpuEnv {
 
     fn save_state(&mut self) -> EnvState {
         EnvState {
-            obs: self.obs.iter().flatten().copied().collect(),
+            obs: self.obs.as_flat().to_vec(),
             steps: self.steps.clone(),
             returns: self.returns.clone(),
             episodes: self.episodes.clone(),
@@ -165,10 +180,8 @@ impl VecEnv for CpuEnv {
     }
 
     fn restore_state(&mut self, state: &EnvState) -> Result<(), InputError> {
-        state.check(self.obs.len())?;
-        for (o, chunk) in self.obs.iter_mut().zip(state.obs.chunks_exact(OBS)) {
-            o.copy_from_slice(chunk);
-        }
+        state.check(self.obs.len(), self.setup.observation)?;
+        self.obs = Rows::from_flat(self.obs.width(), state.obs.clone());
         self.steps.clone_from(&state.steps);
         self.returns.clone_from(&state.returns);
         self.episodes = if state.episodes.len() == self.obs.len() {
@@ -180,9 +193,9 @@ impl VecEnv for CpuEnv {
         Ok(())
     }
 
-    fn start_from(&mut self, i: usize, obs: &[f64; OBS]) -> Result<(), InputError> {
+    fn start_from(&mut self, i: usize, obs: &[f64]) -> Result<(), InputError> {
         assert!(i < self.obs.len(), "instance {i} of {}", self.obs.len());
-        self.obs[i] = *obs;
+        self.obs[i].copy_from_slice(obs);
         self.steps[i] = 0;
         self.returns[i] = 0.0;
         Ok(())

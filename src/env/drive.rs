@@ -2,14 +2,14 @@
 //! plan replays, corrective demonstrations and random transitions all run through [`drive`].
 //! (The trainer's own loop works on tensors, through `env::tensor::TensorEnv`.)
 
-use super::{StepBatch, VecEnv};
-use crate::model::{JOINTS, OBS};
+use super::{Rows, StepBatch, VecEnv};
+use crate::model::JOINTS;
 use std::ops::ControlFlow;
 
 /// What the policy sees before a step.
 pub struct Observed<'a> {
     /// Every instance's observation (after any auto-reset).
-    pub obs: &'a [[f32; OBS]],
+    pub obs: &'a Rows<f32>,
     /// Steps each instance has taken in its current episode.
     pub episode_steps: &'a [u32],
 }
@@ -17,7 +17,7 @@ pub struct Observed<'a> {
 /// One step, as `on_step` sees it.
 pub struct Transition<'a> {
     /// The observations the actions were chosen from.
-    pub obs: &'a [[f32; OBS]],
+    pub obs: &'a Rows<f32>,
     /// The actions.
     pub actions: &'a [[f32; JOINTS]],
     /// What the env returned.

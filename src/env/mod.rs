@@ -3,7 +3,8 @@
 //!
 //! Observation (30 values, row-major `[N, 30]`): `q` (now), `q_l` (previous), `q_g`, `d`
 //! (per-link distance to the nearest wire now, capped at `env.distance_cap`), `d_l` (the same
-//! at the previous step). Action: `Δq ∈ [−1, 1]^6` (clipped to the action space), transition
+//! at the previous step); with `env.observation = "extended"` 18 more (48): per link the vector
+//! to its nearest wire point now, capped like `d` ([`crate::model::link_wire_vectors`]). Action: `Δq ∈ [−1, 1]^6` (clipped to the action space), transition
 //! `q ← q + α_s Δq`. A finished instance starts over from its scenario's start in the same
 //! step: the step returns the true final observation (`next_obs`, for the replay buffer) and
 //! the reset one (`obs`, what the agent sees next). Instance i plays scenario `i mod count`.
@@ -17,11 +18,15 @@
 
 pub mod cpu;
 pub mod drive;
+pub mod rows;
 pub mod tensor;
+
+pub use rows::Rows;
 
 use crate::config::Config;
 use crate::error::InputError;
-use crate::model::{link_clearance, RewardKind, RewardParams, JOINTS, OBS};
+use crate::model::{link_clearance, link_wire_vectors, Observation, RewardKind, RewardParams};
+use crate::model::{JOINTS, OBS};
 use crate::problem::Problem;
 use crate::scenario::Scenario;
 
@@ -36,8 +41,10 @@ pub struct EnvSetup {
     pub action_limit: f64,
     /// Episode limit.
     pub max_steps: u32,
-    /// Observation cap of distances.
+    /// Observation cap of distances (and of the extended observation's vectors).
     pub distance_cap: f64,
+    /// What the instances observe.
+    pub observation: Observation,
     /// The scenarios.
     pub scenarios: Vec<Scenario>,
     /// Scenario of each instance's first episode.
@@ -94,6 +101,7 @@ impl EnvSetup {
             action_limit: 1.0,
             max_steps: config.env.max_episode_steps as u32,
             distance_cap: config.env.distance_cap,
+            observation: config.env.observation,
             scenario_of: (0..scenarios.len() as u32).collect(),
             scenario_stride: 0,
             scenarios,
@@ -132,7 +140,7 @@ impl EnvSetup {
 
     /// The first observation of episode `episode` of instance `i`, on `scenario` (see
     /// [`EnvSetup::start_of`]).
-    pub fn reset_obs_of(&self, i: usize, scenario: u32, episode: u64) -> [f64; OBS] {
+    pub fn reset_obs_of(&self, i: usize, scenario: u32, episode: u64) -> Vec<f64> {
         let s = &self.scenarios[scenario as usize];
         if self.start_noise == 0.0 {
             return self.reset_obs(s);
@@ -159,18 +167,50 @@ impl EnvSetup {
         c.distance.map(|d| d.min(self.distance_cap))
     }
 
-    /// The first observation of an episode of scenario `s`: `[q_s, q_s, q_g, d_s, d_s]`.
-    pub fn reset_obs(&self, s: &Scenario) -> [f64; OBS] {
+    /// Values per observation.
+    pub fn obs_width(&self) -> usize {
+        self.observation.width()
+    }
+
+    /// The first observation of an episode of scenario `s`: `[q_s, q_s, q_g, d_s, d_s]` (and
+    /// the wire vectors at `q_s`).
+    pub fn reset_obs(&self, s: &Scenario) -> Vec<f64> {
         let d = self.distances(s, &s.start);
-        let mut o = [0.0; OBS];
-        for j in 0..JOINTS {
-            o[j] = s.start[j];
-            o[JOINTS + j] = s.start[j];
-            o[2 * JOINTS + j] = s.goal[j];
-            o[3 * JOINTS + j] = d[j];
-            o[4 * JOINTS + j] = d[j];
-        }
+        let mut o = vec![0.0; self.obs_width()];
+        self.observe(s, &s.start, &s.start, &d, &d, &mut o);
         o
+    }
+
+    /// Writes into `out` (the observation's width) the observation at `q` of scenario `s`
+    /// after a step from `q_l`: `[q, q_l, q_g, d, d_l]` with the capped distances `d` at `q`
+    /// and `d_l` at `q_l`, then, when extended, the capped wire vectors at `q`.
+    pub fn observe(
+        &self,
+        s: &Scenario,
+        q: &[f64; JOINTS],
+        q_l: &[f64; JOINTS],
+        d: &[f64; JOINTS],
+        d_l: &[f64; JOINTS],
+        out: &mut [f64],
+    ) {
+        assert_eq!(out.len(), self.obs_width(), "an observation's width");
+        for j in 0..JOINTS {
+            out[j] = q[j];
+            out[JOINTS + j] = q_l[j];
+            out[2 * JOINTS + j] = s.goal[j];
+            out[3 * JOINTS + j] = d[j];
+            out[4 * JOINTS + j] = d_l[j];
+        }
+        if self.observation == Observation::Extended {
+            let v = link_wire_vectors(
+                &self.reward.robot.joint_points(q),
+                &s.wires,
+                self.distance_cap,
+            );
+            for (j, v) in v.iter().enumerate() {
+                out[OBS + 3 * j..OBS + 3 * j + 3].copy_from_slice(v.as_slice());
+            }
+        }
     }
 }
 
@@ -251,12 +291,12 @@ pub struct Episode {
 }
 
 /// The outcome of one step of every instance.
-#[derive(Debug, Clone, Default)]
+#[derive(Debug, Clone)]
 pub struct StepBatch {
     /// True next observations (before any reset).
-    pub next_obs: Vec<[f32; OBS]>,
+    pub next_obs: Rows<f32>,
     /// Observations after auto-reset (what the agent sees next).
-    pub obs: Vec<[f32; OBS]>,
+    pub obs: Rows<f32>,
     /// Rewards.
     pub reward: Vec<f32>,
     /// Reward branch.
@@ -276,7 +316,9 @@ pub trait VecEnv {
     /// Restarts every instance from the start of its first scenario (`EnvSetup::scenario_of`).
     fn reset(&mut self);
     /// The current observations (a read-back on the device).
-    fn observations(&mut self) -> Vec<[f32; OBS]>;
+    fn observations(&mut self) -> Rows<f32>;
+    /// Values per observation (`env.observation`'s width).
+    fn obs_width(&self) -> usize;
     /// One step of every instance with host actions.
     fn step(&mut self, actions: &[[f32; JOINTS]]) -> StepBatch;
     /// Where it runs, for reports.
@@ -287,7 +329,7 @@ pub trait VecEnv {
     fn restore_state(&mut self, state: &EnvState) -> Result<(), InputError>;
     /// Restarts instance `i` from the observation `obs` (a new episode: no steps, no return);
     /// P-SAC's resets to D1 states. Environments that cannot say so.
-    fn start_from(&mut self, i: usize, obs: &[f64; OBS]) -> Result<(), InputError> {
+    fn start_from(&mut self, i: usize, obs: &[f64]) -> Result<(), InputError> {
         let _ = (i, obs);
         Err(no_given_starts(&self.backend()))
     }
@@ -305,7 +347,7 @@ pub fn no_given_starts(backend: &str) -> InputError {
 /// The episodes in flight: observations, steps and returns so far, per instance.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct EnvState {
-    /// `[N, 30]` observations.
+    /// `[N, width]` observations (30, or 48 extended).
     pub obs: Vec<f64>,
     /// Steps of the current episode.
     pub steps: Vec<u32>,
@@ -328,8 +370,9 @@ pub struct EnvState {
 impl EnvState {
     /// Instances `range` alone (one member's slice of a batched run's environment).
     pub fn slice(&self, range: std::ops::Range<usize>) -> EnvState {
+        let w = self.obs.len() / self.steps.len().max(1);
         EnvState {
-            obs: self.obs[range.start * OBS..range.end * OBS].to_vec(),
+            obs: self.obs[range.start * w..range.end * w].to_vec(),
             steps: self.steps[range.clone()].to_vec(),
             returns: self.returns[range.clone()].to_vec(),
             episodes: self
@@ -377,15 +420,26 @@ impl EnvState {
         Ok(self.scenarios.clone())
     }
 
-    /// Checks that the state is for `n` instances.
-    pub fn check(&self, n: usize) -> Result<(), InputError> {
-        if self.steps.len() != n || self.returns.len() != n || self.obs.len() != n * OBS {
+    /// Checks that the state is for `n` instances observing `observation`.
+    pub fn check(&self, n: usize, observation: Observation) -> Result<(), InputError> {
+        if self.steps.len() != n || self.returns.len() != n {
             return Err(InputError::new(
                 "env.num_envs (all members)",
                 n,
                 format!(
                     "the saved environment has {} instances, this one {n}",
                     self.steps.len()
+                ),
+            ));
+        }
+        let width = observation.width();
+        if self.obs.len() != n * width {
+            return Err(InputError::new(
+                "env.observation",
+                observation.name(),
+                format!(
+                    "the saved environment observes {} values per instance, this one {width}",
+                    self.obs.len() / n.max(1)
                 ),
             ));
         }

@@ -4,9 +4,9 @@
 //! `crate::kernels::env::GpuEnv`, where the env kernels and burn share one wgpu device and
 //! data moves by device-side copies only.
 
-use super::{EnvState, Episode, Outcome, VecEnv};
+use super::{EnvState, Episode, Outcome, Rows, VecEnv};
 use crate::error::InputError;
-use crate::model::{JOINTS, OBS};
+use crate::model::JOINTS;
 use burn::tensor::{Device, Tensor, TensorData};
 
 /// One step's tensors, `[N, ·]` over all instances.
@@ -62,8 +62,10 @@ impl EpisodeStats {
 pub trait TensorEnv {
     /// Instances.
     fn num_envs(&self) -> usize;
-    /// The current observations `[N, 30]`.
+    /// The current observations `[N, width]`.
     fn observations(&mut self) -> Tensor<2>;
+    /// Values per observation (`env.observation`'s width).
+    fn obs_width(&self) -> usize;
     /// Steps every instance with `actions: [N, 6]`.
     fn step(&mut self, actions: Tensor<2>) -> StepTensors;
     /// Episode statistics since the last call, for `members` equal slices of the instances
@@ -79,7 +81,7 @@ pub trait TensorEnv {
     fn demo_reset(
         &mut self,
         share: f64,
-        states: &[[f32; OBS]],
+        states: &Rows<f32>,
         rng: &mut rand_chacha::ChaCha8Rng,
     ) -> Result<usize, InputError> {
         let _ = (share, states, rng);
@@ -93,7 +95,7 @@ pub trait TensorEnv {
 pub struct HostEnv<E: VecEnv> {
     env: E,
     device: Device,
-    obs: Vec<[f32; OBS]>,
+    obs: Rows<f32>,
     stats: Vec<(usize, Episode)>,
     /// Instances whose episode ended at the last step.
     ended: Vec<usize>,
@@ -122,6 +124,14 @@ impl<E: VecEnv> HostEnv<E> {
     }
 }
 
+/// Observation rows to an `[N, width]` tensor.
+pub fn obs_tensor(rows: &Rows<f32>, device: &Device) -> Tensor<2> {
+    Tensor::from_data(
+        TensorData::new(rows.as_flat().to_vec(), [rows.len(), rows.width()]),
+        device,
+    )
+}
+
 /// `[N, d]` rows to a tensor.
 pub fn rows_tensor<const C: usize>(rows: &[[f32; C]], device: &Device) -> Tensor<2> {
     let flat: Vec<f32> = rows.iter().flatten().copied().collect();
@@ -148,7 +158,11 @@ impl<E: VecEnv> TensorEnv for HostEnv<E> {
     }
 
     fn observations(&mut self) -> Tensor<2> {
-        rows_tensor(&self.obs, &self.device)
+        obs_tensor(&self.obs, &self.device)
+    }
+
+    fn obs_width(&self) -> usize {
+        self.env.obs_width()
     }
 
     fn step(&mut self, actions: Tensor<2>) -> StepTensors {
@@ -166,8 +180,8 @@ impl<E: VecEnv> TensorEnv for HostEnv<E> {
         }
         self.obs.clone_from(&b.obs);
         StepTensors {
-            obs: rows_tensor(&b.obs, &self.device),
-            next_obs: rows_tensor(&b.next_obs, &self.device),
+            obs: obs_tensor(&b.obs, &self.device),
+            next_obs: obs_tensor(&b.next_obs, &self.device),
             reward: column_tensor(b.reward, &self.device),
             terminated: column_tensor(
                 b.terminated
@@ -212,7 +226,7 @@ impl<E: VecEnv> TensorEnv for HostEnv<E> {
     fn demo_reset(
         &mut self,
         share: f64,
-        states: &[[f32; OBS]],
+        states: &Rows<f32>,
         rng: &mut rand_chacha::ChaCha8Rng,
     ) -> Result<usize, InputError> {
         use rand::Rng;
@@ -222,9 +236,10 @@ impl<E: VecEnv> TensorEnv for HostEnv<E> {
         let mut n = 0;
         for &i in &self.ended {
             if rng.random::<f64>() < share {
-                let s = states[rng.random_range(0..states.len())];
-                self.env.start_from(i, &s.map(f64::from))?;
-                self.obs[i] = s;
+                let s = &states[rng.random_range(0..states.len())];
+                let s64: Vec<f64> = s.iter().map(|&x| f64::from(x)).collect();
+                self.env.start_from(i, &s64)?;
+                self.obs[i].copy_from_slice(s);
                 self.demo_started[i] = true;
                 n += 1;
             }

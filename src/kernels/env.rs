@@ -11,12 +11,12 @@
 
 use super::{AsKernel, ComputeKernel, GpuDhRow, GpuWire};
 use crate::env::tensor::{EpisodeStats, StepTensors, TensorEnv};
-use crate::env::{EnvSetup, EnvState, Episode, Outcome, StepBatch, VecEnv};
+use crate::env::{EnvSetup, EnvState, Episode, Outcome, Rows, StepBatch, VecEnv};
 use crate::error::InputError;
 use crate::gpu::bridge::{wgpu_view, WgpuView};
 use crate::gpu::GpuContext;
 use crate::kernels::shader::KernelSource;
-use crate::model::{RewardKind, JOINTS, OBS};
+use crate::model::{link_wire_vectors, RewardKind, JOINTS, WIRE_VECTORS};
 use burn::tensor::{DType, Device, Tensor};
 use bytemuck::{Pod, Zeroable};
 
@@ -60,8 +60,8 @@ pub struct GpuEnvParams {
     pub guide_clip_min: f32,
     /// Guidance clip, high.
     pub guide_clip_max: f32,
-    /// Padding.
-    pub _pad2: f32,
+    /// Values per observation (`EnvSetup::obs_width`: 30, or 48 extended).
+    pub obs_width: u32,
 }
 
 /// `EnvScenario` of shaders/env.wgsl.
@@ -74,6 +74,9 @@ pub struct GpuEnvScenario {
     pub goal: [f32; JOINTS],
     /// Capped per-link distances at q_s (float64 on the host).
     pub start_distance: [f32; JOINTS],
+    /// The extended observation's capped wire vectors at q_s (float64 on the host; zero with
+    /// the paper's observation).
+    pub start_vectors: [f32; WIRE_VECTORS],
     /// First wire.
     pub wire_offset: u32,
     /// Wires.
@@ -177,7 +180,8 @@ impl<'a> GpuEnv<'a> {
         }
         let r = &setup.reward;
         let n = setup.num_envs();
-        let per_instance = (OBS * 4) as u64;
+        let width = setup.obs_width();
+        let per_instance = (width * 4) as u64;
         if n as u64 * per_instance > ctx.max_binding() {
             return Err(InputError::new(
                 "env.num_envs",
@@ -210,7 +214,7 @@ impl<'a> GpuEnv<'a> {
             guide_gain: r.guide_gain as f32,
             guide_clip_min: r.guide_clip_min as f32,
             guide_clip_max: r.guide_clip_max as f32,
-            _pad2: 0.0,
+            obs_width: width as u32,
         };
         let mut wires = Vec::new();
         let scenarios: Vec<GpuEnvScenario> = setup
@@ -227,6 +231,17 @@ impl<'a> GpuEnv<'a> {
                     start: s.start.map(|x| x as f32),
                     goal: s.goal.map(|x| x as f32),
                     start_distance: setup.distances(s, &s.start).map(|x| x as f32),
+                    start_vectors: match setup.observation {
+                        crate::model::Observation::Paper => [0.0; WIRE_VECTORS],
+                        crate::model::Observation::Extended => {
+                            let v = link_wire_vectors(
+                                &r.robot.joint_points(&s.start),
+                                &s.wires,
+                                setup.distance_cap,
+                            );
+                            std::array::from_fn(|k| v[k / 3][k % 3] as f32)
+                        }
+                    },
                     wire_offset: offset,
                     wire_count: s.wires.len() as u32,
                 }
@@ -240,9 +255,9 @@ impl<'a> GpuEnv<'a> {
         // by `reset`).
         let scenario = ctx.poisoned_output("env scenario", n);
         let actions = ctx.poisoned_output("env actions", n * JOINTS);
-        let obs = ctx.poisoned_output("env obs", n * OBS);
+        let obs = ctx.poisoned_output("env obs", n * width);
         let episodes = ctx.poisoned_output("env episodes", n * 2);
-        let next_obs = ctx.poisoned_output("env next obs", n * OBS);
+        let next_obs = ctx.poisoned_output("env next obs", n * width);
         let step_out =
             ctx.poisoned_output("env step out", n * std::mem::size_of::<GpuStepOut>() / 4);
         let bind_group = kernel.bind(
@@ -314,12 +329,12 @@ impl<'a> GpuEnv<'a> {
         t
     }
 
-    /// The observation buffer (`[N, 30]` f32, post-reset), for consumers on the device.
+    /// The observation buffer (`[N, width]` f32, post-reset), for consumers on the device.
     pub fn obs_buffer(&self) -> &wgpu::Buffer {
         &self.obs
     }
 
-    /// The true next observations of the last step (`[N, 30]` f32).
+    /// The true next observations of the last step (`[N, width]` f32).
     pub fn next_obs_buffer(&self) -> &wgpu::Buffer {
         &self.next_obs
     }
@@ -383,15 +398,16 @@ impl VecEnv for GpuEnv<'_> {
 
     fn reset(&mut self) {
         let s = &self.setup;
-        let obs: Vec<[f32; OBS]> = s
+        let obs: Vec<f32> = s
             .scenario_of
             .iter()
-            .map(|&k| s.reset_obs(&s.scenarios[k as usize]).map(|x| x as f32))
+            .flat_map(|&k| s.reset_obs(&s.scenarios[k as usize]))
+            .map(|x| x as f32)
             .collect();
         self.ctx
             .queue
             .write_buffer(&self.obs, 0, bytemuck::cast_slice(&obs));
-        let zero = vec![GpuEpisodeState { steps: 0, ret: 0.0 }; obs.len()];
+        let zero = vec![GpuEpisodeState { steps: 0, ret: 0.0 }; s.num_envs()];
         self.ctx
             .queue
             .write_buffer(&self.episodes, 0, bytemuck::cast_slice(&zero));
@@ -400,16 +416,25 @@ impl VecEnv for GpuEnv<'_> {
             .write_buffer(&self.scenario, 0, bytemuck::cast_slice(&s.scenario_of));
     }
 
-    fn observations(&mut self) -> Vec<[f32; OBS]> {
-        self.ctx
-            .read_back(&self.obs, (self.setup.num_envs() * OBS * 4) as u64)
+    fn observations(&mut self) -> Rows<f32> {
+        let w = self.setup.obs_width();
+        Rows::from_flat(
+            w,
+            self.ctx
+                .read_back(&self.obs, (self.setup.num_envs() * w * 4) as u64),
+        )
+    }
+
+    fn obs_width(&self) -> usize {
+        self.setup.obs_width()
     }
 
     fn step(&mut self, actions: &[[f32; JOINTS]]) -> StepBatch {
         self.write_actions(actions);
         self.step_resident(1);
         let n = self.setup.num_envs();
-        let obs_bytes = (n * OBS * 4) as u64;
+        let w = self.setup.obs_width();
+        let obs_bytes = (n * w * 4) as u64;
         let out_bytes = (n * std::mem::size_of::<GpuStepOut>()) as u64;
         // One copy, one wait for all three.
         let words: Vec<Vec<u32>> = self.ctx.read_back_many(&[
@@ -417,9 +442,9 @@ impl VecEnv for GpuEnv<'_> {
             (&self.step_out, out_bytes),
             (&self.obs, obs_bytes),
         ]);
-        let next_obs: Vec<[f32; OBS]> = bytemuck::cast_slice(&words[0]).to_vec();
+        let next_obs = Rows::from_flat(w, bytemuck::cast_slice::<u32, f32>(&words[0]).to_vec());
         let out: Vec<GpuStepOut> = bytemuck::cast_slice(&words[1]).to_vec();
-        let obs: Vec<[f32; OBS]> = bytemuck::cast_slice(&words[2]).to_vec();
+        let obs = Rows::from_flat(w, bytemuck::cast_slice::<u32, f32>(&words[2]).to_vec());
         let kind: Vec<RewardKind> = out
             .iter()
             .map(|o| {
@@ -467,7 +492,7 @@ impl VecEnv for GpuEnv<'_> {
     fn save_state(&mut self) -> EnvState {
         let n = self.setup.num_envs();
         let words = self.ctx.read_back_many::<u32>(&[
-            (&self.obs, (n * OBS * 4) as u64),
+            (&self.obs, (n * self.setup.obs_width() * 4) as u64),
             (&self.episodes, (n * 8) as u64),
             (&self.scenario, (n * 4) as u64),
         ]);
@@ -484,7 +509,7 @@ impl VecEnv for GpuEnv<'_> {
     }
 
     fn restore_state(&mut self, state: &EnvState) -> Result<(), InputError> {
-        state.check(self.setup.num_envs())?;
+        state.check(self.setup.num_envs(), self.setup.observation)?;
         let scenario = state.scenarios_or(&self.setup)?;
         let obs: Vec<f32> = state.obs.iter().map(|&x| x as f32).collect();
         let ep: Vec<GpuEpisodeState> = state
@@ -517,10 +542,15 @@ impl TensorEnv for GpuEnv<'_> {
     fn observations(&mut self) -> Tensor<2> {
         let mut enc = self.ctx.device.create_command_encoder(&Default::default());
         let mut keep = Vec::new();
-        let obs = self.copy_in(&mut enc, Buffer::Obs, OBS, &mut keep);
+        let w = self.setup.obs_width();
+        let obs = self.copy_in(&mut enc, Buffer::Obs, w, &mut keep);
         self.ctx.queue.submit([enc.finish()]);
         drop(keep);
         obs
+    }
+
+    fn obs_width(&self) -> usize {
+        self.setup.obs_width()
     }
 
     fn step(&mut self, actions: Tensor<2>) -> StepTensors {
@@ -536,8 +566,9 @@ impl TensorEnv for GpuEnv<'_> {
         );
         self.encode_step(&mut enc);
         let mut keep = vec![act];
-        let next_obs = self.copy_in(&mut enc, Buffer::NextObs, OBS, &mut keep);
-        let obs = self.copy_in(&mut enc, Buffer::Obs, OBS, &mut keep);
+        let w = self.setup.obs_width();
+        let next_obs = self.copy_in(&mut enc, Buffer::NextObs, w, &mut keep);
+        let obs = self.copy_in(&mut enc, Buffer::Obs, w, &mut keep);
         let out = self.copy_in(&mut enc, Buffer::StepOut, GpuStepOut::WORDS, &mut keep);
         self.ctx.queue.submit([enc.finish()]);
         drop(keep);

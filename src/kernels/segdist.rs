@@ -1,5 +1,6 @@
-//! Launcher of `shaders/segdist.wgsl`: pairs of segments → exact minimum distance.
-//! CPU twin: [`crate::model::segment_distance`].
+//! Launcher of `shaders/segdist.wgsl`: pairs of segments → exact minimum distance, or the
+//! shortest vector between them (the extended observation's). CPU twins:
+//! [`crate::model::segment_distance`], [`crate::model::segment_vector`].
 
 use super::{chunk_items, AsKernel, Batch, ComputeKernel};
 use crate::gpu::GpuContext;
@@ -15,8 +16,17 @@ pub type SegmentPair = [[f32; 3]; 4];
 pub struct SegdistParams {
     /// Pairs.
     pub n: u32,
+    /// What is written: [`SegdistParams::DISTANCE`] or [`SegdistParams::VECTOR`].
+    pub mode: u32,
     /// Padding.
-    pub _pad: [u32; 3],
+    pub _pad: [u32; 2],
+}
+
+impl SegdistParams {
+    /// One float per pair: the distance.
+    pub const DISTANCE: u32 = 0;
+    /// Three floats per pair: the shortest vector from the first segment to the second.
+    pub const VECTOR: u32 = 1;
 }
 
 /// The compiled `segdist` kernel.
@@ -32,16 +42,26 @@ impl SegdistKernel {
         }
     }
 
-    /// Uploads one launch.
+    /// Uploads one launch of distances.
     pub fn prepare(&self, ctx: &GpuContext, pairs: &[SegmentPair]) -> Batch {
+        self.prepare_mode(ctx, pairs, SegdistParams::DISTANCE)
+    }
+
+    fn prepare_mode(&self, ctx: &GpuContext, pairs: &[SegmentPair], mode: u32) -> Batch {
         let n = pairs.len() as u32;
-        let uniform = ctx.uniform_from("segdist params", &SegdistParams { n, _pad: [0; 3] });
+        let params = SegdistParams {
+            n,
+            mode,
+            _pad: [0; 2],
+        };
+        let per = if mode == SegdistParams::VECTOR { 3 } else { 1 };
+        let uniform = ctx.uniform_from("segdist params", &params);
         let input = ctx.storage_from("segdist pairs", pairs);
-        let output = ctx.poisoned_output("segdist out", pairs.len());
+        let output = ctx.poisoned_output("segdist out", pairs.len() * per);
         let bind_group = self.kernel.bind(ctx, &[&uniform, &input, &output]);
         Batch {
             bind_group,
-            output_bytes: (pairs.len() * 4) as u64,
+            output_bytes: (pairs.len() * per * 4) as u64,
             output,
             n,
             buffers: vec![uniform, input],
@@ -54,6 +74,18 @@ impl SegdistKernel {
         let mut out = Vec::with_capacity(pairs.len());
         for part in pairs.chunks(chunk) {
             out.extend(self.prepare(ctx, part).run::<f32>(ctx, &self.kernel));
+        }
+        out
+    }
+
+    /// The shortest vector from the first segment of every pair to the second (chunked to
+    /// the device's binding limit).
+    pub fn run_vectors(&self, ctx: &GpuContext, pairs: &[SegmentPair]) -> Vec<[f32; 3]> {
+        let chunk = chunk_items(ctx, std::mem::size_of::<SegmentPair>() as u64);
+        let mut out = Vec::with_capacity(pairs.len());
+        for part in pairs.chunks(chunk) {
+            let b = self.prepare_mode(ctx, part, SegdistParams::VECTOR);
+            out.extend(b.run::<[f32; 3]>(ctx, &self.kernel));
         }
         out
     }

@@ -91,6 +91,7 @@ pub fn constants() -> String {
          const NO_WIRE_DISTANCE: f32 = {nw:e};\n\
          const UNSET_BEST: f32 = {unset:e};\n\
          const OBS: u32 = {obs}u;\n\
+         const WIRE_VECTORS: u32 = {wire_vectors}u;\n\
          const KIND_NONE: u32 = {k0}u;\n\
          const KIND_SUCCESS: u32 = {k1}u;\n\
          const KIND_OUT_OF_RANGE: u32 = {k2}u;\n\
@@ -106,6 +107,7 @@ pub fn constants() -> String {
         nw = NO_WIRE_DISTANCE,
         unset = UNSET_BEST,
         obs = crate::model::OBS,
+        wire_vectors = crate::model::WIRE_VECTORS,
         k0 = RewardKind::None.code(),
         k1 = RewardKind::Success.code(),
         k2 = RewardKind::OutOfRange.code(),

@@ -64,6 +64,80 @@ pub fn segment_distance<T: Real>(p1: V3<T>, q1: V3<T>, p2: V3<T>, q2: V3<T>) -> 
     best
 }
 
+/// The shortest vector from segment `p1 → q1` to segment `p2 → q2`: `Q(t) − P(s)` at the
+/// pair of points where their distance is smallest, so its norm is [`segment_distance`]. It is
+/// unique even where the closest points are not (parallel overlapping segments): the set of
+/// differences `Q(t) − P(s)` is a parallelogram, and a convex set has one point nearest the
+/// origin. The candidates are those of [`segment_distance`].
+pub fn segment_vector<T: Real>(p1: V3<T>, q1: V3<T>, p2: V3<T>, q2: V3<T>) -> V3<T> {
+    // The point of a → b nearest p.
+    let nearest = |p: V3<T>, a: V3<T>, b: V3<T>| {
+        let ab = b - a;
+        let len2 = ab.dot(&ab);
+        let t = if len2 > T::zero() {
+            ((p - a).dot(&ab) / len2).clamp(T::zero(), T::one())
+        } else {
+            T::zero()
+        };
+        a + ab * t
+    };
+    let mut candidates = [
+        nearest(p1, p2, q2) - p1,
+        nearest(q1, p2, q2) - q1,
+        p2 - nearest(p2, p1, q1),
+        q2 - nearest(q2, p1, q1),
+        V3::new(T::lit(f64::INFINITY), T::zero(), T::zero()),
+    ];
+    let d1 = q1 - p1;
+    let d2 = q2 - p2;
+    let n = d1.cross(&d2);
+    let nn = n.dot(&n);
+    if nn > T::zero() {
+        let w = p2 - p1;
+        let s = w.cross(&d2).dot(&n) / nn;
+        let t = w.cross(&d1).dot(&n) / nn;
+        if s > T::zero() && s < T::one() && t > T::zero() && t < T::one() {
+            candidates[4] = p2 + d2 * t - p1 - d1 * s;
+        }
+    }
+    let mut best = candidates[0];
+    for c in &candidates[1..] {
+        if c.norm_squared() < best.norm_squared() {
+            best = *c;
+        }
+    }
+    best
+}
+
+/// The extended observation's wire vectors (`env.observation = "extended"`): per link, the
+/// shortest vector from link `p_{i-1} → p_i` to the wire nearest it (the wire of
+/// [`Clearance::distance`]; the first of equally near ones), scaled down to length `cap` when
+/// longer (the distance's cap). Zero with no wires.
+pub fn link_wire_vectors<T: Real>(
+    points: &[V3<T>; JOINTS + 1],
+    wires: &[Wire],
+    cap: f64,
+) -> [V3<T>; JOINTS] {
+    let mut out = [V3::zeros(); JOINTS];
+    for (i, v) in out.iter_mut().enumerate() {
+        let mut best = T::lit(f64::INFINITY);
+        for wire in wires {
+            let (o1, o2) = (super::v3::<T>(wire.from), super::v3::<T>(wire.to));
+            let u = segment_vector(points[i], points[i + 1], o1, o2);
+            let d = u.norm();
+            if d < best {
+                best = d;
+                *v = u;
+            }
+        }
+        let cap = T::lit(cap);
+        if best > cap && best.is_finite() {
+            *v *= cap / best;
+        }
+    }
+    out
+}
+
 /// Per-link clearance of one configuration against a set of wires.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Clearance<T: Real> {
@@ -272,6 +346,87 @@ mod tests {
             let d = segment_distance(p1, q1, p2, q2);
             let b = brute(p1, q1, p2, q2);
             prop_assert!(d <= b + 1e-12 && b - d < 0.05, "exact {d} vs search {b}");
+        }
+
+        /// The vector's length is the distance, and it is the point of the parallelogram of
+        /// differences `Q(t) − P(s)` nearest the origin: no vertex lies below the plane
+        /// through it normal to it (`vertex · v ≥ |v|²`).
+        #[test]
+        fn vector_is_the_shortest_difference(p1 in pt(), q1 in pt(), p2 in pt(), q2 in pt(),
+                                             kind in 0..4u8) {
+            let (p2, q2) = match kind {
+                1 => (p2, p2 + (q1 - p1) * 0.7), // parallel
+                2 => (p2, p2),                   // a point
+                3 => (p1 + (q1 - p1) * 0.3, q1 + (q1 - p1) * 0.5), // collinear, overlapping
+                _ => (p2, q2),
+            };
+            let u = segment_vector(p1, q1, p2, q2);
+            let d = segment_distance(p1, q1, p2, q2);
+            prop_assert!((u.norm() - d).abs() <= 1e-9 * (1.0 + d), "|{u:?}| vs {d}");
+            for vertex in [p2 - p1, p2 - q1, q2 - p1, q2 - q1] {
+                prop_assert!(vertex.dot(&u) >= u.norm_squared() - 1e-7 * (1.0 + d * d),
+                    "vertex {vertex:?} below the plane of {u:?}");
+            }
+        }
+    }
+
+    #[test]
+    fn vectors_on_hard_cases() {
+        let x = |a: f64, b: f64, c: f64| v(a, b, c);
+        // Parallel, overlapping: every closest pair is 3 up, 4 across.
+        let u = segment_vector(x(0., 0., 0.), x(10., 0., 0.), x(2., 3., 4.), x(12., 3., 4.));
+        assert!((u - x(0., 3., 4.)).norm() < 1e-12, "{u:?}");
+        // Collinear overlapping: zero.
+        let u = segment_vector(x(0., 0., 0.), x(10., 0., 0.), x(5., 0., 0.), x(15., 0., 0.));
+        assert!(u.norm() < 1e-12);
+        // Point against point, and a point beyond a segment's end.
+        let u = segment_vector(x(1., 2., 3.), x(1., 2., 3.), x(4., 6., 3.), x(4., 6., 3.));
+        assert!((u - x(3., 4., 0.)).norm() < 1e-12);
+        let u = segment_vector(
+            x(0., 0., 0.),
+            x(10., 0., 0.),
+            x(13., 4., 0.),
+            x(13., 4., 0.),
+        );
+        assert!((u - x(3., 4., 0.)).norm() < 1e-12);
+        // Skew, interior: from the first to the second.
+        let u = segment_vector(
+            x(-1., 0., 0.),
+            x(1., 0., 0.),
+            x(0., -1., 2.5),
+            x(0., 1., 2.5),
+        );
+        assert!((u - x(0., 0., 2.5)).norm() < 1e-12);
+    }
+
+    #[test]
+    fn wire_vectors_pick_the_nearest_wire_and_are_capped() {
+        // Link 1 along x from the origin; the other links a point at (10, 0, 0).
+        let mut pts = [v(10., 0., 0.); JOINTS + 1];
+        pts[0] = v(0., 0., 0.);
+        let wire = |y: f64, z: f64| Wire {
+            from: [-50.0, y, z],
+            to: [50.0, y, z],
+            radius: 1.0,
+        };
+        let near = wire(0.0, 20.0);
+        let far = wire(0.0, -30.0);
+        let w: [V3<f64>; JOINTS] = link_wire_vectors(&pts, &[far, near], 200.0);
+        assert!((w[0] - v(0., 0., 20.)).norm() < 1e-12, "{:?}", w[0]);
+        // Capped at 8 cm: the same direction, 8 long.
+        let w: [V3<f64>; JOINTS] = link_wire_vectors(&pts, &[far, near], 8.0);
+        assert!((w[0] - v(0., 0., 8.)).norm() < 1e-12);
+        assert!((w[3].norm() - 8.0).abs() < 1e-12);
+        // No wire: zero.
+        let w: [V3<f64>; JOINTS] = link_wire_vectors(&pts, &[], 8.0);
+        assert!(w.iter().all(|u| u.norm() == 0.0));
+        // Each vector's length is the link's distance in link_clearance.
+        let pts = crate::model::Robot::puma560().joint_points(&[0.3, 1.9, 0.2, 0.1, 0.4, 1.0]);
+        let wires = [wire(30.0, 10.0), wire(-20.0, 60.0)];
+        let c: Clearance<f64> = link_clearance(&pts, &wires, 5.0, 2.0);
+        let w = link_wire_vectors(&pts, &wires, 1e9);
+        for (i, (u, d)) in w.iter().zip(c.distance).enumerate() {
+            assert!((u.norm() - d).abs() < 1e-9, "link {i}");
         }
     }
 

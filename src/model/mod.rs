@@ -12,13 +12,60 @@ pub mod robot;
 pub mod trajectory;
 
 pub use fitness::{evaluate_fitness, FitnessParams, FitnessResult};
-pub use geometry::{link_clearance, point_segment_distance, segment_distance, Clearance, Wire};
+pub use geometry::{
+    link_clearance, link_wire_vectors, point_segment_distance, segment_distance, segment_vector,
+    Clearance, Wire,
+};
 pub use reward::{step_reward, RewardKind, RewardParams, StepOutcome};
 pub use robot::{DhRow, Robot, JOINTS};
 pub use trajectory::{Boundary, Sextic, DIMS};
 
-/// The environment's observation length (SPEC §5): q, q_l, q_g, d, d_l.
+/// The paper's observation length (SPEC §5): q, q_l, q_g, d, d_l.
 pub const OBS: usize = 5 * JOINTS;
+
+/// What the extended observation adds after the paper's: per link, the vector to its nearest
+/// wire point ([`link_wire_vectors`]), x, y, z link after link.
+pub const WIRE_VECTORS: usize = 3 * JOINTS;
+
+/// What the environment observes (`env.observation`).
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, Hash, Default, serde::Serialize, serde::Deserialize,
+)]
+#[serde(rename_all = "lowercase")]
+pub enum Observation {
+    /// The paper's 30 values: `q`, `q_l`, `q_g`, `d`, `d_l`.
+    #[default]
+    Paper,
+    /// The paper's 30, then per link the vector from the link to its nearest wire point
+    /// (capped like the distance): 48 values. Beyond the paper: the distance alone does not
+    /// say where a wire is.
+    Extended,
+}
+
+impl Observation {
+    /// Values per observation.
+    pub const fn width(self) -> usize {
+        match self {
+            Observation::Paper => OBS,
+            Observation::Extended => OBS + WIRE_VECTORS,
+        }
+    }
+
+    /// The observation of this width, if any (a saved policy's input width).
+    pub fn of_width(width: usize) -> Option<Observation> {
+        [Observation::Paper, Observation::Extended]
+            .into_iter()
+            .find(|o| o.width() == width)
+    }
+
+    /// Its name in configs.
+    pub fn name(self) -> &'static str {
+        match self {
+            Observation::Paper => "paper",
+            Observation::Extended => "extended",
+        }
+    }
+}
 
 /// The float type a model core runs in: `f64` for the reference, `f32` for the CPU twin of the
 /// kernels.

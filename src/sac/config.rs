@@ -7,13 +7,15 @@ use crate::model::JOINTS;
 use crate::model::OBS;
 
 /// The learner's shape from the config. The networks' input features are a fixed invertible
-/// linear map of the 30 observed values: `q`, the last step `(q − q_l)/α_s`, the goal error
-/// `q_g − q`, and the distances `d`, `d_l` times `sac.distance_scale`.
+/// linear map of the observed values: `q`, the last step `(q − q_l)/α_s`, the goal error
+/// `q_g − q`, and the distances `d`, `d_l` times `sac.distance_scale` (and the extended
+/// observation's wire vectors times `sac.distance_scale`, when observed).
 pub fn sac_shape(config: &Config) -> SacShape {
     let a = &config.sac;
     let j = JOINTS;
-    let mut m = vec![0.0f32; OBS * OBS];
-    let mut put = |row: usize, col: usize, v: f64| m[row * OBS + col] += v as f32;
+    let w = config.env.observation.width();
+    let mut m = vec![0.0f32; w * w];
+    let mut put = |row: usize, col: usize, v: f64| m[row * w + col] += v as f32;
     let inv_step = 1.0 / config.env.step_size;
     for i in 0..j {
         put(i, i, 1.0); // q
@@ -24,7 +26,11 @@ pub fn sac_shape(config: &Config) -> SacShape {
         put(3 * j + i, 3 * j + i, a.distance_scale); // d
         put(4 * j + i, 4 * j + i, a.distance_scale); // d_l
     }
+    for r in OBS..w {
+        put(r, r, a.distance_scale); // the wire vectors (cm, like d)
+    }
     SacShape {
+        obs_width: w,
         hidden: a.hidden.clone(),
         batch_size: a.batch_size,
         log_std_min: a.log_std_min,

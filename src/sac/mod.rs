@@ -35,6 +35,8 @@ pub const ACT: usize = JOINTS;
 /// What all members share: the architecture and the minibatch.
 #[derive(Debug, Clone, PartialEq)]
 pub struct SacShape {
+    /// Values per observation (`env.observation`'s width: 30, or 48 extended).
+    pub obs_width: usize,
     /// Hidden widths of actor and critics.
     pub hidden: Vec<usize>,
     /// Minibatch size.
@@ -43,7 +45,7 @@ pub struct SacShape {
     pub log_std_min: f64,
     /// Upper bound of the log-std.
     pub log_std_max: f64,
-    /// The networks see `obs · input_map` (`[30, 30]`, row-major): a fixed invertible linear
+    /// The networks see `obs · input_map` (`[w, w]`, row-major, w = `obs_width`): a fixed invertible linear
     /// map of the observation (same information, better conditioned features).
     pub input_map: Vec<f32>,
     /// LayerNorm (no gain or bias) after every hidden layer of the critics, before the ReLU.
@@ -190,10 +192,11 @@ impl Sac {
                 .map(|m| m.seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ salt)
                 .collect()
         };
-        let actor = Mlp::new(&sizes(OBS, 2 * ACT), &seeds(1), device);
+        let w = shape.obs_width;
+        let actor = Mlp::new(&sizes(w, 2 * ACT), &seeds(1), device);
         let mut critic_seeds = seeds(2);
         critic_seeds.extend(seeds(3));
-        let critic = Mlp::new(&sizes(OBS + ACT, 1), &critic_seeds, device);
+        let critic = Mlp::new(&sizes(w + ACT, 1), &critic_seeds, device);
         let critic_target = critic.clone();
         let log_alpha = per_member(members.iter().map(|m| m.initial_alpha.ln()), device);
         let twice =
@@ -207,11 +210,9 @@ impl Sac {
             std::slice::from_ref(&log_alpha),
             per_member(members.iter().map(|m| m.alpha_lr), device),
         );
-        assert_eq!(shape.input_map.len(), OBS * OBS, "input_map is [30, 30]");
-        let input_map = Tensor::from_data(
-            TensorData::new(shape.input_map.clone(), [1, OBS, OBS]),
-            device,
-        );
+        assert_eq!(shape.input_map.len(), w * w, "input_map is [{w}, {w}]");
+        let input_map =
+            Tensor::from_data(TensorData::new(shape.input_map.clone(), [1, w, w]), device);
         Sac {
             k,
             gamma: per_member(members.iter().map(|m| m.gamma), device),
@@ -237,7 +238,7 @@ impl Sac {
         &self.device
     }
 
-    /// The networks' input features of observations `[K, B, 30]`: the observation through
+    /// The networks' input features of observations `[K, B, w]`: the observation through
     /// the fixed input map (and the clearance feature, when on; see [`SacShape`]).
     pub fn features(&self, obs: Tensor<3>) -> Tensor<3> {
         let linear = obs
@@ -252,7 +253,12 @@ impl Sac {
                     .sub_scalar(threshold as f64)
                     .clamp(0.0, cap as f64)
                     .div_scalar(cap as f64);
-                Tensor::cat(vec![linear.narrow(2, 0, d), clearance], 2)
+                let w = self.shape.obs_width;
+                let mut parts = vec![linear.clone().narrow(2, 0, d), clearance];
+                if w > OBS {
+                    parts.push(linear.narrow(2, OBS, w - OBS));
+                }
+                Tensor::cat(parts, 2)
             }
         }
     }

@@ -10,16 +10,17 @@
 //! the parts change where rows live, never which rows are drawn.
 
 use super::{Batch, ACT};
-use crate::model::OBS;
 use burn::tensor::{Device, Distribution, Int, Tensor};
 use std::ops::Range;
 
 /// Transitions of one vector step (or a dataset), `[K, n, ·]`.
 pub type Transitions = Batch;
 
-/// The widths of the columns, in the order of [`Replay::rows_to_host`] and
-/// [`Replay::fill_from_host`]: s, a, r, s', terminated.
-pub const COLUMN_WIDTHS: [usize; 5] = [OBS, ACT, 1, OBS, 1];
+/// The widths of the columns for observations of `obs_width` values, in the order of
+/// [`Replay::rows_to_host`] and [`Replay::fill_from_host`]: s, a, r, s', terminated.
+pub fn column_widths(obs_width: usize) -> [usize; 5] {
+    [obs_width, ACT, 1, obs_width, 1]
+}
 
 /// Members `first..first + k` of the buffer, their columns `[k, C, ·]`.
 #[derive(Debug, Clone)]
@@ -42,6 +43,8 @@ pub struct Replay {
     pub pos: usize,
     /// Rows filled.
     pub len: usize,
+    /// Values per observation.
+    pub obs_width: usize,
     /// The protected rows' Monte-Carlo return-to-go `[K, protected, 1]` (P-SAC's D1), when
     /// known: the critics' floor on those rows.
     pub demo_return: Option<Tensor<3>>,
@@ -51,9 +54,10 @@ pub struct Replay {
     scratch: Tensor<3>,
 }
 
-/// Bytes of one member's widest column (the observations) at `capacity` rows.
-pub fn member_column_bytes(capacity: usize) -> u64 {
-    (capacity as u64).saturating_mul((OBS * 4) as u64)
+/// Bytes of one member's widest column (the observations, `obs_width` values each) at
+/// `capacity` rows.
+pub fn member_column_bytes(capacity: usize, obs_width: usize) -> u64 {
+    (capacity as u64).saturating_mul((obs_width * 4) as u64)
 }
 
 /// The members of each part when no column may exceed `max_binding` bytes: as many members
@@ -61,12 +65,13 @@ pub fn member_column_bytes(capacity: usize) -> u64 {
 pub fn member_parts(
     k: usize,
     capacity: usize,
+    obs_width: usize,
     max_binding: u64,
 ) -> Result<Vec<Range<usize>>, String> {
-    let one = member_column_bytes(capacity);
+    let one = member_column_bytes(capacity, obs_width);
     if one > max_binding {
         return Err(format!(
-            "one member's replay observation column needs {} ({capacity} rows × {OBS} floats), \
+            "one member's replay observation column needs {} ({capacity} rows × {obs_width} floats), \
              more than one storage binding holds ({})",
             crate::config::format_bytes(one),
             crate::config::format_bytes(max_binding)
@@ -76,21 +81,29 @@ pub fn member_parts(
     Ok((0..k).step_by(per).map(|f| f..(f + per).min(k)).collect())
 }
 
-fn columns(k: usize, capacity: usize, device: &Device) -> Batch {
+fn columns(k: usize, capacity: usize, obs_width: usize, device: &Device) -> Batch {
     let z = |d: usize| Tensor::zeros([k, capacity, d], device);
     Batch {
-        obs: z(OBS),
+        obs: z(obs_width),
         action: z(ACT),
         reward: z(1),
-        next_obs: z(OBS),
+        next_obs: z(obs_width),
         terminated: z(1),
     }
 }
 
 impl Replay {
-    /// An empty ring of `capacity` rows per member, each column one tensor.
-    pub fn new(k: usize, capacity: usize, device: &Device) -> Replay {
-        Replay::from_parts(k, capacity, device, std::iter::once(0..k).collect(), None)
+    /// An empty ring of `capacity` rows per member of observations of `obs_width` values,
+    /// each column one tensor.
+    pub fn new(k: usize, capacity: usize, obs_width: usize, device: &Device) -> Replay {
+        Replay::from_parts(
+            k,
+            capacity,
+            obs_width,
+            device,
+            std::iter::once(0..k).collect(),
+            None,
+        )
     }
 
     /// An empty ring whose column tensors each stay within `max_binding` bytes (members in
@@ -98,13 +111,15 @@ impl Replay {
     pub fn within_binding(
         k: usize,
         capacity: usize,
+        obs_width: usize,
         device: &Device,
         max_binding: u64,
     ) -> Result<Replay, String> {
-        let parts = member_parts(k, capacity, max_binding)?;
+        let parts = member_parts(k, capacity, obs_width, max_binding)?;
         Ok(Replay::from_parts(
             k,
             capacity,
+            obs_width,
             device,
             parts,
             Some(max_binding),
@@ -114,6 +129,7 @@ impl Replay {
     fn from_parts(
         k: usize,
         capacity: usize,
+        obs_width: usize,
         device: &Device,
         parts: Vec<Range<usize>>,
         max_binding: Option<u64>,
@@ -124,13 +140,14 @@ impl Replay {
             protected: 0,
             pos: 0,
             len: 0,
+            obs_width,
             demo_return: None,
             parts: parts
                 .into_iter()
                 .map(|r| Part {
                     first: r.start,
                     k: r.len(),
-                    data: columns(r.len(), capacity, device),
+                    data: columns(r.len(), capacity, obs_width, device),
                 })
                 .collect(),
             max_binding,
@@ -142,8 +159,8 @@ impl Replay {
     /// An empty ring like this one (the same members and binding cap) of `capacity` rows.
     pub fn emptied(&self, capacity: usize) -> Result<Replay, String> {
         match self.max_binding {
-            Some(b) => Replay::within_binding(self.k, capacity, &self.device, b),
-            None => Ok(Replay::new(self.k, capacity, &self.device)),
+            Some(b) => Replay::within_binding(self.k, capacity, self.obs_width, &self.device, b),
+            None => Ok(Replay::new(self.k, capacity, self.obs_width, &self.device)),
         }
     }
 
@@ -211,6 +228,7 @@ impl Replay {
             protected: self.protected,
             pos: self.pos,
             len: self.len,
+            obs_width: self.obs_width,
             demo_return: self.demo_return.as_ref().map(|t| one(t, m)),
             parts: vec![Part {
                 first: 0,
@@ -245,7 +263,7 @@ impl Replay {
     /// s', terminated), uploaded part by part (no tensor larger than a part's). The ring's
     /// position and fill are the caller's to set.
     pub fn fill_from_host(&mut self, columns: [&[f32]; 5], n: usize) {
-        let widths = COLUMN_WIDTHS;
+        let widths = column_widths(self.obs_width);
         for (c, w) in columns.iter().zip(widths) {
             assert_eq!(
                 c.len(),

@@ -14,7 +14,7 @@
 use crate::env::EnvState;
 use crate::sac::adam::Adam;
 use crate::sac::net::Mlp;
-use crate::sac::replay::{Replay, COLUMN_WIDTHS};
+use crate::sac::replay::{column_widths, Replay};
 use crate::sac::Sac;
 use burn::tensor::{Device, Tensor, TensorData};
 use serde::{Deserialize, Serialize};
@@ -140,7 +140,7 @@ fn named_nets(sac: &Sac) -> Vec<(String, Tensor<3>)> {
     out
 }
 
-/// The replay columns' names in the checkpoint, in the order of [`COLUMN_WIDTHS`].
+/// The replay columns' names in the checkpoint, in the order of [`column_widths`].
 const REPLAY_COLUMNS: [&str; 5] = [
     "replay.obs",
     "replay.action",
@@ -191,7 +191,7 @@ pub fn save(
     }
     // Only the filled rows of the replay ring, read back part by part.
     let (k, n) = (replay.k, replay.len);
-    let columns = REPLAY_COLUMNS.iter().zip(COLUMN_WIDTHS);
+    let columns = REPLAY_COLUMNS.iter().zip(column_widths(replay.obs_width));
     for ((name, width), v) in columns.zip(replay.rows_to_host(n)) {
         push_values(name.to_string(), vec![k, n, width], v, &mut tensors);
     }
@@ -477,7 +477,10 @@ pub fn load(
     }
     let k = replay.k;
     let mut columns: Vec<&[f32]> = Vec::new();
-    for (name, width) in REPLAY_COLUMNS.into_iter().zip(COLUMN_WIDTHS) {
+    for (name, width) in REPLAY_COLUMNS
+        .into_iter()
+        .zip(column_widths(replay.obs_width))
+    {
         let e = h
             .tensors
             .get(name)

@@ -7,9 +7,9 @@
 use super::{checkpoint, TrainError};
 use crate::config::Config;
 use crate::env::drive::{drive, Observed};
-use crate::env::tensor::{rows_tensor, tensor_rows};
+use crate::env::tensor::{obs_tensor, tensor_rows};
 use crate::env::{cpu::CpuEnv, EnvSetup, Outcome};
-use crate::model::{JOINTS, OBS};
+use crate::model::JOINTS;
 use crate::problem::Problem;
 use crate::sac::config::{member, sac_shape};
 use crate::sac::Sac;
@@ -98,7 +98,7 @@ pub fn evaluate(
         .collect();
     let mut done: Vec<Option<EvalEpisode>> = vec![None; episodes];
     let act = |_: &CpuEnv, o: &Observed| -> Vec<[f32; JOINTS]> {
-        let x = rows_tensor::<OBS>(o.obs, &device).reshape([1, episodes, OBS]);
+        let x = obs_tensor(o.obs, &device).reshape([1, episodes, o.obs.width()]);
         tensor_rows(sac.act(x, None).reshape([episodes, JOINTS]))
     };
     drive(&mut env, config.env.max_episode_steps, act, |t| {

@@ -21,10 +21,10 @@ pub use lock::claim_run_dir;
 use crate::config::Config;
 use crate::device::Backend;
 use crate::env::tensor::{HostEnv, TensorEnv};
+use crate::env::Rows;
 use crate::env::{cpu::CpuEnv, EnvSetup};
 use crate::error::InputError;
 use crate::kernels::env::GpuEnv;
-use crate::model::OBS;
 use crate::problem::Problem;
 use crate::sac::config::{member, replay_capacity, sac_shape};
 use crate::sac::replay::Replay;
@@ -181,21 +181,27 @@ impl<'e> Trainer<'e> {
         // On a device every replay column tensor is one storage binding: the members are kept
         // in parts that fit one, and a run whose single member does not fit is refused here.
         let mut replay = match backend {
-            Backend::Gpu(ctx) => Replay::within_binding(k, capacity, &device, ctx.max_binding())
-                .map_err(|m| {
-                    InputError::about(
-                        "sac.buffer_size (and run.env_steps)",
-                        format!(
-                            "{m} on this adapter ({}); the run needs {} of memory in all ({k} \
+            Backend::Gpu(ctx) => Replay::within_binding(
+                k,
+                capacity,
+                config.env.observation.width(),
+                &device,
+                ctx.max_binding(),
+            )
+            .map_err(|m| {
+                InputError::about(
+                    "sac.buffer_size (and run.env_steps)",
+                    format!(
+                        "{m} on this adapter ({}); the run needs {} of memory in all ({k} \
                              member(s), {} of it the replay buffer): lower sac.buffer_size or \
                              run.env_steps",
-                            ctx.summary.name,
-                            crate::config::format_bytes(config.memory_estimate_for(k).total()),
-                            crate::config::format_bytes(config.memory_estimate_for(k).replay),
-                        ),
-                    )
-                })?,
-            Backend::Cpu => Replay::new(k, capacity, &device),
+                        ctx.summary.name,
+                        crate::config::format_bytes(config.memory_estimate_for(k).total()),
+                        crate::config::format_bytes(config.memory_estimate_for(k).replay),
+                    ),
+                )
+            })?,
+            Backend::Cpu => Replay::new(k, capacity, config.env.observation.width(), &device),
         };
         let mut sac = Sac::new(sac_shape(&config), members, &device);
         let mut env = make_env(&config, &problem, backend, &device, k)?;
@@ -385,7 +391,8 @@ impl<'e> Trainer<'e> {
         let start = Instant::now();
         let (steps0, updates0) = (self.counters.env_steps, self.counters.updates);
         let mut stats = StatsAccum::new(k, &self.device);
-        let mut obs = self.env.observations().reshape([k, n, OBS]);
+        let w = self.env.obs_width();
+        let mut obs = self.env.observations().reshape([k, n, w]);
         // Stopped members hold still (their weights may be non-finite).
         let dead: Vec<bool> = self.stopped.iter().map(Option::is_some).collect();
         let hold = dead.iter().any(|&d| d).then(|| {
@@ -396,7 +403,7 @@ impl<'e> Trainer<'e> {
             )
         });
         // P-SAC's restarts from D1 states (the protected rows' observations, member 0's).
-        let demo_states: Vec<[f32; OBS]> =
+        let demo_states: Rows<f32> =
             if c.train.algo == Algo::Psac && c.psac.demo_reset > 0.0 && self.replay.protected > 0 {
                 let p = self.replay.protected;
                 let v: Vec<f32> = self
@@ -406,11 +413,9 @@ impl<'e> Trainer<'e> {
                     .into_data()
                     .try_into_vec()
                     .expect("float32");
-                v.chunks_exact(OBS)
-                    .map(|r| r.try_into().expect("30 values"))
-                    .collect()
+                Rows::from_flat(w, v)
             } else {
-                Vec::new()
+                Rows::new(w)
             };
         let mut reset_rng = {
             use rand::SeedableRng;
@@ -440,17 +445,17 @@ impl<'e> Trainer<'e> {
                 obs,
                 action,
                 reward: step.reward.reshape([k, n, 1]),
-                next_obs: step.next_obs.reshape([k, n, OBS]),
+                next_obs: step.next_obs.reshape([k, n, w]),
                 terminated: step.terminated.reshape([k, n, 1]),
             });
-            obs = step.obs.reshape([k, n, OBS]);
+            obs = step.obs.reshape([k, n, w]);
             if !demo_states.is_empty() {
                 let fade = 1.0 - self.counters.env_steps as f64 / c.psac.demo_reset_steps as f64;
                 let share = c.psac.demo_reset * fade.max(0.0);
                 if share > 0.0 {
                     let restarted = self.env.demo_reset(share, &demo_states, &mut reset_rng)?;
                     if restarted > 0 {
-                        obs = self.env.observations().reshape([k, n, OBS]);
+                        obs = self.env.observations().reshape([k, n, w]);
                     }
                 }
             }

@@ -1,8 +1,9 @@
 //! `psac export` / `psac eval --policy`: the actor alone, as a safetensors file.
 //!
 //! Tensors (float32, little-endian): `actor.weight.{l}` `[in, out]` and `actor.bias.{l}`
-//! `[out]` per layer (member 0 of the run), and `input_map` `[30, 30]` (the fixed linear map of
-//! the observation the networks see). Metadata: `format = "psac-actor-1"`, `log_std_min`,
+//! `[out]` per layer (member 0 of the run), and `input_map` `[w, w]` (the fixed linear map of
+//! the observation the networks see; w = 30 for `env.observation = "paper"`, 48 for
+//! `"extended"`). Metadata: `format = "psac-actor-1"`, `observation`, `log_std_min`,
 //! `log_std_max`, `hidden` (the widths, comma-separated), and with `sac.clearance_feature`
 //! `clearance_threshold` and `clearance_cap` (cm). The policy's mean action is `tanh(μ)` with
 //! `μ` the first 6 outputs of the MLP (ReLU between layers) applied to `obs · input_map` (with
@@ -13,7 +14,7 @@
 use super::TrainError;
 use crate::config::Config;
 use crate::error::InputError;
-use crate::model::OBS;
+use crate::model::Observation;
 use crate::sac::config::sac_shape;
 use crate::sac::{net::Mlp, Member, Sac, SacShape, ACT};
 use burn::tensor::{Device, Tensor, TensorData};
@@ -44,11 +45,8 @@ pub fn export(sac: &Sac, path: &Path) -> Result<(), String> {
         put(format!("actor.weight.{l}"), vec![i, o], host(&w0));
         put(format!("actor.bias.{l}"), vec![o], host(&b0));
     }
-    put(
-        "input_map".into(),
-        vec![OBS, OBS],
-        sac.shape.input_map.clone(),
-    );
+    let w = sac.shape.obs_width;
+    put("input_map".into(), vec![w, w], sac.shape.input_map.clone());
     let views: Vec<(String, TensorView)> = bytes
         .iter()
         .map(|(n, s, d)| {
@@ -58,6 +56,12 @@ pub fn export(sac: &Sac, path: &Path) -> Result<(), String> {
         .collect();
     let mut meta = HashMap::from([
         ("format".to_string(), FORMAT.to_string()),
+        (
+            "observation".to_string(),
+            Observation::of_width(w)
+                .map_or("?", Observation::name)
+                .to_string(),
+        ),
         ("log_std_min".to_string(), sac.shape.log_std_min.to_string()),
         ("log_std_max".to_string(), sac.shape.log_std_max.to_string()),
         (
@@ -84,7 +88,8 @@ pub fn export(sac: &Sac, path: &Path) -> Result<(), String> {
 }
 
 /// Loads a policy file as a one-member learner on the CPU whose actor is the file's (critics
-/// fresh, unused): what `psac eval --policy` evaluates. `config` gives everything else.
+/// fresh, unused): what `psac eval --policy` evaluates. The observation it takes is the file's
+/// (its `input_map`'s width: [`observation_of`]); `config` gives everything else.
 pub fn load(path: &Path, config: &Config) -> Result<Sac, TrainError> {
     let bad = |m: String| TrainError::Input(InputError::about(path.display().to_string(), m));
     let bytes = std::fs::read(path).map_err(|e| bad(e.to_string()))?;
@@ -129,7 +134,22 @@ pub fn load(path: &Path, config: &Config) -> Result<Sac, TrainError> {
             .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
             .collect())
     };
-    let input_map = tensor("input_map", &[OBS, OBS])?;
+    let w = st
+        .tensor("input_map")
+        .map_err(|_| bad("tensor `input_map` missing".into()))?
+        .shape()
+        .first()
+        .copied()
+        .unwrap_or(0);
+    let observation = Observation::of_width(w).ok_or_else(|| {
+        bad(format!(
+            "tensor `input_map` is for observations of {w} values; psac observes {} (paper) or \
+             {} (extended)",
+            Observation::Paper.width(),
+            Observation::Extended.width()
+        ))
+    })?;
+    let input_map = tensor("input_map", &[w, w])?;
     if input_map.iter().any(|x| !x.is_finite()) {
         return Err(bad("tensor `input_map` holds non-finite values".into()));
     }
@@ -141,6 +161,7 @@ pub fn load(path: &Path, config: &Config) -> Result<Sac, TrainError> {
         )),
     };
     let shape = SacShape {
+        obs_width: observation.width(),
         hidden: hidden.clone(),
         log_std_min: num("log_std_min")?,
         log_std_max: num("log_std_max")?,
@@ -154,7 +175,7 @@ pub fn load(path: &Path, config: &Config) -> Result<Sac, TrainError> {
         ..crate::sac::config::member(config)
     };
     let mut sac = Sac::new(shape, vec![member], &device);
-    let mut sizes = vec![OBS];
+    let mut sizes = vec![w];
     sizes.extend(&hidden);
     sizes.push(2 * ACT);
     let mut weights = Vec::new();
@@ -179,4 +200,9 @@ pub fn load(path: &Path, config: &Config) -> Result<Sac, TrainError> {
     }
     sac.actor = Mlp { weights, biases };
     Ok(sac)
+}
+
+/// The observation a loaded policy takes (from its width).
+pub fn observation_of(sac: &Sac) -> Observation {
+    Observation::of_width(sac.shape.obs_width).expect("a policy of a known observation")
 }

@@ -25,10 +25,10 @@ pub fn bench_learner(config: &Config, k: usize, batch: usize, d: &Device) -> (Sa
     let sac = Sac::new(shape, members, d);
     let r = |s: [usize; 3]| Tensor::<3>::random(s, Distribution::Normal(0.0, 1.0), d);
     let data = Batch {
-        obs: r([k, batch, crate::model::OBS]),
+        obs: r([k, batch, config.env.observation.width()]),
         action: r([k, batch, ACT]).tanh(),
         reward: r([k, batch, 1]),
-        next_obs: r([k, batch, crate::model::OBS]),
+        next_obs: r([k, batch, config.env.observation.width()]),
         terminated: Tensor::zeros([k, batch, 1], d),
     };
     (sac, data, Noise::standard(k, batch, d))

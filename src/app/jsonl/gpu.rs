@@ -168,6 +168,7 @@ pub fn run_gpu(
                     action_limit: f32::MAX as f64,
                     max_steps: u32::MAX,
                     distance_cap: f32::MAX as f64,
+                    observation: crate::model::Observation::Paper,
                     scenarios: valid.iter().map(|(_, s)| s.clone()).collect(),
                     scenario_of: (0..count(valid.len())?).collect(),
                     scenario_stride: 0,

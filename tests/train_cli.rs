@@ -337,6 +337,88 @@ fn compare_writes_the_report_and_the_table_as_data() {
 }
 
 #[test]
+fn compare_judges_every_method_and_pso_on_heldout_and_out_of_distribution_scenarios() {
+    let dir = tmp("compare-heldout");
+    let d = dir.to_str().unwrap();
+    let mut args = vec![
+        "compare",
+        "--device",
+        "cpu",
+        "--seeds",
+        "1",
+        "--out",
+        d,
+        "--heldout-seed",
+        "77",
+        "--heldout-scenarios",
+        "6",
+        "--ood",
+        "scenario.random.wires_min=3",
+        "--ood",
+        "scenario.random.wires_max=3",
+        "--noise-eval",
+        "0",
+        "--set",
+        "run.env_steps=640",
+        "--set",
+        "scenario.distribution=random",
+        "--set",
+        "scenario.count=8",
+    ];
+    args.extend_from_slice(SMALL);
+    args.extend_from_slice(&[
+        "--set",
+        "psac.pretrain_steps=20",
+        "--set",
+        "psac.random_transitions=320",
+        "--set",
+        "psac.perturb_count=1",
+        "--set",
+        "pso.iterations=20",
+    ]);
+    // A bad out-of-distribution override is refused before anything runs.
+    let mut bad = args.clone();
+    bad.extend_from_slice(&["--ood", "scenario.random.wires_max=-1"]);
+    let out = psac(&bad, "");
+    assert_eq!(out.status.code(), Some(2), "{}", text(&out.stderr));
+    assert!(
+        text(&out.stderr).contains("wires_max"),
+        "{}",
+        text(&out.stderr)
+    );
+    assert!(!dir.join("dsac").exists());
+    let out = psac(&args, "");
+    assert!(out.status.success(), "{}", text(&out.stderr));
+    let report: Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("compare.json")).unwrap()).unwrap();
+    for m in report["methods"].as_array().unwrap() {
+        for set in ["heldout", "ood"] {
+            let list = m[set].as_array().unwrap();
+            assert_eq!(list.len(), 1, "{} {set}", m["method"]);
+            let o = &list[0];
+            assert_eq!(o["episodes"], 6);
+            let counted: u64 = ["success", "collision", "out_of_range", "timeout"]
+                .iter()
+                .map(|k| o[k]["count"].as_u64().unwrap())
+                .sum();
+            assert_eq!(counted, 6, "{} {set}: {o}", m["method"]);
+            let r = &o["success"];
+            assert!(
+                r["lo"].as_f64() <= r["rate"].as_f64() && r["rate"].as_f64() <= r["hi"].as_f64()
+            );
+        }
+        assert_eq!(
+            m["heldout_success_rate"],
+            m["heldout"][0]["success"]["rate"]
+        );
+    }
+    let md = std::fs::read_to_string(dir.join("report.md")).unwrap();
+    assert!(md.contains("### Held-out scenarios") && md.contains("### Out of distribution"));
+    assert!(md.contains("`scenario.random.wires_max=3`") && md.contains("0 (exported)"));
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
 fn sigint_checkpoints_the_epoch_and_the_run_resumes() {
     let dir = tmp("sigint");
     let d = dir.to_str().unwrap();

@@ -20,6 +20,18 @@ pub struct CompareFlags {
     /// scenario.random.seed (for a randomised scenario distribution).
     #[arg(long, value_name = "SEED")]
     pub heldout_seed: Option<u64>,
+    /// Scenarios of the held-out set (one episode each; with --heldout-seed).
+    #[arg(
+        long,
+        value_name = "N",
+        default_value_t = 256,
+        requires = "heldout_seed"
+    )]
+    pub heldout_scenarios: usize,
+    /// An override of the out-of-distribution set (repeatable; with --heldout-seed): the
+    /// held-out draw from a distribution these change, e.g. scenario.random.wires_max=5.
+    #[arg(long = "ood", value_name = "KEY=VALUE", requires = "heldout_seed")]
+    pub ood: Vec<String>,
     /// Another learning method: NAME=FILE, a config file laid over the --config (the same
     /// --set overrides after it), e.g. psac-paper=configs/psac-paper.toml (repeatable).
     #[arg(long = "method", value_name = "NAME=FILE")]
@@ -45,10 +57,15 @@ pub fn run(flags: CompareFlags, device: &DeviceArgs, config: &ConfigArgs) -> Res
         seeds,
         out,
         heldout_seed,
+        heldout_scenarios,
+        ood,
         methods,
         noise_eval,
         noise_eval_episodes,
     } = flags;
+    if heldout_scenarios == 0 {
+        return Err(InputError::new("--heldout-scenarios", 0, "must be at least 1").into());
+    }
     if seeds == 0 {
         return Err(InputError::new("--seeds", 0, "must be at least 1").into());
     }
@@ -112,6 +129,10 @@ pub fn run(flags: CompareFlags, device: &DeviceArgs, config: &ConfigArgs) -> Res
     let cfg = list[0].config.clone();
     if let Some(h) = heldout_seed {
         crate::app::heldout::check_heldout(&cfg, "--heldout-seed", h)?;
+        // Bad overrides are refused before anything runs.
+        if !ood.is_empty() {
+            Config::from_toml_str(&cfg.to_toml(), "--ood", &ood)?.validate()?;
+        }
     }
     let backend = device.backend(Device::Auto)?;
     crate::train::stop_on_signals();
@@ -125,6 +146,8 @@ pub fn run(flags: CompareFlags, device: &DeviceArgs, config: &ConfigArgs) -> Res
         seeds,
         out: out.clone(),
         heldout_seed,
+        heldout_scenarios,
+        ood,
         methods: list,
         noise_eval,
         noise_eval_episodes,

@@ -13,6 +13,7 @@ pub mod command;
 mod report;
 
 use crate::app::error::Error;
+use crate::app::heldout::Outcomes;
 use crate::config::{Algo, Config};
 use crate::device::Backend;
 use crate::problem::Problem;
@@ -68,6 +69,10 @@ pub struct MethodRow {
     pub heldout_success_rate: Option<f64>,
     /// Held-out collision rate.
     pub heldout_collision_rate: Option<f64>,
+    /// Per seed: the held-out scenarios' outcomes (`--heldout-seed`, `--heldout-scenarios`).
+    pub heldout: Vec<Outcomes>,
+    /// Per seed: the out-of-distribution scenarios' outcomes (`--ood`).
+    pub ood: Vec<Outcomes>,
 }
 
 /// `compare.json`.
@@ -77,6 +82,8 @@ pub struct CompareReport {
     pub command: String,
     /// Seeds per method.
     pub seeds: usize,
+    /// run.seed of the first seed.
+    pub first_seed: u64,
     /// Env steps per training run.
     pub env_steps: usize,
     /// The start noise (rad) of the noisy-start evaluation, and its episodes per seed.
@@ -111,7 +118,8 @@ pub fn mean_ci95(v: &[f64]) -> (f64, f64) {
 struct SeedResult {
     rows: Vec<EpochRow>,
     eval: EvalReport,
-    heldout: Option<EvalReport>,
+    heldout: Option<Outcomes>,
+    ood: Option<Outcomes>,
     noisy: Option<EvalReport>,
     wall_s: f64,
 }
@@ -185,14 +193,16 @@ fn row_for(method: &str, seeds: &[SeedResult]) -> MethodRow {
         path_length: mean(seeds.iter().map(|s| s.eval.mean_path_length)),
         jerk: mean(seeds.iter().map(|s| s.eval.mean_jerk)),
         wall_s: mean(seeds.iter().map(|s| s.wall_s)),
+        heldout: seeds.iter().filter_map(|s| s.heldout.clone()).collect(),
+        ood: seeds.iter().filter_map(|s| s.ood.clone()).collect(),
         heldout_success_rate: seeds
             .iter()
-            .map(|s| s.heldout.as_ref().map(|h| h.success_rate))
+            .map(|s| s.heldout.as_ref().map(|h| h.success.rate))
             .collect::<Option<Vec<f64>>>()
             .map(|v| mean(v.into_iter())),
         heldout_collision_rate: seeds
             .iter()
-            .map(|s| s.heldout.as_ref().map(|h| h.collision_rate))
+            .map(|s| s.heldout.as_ref().map(|h| h.collision.rate))
             .collect::<Option<Vec<f64>>>()
             .map(|v| mean(v.into_iter())),
     }
@@ -208,6 +218,11 @@ pub struct CompareArgs<'a> {
     pub out: PathBuf,
     /// Scenario seed of a held-out evaluation set (randomised scenarios), if any.
     pub heldout_seed: Option<u64>,
+    /// Scenarios of the held-out set (one episode each).
+    pub heldout_scenarios: usize,
+    /// Overrides (`key=value`) of the out-of-distribution set, drawn like the held-out one
+    /// from the distribution they change; empty = none.
+    pub ood: Vec<String>,
     /// The learning methods, in order (D-SAC and P-SAC first; more from `--method`).
     pub methods: Vec<Method>,
     /// Start noise (rad) of the noisy-start evaluation of every final policy (0 = none).
@@ -220,6 +235,23 @@ pub struct CompareArgs<'a> {
     pub command: String,
     /// Progress messages.
     pub log: &'a dyn Fn(&str),
+}
+
+/// The held-out set of `config` drawn with scenario seed `seed` (`a.heldout_scenarios`
+/// scenarios), and the out-of-distribution set: the same draw with `a.ood`'s overrides.
+fn heldout_sets(
+    a: &CompareArgs,
+    config: &Config,
+    seed: u64,
+) -> Result<(Config, Option<Config>), Error> {
+    let held =
+        crate::app::heldout::heldout_config(config, "--heldout-seed", a.heldout_scenarios, seed)?;
+    if a.ood.is_empty() {
+        return Ok((held, None));
+    }
+    let ood = Config::from_toml_str(&held.to_toml(), "--ood", &a.ood)?;
+    ood.validate()?;
+    Ok((held, Some(ood)))
 }
 
 fn seed_config(base: &Config, dir: &Path, seed: u64, algo: Algo) -> Config {
@@ -278,18 +310,22 @@ pub fn compare(a: &CompareArgs) -> Result<CompareReport, Error> {
                 &format!("{name} seed {seed}"),
             )
             .map_err(Error::failed)?;
-            let heldout = match a.heldout_seed {
+            let (heldout, ood) = match a.heldout_seed {
                 Some(h) => {
-                    let held = crate::app::heldout::heldout_config(
-                        &config,
-                        "--heldout-seed",
-                        config.scenario.count,
-                        h,
-                    )?;
-                    let problem = Problem::resolve(&held)?;
-                    Some(evaluate(&held, &problem, &sac, config.train.eval_episodes)?)
+                    let (held, ood) = heldout_sets(a, &config, h)?;
+                    let policy_on = |c: &Config| -> Result<Outcomes, Error> {
+                        let problem = Problem::resolve(c)?;
+                        let t0 = std::time::Instant::now();
+                        let r = evaluate(c, &problem, &sac, c.scenario.count)?;
+                        Ok(Outcomes::of(&r, t0.elapsed().as_secs_f64()))
+                    };
+                    let ood = match &ood {
+                        Some(c) => Some(policy_on(c)?),
+                        None => None,
+                    };
+                    (Some(policy_on(&held)?), ood)
                 }
-                None => None,
+                None => (None, None),
             };
             let noisy = if a.noise_eval > 0.0 {
                 let mut c = config.clone();
@@ -303,16 +339,21 @@ pub fn compare(a: &CompareArgs) -> Result<CompareReport, Error> {
                 rows,
                 eval,
                 heldout,
+                ood,
                 noisy,
                 wall_s,
             });
         }
-        // PSO alone: its plan replayed in the env (the dataset D1's episode).
+        // PSO alone: its plan replayed in the env (the dataset D1's episode), on the scenarios
+        // the policies are evaluated on (the first train.eval_episodes of the training ones:
+        // a random draw's first scenarios do not depend on the count).
         (a.log)(&format!("pso seed {seed} ..."));
         let mut config = a.config.clone();
         config.run.seed = seed;
         let t0 = std::time::Instant::now();
-        let problem = Problem::resolve(&config)?;
+        let mut evaluated = config.clone();
+        evaluated.scenario.count = config.scenario.count.min(config.train.eval_episodes);
+        let problem = Problem::resolve(&evaluated)?;
         let report = crate::planner::plan(&config, &problem, a.backend, |_| {})?;
         let eval = crate::app::heldout::plan_episodes(
             &config,
@@ -330,6 +371,24 @@ pub fn compare(a: &CompareArgs) -> Result<CompareReport, Error> {
             &format!("pso seed {seed}"),
         )
         .map_err(Error::failed)?;
+        let (heldout, ood) = match a.heldout_seed {
+            Some(h) => {
+                let (held, ood) = heldout_sets(a, &config, h)?;
+                let pso_on = |c: &Config| -> Result<Outcomes, Error> {
+                    let problem = Problem::resolve(c)?;
+                    let plans = crate::planner::plan(c, &problem, a.backend, |_| {})?;
+                    let r =
+                        crate::app::heldout::plan_episodes(c, &problem, &plans, c.scenario.count);
+                    Ok(Outcomes::of(&r, plans.wall_s))
+                };
+                let ood = match &ood {
+                    Some(c) => Some(pso_on(c)?),
+                    None => None,
+                };
+                (Some(pso_on(&held)?), ood)
+            }
+            None => (None, None),
+        };
         // PSO does not learn: its "epochs" are the one replayed episode.
         let row = EpochRow {
             epoch: 1,
@@ -355,7 +414,8 @@ pub fn compare(a: &CompareArgs) -> Result<CompareReport, Error> {
         pso_results.push(SeedResult {
             rows: vec![row],
             eval,
-            heldout: None,
+            heldout,
+            ood,
             noisy: None,
             wall_s,
         });
@@ -369,10 +429,13 @@ pub fn compare(a: &CompareArgs) -> Result<CompareReport, Error> {
     pso.steps_to_90pct_ci95 = None;
     for (method, list) in &results {
         let mut row = row_for(&method.name, list);
-        // The best seed: most evaluated successes, then fewest collisions, then the best
+        // The best seed: most held-out successes, then fewest held-out collisions (with a
+        // held-out set), then most evaluated successes, then fewest collisions, then the best
         // noisy-start success, then the final AverageEpRet; its actor is exported.
         let key = |s: &SeedResult| {
             (
+                s.heldout.as_ref().map_or(0.0, |h| h.success.rate),
+                s.heldout.as_ref().map_or(0.0, |h| -h.collision.rate),
                 s.eval.success_rate,
                 -s.eval.collision_rate,
                 s.noisy.as_ref().map_or(0.0, |n| n.success_rate),
@@ -398,6 +461,7 @@ pub fn compare(a: &CompareArgs) -> Result<CompareReport, Error> {
     let report = CompareReport {
         command: a.command.clone(),
         seeds: a.seeds,
+        first_seed: base_seed,
         env_steps: budget,
         noise_eval_start_noise: a.noise_eval,
         noise_eval_episodes: a.noise_eval_episodes,

@@ -2,7 +2,8 @@
 //! over seeds) and the evaluated joint curves as figures, and `report.md` (the table, the
 //! held-out and noisy-start results, the verdict and the config).
 
-use super::{mean_ci95, CompareArgs, CompareReport, Method, SeedResult};
+use super::{mean_ci95, CompareArgs, CompareReport, Method, MethodRow, SeedResult};
+use crate::app::heldout::Outcomes;
 use crate::train::eval::EvalReport;
 use crate::train::metrics::EpochRow;
 use std::fmt::Write as _;
@@ -101,6 +102,87 @@ fn fmt_opt(x: Option<f64>, n: usize, of: usize) -> String {
     }
 }
 
+/// The held-out (and out-of-distribution) tables: one line per method and seed, rates with
+/// their 95% Wilson intervals, and the seeds' mean.
+fn heldout_tables(s: &mut String, a: &CompareArgs, r: &CompareReport, seed: u64) {
+    type Of = fn(&MethodRow) -> &Vec<Outcomes>;
+    let sets: [(&str, String, Of); 2] = [
+        (
+            "Held-out scenarios",
+            format!(
+                "{} scenarios drawn from the training distribution with scenario.random.seed = \
+                 {seed} (one episode each)",
+                a.heldout_scenarios
+            ),
+            |m| &m.heldout,
+        ),
+        (
+            "Out of distribution",
+            format!(
+                "the same draw from the distribution changed by {} (reported, not tuned for)",
+                a.ood
+                    .iter()
+                    .map(|o| format!("`{o}`"))
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            ),
+            |m| &m.ood,
+        ),
+    ];
+    for (title, what, of) in sets {
+        if r.methods.iter().all(|m| of(m).is_empty()) {
+            continue;
+        }
+        let _ = writeln!(
+            s,
+            "\n### {title}\n\n{what}; the deterministic policy (mean action), PSO's plan \
+             replayed in the env. Rates with 95% Wilson intervals; time per episode: the \
+             policy's inference and env steps, PSO's planning per scenario.\n"
+        );
+        let _ = writeln!(
+            s,
+            "| method | seed | success | collision | out of range | time-out | steps to the goal | time per episode |\n|---|---|---|---|---|---|---|---|"
+        );
+        for m in &r.methods {
+            let list = of(m);
+            for (k, o) in list.iter().enumerate() {
+                let seed = r.first_seed + k as u64;
+                let _ = writeln!(
+                    s,
+                    "| {} | {seed}{} | {} | {} | {} | {} | {} | {:.2} ms |",
+                    m.method,
+                    if m.best_seed == Some(seed) {
+                        " (exported)"
+                    } else {
+                        ""
+                    },
+                    o.success,
+                    o.collision,
+                    o.out_of_range,
+                    o.timeout,
+                    o.mean_steps_to_goal
+                        .map_or("-".to_string(), |x| format!("{x:.1}")),
+                    1e3 * o.seconds_per_episode
+                );
+            }
+            if list.len() > 1 {
+                let mean = |f: fn(&Outcomes) -> f64| {
+                    100.0 * list.iter().map(f).sum::<f64>() / list.len() as f64
+                };
+                let _ = writeln!(
+                    s,
+                    "| {} | mean | {:.1}% | {:.1}% | {:.1}% | {:.1}% | | |",
+                    m.method,
+                    mean(|o| o.success.rate),
+                    mean(|o| o.collision.rate),
+                    mean(|o| o.out_of_range.rate),
+                    mean(|o| o.timeout.rate),
+                );
+            }
+        }
+    }
+}
+
 pub(super) fn markdown(a: &CompareArgs, r: &CompareReport) -> String {
     let mut s = String::new();
     let _ = writeln!(s, "# PSO vs D-SAC vs P-SAC\n");
@@ -164,26 +246,8 @@ pub(super) fn markdown(a: &CompareArgs, r: &CompareReport) -> String {
             m.wall_s
         );
     }
-    if r.methods.iter().any(|m| m.heldout_success_rate.is_some()) {
-        let _ = writeln!(
-            s,
-            "\nHeld-out scenarios (drawn with scenario.random.seed = {}), deterministic policy:\n",
-            a.heldout_seed.map_or("-".to_string(), |h| h.to_string())
-        );
-        let _ = writeln!(s, "| method | success | collision |\n|---|---|---|");
-        for m in r
-            .methods
-            .iter()
-            .filter(|m| m.heldout_success_rate.is_some())
-        {
-            let _ = writeln!(
-                s,
-                "| {} | {:.0}% | {:.0}% |",
-                m.method,
-                100.0 * m.heldout_success_rate.unwrap_or(f64::NAN),
-                100.0 * m.heldout_collision_rate.unwrap_or(f64::NAN)
-            );
-        }
+    if let Some(h) = a.heldout_seed {
+        heldout_tables(&mut s, a, r, h);
     }
     if a.noise_eval > 0.0 {
         let _ = writeln!(

@@ -33,6 +33,10 @@ struct EnvParams {
     guide_clip_min: f32,
     guide_clip_max: f32,
     obs_width: u32,
+    proximity_penalty: f32,
+    proximity_range: f32,
+    _pad0: u32,
+    _pad1: u32,
 }
 
 struct EnvScenario {
@@ -103,10 +107,12 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
     let pts = joint_points(params.dh, q);
     var d: array<f32, JOINTS>;
     var free = true;
+    var min_margin = NO_WIRE_DISTANCE;
     for (var link = 0u; link < JOINTS; link = link + 1u) {
         let c = link_clearance(pts[link], pts[link + 1u], sc.wire_offset, sc.wire_count);
         d[link] = min(c.distance, params.distance_cap);
         free = free && c.free;
+        min_margin = min(min_margin, c.margin);
     }
     // SPEC §5, in order: success, out of range, collision, the guided progress term.
     var reward = 0.0;
@@ -131,6 +137,10 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
         reward = r_q;
         if (r_q <= 0.0) {
             reward = r_q + params.reward_no_progress;
+        }
+        // Beyond the paper: the proximity cost (0 unless proximity_penalty > 0).
+        if (params.proximity_penalty > 0.0) {
+            reward = reward - params.proximity_penalty * (1.0 - clamp(min_margin / params.proximity_range, 0.0, 1.0));
         }
     }
     // The true next observation [q, q_l, q_g, d, d_l].

@@ -474,6 +474,7 @@ fn extended_observation_matches_the_float64_model_on_the_device_and_in_the_twin(
         "scenario.count=64",
         "scenario.distribution=random",
         "env.observation=extended",
+        "env.proximity_penalty=3",
     ];
     let s = setup(&sets, n);
     let paper = setup(&sets[..2], n);
@@ -492,7 +493,7 @@ fn extended_observation_matches_the_float64_model_on_the_device_and_in_the_twin(
     )
     .unwrap();
     let mut live = vec![true; n];
-    let (mut checked, mut near, mut ties) = (0usize, 0usize, 0usize);
+    let (mut checked, mut near, mut ties, mut prox) = (0usize, 0usize, 0usize, 0usize);
     for step in 0..300 {
         let actions: Vec<[f32; JOINTS]> = (0..n)
             .map(|_| std::array::from_fn(|_| rng.random_range(-1.0..1.0f32)))
@@ -510,6 +511,26 @@ fn extended_observation_matches_the_float64_model_on_the_device_and_in_the_twin(
         for i in 0..n {
             assert_eq!(&c.next_obs[i][..OBS], &p.next_obs[i][..], "step {step} {i}");
             assert_eq!(&c.obs[i][..OBS], &p.obs[i][..], "step {step} {i}");
+            // The proximity cost: the paper's reward less 3 · (1 − clip(m / 5, 0, 1)).
+            if c.kind[i] == RewardKind::None {
+                let q: [f64; JOINTS] = std::array::from_fn(|j| c.next_obs[i][j] as f64);
+                let sc = &s.scenarios[before[i] as usize];
+                let m = link_clearance(
+                    &s.reward.robot.joint_points(&q),
+                    &sc.wires,
+                    s.reward.link_radius,
+                    s.reward.safety_margin,
+                )
+                .min_margin();
+                let cost = 3.0 * (1.0 - (m / 5.0).clamp(0.0, 1.0));
+                let want = p.reward[i] as f64 - cost;
+                assert!(
+                    (c.reward[i] as f64 - want).abs() < 1e-3,
+                    "step {step} {i}: {} vs {want}",
+                    c.reward[i]
+                );
+                prox += usize::from(cost > 0.0);
+            }
             if c.episode[i].is_some() {
                 continue;
             }
@@ -553,7 +574,11 @@ fn extended_observation_matches_the_float64_model_on_the_device_and_in_the_twin(
         }
     }
     let aside = live.iter().filter(|l| !**l).count();
-    eprintln!("{checked} link vectors checked ({near} within 30 cm, {ties} ties); {aside} aside");
+    eprintln!(
+        "{checked} link vectors checked ({near} within 30 cm, {ties} ties); {prox} steps paid \
+         the proximity cost; {aside} aside"
+    );
+    assert!(prox > 1000, "{prox} steps near a wire");
     assert!(
         aside * 100 <= n,
         "{aside} of {n} instances hit a decision boundary"

@@ -305,6 +305,13 @@ fn env_structs_match() {
             ("guide_clip_min", offset_of!(GpuEnvParams, guide_clip_min)),
             ("guide_clip_max", offset_of!(GpuEnvParams, guide_clip_max)),
             ("obs_width", offset_of!(GpuEnvParams, obs_width)),
+            (
+                "proximity_penalty",
+                offset_of!(GpuEnvParams, proximity_penalty),
+            ),
+            ("proximity_range", offset_of!(GpuEnvParams, proximity_range)),
+            ("_pad0", offset_of!(GpuEnvParams, _pad0)),
+            ("_pad1", offset_of!(GpuEnvParams, _pad1)),
         ],
     );
     check(

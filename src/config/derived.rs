@@ -86,6 +86,8 @@ impl Config {
             guide_gain: e.guide_gain,
             guide_clip_min: e.guide_clip_min,
             guide_clip_max: e.guide_clip_max,
+            proximity_penalty: e.proximity_penalty,
+            proximity_range: e.proximity_range,
         }
     }
 }

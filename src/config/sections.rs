@@ -285,6 +285,12 @@ pub struct EnvConfig {
     /// What the agent observes: `"paper"` (the paper's 30 values) or `"extended"` (those, then
     /// per link the vector to its nearest wire point, capped at `distance_cap`: 48 values).
     pub observation: crate::model::Observation,
+    /// Beyond the paper: an ordinary step pays `proximity_penalty · (1 − clip(m /
+    /// proximity_range, 0, 1))`, m its smallest link margin (cm beyond r_L + r_O + r_safe); 0 =
+    /// none (the paper's reward).
+    pub proximity_penalty: f64,
+    /// The margin (cm) beyond which the proximity cost is 0.
+    pub proximity_range: f64,
 }
 
 impl Default for EnvConfig {
@@ -304,6 +310,8 @@ impl Default for EnvConfig {
             distance_cap: 200.0,
             start_noise: 0.0,
             observation: crate::model::Observation::Paper,
+            proximity_penalty: 0.0,
+            proximity_range: 5.0,
         }
     }
 }

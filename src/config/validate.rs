@@ -182,6 +182,8 @@ impl Config {
         );
         v.at_least("env.max_episode_steps", e.max_episode_steps, 1);
         v.positive("env.distance_cap", e.distance_cap);
+        v.non_negative("env.proximity_penalty", e.proximity_penalty);
+        v.positive("env.proximity_range", e.proximity_range);
 
         let a = &self.sac;
         if !(a.gamma >= 0.0 && a.gamma < 1.0) {

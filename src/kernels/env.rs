@@ -62,6 +62,14 @@ pub struct GpuEnvParams {
     pub guide_clip_max: f32,
     /// Values per observation (`EnvSetup::obs_width`: 30, or 48 extended).
     pub obs_width: u32,
+    /// p of the proximity cost (0 = none).
+    pub proximity_penalty: f32,
+    /// c of the proximity cost (cm).
+    pub proximity_range: f32,
+    /// Padding.
+    pub _pad0: u32,
+    /// Padding.
+    pub _pad1: u32,
 }
 
 /// `EnvScenario` of shaders/env.wgsl.
@@ -215,6 +223,10 @@ impl<'a> GpuEnv<'a> {
             guide_clip_min: r.guide_clip_min as f32,
             guide_clip_max: r.guide_clip_max as f32,
             obs_width: width as u32,
+            proximity_penalty: r.proximity_penalty as f32,
+            proximity_range: r.proximity_range as f32,
+            _pad0: 0,
+            _pad1: 0,
         };
         let mut wires = Vec::new();
         let scenarios: Vec<GpuEnvScenario> = setup

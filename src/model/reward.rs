@@ -6,6 +6,10 @@
 //! default) → `R_out`; collision `f_ob(q) = 0` → `R_ob`; each of these terminates. Otherwise
 //! `R_o = r_q + [r_q ≤ 0]·r⁻` with `r_q = Σ_i α_1^i ((q_l^i − q_g^i)² − (q^i − q_g^i)²)` and
 //! `α_1^i = k / clip(|q^i − q_g^i| / π, c_lo, c_hi)` (k = 5, c = [0.08, 1] by default).
+//! Beyond the paper (`env.proximity_penalty` p > 0): an ordinary step also pays
+//! `p · (1 − clip(m / c, 0, 1))`, m the smallest link margin at `q` (distance − threshold) and
+//! c = `env.proximity_range`: a dense signal of how near the wires the arm is, which the
+//! collision's sparse `R_ob` alone does not give. 0 by default (the paper's reward).
 //! The time limit is the environment's business (a truncation, never a terminal).
 
 use super::{link_clearance, Robot, Wire, JOINTS};
@@ -40,6 +44,10 @@ pub struct RewardParams {
     pub guide_clip_min: f64,
     /// Upper clip of |q − q_g|/π in α_1.
     pub guide_clip_max: f64,
+    /// p of the proximity cost (0 = none, the paper).
+    pub proximity_penalty: f64,
+    /// c of the proximity cost (cm): margins beyond it cost nothing.
+    pub proximity_range: f64,
 }
 
 /// Which branch of the reward fired.
@@ -102,6 +110,16 @@ pub struct StepOutcome {
     pub distance: [f64; JOINTS],
 }
 
+/// The proximity cost of an ordinary step whose smallest link margin is `margin` (cm; +∞ with
+/// no wires): `p · (1 − clip(margin / c, 0, 1))`, 0 when `env.proximity_penalty` is 0.
+pub fn proximity_cost(p: &RewardParams, margin: f64) -> f64 {
+    if p.proximity_penalty > 0.0 {
+        p.proximity_penalty * (1.0 - (margin / p.proximity_range).clamp(0.0, 1.0))
+    } else {
+        0.0
+    }
+}
+
 /// Reward and termination of the step `q_l → q` towards `q_g` among `wires`.
 pub fn step_reward(
     p: &RewardParams,
@@ -143,12 +161,36 @@ pub fn step_reward(
         } else {
             r_q
         };
-        (r, RewardKind::None)
+        (r - proximity_cost(p, c.min_margin()), RewardKind::None)
     };
     StepOutcome {
         reward,
         kind,
         terminated: kind != RewardKind::None,
         distance: c.distance,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn proximity_cost_falls_linearly_to_zero_at_its_range() {
+        let mut p = crate::config::Config::default().reward_params();
+        assert_eq!(proximity_cost(&p, 0.0), 0.0, "off by default");
+        p.proximity_penalty = 2.0;
+        p.proximity_range = 4.0;
+        for (m, want) in [
+            (-1.0, 2.0),
+            (0.0, 2.0),
+            (1.0, 1.5),
+            (3.0, 0.5),
+            (4.0, 0.0),
+            (9.0, 0.0),
+        ] {
+            assert!((proximity_cost(&p, m) - want).abs() < 1e-12, "margin {m}");
+        }
+        assert_eq!(proximity_cost(&p, f64::INFINITY), 0.0, "no wires, no cost");
     }
 }

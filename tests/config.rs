@@ -410,6 +410,8 @@ fn memory_check_is_a_pure_function_of_the_config() {
         "configs/compare.toml",
         "configs/generalise.toml",
         "configs/generalise-1024.toml",
+        "configs/generalise-extended-dsac.toml",
+        "configs/generalise-extended-psac.toml",
         "configs/open.toml",
     ] {
         configs.push(Config::load(Some(&root(f)), &[]).unwrap());

@@ -75,15 +75,36 @@ impl PsoSpec {
 }
 
 /// The fitness the swarms optimise for each scenario: the scenario's own, with the optimiser's
-/// clearance guard added to the safety margin.
+/// clearance guard added to the safety margin, but never more than half the clearance its
+/// start and goal have ([`endpoint_margin`]). A plan's first and last samples are the start
+/// and the goal, so a larger guard would count every plan of that scenario as touching a wire
+/// and leave its swarm nothing to optimise (P-SAC's `psac.plan_margin` raises the guard to
+/// 1 cm, more than some drawn starts have).
 pub fn guarded(params: &[FitnessParams], guard: f64) -> Vec<FitnessParams> {
     params
         .iter()
         .map(|p| FitnessParams {
-            safety_margin: p.safety_margin + guard,
+            safety_margin: p.safety_margin + guard.min(0.5 * endpoint_margin(p)),
             ..p.clone()
         })
         .collect()
+}
+
+/// The smaller of the start's and the goal's smallest link margin (cm beyond r_L + r_O +
+/// r_safe); +∞ with no wires.
+pub fn endpoint_margin(p: &FitnessParams) -> f64 {
+    [p.start, p.goal]
+        .iter()
+        .map(|q| {
+            crate::model::link_clearance(
+                &p.robot.joint_points(q),
+                &p.wires,
+                p.link_radius,
+                p.safety_margin,
+            )
+            .min_margin()
+        })
+        .fold(f64::INFINITY, f64::min)
 }
 
 /// Everything a run of the problem's swarms needs: their fitness parameters as the float64
@@ -234,6 +255,29 @@ mod tests {
         let swarms =
             cpu::CpuSwarms::new(&spec, guarded(&[c.fitness_params()], c.pso.clearance_guard));
         (spec, swarms)
+    }
+
+    #[test]
+    fn the_guard_never_exceeds_half_the_start_and_goal_clearance() {
+        let c = Config::load(None, &[]).unwrap();
+        let p = c.fitness_params();
+        // The paper's goal: link 4 is 2.36 cm beyond its threshold.
+        let m = endpoint_margin(&p);
+        assert!((m - 2.3639).abs() < 1e-3, "{m}");
+        let g = |guard: f64| guarded(std::slice::from_ref(&p), guard)[0].safety_margin;
+        assert_eq!(g(0.05), p.safety_margin + 0.05);
+        assert_eq!(g(1.0), p.safety_margin + 1.0);
+        assert_eq!(g(3.0), p.safety_margin + 0.5 * m);
+        // With no wire nothing is near: the guard as asked.
+        let open = FitnessParams {
+            wires: Vec::new(),
+            ..p.clone()
+        };
+        assert_eq!(endpoint_margin(&open), f64::INFINITY);
+        assert_eq!(
+            guarded(&[open], 3.0)[0].safety_margin,
+            p.safety_margin + 3.0
+        );
     }
 
     #[test]

@@ -5,7 +5,7 @@
 //   reward and kind per SPEC §5 (success, out of range, collision, progress);
 //   next_obs = [q, q_l, q_g, d, d_l] is the true next observation (for the replay buffer),
 //   with obs_width = OBS + WIRE_VECTORS (extended) then per link the capped vector to its
-//   nearest wire point at q;
+//   nearest wire at q, the link's margin long;
 //   terminated = kind ≠ none; truncated = the time limit without termination;
 //   a finished instance moves on to its next scenario (scenario_of[i] + scenario_stride, mod
 //   scenario_count; a stride of 0 keeps it) and resets there: obs = [q_s, q_s, q_g, d_s, d_s]

@@ -25,23 +25,29 @@ fn link_clearance(a: vec3<f32>, b: vec3<f32>, first: u32, count: u32) -> LinkCle
     return c;
 }
 
-// The extended observation's vector from link a → b to its nearest wire of the slice (by
-// distance, the first of equally near ones), scaled to length `cap` when longer; zero for an
+// The extended observation's vector from link a → b to its nearest wire of the slice by
+// margin (distance − threshold; the first of equal ones): along the shortest segment between
+// them, the margin long (0 in collision), scaled to length `cap` when longer; zero for an
 // empty slice. Twin: src/model/geometry.rs (link_wire_vectors).
 fn link_wire_vector(a: vec3<f32>, b: vec3<f32>, first: u32, count: u32, cap: f32) -> vec3<f32> {
     var best = vec3<f32>(0.0, 0.0, 0.0);
-    var best_d = NO_WIRE_DISTANCE;
+    var best_m = NO_WIRE_DISTANCE;
     for (var w = 0u; w < count; w = w + 1u) {
         let wire = wires[first + w];
         let v = segment_vector(a, b, wire.p, wire.q);
         let d = length(v);
-        if (d < best_d) {
-            best_d = d;
-            best = v;
+        let m = d - wire.threshold;
+        if (m < best_m) {
+            best_m = m;
+            best = vec3<f32>(0.0, 0.0, 0.0);
+            if (d > 0.0) {
+                best = v * (max(m, 0.0) / d);
+            }
         }
     }
-    if (count > 0u && best_d > cap) {
-        best = best * (cap / best_d);
+    let len = max(best_m, 0.0);
+    if (count > 0u && len > cap) {
+        best = best * (cap / len);
     }
     return best;
 }

@@ -76,6 +76,7 @@ fn obs_close(s: &EnvSetup, scenario: u32, g: &[f32], c: &[f32]) -> Result<(), St
             .map(|w| {
                 let (a, b) = (psac::model::v3(w.from), psac::model::v3(w.to));
                 psac::model::segment_distance(pts[link], pts[link + 1], a, b)
+                    - (s.reward.link_radius + w.radius + s.reward.safety_margin)
             })
             .collect();
         d.sort_by(f64::total_cmp);
@@ -538,9 +539,16 @@ fn extended_observation_matches_the_float64_model_on_the_device_and_in_the_twin(
             let q: [f64; JOINTS] = std::array::from_fn(|j| state[i][j]);
             let sc = &s.scenarios[before[i] as usize];
             let pts = s.reward.robot.joint_points(&q);
-            let want = link_wire_vectors(&pts, &sc.wires, s.distance_cap);
+            let r = &s.reward;
+            let want = link_wire_vectors(
+                &pts,
+                &sc.wires,
+                r.link_radius,
+                r.safety_margin,
+                s.distance_cap,
+            );
             for (link, u) in want.iter().enumerate() {
-                // Two wires equally near (to 1e-6 cm) may be picked either way.
+                // Two wires equally near (margins within 1e-6 cm) may be picked either way.
                 let mut d: Vec<f64> = sc
                     .wires
                     .iter()
@@ -550,7 +558,7 @@ fn extended_observation_matches_the_float64_model_on_the_device_and_in_the_twin(
                             pts[link + 1],
                             psac::model::v3(w.from),
                             psac::model::v3(w.to),
-                        )
+                        ) - (r.link_radius + w.radius + r.safety_margin)
                     })
                     .collect();
                 d.sort_by(f64::total_cmp);

@@ -283,7 +283,8 @@ pub struct EnvConfig {
     /// joint (rad; 0 = the exact start). CPU environment only.
     pub start_noise: f64,
     /// What the agent observes: `"paper"` (the paper's 30 values) or `"extended"` (those, then
-    /// per link the vector to its nearest wire point, capped at `distance_cap`: 48 values).
+    /// per link the vector towards its nearest wire, as long as the link's margin to it, capped
+    /// at `distance_cap`: 48 values).
     pub observation: crate::model::Observation,
     /// Beyond the paper: an ordinary step pays `proximity_penalty · (1 − clip(m /
     /// proximity_range, 0, 1))`, m its smallest link margin (cm beyond r_L + r_O + r_safe); 0 =

@@ -4,7 +4,8 @@
 //! Observation (30 values, row-major `[N, 30]`): `q` (now), `q_l` (previous), `q_g`, `d`
 //! (per-link distance to the nearest wire now, capped at `env.distance_cap`), `d_l` (the same
 //! at the previous step); with `env.observation = "extended"` 18 more (48): per link the vector
-//! to its nearest wire point now, capped like `d` ([`crate::model::link_wire_vectors`]). Action: `Δq ∈ [−1, 1]^6` (clipped to the action space), transition
+//! to its nearest wire, as long as the link's margin to it, capped like `d`
+//! ([`crate::model::link_wire_vectors`]). Action: `Δq ∈ [−1, 1]^6` (clipped to the action space), transition
 //! `q ← q + α_s Δq`. A finished instance starts over from its scenario's start in the same
 //! step: the step returns the true final observation (`next_obs`, for the replay buffer) and
 //! the reset one (`obs`, what the agent sees next). Instance i plays scenario `i mod count`.
@@ -202,9 +203,12 @@ impl EnvSetup {
             out[4 * JOINTS + j] = d_l[j];
         }
         if self.observation == Observation::Extended {
+            let r = &self.reward;
             let v = link_wire_vectors(
-                &self.reward.robot.joint_points(q),
+                &r.robot.joint_points(q),
                 &s.wires,
+                r.link_radius,
+                r.safety_margin,
                 self.distance_cap,
             );
             for (j, v) in v.iter().enumerate() {

@@ -249,6 +249,8 @@ impl<'a> GpuEnv<'a> {
                             let v = link_wire_vectors(
                                 &r.robot.joint_points(&s.start),
                                 &s.wires,
+                                r.link_radius,
+                                r.safety_margin,
                                 setup.distance_cap,
                             );
                             std::array::from_fn(|k| v[k / 3][k % 3] as f32)

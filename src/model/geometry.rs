@@ -110,12 +110,18 @@ pub fn segment_vector<T: Real>(p1: V3<T>, q1: V3<T>, p2: V3<T>, q2: V3<T>) -> V3
 }
 
 /// The extended observation's wire vectors (`env.observation = "extended"`): per link, the
-/// shortest vector from link `p_{i-1} → p_i` to the wire nearest it (the wire of
-/// [`Clearance::distance`]; the first of equally near ones), scaled down to length `cap` when
-/// longer (the distance's cap). Zero with no wires.
+/// direction of the shortest segment from link `p_{i-1} → p_i` to its nearest wire
+/// ([`segment_vector`]), with the link's margin to that wire as its length: `distance − (r_L +
+/// r_O + r_safe)` with r_O that wire's radius, 0 where it is negative (in collision). The
+/// nearest wire is the one of the smallest margin ([`Clearance::nearest_wire`]; the first of
+/// equal ones), so the vector says both where the wire is and how far the link is from
+/// touching it, which the distance alone does not when wire radii differ. Scaled down to
+/// length `cap` when longer (the distance's cap); zero with no wires.
 pub fn link_wire_vectors<T: Real>(
     points: &[V3<T>; JOINTS + 1],
     wires: &[Wire],
+    link_radius: f64,
+    safety: f64,
     cap: f64,
 ) -> [V3<T>; JOINTS] {
     let mut out = [V3::zeros(); JOINTS];
@@ -125,14 +131,21 @@ pub fn link_wire_vectors<T: Real>(
             let (o1, o2) = (super::v3::<T>(wire.from), super::v3::<T>(wire.to));
             let u = segment_vector(points[i], points[i + 1], o1, o2);
             let d = u.norm();
-            if d < best {
-                best = d;
-                *v = u;
+            let margin = d - T::lit(link_radius + wire.radius + safety);
+            if margin < best {
+                best = margin;
+                // Along u, the margin long (0 in collision, and where u is 0).
+                *v = if d > T::zero() {
+                    u * (margin.max(T::zero()) / d)
+                } else {
+                    V3::zeros()
+                };
             }
         }
+        let len = best.max(T::zero());
         let cap = T::lit(cap);
-        if best > cap && best.is_finite() {
-            *v *= cap / best;
+        if len > cap && len.is_finite() {
+            *v *= cap / len;
         }
     }
     out
@@ -409,24 +422,36 @@ mod tests {
             to: [50.0, y, z],
             radius: 1.0,
         };
+        // Radius 1, link radius 5, safety 2: threshold 8. The nearer axis (20 cm up) is the
+        // nearer surface too: margin 12, straight up.
         let near = wire(0.0, 20.0);
         let far = wire(0.0, -30.0);
-        let w: [V3<f64>; JOINTS] = link_wire_vectors(&pts, &[far, near], 200.0);
-        assert!((w[0] - v(0., 0., 20.)).norm() < 1e-12, "{:?}", w[0]);
+        let w: [V3<f64>; JOINTS] = link_wire_vectors(&pts, &[far, near], 5.0, 2.0, 200.0);
+        assert!((w[0] - v(0., 0., 12.)).norm() < 1e-12, "{:?}", w[0]);
+        // A thick wire 24 cm down (radius 10, margin 7) is nearer by margin, though its axis
+        // is farther: the vector points to it.
+        let thick = Wire {
+            radius: 10.0,
+            ..wire(0.0, -24.0)
+        };
+        let w: [V3<f64>; JOINTS] = link_wire_vectors(&pts, &[near, thick], 5.0, 2.0, 200.0);
+        assert!((w[0] - v(0., 0., -7.)).norm() < 1e-12, "{:?}", w[0]);
         // Capped at 8 cm: the same direction, 8 long.
-        let w: [V3<f64>; JOINTS] = link_wire_vectors(&pts, &[far, near], 8.0);
+        let w: [V3<f64>; JOINTS] = link_wire_vectors(&pts, &[far, near], 5.0, 2.0, 8.0);
         assert!((w[0] - v(0., 0., 8.)).norm() < 1e-12);
         assert!((w[3].norm() - 8.0).abs() < 1e-12);
-        // No wire: zero.
-        let w: [V3<f64>; JOINTS] = link_wire_vectors(&pts, &[], 8.0);
+        // In collision (margin < 0): zero. No wire: zero.
+        let w: [V3<f64>; JOINTS] = link_wire_vectors(&pts, &[wire(0.0, 5.0)], 5.0, 2.0, 8.0);
+        assert_eq!(w[0].norm(), 0.0);
+        let w: [V3<f64>; JOINTS] = link_wire_vectors(&pts, &[], 5.0, 2.0, 8.0);
         assert!(w.iter().all(|u| u.norm() == 0.0));
-        // Each vector's length is the link's distance in link_clearance.
+        // Each vector's length is the link's margin in link_clearance, towards its wire.
         let pts = crate::model::Robot::puma560().joint_points(&[0.3, 1.9, 0.2, 0.1, 0.4, 1.0]);
         let wires = [wire(30.0, 10.0), wire(-20.0, 60.0)];
         let c: Clearance<f64> = link_clearance(&pts, &wires, 5.0, 2.0);
-        let w = link_wire_vectors(&pts, &wires, 1e9);
-        for (i, (u, d)) in w.iter().zip(c.distance).enumerate() {
-            assert!((u.norm() - d).abs() < 1e-9, "link {i}");
+        let w = link_wire_vectors(&pts, &wires, 5.0, 2.0, 1e9);
+        for (i, (u, m)) in w.iter().zip(c.margin).enumerate() {
+            assert!((u.norm() - m.max(0.0)).abs() < 1e-9, "link {i}");
         }
     }
 

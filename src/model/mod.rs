@@ -23,8 +23,9 @@ pub use trajectory::{Boundary, Sextic, DIMS};
 /// The paper's observation length (SPEC §5): q, q_l, q_g, d, d_l.
 pub const OBS: usize = 5 * JOINTS;
 
-/// What the extended observation adds after the paper's: per link, the vector to its nearest
-/// wire point ([`link_wire_vectors`]), x, y, z link after link.
+/// What the extended observation adds after the paper's: per link, the vector towards its
+/// nearest wire, as long as the link's margin to it ([`link_wire_vectors`]), x, y, z link after
+/// link.
 pub const WIRE_VECTORS: usize = 3 * JOINTS;
 
 /// What the environment observes (`env.observation`).
@@ -36,9 +37,10 @@ pub enum Observation {
     /// The paper's 30 values: `q`, `q_l`, `q_g`, `d`, `d_l`.
     #[default]
     Paper,
-    /// The paper's 30, then per link the vector from the link to its nearest wire point
-    /// (capped like the distance): 48 values. Beyond the paper: the distance alone does not
-    /// say where a wire is.
+    /// The paper's 30, then per link the vector towards its nearest wire, as long as the link's
+    /// margin to it (distance − r_L − r_O − r_safe; capped like the distance): 48 values.
+    /// Beyond the paper: the distance alone says neither where a wire is nor, when wire radii
+    /// differ, how far the link is from touching it.
     Extended,
 }
 

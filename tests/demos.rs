@@ -800,6 +800,51 @@ fn the_critics_layer_norm_is_wired_and_the_clearance_feature_travels_with_a_poli
 }
 
 #[test]
+fn the_wire_feature_is_direction_times_nearness_and_travels_with_a_policy() {
+    let d = Device::flex();
+    let mut rng = common::seeded("wire-feature");
+    let sets = ["env.observation=extended", "sac.wire_feature_range=10"].map(String::from);
+    let c = Config::load(None, &sets).unwrap();
+    let s = Sac::new(psac::sac::config::sac_shape(&c), vec![member(3)], &d);
+    let n = 30;
+    let obs: Vec<f32> = (0..n * 48).map(|_| rng.random_range(-8.0..8.0)).collect();
+    let f = host(s.features(t3(obs.clone(), [1, n, 48], &d)));
+    for i in 0..n {
+        for link in 0..6 {
+            let v = &obs[i * 48 + 30 + 3 * link..i * 48 + 33 + 3 * link];
+            let len = v.iter().map(|x| (*x as f64).powi(2)).sum::<f64>().sqrt();
+            let near = (1.0 - len / 10.0).clamp(0.0, 1.0);
+            for k in 0..3 {
+                let want = v[k] as f64 / len * near;
+                let got = f[i * 48 + 30 + 3 * link + k] as f64;
+                assert!((got - want).abs() < 1e-5, "row {i} link {link}: {got} vs {want}");
+            }
+        }
+    }
+    // The first 30 features are the linear map's, as without it.
+    let plain = Config::load(None, &sets[..1]).unwrap();
+    let p = Sac::new(psac::sac::config::sac_shape(&plain), vec![member(3)], &d);
+    let g = host(p.features(t3(obs.clone(), [1, n, 48], &d)));
+    for i in 0..n {
+        assert_eq!(&f[i * 48..i * 48 + 30], &g[i * 48..i * 48 + 30]);
+    }
+    // Exported and loaded, the policy keeps it.
+    let file = std::env::temp_dir().join(format!("psac-wire-{}.safetensors", std::process::id()));
+    psac::train::policy::export(&s, &file).unwrap();
+    let back = psac::train::policy::load(&file, &Config::default()).unwrap();
+    assert_eq!(back.shape.wire_range, Some(10.0));
+    let o = t3(obs, [1, n, 48], &d);
+    assert_eq!(host(s.act(o.clone(), None)), host(back.act(o, None)));
+    let _ = std::fs::remove_file(&file);
+    // Without the extended observation there is nothing to transform: refused, named.
+    let e = Config::load(None, &["sac.wire_feature_range=10".into()])
+        .and_then(|c| c.validate().map(|_| c))
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("sac.wire_feature_range") && e.contains("extended"), "{e}");
+}
+
+#[test]
 fn demo_resets_start_from_the_given_states_and_are_not_counted() {
     use psac::env::tensor::{HostEnv, TensorEnv};
     use rand::SeedableRng;

@@ -352,6 +352,11 @@ pub struct SacConfig {
     /// The networks see each link's clearance above the collision threshold (with
     /// scenario.wire_radius), clipped to 0..5 cm, instead of the scaled distances.
     pub clearance_feature: bool,
+    /// With `env.observation = "extended"` and R > 0 (cm): the networks see each link's wire
+    /// vector v (as long as the link's margin) as its direction times clip(1 − |v|/R, 0, 1),
+    /// 1 at contact and 0 from R on, instead of v times `distance_scale` (which is ~0 near a
+    /// wire, where it matters); 0 = off.
+    pub wire_feature_range: f64,
 }
 
 impl Default for SacConfig {
@@ -372,6 +377,7 @@ impl Default for SacConfig {
             distance_scale: 0.01,
             critic_layer_norm: false,
             clearance_feature: false,
+            wire_feature_range: 0.0,
         }
     }
 }

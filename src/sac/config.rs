@@ -37,6 +37,7 @@ pub fn sac_shape(config: &Config) -> SacShape {
         log_std_max: a.log_std_max,
         input_map: m,
         critic_layer_norm: a.critic_layer_norm,
+        wire_range: (a.wire_feature_range > 0.0).then_some(a.wire_feature_range as f32),
         clearance: a.clearance_feature.then(|| {
             let threshold = config.robot.link_radius
                 + config.scenario.wire_radius

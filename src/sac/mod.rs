@@ -54,6 +54,9 @@ pub struct SacShape {
     /// link's clearance above the collision threshold, clipped to `[0, cap]` and divided by
     /// `cap`, instead of their linear map.
     pub clearance: Option<(f32, f32)>,
+    /// When set, R in cm: the extended observation's 18 wire-vector features become each
+    /// link's direction times clip(1 − |v|/R, 0, 1) (`sac.wire_feature_range`).
+    pub wire_range: Option<f32>,
 }
 
 /// One member's hyperparameters.
@@ -244,6 +247,28 @@ impl Sac {
         let linear = obs
             .clone()
             .matmul(self.input_map.clone().repeat_dim(0, self.k));
+        let linear = match self.shape.wire_range {
+            Some(range) if self.shape.obs_width > OBS => {
+                let [k, b, w] = obs.dims();
+                let links = (w - OBS) / 3;
+                let v = obs
+                    .clone()
+                    .narrow(2, OBS, w - OBS)
+                    .reshape([k, b, links, 3]);
+                let len = v.clone().powf_scalar(2.0).sum_dim(3).sqrt();
+                let near = len
+                    .clone()
+                    .div_scalar(range as f64)
+                    .neg()
+                    .add_scalar(1.0)
+                    .clamp(0.0, 1.0);
+                // Direction times nearness (0 where the vector is 0).
+                let dir = v / len.add_scalar(1e-6);
+                let wire = (dir * near).reshape([k, b, w - OBS]);
+                Tensor::cat(vec![linear.narrow(2, 0, OBS), wire], 2)
+            }
+            _ => linear,
+        };
         match self.shape.clearance {
             None => linear,
             Some((threshold, cap)) => {

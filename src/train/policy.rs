@@ -5,7 +5,8 @@
 //! the observation the networks see; w = 30 for `env.observation = "paper"`, 48 for
 //! `"extended"`). Metadata: `format = "psac-actor-1"`, `observation`, `log_std_min`,
 //! `log_std_max`, `hidden` (the widths, comma-separated), and with `sac.clearance_feature`
-//! `clearance_threshold` and `clearance_cap` (cm). The policy's mean action is `tanh(μ)` with
+//! `clearance_threshold` and `clearance_cap` (cm), with `sac.wire_feature_range` its value
+//! `wire_feature_range` (cm). The policy's mean action is `tanh(μ)` with
 //! `μ` the first 6 outputs of the MLP (ReLU between layers) applied to `obs · input_map` (with
 //! the clearance feature, its last 12 columns replaced by clip(d − threshold, 0, cap) / cap of
 //! the 12 observed distances): enough to run it anywhere (PyTorch:
@@ -74,6 +75,9 @@ pub fn export(sac: &Sac, path: &Path) -> Result<(), String> {
                 .join(","),
         ),
     ]);
+    if let Some(range) = sac.shape.wire_range {
+        meta.insert("wire_feature_range".into(), range.to_string());
+    }
     if let Some((threshold, cap)) = sac.shape.clearance {
         meta.insert("clearance_threshold".into(), threshold.to_string());
         meta.insert("clearance_cap".into(), cap.to_string());
@@ -167,6 +171,10 @@ pub fn load(path: &Path, config: &Config) -> Result<Sac, TrainError> {
         log_std_max: num("log_std_max")?,
         input_map,
         clearance,
+        wire_range: match meta.get("wire_feature_range") {
+            Some(_) => Some(num("wire_feature_range")? as f32),
+            None => None,
+        },
         ..sac_shape(config)
     };
     let device = Device::flex();

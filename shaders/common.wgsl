@@ -92,6 +92,17 @@ fn segment_distance(p1: vec3<f32>, q1: vec3<f32>, p2: vec3<f32>, q2: vec3<f32>) 
         min(point_segment_distance(p1, p2, q2), point_segment_distance(q1, p2, q2)),
         min(point_segment_distance(p2, p1, q1), point_segment_distance(q2, p1, q1)),
     );
+    let st = interior_point(p1, q1, p2, q2);
+    if (st.z > 0.0) {
+        best = min(best, length(p1 + (q1 - p1) * st.x - p2 - (q2 - p2) * st.y));
+    }
+    return best;
+}
+
+// The interior critical point (s, t, 1) of two non-parallel segments' lines when it lies
+// strictly inside both segments, else (0, 0, 0): with n = d1 × d2 and w = p2 − p1,
+// s = ((w × d2)·n)/|n|², t = ((w × d1)·n)/|n|². Twin: src/model/geometry.rs (interior_point).
+fn interior_point(p1: vec3<f32>, q1: vec3<f32>, p2: vec3<f32>, q2: vec3<f32>) -> vec3<f32> {
     let d1 = q1 - p1;
     let d2 = q2 - p2;
     let n = cross(d1, d2);
@@ -101,10 +112,10 @@ fn segment_distance(p1: vec3<f32>, q1: vec3<f32>, p2: vec3<f32>, q2: vec3<f32>) 
         let s = dot(cross(w, d2), n) / nn;
         let t = dot(cross(w, d1), n) / nn;
         if (s > 0.0 && s < 1.0 && t > 0.0 && t < 1.0) {
-            best = min(best, length(p1 + d1 * s - p2 - d2 * t));
+            return vec3<f32>(s, t, 1.0);
         }
     }
-    return best;
+    return vec3<f32>(0.0, 0.0, 0.0);
 }
 
 // The point of a → b nearest p.
@@ -135,19 +146,11 @@ fn segment_vector(p1: vec3<f32>, q1: vec3<f32>, p2: vec3<f32>, q2: vec3<f32>) ->
     if (dot(c, c) < dot(best, best)) {
         best = c;
     }
-    let d1 = q1 - p1;
-    let d2 = q2 - p2;
-    let n = cross(d1, d2);
-    let nn = dot(n, n);
-    if (nn > 0.0) {
-        let w = p2 - p1;
-        let s = dot(cross(w, d2), n) / nn;
-        let t = dot(cross(w, d1), n) / nn;
-        if (s > 0.0 && s < 1.0 && t > 0.0 && t < 1.0) {
-            c = p2 + d2 * t - p1 - d1 * s;
-            if (dot(c, c) < dot(best, best)) {
-                best = c;
-            }
+    let st = interior_point(p1, q1, p2, q2);
+    if (st.z > 0.0) {
+        c = p2 + (q2 - p2) * st.y - p1 - (q1 - p1) * st.x;
+        if (dot(c, c) < dot(best, best)) {
+            best = c;
         }
     }
     return best;

@@ -17,6 +17,7 @@ use psac::sac::replay::Replay;
 use psac::sac::{Batch, Guide, Member, Noise, Sac, ACT};
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
+use std::path::{Path, PathBuf};
 
 fn member(seed: u64) -> Member {
     Member {
@@ -356,42 +357,43 @@ fn every_corrective_demonstration_replays_with_its_rewards_and_ends_in_success()
     }
 }
 
-#[test]
-fn an_exported_policy_acts_as_the_checkpoint_actor() {
-    let dir = std::env::temp_dir().join(format!("psac-export-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
+/// A small D-SAC run in `dir/run` (with `sets` as extra overrides), exported to
+/// `dir/policy.safetensors`: (the run, the file).
+fn small_run_exported(dir: &Path, sets: &[&str]) -> (PathBuf, PathBuf) {
     let run = dir.join("run");
-    let out = common::psac(
-        &[
-            "train",
-            "--algo",
-            "dsac",
-            "--device",
-            "cpu",
-            "--out",
-            run.to_str().unwrap(),
-            "--set",
-            "run.env_steps=2304",
-            "--set",
-            "sac.hidden=[32,32]",
-            "--set",
-            "sac.batch_size=64",
-            "--set",
-            "train.eval_episodes=2",
-        ],
-        "",
-    );
+    let mut args = vec![
+        "train",
+        "--algo",
+        "dsac",
+        "--device",
+        "cpu",
+        "--out",
+        run.to_str().unwrap(),
+        "--set",
+        "run.env_steps=2304",
+        "--set",
+        "sac.hidden=[32,32]",
+        "--set",
+        "sac.batch_size=64",
+        "--set",
+        "train.eval_episodes=2",
+    ];
+    for s in sets {
+        args.extend(["--set", s]);
+    }
+    let out = common::psac(&args, "");
     assert!(
         out.status.success(),
         "{}",
         String::from_utf8_lossy(&out.stderr)
     );
     let file = dir.join("policy.safetensors");
+    let run_s = run.to_str().unwrap();
     let out = common::psac(
         &[
             "export",
             "--checkpoint",
-            run.to_str().unwrap(),
+            run_s,
             "--out",
             file.to_str().unwrap(),
         ],
@@ -402,6 +404,22 @@ fn an_exported_policy_acts_as_the_checkpoint_actor() {
         "{}",
         String::from_utf8_lossy(&out.stderr)
     );
+    (run, file)
+}
+
+/// `psac ARGS` (an eval with --json): its success rate and mean return.
+fn eval_summary(args: &[&str]) -> (serde_json::Value, serde_json::Value) {
+    let o = common::psac(args, "");
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    (v["success_rate"].clone(), v["mean_return"].clone())
+}
+
+#[test]
+fn an_exported_policy_acts_as_the_checkpoint_actor() {
+    let dir = std::env::temp_dir().join(format!("psac-export-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let (run, file) = small_run_exported(&dir, &[]);
     let (config, ckpt) = psac::train::eval::load_policy(&run, &[]).unwrap();
     let policy = psac::train::policy::load(&file, &config).unwrap();
     let d = Device::flex();
@@ -413,12 +431,7 @@ fn an_exported_policy_acts_as_the_checkpoint_actor() {
     let b = host(policy.act(x, None));
     assert_eq!(a, b, "the exported actor acts differently");
     // psac eval --policy gives the checkpoint's evaluation.
-    let ev = |args: &[&str]| {
-        let o = common::psac(args, "");
-        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-        let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
-        (v["success_rate"].clone(), v["mean_return"].clone())
-    };
+    let ev = eval_summary;
     let by_ckpt = ev(&[
         "eval",
         "--checkpoint",
@@ -458,46 +471,10 @@ fn an_exported_policy_acts_as_the_checkpoint_actor() {
 fn an_extended_observation_run_trains_exports_and_evaluates_with_its_own_observation() {
     let dir = std::env::temp_dir().join(format!("psac-extended-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
-    let run = dir.join("run");
-    let ok = |o: std::process::Output| {
-        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-        o
-    };
-    ok(common::psac(
-        &[
-            "train",
-            "--algo",
-            "dsac",
-            "--device",
-            "cpu",
-            "--out",
-            run.to_str().unwrap(),
-            "--set",
-            "env.observation=extended",
-            "--set",
-            "sac.clearance_feature=true",
-            "--set",
-            "run.env_steps=2304",
-            "--set",
-            "sac.hidden=[32,32]",
-            "--set",
-            "sac.batch_size=64",
-            "--set",
-            "train.eval_episodes=2",
-        ],
-        "",
-    ));
-    let file = dir.join("policy.safetensors");
-    ok(common::psac(
-        &[
-            "export",
-            "--checkpoint",
-            run.to_str().unwrap(),
-            "--out",
-            file.to_str().unwrap(),
-        ],
-        "",
-    ));
+    let (run, file) = small_run_exported(
+        &dir,
+        &["env.observation=extended", "sac.clearance_feature=true"],
+    );
     let (config, ckpt) = psac::train::eval::load_policy(&run, &[]).unwrap();
     assert_eq!(ckpt.shape.obs_width, 48);
     // Loaded on the paper's config, the policy still takes its own 48 values.
@@ -524,11 +501,7 @@ fn an_extended_observation_run_trains_exports_and_evaluates_with_its_own_observa
         }
     }
     // psac eval --policy on the default (paper) config evaluates it as the checkpoint does.
-    let ev = |args: &[&str]| {
-        let o = ok(common::psac(args, ""));
-        let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
-        (v["success_rate"].clone(), v["mean_return"].clone())
-    };
+    let ev = eval_summary;
     let by_ckpt = ev(&[
         "eval",
         "--checkpoint",
@@ -817,7 +790,10 @@ fn the_wire_feature_is_direction_times_nearness_and_travels_with_a_policy() {
             for k in 0..3 {
                 let want = v[k] as f64 / len * near;
                 let got = f[i * 48 + 30 + 3 * link + k] as f64;
-                assert!((got - want).abs() < 1e-5, "row {i} link {link}: {got} vs {want}");
+                assert!(
+                    (got - want).abs() < 1e-5,
+                    "row {i} link {link}: {got} vs {want}"
+                );
             }
         }
     }
@@ -841,7 +817,10 @@ fn the_wire_feature_is_direction_times_nearness_and_travels_with_a_policy() {
         .and_then(|c| c.validate().map(|_| c))
         .unwrap_err()
         .to_string();
-    assert!(e.contains("sac.wire_feature_range") && e.contains("extended"), "{e}");
+    assert!(
+        e.contains("sac.wire_feature_range") && e.contains("extended"),
+        "{e}"
+    );
 }
 
 #[test]

@@ -69,23 +69,27 @@ fn segdist_should_match_reference_on_hard_cases() {
     check(&hard_cases());
 }
 
+/// `n` fresh random pairs in ±80 cm: every fourth parallel, every fourth + 1 a point.
+fn random_pairs(rng: &mut impl Rng, n: usize) -> Vec<SegmentPair> {
+    (0..n)
+        .map(|k| {
+            let mut p = || -> [f32; 3] { std::array::from_fn(|_| rng.random_range(-80.0..80.0)) };
+            let (a, b, c, mut d) = (p(), p(), p(), p());
+            match k % 4 {
+                1 => d = std::array::from_fn(|i| c[i] + 0.5 * (b[i] - a[i])), // parallel
+                2 => d = c,                                                   // a point
+                _ => {}
+            }
+            [a, b, c, d]
+        })
+        .collect()
+}
+
 #[test]
 fn segdist_should_match_reference_at_every_size() {
     let mut rng = rng(6);
     for n in SIZES {
-        let pairs: Vec<SegmentPair> = (0..n)
-            .map(|k| {
-                let mut p =
-                    || -> [f32; 3] { std::array::from_fn(|_| rng.random_range(-80.0..80.0)) };
-                let (a, b, c, mut d) = (p(), p(), p(), p());
-                match k % 4 {
-                    1 => d = std::array::from_fn(|i| c[i] + 0.5 * (b[i] - a[i])), // parallel
-                    2 => d = c,                                                   // a point
-                    _ => {}
-                }
-                [a, b, c, d]
-            })
-            .collect();
+        let pairs = random_pairs(&mut rng, n);
         check(&pairs);
     }
 }
@@ -117,19 +121,7 @@ fn segdist_vectors_should_match_reference_on_hard_cases_and_random_pairs() {
     check_vectors(&hard_cases());
     let mut rng = rng(7);
     for n in SIZES {
-        let pairs: Vec<SegmentPair> = (0..n)
-            .map(|k| {
-                let mut p =
-                    || -> [f32; 3] { std::array::from_fn(|_| rng.random_range(-80.0..80.0)) };
-                let (a, b, c, mut d) = (p(), p(), p(), p());
-                match k % 4 {
-                    1 => d = std::array::from_fn(|i| c[i] + 0.5 * (b[i] - a[i])), // parallel
-                    2 => d = c,                                                   // a point
-                    _ => {}
-                }
-                [a, b, c, d]
-            })
-            .collect();
+        let pairs = random_pairs(&mut rng, n);
         check_vectors(&pairs);
     }
 }

@@ -46,9 +46,17 @@ pub fn segment_distance<T: Real>(p1: V3<T>, q1: V3<T>, p2: V3<T>, q2: V3<T>) -> 
         .min(point_segment_distance(q1, p2, q2))
         .min(point_segment_distance(p2, p1, q1))
         .min(point_segment_distance(q2, p1, q1));
-    // Interior critical point, for non-parallel lines: with n = d1 × d2 and w = p2 − p1 the
-    // closest points of the lines are s = ((w × d2)·n)/|n|², t = ((w × d1)·n)/|n|². The cross
-    // product keeps |n|² accurate for nearly parallel pairs, where a·e − b² cancels.
+    if let Some((s, t)) = interior_point(p1, q1, p2, q2) {
+        best = best.min((p1 + (q1 - p1) * s - p2 - (q2 - p2) * t).norm());
+    }
+    best
+}
+
+/// The interior critical point `(s, t)` of two non-parallel segments' lines, when it lies
+/// strictly inside both segments: with n = d1 × d2 and w = p2 − p1 the closest points of the
+/// lines are s = ((w × d2)·n)/|n|², t = ((w × d1)·n)/|n|². The cross product keeps |n|²
+/// accurate for nearly parallel pairs, where a·e − b² cancels.
+fn interior_point<T: Real>(p1: V3<T>, q1: V3<T>, p2: V3<T>, q2: V3<T>) -> Option<(T, T)> {
     let d1 = q1 - p1;
     let d2 = q2 - p2;
     let n = d1.cross(&d2);
@@ -58,10 +66,10 @@ pub fn segment_distance<T: Real>(p1: V3<T>, q1: V3<T>, p2: V3<T>, q2: V3<T>) -> 
         let s = w.cross(&d2).dot(&n) / nn;
         let t = w.cross(&d1).dot(&n) / nn;
         if s > T::zero() && s < T::one() && t > T::zero() && t < T::one() {
-            best = best.min((p1 + d1 * s - p2 - d2 * t).norm());
+            return Some((s, t));
         }
     }
-    best
+    None
 }
 
 /// The shortest vector from segment `p1 → q1` to segment `p2 → q2`: `Q(t) − P(s)` at the
@@ -88,17 +96,8 @@ pub fn segment_vector<T: Real>(p1: V3<T>, q1: V3<T>, p2: V3<T>, q2: V3<T>) -> V3
         q2 - nearest(q2, p1, q1),
         V3::new(T::lit(f64::INFINITY), T::zero(), T::zero()),
     ];
-    let d1 = q1 - p1;
-    let d2 = q2 - p2;
-    let n = d1.cross(&d2);
-    let nn = n.dot(&n);
-    if nn > T::zero() {
-        let w = p2 - p1;
-        let s = w.cross(&d2).dot(&n) / nn;
-        let t = w.cross(&d1).dot(&n) / nn;
-        if s > T::zero() && s < T::one() && t > T::zero() && t < T::one() {
-            candidates[4] = p2 + d2 * t - p1 - d1 * s;
-        }
+    if let Some((s, t)) = interior_point(p1, q1, p2, q2) {
+        candidates[4] = p2 + (q2 - p2) * t - p1 - (q1 - p1) * s;
     }
     let mut best = candidates[0];
     for c in &candidates[1..] {

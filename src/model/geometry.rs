@@ -29,6 +29,11 @@ pub struct Wire {
 
 /// Distance from point `p` to segment `a → b`; a zero-length segment is the point `a`.
 pub fn point_segment_distance<T: Real>(p: V3<T>, a: V3<T>, b: V3<T>) -> T {
+    (segment_nearest(p, a, b) - p).norm()
+}
+
+/// The point of segment `a → b` nearest `p` (`a` for a zero-length segment).
+fn segment_nearest<T: Real>(p: V3<T>, a: V3<T>, b: V3<T>) -> V3<T> {
     let ab = b - a;
     let len2 = ab.dot(&ab);
     let t = if len2 > T::zero() {
@@ -36,7 +41,7 @@ pub fn point_segment_distance<T: Real>(p: V3<T>, a: V3<T>, b: V3<T>) -> T {
     } else {
         T::zero()
     };
-    (a + ab * t - p).norm()
+    a + ab * t
 }
 
 /// Exact minimum distance between segments `p1 → q1` and `p2 → q2`.
@@ -78,17 +83,7 @@ fn interior_point<T: Real>(p1: V3<T>, q1: V3<T>, p2: V3<T>, q2: V3<T>) -> Option
 /// differences `Q(t) − P(s)` is a parallelogram, and a convex set has one point nearest the
 /// origin. The candidates are those of [`segment_distance`].
 pub fn segment_vector<T: Real>(p1: V3<T>, q1: V3<T>, p2: V3<T>, q2: V3<T>) -> V3<T> {
-    // The point of a → b nearest p.
-    let nearest = |p: V3<T>, a: V3<T>, b: V3<T>| {
-        let ab = b - a;
-        let len2 = ab.dot(&ab);
-        let t = if len2 > T::zero() {
-            ((p - a).dot(&ab) / len2).clamp(T::zero(), T::one())
-        } else {
-            T::zero()
-        };
-        a + ab * t
-    };
+    let nearest = segment_nearest;
     let mut candidates = [
         nearest(p1, p2, q2) - p1,
         nearest(q1, p2, q2) - q1,

@@ -136,15 +136,11 @@ impl VecEnv for CpuEnv {
             })
             .collect();
         let w = self.obs.width();
-        let mut batch = StepBatch {
-            next_obs: Rows::new(w),
-            obs: Rows::new(w),
-            reward: Vec::new(),
-            kind: Vec::new(),
-            terminated: Vec::new(),
-            truncated: Vec::new(),
-            episode: Vec::new(),
-        };
+        let n = results.len();
+        let (mut next_obs, mut obs) = (Vec::with_capacity(n * w), Vec::with_capacity(n * w));
+        let (mut reward, mut kind) = (Vec::with_capacity(n), Vec::with_capacity(n));
+        let (mut terminated, mut truncated) = (Vec::with_capacity(n), Vec::with_capacity(n));
+        let mut episode = Vec::with_capacity(n);
         for (i, r) in results.into_iter().enumerate() {
             self.obs[i].copy_from_slice(&r.obs);
             self.steps[i] = r.steps;
@@ -153,19 +149,23 @@ impl VecEnv for CpuEnv {
             if r.episode.is_some() {
                 self.episodes[i] += 1;
             }
-            batch
-                .next_obs
-                .push(&r.next.iter().map(|&x| x as f32).collect::<Vec<_>>());
-            batch
-                .obs
-                .push(&r.obs.iter().map(|&x| x as f32).collect::<Vec<_>>());
-            batch.reward.push(r.reward as f32);
-            batch.kind.push(r.kind);
-            batch.terminated.push(r.terminated);
-            batch.truncated.push(r.truncated);
-            batch.episode.push(r.episode);
+            next_obs.extend(r.next.iter().map(|&x| x as f32));
+            obs.extend(r.obs.iter().map(|&x| x as f32));
+            reward.push(r.reward as f32);
+            kind.push(r.kind);
+            terminated.push(r.terminated);
+            truncated.push(r.truncated);
+            episode.push(r.episode);
         }
-        batch
+        StepBatch {
+            next_obs: Rows::from_flat(w, next_obs),
+            obs: Rows::from_flat(w, obs),
+            reward,
+            kind,
+            terminated,
+            truncated,
+            episode,
+        }
     }
 
     fn save_state(&mut self) -> EnvState {

@@ -16,7 +16,7 @@ use crate::error::InputError;
 use crate::gpu::bridge::{wgpu_view, WgpuView};
 use crate::gpu::GpuContext;
 use crate::kernels::shader::KernelSource;
-use crate::model::{link_wire_vectors, RewardKind, JOINTS, WIRE_VECTORS};
+use crate::model::{RewardKind, JOINTS, OBS, WIRE_VECTORS};
 use burn::tensor::{DType, Device, Tensor};
 use bytemuck::{Pod, Zeroable};
 
@@ -239,23 +239,15 @@ impl<'a> GpuEnv<'a> {
                         .iter()
                         .map(|w| GpuWire::new(w, r.link_radius, r.safety_margin)),
                 );
+                // The twin's first observation gives the start's distances and (extended) vectors;
+                // with the paper's observation the vectors are 0.
+                let first = setup.reset_obs(s);
+                let value = |k: usize| first.get(k).map_or(0.0, |&x| x as f32);
                 GpuEnvScenario {
                     start: s.start.map(|x| x as f32),
                     goal: s.goal.map(|x| x as f32),
-                    start_distance: setup.distances(s, &s.start).map(|x| x as f32),
-                    start_vectors: match setup.observation {
-                        crate::model::Observation::Paper => [0.0; WIRE_VECTORS],
-                        crate::model::Observation::Extended => {
-                            let v = link_wire_vectors(
-                                &r.robot.joint_points(&s.start),
-                                &s.wires,
-                                r.link_radius,
-                                r.safety_margin,
-                                setup.distance_cap,
-                            );
-                            std::array::from_fn(|k| v[k / 3][k % 3] as f32)
-                        }
-                    },
+                    start_distance: std::array::from_fn(|j| value(3 * JOINTS + j)),
+                    start_vectors: std::array::from_fn(|k| value(OBS + k)),
                     wire_offset: offset,
                     wire_count: s.wires.len() as u32,
                 }

@@ -254,6 +254,22 @@ fn heldout_sets(
     Ok((held, Some(ood)))
 }
 
+/// How `judge` (a policy's episodes or PSO's plans on a set's config) does on the held-out
+/// set and the out-of-distribution set of `config` ([`heldout_sets`]); none without
+/// `--heldout-seed`.
+fn heldout_outcomes(
+    a: &CompareArgs,
+    config: &Config,
+    judge: impl Fn(&Config) -> Result<Outcomes, Error>,
+) -> Result<(Option<Outcomes>, Option<Outcomes>), Error> {
+    let Some(seed) = a.heldout_seed else {
+        return Ok((None, None));
+    };
+    let (held, ood) = heldout_sets(a, config, seed)?;
+    let ood = ood.as_ref().map(&judge).transpose()?;
+    Ok((Some(judge(&held)?), ood))
+}
+
 fn seed_config(base: &Config, dir: &Path, seed: u64, algo: Algo) -> Config {
     let mut c = base.clone();
     c.run.seed = seed;
@@ -310,23 +326,12 @@ pub fn compare(a: &CompareArgs) -> Result<CompareReport, Error> {
                 &format!("{name} seed {seed}"),
             )
             .map_err(Error::failed)?;
-            let (heldout, ood) = match a.heldout_seed {
-                Some(h) => {
-                    let (held, ood) = heldout_sets(a, &config, h)?;
-                    let policy_on = |c: &Config| -> Result<Outcomes, Error> {
-                        let problem = Problem::resolve(c)?;
-                        let t0 = std::time::Instant::now();
-                        let r = evaluate(c, &problem, &sac, c.scenario.count)?;
-                        Ok(Outcomes::of(&r, t0.elapsed().as_secs_f64()))
-                    };
-                    let ood = match &ood {
-                        Some(c) => Some(policy_on(c)?),
-                        None => None,
-                    };
-                    (Some(policy_on(&held)?), ood)
-                }
-                None => (None, None),
-            };
+            let (heldout, ood) = heldout_outcomes(a, &config, |c| {
+                let problem = Problem::resolve(c)?;
+                let t0 = std::time::Instant::now();
+                let r = evaluate(c, &problem, &sac, c.scenario.count)?;
+                Ok(Outcomes::of(&r, t0.elapsed().as_secs_f64()))
+            })?;
             let noisy = if a.noise_eval > 0.0 {
                 let mut c = config.clone();
                 c.env.start_noise = a.noise_eval;
@@ -371,24 +376,12 @@ pub fn compare(a: &CompareArgs) -> Result<CompareReport, Error> {
             &format!("pso seed {seed}"),
         )
         .map_err(Error::failed)?;
-        let (heldout, ood) = match a.heldout_seed {
-            Some(h) => {
-                let (held, ood) = heldout_sets(a, &config, h)?;
-                let pso_on = |c: &Config| -> Result<Outcomes, Error> {
-                    let problem = Problem::resolve(c)?;
-                    let plans = crate::planner::plan(c, &problem, a.backend, |_| {})?;
-                    let r =
-                        crate::app::heldout::plan_episodes(c, &problem, &plans, c.scenario.count);
-                    Ok(Outcomes::of(&r, plans.wall_s))
-                };
-                let ood = match &ood {
-                    Some(c) => Some(pso_on(c)?),
-                    None => None,
-                };
-                (Some(pso_on(&held)?), ood)
-            }
-            None => (None, None),
-        };
+        let (heldout, ood) = heldout_outcomes(a, &config, |c| {
+            let problem = Problem::resolve(c)?;
+            let plans = crate::planner::plan(c, &problem, a.backend, |_| {})?;
+            let r = crate::app::heldout::plan_episodes(c, &problem, &plans, c.scenario.count);
+            Ok(Outcomes::of(&r, plans.wall_s))
+        })?;
         // PSO does not learn: its "epochs" are the one replayed episode.
         let row = EpochRow {
             epoch: 1,

@@ -407,12 +407,21 @@ fn small_run_exported(dir: &Path, sets: &[&str]) -> (PathBuf, PathBuf) {
     (run, file)
 }
 
-/// `psac ARGS` (an eval with --json): its success rate and mean return.
-fn eval_summary(args: &[&str]) -> (serde_json::Value, serde_json::Value) {
-    let o = common::psac(args, "");
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
-    (v["success_rate"].clone(), v["mean_return"].clone())
+/// `psac eval --policy FILE` (with `extra` flags, writing to `out`) gives the evaluation of
+/// `psac eval --checkpoint RUN`: the same success rate and mean return over 3 episodes.
+fn assert_file_evaluates_as_checkpoint(run: &Path, file: &Path, extra: &[&str], out: &Path) {
+    let summary = |args: &[&str]| {
+        let o = common::psac(args, "");
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+        (v["success_rate"].clone(), v["mean_return"].clone())
+    };
+    let run = run.to_str().unwrap();
+    let by_ckpt = summary(&["eval", "--checkpoint", run, "--episodes", "3", "--json"]);
+    let mut args = vec!["eval", "--policy", file.to_str().unwrap()];
+    args.extend_from_slice(extra);
+    args.extend(["--episodes", "3", "--json", "--out", out.to_str().unwrap()]);
+    assert_eq!(by_ckpt, summary(&args));
 }
 
 #[test]
@@ -431,28 +440,9 @@ fn an_exported_policy_acts_as_the_checkpoint_actor() {
     let b = host(policy.act(x, None));
     assert_eq!(a, b, "the exported actor acts differently");
     // psac eval --policy gives the checkpoint's evaluation.
-    let ev = eval_summary;
-    let by_ckpt = ev(&[
-        "eval",
-        "--checkpoint",
-        run.to_str().unwrap(),
-        "--episodes",
-        "3",
-        "--json",
-    ]);
-    let by_file = ev(&[
-        "eval",
-        "--policy",
-        file.to_str().unwrap(),
-        "--config",
-        run.join("config.toml").to_str().unwrap(),
-        "--episodes",
-        "3",
-        "--json",
-        "--out",
-        dir.join("e").to_str().unwrap(),
-    ]);
-    assert_eq!(by_ckpt, by_file);
+    let config_file = run.join("config.toml");
+    let extra = ["--config", config_file.to_str().unwrap()];
+    assert_file_evaluates_as_checkpoint(&run, &file, &extra, &dir.join("e"));
     // A damaged file is refused with its name, not a panic.
     let bytes = std::fs::read(&file).unwrap();
     std::fs::write(&file, &bytes[..bytes.len() / 2]).unwrap();
@@ -501,26 +491,7 @@ fn an_extended_observation_run_trains_exports_and_evaluates_with_its_own_observa
         }
     }
     // psac eval --policy on the default (paper) config evaluates it as the checkpoint does.
-    let ev = eval_summary;
-    let by_ckpt = ev(&[
-        "eval",
-        "--checkpoint",
-        run.to_str().unwrap(),
-        "--episodes",
-        "3",
-        "--json",
-    ]);
-    let by_file = ev(&[
-        "eval",
-        "--policy",
-        file.to_str().unwrap(),
-        "--episodes",
-        "3",
-        "--json",
-        "--out",
-        dir.join("e").to_str().unwrap(),
-    ]);
-    assert_eq!(by_ckpt, by_file);
+    assert_file_evaluates_as_checkpoint(&run, &file, &[], &dir.join("e"));
     // Resuming with the paper's observation is refused, naming the key.
     let o = common::psac(
         &[

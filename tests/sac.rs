@@ -557,3 +557,107 @@ fn host_draws_repeat_for_a_seed_and_have_the_right_moments() {
     ));
     assert_ne!(a, c, "the device's generator is in use again");
 }
+
+/// A `[k, r, c]` tensor of standard-normal values (times `scale`, plus `shift`).
+fn normal_t3(
+    rng: &mut ChaCha8Rng,
+    dims: [usize; 3],
+    scale: f32,
+    shift: f32,
+    d: &Device,
+) -> Tensor<3> {
+    let v = normal(rng, dims.iter().product())
+        .into_iter()
+        .map(|x| x * scale + shift)
+        .collect();
+    t3(v, dims, d)
+}
+
+fn bits(t: Tensor<3>) -> Vec<u32> {
+    host(t).into_iter().map(f32::to_bits).collect()
+}
+
+#[test]
+fn fused_adam_gives_the_bits_of_the_burn_ops_and_the_float64_formula() {
+    use psac::sac::adam::{Adam, BETA1, BETA2, EPS};
+    let d = Device::flex();
+    let mut rng = common::seeded("fused adam");
+    // Odd sizes (not a multiple of any vector width), three members with their own rates.
+    let dims = [3, 7, 13];
+    let lr = t3(vec![1e-3, 3e-4, 0.0], [3, 1, 1], &d);
+    let mut opt = Adam::new(&[normal_t3(&mut rng, dims, 1.0, 0.0, &d)], lr.clone());
+    for step in 1..=5 {
+        opt.begin_step();
+        let p = normal_t3(&mut rng, dims, 1.0, 0.0, &d);
+        let m = normal_t3(&mut rng, dims, 0.1, 0.0, &d);
+        let v = normal_t3(&mut rng, dims, 0.01, 0.0, &d).abs();
+        let g0 = normal_t3(&mut rng, dims, 1.0, 0.0, &d);
+        // The second part's gradient a transposed view (not contiguous).
+        let g1 = normal_t3(&mut rng, [3, 13, 7], 1.0, 0.0, &d).swap_dims(1, 2);
+        // The moments also held elsewhere: the fused step must copy, not write them.
+        let (m_kept, v_kept) = (m.clone(), v.clone());
+        let (p_host, m_host, v_host) = (host(p.clone()), host(m.clone()), host(v.clone()));
+        let g2 = normal_t3(&mut rng, dims, 0.5, 0.1, &d);
+        // One, two and three parts (a minibatch's shares of the gradient).
+        let grads = match step % 3 {
+            0 => vec![g0],
+            1 => vec![g0, g1],
+            _ => vec![g0, g1, g2],
+        };
+        let parts: Vec<Vec<f32>> = grads.iter().map(|g| host(g.clone())).collect();
+        let fused = psac::sac::fused::adam(
+            p.clone(),
+            grads.clone(),
+            m.clone(),
+            v.clone(),
+            lr.clone(),
+            (BETA1, BETA2, EPS),
+            (1.0 - BETA1.powi(step), 1.0 - BETA2.powi(step)),
+        );
+        let ops = opt.moved_ops(p, grads, m, v);
+        assert_eq!(bits(fused.0.clone()), bits(ops.0), "θ at step {step}");
+        assert_eq!(bits(fused.1.clone()), bits(ops.1), "m at step {step}");
+        assert_eq!(bits(fused.2.clone()), bits(ops.2), "v at step {step}");
+        assert_eq!(host(m_kept), m_host, "a shared m is left as it was");
+        assert_eq!(host(v_kept), v_host, "a shared v is left as it was");
+        // Against Adam in float64 (relative 1e-5 of the step, and 1e-6 absolute).
+        let (p1, m1, v1) = (host(fused.0), host(fused.1), host(fused.2));
+        let rates = [1e-3f64, 3e-4, 0.0];
+        let per = dims[1] * dims[2];
+        let (b1, b2) = (BETA1 as f64, BETA2 as f64);
+        for i in 0..p1.len() {
+            let g: f64 = parts.iter().map(|g| g[i] as f64).sum();
+            let m = b1 * m_host[i] as f64 + (1.0 - b1) * g;
+            let v = b2 * v_host[i] as f64 + (1.0 - b2) * g * g;
+            let mhat = m / (1.0 - b1.powi(step));
+            let vhat = v / (1.0 - b2.powi(step));
+            let p = p_host[i] as f64 - rates[i / per] * mhat / (vhat.sqrt() + EPS as f64);
+            assert!((m1[i] as f64 - m).abs() <= 1e-6 + 1e-5 * m.abs(), "m[{i}]");
+            assert!((v1[i] as f64 - v).abs() <= 1e-9 + 1e-5 * v.abs(), "v[{i}]");
+            let step_size = (p - p_host[i] as f64).abs();
+            assert!(
+                (p1[i] as f64 - p).abs() <= 1e-6 + 1e-5 * step_size,
+                "θ[{i}] at step {step}: {} vs {p}",
+                p1[i]
+            );
+        }
+    }
+}
+
+#[test]
+fn fused_polyak_gives_the_bits_of_the_burn_ops() {
+    let d = Device::flex();
+    let mut rng = common::seeded("fused polyak");
+    let dims = [2, 9, 5];
+    let tau = t3(vec![0.005, 0.5], [2, 1, 1], &d);
+    for _ in 0..3 {
+        let t = normal_t3(&mut rng, dims, 1.0, 0.0, &d);
+        let o = normal_t3(&mut rng, dims, 1.0, 0.5, &d);
+        let kept = t.clone();
+        let before = host(t.clone());
+        let fused = psac::sac::fused::polyak(t.clone(), &o, &tau);
+        let ops = psac::sac::net::polyak_ops(t, &o, &tau);
+        assert_eq!(bits(fused), bits(ops));
+        assert_eq!(host(kept), before, "a shared target is left as it was");
+    }
+}

@@ -41,8 +41,8 @@ impl Adam {
         let moved: Vec<_> = params
             .into_iter()
             .zip(grads)
-            .enumerate()
-            .map(|(i, (p, g))| self.moved(i, p, g))
+            .zip(self.take_moments())
+            .map(|((p, g), (m, v))| self.moved(p, vec![g], m, v))
             .collect();
         self.finish_step(moved)
     }
@@ -52,27 +52,82 @@ impl Adam {
         self.t += 1;
     }
 
-    /// Parameter `i` moved by its gradient `g` in the step begun: the new parameter and its
-    /// new moments `(θ, m, v)`. Pure, so parameters can move in parallel.
-    pub fn moved(&self, i: usize, p: Tensor<3>, g: Tensor<3>) -> (Tensor<3>, Tensor<3>, Tensor<3>) {
-        let bc1 = 1.0 - BETA1.powi(self.t as i32);
-        let bc2 = 1.0 - BETA2.powi(self.t as i32);
+    /// The moments `(m, v)` of every parameter, moved out for [`Adam::moved`] (until
+    /// [`Adam::finish_step`] puts the new ones back): a tensor held once is updated in place.
+    pub fn take_moments(&mut self) -> Vec<(Tensor<3>, Tensor<3>)> {
+        std::mem::take(&mut self.m)
+            .into_iter()
+            .zip(std::mem::take(&mut self.v))
+            .collect()
+    }
+
+    /// A parameter `p` with moments `(m, v)` (from [`Adam::take_moments`]) moved by the sum
+    /// of its gradients `grads` (a minibatch's parts, summed in order) in the step begun: the
+    /// new parameter and its new moments `(θ, m, v)`. Pure, so parameters can move in
+    /// parallel. Every argument is consumed, so that the step can write them in place: on the
+    /// CPU backend in one pass ([`super::fused::adam`]), elsewhere as [`Adam::moved_ops`].
+    pub fn moved(
+        &self,
+        p: Tensor<3>,
+        grads: Vec<Tensor<3>>,
+        m: Tensor<3>,
+        v: Tensor<3>,
+    ) -> (Tensor<3>, Tensor<3>, Tensor<3>) {
+        let (bc1, bc2) = self.bias_corrections();
+        if super::fused::on_flex(&p) {
+            super::fused::adam(
+                p,
+                grads,
+                m,
+                v,
+                self.lr.clone(),
+                (BETA1, BETA2, EPS),
+                (bc1, bc2),
+            )
+        } else {
+            self.moved_ops(p, grads, m, v)
+        }
+    }
+
+    /// [`Adam::moved`] as burn ops (any backend): the same float32 expressions.
+    pub fn moved_ops(
+        &self,
+        p: Tensor<3>,
+        grads: Vec<Tensor<3>>,
+        m: Tensor<3>,
+        v: Tensor<3>,
+    ) -> (Tensor<3>, Tensor<3>, Tensor<3>) {
+        let (bc1, bc2) = self.bias_corrections();
+        let g = grads
+            .into_iter()
+            .reduce(|a, b| a + b)
+            .expect("a parameter has at least one gradient");
         // m ← β₁ m + (1 − β₁) g;  v ← β₂ v + (1 − β₂) g².
-        let m = self.m[i].clone().mul_scalar(BETA1) + g.clone().mul_scalar(1.0 - BETA1);
-        let v = self.v[i].clone().mul_scalar(BETA2) + (g.clone() * g).mul_scalar(1.0 - BETA2);
+        let m = m.mul_scalar(BETA1) + g.clone().mul_scalar(1.0 - BETA1);
+        let v = v.mul_scalar(BETA2) + (g.clone() * g).mul_scalar(1.0 - BETA2);
         // θ ← θ − lr · m̂ / (√v̂ + ε), with m̂ = m / (1 − β₁ᵗ), v̂ = v / (1 − β₂ᵗ).
         let denom = v.clone().div_scalar(bc2).sqrt().add_scalar(EPS);
         let p = p - m.clone().div_scalar(bc1).div(denom) * self.lr.clone();
         (p, m, v)
     }
 
+    /// The bias corrections `(1 − β₁ᵗ, 1 − β₂ᵗ)` of the step begun.
+    fn bias_corrections(&self) -> (f32, f32) {
+        (
+            1.0 - BETA1.powi(self.t as i32),
+            1.0 - BETA2.powi(self.t as i32),
+        )
+    }
+
     /// Ends a step: keeps the new moments of [`Adam::moved`] (in parameter order) and returns
     /// the new parameters.
     pub fn finish_step(&mut self, moved: Vec<(Tensor<3>, Tensor<3>, Tensor<3>)>) -> Vec<Tensor<3>> {
         let mut out = Vec::with_capacity(moved.len());
-        for (i, (p, m, v)) in moved.into_iter().enumerate() {
-            self.m[i] = m;
-            self.v[i] = v;
+        self.m.clear();
+        self.v.clear();
+        for (p, m, v) in moved {
+            self.m.push(m);
+            self.v.push(v);
             out.push(p);
         }
         out

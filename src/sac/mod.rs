@@ -11,6 +11,7 @@
 pub mod adam;
 pub mod config;
 pub mod draw;
+pub mod fused;
 mod guide;
 mod members;
 pub mod net;
@@ -396,7 +397,8 @@ impl Sac {
                 .clamp_min(1.0)
                 .recip()
         });
-        self.critic = Mlp::from_params(adam_step(&mut self.critic_opt, self.critic.params(), g));
+        let critic = std::mem::take(&mut self.critic).into_params();
+        self.critic = Mlp::from_params(adam_step(&mut self.critic_opt, critic, g));
 
         // ---- actor ----
         // The updated critics as constants: only π's parameters move here.
@@ -406,7 +408,8 @@ impl Sac {
         let ((pi_loss, logp_sum), g): ((Vec<_>, Vec<_>), Vec<_>) = done.into_iter().unzip();
         let pi_loss = sum_parts(pi_loss);
         let logp_mean = sum_parts(logp_sum).div_scalar(samples as f64);
-        self.actor = Mlp::from_params(adam_step(&mut self.actor_opt, self.actor.params(), g));
+        let actor = std::mem::take(&mut self.actor).into_params();
+        self.actor = Mlp::from_params(adam_step(&mut self.actor_opt, actor, g));
 
         // ---- temperature ----
         // J_α = E[−log α (log π(a|s) + H̄)]: α grows while the entropy is below H̄. Linear in

@@ -11,7 +11,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
 /// M perceptrons of the same shape.
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, Default)]
 pub struct Mlp {
     /// Weights, `[M, in, out]` per layer.
     pub weights: Vec<Tensor<3>>,
@@ -88,6 +88,12 @@ impl Mlp {
         self.weights.iter().chain(&self.biases).cloned().collect()
     }
 
+    /// Every parameter tensor, weights then biases, moved out (held once, an optimiser
+    /// step can then write them in place).
+    pub fn into_params(self) -> Vec<Tensor<3>> {
+        self.weights.into_iter().chain(self.biases).collect()
+    }
+
     /// Rebuilds from [`Mlp::params`]' order.
     pub fn from_params(params: Vec<Tensor<3>>) -> Mlp {
         let layers = params.len() / 2;
@@ -99,21 +105,32 @@ impl Mlp {
 
     /// Polyak averaging `θ' ← τ θ + (1 − τ) θ'` with a per-member `tau: [M, 1, 1]`.
     pub fn polyak_toward(&mut self, online: &Mlp, tau: &Tensor<3>) {
-        let blend =
-            |t: &Tensor<3>, o: &Tensor<3>| t.clone() + (o.clone() - t.clone()) * tau.clone();
-        self.weights = self
-            .weights
-            .iter()
+        // θ' is moved out and back, so that each blend can write it in place; on the CPU
+        // backend in one pass (the same expression).
+        let blend = |t: Tensor<3>, o: &Tensor<3>| {
+            if super::fused::on_flex(&t) {
+                super::fused::polyak(t, o, tau)
+            } else {
+                polyak_ops(t, o, tau)
+            }
+        };
+        self.weights = std::mem::take(&mut self.weights)
+            .into_iter()
             .zip(&online.weights)
             .map(|(t, o)| blend(t, o))
             .collect();
-        self.biases = self
-            .biases
-            .iter()
+        self.biases = std::mem::take(&mut self.biases)
+            .into_iter()
             .zip(&online.biases)
             .map(|(t, o)| blend(t, o))
             .collect();
     }
+}
+
+/// One parameter's Polyak step `θ' + (θ − θ') τ` as burn ops (any backend).
+pub fn polyak_ops(target: Tensor<3>, online: &Tensor<3>, tau: &Tensor<3>) -> Tensor<3> {
+    let step = (online.clone() - target.clone()) * tau.clone();
+    target + step
 }
 
 /// LayerNorm over the last axis without gain or bias: `(h − mean) / sqrt(var + 1e-5)`.

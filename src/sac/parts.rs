@@ -74,7 +74,8 @@ pub(super) fn over<P: Sync, T: Send>(parts: &[P], f: impl Fn(&P) -> T + Sync) ->
 
 /// One Adam step of `params` on the sum of the parts' gradients (`grads[part][param]`).
 /// With several parts, the parameters are split into as many groups of about equal size
-/// that move in parallel (each parameter's step is element-wise and its own).
+/// that move in parallel (each parameter's step is element-wise and its own). Each
+/// parameter's tensors are moved into its group, so that the step can write them in place.
 pub(super) fn adam_step(
     opt: &mut Adam,
     params: Vec<Tensor<3>>,
@@ -83,14 +84,34 @@ pub(super) fn adam_step(
     opt.begin_step();
     let sizes: Vec<usize> = params.iter().map(|p| p.shape().num_elements()).collect();
     let groups = balanced_groups(&sizes, grads.len());
+    // Per parameter: (θ, the parts' gradients, m, v).
+    let mut shares: Vec<Vec<Tensor<3>>> = (0..params.len()).map(|_| Vec::new()).collect();
+    for part in grads {
+        for (i, g) in part.into_iter().enumerate() {
+            shares[i].push(g);
+        }
+    }
+    let mut slots: Vec<Option<_>> = params
+        .into_iter()
+        .zip(shares)
+        .zip(opt.take_moments())
+        .map(|((p, g), (m, v))| Some((p, g, m, v)))
+        .collect();
+    let groups: Vec<std::sync::Mutex<Vec<_>>> = groups
+        .into_iter()
+        .map(|group| {
+            let mine: Vec<_> = group
+                .into_iter()
+                .map(|i| (i, slots[i].take().expect("each parameter in one group")))
+                .collect();
+            std::sync::Mutex::new(mine)
+        })
+        .collect();
     let opt_ref = &*opt;
     let moved = over(&groups, |group| {
-        group
-            .iter()
-            .map(|&i| {
-                let g = sum_parts(grads.iter().map(|part| part[i].clone()));
-                (i, opt_ref.moved(i, params[i].clone(), g))
-            })
+        let mine = std::mem::take(&mut *group.lock().expect("a group moves once"));
+        mine.into_iter()
+            .map(|(i, (p, g, m, v))| (i, opt_ref.moved(p, g, m, v)))
             .collect::<Vec<_>>()
     });
     let mut moved: Vec<_> = moved.into_iter().flatten().collect();

@@ -1,0 +1,227 @@
+//! The optimiser's element-wise steps in one pass on the CPU backend (burn flex): Adam and
+//! Polyak averaging as burn ops are 14 and 3 passes over every parameter, each allocating its
+//! result, which on flex cost more than the matmuls of a small layer. Here each parameter's
+//! step is one loop over its elements (a burn backend extension: the flex primitive's
+//! storage, reached through [`Tensor::try_into_primitive`]), computing exactly the burn ops'
+//! float32 expressions in the same order, so that both paths give the same bits (tested). The
+//! other backends (a GPU) keep the burn ops, which their fusion already merges.
+
+use burn::backend::flex::FlexTensor;
+use burn::backend::Flex;
+use burn::tensor::{Device, Tensor};
+
+/// Whether `t` lives on the CPU backend, where the fused steps apply.
+pub fn on_flex(t: &Tensor<3>) -> bool {
+    t.device() == Device::flex()
+}
+
+/// The flex primitive of a float32 tensor on flex, contiguous from offset 0 (copied if not).
+fn primitive(t: Tensor<3>) -> FlexTensor {
+    let f = t
+        .try_into_primitive::<Flex>()
+        .expect("a float tensor on the flex device");
+    match f.layout().contiguous_offsets() {
+        Some((0, end)) if end == f.layout().shape().num_elements() => f,
+        _ => f.to_contiguous(),
+    }
+}
+
+/// Back to a burn tensor.
+fn tensor(f: FlexTensor) -> Tensor<3> {
+    Tensor::from_primitive::<Flex>(f)
+}
+
+/// The per-member values of `[M, 1, 1]` and the elements per member of a `[M, ..]` tensor.
+fn per_member(scalars: Tensor<3>, t: &FlexTensor) -> (Vec<f32>, usize) {
+    let s = primitive(scalars);
+    let values = s.storage::<f32>()[..s.layout().shape().num_elements()].to_vec();
+    let n = t.layout().shape().num_elements();
+    let per = n / values.len().max(1);
+    (values, per)
+}
+
+/// One Adam step of a parameter `[M, ..]` in one pass: the same float32 expressions as
+/// [`super::adam::Adam::moved_ops`] (the parts' gradients summed in order), written into `p`,
+/// `m` and `v` (in place where each is held once, else into a copy).
+#[allow(clippy::too_many_arguments)]
+pub fn adam(
+    p: Tensor<3>,
+    grads: Vec<Tensor<3>>,
+    m: Tensor<3>,
+    v: Tensor<3>,
+    lr: Tensor<3>,
+    (beta1, beta2, eps): (f32, f32, f32),
+    (bc1, bc2): (f32, f32),
+) -> (Tensor<3>, Tensor<3>, Tensor<3>) {
+    let (mut p, mut m, mut v) = (primitive(p), primitive(m), primitive(v));
+    let grads: Vec<FlexTensor> = grads.into_iter().map(primitive).collect();
+    let (lr, per) = per_member(lr, &p);
+    let n = p.layout().shape().num_elements();
+    let k = AdamConsts {
+        beta1,
+        beta2,
+        c1: 1.0 - beta1,
+        c2: 1.0 - beta2,
+        eps,
+        bc1,
+        bc2,
+    };
+    {
+        let ps = &mut p.storage_mut::<f32>()[..n];
+        let ms = &mut m.storage_mut::<f32>()[..n];
+        let vs = &mut v.storage_mut::<f32>()[..n];
+        let gs: Vec<&[f32]> = grads.iter().map(|g| &g.storage::<f32>()[..n]).collect();
+        // Beyond two parts, all are summed first, in order (the ops path's order).
+        let summed: Option<Vec<f32>> = (gs.len() > 2).then(|| {
+            let mut sum = gs[0].to_vec();
+            for other in &gs[1..] {
+                sum.iter_mut().zip(other.iter()).for_each(|(a, b)| *a += *b);
+            }
+            sum
+        });
+        let (first, second) = match &summed {
+            Some(sum) => (sum.as_slice(), None),
+            None => (gs[0], gs.get(1).copied()),
+        };
+        for (member, &rate) in lr.iter().enumerate() {
+            let r = member * per..(member + 1) * per;
+            let g = Grad {
+                first: &first[r.clone()],
+                second: second.map(|s| &s[r.clone()]),
+            };
+            adam_slice(
+                &mut ps[r.clone()],
+                &mut ms[r.clone()],
+                &mut vs[r],
+                g,
+                rate,
+                &k,
+            );
+        }
+    }
+    (tensor(p), tensor(m), tensor(v))
+}
+
+/// Polyak averaging `θ' ← θ' + (θ − θ') τ` of one parameter `[M, ..]` in one pass, with a
+/// per-member `tau: [M, 1, 1]`: the same float32 expression as the burn ops of
+/// [`super::net::polyak_ops`].
+pub fn polyak(target: Tensor<3>, online: &Tensor<3>, tau: &Tensor<3>) -> Tensor<3> {
+    let mut t = primitive(target);
+    let o = primitive(online.clone());
+    let (tau, per) = per_member(tau.clone(), &t);
+    let n = t.layout().shape().num_elements();
+    {
+        let os = &o.storage::<f32>()[..n];
+        let ts = &mut t.storage_mut::<f32>()[..n];
+        for (member, &rate) in tau.iter().enumerate() {
+            let r = member * per..(member + 1) * per;
+            polyak_slice(&mut ts[r.clone()], &os[r], rate);
+        }
+    }
+    tensor(t)
+}
+
+/// Adam's constants for one step (float32, as the ops path computes them).
+struct AdamConsts {
+    beta1: f32,
+    beta2: f32,
+    c1: f32,
+    c2: f32,
+    eps: f32,
+    bc1: f32,
+    bc2: f32,
+}
+
+/// A gradient over a member's elements: one part's, or the sum of two (`first + second`,
+/// summed in the loop, as the ops path adds them).
+#[derive(Clone, Copy)]
+struct Grad<'a> {
+    first: &'a [f32],
+    second: Option<&'a [f32]>,
+}
+
+/// Adam over one member's elements, with the widest vectors this CPU has (the same IEEE
+/// operations in the same order at any width, so the same bits).
+fn adam_slice(p: &mut [f32], m: &mut [f32], v: &mut [f32], g: Grad, lr: f32, k: &AdamConsts) {
+    #[inline(always)]
+    fn step(p: &mut f32, m: &mut f32, v: &mut f32, g: f32, lr: f32, k: &AdamConsts) {
+        let mi = *m * k.beta1 + g * k.c1;
+        let vi = *v * k.beta2 + (g * g) * k.c2;
+        let denom = (vi / k.bc2).sqrt() + k.eps;
+        *p -= ((mi / k.bc1) / denom) * lr;
+        *m = mi;
+        *v = vi;
+    }
+    #[inline(always)]
+    fn kernel(p: &mut [f32], m: &mut [f32], v: &mut [f32], g: Grad, lr: f32, k: &AdamConsts) {
+        let pmv = p.iter_mut().zip(m.iter_mut()).zip(v.iter_mut());
+        match g.second {
+            None => {
+                for (((p, m), v), &g) in pmv.zip(g.first) {
+                    step(p, m, v, g, lr, k);
+                }
+            }
+            Some(second) => {
+                for ((((p, m), v), &a), &b) in pmv.zip(g.first).zip(second) {
+                    step(p, m, v, a + b, lr, k);
+                }
+            }
+        }
+    }
+    #[cfg(target_arch = "x86_64")]
+    {
+        #[target_feature(enable = "avx512f")]
+        unsafe fn wide(
+            p: &mut [f32],
+            m: &mut [f32],
+            v: &mut [f32],
+            g: Grad,
+            lr: f32,
+            k: &AdamConsts,
+        ) {
+            kernel(p, m, v, g, lr, k)
+        }
+        #[target_feature(enable = "avx2")]
+        unsafe fn avx2(
+            p: &mut [f32],
+            m: &mut [f32],
+            v: &mut [f32],
+            g: Grad,
+            lr: f32,
+            k: &AdamConsts,
+        ) {
+            kernel(p, m, v, g, lr, k)
+        }
+        if std::is_x86_feature_detected!("avx512f") {
+            // SAFETY: the CPU has AVX-512F (checked above).
+            return unsafe { wide(p, m, v, g, lr, k) };
+        }
+        if std::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU has AVX2 (checked above).
+            return unsafe { avx2(p, m, v, g, lr, k) };
+        }
+    }
+    kernel(p, m, v, g, lr, k)
+}
+
+/// `t ← t + (o − t) τ` over one member's elements (vectorised like [`adam_slice`]).
+fn polyak_slice(t: &mut [f32], o: &[f32], tau: f32) {
+    #[inline(always)]
+    fn kernel(t: &mut [f32], o: &[f32], tau: f32) {
+        for (t, &o) in t.iter_mut().zip(o) {
+            *t += (o - *t) * tau;
+        }
+    }
+    #[cfg(target_arch = "x86_64")]
+    {
+        #[target_feature(enable = "avx512f")]
+        unsafe fn wide(t: &mut [f32], o: &[f32], tau: f32) {
+            kernel(t, o, tau)
+        }
+        if std::is_x86_feature_detected!("avx512f") {
+            // SAFETY: the CPU has AVX-512F (checked above).
+            return unsafe { wide(t, o, tau) };
+        }
+    }
+    kernel(t, o, tau)
+}

@@ -89,14 +89,13 @@ pub fn adam(
                 first: &first[r.clone()],
                 second: second.map(|s| &s[r.clone()]),
             };
-            adam_slice(
-                &mut ps[r.clone()],
-                &mut ms[r.clone()],
-                &mut vs[r],
+            let slices = AdamSlices {
+                p: &mut ps[r.clone()],
+                m: &mut ms[r.clone()],
+                v: &mut vs[r],
                 g,
-                rate,
-                &k,
-            );
+            };
+            adam_slice(slices, rate, &k);
         }
     }
     (tensor(p), tensor(m), tensor(v))
@@ -140,9 +139,17 @@ struct Grad<'a> {
     second: Option<&'a [f32]>,
 }
 
+/// One member's elements of an Adam step: the parameter, its moments and its gradient.
+struct AdamSlices<'a> {
+    p: &'a mut [f32],
+    m: &'a mut [f32],
+    v: &'a mut [f32],
+    g: Grad<'a>,
+}
+
 /// Adam over one member's elements, with the widest vectors this CPU has (the same IEEE
 /// operations in the same order at any width, so the same bits).
-fn adam_slice(p: &mut [f32], m: &mut [f32], v: &mut [f32], g: Grad, lr: f32, k: &AdamConsts) {
+fn adam_slice(s: AdamSlices, lr: f32, k: &AdamConsts) {
     #[inline(always)]
     fn step(p: &mut f32, m: &mut f32, v: &mut f32, g: f32, lr: f32, k: &AdamConsts) {
         let mi = *m * k.beta1 + g * k.c1;
@@ -153,16 +160,16 @@ fn adam_slice(p: &mut [f32], m: &mut [f32], v: &mut [f32], g: Grad, lr: f32, k: 
         *v = vi;
     }
     #[inline(always)]
-    fn kernel(p: &mut [f32], m: &mut [f32], v: &mut [f32], g: Grad, lr: f32, k: &AdamConsts) {
-        let pmv = p.iter_mut().zip(m.iter_mut()).zip(v.iter_mut());
-        match g.second {
+    fn kernel(s: AdamSlices, lr: f32, k: &AdamConsts) {
+        let pmv = s.p.iter_mut().zip(s.m.iter_mut()).zip(s.v.iter_mut());
+        match s.g.second {
             None => {
-                for (((p, m), v), &g) in pmv.zip(g.first) {
+                for (((p, m), v), &g) in pmv.zip(s.g.first) {
                     step(p, m, v, g, lr, k);
                 }
             }
             Some(second) => {
-                for ((((p, m), v), &a), &b) in pmv.zip(g.first).zip(second) {
+                for ((((p, m), v), &a), &b) in pmv.zip(s.g.first).zip(second) {
                     step(p, m, v, a + b, lr, k);
                 }
             }
@@ -171,37 +178,23 @@ fn adam_slice(p: &mut [f32], m: &mut [f32], v: &mut [f32], g: Grad, lr: f32, k: 
     #[cfg(target_arch = "x86_64")]
     {
         #[target_feature(enable = "avx512f")]
-        unsafe fn wide(
-            p: &mut [f32],
-            m: &mut [f32],
-            v: &mut [f32],
-            g: Grad,
-            lr: f32,
-            k: &AdamConsts,
-        ) {
-            kernel(p, m, v, g, lr, k)
+        unsafe fn wide(s: AdamSlices, lr: f32, k: &AdamConsts) {
+            kernel(s, lr, k)
         }
         #[target_feature(enable = "avx2")]
-        unsafe fn avx2(
-            p: &mut [f32],
-            m: &mut [f32],
-            v: &mut [f32],
-            g: Grad,
-            lr: f32,
-            k: &AdamConsts,
-        ) {
-            kernel(p, m, v, g, lr, k)
+        unsafe fn avx2(s: AdamSlices, lr: f32, k: &AdamConsts) {
+            kernel(s, lr, k)
         }
         if std::is_x86_feature_detected!("avx512f") {
             // SAFETY: the CPU has AVX-512F (checked above).
-            return unsafe { wide(p, m, v, g, lr, k) };
+            return unsafe { wide(s, lr, k) };
         }
         if std::is_x86_feature_detected!("avx2") {
             // SAFETY: the CPU has AVX2 (checked above).
-            return unsafe { avx2(p, m, v, g, lr, k) };
+            return unsafe { avx2(s, lr, k) };
         }
     }
-    kernel(p, m, v, g, lr, k)
+    kernel(s, lr, k)
 }
 
 /// `t ← t + (o − t) τ` over one member's elements (vectorised like [`adam_slice`]).

@@ -490,15 +490,41 @@ impl Prefill {
     }
 }
 
+/// Rows per pass of [`critic_loss_on`]. One pass over all of D1 would hold the networks'
+/// activations for every row at once (about 3 KiB a row): with thousands of scenarios and their
+/// corrective demonstrations, millions of rows, which ran a 2-core machine out of memory
+/// (4096 scenarios: 4.2 M rows).
+pub const LOSS_CHUNK: usize = 65_536;
+
 /// Mean critic loss (the update's q_loss statistic, no step taken) of `sac` on `data`, with
-/// `noise` `[K, n, |A|]` for the target's next actions (averaged over the members).
+/// `noise` `[K, n, |A|]` for the target's next actions (averaged over the members), in passes
+/// of [`LOSS_CHUNK`] rows.
 pub fn critic_loss_on(sac: &Sac, data: &Batch, noise: &Tensor<3>) -> f64 {
-    let v: Vec<f32> = sac
-        .critic_loss(data, noise.clone())
-        .into_data()
-        .try_into_vec()
-        .expect("float32");
-    v.iter().map(|&x| x as f64).sum::<f64>() / v.len() as f64
+    critic_loss_chunked(sac, data, noise, LOSS_CHUNK)
+}
+
+/// [`critic_loss_on`] in passes of `chunk` rows: each pass's mean weighted by its rows (one
+/// pass, the same number, when `chunk` covers `data`).
+pub fn critic_loss_chunked(sac: &Sac, data: &Batch, noise: &Tensor<3>, chunk: usize) -> f64 {
+    let n = data.obs.dims()[1];
+    let mean = |b: &Batch, noise: Tensor<3>| {
+        let v: Vec<f32> = sac
+            .critic_loss(b, noise)
+            .into_data()
+            .try_into_vec()
+            .expect("float32");
+        v.iter().map(|&x| x as f64).sum::<f64>() / v.len() as f64
+    };
+    if n <= chunk {
+        return mean(data, noise.clone());
+    }
+    let mut total = 0.0;
+    for start in (0..n).step_by(chunk.max(1)) {
+        let len = chunk.min(n - start);
+        let cut = |t: &Tensor<3>| t.clone().narrow(1, start, len);
+        total += mean(&data.map(cut), cut(noise)) * len as f64;
+    }
+    total / n as f64
 }
 
 impl PrefillFn for Prefill {

@@ -1,6 +1,6 @@
 //! P-SAC's dataset D1 and pre-training (SPEC §7).
 
-use burn::tensor::Device;
+use burn::tensor::{Device, Distribution, Tensor};
 use psac::config::Config;
 use psac::device::Backend;
 use psac::model::{step_reward, RewardKind, JOINTS};
@@ -132,4 +132,35 @@ fn pretraining_lowers_the_critic_loss_on_d1_and_protects_it() {
     );
     assert!(dir.join("psac.json").is_file());
     let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn the_critic_loss_on_d1_in_passes_is_the_loss_in_one() {
+    // D1 can hold millions of rows: the loss is taken in passes, each weighted by its rows.
+    let c = config(&[]);
+    let p = Prefill::plan(
+        &c,
+        &psac::problem::Problem::resolve(&c).unwrap(),
+        &Backend::Cpu,
+    )
+    .unwrap();
+    let d = Device::flex();
+    let sac = Sac::new(
+        psac::sac::config::sac_shape(&c),
+        vec![psac::sac::config::member(&c)],
+        &d,
+    );
+    let data = p.dataset().to_batch(&d);
+    let n = data.obs.dims()[1];
+    assert!(n > 14 && !n.is_multiple_of(7), "D1 has {n} rows");
+    let noise = Tensor::<3>::random([1, n, psac::sac::ACT], Distribution::Normal(0.0, 1.0), &d);
+    let whole = psac::psac::critic_loss_chunked(&sac, &data, &noise, n);
+    assert!(whole.is_finite() && whole > 0.0, "loss {whole}");
+    assert_eq!(psac::psac::critic_loss_on(&sac, &data, &noise), whole);
+    // Passes of 7 rows (the last one shorter unless 7 divides n).
+    let parts = psac::psac::critic_loss_chunked(&sac, &data, &noise, 7);
+    assert!(
+        (parts - whole).abs() <= 1e-5 * whole,
+        "in passes {parts}, in one {whole}"
+    );
 }

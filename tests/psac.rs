@@ -31,15 +31,20 @@ fn config(extra: &[&str]) -> Config {
     Config::load(None, &set).unwrap()
 }
 
+/// P-SAC's D1 for `c` on the CPU.
+fn plan(c: &Config) -> Prefill {
+    Prefill::plan(
+        c,
+        &psac::problem::Problem::resolve(c).unwrap(),
+        &Backend::Cpu,
+    )
+    .unwrap()
+}
+
 #[test]
 fn d1_reaches_the_goal_collision_free_with_the_envs_own_rewards() {
     let c = config(&[]);
-    let p = Prefill::plan(
-        &c,
-        &psac::problem::Problem::resolve(&c).unwrap(),
-        &Backend::Cpu,
-    )
-    .unwrap();
+    let p = plan(&c);
     let d1 = p.dataset();
     assert!(d1.len() > 10, "{} transitions", d1.len());
     assert_eq!(p.report().rejected_plans, 0);
@@ -103,12 +108,7 @@ fn d1_reaches_the_goal_collision_free_with_the_envs_own_rewards() {
 #[test]
 fn pretraining_lowers_the_critic_loss_on_d1_and_protects_it() {
     let c = config(&[]);
-    let mut p = Prefill::plan(
-        &c,
-        &psac::problem::Problem::resolve(&c).unwrap(),
-        &Backend::Cpu,
-    )
-    .unwrap();
+    let mut p = plan(&c);
     let d = Device::flex();
     let mut sac = Sac::new(
         psac::sac::config::sac_shape(&c),
@@ -138,12 +138,7 @@ fn pretraining_lowers_the_critic_loss_on_d1_and_protects_it() {
 fn the_critic_loss_on_d1_in_passes_is_the_loss_in_one() {
     // D1 can hold millions of rows: the loss is taken in passes, each weighted by its rows.
     let c = config(&[]);
-    let p = Prefill::plan(
-        &c,
-        &psac::problem::Problem::resolve(&c).unwrap(),
-        &Backend::Cpu,
-    )
-    .unwrap();
+    let p = plan(&c);
     let d = Device::flex();
     let sac = Sac::new(
         psac::sac::config::sac_shape(&c),

@@ -608,10 +608,8 @@ fn fused_adam_gives_the_bits_of_the_burn_ops_and_the_float64_formula() {
         let fused = psac::sac::fused::adam(
             p.clone(),
             grads.clone(),
-            m.clone(),
-            v.clone(),
+            (m.clone(), v.clone()),
             lr.clone(),
-            (BETA1, BETA2, EPS),
             (1.0 - BETA1.powi(step), 1.0 - BETA2.powi(step)),
         );
         let ops = opt.moved_ops(p, grads, m, v);

@@ -73,17 +73,8 @@ impl Adam {
         m: Tensor<3>,
         v: Tensor<3>,
     ) -> (Tensor<3>, Tensor<3>, Tensor<3>) {
-        let (bc1, bc2) = self.bias_corrections();
         if super::fused::on_flex(&p) {
-            super::fused::adam(
-                p,
-                grads,
-                m,
-                v,
-                self.lr.clone(),
-                (BETA1, BETA2, EPS),
-                (bc1, bc2),
-            )
+            super::fused::adam(p, grads, (m, v), self.lr.clone(), self.bias_corrections())
         } else {
             self.moved_ops(p, grads, m, v)
         }

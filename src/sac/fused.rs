@@ -6,6 +6,7 @@
 //! float32 expressions in the same order, so that both paths give the same bits (tested). The
 //! other backends (a GPU) keep the burn ops, which their fusion already merges.
 
+use super::adam::{BETA1, BETA2, EPS};
 use burn::backend::flex::FlexTensor;
 use burn::backend::Flex;
 use burn::tensor::{Device, Tensor};
@@ -40,32 +41,22 @@ fn per_member(scalars: Tensor<3>, t: &FlexTensor) -> (Vec<f32>, usize) {
     (values, per)
 }
 
-/// One Adam step of a parameter `[M, ..]` in one pass: the same float32 expressions as
-/// [`super::adam::Adam::moved_ops`] (the parts' gradients summed in order), written into `p`,
-/// `m` and `v` (in place where each is held once, else into a copy).
-#[allow(clippy::too_many_arguments)]
+/// One Adam step of a parameter `[M, ..]` in one pass, with Adam's β₁, β₂, ε, the per-member
+/// `lr: [M, 1, 1]` and the step's bias corrections `(1 − β₁ᵗ, 1 − β₂ᵗ)`: the same float32
+/// expressions as [`super::adam::Adam::moved_ops`] (the parts' gradients summed in order),
+/// written into `p`, `m` and `v` (in place where each is held once, else into a copy).
 pub fn adam(
     p: Tensor<3>,
     grads: Vec<Tensor<3>>,
-    m: Tensor<3>,
-    v: Tensor<3>,
+    (m, v): (Tensor<3>, Tensor<3>),
     lr: Tensor<3>,
-    (beta1, beta2, eps): (f32, f32, f32),
     (bc1, bc2): (f32, f32),
 ) -> (Tensor<3>, Tensor<3>, Tensor<3>) {
     let (mut p, mut m, mut v) = (primitive(p), primitive(m), primitive(v));
     let grads: Vec<FlexTensor> = grads.into_iter().map(primitive).collect();
     let (lr, per) = per_member(lr, &p);
     let n = p.layout().shape().num_elements();
-    let k = AdamConsts {
-        beta1,
-        beta2,
-        c1: 1.0 - beta1,
-        c2: 1.0 - beta2,
-        eps,
-        bc1,
-        bc2,
-    };
+    let k = BiasCorrections { bc1, bc2 };
     {
         let ps = &mut p.storage_mut::<f32>()[..n];
         let ms = &mut m.storage_mut::<f32>()[..n];
@@ -120,13 +111,12 @@ pub fn polyak(target: Tensor<3>, online: &Tensor<3>, tau: &Tensor<3>) -> Tensor<
     tensor(t)
 }
 
-/// Adam's constants for one step (float32, as the ops path computes them).
-struct AdamConsts {
-    beta1: f32,
-    beta2: f32,
-    c1: f32,
-    c2: f32,
-    eps: f32,
+/// 1 − β₁ and 1 − β₂ in float32, as the ops path computes them.
+const C1: f32 = 1.0 - BETA1;
+const C2: f32 = 1.0 - BETA2;
+
+/// The bias corrections `(1 − β₁ᵗ, 1 − β₂ᵗ)` of one step.
+struct BiasCorrections {
     bc1: f32,
     bc2: f32,
 }
@@ -149,18 +139,18 @@ struct AdamSlices<'a> {
 
 /// Adam over one member's elements, with the widest vectors this CPU has (the same IEEE
 /// operations in the same order at any width, so the same bits).
-fn adam_slice(s: AdamSlices, lr: f32, k: &AdamConsts) {
+fn adam_slice(s: AdamSlices, lr: f32, k: &BiasCorrections) {
     #[inline(always)]
-    fn step(p: &mut f32, m: &mut f32, v: &mut f32, g: f32, lr: f32, k: &AdamConsts) {
-        let mi = *m * k.beta1 + g * k.c1;
-        let vi = *v * k.beta2 + (g * g) * k.c2;
-        let denom = (vi / k.bc2).sqrt() + k.eps;
+    fn step(p: &mut f32, m: &mut f32, v: &mut f32, g: f32, lr: f32, k: &BiasCorrections) {
+        let mi = *m * BETA1 + g * C1;
+        let vi = *v * BETA2 + (g * g) * C2;
+        let denom = (vi / k.bc2).sqrt() + EPS;
         *p -= ((mi / k.bc1) / denom) * lr;
         *m = mi;
         *v = vi;
     }
     #[inline(always)]
-    fn kernel(s: AdamSlices, lr: f32, k: &AdamConsts) {
+    fn kernel(s: AdamSlices, lr: f32, k: &BiasCorrections) {
         let pmv = s.p.iter_mut().zip(s.m.iter_mut()).zip(s.v.iter_mut());
         match s.g.second {
             None => {
@@ -178,11 +168,11 @@ fn adam_slice(s: AdamSlices, lr: f32, k: &AdamConsts) {
     #[cfg(target_arch = "x86_64")]
     {
         #[target_feature(enable = "avx512f")]
-        unsafe fn wide(s: AdamSlices, lr: f32, k: &AdamConsts) {
+        unsafe fn wide(s: AdamSlices, lr: f32, k: &BiasCorrections) {
             kernel(s, lr, k)
         }
         #[target_feature(enable = "avx2")]
-        unsafe fn avx2(s: AdamSlices, lr: f32, k: &AdamConsts) {
+        unsafe fn avx2(s: AdamSlices, lr: f32, k: &BiasCorrections) {
             kernel(s, lr, k)
         }
         if std::is_x86_feature_detected!("avx512f") {

@@ -506,6 +506,7 @@ pub fn critic_loss_on(sac: &Sac, data: &Batch, noise: &Tensor<3>) -> f64 {
 /// [`critic_loss_on`] in passes of `chunk` rows: each pass's mean weighted by its rows (one
 /// pass, the same number, when `chunk` covers `data`).
 pub fn critic_loss_chunked(sac: &Sac, data: &Batch, noise: &Tensor<3>, chunk: usize) -> f64 {
+    assert!(chunk > 0, "a pass has at least one row");
     let n = data.obs.dims()[1];
     let mean = |b: &Batch, noise: Tensor<3>| {
         let v: Vec<f32> = sac
@@ -519,7 +520,7 @@ pub fn critic_loss_chunked(sac: &Sac, data: &Batch, noise: &Tensor<3>, chunk: us
         return mean(data, noise.clone());
     }
     let mut total = 0.0;
-    for start in (0..n).step_by(chunk.max(1)) {
+    for start in (0..n).step_by(chunk) {
         let len = chunk.min(n - start);
         let cut = |t: &Tensor<3>| t.clone().narrow(1, start, len);
         total += mean(&data.map(cut), cut(noise)) * len as f64;

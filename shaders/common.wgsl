@@ -133,27 +133,64 @@ fn segment_nearest(p: vec3<f32>, a: vec3<f32>, b: vec3<f32>) -> vec3<f32> {
 // segment_distance): the candidates of segment_distance, the shortest kept, the first of equal
 // ones. Twin: src/model/geometry.rs (segment_vector).
 fn segment_vector(p1: vec3<f32>, q1: vec3<f32>, p2: vec3<f32>, q2: vec3<f32>) -> vec3<f32> {
-    var best = segment_nearest(p1, p2, q2) - p1;
-    var c = segment_nearest(q1, p2, q2) - q1;
-    if (dot(c, c) < dot(best, best)) {
+    return segment_closest(p1, q1, p2, q2).u;
+}
+
+// segment_vector with the point of p1 → q1 it starts from.
+struct ClosestPair {
+    a: vec3<f32>,
+    u: vec3<f32>,
+}
+
+// Twin: src/model/geometry.rs (segment_closest).
+fn segment_closest(p1: vec3<f32>, q1: vec3<f32>, p2: vec3<f32>, q2: vec3<f32>) -> ClosestPair {
+    var best = ClosestPair(p1, segment_nearest(p1, p2, q2) - p1);
+    var c = ClosestPair(q1, segment_nearest(q1, p2, q2) - q1);
+    if (dot(c.u, c.u) < dot(best.u, best.u)) {
         best = c;
     }
-    c = p2 - segment_nearest(p2, p1, q1);
-    if (dot(c, c) < dot(best, best)) {
+    var n = segment_nearest(p2, p1, q1);
+    c = ClosestPair(n, p2 - n);
+    if (dot(c.u, c.u) < dot(best.u, best.u)) {
         best = c;
     }
-    c = q2 - segment_nearest(q2, p1, q1);
-    if (dot(c, c) < dot(best, best)) {
+    n = segment_nearest(q2, p1, q1);
+    c = ClosestPair(n, q2 - n);
+    if (dot(c.u, c.u) < dot(best.u, best.u)) {
         best = c;
     }
     let st = interior_point(p1, q1, p2, q2);
     if (st.z > 0.0) {
-        c = p2 + (q2 - p2) * st.y - p1 - (q1 - p1) * st.x;
-        if (dot(c, c) < dot(best, best)) {
+        c = ClosestPair(p1 + (q1 - p1) * st.x, p2 + (q2 - p2) * st.y - p1 - (q1 - p1) * st.x);
+        if (dot(c.u, c.u) < dot(best.u, best.u)) {
             best = c;
         }
     }
     return best;
+}
+
+// Joint axes z_0..z_5 in base coordinates (the base's z, then frames 1..5's), for the frames
+// of joint_points. Twin: src/model/geometry.rs (joint_axis).
+fn joint_axes(dh: array<DhRow, JOINTS>, q: array<f32, JOINTS>) -> array<vec3<f32>, JOINTS> {
+    var rows = dh;
+    var qs = q;
+    var axes: array<vec3<f32>, JOINTS>;
+    var r = mat3x3<f32>(vec3<f32>(1.0, 0.0, 0.0), vec3<f32>(0.0, 1.0, 0.0), vec3<f32>(0.0, 0.0, 1.0));
+    for (var j = 0u; j < JOINTS; j = j + 1u) {
+        axes[j] = r[2];
+        let row = rows[j];
+        let th = wrap_angle(qs[j] + row.offset);
+        let st = sin(th);
+        let ct = cos(th);
+        let sa = row.sin_alpha;
+        let ca = row.cos_alpha;
+        r = r * mat3x3<f32>(
+            vec3<f32>(ct, st, 0.0),
+            vec3<f32>(-st * ca, ct * ca, sa),
+            vec3<f32>(st * sa, -ct * sa, ca),
+        );
+    }
+    return axes;
 }
 
 // θ at normalised time s = t/T of a sextic given in the scaled boundary form

@@ -1,17 +1,19 @@
 // env: one step of N environment instances (SPEC §5), masked auto-reset in the same step.
 // Twin: src/env/cpu.rs (over src/model/reward.rs). Per instance i:
-//   q_l = obs.q, q = q_l + step_size · clamp(a, −action_limit, action_limit);
+//   q_l = obs.q, q = q_l + step_size · clamp(a, −action_limit, action_limit), through the
+//   safety shield when shield_margin > 0 (twin: src/model/geometry.rs, shield);
 //   d = per-link distance to the nearest wire at q (capped for the observation);
 //   reward and kind per SPEC §5 (success, out of range, collision, progress);
 //   next_obs = [q, q_l, q_g, d, d_l] is the true next observation (for the replay buffer),
 //   with obs_width = OBS + WIRE_VECTORS (extended) then per link the capped vector to its
-//   nearest wire at q, the link's margin long;
+//   nearest wire at q, the link's margin long, and with obs_width = OBS + WIRE_VECTORS + JOINTS
+//   (gradient) then per joint the derivative of the smallest link margin at q;
 //   terminated = kind ≠ none; truncated = the time limit without termination;
 //   a finished instance moves on to its next scenario (scenario_of[i] + scenario_stride, mod
 //   scenario_count; a stride of 0 keeps it) and resets there: obs = [q_s, q_s, q_g, d_s, d_s]
-//   (and the start's vectors, extended), its episode counters zeroed.
-// Observation layout: obs_width floats per instance (OBS = 30, or OBS + WIRE_VECTORS = 48
-// extended), row-major [N, obs_width].
+//   (and the start's vectors, extended, and its margin gradient), its episode counters zeroed.
+// Observation layout: obs_width floats per instance (OBS = 30, OBS + WIRE_VECTORS = 48
+// extended, or 54 gradient), row-major [N, obs_width].
 
 struct EnvParams {
     dh: array<DhRow, JOINTS>,
@@ -35,7 +37,7 @@ struct EnvParams {
     obs_width: u32,
     proximity_penalty: f32,
     proximity_range: f32,
-    _pad0: u32,
+    shield_margin: f32,
     _pad1: u32,
 }
 
@@ -44,6 +46,7 @@ struct EnvScenario {
     goal: array<f32, JOINTS>,
     start_distance: array<f32, JOINTS>,
     start_vectors: array<f32, WIRE_VECTORS>,
+    start_gradient: array<f32, JOINTS>,
     wire_offset: u32,
     wire_count: u32,
 }
@@ -88,15 +91,38 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
     let sc = scenarios[scenario_of[i]];
     let o = i * params.obs_width;
     let extended = params.obs_width > OBS;
+    let gradient = params.obs_width > OBS + WIRE_VECTORS;
     var q: array<f32, JOINTS>;
     var q_l: array<f32, JOINTS>;
     var out_of_range = false;
     var goal_err2 = 0.0;
+    var dq: array<f32, JOINTS>;
     for (var j = 0u; j < JOINTS; j = j + 1u) {
         q_l[j] = obs[o + j];
         // eq. 12: q ← q + α_s Δq, the action clipped to the action space.
         let a = clamp(actions[i * JOINTS + j], -params.action_limit, params.action_limit);
-        q[j] = q_l[j] + params.step_size * a;
+        dq[j] = params.step_size * a;
+    }
+    // The safety shield (beyond the paper; off at 0): a step whose first-order predicted
+    // smallest margin falls below shield_margin moves along the margin's gradient at q_l.
+    if (params.shield_margin > 0.0) {
+        let t = tightest_margin(joint_points(params.dh, q_l), joint_axes(params.dh, q_l), sc.wire_offset, sc.wire_count);
+        var predicted = t.margin;
+        var gg = 0.0;
+        for (var j = 0u; j < JOINTS; j = j + 1u) {
+            predicted = predicted + t.gradient[j] * dq[j];
+            gg = gg + t.gradient[j] * t.gradient[j];
+        }
+        if (predicted < params.shield_margin && gg > 0.0) {
+            let k = (params.shield_margin - predicted) / gg;
+            let limit = params.step_size * params.action_limit;
+            for (var j = 0u; j < JOINTS; j = j + 1u) {
+                dq[j] = clamp(dq[j] + k * t.gradient[j], -limit, limit);
+            }
+        }
+    }
+    for (var j = 0u; j < JOINTS; j = j + 1u) {
+        q[j] = q_l[j] + dq[j];
         let e = q[j] - sc.goal[j];
         goal_err2 = goal_err2 + e * e;
         if (q[j] <= params.q_min[j / 4u][j % 4u] || q[j] >= params.q_max[j / 4u][j % 4u]) {
@@ -159,6 +185,12 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
             }
         }
     }
+    if (gradient) {
+        let t = tightest_margin(pts, joint_axes(params.dh, q), sc.wire_offset, sc.wire_count);
+        for (var j = 0u; j < JOINTS; j = j + 1u) {
+            next_obs[o + OBS + WIRE_VECTORS + j] = t.gradient[j];
+        }
+    }
     var ep = episodes[i];
     ep.steps = ep.steps + 1u;
     ep.ret = ep.ret + reward;
@@ -203,6 +235,11 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
         if (extended) {
             for (var k = 0u; k < WIRE_VECTORS; k = k + 1u) {
                 obs[o + OBS + k] = nsc.start_vectors[k];
+            }
+        }
+        if (gradient) {
+            for (var j = 0u; j < JOINTS; j = j + 1u) {
+                obs[o + OBS + WIRE_VECTORS + j] = nsc.start_gradient[j];
             }
         }
         ep.steps = 0u;

@@ -51,3 +51,44 @@ fn link_wire_vector(a: vec3<f32>, b: vec3<f32>, first: u32, count: u32, cap: f32
     }
     return best;
 }
+
+// The smallest margin m over the links a → b (pts) and the wires of the slice
+// (NO_WIRE_DISTANCE for an empty one; the first link, then the first wire, of equal ones) and
+// the gradient observation's ∂m/∂q_j (cm/rad): −(u/|u|) · (z_j × (a − p_j)) for j up to the
+// link's index, 0 after, with a the link's point nearest the wire and u the vector from it to
+// the wire; zero for an empty slice and where u = 0. Twin: src/model/geometry.rs
+// (tightest_margin, margin_gradient).
+struct TightestMargin {
+    margin: f32,
+    gradient: array<f32, JOINTS>,
+}
+
+fn tightest_margin(pts: array<vec3<f32>, POINTS>, axes: array<vec3<f32>, JOINTS>, first: u32, count: u32) -> TightestMargin {
+    var points = pts;
+    var z = axes;
+    var out: TightestMargin;
+    var best_m = NO_WIRE_DISTANCE;
+    var link = JOINTS;
+    var best = ClosestPair(vec3<f32>(0.0, 0.0, 0.0), vec3<f32>(0.0, 0.0, 0.0));
+    for (var i = 0u; i < JOINTS; i = i + 1u) {
+        for (var w = 0u; w < count; w = w + 1u) {
+            let wire = wires[first + w];
+            let c = segment_closest(points[i], points[i + 1u], wire.p, wire.q);
+            let m = length(c.u) - wire.threshold;
+            if (m < best_m) {
+                best_m = m;
+                link = i;
+                best = c;
+            }
+        }
+    }
+    out.margin = best_m;
+    let d = length(best.u);
+    for (var j = 0u; j < JOINTS; j = j + 1u) {
+        out.gradient[j] = 0.0;
+        if (link < JOINTS && j <= link && d > 0.0) {
+            out.gradient[j] = dot(-best.u / d, cross(z[j], best.a - points[j]));
+        }
+    }
+    return out;
+}

@@ -244,6 +244,20 @@ fn p_sac_demonstration_settings_are_checked() {
         &["env.start_noise=-0.1"],
         "env.start_noise = -0.1: must be a finite number >= 0",
     );
+    has(
+        &["env.shield_margin=-1"],
+        "env.shield_margin = -1: must be a finite number >= 0",
+    );
+    // The wire feature transforms the gradient observation's wire vectors too.
+    let ok = Config::load(
+        None,
+        &[
+            "env.observation=gradient".into(),
+            "sac.wire_feature_range=10".into(),
+        ],
+    )
+    .unwrap();
+    ok.validate().unwrap();
     // The paper preset is valid on its own.
     let paper = Config::load(Some(&root("configs/psac-paper.toml")), &[]).unwrap();
     assert_eq!(paper.train.algo, psac::config::Algo::Psac);
@@ -412,6 +426,10 @@ fn memory_check_is_a_pure_function_of_the_config() {
         "configs/generalise-1024.toml",
         "configs/generalise-extended-dsac.toml",
         "configs/generalise-extended-psac.toml",
+        "configs/generalise-gradient-dsac.toml",
+        "configs/generalise-gradient-psac.toml",
+        "configs/generalise-shield.toml",
+        "configs/generalise-shield-extended-psac.toml",
         "configs/open.toml",
     ] {
         configs.push(Config::load(Some(&root(f)), &[]).unwrap());

@@ -795,6 +795,85 @@ fn the_wire_feature_is_direction_times_nearness_and_travels_with_a_policy() {
 }
 
 #[test]
+fn the_margin_gradient_feature_is_its_direction_times_the_nearest_wire_s_nearness() {
+    // The gradient observation (54 values) through sac.wire_feature_range = 10: the wire
+    // vectors as with the extended one, then g/|g| · clip(1 − m/10, 0, 1), m the smallest
+    // wire vector's length; without the range, g times distance_scale; exported and loaded,
+    // a policy keeps its width (54) and its feature.
+    let d = Device::flex();
+    let mut rng = common::seeded("gradient-feature");
+    let sets = ["env.observation=gradient", "sac.wire_feature_range=10"].map(String::from);
+    let c = Config::load(None, &sets).unwrap();
+    c.validate().unwrap();
+    let s = Sac::new(psac::sac::config::sac_shape(&c), vec![member(3)], &d);
+    let (n, w) = (40, 54);
+    let mut obs: Vec<f32> = (0..n * w).map(|_| rng.random_range(-8.0..8.0)).collect();
+    // Every other row with all its wire vectors beyond 10 cm (each component 8–20 cm).
+    for i in (1..n).step_by(2) {
+        for x in &mut obs[i * w + 30..i * w + 48] {
+            *x = rng.random_range(8.0..20.0f32).copysign(*x);
+        }
+    }
+    let f = host(s.features(t3(obs.clone(), [1, n, w], &d)));
+    let ext = Config::load(None, &["env.observation=extended".into(), sets[1].clone()]).unwrap();
+    let e = Sac::new(psac::sac::config::sac_shape(&ext), vec![member(3)], &d);
+    let narrow: Vec<f32> = (0..n)
+        .flat_map(|i| obs[i * w..i * w + 48].to_vec())
+        .collect();
+    let fe = host(e.features(t3(narrow, [1, n, 48], &d)));
+    let (mut near_rows, mut far_rows) = (0, 0);
+    for i in 0..n {
+        assert_eq!(&f[i * w..i * w + 48], &fe[i * 48..i * 48 + 48], "row {i}");
+        let m = (0..6)
+            .map(|link| {
+                let v = &obs[i * w + 30 + 3 * link..i * w + 33 + 3 * link];
+                v.iter().map(|x| (*x as f64).powi(2)).sum::<f64>().sqrt()
+            })
+            .fold(f64::INFINITY, f64::min);
+        let near = (1.0 - m / 10.0).clamp(0.0, 1.0);
+        let g = &obs[i * w + 48..i * w + 54];
+        let len = g.iter().map(|x| (*x as f64).powi(2)).sum::<f64>().sqrt();
+        for j in 0..6 {
+            let want = g[j] as f64 / len * near;
+            let got = f[i * w + 48 + j] as f64;
+            assert!(
+                (got - want).abs() < 1e-5,
+                "row {i} joint {j}: {got} vs {want}"
+            );
+        }
+        if near > 0.0 {
+            near_rows += 1;
+        } else {
+            far_rows += 1;
+        }
+    }
+    assert!(
+        near_rows > 5 && far_rows > 5,
+        "{near_rows} near, {far_rows} far"
+    );
+    // Without the range: the linear map, g times distance_scale.
+    let plain = Config::load(None, &sets[..1]).unwrap();
+    let p = Sac::new(psac::sac::config::sac_shape(&plain), vec![member(3)], &d);
+    let fp = host(p.features(t3(obs.clone(), [1, n, w], &d)));
+    let scale = plain.sac.distance_scale as f32;
+    for i in 0..n {
+        for j in 48..54 {
+            assert!((fp[i * w + j] - obs[i * w + j] * scale).abs() < 1e-6);
+        }
+    }
+    let file = std::env::temp_dir().join(format!("psac-grad-{}.safetensors", std::process::id()));
+    psac::train::policy::export(&s, &file).unwrap();
+    let back = psac::train::policy::load(&file, &Config::default()).unwrap();
+    assert_eq!(
+        (back.shape.obs_width, back.shape.wire_range),
+        (w, Some(10.0))
+    );
+    let o = t3(obs, [1, n, w], &d);
+    assert_eq!(host(s.act(o.clone(), None)), host(back.act(o, None)));
+    let _ = std::fs::remove_file(&file);
+}
+
+#[test]
 fn demo_resets_start_from_the_given_states_and_are_not_counted() {
     use psac::env::tensor::{HostEnv, TensorEnv};
     use rand::SeedableRng;

@@ -13,8 +13,8 @@ use kernels_tests::{ctx, rng, SIZES};
 use psac::config::Config;
 use psac::env::{cpu::CpuEnv, EnvSetup, StepBatch, VecEnv};
 use psac::kernels::env::GpuEnv;
-use psac::model::OBS;
 use psac::model::{link_clearance, RewardKind, JOINTS};
+use psac::model::{MARGIN_GRADIENT, OBS, WIRE_VECTORS};
 use rand::Rng;
 
 fn setup(sets: &[&str], n: usize) -> EnvSetup {
@@ -61,7 +61,9 @@ fn close(a: f32, b: f32, abs: f32, rel: f32) -> bool {
 /// 0.02 cm on distances, and on the extended observation's wire vectors 0.02 cm + 1e-3 of the
 /// vector's length (float32 may keep another of two candidates equally near to its precision;
 /// see the segdist test), except on a link whose two nearest wires are equally near to 0.05 cm
-/// (in float64 at the twin's q), where either wire's vector is right.
+/// (in float64 at the twin's q), where either wire's vector is right; on the gradient
+/// observation's margin gradient 0.05 cm/rad + 2e-3 of its value, except where it is
+/// ill-defined to float32 precision (`gradient_ambiguous`).
 fn obs_close(s: &EnvSetup, scenario: u32, g: &[f32], c: &[f32]) -> Result<(), String> {
     let sc = &s.scenarios[scenario as usize];
     if g.len() != c.len() {
@@ -83,7 +85,14 @@ fn obs_close(s: &EnvSetup, scenario: u32, g: &[f32], c: &[f32]) -> Result<(), St
         d.len() > 1 && d[1] - d[0] < 0.05
     };
     for k in 0..g.len() {
-        let tol = if k >= OBS {
+        let tol = if k >= OBS + WIRE_VECTORS {
+            let tol = 0.05 + 2e-3 * c[k].abs();
+            let q: [f64; JOINTS] = std::array::from_fn(|j| c[j] as f64);
+            if !close(g[k], c[k], tol, 0.0) && gradient_ambiguous(s, sc, &q, 0.05) {
+                continue;
+            }
+            tol
+        } else if k >= OBS {
             let link = (k - OBS) / 3;
             let u = &c[OBS + 3 * link..OBS + 3 * link + 3];
             let tol = 0.02 + 1e-3 * u.iter().map(|x| x * x).sum::<f32>().sqrt();
@@ -101,6 +110,58 @@ fn obs_close(s: &EnvSetup, scenario: u32, g: &[f32], c: &[f32]) -> Result<(), St
         }
     }
     Ok(())
+}
+
+/// Whether the margin gradient at `q` is ill-defined to float32 precision: another link–wire
+/// pair within `tie` cm of the smallest margin that would give another gradient (either may
+/// set it), the tightest pair's axes within 0.05 cm of meeting (its direction turns on a
+/// hair), or within 0.02 rad of parallel (its nearest points slide along the link).
+fn gradient_ambiguous(
+    s: &EnvSetup,
+    sc: &psac::scenario::Scenario,
+    q: &[f64; JOINTS],
+    tie: f64,
+) -> bool {
+    use psac::model::{joint_axis, segment_closest, v3};
+    let r = &s.reward;
+    let kin = r.robot.kinematics(q);
+    let pts = kin.points;
+    // Per link and wire: (margin, |u|, sin of the angle between the axes, the gradient it
+    // would give).
+    let mut pairs = Vec::new();
+    for i in 0..JOINTS {
+        for w in &sc.wires {
+            let (a, b) = (v3(w.from), v3(w.to));
+            let (p, u) = segment_closest(pts[i], pts[i + 1], a, b);
+            let (l, d) = (pts[i + 1] - pts[i], b - a);
+            let sin = if l.norm() > 0.0 {
+                l.cross(&d).norm() / (l.norm() * d.norm())
+            } else {
+                1.0
+            };
+            let m = u.norm() - (r.link_radius + w.radius + r.safety_margin);
+            let g: [f64; JOINTS] = std::array::from_fn(|j| {
+                if j <= i && u.norm() > 0.0 {
+                    (-u / u.norm()).dot(&joint_axis(&kin, j).cross(&(p - pts[j])))
+                } else {
+                    0.0
+                }
+            });
+            pairs.push((m, u.norm(), sin, g));
+        }
+    }
+    pairs.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let Some((m0, d, sin, g0)) = pairs.first() else {
+        return false;
+    };
+    let norm = |g: &[f64; JOINTS]| g.iter().map(|x| x * x).sum::<f64>().sqrt();
+    // Another pair as tight to `tie` cm whose gradient differs (links that meet the wire at
+    // one point, a link's end and the next one's start, give the same gradient).
+    let rival = pairs[1..].iter().any(|(m1, _, _, g1)| {
+        let diff: [f64; JOINTS] = std::array::from_fn(|j| g1[j] - g0[j]);
+        m1 - m0 < tie && norm(&diff) > 1e-3 * (1.0 + norm(g0))
+    });
+    rival || *d < 0.05 || *sin < 0.02
 }
 
 /// Compares one step; returns the instances to set aside (boundary cases). `scenarios` are
@@ -443,21 +504,24 @@ fn open_scenario_observes_the_distance_cap_and_times_out() {
     assert!((last.episode[0].unwrap().ret + 3.0).abs() < 1e-6);
     // Extended, with no wire: the capped distances, then zero vectors, at the start, after a
     // step and after a reset (the poisoned buffers are all written).
-    let s = setup(
-        &[
-            "scenario.wires=[]",
-            "env.max_episode_steps=1",
-            "env.observation=extended",
-        ],
-        2,
-    );
-    let mut gpu = GpuEnv::new(ctx(), s).unwrap();
-    let obs = gpu.observations();
-    assert_eq!(obs.width(), OBS + psac::model::WIRE_VECTORS);
-    let b = gpu.step(&still);
-    for o in [&obs[1], &b.next_obs[1], &b.obs[1]] {
-        assert!(o[3 * JOINTS..OBS].iter().all(|&d| d == 200.0), "{o:?}");
-        assert!(o[OBS..].iter().all(|&v| v == 0.0), "{o:?}");
+    // The gradient observation likewise gives a zero margin gradient.
+    for (observation, width) in [
+        ("extended", OBS + WIRE_VECTORS),
+        ("gradient", OBS + WIRE_VECTORS + MARGIN_GRADIENT),
+    ] {
+        let set = format!("env.observation={observation}");
+        let s = setup(
+            &["scenario.wires=[]", "env.max_episode_steps=1", set.as_str()],
+            2,
+        );
+        let mut gpu = GpuEnv::new(ctx(), s).unwrap();
+        let obs = gpu.observations();
+        assert_eq!(obs.width(), width);
+        let b = gpu.step(&still);
+        for o in [&obs[1], &b.next_obs[1], &b.obs[1]] {
+            assert!(o[3 * JOINTS..OBS].iter().all(|&d| d == 200.0), "{o:?}");
+            assert!(o[OBS..].iter().all(|&v| v == 0.0), "{o:?}");
+        }
     }
 }
 
@@ -601,4 +665,200 @@ fn extended_observation_matches_the_float64_model_on_the_device_and_in_the_twin(
     assert_eq!(e.field, "env.observation");
     let e = cpu.restore_state(&saved).unwrap_err();
     assert_eq!(e.field, "env.observation");
+}
+
+#[test]
+fn gradient_observation_matches_the_float64_model_on_the_device_and_in_the_twin() {
+    // 512 instances over 64 random scenarios (1–3 wires), 300 random steps with resets. The
+    // gradient observation's first 48 values are the extended one's (a twin observing that,
+    // driven alike, gives them exactly); its margin gradient is the float64 model's
+    // `margin_gradient` at the twin's float64 state (to float32 rounding); the kernel's
+    // observations agree with the twin's (`obs_close`), resets included.
+    use psac::model::margin_gradient;
+    let mut rng = rng(17);
+    let n = 512;
+    let sets = [
+        "scenario.count=64",
+        "scenario.distribution=random",
+        "env.observation=gradient",
+    ];
+    let s = setup(&sets, n);
+    let extended = setup(&[sets[0], sets[1], "env.observation=extended"], n);
+    assert_eq!(s.obs_width(), OBS + WIRE_VECTORS + MARGIN_GRADIENT);
+    let mut gpu = GpuEnv::new(ctx(), s.clone()).unwrap();
+    let mut cpu = CpuEnv::new(s.clone());
+    let mut cpu_ext = CpuEnv::new(extended);
+    // The first observations (the starts' gradients, uploaded from the host) agree.
+    let (g0, c0) = (gpu.observations(), cpu.observations());
+    for i in 0..n {
+        obs_close(&s, s.scenario_of[i], &g0[i], &c0[i]).unwrap();
+    }
+    let mut live = vec![true; n];
+    let (mut checked, mut near) = (0usize, 0usize);
+    for step in 0..300 {
+        let actions: Vec<[f32; JOINTS]> = (0..n)
+            .map(|_| std::array::from_fn(|_| rng.random_range(-1.0..1.0f32)))
+            .collect();
+        let before = cpu.scenarios().to_vec();
+        let (g, c, e) = (
+            gpu.step(&actions),
+            cpu.step(&actions),
+            cpu_ext.step(&actions),
+        );
+        for i in compare(&s, &before, &g, &c, &live, step) {
+            live[i] = false;
+        }
+        let state = cpu.observations_f64();
+        for i in 0..n {
+            let w = OBS + WIRE_VECTORS;
+            assert_eq!(&c.next_obs[i][..w], &e.next_obs[i][..], "step {step} {i}");
+            assert_eq!(&c.obs[i][..w], &e.obs[i][..], "step {step} {i}");
+            if c.episode[i].is_some() {
+                continue;
+            }
+            let q: [f64; JOINTS] = std::array::from_fn(|j| state[i][j]);
+            let sc = &s.scenarios[before[i] as usize];
+            let r = &s.reward;
+            let want = margin_gradient(
+                &r.robot.kinematics(&q),
+                &sc.wires,
+                r.link_radius,
+                r.safety_margin,
+            );
+            let norm = want.iter().map(|x| x * x).sum::<f64>().sqrt();
+            for j in 0..JOINTS {
+                let got = state[i][w + j];
+                assert!(
+                    (got - want[j]).abs() <= 1e-9 * (1.0 + norm),
+                    "step {step} instance {i} joint {j}: {got} vs {}",
+                    want[j]
+                );
+                let stored = c.next_obs[i][w + j];
+                assert!((stored - want[j] as f32).abs() <= 1e-5 * (1.0 + norm as f32));
+            }
+            checked += 1;
+            let m = link_clearance(
+                &r.robot.joint_points(&q),
+                &sc.wires,
+                r.link_radius,
+                r.safety_margin,
+            )
+            .min_margin();
+            near += usize::from(m < 10.0 && norm > 1.0);
+        }
+    }
+    let aside = live.iter().filter(|l| !**l).count();
+    eprintln!("{checked} gradients checked ({near} within 10 cm of a wire); {aside} aside");
+    assert!(
+        aside * 50 <= n,
+        "{aside} of {n} instances hit a decision boundary"
+    );
+    assert!(
+        checked > 50_000 && near > 1000,
+        "{checked} checked, {near} near"
+    );
+}
+
+#[test]
+fn shielded_env_matches_the_cpu_twin_and_collides_less() {
+    // env.shield_margin = 1 cm, 512 instances over 64 random scenarios, 300 random steps with
+    // resets: the kernel agrees with the twin (`compare`), except that an instance whose step
+    // differs after its tightest pair was ambiguous (`gradient_ambiguous`: float32 may pick
+    // the other pair, so another correction) is set aside from then on; the twin's step is the
+    // float64 model's shield; and the same random actions without the shield collide several
+    // times as often.
+    let mut rng = rng(19);
+    let n = 512;
+    let sets = [
+        "scenario.count=64",
+        "scenario.distribution=random",
+        "env.observation=gradient",
+        "env.shield_margin=1",
+    ];
+    let s = setup(&sets, n);
+    let plain = setup(&sets[..3], n);
+    let mut gpu = GpuEnv::new(ctx(), s.clone()).unwrap();
+    let mut cpu = CpuEnv::new(s.clone());
+    let mut cpu_plain = CpuEnv::new(plain);
+    let mut live = vec![true; n];
+    let (mut shielded, mut unshielded, mut ambiguous) = (0usize, 0usize, 0usize);
+    let mut corrected = 0usize;
+    use psac::model::{shield, tightest_margin};
+    for step in 0..300 {
+        let actions: Vec<[f32; JOINTS]> = (0..n)
+            .map(|_| std::array::from_fn(|_| rng.random_range(-1.0..1.0f32)))
+            .collect();
+        let before = cpu.scenarios().to_vec();
+        let state = cpu.observations_f64().clone();
+        let (g, c, p) = (
+            gpu.step(&actions),
+            cpu.step(&actions),
+            cpu_plain.step(&actions),
+        );
+        // An instance whose tightest pair was ambiguous before the step (float32 may have
+        // taken the other pair's correction) and whose step then differs is set aside; any
+        // other difference fails as in `compare`.
+        let mut differs = vec![false; n];
+        for i in 0..n {
+            let next = c.episode[i].map_or(before[i], |_| s.next_scenario(before[i]));
+            differs[i] = g.kind[i] != c.kind[i]
+                || obs_close(&s, before[i], &g.next_obs[i], &c.next_obs[i]).is_err()
+                || obs_close(&s, next, &g.obs[i], &c.obs[i]).is_err();
+        }
+        let suspects: Vec<usize> = (0..n).filter(|&i| live[i] && differs[i]).collect();
+        for i in suspects {
+            let q: [f64; JOINTS] = std::array::from_fn(|j| state[i][j]);
+            // The float32 state drifts ~1e-5 rad from the twin's, ~1e-3 cm of margin.
+            if gradient_ambiguous(&s, &s.scenarios[before[i] as usize], &q, 3e-3) {
+                live[i] = false;
+                ambiguous += 1;
+            }
+        }
+        for i in compare(&s, &before, &g, &c, &live, step) {
+            live[i] = false;
+        }
+        // The twin's step is the float64 model's shield on the clipped action.
+        let after = cpu.observations_f64();
+        let r = &s.reward;
+        for i in (0..n).filter(|&i| c.episode[i].is_none()) {
+            let q_l: [f64; JOINTS] = std::array::from_fn(|j| state[i][j]);
+            let sc = &s.scenarios[before[i] as usize];
+            let kin = r.robot.kinematics(&q_l);
+            let (m, grad) = tightest_margin(&kin, &sc.wires, r.link_radius, r.safety_margin);
+            let dq = std::array::from_fn(|j| s.step_size * (actions[i][j] as f64));
+            let dq = shield(m, &grad, dq, 1.0, s.step_size);
+            for j in 0..JOINTS {
+                assert!(
+                    (after[i][j] - (q_l[j] + dq[j])).abs() < 1e-12,
+                    "step {step} {i}"
+                );
+            }
+            corrected += usize::from(
+                dq.iter()
+                    .zip(&actions[i])
+                    .any(|(d, a)| (d - s.step_size * (*a as f64)).abs() > 1e-9),
+            );
+        }
+        shielded += c
+            .kind
+            .iter()
+            .filter(|k| **k == RewardKind::Collision)
+            .count();
+        unshielded += p
+            .kind
+            .iter()
+            .filter(|k| **k == RewardKind::Collision)
+            .count();
+    }
+    let aside = live.iter().filter(|l| !**l).count();
+    eprintln!(
+        "collisions: {shielded} shielded, {unshielded} not; {corrected} steps corrected; \
+         {aside} aside ({ambiguous} ambiguous)"
+    );
+    assert!(corrected > 1000, "{corrected} steps corrected");
+    assert!(aside * 20 <= n, "{aside} of {n} instances set aside");
+    assert!(
+        unshielded > 200 && shielded * 4 < unshielded,
+        "{shielded} collisions shielded vs {unshielded}"
+    );
 }

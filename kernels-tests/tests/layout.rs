@@ -310,7 +310,7 @@ fn env_structs_match() {
                 offset_of!(GpuEnvParams, proximity_penalty),
             ),
             ("proximity_range", offset_of!(GpuEnvParams, proximity_range)),
-            ("_pad0", offset_of!(GpuEnvParams, _pad0)),
+            ("shield_margin", offset_of!(GpuEnvParams, shield_margin)),
             ("_pad1", offset_of!(GpuEnvParams, _pad1)),
         ],
     );
@@ -323,6 +323,7 @@ fn env_structs_match() {
             ("goal", offset_of!(GpuEnvScenario, goal)),
             ("start_distance", offset_of!(GpuEnvScenario, start_distance)),
             ("start_vectors", offset_of!(GpuEnvScenario, start_vectors)),
+            ("start_gradient", offset_of!(GpuEnvScenario, start_gradient)),
             ("wire_offset", offset_of!(GpuEnvScenario, wire_offset)),
             ("wire_count", offset_of!(GpuEnvScenario, wire_count)),
         ],

@@ -219,7 +219,7 @@ impl Config {
     /// K = `members`, N = K · `env.num_envs`, H = Σ `sac.hidden`, B = `sac.batch_size`,
     /// S = `scenario.count`:
     ///
-    /// W = `env.observation`'s width (30, or 48 extended):
+    /// W = `env.observation`'s width (30, 48 extended or 54 gradient):
     ///
     /// - env = N · ([`env_instance_bytes`]`(W)` + 4 · (2·W + H + 2·6)): each instance's state
     ///   and step, and the actor's activations over it when acting;

@@ -282,9 +282,10 @@ pub struct EnvConfig {
     /// Each episode starts at the scenario's start plus U(−start_noise, start_noise) per
     /// joint (rad; 0 = the exact start). CPU environment only.
     pub start_noise: f64,
-    /// What the agent observes: `"paper"` (the paper's 30 values) or `"extended"` (those, then
+    /// What the agent observes: `"paper"` (the paper's 30 values), `"extended"` (those, then
     /// per link the vector towards its nearest wire, as long as the link's margin to it, capped
-    /// at `distance_cap`: 48 values).
+    /// at `distance_cap`: 48 values) or `"gradient"` (those, then per joint the derivative of
+    /// the smallest link margin, cm/rad: 54 values).
     pub observation: crate::model::Observation,
     /// Beyond the paper: an ordinary step pays `proximity_penalty · (1 − clip(m /
     /// proximity_range, 0, 1))`, m its smallest link margin (cm beyond r_L + r_O + r_safe); 0 =
@@ -292,6 +293,12 @@ pub struct EnvConfig {
     pub proximity_penalty: f64,
     /// The margin (cm) beyond which the proximity cost is 0.
     pub proximity_range: f64,
+    /// Beyond the paper: the safety shield's margin s (cm beyond r_L + r_O + r_safe; 0 = off).
+    /// Before a step, the smallest link margin m and its gradient g over the joints are taken
+    /// at the current configuration; when m + g · Δq < s, the step Δq is moved along g by the
+    /// least that makes it s (then clipped to the action space), as a robot controller's
+    /// collision guard would. The agent's action is stored as it chose it.
+    pub shield_margin: f64,
 }
 
 impl Default for EnvConfig {
@@ -313,6 +320,7 @@ impl Default for EnvConfig {
             observation: crate::model::Observation::Paper,
             proximity_penalty: 0.0,
             proximity_range: 5.0,
+            shield_margin: 0.0,
         }
     }
 }
@@ -352,10 +360,11 @@ pub struct SacConfig {
     /// The networks see each link's clearance above the collision threshold (with
     /// scenario.wire_radius), clipped to 0..5 cm, instead of the scaled distances.
     pub clearance_feature: bool,
-    /// With `env.observation = "extended"` and R > 0 (cm): the networks see each link's wire
-    /// vector v (as long as the link's margin) as its direction times clip(1 − |v|/R, 0, 1),
-    /// 1 at contact and 0 from R on, instead of v times `distance_scale` (which is ~0 near a
-    /// wire, where it matters); 0 = off.
+    /// With `env.observation = "extended"` or `"gradient"` and R > 0 (cm): the networks see
+    /// each link's wire vector v (as long as the link's margin) as its direction times
+    /// clip(1 − |v|/R, 0, 1), 1 at contact and 0 from R on, instead of v times
+    /// `distance_scale` (which is ~0 near a wire, where it matters), and the margin gradient g
+    /// likewise as g/|g| times clip(1 − m/R, 0, 1), m the smallest |v|; 0 = off.
     pub wire_feature_range: f64,
 }
 

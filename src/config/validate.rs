@@ -183,17 +183,19 @@ impl Config {
         v.at_least("env.max_episode_steps", e.max_episode_steps, 1);
         if self.sac.wire_feature_range != 0.0 {
             v.positive("sac.wire_feature_range", self.sac.wire_feature_range);
-            if e.observation != crate::model::Observation::Extended {
+            if !e.observation.has_wire_vectors() {
                 v.errors.push(InputError::new(
                     "sac.wire_feature_range",
                     self.sac.wire_feature_range,
-                    "needs env.observation = \"extended\" (the wire vectors it transforms)",
+                    "needs env.observation = \"extended\" or \"gradient\" (the wire vectors it \
+                     transforms)",
                 ));
             }
         }
         v.positive("env.distance_cap", e.distance_cap);
         v.non_negative("env.proximity_penalty", e.proximity_penalty);
         v.positive("env.proximity_range", e.proximity_range);
+        v.non_negative("env.shield_margin", e.shield_margin);
 
         let a = &self.sac;
         if !(a.gamma >= 0.0 && a.gamma < 1.0) {

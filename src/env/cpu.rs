@@ -3,7 +3,7 @@
 
 use super::{EnvSetup, EnvState, Episode, Outcome, Rows, StepBatch, VecEnv};
 use crate::error::InputError;
-use crate::model::{step_reward, RewardKind, JOINTS};
+use crate::model::{shield, step_reward, tightest_margin, RewardKind, JOINTS};
 use rayon::prelude::*;
 
 /// Environment instances on the CPU, state in float64.
@@ -95,10 +95,19 @@ impl VecEnv for CpuEnv {
             .map(|(i, (((obs, a), (&steps, &ret)), (&episode, &scenario)))| {
                 let sc = &s.scenarios[scenario as usize];
                 let q_l: [f64; JOINTS] = std::array::from_fn(|j| obs[j]);
-                // eq. 12, the action clipped to the action space.
-                let q: [f64; JOINTS] = std::array::from_fn(|j| {
-                    q_l[j] + s.step_size * (a[j] as f64).clamp(-s.action_limit, s.action_limit)
+                // eq. 12, the action clipped to the action space (and through the shield).
+                let mut dq: [f64; JOINTS] = std::array::from_fn(|j| {
+                    s.step_size * (a[j] as f64).clamp(-s.action_limit, s.action_limit)
                 });
+                if s.shield_margin > 0.0 {
+                    let r = &s.reward;
+                    let kinematics = r.robot.kinematics(&q_l);
+                    let (m, g) =
+                        tightest_margin(&kinematics, &sc.wires, r.link_radius, r.safety_margin);
+                    let limit = s.step_size * s.action_limit;
+                    dq = shield(m, &g, dq, s.shield_margin, limit);
+                }
+                let q: [f64; JOINTS] = std::array::from_fn(|j| q_l[j] + dq[j]);
                 let out = step_reward(&s.reward, &q_l, &q, &sc.goal, &sc.wires);
                 let d = out.distance.map(|d| d.min(s.distance_cap));
                 let d_l: [f64; JOINTS] = std::array::from_fn(|j| obs[3 * JOINTS + j]);

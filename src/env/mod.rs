@@ -5,7 +5,8 @@
 //! (per-link distance to the nearest wire now, capped at `env.distance_cap`), `d_l` (the same
 //! at the previous step); with `env.observation = "extended"` 18 more (48): per link the vector
 //! to its nearest wire, as long as the link's margin to it, capped like `d`
-//! ([`crate::model::link_wire_vectors`]). Action: `Δq ∈ [−1, 1]^6` (clipped to the action space), transition
+//! ([`crate::model::link_wire_vectors`]); with `"gradient"` 6 more (54): per joint the
+//! derivative of the smallest link margin ([`crate::model::margin_gradient`]). Action: `Δq ∈ [−1, 1]^6` (clipped to the action space), transition
 //! `q ← q + α_s Δq`. A finished instance starts over from its scenario's start in the same
 //! step: the step returns the true final observation (`next_obs`, for the replay buffer) and
 //! the reset one (`obs`, what the agent sees next). Instance i plays scenario `i mod count`.
@@ -26,7 +27,10 @@ pub use rows::Rows;
 
 use crate::config::Config;
 use crate::error::InputError;
-use crate::model::{link_clearance, link_wire_vectors, Observation, RewardKind, RewardParams};
+use crate::model::{
+    link_clearance, link_wire_vectors, margin_gradient, Observation, RewardKind, RewardParams,
+    WIRE_VECTORS,
+};
 use crate::model::{JOINTS, OBS};
 use crate::problem::Problem;
 use crate::scenario::Scenario;
@@ -40,6 +44,10 @@ pub struct EnvSetup {
     pub step_size: f64,
     /// Actions are clipped to ±this (1 = the action space).
     pub action_limit: f64,
+    /// The safety shield's margin s (cm; 0 = off, the paper): a step whose first-order
+    /// predicted smallest margin falls below s is moved along the margin's gradient until it
+    /// does not ([`crate::model::shield`]).
+    pub shield_margin: f64,
     /// Episode limit.
     pub max_steps: u32,
     /// Observation cap of distances (and of the extended observation's vectors).
@@ -100,6 +108,7 @@ impl EnvSetup {
             reward: problem.reward.clone(),
             step_size: config.env.step_size,
             action_limit: 1.0,
+            shield_margin: config.env.shield_margin,
             max_steps: config.env.max_episode_steps as u32,
             distance_cap: config.env.distance_cap,
             observation: config.env.observation,
@@ -184,7 +193,8 @@ impl EnvSetup {
 
     /// Writes into `out` (the observation's width) the observation at `q` of scenario `s`
     /// after a step from `q_l`: `[q, q_l, q_g, d, d_l]` with the capped distances `d` at `q`
-    /// and `d_l` at `q_l`, then, when extended, the capped wire vectors at `q`.
+    /// and `d_l` at `q_l`, then, when extended, the capped wire vectors at `q` (and, with the
+    /// gradient observation, the margin gradient at `q`).
     pub fn observe(
         &self,
         s: &Scenario,
@@ -202,10 +212,11 @@ impl EnvSetup {
             out[3 * JOINTS + j] = d[j];
             out[4 * JOINTS + j] = d_l[j];
         }
-        if self.observation == Observation::Extended {
+        if self.observation.has_wire_vectors() {
             let r = &self.reward;
+            let kinematics = r.robot.kinematics(q);
             let v = link_wire_vectors(
-                &r.robot.joint_points(q),
+                &kinematics.points,
                 &s.wires,
                 r.link_radius,
                 r.safety_margin,
@@ -213,6 +224,10 @@ impl EnvSetup {
             );
             for (j, v) in v.iter().enumerate() {
                 out[OBS + 3 * j..OBS + 3 * j + 3].copy_from_slice(v.as_slice());
+            }
+            if self.observation == Observation::Gradient {
+                let g = margin_gradient(&kinematics, &s.wires, r.link_radius, r.safety_margin);
+                out[OBS + WIRE_VECTORS..].copy_from_slice(&g);
             }
         }
     }
@@ -351,7 +366,7 @@ pub fn no_given_starts(backend: &str) -> InputError {
 /// The episodes in flight: observations, steps and returns so far, per instance.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct EnvState {
-    /// `[N, width]` observations (30, or 48 extended).
+    /// `[N, width]` observations (30, 48 extended or 54 gradient).
     pub obs: Vec<f64>,
     /// Steps of the current episode.
     pub steps: Vec<u32>,

@@ -16,7 +16,7 @@ use crate::error::InputError;
 use crate::gpu::bridge::{wgpu_view, WgpuView};
 use crate::gpu::GpuContext;
 use crate::kernels::shader::KernelSource;
-use crate::model::{RewardKind, JOINTS, OBS, WIRE_VECTORS};
+use crate::model::{RewardKind, JOINTS, MARGIN_GRADIENT, OBS, WIRE_VECTORS};
 use burn::tensor::{DType, Device, Tensor};
 use bytemuck::{Pod, Zeroable};
 
@@ -60,14 +60,14 @@ pub struct GpuEnvParams {
     pub guide_clip_min: f32,
     /// Guidance clip, high.
     pub guide_clip_max: f32,
-    /// Values per observation (`EnvSetup::obs_width`: 30, or 48 extended).
+    /// Values per observation (`EnvSetup::obs_width`: 30, 48 extended or 54 gradient).
     pub obs_width: u32,
     /// p of the proximity cost (0 = none).
     pub proximity_penalty: f32,
     /// c of the proximity cost (cm).
     pub proximity_range: f32,
-    /// Padding.
-    pub _pad0: u32,
+    /// The safety shield's margin (cm; 0 = off).
+    pub shield_margin: f32,
     /// Padding.
     pub _pad1: u32,
 }
@@ -85,6 +85,9 @@ pub struct GpuEnvScenario {
     /// The extended observation's capped wire vectors at q_s (float64 on the host; zero with
     /// the paper's observation).
     pub start_vectors: [f32; WIRE_VECTORS],
+    /// The gradient observation's margin gradient at q_s (float64 on the host; zero with the
+    /// others).
+    pub start_gradient: [f32; MARGIN_GRADIENT],
     /// First wire.
     pub wire_offset: u32,
     /// Wires.
@@ -225,7 +228,7 @@ impl<'a> GpuEnv<'a> {
             obs_width: width as u32,
             proximity_penalty: r.proximity_penalty as f32,
             proximity_range: r.proximity_range as f32,
-            _pad0: 0,
+            shield_margin: setup.shield_margin as f32,
             _pad1: 0,
         };
         let mut wires = Vec::new();
@@ -239,8 +242,8 @@ impl<'a> GpuEnv<'a> {
                         .iter()
                         .map(|w| GpuWire::new(w, r.link_radius, r.safety_margin)),
                 );
-                // The twin's first observation gives the start's distances and (extended) vectors;
-                // with the paper's observation the vectors are 0.
+                // The twin's first observation gives the start's distances and (extended) vectors
+                // and (gradient) margin gradient; those it does not observe are 0.
                 let first = setup.reset_obs(s);
                 let value = |k: usize| first.get(k).map_or(0.0, |&x| x as f32);
                 GpuEnvScenario {
@@ -248,6 +251,7 @@ impl<'a> GpuEnv<'a> {
                     goal: s.goal.map(|x| x as f32),
                     start_distance: std::array::from_fn(|j| value(3 * JOINTS + j)),
                     start_vectors: std::array::from_fn(|k| value(OBS + k)),
+                    start_gradient: std::array::from_fn(|j| value(OBS + WIRE_VECTORS + j)),
                     wire_offset: offset,
                     wire_count: s.wires.len() as u32,
                 }

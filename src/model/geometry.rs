@@ -12,6 +12,7 @@
 //! touches wire `w` when `d(link_i, wire_w) < r_L + r_w + r_safe` (eq. 1, strict). Per link the
 //! feature is `d^i = min_w d(link_i, wire_w)`; `f_ob = 1` means collision-free (SPEC [fix]).
 
+use super::robot::Kinematics;
 use super::{Real, JOINTS, V3};
 use serde::{Deserialize, Serialize};
 
@@ -83,24 +84,120 @@ fn interior_point<T: Real>(p1: V3<T>, q1: V3<T>, p2: V3<T>, q2: V3<T>) -> Option
 /// differences `Q(t) − P(s)` is a parallelogram, and a convex set has one point nearest the
 /// origin. The candidates are those of [`segment_distance`].
 pub fn segment_vector<T: Real>(p1: V3<T>, q1: V3<T>, p2: V3<T>, q2: V3<T>) -> V3<T> {
+    segment_closest(p1, q1, p2, q2).1
+}
+
+/// [`segment_vector`] with the point `P(s)` of the first segment it starts from: `(P(s),
+/// Q(t) − P(s))`, the first of equal candidates (one of the nearest points where they are
+/// not unique).
+pub fn segment_closest<T: Real>(p1: V3<T>, q1: V3<T>, p2: V3<T>, q2: V3<T>) -> (V3<T>, V3<T>) {
     let nearest = segment_nearest;
+    let (n2, n3) = (nearest(p2, p1, q1), nearest(q2, p1, q1));
     let mut candidates = [
-        nearest(p1, p2, q2) - p1,
-        nearest(q1, p2, q2) - q1,
-        p2 - nearest(p2, p1, q1),
-        q2 - nearest(q2, p1, q1),
-        V3::new(T::lit(f64::INFINITY), T::zero(), T::zero()),
+        (p1, nearest(p1, p2, q2) - p1),
+        (q1, nearest(q1, p2, q2) - q1),
+        (n2, p2 - n2),
+        (n3, q2 - n3),
+        (p1, V3::new(T::lit(f64::INFINITY), T::zero(), T::zero())),
     ];
     if let Some((s, t)) = interior_point(p1, q1, p2, q2) {
-        candidates[4] = p2 + (q2 - p2) * t - p1 - (q1 - p1) * s;
+        let a = p1 + (q1 - p1) * s;
+        candidates[4] = (a, p2 + (q2 - p2) * t - p1 - (q1 - p1) * s);
     }
     let mut best = candidates[0];
     for c in &candidates[1..] {
-        if c.norm_squared() < best.norm_squared() {
+        if c.1.norm_squared() < best.1.norm_squared() {
             best = *c;
         }
     }
     best
+}
+
+/// The gradient observation's values (`env.observation = "gradient"`): `∂m/∂q_j` (cm/rad)
+/// of the smallest margin m = distance − (r_L + r_O + r_safe) over every link and wire (the
+/// first link, then the first wire, of equal ones). Link i (`p_i → p_{i+1}`) moves rigidly
+/// with joints 0..=i, joint j turning about its axis z_j through p_j, so at the link's point
+/// `a` nearest the wire (at `u` from it) `∂m/∂q_j = −(u/|u|) · (z_j × (a − p_j))` for j ≤ i and
+/// 0 after (the envelope theorem: the nearest points may stay put to first order). It says
+/// which joint motion opens the tightest clearance and how fast. Zero with no wires, and
+/// where the link's axis meets the wire's (u = 0).
+pub fn margin_gradient<T: Real>(
+    kinematics: &Kinematics<T>,
+    wires: &[Wire],
+    link_radius: f64,
+    safety: f64,
+) -> [T; JOINTS] {
+    tightest_margin(kinematics, wires, link_radius, safety).1
+}
+
+/// The smallest margin over every link and wire (+∞ with no wires) and its
+/// [`margin_gradient`].
+pub fn tightest_margin<T: Real>(
+    kinematics: &Kinematics<T>,
+    wires: &[Wire],
+    link_radius: f64,
+    safety: f64,
+) -> (T, [T; JOINTS]) {
+    let points = &kinematics.points;
+    let mut best = T::lit(f64::INFINITY);
+    let mut tight: Option<(usize, V3<T>, V3<T>)> = None;
+    for i in 0..JOINTS {
+        for wire in wires {
+            let (o1, o2) = (super::v3::<T>(wire.from), super::v3::<T>(wire.to));
+            let (a, u) = segment_closest(points[i], points[i + 1], o1, o2);
+            let margin = u.norm() - T::lit(link_radius + wire.radius + safety);
+            if margin < best {
+                best = margin;
+                tight = Some((i, a, u));
+            }
+        }
+    }
+    let mut out = [T::zero(); JOINTS];
+    let Some((link, a, u)) = tight else {
+        return (best, out);
+    };
+    let d = u.norm();
+    if d > T::zero() {
+        let away = -u / d;
+        for (j, g) in out.iter_mut().enumerate().take(link + 1) {
+            *g = away.dot(&joint_axis(kinematics, j).cross(&(a - points[j])));
+        }
+    }
+    (best, out)
+}
+
+/// The safety shield (`env.shield_margin` = s > 0) on a step `dq` (rad) from a configuration
+/// whose smallest margin is `margin` (cm) with gradient `gradient` ([`tightest_margin`]): when
+/// the margin predicted to first order, m + g · dq, falls below s, the step is moved along g
+/// by the least that brings the prediction to s (the closed-form projection onto the half
+/// space g · dq ≥ s − m), then clipped to ±`limit` per joint. Unchanged otherwise, with no
+/// wire (m = +∞), or where g = 0.
+pub fn shield<T: Real>(
+    margin: T,
+    gradient: &[T; JOINTS],
+    dq: [T; JOINTS],
+    s: T,
+    limit: T,
+) -> [T; JOINTS] {
+    let (mut predicted, mut gg) = (margin, T::zero());
+    for j in 0..JOINTS {
+        predicted += gradient[j] * dq[j];
+        gg += gradient[j] * gradient[j];
+    }
+    if predicted >= s || gg <= T::zero() {
+        return dq;
+    }
+    let k = (s - predicted) / gg;
+    std::array::from_fn(|j| (dq[j] + k * gradient[j]).clamp(-limit, limit))
+}
+
+/// Joint j's axis z_j in base coordinates: the base's z for joint 0, then frame j's.
+pub fn joint_axis<T: Real>(kinematics: &Kinematics<T>, j: usize) -> V3<T> {
+    if j == 0 {
+        V3::new(T::zero(), T::zero(), T::one())
+    } else {
+        kinematics.frames[j - 1].rot.column(2).into_owned()
+    }
 }
 
 /// The extended observation's wire vectors (`env.observation = "extended"`): per link, the
@@ -496,5 +593,167 @@ mod tests {
         };
         assert_eq!(link_clearance(&pts, &[wire], 5.0, 2.0).f_ob, 1);
         assert_eq!(link_clearance(&pts, &[wire], 5.0, 2.0 + 1e-9).f_ob, 0);
+    }
+
+    /// The smallest margin over links and wires at `q` (the float64 model).
+    fn min_margin(robot: &crate::model::Robot, q: &[f64; JOINTS], wires: &[Wire]) -> f64 {
+        link_clearance(&robot.joint_points(q), wires, 5.0, 2.0).min_margin()
+    }
+
+    #[test]
+    fn margin_gradient_is_the_derivative_of_the_smallest_margin() {
+        // Random poses, each with 1–3 wires through random points near the arm: the analytic
+        // gradient against central differences (h = 1e-6 rad) of the float64 smallest margin,
+        // to 1e-6 (1 + |g|), except where the smallest two pair margins are within 1e-3 cm
+        // (a kink of the min) or the tightest pair's axes meet (u = 0).
+        use rand::{Rng, SeedableRng};
+        let robot = crate::model::Robot::puma560();
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+        let (mut checked, mut in_collision) = (0, 0);
+        for _ in 0..2000 {
+            let q: [f64; JOINTS] = std::array::from_fn(|_| rng.random_range(-2.5..2.5));
+            let kin = robot.kinematics(&q);
+            let wires: Vec<Wire> = (0..rng.random_range(1..=3))
+                .map(|_| {
+                    let link = rng.random_range(1..JOINTS);
+                    let t = rng.random_range(0.0..1.0);
+                    let c = kin.points[link] + (kin.points[link + 1] - kin.points[link]) * t;
+                    let off = V3::new(
+                        rng.random_range(-30.0..30.0),
+                        rng.random_range(-30.0..30.0),
+                        rng.random_range(-30.0..30.0),
+                    );
+                    let dir = V3::new(
+                        rng.random_range(-1.0..1.0f64),
+                        rng.random_range(-1.0..1.0),
+                        rng.random_range(-1.0..1.0),
+                    ) * 60.0;
+                    let (a, b) = (c + off - dir, c + off + dir);
+                    Wire {
+                        from: [a.x, a.y, a.z],
+                        to: [b.x, b.y, b.z],
+                        radius: rng.random_range(1.0..4.0),
+                    }
+                })
+                .collect();
+            let mut pairs: Vec<(f64, f64)> = (0..JOINTS)
+                .flat_map(|i| {
+                    let pts = kin.points;
+                    wires.iter().map(move |w| {
+                        let (o1, o2) = (crate::model::v3(w.from), crate::model::v3(w.to));
+                        let u = segment_vector(pts[i], pts[i + 1], o1, o2);
+                        (u.norm() - (5.0 + w.radius + 2.0), u.norm())
+                    })
+                })
+                .collect();
+            pairs.sort_by(|a, b| a.0.total_cmp(&b.0));
+            if pairs.len() > 1 && pairs[1].0 - pairs[0].0 < 1e-3 || pairs[0].1 < 1e-3 {
+                continue;
+            }
+            let g = margin_gradient(&kin, &wires, 5.0, 2.0);
+            let norm = g.iter().map(|x| x * x).sum::<f64>().sqrt();
+            for j in 0..JOINTS {
+                let h = 1e-6;
+                let (mut lo, mut hi) = (q, q);
+                lo[j] -= h;
+                hi[j] += h;
+                let fd =
+                    (min_margin(&robot, &hi, &wires) - min_margin(&robot, &lo, &wires)) / (2.0 * h);
+                assert!(
+                    (g[j] - fd).abs() <= 1e-6 * (1.0 + norm),
+                    "q {q:?} joint {j}: {} vs {fd}",
+                    g[j]
+                );
+            }
+            checked += 1;
+            in_collision += usize::from(pairs[0].0 < 0.0);
+        }
+        assert!(
+            checked > 1000 && in_collision > 100 && checked - in_collision > 300,
+            "{checked} checked, {in_collision} in collision"
+        );
+    }
+
+    #[test]
+    fn margin_gradient_hard_cases() {
+        let robot = crate::model::Robot::puma560();
+        let q = [0.3, -0.7, 0.4, 0.2, -0.5, 0.1];
+        let kin = robot.kinematics(&q);
+        // No wire: zero.
+        assert_eq!(margin_gradient(&kin, &[], 5.0, 2.0), [0.0; JOINTS]);
+        // A wire from link 3's end point p_3 (u = 0 exactly): zero, not NaN.
+        let (a, b) = (kin.points[3], kin.points[4]);
+        let across = (b - a).cross(&V3::new(0.0, 0.0, 1.0)).normalize() * 50.0;
+        let wire = Wire {
+            from: [a.x, a.y, a.z],
+            to: [(a + across).x, (a + across).y, (a + across).z],
+            radius: 1.0,
+        };
+        let g = margin_gradient(&kin, &[wire], 5.0, 2.0);
+        assert!(g.iter().all(|x| *x == 0.0), "{g:?}");
+        // A wire tightest on link 1 (p_1 → p_2): joints after it do not move it.
+        let (a, b) = (kin.points[1], kin.points[2]);
+        let mid = (a + b) * 0.5 + V3::new(0.0, 0.0, 12.0);
+        let along = (b - a).cross(&V3::new(0.0, 0.0, 1.0)).normalize() * 5.0;
+        let wire = Wire {
+            from: [(mid - along).x, (mid - along).y, (mid - along).z],
+            to: [(mid + along).x, (mid + along).y, (mid + along).z],
+            radius: 1.0,
+        };
+        let g = margin_gradient(&kin, &[wire], 5.0, 2.0);
+        assert!(
+            g[2..].iter().all(|x| *x == 0.0) && g[..2].iter().any(|x| *x != 0.0),
+            "{g:?}"
+        );
+        // segment_closest: its point lies on the first segment, the vector ends on the second,
+        // and its length is segment_distance (parallel and zero-length pairs included).
+        let cases = [
+            (v(0., 0., 0.), v(10., 0., 0.), v(2., 3., 4.), v(12., 3., 4.)),
+            (v(1., 1., 1.), v(1., 1., 1.), v(0., 5., 0.), v(9., 5., 0.)),
+            (v(0., 0., 0.), v(4., 4., 0.), v(4., 0., 1.), v(0., 4., 1.)),
+        ];
+        for (p1, q1, p2, q2) in cases {
+            let (a, u) = segment_closest(p1, q1, p2, q2);
+            assert!(point_segment_distance(a, p1, q1) < 1e-12);
+            assert!(point_segment_distance(a + u, p2, q2) < 1e-12);
+            assert!((u.norm() - segment_distance(p1, q1, p2, q2)).abs() < 1e-12);
+            assert_eq!(u, segment_vector(p1, q1, p2, q2));
+        }
+    }
+
+    #[test]
+    fn the_shield_projects_a_step_onto_the_predicted_margin() {
+        let g = [30.0, -12.0, 5.0, 0.0, 0.0, 0.0];
+        let gg: f64 = g.iter().map(|x| x * x).sum();
+        let dot =
+            |a: &[f64; JOINTS], b: &[f64; JOINTS]| (0..JOINTS).map(|j| a[j] * b[j]).sum::<f64>();
+        // Predicted margin above s, no wire, or a zero gradient: the step as it was.
+        let dq = [0.01, 0.02, -0.01, 0.03, 0.0, -0.02];
+        assert_eq!(shield(5.0, &g, dq, 1.0, 0.05), dq);
+        assert_eq!(shield(f64::INFINITY, &[0.0; JOINTS], dq, 1.0, 0.05), dq);
+        assert_eq!(shield(0.2, &[0.0; JOINTS], dq, 1.0, 0.05), dq);
+        // Closing on the wire: moved along g until the prediction is s, no more.
+        let dq = [-0.03, 0.02, 0.0, 0.01, 0.0, 0.0];
+        let m = 1.5;
+        assert!(m + dot(&g, &dq) < 1.0);
+        let out = shield(m, &g, dq, 1.0, 0.05);
+        assert!((m + dot(&g, &out) - 1.0).abs() < 1e-12);
+        let k = (out[0] - dq[0]) / g[0];
+        for j in 0..JOINTS {
+            assert!((out[j] - dq[j] - k * g[j]).abs() < 1e-15, "along g");
+        }
+        assert!(k > 0.0 && (k - (1.0 - m - dot(&g, &dq)) / gg).abs() < 1e-15);
+        // Already inside s (a start near a wire): the step opens the margin to s.
+        let out = shield(0.1, &g, [0.0; JOINTS], 1.0, 0.05);
+        assert!((0.1 + dot(&g, &out) - 1.0).abs() < 1e-12);
+        // A correction beyond the action space is clipped to it.
+        let out = shield(
+            0.0,
+            &[0.5, 0.0, 0.0, 0.0, 0.0, 0.0],
+            [0.0; JOINTS],
+            1.0,
+            0.05,
+        );
+        assert_eq!(out, [0.05, 0.0, 0.0, 0.0, 0.0, 0.0]);
     }
 }

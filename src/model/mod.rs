@@ -13,8 +13,8 @@ pub mod trajectory;
 
 pub use fitness::{evaluate_fitness, FitnessParams, FitnessResult};
 pub use geometry::{
-    link_clearance, link_wire_vectors, point_segment_distance, segment_distance, segment_vector,
-    Clearance, Wire,
+    joint_axis, link_clearance, link_wire_vectors, margin_gradient, point_segment_distance,
+    segment_closest, segment_distance, segment_vector, shield, tightest_margin, Clearance, Wire,
 };
 pub use reward::{step_reward, RewardKind, RewardParams, StepOutcome};
 pub use robot::{DhRow, Robot, JOINTS};
@@ -27,6 +27,10 @@ pub const OBS: usize = 5 * JOINTS;
 /// nearest wire, as long as the link's margin to it ([`link_wire_vectors`]), x, y, z link after
 /// link.
 pub const WIRE_VECTORS: usize = 3 * JOINTS;
+
+/// What the gradient observation adds after the extended one's: per joint, the derivative
+/// of the smallest link margin ([`margin_gradient`]).
+pub const MARGIN_GRADIENT: usize = JOINTS;
 
 /// What the environment observes (`env.observation`).
 #[derive(
@@ -42,22 +46,34 @@ pub enum Observation {
     /// Beyond the paper: the distance alone says neither where a wire is nor, when wire radii
     /// differ, how far the link is from touching it.
     Extended,
+    /// The extended observation's 48, then per joint the derivative (cm/rad) of the smallest
+    /// link margin ([`margin_gradient`]): 54 values. Beyond the paper: the wire vectors say
+    /// where the nearest wire is in space; this says which joint motion closes on it, which
+    /// otherwise the networks must learn through the robot's Jacobian from the few
+    /// transitions near a wire.
+    Gradient,
 }
 
 impl Observation {
+    /// Every observation, narrowest first.
+    pub const ALL: [Observation; 3] = [
+        Observation::Paper,
+        Observation::Extended,
+        Observation::Gradient,
+    ];
+
     /// Values per observation.
     pub const fn width(self) -> usize {
         match self {
             Observation::Paper => OBS,
             Observation::Extended => OBS + WIRE_VECTORS,
+            Observation::Gradient => OBS + WIRE_VECTORS + MARGIN_GRADIENT,
         }
     }
 
     /// The observation of this width, if any (a saved policy's input width).
     pub fn of_width(width: usize) -> Option<Observation> {
-        [Observation::Paper, Observation::Extended]
-            .into_iter()
-            .find(|o| o.width() == width)
+        Observation::ALL.into_iter().find(|o| o.width() == width)
     }
 
     /// Its name in configs.
@@ -65,7 +81,13 @@ impl Observation {
         match self {
             Observation::Paper => "paper",
             Observation::Extended => "extended",
+            Observation::Gradient => "gradient",
         }
+    }
+
+    /// Whether it observes the wire vectors (extended and gradient).
+    pub const fn has_wire_vectors(self) -> bool {
+        !matches!(self, Observation::Paper)
     }
 }
 

@@ -23,8 +23,7 @@ use guide::{bc_targets, floor_prefix};
 use parts::{adam_step, over, part_ranges, shard, sum_parts};
 pub use parts::{MAX_PARTS, MIN_PART};
 
-use crate::model::JOINTS;
-use crate::model::OBS;
+use crate::model::{JOINTS, MARGIN_GRADIENT, OBS, WIRE_VECTORS};
 use adam::Adam;
 use burn::tensor::activation::{softplus, tanh};
 use burn::tensor::{Device, Tensor, TensorData};
@@ -36,7 +35,7 @@ pub const ACT: usize = JOINTS;
 /// What all members share: the architecture and the minibatch.
 #[derive(Debug, Clone, PartialEq)]
 pub struct SacShape {
-    /// Values per observation (`env.observation`'s width: 30, or 48 extended).
+    /// Values per observation (`env.observation`'s width: 30, 48 extended, 54 gradient).
     pub obs_width: usize,
     /// Hidden widths of actor and critics.
     pub hidden: Vec<usize>,
@@ -56,7 +55,9 @@ pub struct SacShape {
     /// `cap`, instead of their linear map.
     pub clearance: Option<(f32, f32)>,
     /// When set, R in cm: the extended observation's 18 wire-vector features become each
-    /// link's direction times clip(1 − |v|/R, 0, 1) (`sac.wire_feature_range`).
+    /// link's direction times clip(1 − |v|/R, 0, 1) (`sac.wire_feature_range`), and the
+    /// gradient observation's 6 margin-gradient features its direction times clip(1 − m/R,
+    /// 0, 1), m the smallest |v|.
     pub wire_range: Option<f32>,
 }
 
@@ -251,22 +252,34 @@ impl Sac {
         let linear = match self.shape.wire_range {
             Some(range) if self.shape.obs_width > OBS => {
                 let [k, b, w] = obs.dims();
-                let links = (w - OBS) / 3;
                 let v = obs
                     .clone()
-                    .narrow(2, OBS, w - OBS)
-                    .reshape([k, b, links, 3]);
+                    .narrow(2, OBS, WIRE_VECTORS)
+                    .reshape([k, b, JOINTS, 3]);
                 let len = v.clone().powf_scalar(2.0).sum_dim(3).sqrt();
-                let near = len
-                    .clone()
-                    .div_scalar(range as f64)
-                    .neg()
-                    .add_scalar(1.0)
-                    .clamp(0.0, 1.0);
+                // 1 at contact, 0 from `range` on.
+                let nearness = |m: Tensor<4>| {
+                    m.div_scalar(range as f64)
+                        .neg()
+                        .add_scalar(1.0)
+                        .clamp(0.0, 1.0)
+                };
                 // Direction times nearness (0 where the vector is 0).
-                let dir = v / len.add_scalar(1e-6);
-                let wire = (dir * near).reshape([k, b, w - OBS]);
-                Tensor::cat(vec![linear.narrow(2, 0, OBS), wire], 2)
+                let dir = v / len.clone().add_scalar(1e-6);
+                let wire = (dir * nearness(len.clone())).reshape([k, b, WIRE_VECTORS]);
+                let mut parts = vec![linear.narrow(2, 0, OBS), wire];
+                if w > OBS + WIRE_VECTORS {
+                    // The margin gradient's direction times the nearness of the smallest margin.
+                    let g = obs
+                        .clone()
+                        .narrow(2, OBS + WIRE_VECTORS, MARGIN_GRADIENT)
+                        .reshape([k, b, 1, MARGIN_GRADIENT]);
+                    let g_len = g.clone().powf_scalar(2.0).sum_dim(3).sqrt();
+                    let near = nearness(len.min_dim(2));
+                    let g = g / g_len.add_scalar(1e-6) * near;
+                    parts.push(g.reshape([k, b, MARGIN_GRADIENT]));
+                }
+                Tensor::cat(parts, 2)
             }
             _ => linear,
         };

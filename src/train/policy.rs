@@ -147,10 +147,11 @@ pub fn load(path: &Path, config: &Config) -> Result<Sac, TrainError> {
         .unwrap_or(0);
     let observation = Observation::of_width(w).ok_or_else(|| {
         bad(format!(
-            "tensor `input_map` is for observations of {w} values; psac observes {} (paper) or \
-             {} (extended)",
+            "tensor `input_map` is for observations of {w} values; psac observes {} (paper), \
+             {} (extended) or {} (gradient)",
             Observation::Paper.width(),
-            Observation::Extended.width()
+            Observation::Extended.width(),
+            Observation::Gradient.width()
         ))
     })?;
     let input_map = tensor("input_map", &[w, w])?;

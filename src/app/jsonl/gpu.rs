@@ -166,6 +166,7 @@ pub fn run_gpu(
                     reward: config.reward_params(),
                     step_size: 1.0,
                     action_limit: f32::MAX as f64,
+                    shield_margin: 0.0,
                     max_steps: u32::MAX,
                     distance_cap: f32::MAX as f64,
                     observation: crate::model::Observation::Paper,

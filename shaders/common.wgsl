@@ -56,22 +56,27 @@ fn joint_points(dh: array<DhRow, JOINTS>, q: array<f32, JOINTS>) -> array<vec3<f
     pts[0] = p;
     for (var j = 0u; j < JOINTS; j = j + 1u) {
         let row = rows[j];
-        let th = wrap_angle(qs[j] + row.offset);
-        let st = sin(th);
-        let ct = cos(th);
-        let sa = row.sin_alpha;
-        let ca = row.cos_alpha;
-        // Rotation of A_i, column by column, and its translation.
-        let a_rot = mat3x3<f32>(
-            vec3<f32>(ct, st, 0.0),
-            vec3<f32>(-st * ca, ct * ca, sa),
-            vec3<f32>(st * sa, -ct * sa, ca),
-        );
-        p = p + r * vec3<f32>(row.a * ct, row.a * st, row.d);
+        let a_rot = dh_rotation(row, qs[j]);
+        // Its translation: (a cos θ, a sin θ, d), the rotation's first column times a.
+        p = p + r * vec3<f32>(row.a * a_rot[0].x, row.a * a_rot[0].y, row.d);
         r = r * a_rot;
         pts[j + 1u] = p;
     }
     return pts;
+}
+
+// The rotation of A_i = Rz(θ_i) Tz(d_i) Tx(a_i) Rx(α_i), column by column, θ_i = q_i + offset_i.
+fn dh_rotation(row: DhRow, q: f32) -> mat3x3<f32> {
+    let th = wrap_angle(q + row.offset);
+    let st = sin(th);
+    let ct = cos(th);
+    let sa = row.sin_alpha;
+    let ca = row.cos_alpha;
+    return mat3x3<f32>(
+        vec3<f32>(ct, st, 0.0),
+        vec3<f32>(-st * ca, ct * ca, sa),
+        vec3<f32>(st * sa, -ct * sa, ca),
+    );
 }
 
 // Distance from p to the segment a → b (a point when a = b).
@@ -178,17 +183,7 @@ fn joint_axes(dh: array<DhRow, JOINTS>, q: array<f32, JOINTS>) -> array<vec3<f32
     var r = mat3x3<f32>(vec3<f32>(1.0, 0.0, 0.0), vec3<f32>(0.0, 1.0, 0.0), vec3<f32>(0.0, 0.0, 1.0));
     for (var j = 0u; j < JOINTS; j = j + 1u) {
         axes[j] = r[2];
-        let row = rows[j];
-        let th = wrap_angle(qs[j] + row.offset);
-        let st = sin(th);
-        let ct = cos(th);
-        let sa = row.sin_alpha;
-        let ca = row.cos_alpha;
-        r = r * mat3x3<f32>(
-            vec3<f32>(ct, st, 0.0),
-            vec3<f32>(-st * ca, ct * ca, sa),
-            vec3<f32>(st * sa, -ct * sa, ca),
-        );
+        r = r * dh_rotation(rows[j], qs[j]);
     }
     return axes;
 }

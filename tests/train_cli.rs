@@ -352,6 +352,8 @@ fn compare_judges_every_method_and_pso_on_heldout_and_out_of_distribution_scenar
         "77",
         "--heldout-scenarios",
         "6",
+        "--recheck-draws",
+        "2",
         "--ood",
         "scenario.random.wires_min=3",
         "--ood",
@@ -386,11 +388,69 @@ fn compare_judges_every_method_and_pso_on_heldout_and_out_of_distribution_scenar
         "{}",
         text(&out.stderr)
     );
+    // The selection draw must be another than the held-out one.
+    let mut same = args.clone();
+    same.extend_from_slice(&["--select-seed", "77"]);
+    let out = psac(&same, "");
+    assert_eq!(out.status.code(), Some(2), "{}", text(&out.stderr));
+    assert!(
+        text(&out.stderr).contains("--select-seed") && text(&out.stderr).contains("77"),
+        "{}",
+        text(&out.stderr)
+    );
     assert!(!dir.join("dsac").exists());
     let out = psac(&args, "");
     assert!(out.status.success(), "{}", text(&out.stderr));
     let report: Value =
         serde_json::from_str(&std::fs::read_to_string(dir.join("compare.json")).unwrap()).unwrap();
+    // Each learner's seed ran on the selection draw (seed 78 by default); its exported policy
+    // on the two further draws (79, 80), whose figures `psac eval --policy` reproduces.
+    for m in &report["methods"].as_array().unwrap()[1..] {
+        let sel = m["selection"].as_array().unwrap();
+        assert_eq!(sel.len(), 1, "{}", m["method"]);
+        assert_eq!(sel[0]["episodes"], 6);
+        let re = m["recheck"].as_array().unwrap();
+        let seeds: Vec<u64> = re
+            .iter()
+            .map(|c| c["scenario_seed"].as_u64().unwrap())
+            .collect();
+        assert_eq!(seeds, [79, 80], "{}", m["method"]);
+        let file = dir.join(m["policy"].as_str().unwrap());
+        let config = dir.join("config.toml");
+        let eval_out = dir.join("eval-79");
+        let out = psac(
+            &[
+                "eval",
+                "--policy",
+                file.to_str().unwrap(),
+                "--config",
+                config.to_str().unwrap(),
+                "--scenarios",
+                "6",
+                "--scenario-seed",
+                "79",
+                "--device",
+                "cpu",
+                "--json",
+                "--out",
+                eval_out.to_str().unwrap(),
+            ],
+            "",
+        );
+        assert!(out.status.success(), "{}", text(&out.stderr));
+        let e: Value = serde_json::from_str(&text(&out.stdout)).unwrap();
+        for k in ["success", "collision", "out_of_range", "timeout"] {
+            assert_eq!(
+                e["policy"][k]["count"], re[0]["outcomes"][k]["count"],
+                "{} {k}",
+                m["method"]
+            );
+        }
+    }
+    assert!(report["methods"][0]["selection"]
+        .as_array()
+        .unwrap()
+        .is_empty());
     for m in report["methods"].as_array().unwrap() {
         for set in ["heldout", "ood"] {
             let list = m[set].as_array().unwrap();
@@ -415,7 +475,25 @@ fn compare_judges_every_method_and_pso_on_heldout_and_out_of_distribution_scenar
     let md = std::fs::read_to_string(dir.join("report.md")).unwrap();
     assert!(md.contains("### Held-out scenarios") && md.contains("### Out of distribution"));
     assert!(md.contains("`scenario.random.wires_max=3`") && md.contains("0 (exported)"));
+    assert!(
+        md.contains("### Choosing the exported policy")
+            && md.contains("scenario.random.seed = 78")
+            && md.contains("### The exported policies on other draws")
+            && md.contains("scenario.random.seed = 79, 80"),
+        "{md}"
+    );
     let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn recheck_draws_skip_the_heldout_selection_and_training_seeds() {
+    use psac::app::compare::recheck_seeds;
+    // The default selection draw is the held-out seed + 1.
+    assert_eq!(recheck_seeds(1000, Some(1001), 0, 3), [1002, 1003, 1004]);
+    // A selection or training seed among them is skipped; none is the held-out seed.
+    assert_eq!(recheck_seeds(10, Some(12), 13, 3), [11, 14, 15]);
+    assert_eq!(recheck_seeds(u64::MAX - 1, None, 0, 3), [u64::MAX, 1, 2]);
+    assert!(recheck_seeds(5, None, 0, 0).is_empty());
 }
 
 #[test]

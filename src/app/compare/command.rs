@@ -28,6 +28,18 @@ pub struct CompareFlags {
         requires = "heldout_seed"
     )]
     pub heldout_scenarios: usize,
+    /// The scenario seed of the selection draw (with --heldout-seed; default: the held-out
+    /// seed + 1): every learner seed's policy also runs on this draw of --heldout-scenarios
+    /// scenarios, and the best one there is exported, so that the held-out figures reported
+    /// for it are not the ones it was chosen on.
+    #[arg(long, value_name = "SEED", requires = "heldout_seed")]
+    pub select_seed: Option<u64>,
+    /// Further draws of the training distribution (with --heldout-seed: the scenario seeds
+    /// after the held-out one, less the selection and training draws' seeds) that every
+    /// exported policy is evaluated on: how far another draw's figures lie from the
+    /// held-out ones.
+    #[arg(long, value_name = "M", default_value_t = 8)]
+    pub recheck_draws: usize,
     /// An override of the out-of-distribution set (repeatable; with --heldout-seed): the
     /// held-out draw from a distribution these change, e.g. scenario.random.wires_max=5.
     #[arg(long = "ood", value_name = "KEY=VALUE", requires = "heldout_seed")]
@@ -58,6 +70,8 @@ pub fn run(flags: CompareFlags, device: &DeviceArgs, config: &ConfigArgs) -> Res
         out,
         heldout_seed,
         heldout_scenarios,
+        select_seed,
+        recheck_draws,
         ood,
         methods,
         noise_eval,
@@ -127,6 +141,27 @@ pub fn run(flags: CompareFlags, device: &DeviceArgs, config: &ConfigArgs) -> Res
         });
     }
     let cfg = list[0].config.clone();
+    let select_seed = heldout_seed.map(|h| select_seed.unwrap_or(h.wrapping_add(1)));
+    if let (Some(h), Some(v)) = (heldout_seed, select_seed) {
+        let train = cfg.scenario.random.seed;
+        if v == h {
+            return Err(InputError::new(
+                "--select-seed",
+                v,
+                "must differ from --heldout-seed (the exported seed is chosen on another draw \
+                 than the one its figures are reported on)",
+            )
+            .into());
+        }
+        if v == train {
+            return Err(InputError::new(
+                "--select-seed",
+                v,
+                format!("must differ from the training draw's scenario.random.seed ({train})"),
+            )
+            .into());
+        }
+    }
     if let Some(h) = heldout_seed {
         crate::app::heldout::check_heldout(&cfg, "--heldout-seed", h)?;
         // Bad overrides are refused before anything runs.
@@ -147,6 +182,8 @@ pub fn run(flags: CompareFlags, device: &DeviceArgs, config: &ConfigArgs) -> Res
         out: out.clone(),
         heldout_seed,
         heldout_scenarios,
+        select_seed,
+        recheck_draws,
         ood,
         methods: list,
         noise_eval,

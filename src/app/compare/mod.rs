@@ -73,6 +73,21 @@ pub struct MethodRow {
     pub heldout: Vec<Outcomes>,
     /// Per seed: the out-of-distribution scenarios' outcomes (`--ood`).
     pub ood: Vec<Outcomes>,
+    /// Per seed: the policy on the selection draw (`--select-seed`), on which the exported
+    /// seed is chosen, so that the held-out figures are not the ones it was chosen on.
+    pub selection: Vec<Outcomes>,
+    /// The exported policy on further draws of the training distribution (`--recheck-draws`):
+    /// how far another draw's figures lie from the held-out ones.
+    pub recheck: Vec<Recheck>,
+}
+
+/// The exported policy on one further held-out draw.
+#[derive(Debug, Clone, Serialize)]
+pub struct Recheck {
+    /// The draw's scenario.random.seed.
+    pub scenario_seed: u64,
+    /// Its outcomes.
+    pub outcomes: Outcomes,
 }
 
 /// `compare.json`.
@@ -120,6 +135,7 @@ struct SeedResult {
     eval: EvalReport,
     heldout: Option<Outcomes>,
     ood: Option<Outcomes>,
+    selection: Option<Outcomes>,
     noisy: Option<EvalReport>,
     wall_s: f64,
 }
@@ -195,6 +211,8 @@ fn row_for(method: &str, seeds: &[SeedResult]) -> MethodRow {
         wall_s: mean(seeds.iter().map(|s| s.wall_s)),
         heldout: seeds.iter().filter_map(|s| s.heldout.clone()).collect(),
         ood: seeds.iter().filter_map(|s| s.ood.clone()).collect(),
+        selection: seeds.iter().filter_map(|s| s.selection.clone()).collect(),
+        recheck: Vec::new(),
         heldout_success_rate: seeds
             .iter()
             .map(|s| s.heldout.as_ref().map(|h| h.success.rate))
@@ -220,6 +238,12 @@ pub struct CompareArgs<'a> {
     pub heldout_seed: Option<u64>,
     /// Scenarios of the held-out set (one episode each).
     pub heldout_scenarios: usize,
+    /// Scenario seed of the selection draw (with a held-out set): the exported seed is the
+    /// best on it, not on the held-out set.
+    pub select_seed: Option<u64>,
+    /// Further draws (scenario seeds [`recheck_seeds`]) the exported policies are evaluated
+    /// on, with a held-out set.
+    pub recheck_draws: usize,
     /// Overrides (`key=value`) of the out-of-distribution set, drawn like the held-out one
     /// from the distribution they change; empty = none.
     pub ood: Vec<String>,
@@ -268,6 +292,32 @@ fn heldout_outcomes(
     let (held, ood) = heldout_sets(a, config, seed)?;
     let ood = ood.as_ref().map(&judge).transpose()?;
     Ok((Some(judge(&held)?), ood))
+}
+
+/// The scenario seeds of `draws` further draws: those after `heldout`, less the selection
+/// draw's and the training draw's (`train`).
+pub fn recheck_seeds(heldout: u64, select: Option<u64>, train: u64, draws: usize) -> Vec<u64> {
+    (1..)
+        .map(|k| heldout.wrapping_add(k))
+        .filter(|&s| Some(s) != select && s != train && s != heldout)
+        .take(draws)
+        .collect()
+}
+
+/// `sac` on the `a.heldout_scenarios` scenarios of `config`'s distribution drawn with scenario
+/// seed `seed` (given by `flag`).
+fn policy_outcomes(
+    a: &CompareArgs,
+    config: &Config,
+    sac: &crate::sac::Sac,
+    flag: &str,
+    seed: u64,
+) -> Result<Outcomes, Error> {
+    let c = crate::app::heldout::heldout_config(config, flag, a.heldout_scenarios, seed)?;
+    let problem = Problem::resolve(&c)?;
+    let t0 = std::time::Instant::now();
+    let r = evaluate(&c, &problem, sac, c.scenario.count)?;
+    Ok(Outcomes::of(&r, t0.elapsed().as_secs_f64()))
 }
 
 fn seed_config(base: &Config, dir: &Path, seed: u64, algo: Algo) -> Config {
@@ -332,6 +382,10 @@ pub fn compare(a: &CompareArgs) -> Result<CompareReport, Error> {
                 let r = evaluate(c, &problem, &sac, c.scenario.count)?;
                 Ok(Outcomes::of(&r, t0.elapsed().as_secs_f64()))
             })?;
+            let selection = match (a.heldout_seed, a.select_seed) {
+                (Some(_), Some(v)) => Some(policy_outcomes(a, &config, &sac, "--select-seed", v)?),
+                _ => None,
+            };
             let noisy = if a.noise_eval > 0.0 {
                 let mut c = config.clone();
                 c.env.start_noise = a.noise_eval;
@@ -345,6 +399,7 @@ pub fn compare(a: &CompareArgs) -> Result<CompareReport, Error> {
                 eval,
                 heldout,
                 ood,
+                selection,
                 noisy,
                 wall_s,
             });
@@ -409,6 +464,7 @@ pub fn compare(a: &CompareArgs) -> Result<CompareReport, Error> {
             eval,
             heldout,
             ood,
+            selection: None,
             noisy: None,
             wall_s,
         });
@@ -422,13 +478,16 @@ pub fn compare(a: &CompareArgs) -> Result<CompareReport, Error> {
     pso.steps_to_90pct_ci95 = None;
     for (method, list) in &results {
         let mut row = row_for(&method.name, list);
-        // The best seed: most held-out successes, then fewest held-out collisions (with a
-        // held-out set), then most evaluated successes, then fewest collisions, then the best
-        // noisy-start success, then the final AverageEpRet; its actor is exported.
+        // The best seed: most successes on the selection draw, then fewest collisions there
+        // (with a held-out set: the selection draw is another draw than the held-out one, so
+        // the held-out figures of the exported seed are not the ones it won on), then most
+        // evaluated successes, then fewest collisions, then the best noisy-start success,
+        // then the final AverageEpRet; its actor is exported.
         let key = |s: &SeedResult| {
+            let chosen_on = s.selection.as_ref().or(s.heldout.as_ref());
             (
-                s.heldout.as_ref().map_or(0.0, |h| h.success.rate),
-                s.heldout.as_ref().map_or(0.0, |h| -h.collision.rate),
+                chosen_on.map_or(0.0, |h| h.success.rate),
+                chosen_on.map_or(0.0, |h| -h.collision.rate),
                 s.eval.success_rate,
                 -s.eval.collision_rate,
                 s.noisy.as_ref().map_or(0.0, |n| n.success_rate),
@@ -446,6 +505,17 @@ pub fn compare(a: &CompareArgs) -> Result<CompareReport, Error> {
         let dir = a.out.join(&method.name).join(format!("seed-{best}"));
         let (_, sac) = crate::train::eval::load_policy(&dir, &[])?;
         crate::train::policy::export(&sac, &a.out.join(&file)).map_err(Error::failed)?;
+        if let Some(h) = a.heldout_seed {
+            let (seed, algo) = (base_seed + best as u64, method.config.train.algo);
+            let config = seed_config(&method.config, &dir, seed, algo);
+            let train = config.scenario.random.seed;
+            for s in recheck_seeds(h, a.select_seed, train, a.recheck_draws) {
+                row.recheck.push(Recheck {
+                    scenario_seed: s,
+                    outcomes: policy_outcomes(a, &config, &sac, "--recheck-draws", s)?,
+                });
+            }
+        }
         row.policy = Some(file);
         row.best_seed = Some(base_seed + best as u64);
         row.noisy_start_success_rate_best = list[best].noisy.as_ref().map(|n| n.success_rate);

@@ -183,6 +183,112 @@ fn heldout_tables(s: &mut String, a: &CompareArgs, r: &CompareReport, seed: u64)
     }
 }
 
+/// How the exported seeds were chosen (each seed on the selection draw) and how each exported
+/// policy does on the further draws, beside its held-out interval.
+fn selection_tables(s: &mut String, a: &CompareArgs, r: &CompareReport, heldout: u64) {
+    let learners: Vec<&MethodRow> = r.methods.iter().filter(|m| m.policy.is_some()).collect();
+    if let Some(v) = a
+        .select_seed
+        .filter(|_| learners.iter().any(|m| !m.selection.is_empty()))
+    {
+        let _ = writeln!(
+            s,
+            "\n### Choosing the exported policy\n\nEvery seed's policy also ran on a selection \
+             draw: {} scenarios of the training distribution with scenario.random.seed = {v}. \
+             The exported seed is the best there (successes, then collisions), so its held-out \
+             figures above are not the ones it was chosen on.\n",
+            a.heldout_scenarios
+        );
+        let _ = writeln!(
+            s,
+            "| method | seed | success | collision | time-out |\n|---|---|---|---|---|"
+        );
+        for m in &learners {
+            for (k, o) in m.selection.iter().enumerate() {
+                let seed = r.first_seed + k as u64;
+                let mark = if m.best_seed == Some(seed) {
+                    " (exported)"
+                } else {
+                    ""
+                };
+                let _ = writeln!(
+                    s,
+                    "| {} | {seed}{mark} | {} | {} | {} |",
+                    m.method, o.success, o.collision, o.timeout
+                );
+            }
+        }
+    }
+    if learners.iter().all(|m| m.recheck.is_empty()) {
+        return;
+    }
+    let seeds: Vec<u64> = learners[0]
+        .recheck
+        .iter()
+        .map(|c| c.scenario_seed)
+        .collect();
+    let _ = writeln!(
+        s,
+        "\n### The exported policies on other draws\n\nEach exported policy on {} further draws \
+         of {} scenarios from the training distribution (scenario.random.seed = {}): the spread \
+         of its figures from one draw to the next, and how many of those draws fall inside its \
+         held-out 95% interval (seed {heldout}). `psac eval --policy FILE --config config.toml \
+         --scenarios {} --scenario-seed S` reproduces any of them.\n",
+        seeds.len(),
+        a.heldout_scenarios,
+        seeds
+            .iter()
+            .map(|x| x.to_string())
+            .collect::<Vec<_>>()
+            .join(", "),
+        a.heldout_scenarios
+    );
+    let _ = writeln!(
+        s,
+        "| method | policy | held-out success | draws' success (min / mean / max) | inside | held-out collision | draws' collision (min / mean / max) | inside |\n|---|---|---|---|---|---|---|---|"
+    );
+    for m in &learners {
+        let (Some(best), Some(file)) = (m.best_seed, &m.policy) else {
+            continue;
+        };
+        let Some(held) = m.heldout.get((best - r.first_seed) as usize) else {
+            continue;
+        };
+        let spread = |f: fn(&Outcomes) -> &crate::app::heldout::Rate| {
+            let v: Vec<f64> = m.recheck.iter().map(|c| f(&c.outcomes).rate).collect();
+            let (lo, hi) = (f(held).lo, f(held).hi);
+            let below = v.iter().filter(|&&x| x < lo).count();
+            let above = v.iter().filter(|&&x| x > hi).count();
+            let inside = v.len() - below - above;
+            let outside = match (below, above) {
+                (0, 0) => String::new(),
+                (b, 0) => format!(" ({b} below)"),
+                (0, a) => format!(" ({a} above)"),
+                (b, a) => format!(" ({b} below, {a} above)"),
+            };
+            let min = v.iter().copied().fold(f64::INFINITY, f64::min);
+            let max = v.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+            let mean = v.iter().sum::<f64>() / v.len().max(1) as f64;
+            (
+                format!(
+                    "{:.1}% / {:.1}% / {:.1}%",
+                    100.0 * min,
+                    100.0 * mean,
+                    100.0 * max
+                ),
+                format!("{inside}/{}{outside}", v.len()),
+            )
+        };
+        let (sv, si) = spread(|o| &o.success);
+        let (cv, ci) = spread(|o| &o.collision);
+        let _ = writeln!(
+            s,
+            "| {} | `{file}` (seed {best}) | {} | {sv} | {si} | {} | {cv} | {ci} |",
+            m.method, held.success, held.collision
+        );
+    }
+}
+
 pub(super) fn markdown(a: &CompareArgs, r: &CompareReport) -> String {
     let mut s = String::new();
     let _ = writeln!(s, "# PSO vs D-SAC vs P-SAC\n");
@@ -248,6 +354,7 @@ pub(super) fn markdown(a: &CompareArgs, r: &CompareReport) -> String {
     }
     if let Some(h) = a.heldout_seed {
         heldout_tables(&mut s, a, r, h);
+        selection_tables(&mut s, a, r, h);
     }
     if a.noise_eval > 0.0 {
         let _ = writeln!(

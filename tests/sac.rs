@@ -659,3 +659,111 @@ fn fused_polyak_gives_the_bits_of_the_burn_ops() {
         assert_eq!(host(kept), before, "a shared target is left as it was");
     }
 }
+
+/// `a [B, m, k] × b [B, k, n]` in float64 (batch dims of size 1 broadcast), with each
+/// element's float32 rounding bound γ_{k+2} Σ|a b| (u = 2⁻²⁴).
+fn matmul_f64(a: &[f32], ad: [usize; 3], b: &[f32], bd: [usize; 3]) -> (Vec<f64>, Vec<f64>) {
+    let (batch, m, k, n) = (ad[0].max(bd[0]), ad[1], ad[2], bd[2]);
+    let (mut out, mut bound) = (Vec::new(), Vec::new());
+    let gamma = (k as f64 + 2.0) * f64::powi(2.0, -24);
+    for bi in 0..batch {
+        let (ab, bb) = (
+            if ad[0] == 1 { 0 } else { bi },
+            if bd[0] == 1 { 0 } else { bi },
+        );
+        for i in 0..m {
+            for j in 0..n {
+                let (mut s, mut abs) = (0.0f64, 0.0f64);
+                for l in 0..k {
+                    let p = a[(ab * m + i) * k + l] as f64 * b[(bb * k + l) * n + j] as f64;
+                    s += p;
+                    abs += p.abs();
+                }
+                out.push(s);
+                bound.push(gamma * abs);
+            }
+        }
+    }
+    (out, bound)
+}
+
+/// flex's matmul outputs are no longer zeroed before gemm writes them (vendor/burn-flex,
+/// PATCH.md): every element must still be written, on every path (2-D, batched, broadcast
+/// batch, the rayon batch split, transposed and offset views, k = 0, sizes that take the zeroed
+/// fallback). Each output's size is first allocated, filled with NaN and freed, so that an
+/// element gemm did not write would show the poison the allocator hands back.
+#[test]
+fn flex_matmul_writes_every_output_element_and_matches_float64() {
+    let d = Device::flex();
+    let mut rng = common::seeded("flex matmul");
+    // (lhs [B, m, k], rhs [B, k, n], rank 2, rhs given transposed, lhs an offset view)
+    type Case = ([usize; 3], [usize; 3], bool, bool, bool);
+    let cases: &[Case] = &[
+        ([1, 3, 5], [1, 5, 7], true, false, false), // 84 bytes: the zeroed fallback
+        ([1, 4, 8], [1, 8, 4], true, false, false), // 64 bytes: unzeroed
+        ([1, 250, 128], [1, 128, 256], true, true, false),
+        ([1, 4, 0], [1, 0, 4], true, false, false), // k = 0: zeros
+        ([1, 250, 36], [1, 36, 128], false, false, true),
+        ([2, 250, 36], [2, 36, 128], false, false, false), // the rayon batch split
+        ([3, 5, 3], [1, 3, 4], false, true, false),        // broadcast batch
+        ([8, 64, 128], [8, 128, 64], false, false, true),
+        ([1, 1, 128], [1, 128, 1], false, false, false),
+        ([3, 0, 4], [3, 4, 5], false, false, false), // an empty output
+    ];
+    for &(ad, bd, two_d, transposed, offset) in cases {
+        let a_host = normal(&mut rng, ad.iter().product());
+        let b_host = normal(&mut rng, bd.iter().product());
+        let (want, bound) = matmul_f64(&a_host, ad, &b_host, bd);
+        let out_dims = [ad[0].max(bd[0]), ad[1], bd[2]];
+        // The lhs as a view at an offset into a larger tensor.
+        let a = if offset {
+            let pad = vec![f32::NAN; ad[0] * 3 * ad[2]];
+            let mut v = Vec::new();
+            for bi in 0..ad[0] {
+                v.extend_from_slice(&pad[..3 * ad[2]]);
+                v.extend_from_slice(&a_host[bi * ad[1] * ad[2]..(bi + 1) * ad[1] * ad[2]]);
+            }
+            t3(v, [ad[0], ad[1] + 3, ad[2]], &d).narrow(1, 3, ad[1])
+        } else {
+            t3(a_host.clone(), ad, &d)
+        };
+        // The rhs built transposed, then swapped back (a non-contiguous view).
+        let b = if transposed {
+            let mut v = vec![0.0; b_host.len()];
+            for bi in 0..bd[0] {
+                for l in 0..bd[1] {
+                    for j in 0..bd[2] {
+                        v[(bi * bd[2] + j) * bd[1] + l] = b_host[(bi * bd[1] + l) * bd[2] + j];
+                    }
+                }
+            }
+            t3(v, [bd[0], bd[2], bd[1]], &d).swap_dims(1, 2)
+        } else {
+            t3(b_host.clone(), bd, &d)
+        };
+        drop(Tensor::<3>::full(out_dims, f32::NAN, &d));
+        let got: Vec<f32> = if two_d {
+            // (burn's reshape reads a 0 as "keep this dimension": the 2-D views are built
+            // from the data instead)
+            let a2 = Tensor::<2>::from_data(TensorData::new(a_host.clone(), [ad[1], ad[2]]), &d);
+            let b2 = if transposed {
+                let t = b.swap_dims(1, 2).into_data().try_into_vec::<f32>().unwrap();
+                Tensor::<2>::from_data(TensorData::new(t, [bd[2], bd[1]]), &d).transpose()
+            } else {
+                Tensor::<2>::from_data(TensorData::new(b_host.clone(), [bd[1], bd[2]]), &d)
+            };
+            drop(Tensor::<2>::full([ad[1], bd[2]], f32::NAN, &d));
+            a2.matmul(b2).into_data().try_into_vec().unwrap()
+        } else {
+            host(a.matmul(b))
+        };
+        assert_eq!(got.len(), want.len(), "{ad:?} × {bd:?}");
+        for (i, ((&g, &w), &e)) in got.iter().zip(&want).zip(&bound).enumerate() {
+            assert!(
+                (g as f64 - w).abs() <= e,
+                "{ad:?} × {bd:?} (2-D {two_d}, transposed {transposed}, offset {offset}): \
+                 element {i} is {g}, float64 {w} (bound {e:e})"
+            );
+        }
+    }
+}

@@ -741,29 +741,59 @@ fn flex_matmul_writes_every_output_element_and_matches_float64() {
         } else {
             t3(b_host.clone(), bd, &d)
         };
-        drop(Tensor::<3>::full(out_dims, f32::NAN, &d));
-        let got: Vec<f32> = if two_d {
-            // (burn's reshape reads a 0 as "keep this dimension": the 2-D views are built
-            // from the data instead)
-            let a2 = Tensor::<2>::from_data(TensorData::new(a_host.clone(), [ad[1], ad[2]]), &d);
-            let b2 = if transposed {
-                let t = b.swap_dims(1, 2).into_data().try_into_vec::<f32>().unwrap();
-                Tensor::<2>::from_data(TensorData::new(t, [bd[2], bd[1]]), &d).transpose()
+        // Three rounds, each after a poison of the output's size, made two ways: a tensor
+        // filled with NaN, and a matmul of a NaN lhs (the outputs' own allocation path). Which
+        // freed block the allocator hands back is its choice: the rounds give it three chances
+        // to hand back a poisoned one (a probe with mimalloc saw it do so for most shapes).
+        let nan_lhs = Tensor::<3>::full(ad, f32::NAN, &d);
+        for round in 0..3 {
+            if round == 1 {
+                drop(nan_lhs.clone().matmul(b.clone()));
             } else {
-                Tensor::<2>::from_data(TensorData::new(b_host.clone(), [bd[1], bd[2]]), &d)
-            };
-            drop(Tensor::<2>::full([ad[1], bd[2]], f32::NAN, &d));
-            a2.matmul(b2).into_data().try_into_vec().unwrap()
-        } else {
-            host(a.matmul(b))
-        };
-        assert_eq!(got.len(), want.len(), "{ad:?} × {bd:?}");
-        for (i, ((&g, &w), &e)) in got.iter().zip(&want).zip(&bound).enumerate() {
-            assert!(
-                (g as f64 - w).abs() <= e,
-                "{ad:?} × {bd:?} (2-D {two_d}, transposed {transposed}, offset {offset}): \
-                 element {i} is {g}, float64 {w} (bound {e:e})"
+                drop(Tensor::<3>::full(out_dims, f32::NAN, &d));
+            }
+            check_matmul(
+                &d,
+                (&a, &b),
+                (ad, bd),
+                (two_d, transposed, offset),
+                (&want, &bound),
             );
         }
+    }
+}
+
+/// One matmul of `a × b` (as 2-D tensors when `two_d`, the rhs then transposed back from a
+/// transposed copy when `transposed`) against the float64 `want`, each element within its
+/// `bound`.
+fn check_matmul(
+    d: &Device,
+    (a, b): (&Tensor<3>, &Tensor<3>),
+    (ad, bd): ([usize; 3], [usize; 3]),
+    (two_d, transposed, offset): (bool, bool, bool),
+    (want, bound): (&[f64], &[f64]),
+) {
+    let got: Vec<f32> = if two_d {
+        // (burn's reshape reads a 0 as "keep this dimension": the 2-D tensors are built from
+        // the values instead)
+        let a2 = Tensor::<2>::from_data(TensorData::new(host(a.clone()), [ad[1], ad[2]]), d);
+        let b2 = if transposed {
+            let t = host(b.clone().swap_dims(1, 2));
+            Tensor::<2>::from_data(TensorData::new(t, [bd[2], bd[1]]), d).transpose()
+        } else {
+            Tensor::<2>::from_data(TensorData::new(host(b.clone()), [bd[1], bd[2]]), d)
+        };
+        drop(Tensor::<2>::full([ad[1], bd[2]], f32::NAN, d));
+        a2.matmul(b2).into_data().try_into_vec().unwrap()
+    } else {
+        host(a.clone().matmul(b.clone()))
+    };
+    assert_eq!(got.len(), want.len(), "{ad:?} × {bd:?}");
+    for (i, ((&g, &w), &e)) in got.iter().zip(want).zip(bound).enumerate() {
+        assert!(
+            (g as f64 - w).abs() <= e,
+            "{ad:?} × {bd:?} (2-D {two_d}, transposed {transposed}, offset {offset}): \
+             element {i} is {g}, float64 {w} (bound {e:e})"
+        );
     }
 }

@@ -717,10 +717,10 @@ fn flex_matmul_writes_every_output_element_and_matches_float64() {
         let out_dims = [ad[0].max(bd[0]), ad[1], bd[2]];
         // The lhs as a view at an offset into a larger tensor.
         let a = if offset {
-            let pad = vec![f32::NAN; ad[0] * 3 * ad[2]];
+            let pad = vec![f32::NAN; 3 * ad[2]];
             let mut v = Vec::new();
             for bi in 0..ad[0] {
-                v.extend_from_slice(&pad[..3 * ad[2]]);
+                v.extend_from_slice(&pad);
                 v.extend_from_slice(&a_host[bi * ad[1] * ad[2]..(bi + 1) * ad[1] * ad[2]]);
             }
             t3(v, [ad[0], ad[1] + 3, ad[2]], &d).narrow(1, 3, ad[1])

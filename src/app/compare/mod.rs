@@ -304,6 +304,14 @@ pub fn recheck_seeds(heldout: u64, select: Option<u64>, train: u64, draws: usize
         .collect()
 }
 
+/// `sac` on every scenario of `c` (one episode each), timed.
+fn policy_on(c: &Config, sac: &crate::sac::Sac) -> Result<Outcomes, Error> {
+    let problem = Problem::resolve(c)?;
+    let t0 = std::time::Instant::now();
+    let r = evaluate(c, &problem, sac, c.scenario.count)?;
+    Ok(Outcomes::of(&r, t0.elapsed().as_secs_f64()))
+}
+
 /// `sac` on the `a.heldout_scenarios` scenarios of `config`'s distribution drawn with scenario
 /// seed `seed` (given by `flag`).
 fn policy_outcomes(
@@ -314,10 +322,7 @@ fn policy_outcomes(
     seed: u64,
 ) -> Result<Outcomes, Error> {
     let c = crate::app::heldout::heldout_config(config, flag, a.heldout_scenarios, seed)?;
-    let problem = Problem::resolve(&c)?;
-    let t0 = std::time::Instant::now();
-    let r = evaluate(&c, &problem, sac, c.scenario.count)?;
-    Ok(Outcomes::of(&r, t0.elapsed().as_secs_f64()))
+    policy_on(&c, sac)
 }
 
 fn seed_config(base: &Config, dir: &Path, seed: u64, algo: Algo) -> Config {
@@ -376,12 +381,7 @@ pub fn compare(a: &CompareArgs) -> Result<CompareReport, Error> {
                 &format!("{name} seed {seed}"),
             )
             .map_err(Error::failed)?;
-            let (heldout, ood) = heldout_outcomes(a, &config, |c| {
-                let problem = Problem::resolve(c)?;
-                let t0 = std::time::Instant::now();
-                let r = evaluate(c, &problem, &sac, c.scenario.count)?;
-                Ok(Outcomes::of(&r, t0.elapsed().as_secs_f64()))
-            })?;
+            let (heldout, ood) = heldout_outcomes(a, &config, |c| policy_on(c, &sac))?;
             let selection = match (a.heldout_seed, a.select_seed) {
                 (Some(_), Some(v)) => Some(policy_outcomes(a, &config, &sac, "--select-seed", v)?),
                 _ => None,
@@ -505,9 +505,9 @@ pub fn compare(a: &CompareArgs) -> Result<CompareReport, Error> {
         let dir = a.out.join(&method.name).join(format!("seed-{best}"));
         let (_, sac) = crate::train::eval::load_policy(&dir, &[])?;
         crate::train::policy::export(&sac, &a.out.join(&file)).map_err(Error::failed)?;
+        let best_seed = base_seed + best as u64;
         if let Some(h) = a.heldout_seed {
-            let (seed, algo) = (base_seed + best as u64, method.config.train.algo);
-            let config = seed_config(&method.config, &dir, seed, algo);
+            let config = seed_config(&method.config, &dir, best_seed, method.config.train.algo);
             let train = config.scenario.random.seed;
             for s in recheck_seeds(h, a.select_seed, train, a.recheck_draws) {
                 row.recheck.push(Recheck {
@@ -517,7 +517,7 @@ pub fn compare(a: &CompareArgs) -> Result<CompareReport, Error> {
             }
         }
         row.policy = Some(file);
-        row.best_seed = Some(base_seed + best as u64);
+        row.best_seed = Some(best_seed);
         row.noisy_start_success_rate_best = list[best].noisy.as_ref().map(|n| n.success_rate);
         methods.push(row);
     }

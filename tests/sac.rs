@@ -643,6 +643,84 @@ fn fused_adam_gives_the_bits_of_the_burn_ops_and_the_float64_formula() {
 }
 
 #[test]
+fn adam_sets_moments_that_turn_subnormal_to_zero_on_both_paths() {
+    // A weight with a zero gradient (a dead ReLU unit) has m shrink by β₁ each step, into
+    // the subnormal range, where every operation on it is slow: both paths set it to 0
+    // there, and agree bit for bit on the way.
+    use psac::sac::adam::{Adam, BETA1, BETA2};
+    let d = Device::flex();
+    let tiny = f32::MIN_POSITIVE;
+    // Per element (m₀, v₀, g): g = 0 except for the last two, which keep moving.
+    let cases: [(f32, f32, f32); 8] = [
+        (1e-4, 1e-9, 0.0),
+        (-3e-6, 2e-12, 0.0),
+        (1e-30, 1e-30, 0.0),
+        (-1.3 * tiny, 0.0, 0.0),
+        // v₀ · β₂ falls below 2⁻¹²⁶ at the first step.
+        (0.0, 1.0005 * tiny, 0.0),
+        (0.0, 0.0, 0.0),
+        (0.2, 0.01, 0.5),
+        (-0.1, 0.02, -1e-3),
+    ];
+    let dims = [2, 1, 4];
+    let lr = t3(vec![1e-3, 3e-4], [2, 1, 1], &d);
+    let col = |f: fn(&(f32, f32, f32)) -> f32| t3(cases.iter().map(f).collect(), dims, &d);
+    let g = col(|c| c.2);
+    let (mut fused, mut ops) = (
+        (col(|_| 0.5), col(|c| c.0), col(|c| c.1)),
+        (col(|_| 0.5), col(|c| c.0), col(|c| c.1)),
+    );
+    // The same recurrences in float32, element by element: β x + (1 − β) g, then 0 if that
+    // is subnormal (recording the first step m was set to 0).
+    let mut reference: Vec<(f32, f32)> = cases.iter().map(|c| (c.0, c.1)).collect();
+    let mut zeroed_at = [None; 8];
+    let mut opt = Adam::new(std::slice::from_ref(&g), lr.clone());
+    for step in 1..=1000 {
+        opt.begin_step();
+        let bc = (1.0 - BETA1.powi(step), 1.0 - BETA2.powi(step));
+        fused =
+            psac::sac::fused::adam(fused.0, vec![g.clone()], (fused.1, fused.2), lr.clone(), bc);
+        ops = opt.moved_ops(ops.0, vec![g.clone()], ops.1, ops.2);
+        for (a, b, what) in [
+            (&fused.0, &ops.0, "θ"),
+            (&fused.1, &ops.1, "m"),
+            (&fused.2, &ops.2, "v"),
+        ] {
+            assert_eq!(bits(a.clone()), bits(b.clone()), "{what} at step {step}");
+        }
+        let (m, v) = (host(fused.1.clone()), host(fused.2.clone()));
+        for (i, (rm, rv)) in reference.iter_mut().enumerate() {
+            let gi = cases[i].2;
+            let next_m = *rm * BETA1 + gi * (1.0 - BETA1);
+            let next_v = *rv * BETA2 + (gi * gi) * (1.0 - BETA2);
+            if next_m.is_subnormal() && zeroed_at[i].is_none() {
+                zeroed_at[i] = Some(step);
+            }
+            *rm = if next_m.is_subnormal() { 0.0 } else { next_m };
+            *rv = if next_v.is_subnormal() { 0.0 } else { next_v };
+            assert!(
+                !m[i].is_subnormal() && !v[i].is_subnormal(),
+                "element {i}, step {step}: m {} v {}",
+                m[i],
+                v[i]
+            );
+            assert_eq!(m[i].to_bits(), rm.to_bits(), "m[{i}] at step {step}");
+            assert_eq!(v[i].to_bits(), rv.to_bits(), "v[{i}] at step {step}");
+        }
+    }
+    // m₀ = 1e-4 turns subnormal near step ln(2⁻¹²⁶ / 1e-4) / ln 0.9 ≈ 742, 1e-30 near 173,
+    // −1.3 · 2⁻¹²⁶ at step 3; the moving elements never do.
+    let near = |i: usize, s: i32| matches!(zeroed_at[i], Some(z) if z.abs_diff(s) <= 3);
+    assert!(
+        near(0, 742) && near(1, 709) && near(2, 173),
+        "{zeroed_at:?}"
+    );
+    assert_eq!(zeroed_at[3], Some(3), "{zeroed_at:?}");
+    assert_eq!(&zeroed_at[6..], &[None, None], "{zeroed_at:?}");
+    assert_eq!(host(fused.2)[4], 0.0, "v₀ · β₂ below 2⁻¹²⁶ is 0");
+}
+
+#[test]
 fn fused_polyak_gives_the_bits_of_the_burn_ops() {
     let d = Device::flex();
     let mut rng = common::seeded("fused polyak");

@@ -1,6 +1,16 @@
 //! Adam (Kingma & Ba 2015) over batched parameters, with a learning rate per member
 //! (`lr: [M, 1, 1]`), so that members of a batched learner can differ in their rates.
 //! β₁ = 0.9, β₂ = 0.999, ε = 1e-8, bias-corrected, as PyTorch's `torch.optim.Adam`.
+//!
+//! One difference: a moment that falls below the smallest normal float32 (2⁻¹²⁶ ≈ 1.2e-38)
+//! is set to 0. A weight whose gradient is exactly 0 (a ReLU unit dead on the whole
+//! minibatch) has its m shrink by β₁ a step, into the subnormal range after about 800
+//! steps, and then stay there for about 150 more; every operation on a subnormal takes a
+//! microcode assist on x86. At the end of the main job (19,000 updates) a third of the
+//! critics' m was subnormal; on the bench's fixed minibatch a fifth was after 1,500 updates,
+//! and the CPU learner's updates/s had fallen by 15% at batch 500 and by 65% at batch 16.
+//! The parameters move the same either way (such an m moves its weight by less than
+//! lr · 2⁻¹²⁶ / ε ≈ 1e-30 · lr; the main job's metrics are the same bits).
 
 use burn::tensor::Tensor;
 
@@ -93,9 +103,9 @@ impl Adam {
             .into_iter()
             .reduce(|a, b| a + b)
             .expect("a parameter has at least one gradient");
-        // m ← β₁ m + (1 − β₁) g;  v ← β₂ v + (1 − β₂) g².
-        let m = m.mul_scalar(BETA1) + g.clone().mul_scalar(1.0 - BETA1);
-        let v = v.mul_scalar(BETA2) + (g.clone() * g).mul_scalar(1.0 - BETA2);
+        // m ← β₁ m + (1 − β₁) g;  v ← β₂ v + (1 − β₂) g², each 0 where subnormal.
+        let m = flushed(m.mul_scalar(BETA1) + g.clone().mul_scalar(1.0 - BETA1));
+        let v = flushed(v.mul_scalar(BETA2) + (g.clone() * g).mul_scalar(1.0 - BETA2));
         // θ ← θ − lr · m̂ / (√v̂ + ε), with m̂ = m / (1 − β₁ᵗ), v̂ = v / (1 − β₂ᵗ).
         let denom = v.clone().div_scalar(bc2).sqrt().add_scalar(EPS);
         let p = p - m.clone().div_scalar(bc1).div(denom) * self.lr.clone();
@@ -123,4 +133,10 @@ impl Adam {
         }
         out
     }
+}
+
+/// `t` with its subnormal elements set to 0 (see the module's note).
+pub fn flushed(t: Tensor<3>) -> Tensor<3> {
+    let tiny = t.clone().abs().lower_elem(f32::MIN_POSITIVE);
+    t.mask_fill(tiny, 0.0)
 }

@@ -142,8 +142,8 @@ struct AdamSlices<'a> {
 fn adam_slice(s: AdamSlices, lr: f32, k: &BiasCorrections) {
     #[inline(always)]
     fn step(p: &mut f32, m: &mut f32, v: &mut f32, g: f32, lr: f32, k: &BiasCorrections) {
-        let mi = *m * BETA1 + g * C1;
-        let vi = *v * BETA2 + (g * g) * C2;
+        let mi = flushed(*m * BETA1 + g * C1);
+        let vi = flushed(*v * BETA2 + (g * g) * C2);
         let denom = (vi / k.bc2).sqrt() + EPS;
         *p -= ((mi / k.bc1) / denom) * lr;
         *m = mi;
@@ -185,6 +185,16 @@ fn adam_slice(s: AdamSlices, lr: f32, k: &BiasCorrections) {
         }
     }
     kernel(s, lr, k)
+}
+
+/// `x`, or 0 where `x` is subnormal (as [`super::adam::flushed`]).
+#[inline(always)]
+fn flushed(x: f32) -> f32 {
+    if x.abs() < f32::MIN_POSITIVE {
+        0.0
+    } else {
+        x
+    }
 }
 
 /// `t ← t + (o − t) τ` over one member's elements (vectorised like [`adam_slice`]).

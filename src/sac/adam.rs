@@ -7,8 +7,10 @@
 //! minibatch) has its m shrink by β₁ a step, into the subnormal range after about 800
 //! steps, and then stay there for about 150 more; every operation on a subnormal takes a
 //! microcode assist on x86. At the end of the main job (19,000 updates) a third of the
-//! critics' m was subnormal; on the bench's fixed minibatch a fifth was after 1,500 updates,
-//! and the CPU learner's updates/s had fallen by 15% at batch 500 and by 65% at batch 16.
+//! critics' m was subnormal, and from that state (its checkpoint and replay, batch 256) the
+//! CPU learner made 25–28% more updates/s with the flush than without. On the bench's fixed
+//! minibatch a fifth was subnormal after 1,500 updates, and the rate had fallen by 15% at
+//! batch 500 and by 65% at batch 16.
 //! The parameters move the same either way (such an m moves its weight by less than
 //! lr · 2⁻¹²⁶ / ε ≈ 1e-30 · lr; the main job's metrics are the same bits).
 

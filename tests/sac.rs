@@ -315,6 +315,52 @@ fn an_update_in_two_parts_equals_the_update_in_one() {
     );
 }
 
+#[test]
+fn a_two_part_update_gives_the_same_bits_whichever_thread_runs_what() {
+    // The two halves share a two-thread pool: a thread that finishes its half first takes
+    // work of the other half (gemm's column blocks, flex's chunks), so which thread computes
+    // what changes from one update to the next. At batch 500 the hidden layers' matmuls are
+    // large enough for gemm to split them. The arithmetic of every element must not depend
+    // on that: two copies of a learner, updated on the same data, stay the same bits.
+    let config = psac::config::Config::default();
+    let d = Device::flex();
+    let (mut a, data, noise) = psac::app::bench::sac::bench_learner(&config, 1, 500, &d);
+    let mut b = a.clone();
+    assert_eq!(a.shards(500), 2, "the update runs in two parts");
+    let (mut sa, mut sb) = (Vec::new(), Vec::new());
+    for _ in 0..8 {
+        sa.push(bits2(a.update(&data, &noise)));
+    }
+    for _ in 0..8 {
+        sb.push(bits2(b.update(&data, &noise)));
+    }
+    assert_eq!(sa, sb, "the statistics of the two copies");
+    let all = |s: &Sac| {
+        let mut p = s.actor.params();
+        p.extend(s.critic.params());
+        p.extend(s.critic_target.params());
+        p.extend(s.critic_opt.m.iter().cloned());
+        p.extend(s.actor_opt.v.iter().cloned());
+        p.push(s.log_alpha.clone());
+        p.into_iter().flat_map(bits).collect::<Vec<u32>>()
+    };
+    assert_eq!(
+        all(&a),
+        all(&b),
+        "the parameters and moments of the two copies"
+    );
+    assert_ne!(sa[0], sa[7], "the learner moved");
+}
+
+fn bits2(t: Tensor<2>) -> Vec<u32> {
+    t.into_data()
+        .try_into_vec::<f32>()
+        .unwrap()
+        .into_iter()
+        .map(f32::to_bits)
+        .collect()
+}
+
 /// K batched members against K separate learners, for `b` samples per minibatch.
 fn batched_members_match_separate_learners_at(b: usize) {
     let d = Device::flex();

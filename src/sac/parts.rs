@@ -1,5 +1,6 @@
-//! A sharded update on the CPU: the minibatch cut into parts, each part's graph on its own
-//! single-thread pool, the parts' gradients summed, and Adam's step in parallel groups.
+//! A sharded update on the CPU: the minibatch cut into parts, each part's graph on one thread
+//! of a shared two-thread pool, the parts' gradients summed, and Adam's step in parallel
+//! groups.
 
 use super::adam::Adam;
 use super::{Batch, Noise};
@@ -18,20 +19,16 @@ pub const MIN_PART: usize = 64;
 /// Parts of a sharded update on the CPU.
 pub const MAX_PARTS: usize = 2;
 
-/// One single-thread rayon pool per part, built once.
-pub(super) fn part_pools() -> &'static [rayon::ThreadPool] {
-    static POOLS: std::sync::OnceLock<Vec<rayon::ThreadPool>> = std::sync::OnceLock::new();
-    POOLS.get_or_init(|| {
+/// The learner's rayon pool: one thread per part, built once.
+pub(super) fn part_pool() -> &'static rayon::ThreadPool {
+    static POOL: std::sync::OnceLock<rayon::ThreadPool> = std::sync::OnceLock::new();
+    POOL.get_or_init(|| {
         crate::keep_freed_memory();
-        (0..MAX_PARTS)
-            .map(|i| {
-                rayon::ThreadPoolBuilder::new()
-                    .num_threads(1)
-                    .thread_name(move |_| format!("psac-learner-{i}"))
-                    .build()
-                    .expect("a thread for the learner")
-            })
-            .collect()
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(MAX_PARTS)
+            .thread_name(|i| format!("psac-learner-{i}"))
+            .build()
+            .expect("threads for the learner")
     })
 }
 
@@ -52,21 +49,21 @@ pub(super) fn shard(b: &Batch, noise: &Noise, parts: usize) -> Vec<(Batch, Noise
         .collect()
 }
 
-/// `f` on every part (one or two), each on its own single-thread pool so that the ops
-/// inside run inline (a BLAS call splitting itself across the same two cores would cost
-/// more in wake-ups than it gains); results in the parts' order.
+/// `f` on every part (one or two), results in the parts' order. Two parts run as one
+/// `rayon::join` on the learner's two-thread pool. Each thread works on its own part, and
+/// the work that the ops inside split (gemm's column blocks above its size threshold, flex's
+/// chunks) stays with its thread while the other is busy. When one part finishes first, its
+/// thread takes the rest of that work from the other. On a noisy 2-core VM the halves' times
+/// spread by ±30%, and the slower one used to set the phase: separate single-thread pools
+/// per part made 12–20% fewer updates/s at batch 500 there (4% on a quiet minute). Which
+/// thread computes an element does not change its arithmetic (tested: two copies of a
+/// learner stay the same bits).
 pub(super) fn over<P: Sync, T: Send>(parts: &[P], f: impl Fn(&P) -> T + Sync) -> Vec<T> {
-    let pools = part_pools();
     match parts {
         [one] => vec![f(one)],
         [first, second] => {
-            let mut other = None;
-            let f = &f;
-            let mine = pools[1].in_place_scope(|s| {
-                s.spawn(|_| other = Some(f(second)));
-                pools[0].install(|| f(first))
-            });
-            vec![mine, other.expect("the second part ran")]
+            let (a, b) = part_pool().install(|| rayon::join(|| f(first), || f(second)));
+            vec![a, b]
         }
         _ => unreachable!("at most {MAX_PARTS} parts"),
     }

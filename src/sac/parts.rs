@@ -55,7 +55,7 @@ pub(super) fn shard(b: &Batch, noise: &Noise, parts: usize) -> Vec<(Batch, Noise
 /// chunks) stays with its thread while the other is busy. When one part finishes first, its
 /// thread takes the rest of that work from the other. On a noisy 2-core VM the halves' times
 /// spread by ±30%, and the slower one used to set the phase: with a single-thread pool per
-/// part, an update took 2–20% longer there at batch 500 and 8–16% at 256 (about the same in
+/// part, an update took 2–26% longer there at batch 500 and 8–19% at 256 (about the same in
 /// its quiet minutes; with K = 8 members, 4–6% faster this way too). Which
 /// thread computes an element does not change its arithmetic (tested: two copies of a
 /// learner stay the same bits).

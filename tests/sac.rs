@@ -329,10 +329,10 @@ fn a_two_part_update_gives_the_same_bits_whichever_thread_runs_what() {
     assert_eq!(a.shards(500), 2, "the update runs in two parts");
     let (mut sa, mut sb) = (Vec::new(), Vec::new());
     for _ in 0..8 {
-        sa.push(bits2(a.update(&data, &noise)));
+        sa.push(bits(a.update(&data, &noise).unsqueeze()));
     }
     for _ in 0..8 {
-        sb.push(bits2(b.update(&data, &noise)));
+        sb.push(bits(b.update(&data, &noise).unsqueeze()));
     }
     assert_eq!(sa, sb, "the statistics of the two copies");
     let all = |s: &Sac| {
@@ -350,15 +350,6 @@ fn a_two_part_update_gives_the_same_bits_whichever_thread_runs_what() {
         "the parameters and moments of the two copies"
     );
     assert_ne!(sa[0], sa[7], "the learner moved");
-}
-
-fn bits2(t: Tensor<2>) -> Vec<u32> {
-    t.into_data()
-        .try_into_vec::<f32>()
-        .unwrap()
-        .into_iter()
-        .map(f32::to_bits)
-        .collect()
 }
 
 /// K batched members against K separate learners, for `b` samples per minibatch.

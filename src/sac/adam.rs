@@ -4,8 +4,8 @@
 //!
 //! One difference: a moment that falls below the smallest normal float32 (2⁻¹²⁶ ≈ 1.2e-38)
 //! is set to 0. A weight whose gradient is exactly 0 (a ReLU unit dead on the whole
-//! minibatch) has its m shrink by β₁ a step, into the subnormal range after about 800
-//! steps, and then stay there for about 150 more; every operation on a subnormal takes a
+//! minibatch) has its m shrink by β₁ a step, into the subnormal range after about 750
+//! steps (from 1e-4), and then stay there for about 150 more; every operation on a subnormal takes a
 //! microcode assist on x86. At the end of the main job (19,000 updates) a third of the
 //! critics' m was subnormal, and from that state (its checkpoint and replay, batch 256) the
 //! CPU learner made 25–28% more updates/s with the flush than without. On the bench's fixed

@@ -1,4 +1,5 @@
-//! Criterion: each kernel (upload + dispatch + read-back) beside the rayon float32 CPU path at
+//! Criterion: each kernel (upload + dispatch + read-back) beside the rayon float32 CPU path
+//! and the vectorised CPU engine (`psac::simd`, on the best instruction set this CPU runs) at
 //! several batch sizes. `cargo bench --bench kernels`; `psac bench kernels` prints the same
 //! comparison as a table or JSON. Adapter: PSAC_ADAPTER (default: best GPU, else software).
 
@@ -45,6 +46,12 @@ fn kernels(c: &mut Criterion) {
         });
         g.bench_with_input(BenchmarkId::new("cpu_f32", q.len()), q, |b, q| {
             b.iter(|| cpu::fk_batch(&robot, q))
+        });
+        let dh = psac::simd::DhLanes::new(&robot);
+        let mut packed = psac::simd::FkBatch::pack(q);
+        let isa = psac::simd::Isa::detect();
+        g.bench_function(BenchmarkId::new("cpu_simd", q.len()), |b| {
+            b.iter(|| psac::simd::fk::fk(isa, &dh, &mut packed))
         });
     }
     g.finish();
@@ -93,6 +100,16 @@ fn kernels(c: &mut Criterion) {
         });
         g.bench_with_input(BenchmarkId::new("cpu_f32", n), &x, |b, x| {
             b.iter(|| cpu::fitness_batch(std::slice::from_ref(&params), x, &idx))
+        });
+        let fast = [psac::simd::FitnessScenario::new(&params)];
+        let batch = psac::simd::FitnessBatch {
+            scenarios: &fast,
+            population: n,
+        };
+        let mut f = vec![0.0; n];
+        let isa = psac::simd::Isa::detect();
+        g.bench_with_input(BenchmarkId::new("cpu_simd", n), &x, |b, x| {
+            b.iter(|| batch.evaluate(isa, x, &mut f))
         });
     }
     g.finish();

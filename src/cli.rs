@@ -177,9 +177,10 @@ pub enum Command {
         /// Scenarios for `bench pso` (sets scenario.count).
         #[arg(long, value_name = "N")]
         scenarios: Option<usize>,
-        /// With the learner: run the PyTorch peer (benches/peers/sac_torch.py) in the same
-        /// invocation, same sizes and threads, at the config's batch and 256 (python from
-        /// PSAC_PYTHON, else python3).
+        /// Run the peers in the same invocation, same sizes and threads (python from
+        /// PSAC_PYTHON, else python3): with the learner the PyTorch peer
+        /// (benches/peers/sac_torch.py) at the config's batch and 256; with kernels, env or
+        /// pso the JAX and numpy peers (benches/peers/kernels_jax.py, kernels_numpy.py).
         #[arg(long)]
         peer: bool,
         #[command(flatten)]

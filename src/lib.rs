@@ -14,6 +14,8 @@
 //!   constants injected from Rust (`kernels::shader`).
 //! - [`cpu`], [`rng`]: the rayon CPU twins of the kernels; the counter-based random numbers
 //!   shared with WGSL.
+//! - [`simd`]: the vectorised CPU engine: kinematics, clearance, the fitness and the env step
+//!   for 16 items per instruction (AVX-512, AVX2 or portable, chosen at run time).
 //! - [`env`], [`pso`]: the vectorised environment (its CPU twin, the device env, the tensor
 //!   view the learner reads, one driving loop) and the swarm.
 //! - [`planner`], [`plot`]: PSO plans and their waypoints; figures.
@@ -63,6 +65,7 @@ pub mod pso;
 pub mod rng;
 pub mod sac;
 pub mod scenario;
+pub mod simd;
 pub mod train;
 
 pub use config::{Config, ConfigError};

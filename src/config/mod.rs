@@ -26,8 +26,9 @@ pub use memory::{
 };
 pub use overrides::apply_override;
 pub use sections::{
-    Algo, Distribution, EnvConfig, PsacConfig, PsoConfig, RandomScenarioConfig, RobotConfig,
-    RunConfig, SacConfig, ScenarioConfig, StartGoal, TrainConfig, TrajectoryConfig, WireConfig,
+    Algo, CpuEngine, Distribution, EnvConfig, PsacConfig, PsoConfig, RandomScenarioConfig,
+    RobotConfig, RunConfig, SacConfig, ScenarioConfig, StartGoal, TrainConfig, TrajectoryConfig,
+    WireConfig,
 };
 
 use overrides::merge;

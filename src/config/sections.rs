@@ -299,6 +299,24 @@ pub struct EnvConfig {
     /// least that makes it s (then clipped to the action space), as a robot controller's
     /// collision guard would. The agent's action is stored as it chose it.
     pub shield_margin: f64,
+    /// The training env on the CPU (`--device cpu`): `"f64"`, the float64 model instance by
+    /// instance (the reference, bit-exact with the committed golden outputs), or `"simd"`,
+    /// the vectorised float32 engine (`crate::simd::env`, 16 instances per instruction; no
+    /// shield, no gradient observation). The learner, not the env, bounds training on the
+    /// CPU, so the default is the reference; sweeps over thousands of instances gain from
+    /// `"simd"`.
+    pub cpu_engine: CpuEngine,
+}
+
+/// `env.cpu_engine`: which CPU implementation steps the training env.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum CpuEngine {
+    /// The float64 model, instance by instance.
+    #[default]
+    F64,
+    /// The vectorised float32 engine.
+    Simd,
 }
 
 impl Default for EnvConfig {
@@ -321,6 +339,7 @@ impl Default for EnvConfig {
             proximity_penalty: 0.0,
             proximity_range: 5.0,
             shield_margin: 0.0,
+            cpu_engine: CpuEngine::F64,
         }
     }
 }

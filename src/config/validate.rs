@@ -196,6 +196,24 @@ impl Config {
         v.non_negative("env.proximity_penalty", e.proximity_penalty);
         v.positive("env.proximity_range", e.proximity_range);
         v.non_negative("env.shield_margin", e.shield_margin);
+        if e.cpu_engine == super::CpuEngine::Simd {
+            if e.shield_margin > 0.0 {
+                v.errors.push(InputError::new(
+                    "env.shield_margin",
+                    e.shield_margin,
+                    "must be 0 with env.cpu_engine = \"simd\" (the vectorised env has no \
+                     shield; use env.cpu_engine = \"f64\")",
+                ));
+            }
+            if e.observation == model::Observation::Gradient {
+                v.errors.push(InputError::new(
+                    "env.observation",
+                    "gradient",
+                    "\"paper\" or \"extended\" with env.cpu_engine = \"simd\" (use \
+                     env.cpu_engine = \"f64\" for the gradient observation)",
+                ));
+            }
+        }
 
         let a = &self.sac;
         if !(a.gamma >= 0.0 && a.gamma < 1.0) {

@@ -37,6 +37,11 @@ impl<T: Copy> Rows<T> {
         Rows { width, data }
     }
 
+    /// All values, row after row, to write in place.
+    pub fn as_flat_mut(&mut self) -> &mut [T] {
+        &mut self.data
+    }
+
     /// Values per row.
     pub fn width(&self) -> usize {
         self.width

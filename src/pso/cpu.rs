@@ -1,16 +1,21 @@
 //! The CPU twin of `shaders/pso.wgsl`: the same swarm algorithm, the same random numbers
-//! (`crate::rng`), the same order of operations, on rayon over the model in float32.
+//! (`crate::rng`), the same order of operations; the fitness on the vectorised CPU engine
+//! ([`crate::simd::fitness`], float32, a particle's samples in the lanes, stopping at its first
+//! colliding block), rayon over particles.
 
 use super::{PsoSpec, SwarmBest, Swarms};
+use crate::model::FitnessParams;
 use crate::model::DIMS;
-use crate::model::{evaluate_fitness, FitnessParams};
 use crate::rng::rand_unit;
+use crate::simd::{FitnessBatch, FitnessScenario, Isa};
 use rayon::prelude::*;
 
 /// Swarms on the CPU: particle i belongs to swarm i / population.
 pub struct CpuSwarms {
     spec: PsoSpec,
     scenarios: Vec<FitnessParams>,
+    fast: Vec<FitnessScenario>,
+    isa: Isa,
     x: Vec<[f32; DIMS]>,
     v: Vec<[f32; DIMS]>,
     pbest_x: Vec<[f32; DIMS]>,
@@ -23,8 +28,15 @@ pub struct CpuSwarms {
 impl CpuSwarms {
     /// One swarm per scenario (fitness parameters as the swarms should see them).
     pub fn new(spec: &PsoSpec, scenarios: Vec<FitnessParams>) -> CpuSwarms {
+        CpuSwarms::on(spec, scenarios, Isa::detect())
+    }
+
+    /// The same, the fitness on instruction set `isa`.
+    pub fn on(spec: &PsoSpec, scenarios: Vec<FitnessParams>, isa: Isa) -> CpuSwarms {
         let n = spec.population * scenarios.len();
         CpuSwarms {
+            fast: scenarios.iter().map(FitnessScenario::new).collect(),
+            isa,
             spec: spec.clone(),
             x: vec![[0.0; DIMS]; n],
             v: vec![[0.0; DIMS]; n],
@@ -44,14 +56,11 @@ impl CpuSwarms {
     }
 
     fn evaluate(&mut self) {
-        let pop = self.spec.population;
-        let scenarios = &self.scenarios;
-        self.fitness = self
-            .x
-            .par_iter()
-            .enumerate()
-            .map(|(i, x)| evaluate_fitness(&scenarios[i / pop], x).f)
-            .collect();
+        let batch = FitnessBatch {
+            scenarios: &self.fast,
+            population: self.spec.population,
+        };
+        batch.evaluate(self.isa, &self.x, &mut self.fitness);
     }
 
     fn update_bests(&mut self) {
@@ -145,7 +154,8 @@ impl Swarms for CpuSwarms {
 
     fn backend(&self) -> String {
         format!(
-            "cpu (rayon, {} threads, float32)",
+            "cpu (vectorised, {}, {} threads, float32)",
+            self.isa.name(),
             rayon::current_num_threads()
         )
     }

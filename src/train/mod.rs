@@ -120,7 +120,12 @@ pub fn make_env<'e>(
         .into());
     }
     Ok(match backend {
-        Backend::Cpu => Box::new(HostEnv::new(CpuEnv::new(setup), device)),
+        Backend::Cpu => match config.env.cpu_engine {
+            crate::config::CpuEngine::F64 => Box::new(HostEnv::new(CpuEnv::new(setup), device)),
+            crate::config::CpuEngine::Simd => {
+                Box::new(HostEnv::new(crate::simd::env::SimdEnv::new(setup)?, device))
+            }
+        },
         Backend::Gpu(ctx) => Box::new(GpuEnv::with_learner(ctx, setup, device)?),
     })
 }

@@ -27,13 +27,14 @@ pub fn run(
         }
     }
     let config = args.load()?;
-    if peer && !matches!(what, None | Some(BenchWhat::Sac)) {
-        return Err(InputError::about(
-            "--peer",
-            "compares the learner: use it with `psac bench` or `psac bench sac`",
-        )
-        .into());
-    }
+    let part_peers = |part: super::peers::PeerPart| -> Result<_, Error> {
+        if !peer {
+            return Ok(None);
+        }
+        super::peers::bench_peers(&config, part, quick)
+            .map(Some)
+            .map_err(|m| InputError::about("psac bench --peer", m).into())
+    };
     let gpu = Backend::Gpu(open_context(Device::Gpu, adapter)?);
     let ctx = gpu.context().expect("the GPU path");
     // The CPU learner beside the PyTorch peer, at the config's batch and at 256.
@@ -48,7 +49,8 @@ pub fn run(
     // The peer first: once burn's wgpu device exists (the adapter's learner rows), cubecl's
     // device-server threads wake every 150 µs for the rest of the process, about a quarter
     // of a core on a 2-core machine, and the CPU learner's rounds would pay for it.
-    let peer_report = peer.then(run_peer);
+    let sac_peer = matches!(what, None | Some(BenchWhat::Sac));
+    let peer_report = (peer && sac_peer).then(run_peer);
     match what {
         None => {
             eprintln!("measuring kernels, env, batched learners and the training loop ...");
@@ -74,13 +76,15 @@ pub fn run(
             } else {
                 &[1, 64, 1024, 16_384, 65_536]
             };
-            let report = super::bench_env(ctx, &config, sizes)
+            let mut report = super::bench_env(ctx, &config, sizes)
                 .map_err(|m| InputError::about("psac bench", m))?;
+            report.peers = part_peers(super::peers::PeerPart::Env)?;
             emit(json, &report, report.table());
         }
         Some(BenchWhat::Pso) => {
-            let report =
-                super::bench_pso(ctx, &config).map_err(|m| InputError::about("psac bench", m))?;
+            let mut report = super::bench_pso(ctx, &config, quick)
+                .map_err(|m| InputError::about("psac bench", m))?;
+            report.peers = part_peers(super::peers::PeerPart::Pso)?;
             emit(json, &report, report.table());
         }
         Some(BenchWhat::Kernels) => {
@@ -92,7 +96,8 @@ pub fn run(
                     &[200, 2_000, 20_000, 200_000],
                 )
             };
-            let report = super::bench_kernels(ctx, &config, configs, particles);
+            let mut report = super::bench_kernels(ctx, &config, configs, particles);
+            report.peers = part_peers(super::peers::PeerPart::Kernels)?;
             emit(json, &report, report.table());
         }
     }

@@ -20,6 +20,13 @@ pub struct EnvRow {
     pub cpu_steps_per_s: f64,
     /// gpu_resident / cpu.
     pub gpu_resident_over_cpu: f64,
+    /// The vectorised CPU env (`crate::simd::env`, float32), its results written into the
+    /// step batch the caller keeps: env-steps/s.
+    pub cpu_simd_steps_per_s: f64,
+    /// cpu_simd / cpu.
+    pub simd_over_f64: f64,
+    /// The vectorised env's GFLOP/s by the counted FLOP model.
+    pub simd_gflops: f64,
 }
 
 /// `psac bench env`.
@@ -29,8 +36,14 @@ pub struct EnvReport {
     pub adapter: AdapterSummary,
     /// rayon threads of the CPU twin.
     pub cpu_threads: usize,
+    /// The vectorised env's instruction set.
+    pub simd_isa: &'static str,
+    /// This machine's measured float32 FMA peak (GFLOP/s).
+    pub peak_gflops: f64,
     /// Rows by instance count.
     pub rows: Vec<EnvRow>,
+    /// The JAX and numpy peers in the same invocation (`--peer`).
+    pub peers: Option<super::peers::PeerReport>,
 }
 
 /// Env-steps/s at each instance count on the device and on the CPU twin (random actions,
@@ -52,20 +65,35 @@ pub fn bench_env(ctx: &GpuContext, config: &Config, sizes: &[usize]) -> Result<E
         let reps = (262_144 / n).clamp(1, 256);
         let resident = time_it(|| ctx.wait(gpu.step_resident(reps))) / reps as f64;
         let host = time_it(|| drop(gpu.step(&actions)));
-        let mut cpu = CpuEnv::new(setup);
+        let mut cpu = CpuEnv::new(setup.clone());
         let c = time_it(|| drop(cpu.step(&actions)));
+        let mut fast = crate::simd::env::SimdEnv::new(setup).map_err(|e| e.to_string())?;
+        let mut out = super::peers::empty_batch(fast.obs_width());
+        let reps = (262_144 / n).clamp(1, 64);
+        let f = time_it(|| {
+            for _ in 0..reps {
+                fast.step_into(&actions, &mut out)
+            }
+        }) / reps as f64;
         rows.push(EnvRow {
             n,
             gpu_resident_steps_per_s: n as f64 / resident,
             gpu_host_io_steps_per_s: n as f64 / host,
             cpu_steps_per_s: n as f64 / c,
             gpu_resident_over_cpu: c / resident,
+            cpu_simd_steps_per_s: n as f64 / f,
+            simd_over_f64: c / f,
+            simd_gflops: n as f64 / f * fast.flops() / 1e9,
         });
     }
+    let isa = crate::simd::Isa::detect();
     Ok(EnvReport {
         adapter: ctx.summary.clone(),
         cpu_threads: rayon::current_num_threads(),
+        simd_isa: isa.name(),
+        peak_gflops: crate::simd::flops::measured_peak(isa, 0.5),
         rows,
+        peers: None,
     })
 }
 
@@ -73,18 +101,27 @@ impl EnvReport {
     /// As a text table.
     pub fn table(&self) -> String {
         let mut s = format!(
-            "adapter: {}\nCPU twin: rayon float64, {} threads\n\n{:>7} {:>18} {:>18} {:>16} {:>10}\n",
-            self.adapter, self.cpu_threads, "N", "GPU resident/s", "GPU host I/O/s", "CPU twin/s", "GPU/CPU"
+            "adapter: {}\nCPU twin: rayon float64, {} threads; vectorised CPU env: {}, float32, \
+             measured FMA peak {:.0} GFLOP/s\n\n{:>7} {:>14} {:>14} {:>14} {:>14} {:>8} {:>9} {:>8} {:>6}\n",
+            self.adapter, self.cpu_threads, self.simd_isa, self.peak_gflops, "N", "GPU resid./s",
+            "GPU host I/O/s", "CPU f64/s", "CPU simd/s", "GPU/f64", "simd/f64", "GFLOP/s", "%peak"
         );
         for r in &self.rows {
             s += &format!(
-                "{:>7} {:>18.4e} {:>18.4e} {:>16.4e} {:>10.2}\n",
+                "{:>7} {:>14.4e} {:>14.4e} {:>14.4e} {:>14.4e} {:>8.2} {:>9.1} {:>8.1} {:>6.1}\n",
                 r.n,
                 r.gpu_resident_steps_per_s,
                 r.gpu_host_io_steps_per_s,
                 r.cpu_steps_per_s,
-                r.gpu_resident_over_cpu
+                r.cpu_simd_steps_per_s,
+                r.gpu_resident_over_cpu,
+                r.simd_over_f64,
+                r.simd_gflops,
+                100.0 * r.simd_gflops / self.peak_gflops
             );
+        }
+        if let Some(p) = &self.peers {
+            s += &p.table();
         }
         s
     }

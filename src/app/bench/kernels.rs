@@ -1,5 +1,6 @@
 //! `psac bench kernels`: the fk, clearance and sextic_fitness kernels, end to end and alone,
-//! beside the rayon float32 CPU path at each batch size.
+//! beside the rayon float32 CPU path and the vectorised CPU engine (`crate::simd`) at each
+//! batch size, the engine's GFLOP/s against this machine's measured FMA peak.
 
 use super::{time_it, uniform};
 use crate::config::Config;
@@ -31,6 +32,12 @@ pub struct KernelRow {
     pub cpu_f32_per_s: f64,
     /// gpu_end_to_end_per_s / cpu_f32_per_s.
     pub gpu_over_cpu: f64,
+    /// The vectorised CPU engine (units/s), data in its blocks.
+    pub cpu_simd_per_s: f64,
+    /// cpu_simd_per_s / cpu_f32_per_s.
+    pub simd_over_f32: f64,
+    /// The vectorised engine's GFLOP/s by the counted FLOP model (`simd::flops`).
+    pub simd_gflops: f64,
 }
 
 /// The whole report.
@@ -40,8 +47,23 @@ pub struct KernelReport {
     pub adapter: AdapterSummary,
     /// rayon threads of the CPU baseline.
     pub cpu_threads: usize,
+    /// The vectorised engine's instruction set.
+    pub simd_isa: &'static str,
+    /// This machine's float32 FMA peak on that instruction set, every thread busy (GFLOP/s,
+    /// measured: independent FMA chains).
+    pub peak_gflops: f64,
     /// Rows, kernel by kernel and size by size.
     pub rows: Vec<KernelRow>,
+    /// The JAX and numpy peers in the same invocation (`--peer`).
+    pub peers: Option<super::peers::PeerReport>,
+}
+
+/// Seconds of one batch on each path.
+struct Times {
+    e2e: f64,
+    kern: f64,
+    cpu: f64,
+    simd: f64,
 }
 
 fn row(
@@ -49,19 +71,21 @@ fn row(
     n: usize,
     unit: &'static str,
     work: f64,
-    e2e: f64,
-    kern: f64,
-    cpu: f64,
+    t: Times,
+    flops_per_unit: f64,
 ) -> KernelRow {
     KernelRow {
         kernel,
         n,
         unit,
         work,
-        gpu_end_to_end_per_s: work / e2e,
-        gpu_kernel_only_per_s: work / kern,
-        cpu_f32_per_s: work / cpu,
-        gpu_over_cpu: cpu / e2e,
+        gpu_end_to_end_per_s: work / t.e2e,
+        gpu_kernel_only_per_s: work / t.kern,
+        cpu_f32_per_s: work / t.cpu,
+        gpu_over_cpu: t.cpu / t.e2e,
+        cpu_simd_per_s: work / t.simd,
+        simd_over_f32: t.cpu / t.simd,
+        simd_gflops: work / t.simd * flops_per_unit / 1e9,
     }
 }
 
@@ -72,7 +96,14 @@ pub fn bench_kernels(
     config_sizes: &[usize],
     particle_sizes: &[usize],
 ) -> KernelReport {
+    use crate::simd::{self, DhLanes, FitnessBatch, FitnessScenario, FkBatch, Isa};
     let robot = config.robot_model();
+    let isa = Isa::detect();
+    let dh = DhLanes::new(&robot);
+    let inv_a: [f32; JOINTS] = std::array::from_fn(|i| {
+        let r = robot.dh[i];
+        simd::geometry::inv_or_zero((r.a * r.a + r.d * r.d) as f32)
+    });
     let mut seed = config.run.seed;
     let mut rows = Vec::new();
     let fk = FkKernel::new(ctx);
@@ -100,7 +131,15 @@ pub fn bench_kernels(
         let e2e = time_it(|| drop(fk.run(ctx, &robot, &q)));
         let kern = time_it(|| ctx.wait(batch.submit_kernel(ctx, &fk)));
         let cpu = time_it(|| drop(cpu::fk_batch(&robot, &q)));
-        rows.push(row("fk", n, "configs", n as f64, e2e, kern, cpu));
+        let mut packed = FkBatch::pack(&q);
+        let simd_t = time_it(|| simd::fk::fk(isa, &dh, &mut packed));
+        let t = Times {
+            e2e,
+            kern,
+            cpu,
+            simd: simd_t,
+        };
+        rows.push(row("fk", n, "configs", n as f64, t, simd::flops::fk(&dh)));
 
         let points = fk.run(ctx, &robot, &q);
         let cpu_points: Vec<[V3<f32>; JOINTS + 1]> = points
@@ -112,15 +151,26 @@ pub fn bench_kernels(
         let e2e = time_it(|| drop(clearance.run(ctx, &points, &gpu_wires)));
         let kern = time_it(|| ctx.wait(batch.submit_kernel(ctx, &clearance)));
         let cpu = time_it(|| drop(cpu::clearance_batch(&cpu_points, &wires, lr, safety)));
-        rows.push(row(
-            "clearance",
-            n,
-            "link-wire pairs",
-            pairs,
+        let mut out = vec![[simd::F::zero(); JOINTS + 1]; packed.points.len()];
+        let simd_t = time_it(|| {
+            simd::geometry::link_clearance(
+                isa,
+                &inv_a,
+                &packed.points,
+                &wires,
+                lr,
+                safety,
+                &mut out,
+            )
+        });
+        let t = Times {
             e2e,
             kern,
             cpu,
-        ));
+            simd: simd_t,
+        };
+        let pair_flops = simd::flops::SEGMENT + 3.0;
+        rows.push(row("clearance", n, "link-wire pairs", pairs, t, pair_flops));
     }
 
     let params = config.fitness_params();
@@ -141,41 +191,68 @@ pub fn bench_kernels(
         let kern = time_it(|| ctx.wait(batch.submit_kernel(ctx, &fitness)));
         let scenarios = std::slice::from_ref(&params);
         let cpu = time_it(|| drop(cpu::fitness_batch(scenarios, &x, &idx)));
+        let fast = [FitnessScenario::new(&params)];
+        let batch = FitnessBatch {
+            scenarios: &fast,
+            population: n,
+        };
+        let mut f = vec![0.0f32; n];
+        let simd_t = time_it(|| batch.evaluate(isa, &x, &mut f));
+        let t = Times {
+            e2e,
+            kern,
+            cpu,
+            simd: simd_t,
+        };
+        let flops = fast[0].flops();
         rows.push(row(
             "sextic_fitness",
             n,
             "particle-evaluations",
             n as f64,
-            e2e,
-            kern,
-            cpu,
+            t,
+            flops,
         ));
     }
     KernelReport {
         adapter: ctx.summary.clone(),
         cpu_threads: rayon::current_num_threads(),
+        simd_isa: isa.name(),
+        peak_gflops: simd::flops::measured_peak(isa, 0.5),
         rows,
+        peers: None,
     }
 }
 
 impl KernelReport {
     /// The report as an aligned text table.
     pub fn table(&self) -> String {
-        let mut s = format!(
-            "adapter: {}\nCPU baseline: rayon float32, {} threads\n\n{:<15} {:>9} {:<21} {:>14} {:>14} {:>14} {:>9}\n",
-            self.adapter, self.cpu_threads, "kernel", "n", "unit", "GPU e2e/s", "GPU kernel/s", "CPU f32/s", "GPU/CPU"
+        let mut s =
+            format!(
+            "adapter: {}\nCPU baseline: rayon float32 (scalar per item), {} threads; vectorised \
+             engine: {}, measured FMA peak {:.0} GFLOP/s\n\n{:<15} {:>9} {:>12} {:>12} {:>12} \
+             {:>12} {:>8} {:>8} {:>7}\n",
+            self.adapter, self.cpu_threads, self.simd_isa, self.peak_gflops, "kernel", "n",
+            "GPU e2e/s", "GPU kern/s", "CPU f32/s", "CPU simd/s", "simd/f32", "GFLOP/s", "%peak"
         );
         for r in &self.rows {
             s += &format!(
-                "{:<15} {:>9} {:<21} {:>14.4e} {:>14.4e} {:>14.4e} {:>9.2}\n",
+                "{:<15} {:>9} {:>12.4e} {:>12.4e} {:>12.4e} {:>12.4e} {:>8.1} {:>8.1} {:>7.1}\n",
                 r.kernel,
                 r.n,
-                r.unit,
                 r.gpu_end_to_end_per_s,
                 r.gpu_kernel_only_per_s,
                 r.cpu_f32_per_s,
-                r.gpu_over_cpu
+                r.cpu_simd_per_s,
+                r.simd_over_f32,
+                r.simd_gflops,
+                100.0 * r.simd_gflops / self.peak_gflops
             );
+        }
+        s += "units: fk configs, clearance link-wire pairs, sextic_fitness particle-evaluations \
+              (FLOPs counted without early exit)\n";
+        if let Some(p) = &self.peers {
+            s += &p.table();
         }
         s
     }

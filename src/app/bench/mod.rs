@@ -12,13 +12,14 @@ pub mod command;
 mod engine;
 mod env;
 mod kernels;
+pub mod peers;
 mod pso;
 pub mod sac;
 
 pub use engine::{bench_engine, bench_loop, EngineBench, LearnerRow, LoopRow};
 pub use env::{bench_env, EnvReport, EnvRow};
 pub use kernels::{bench_kernels, KernelReport, KernelRow};
-pub use pso::{bench_pso, PsoBench};
+pub use pso::{bench_pso, plan_latency, PlanLatency, PsoBench};
 pub use sac::{bench_sac, PeerBench, SacBench, SacRow};
 
 use std::time::Instant;

@@ -1,0 +1,38 @@
+#!/usr/bin/env bash
+# Regenerates docs/results/cpu-engine/report.md: the vectorised CPU engine (src/simd/) beside
+# the scalar CPU path, the device on this machine's adapter, and the JAX and numpy peers
+# (benches/peers/kernels_jax.py, kernels_numpy.py) measured in the same invocation.
+#
+#   scripts/cpu-engine-report.sh          (PSAC=path/to/psac to use another build)
+#
+# The peers need `pip install 'jax[cpu]' numpy`; without them the report says so.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+export XDG_RUNTIME_DIR="${XDG_RUNTIME_DIR:-$(mktemp -d)}"
+chmod 0700 "$XDG_RUNTIME_DIR"
+psac=${PSAC:-}
+if [ -z "$psac" ]; then
+  cargo build --workspace --quiet
+  psac=target/debug/psac
+fi
+out=docs/results/cpu-engine/report.md
+tmp=$(mktemp)
+{
+  echo "# The vectorised CPU engine beside JAX and numpy"
+  echo
+  echo 'Regenerate: `scripts/cpu-engine-report.sh` (runs `psac bench kernels --peer`, `psac bench env --peer` and `psac bench pso --peer --set pso.iterations=60` on the default config, the paper scenario).'
+  echo
+  echo "Machine: $(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2 | xargs), $(nproc) cores; $(date -u +%Y-%m-%d)."
+  echo "No env transitions or gradient updates: these are throughput measurements of the kernels alone."
+  for part in "kernels" "env" "pso --set pso.iterations=60"; do
+    echo
+    echo "## psac bench $part --peer"
+    echo
+    echo '```'
+    # shellcheck disable=SC2086
+    "$psac" bench $part --peer 2>/dev/null
+    echo '```'
+  done
+} >"$tmp"
+mv "$tmp" "$out"
+echo "wrote $out"

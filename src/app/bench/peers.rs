@@ -1,0 +1,477 @@
+//! `psac bench kernels|env|pso --peer`: the vectorised CPU engine beside a JAX peer
+//! (`benches/peers/kernels_jax.py`: jit + vmap, float32) and a numpy peer
+//! (`benches/peers/kernels_numpy.py`, float32), on the same problem, sizes and threads, in the
+//! same invocation. psac writes the problem (the config's robot, paper scenario, swarm and
+//! env) with float64 check values from `crate::model`; each peer validates its results
+//! against them and reports its errors beside its rates.
+
+use crate::config::Config;
+use crate::env::{cpu::CpuEnv, EnvSetup, StepBatch, VecEnv};
+use crate::model::{evaluate_fitness, JOINTS};
+use crate::pso::{cpu::CpuSwarms, optimise, PsoSpec, SwarmProblem};
+use crate::simd::{self, FitnessBatch, FitnessScenario, FkBatch, Isa};
+use serde::Serialize;
+use serde_json::{json, Value};
+use std::time::Instant;
+
+/// The JAX peer, embedded so that `--peer` works from any directory.
+pub const JAX_PEER: &str = include_str!("../../../benches/peers/kernels_jax.py");
+
+/// The numpy peer.
+pub const NUMPY_PEER: &str = include_str!("../../../benches/peers/kernels_numpy.py");
+
+/// One figure on both sides.
+#[derive(Debug, Clone, Serialize)]
+pub struct PeerRow {
+    /// `fk`, `fitness`, `env` or `pso plan`.
+    pub what: String,
+    /// Batch size (configurations, particles, instances; the population for a plan).
+    pub n: usize,
+    /// What the rates count (per second), or `s per plan` for the plan's wall time.
+    pub unit: &'static str,
+    /// psac's vectorised engine.
+    pub psac: f64,
+    /// The JAX peer, when it ran.
+    pub jax: Option<f64>,
+    /// The numpy peer, when it ran.
+    pub numpy: Option<f64>,
+    /// psac over JAX (for a plan: JAX's time over psac's).
+    pub psac_over_jax: Option<f64>,
+    /// psac over numpy (likewise).
+    pub psac_over_numpy: Option<f64>,
+    /// The peers' largest errors against the float64 model, as they report them.
+    pub checks: String,
+}
+
+/// The peers' side of a bench.
+#[derive(Debug, Clone, Serialize)]
+pub struct PeerReport {
+    /// "JAX 0.x (cpu, float32, N threads)", when it ran.
+    pub jax: Option<String>,
+    /// "numpy 2.x (float32)", when it ran.
+    pub numpy: Option<String>,
+    /// Why a peer did not run, and how to get it.
+    pub notes: Vec<String>,
+    /// Threads on every side.
+    pub threads: usize,
+    /// One row per figure.
+    pub rows: Vec<PeerRow>,
+}
+
+impl PeerReport {
+    /// As a text table.
+    pub fn table(&self) -> String {
+        let name = |s: &Option<String>| s.clone().unwrap_or_else(|| "did not run".into());
+        let mut s = format!(
+            "\npeers ({} threads each): JAX: {}; numpy: {}\n{:<10} {:>7} {:<18} {:>11} {:>11} {:>11} {:>8} {:>8}  checks (max |error| vs float64)\n",
+            self.threads, name(&self.jax), name(&self.numpy),
+            "what", "n", "unit", "psac", "JAX", "numpy", "psac/JAX", "psac/np"
+        );
+        let opt = |x: Option<f64>, prec: usize| {
+            x.map_or("-".to_string(), |v| {
+                if prec == 0 {
+                    format!("{v:.3e}")
+                } else {
+                    format!("{v:.1}")
+                }
+            })
+        };
+        for r in &self.rows {
+            s += &format!(
+                "{:<10} {:>7} {:<18} {:>11.3e} {:>11} {:>11} {:>8} {:>8}  {}\n",
+                r.what,
+                r.n,
+                r.unit,
+                r.psac,
+                opt(r.jax, 0),
+                opt(r.numpy, 0),
+                opt(r.psac_over_jax, 1),
+                opt(r.psac_over_numpy, 1),
+                r.checks
+            );
+        }
+        for n in &self.notes {
+            s += &format!("note: {n}\n");
+        }
+        s
+    }
+}
+
+/// Which figures to measure.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum PeerPart {
+    /// FK and the fitness.
+    Kernels,
+    /// The env step.
+    Env,
+    /// A whole plan.
+    Pso,
+}
+
+/// The python that runs the peers: `PSAC_PYTHON`, else `python3`.
+fn python() -> String {
+    std::env::var("PSAC_PYTHON").unwrap_or_else(|_| "python3".into())
+}
+
+/// Deterministic inputs (splitmix64).
+fn uniform(seed: &mut u64, lo: f64, hi: f64) -> f64 {
+    super::uniform(seed, lo, hi)
+}
+
+/// Measures psac's side and runs both peers on `part`, on the config's paper scenario.
+pub fn bench_peers(config: &Config, part: PeerPart, quick: bool) -> Result<PeerReport, String> {
+    let problem = crate::problem::Problem::resolve(config)?;
+    let threads = rayon::current_num_threads();
+    let seconds = if quick { 0.3 } else { 1.0 };
+    let (fk_n, fit_n, env_ns): (usize, usize, Vec<usize>) = if quick {
+        (100_000, 2_048, vec![16_384])
+    } else {
+        (1_000_000, 8_192, vec![1_024, 16_384])
+    };
+    let what: &[&str] = match part {
+        PeerPart::Kernels => &["fk", "fitness"],
+        PeerPart::Env => &["env"],
+        PeerPart::Pso => &["pso"],
+    };
+    let problem_json = problem_file(config, &problem, seconds, fk_n, fit_n, &env_ns)?;
+    let dir = std::env::temp_dir().join(format!("psac-peers-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).map_err(|e| format!("{}: {e}", dir.display()))?;
+    let problem_path = dir.join("problem.json");
+    std::fs::write(&problem_path, problem_json.to_string())
+        .map_err(|e| format!("{}: {e}", problem_path.display()))?;
+    let mut notes = Vec::new();
+    let mut results = Vec::new();
+    for (name, script, install) in [
+        ("jax", JAX_PEER, "pip install 'jax[cpu]'"),
+        ("numpy", NUMPY_PEER, "pip install numpy"),
+    ] {
+        eprintln!("running the {name} peer ({}) ...", what.join(", "));
+        match run_peer(&dir, name, script, &problem_path, what, threads) {
+            Ok(v) => results.push((name, Some(v))),
+            Err(e) => {
+                notes.push(format!(
+                    "the {name} peer did not run: {e} (to get it: {install}; PSAC_PYTHON picks the python)"
+                ));
+                results.push((name, None));
+            }
+        }
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+    let peer = |name: &str| {
+        results
+            .iter()
+            .find(|r| r.0 == name)
+            .and_then(|r| r.1.clone())
+    };
+    let (jax, numpy) = (peer("jax"), peer("numpy"));
+    let label = |v: &Option<Value>| {
+        v.as_ref()
+            .and_then(|v| v["peer"].as_str().map(String::from))
+    };
+    let mut rows = Vec::new();
+    eprintln!("measuring psac's vectorised engine ...");
+    let isa = Isa::detect();
+    let mut seed = config.run.seed ^ 0x5EED;
+    let rate_of = |v: &Option<Value>, key: &str, n: usize| -> Option<f64> {
+        v.as_ref()?[key]
+            .as_array()?
+            .iter()
+            .find(|r| r["n"].as_u64() == Some(n as u64))?["per_s"]
+            .as_f64()
+    };
+    let check_of = |v: &Option<Value>, key: &str, n: usize, fields: &[&str]| -> String {
+        let Some(r) = v.as_ref().and_then(|v| {
+            v[key]
+                .as_array()?
+                .iter()
+                .find(|r| r["n"].as_u64() == Some(n as u64))
+                .cloned()
+        }) else {
+            return String::new();
+        };
+        fields
+            .iter()
+            .map(|f| format!("{f} {}", r[*f]))
+            .collect::<Vec<_>>()
+            .join(", ")
+    };
+    let both = |key: &str, n: usize, fields: &[&str]| {
+        let (j, p) = (
+            check_of(&jax, key, n, fields),
+            check_of(&numpy, key, n, fields),
+        );
+        format!("JAX: {j}; numpy: {p}")
+    };
+    let mut push = |what: &str, n: usize, unit: &'static str, psac: f64, key: &str, checks| {
+        let (j, p) = (rate_of(&jax, key, n), rate_of(&numpy, key, n));
+        rows.push(PeerRow {
+            what: what.into(),
+            n,
+            unit,
+            psac,
+            jax: j,
+            numpy: p,
+            psac_over_jax: j.map(|j| psac / j),
+            psac_over_numpy: p.map(|p| psac / p),
+            checks,
+        });
+    };
+    match part {
+        PeerPart::Kernels => {
+            let robot = config.robot_model();
+            let dh = simd::DhLanes::new(&robot);
+            let q: Vec<[f32; JOINTS]> = (0..fk_n)
+                .map(|_| {
+                    std::array::from_fn(|_| {
+                        uniform(&mut seed, -std::f64::consts::PI, std::f64::consts::PI) as f32
+                    })
+                })
+                .collect();
+            let mut batch = FkBatch::pack(&q);
+            let t = rate(seconds, || simd::fk::fk(isa, &dh, &mut batch));
+            let checks = both("fk", fk_n, &["max_abs_err_cm"]);
+            push("fk", fk_n, "configs/s", fk_n as f64 / t, "fk", checks);
+            let params = config.fitness_params();
+            let spec = PsoSpec::from_config(config);
+            let x = particles(&spec, fit_n, &mut seed);
+            let fast = [FitnessScenario::new(&params)];
+            let fb = FitnessBatch {
+                scenarios: &fast,
+                population: fit_n,
+            };
+            let mut f = vec![0.0; fit_n];
+            let t = rate(seconds, || fb.evaluate(isa, &x, &mut f));
+            let checks = both(
+                "fitness",
+                fit_n,
+                &["max_abs_err_f", "max_abs_err_clearance", "f_ob_mismatches"],
+            );
+            push(
+                "fitness",
+                fit_n,
+                "evaluations/s",
+                fit_n as f64 / t,
+                "fitness",
+                checks,
+            );
+        }
+        PeerPart::Env => {
+            for &n in &env_ns {
+                let setup = EnvSetup::new(config, &problem, n);
+                let mut env = simd::env::SimdEnv::new(setup).map_err(|e| e.to_string())?;
+                let actions: Vec<[f32; JOINTS]> = (0..n)
+                    .map(|_| std::array::from_fn(|_| uniform(&mut seed, -1.0, 1.0) as f32))
+                    .collect();
+                let mut out = empty_batch(env.obs_width());
+                let t = rate(seconds, || env.step_into(&actions, &mut out));
+                let checks = both(
+                    "env",
+                    n,
+                    &["max_abs_err_obs", "max_abs_err_reward", "kind_mismatches"],
+                );
+                push("env", n, "env-steps/s", n as f64 / t, "env", checks);
+            }
+        }
+        PeerPart::Pso => {
+            let sp = SwarmProblem::new(config, &problem);
+            let spec = sp.spec.clone();
+            let one = vec![sp.swarm_params[0].clone()];
+            let mut times = Vec::new();
+            for k in 0..(if quick { 5 } else { 21 }) {
+                let spec = PsoSpec {
+                    seed: spec.seed.wrapping_add(k),
+                    ..spec.clone()
+                };
+                let mut s = CpuSwarms::new(&spec, one.clone());
+                times.push(optimise(&mut s, &spec, |_| {}).wall_s);
+            }
+            times.sort_by(f64::total_cmp);
+            let p50 = times[times.len() / 2];
+            let peer_t = |v: &Option<Value>| v.as_ref()?["pso"]["wall_s_p50"].as_f64();
+            let (j, p) = (peer_t(&jax), peer_t(&numpy));
+            let best = |v: &Option<Value>| {
+                v.as_ref()
+                    .map_or("-".to_string(), |v| format!("{}", v["pso"]["best_f"]))
+            };
+            rows.push(PeerRow {
+                what: "pso plan".into(),
+                n: spec.population,
+                unit: "s per plan (p50)",
+                psac: p50,
+                jax: j,
+                numpy: p,
+                psac_over_jax: j.map(|j| j / p50),
+                psac_over_numpy: p.map(|p| p / p50),
+                checks: format!("best f: JAX {}, numpy {}", best(&jax), best(&numpy)),
+            });
+        }
+    }
+    Ok(PeerReport {
+        jax: label(&jax),
+        numpy: label(&numpy),
+        notes,
+        threads,
+        rows,
+    })
+}
+
+/// Median seconds of `f` over repeats filling about `seconds` (after one warm-up).
+fn rate(seconds: f64, mut f: impl FnMut()) -> f64 {
+    f();
+    let start = Instant::now();
+    let mut samples = Vec::new();
+    while samples.len() < 3 || start.elapsed().as_secs_f64() < seconds {
+        let t = Instant::now();
+        f();
+        samples.push(t.elapsed().as_secs_f64());
+    }
+    samples.sort_by(f64::total_cmp);
+    samples[samples.len() / 2]
+}
+
+/// An empty step batch of observation width `w`.
+pub fn empty_batch(w: usize) -> StepBatch {
+    StepBatch {
+        next_obs: crate::env::Rows::new(w),
+        obs: crate::env::Rows::new(w),
+        reward: Vec::new(),
+        kind: Vec::new(),
+        terminated: Vec::new(),
+        truncated: Vec::new(),
+        episode: Vec::new(),
+    }
+}
+
+fn particles(spec: &PsoSpec, n: usize, seed: &mut u64) -> Vec<[f32; crate::model::DIMS]> {
+    (0..n)
+        .map(|_| {
+            std::array::from_fn(|d| uniform(seed, spec.lo[d] as f64, spec.hi[d] as f64) as f32)
+        })
+        .collect()
+}
+
+/// Runs one peer script; its JSON line, or why there is none.
+fn run_peer(
+    dir: &std::path::Path,
+    name: &str,
+    script: &str,
+    problem: &std::path::Path,
+    what: &[&str],
+    threads: usize,
+) -> Result<Value, String> {
+    let path = dir.join(format!("kernels_{name}.py"));
+    std::fs::write(&path, script).map_err(|e| format!("{}: {e}", path.display()))?;
+    let out = std::process::Command::new(python())
+        .arg(&path)
+        .arg("--problem")
+        .arg(problem)
+        .args(["--what", &what.join(",")])
+        .args(["--threads", &threads.to_string()])
+        .output()
+        .map_err(|e| format!("could not start {}: {e}", python()))?;
+    if !out.status.success() {
+        let err = String::from_utf8_lossy(&out.stderr);
+        return Err(err.lines().last().unwrap_or("it failed").to_string());
+    }
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    let line = stdout.lines().last().unwrap_or("");
+    serde_json::from_str(line).map_err(|e| format!("it printed {line:?}, not JSON: {e}"))
+}
+
+/// The problem file the peers read, with float64 check values.
+fn problem_file(
+    config: &Config,
+    problem: &crate::problem::Problem,
+    seconds: f64,
+    fk_n: usize,
+    fit_n: usize,
+    env_ns: &[usize],
+) -> Result<Value, String> {
+    let robot = config.robot_model();
+    let p = config.fitness_params();
+    let spec = PsoSpec::from_config(config);
+    let wires = |w: &[crate::model::Wire]| -> Value {
+        w.iter()
+            .map(|w| json!({"from": w.from, "to": w.to, "radius": w.radius}))
+            .collect()
+    };
+    let mut seed = 0xC0FFEE;
+    // Checks: kinematics and fitness of random inputs, one env step from rest at random q.
+    let qs: Vec<[f64; JOINTS]> = (0..64)
+        .map(|_| std::array::from_fn(|_| uniform(&mut seed, -3.0, 3.0)))
+        .collect();
+    let points: Vec<Value> = qs
+        .iter()
+        .map(|q| {
+            let p = robot.joint_points(q);
+            p.iter().map(|v| json!([v.x, v.y, v.z])).collect()
+        })
+        .collect();
+    let xs: Vec<[f64; crate::model::DIMS]> = particles(&spec, 64, &mut seed)
+        .iter()
+        .map(|x| x.map(f64::from))
+        .collect();
+    let fits: Vec<_> = xs.iter().map(|x| evaluate_fitness(&p, x)).collect();
+    let n_env = 64;
+    let setup = EnvSetup::new(config, problem, n_env);
+    let sc = &problem.scenarios[0];
+    let mut env = CpuEnv::new(setup.clone());
+    let mut env_q = Vec::new();
+    for i in 0..n_env {
+        let q: [f64; JOINTS] = std::array::from_fn(|j| sc.start[j] + uniform(&mut seed, -0.6, 0.6));
+        let d = setup.distances(sc, &q);
+        let mut obs = vec![0.0; setup.obs_width()];
+        setup.observe(sc, &q, &q, &d, &d, &mut obs);
+        env.start_from(i, &obs).map_err(|e| e.to_string())?;
+        env_q.push(q);
+    }
+    let acts: Vec<[f32; JOINTS]> = (0..n_env)
+        .map(|_| std::array::from_fn(|_| uniform(&mut seed, -1.0, 1.0) as f32))
+        .collect();
+    let step = env.step(&acts);
+    let r = &setup.reward;
+    let e = &config.env;
+    Ok(json!({
+        "seconds": seconds,
+        "robot": {"dh": robot.dh.iter().map(|r| json!({"alpha": r.alpha, "d": r.d, "a": r.a, "offset": r.offset})).collect::<Vec<_>>()},
+        "fitness": {
+            "link_radius": p.link_radius, "safety_margin": p.safety_margin,
+            "start": p.start, "goal": p.goal, "end_derivatives": p.end_derivatives,
+            "wires": wires(&p.wires), "samples": p.samples,
+            "eta_joint": p.eta_joint, "eta_path": p.eta_path, "penalty": p.penalty,
+        },
+        "pso": {
+            "population": spec.population, "iterations": spec.iterations,
+            "inertia": spec.inertia, "c1": spec.c1, "c2": spec.c2,
+            "lo": spec.lo, "hi": spec.hi, "vmax": spec.vmax,
+        },
+        "env": {
+            "step_size": e.step_size, "action_limit": setup.action_limit,
+            "max_steps": e.max_episode_steps, "distance_cap": e.distance_cap,
+            "q_min": r.q_min, "q_max": r.q_max, "success_tolerance": r.success_tolerance,
+            "reward_success": r.reward_success, "reward_out_of_range": r.reward_out_of_range,
+            "reward_collision": r.reward_collision, "reward_no_progress": r.reward_no_progress,
+            "guide_gain": r.guide_gain, "guide_clip_min": r.guide_clip_min,
+            "guide_clip_max": r.guide_clip_max, "proximity_penalty": r.proximity_penalty,
+            "proximity_range": r.proximity_range, "link_radius": r.link_radius,
+            "safety_margin": r.safety_margin, "start": sc.start, "goal": sc.goal,
+            "wires": wires(&sc.wires),
+        },
+        "sizes": {"fk": [fk_n], "fitness": [fit_n], "env": env_ns},
+        "checks": {
+            "fk": {"q": qs, "points": points},
+            "fitness": {
+                "x": xs,
+                "f": fits.iter().map(|f| f.f).collect::<Vec<_>>(),
+                "min_clearance": fits.iter().map(|f| if f.min_clearance.is_finite() { json!(f.min_clearance) } else { Value::Null }).collect::<Vec<_>>(),
+            },
+            "env": {
+                "q": env_q,
+                "action": acts,
+                "next_obs": (0..n_env).map(|i| step.next_obs[i][..crate::model::OBS].to_vec()).collect::<Vec<_>>(),
+                "reward": step.reward,
+                "kind": step.kind.iter().map(|k| k.code()).collect::<Vec<_>>(),
+            },
+        },
+    }))
+}

@@ -1,0 +1,373 @@
+//! The lane type: 16 float32 values, every operation a loop over the lanes that the compiler
+//! turns into vector instructions of the target it is compiled for ([`super::Isa`]).
+//!
+//! Masks are [`M`], one `bool` a lane. `sin_cos` is the Cephes single-precision polynomial pair
+//! on a three-part Cody–Waite reduction by π/2 (about 1 ulp for |x| < 10⁴ rad, far beyond any
+//! joint range).
+
+use std::ops::{Add, AddAssign, Div, Mul, Neg, Not, Sub, SubAssign};
+
+/// Items per block: the lanes of [`F`].
+pub const LANES: usize = 16;
+
+/// 16 float32 lanes.
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[repr(C, align(64))]
+pub struct F(pub [f32; LANES]);
+
+/// A lane mask.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct M(pub [bool; LANES]);
+
+macro_rules! lanewise {
+    ($($name:ident, $assign:ident, $op:tt, $fn:ident, $afn:ident;)*) => {$(
+        impl $name for F {
+            type Output = F;
+            #[inline(always)]
+            fn $fn(self, o: F) -> F {
+                let mut r = self;
+                for l in 0..LANES {
+                    r.0[l] = self.0[l] $op o.0[l];
+                }
+                r
+            }
+        }
+        impl $name<f32> for F {
+            type Output = F;
+            #[inline(always)]
+            fn $fn(self, o: f32) -> F {
+                self $op F::splat(o)
+            }
+        }
+    )*};
+}
+lanewise! {
+    Add, AddAssign, +, add, add_assign;
+    Sub, SubAssign, -, sub, sub_assign;
+    Mul, MulAssign, *, mul, mul_assign;
+    Div, DivAssign, /, div, div_assign;
+}
+
+impl AddAssign for F {
+    #[inline(always)]
+    fn add_assign(&mut self, o: F) {
+        *self = *self + o;
+    }
+}
+
+impl SubAssign for F {
+    #[inline(always)]
+    fn sub_assign(&mut self, o: F) {
+        *self = *self - o;
+    }
+}
+
+impl Neg for F {
+    type Output = F;
+    #[inline(always)]
+    fn neg(self) -> F {
+        let mut r = self;
+        for l in 0..LANES {
+            r.0[l] = -self.0[l];
+        }
+        r
+    }
+}
+
+impl F {
+    /// Every lane `x`.
+    #[inline(always)]
+    pub const fn splat(x: f32) -> F {
+        F([x; LANES])
+    }
+
+    /// Every lane 0.
+    #[inline(always)]
+    pub const fn zero() -> F {
+        F([0.0; LANES])
+    }
+
+    /// Lane l is `l as f32`.
+    #[inline(always)]
+    pub fn iota() -> F {
+        let mut r = F::zero();
+        for l in 0..LANES {
+            r.0[l] = l as f32;
+        }
+        r
+    }
+
+    /// `f` applied to every lane (not for kernel bodies: a closure is compiled for the
+    /// target only where the optimiser inlines it).
+    #[inline(always)]
+    pub fn map(self, f: impl Fn(f32) -> f32) -> F {
+        let mut r = self;
+        for l in 0..LANES {
+            r.0[l] = f(self.0[l]);
+        }
+        r
+    }
+
+    /// `f` applied lane by lane to two operands.
+    #[inline(always)]
+    pub fn zip(self, o: F, f: impl Fn(f32, f32) -> f32) -> F {
+        let mut r = self;
+        for l in 0..LANES {
+            r.0[l] = f(self.0[l], o.0[l]);
+        }
+        r
+    }
+
+    /// `self · b + c`, fused (one rounding).
+    #[inline(always)]
+    pub fn mul_add(self, b: F, c: F) -> F {
+        let mut r = self;
+        for l in 0..LANES {
+            r.0[l] = self.0[l].mul_add(b.0[l], c.0[l]);
+        }
+        r
+    }
+
+    /// `c − self · b`, fused.
+    #[inline(always)]
+    pub fn neg_mul_add(self, b: F, c: F) -> F {
+        let mut r = self;
+        for l in 0..LANES {
+            r.0[l] = (-self.0[l]).mul_add(b.0[l], c.0[l]);
+        }
+        r
+    }
+
+    /// Lane-wise minimum (`self` where either is NaN is not relied on).
+    #[inline(always)]
+    pub fn min(self, o: F) -> F {
+        let mut r = self;
+        for l in 0..LANES {
+            if o.0[l] < self.0[l] {
+                r.0[l] = o.0[l];
+            }
+        }
+        r
+    }
+
+    /// Lane-wise maximum.
+    #[inline(always)]
+    pub fn max(self, o: F) -> F {
+        let mut r = self;
+        for l in 0..LANES {
+            if o.0[l] > self.0[l] {
+                r.0[l] = o.0[l];
+            }
+        }
+        r
+    }
+
+    /// Clamped to `[lo, hi]` lane by lane.
+    #[inline(always)]
+    pub fn clamp(self, lo: F, hi: F) -> F {
+        self.max(lo).min(hi)
+    }
+
+    /// |x|.
+    #[inline(always)]
+    pub fn abs(self) -> F {
+        let mut r = self;
+        for l in 0..LANES {
+            r.0[l] = self.0[l].abs();
+        }
+        r
+    }
+
+    /// √x (IEEE, correctly rounded).
+    #[inline(always)]
+    pub fn sqrt(self) -> F {
+        let mut r = self;
+        for l in 0..LANES {
+            r.0[l] = self.0[l].sqrt();
+        }
+        r
+    }
+
+    /// `self < o` lane by lane.
+    #[inline(always)]
+    pub fn lt(self, o: F) -> M {
+        let mut m = M([false; LANES]);
+        for l in 0..LANES {
+            m.0[l] = self.0[l] < o.0[l];
+        }
+        m
+    }
+
+    /// `self <= o` lane by lane.
+    #[inline(always)]
+    pub fn le(self, o: F) -> M {
+        o.ge(self)
+    }
+
+    /// `self > o` lane by lane.
+    #[inline(always)]
+    pub fn gt(self, o: F) -> M {
+        o.lt(self)
+    }
+
+    /// `self >= o` lane by lane.
+    #[inline(always)]
+    pub fn ge(self, o: F) -> M {
+        let mut m = M([false; LANES]);
+        for l in 0..LANES {
+            m.0[l] = self.0[l] >= o.0[l];
+        }
+        m
+    }
+
+    /// The lanes shifted up by one, `first` into lane 0: lane l is lane l − 1 of `self`.
+    #[inline(always)]
+    pub fn shift_in(self, first: f32) -> F {
+        let mut r = F::splat(first);
+        for l in 1..LANES {
+            r.0[l] = self.0[l - 1];
+        }
+        r
+    }
+
+    /// Lane sum in lane order.
+    #[inline(always)]
+    pub fn sum(self) -> f32 {
+        let mut s = 0.0;
+        for l in 0..LANES {
+            s += self.0[l];
+        }
+        s
+    }
+
+    /// The smallest lane (in lane order, the first of equal ones).
+    #[inline(always)]
+    pub fn min_lane(self) -> f32 {
+        let mut s = self.0[0];
+        for l in 1..LANES {
+            if self.0[l] < s {
+                s = self.0[l];
+            }
+        }
+        s
+    }
+
+    /// `(sin x, cos x)`.
+    #[inline(always)]
+    pub fn sin_cos(self) -> (F, F) {
+        // x = j·π/2 + y with |y| ≤ π/4, π/2 in three parts so that j·part is exact.
+        const TWO_OVER_PI: f32 = std::f32::consts::FRAC_2_PI;
+        const P1: f32 = 1.570_312_5;
+        const P2: f32 = 4.837_513e-4;
+        const P3: f32 = 7.549_79e-8;
+        let (mut s, mut c) = (self, self);
+        for l in 0..LANES {
+            let x = self.0[l];
+            // Round x·2/π to the nearest integer j by the 1.5·2²³ shift (exact for |x| < 2²²):
+            // the shifted float's low mantissa bits are j (mod 4 as well for negative j).
+            const SHIFT: f32 = 12_582_912.0;
+            let shifted = x * TWO_OVER_PI + SHIFT;
+            let bits = shifted.to_bits();
+            let j = shifted - SHIFT;
+            let y = (-j).mul_add(P1, x);
+            let y = (-j).mul_add(P2, y);
+            let y = (-j).mul_add(P3, y);
+            let z = y * y;
+            let sp = (-1.951_529_6e-4f32)
+                .mul_add(z, 8.332_161e-3)
+                .mul_add(z, -1.666_665_5e-1);
+            let sy = (sp * z).mul_add(y, y);
+            let cp = 2.443_315_7e-5f32
+                .mul_add(z, -1.388_731_6e-3)
+                .mul_add(z, 4.166_664_6e-2);
+            let cy = (cp * z).mul_add(z, (-0.5f32).mul_add(z, 1.0));
+            // Odd quadrants swap sin and cos; quadrants 2, 3 negate sin, 1, 2 negate cos.
+            let odd = 0u32.wrapping_sub(bits & 1);
+            let (sb, cb) = (sy.to_bits(), cy.to_bits());
+            let sv = (cb & odd) | (sb & !odd);
+            let cv = (sb & odd) | (cb & !odd);
+            s.0[l] = f32::from_bits(sv ^ ((bits & 2) << 30));
+            c.0[l] = f32::from_bits(cv ^ ((bits.wrapping_add(1) & 2) << 30));
+        }
+        (s, c)
+    }
+}
+
+impl Not for M {
+    type Output = M;
+    /// Lane-wise not.
+    #[inline(always)]
+    fn not(self) -> M {
+        let mut r = self;
+        for l in 0..LANES {
+            r.0[l] = !r.0[l];
+        }
+        r
+    }
+}
+
+impl M {
+    /// No lane set.
+    #[inline(always)]
+    pub const fn none() -> M {
+        M([false; LANES])
+    }
+
+    /// Whether lane `l` is set.
+    #[inline(always)]
+    pub fn lane(self, l: usize) -> bool {
+        self.0[l]
+    }
+
+    /// Lane-wise choice: `a` where the mask is set, else `b`.
+    #[inline(always)]
+    pub fn select(self, a: F, b: F) -> F {
+        let mut r = b;
+        for l in 0..LANES {
+            if self.0[l] {
+                r.0[l] = a.0[l];
+            }
+        }
+        r
+    }
+
+    /// Whether any lane is set.
+    #[inline(always)]
+    pub fn any(self) -> bool {
+        let mut a = false;
+        for l in 0..LANES {
+            a |= self.0[l];
+        }
+        a
+    }
+
+    /// Lane-wise or.
+    #[inline(always)]
+    pub fn or(self, o: M) -> M {
+        let mut r = self;
+        for l in 0..LANES {
+            r.0[l] |= o.0[l];
+        }
+        r
+    }
+
+    /// Lane-wise and.
+    #[inline(always)]
+    pub fn and(self, o: M) -> M {
+        let mut r = self;
+        for l in 0..LANES {
+            r.0[l] &= o.0[l];
+        }
+        r
+    }
+
+    /// The first `n` lanes set.
+    #[inline(always)]
+    pub fn first(n: usize) -> M {
+        let mut r = M([false; LANES]);
+        for l in 0..LANES {
+            r.0[l] = l < n;
+        }
+        r
+    }
+}

@@ -1,0 +1,158 @@
+//! The vectorised CPU engine: forward kinematics, link–wire clearance, the sextic fitness and
+//! the environment step computed for [`LANES`] items at once, in float32, structure of arrays.
+//!
+//! How it is built. Every kernel body is ordinary Rust over the lane type [`F`] (16 float32
+//! lanes, each operation a loop over the lanes, always inlined), written once. [`Isa`] compiles
+//! that body three times with `#[target_feature]`: AVX-512 (one zmm instruction per operation),
+//! AVX2 + FMA (two ymm), and the portable build (whatever the target guarantees: SSE2 on
+//! x86-64, NEON on aarch64), and picks the best one the CPU has at run time. The choice of
+//! tools: `std::arch`'s feature detection and `#[target_feature]` are what `multiversion` and
+//! `pulp` generate underneath; doing it directly keeps one body per kernel (pulp's dispatch
+//! wants a trait impl per kernel and its own vector API, and inlines closures only by luck)
+//! and lets a test force each target, which `multiversion`'s cached dispatcher does not.
+//!
+//! Every lane computes the same IEEE operations in the same order whatever the target (fused
+//! multiply-adds are explicit, nothing is reassociated, reductions run in lane order), so the
+//! three builds agree bit for bit; the tests check that, and each against the float64 model.
+//!
+//! Layout. A batch is a slice of blocks, a block is `[F; W]`: W fields of 16 items each (for
+//! kinematics 6 joint angles in, 21 point coordinates out). The last block of a batch whose
+//! size is not a multiple of 16 is padded: its lanes past the end compute on copies of the
+//! last item and are never read back.
+
+// Lane loops index several arrays by the lane on purpose: that is what vectorises.
+#![allow(clippy::needless_range_loop)]
+
+pub mod env;
+pub mod fitness;
+pub mod fk;
+pub mod flops;
+pub mod geometry;
+pub mod lanes;
+
+pub use fitness::{FitnessBatch, FitnessScenario};
+pub use fk::{DhLanes, FkBatch};
+pub use lanes::{F, LANES};
+
+/// An instruction set a kernel body is compiled for.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Isa {
+    /// AVX-512 (F, VL, DQ, BW) with FMA: 16 float32 lanes per instruction.
+    Avx512,
+    /// AVX2 with FMA: 8 float32 lanes per instruction.
+    Avx2,
+    /// The target's baseline (SSE2 on x86-64, NEON on aarch64).
+    Portable,
+}
+
+impl Isa {
+    /// The best instruction set this CPU runs, or the one `PSAC_SIMD` names (`avx512`,
+    /// `avx2`, `portable`) when it is set and available.
+    pub fn detect() -> Isa {
+        static CHOSEN: std::sync::OnceLock<Isa> = std::sync::OnceLock::new();
+        *CHOSEN.get_or_init(|| {
+            let best = Isa::available()[0];
+            match std::env::var("PSAC_SIMD")
+                .ok()
+                .as_deref()
+                .map(Isa::from_name)
+            {
+                Some(Some(isa)) if isa.is_available() => isa,
+                _ => best,
+            }
+        })
+    }
+
+    /// Every instruction set this CPU runs, best first (always ends with `Portable`).
+    pub fn available() -> Vec<Isa> {
+        [Isa::Avx512, Isa::Avx2, Isa::Portable]
+            .into_iter()
+            .filter(|i| i.is_available())
+            .collect()
+    }
+
+    /// Whether this CPU runs it.
+    pub fn is_available(self) -> bool {
+        match self {
+            Isa::Portable => true,
+            #[cfg(target_arch = "x86_64")]
+            Isa::Avx512 => {
+                std::arch::is_x86_feature_detected!("avx512f")
+                    && std::arch::is_x86_feature_detected!("avx512vl")
+                    && std::arch::is_x86_feature_detected!("avx512dq")
+                    && std::arch::is_x86_feature_detected!("avx512bw")
+                    && std::arch::is_x86_feature_detected!("avx2")
+                    && std::arch::is_x86_feature_detected!("fma")
+            }
+            #[cfg(target_arch = "x86_64")]
+            Isa::Avx2 => {
+                std::arch::is_x86_feature_detected!("avx2")
+                    && std::arch::is_x86_feature_detected!("fma")
+            }
+            #[cfg(not(target_arch = "x86_64"))]
+            _ => false,
+        }
+    }
+
+    /// Its name (`avx512`, `avx2`, `portable`).
+    pub fn name(self) -> &'static str {
+        match self {
+            Isa::Avx512 => "avx512",
+            Isa::Avx2 => "avx2",
+            Isa::Portable => "portable",
+        }
+    }
+
+    /// The instruction set of a name, if it is one.
+    pub fn from_name(name: &str) -> Option<Isa> {
+        [Isa::Avx512, Isa::Avx2, Isa::Portable]
+            .into_iter()
+            .find(|i| i.name() == name)
+    }
+
+    /// Float32 operations per instruction (the lane width of one vector register).
+    pub fn register_lanes(self) -> usize {
+        match self {
+            Isa::Avx512 => 16,
+            Isa::Avx2 => 8,
+            Isa::Portable => 4,
+        }
+    }
+}
+
+/// Runs a kernel body compiled for an instruction set. The body is written once, as a
+/// function: `dispatch!(isa, (a: &A = a_value, b: &mut B = b_value) -> R { body })`, and
+/// the macro defines it three times, behind `#[target_feature]` for AVX-512 and for AVX2 +
+/// FMA and as is for the portable build, so that the `#[inline(always)]` lane code it calls
+/// is compiled for that target (a closure would not do: closures are inlined into a
+/// `#[target_feature]` function only when the optimiser chooses to). An `Isa` that this CPU
+/// does not run falls back to the portable build (callers choose among [`Isa::available`]).
+macro_rules! dispatch {
+    ($isa:expr, ($($arg:ident : $ty:ty = $val:expr),* $(,)?) -> $ret:ty $body:block) => {{
+        fn portable($($arg: $ty),*) -> $ret $body
+        #[cfg(target_arch = "x86_64")]
+        {
+            #[target_feature(enable = "avx512f,avx512vl,avx512dq,avx512bw,avx2,fma")]
+            unsafe fn avx512($($arg: $ty),*) -> $ret $body
+            #[target_feature(enable = "avx2,fma")]
+            unsafe fn avx2($($arg: $ty),*) -> $ret $body
+            match $isa {
+                $crate::simd::Isa::Avx512 if $crate::simd::Isa::Avx512.is_available() => {
+                    // SAFETY: this CPU runs AVX-512 (checked on this arm).
+                    unsafe { avx512($($val),*) }
+                }
+                $crate::simd::Isa::Avx2 if $crate::simd::Isa::Avx2.is_available() => {
+                    // SAFETY: this CPU runs AVX2 and FMA (checked on this arm).
+                    unsafe { avx2($($val),*) }
+                }
+                _ => portable($($val),*),
+            }
+        }
+        #[cfg(not(target_arch = "x86_64"))]
+        {
+            let _ = $isa;
+            portable($($val),*)
+        }
+    }};
+}
+pub(crate) use dispatch;

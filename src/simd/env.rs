@@ -390,11 +390,7 @@ impl Ctx<'_> {
             // next where the episode goes on.
             let rows = b * LANES * w..(b * LANES + lanes) * w;
             let next = &mut ch.next_obs[rows.clone()];
-            for (l, row) in (0..LANES).zip(next.chunks_exact_mut(w)) {
-                for (v, field) in row.iter_mut().zip(obs.iter()) {
-                    *v = field.0[l];
-                }
-            }
+            super::lanes::transpose_rows(self.isa, obs, next, lanes);
             ch.obs_out[rows].copy_from_slice(next);
             for l in 0..lanes {
                 let j = b * LANES + l;

@@ -2,12 +2,14 @@
 //! lane twin of [`crate::model::evaluate_fitness`] (`shaders/sextic_fitness.wgsl` on the
 //! device).
 //!
-//! A particle's K samples are ⌈K/16⌉ blocks of 16 sample times; each block evaluates the six
-//! sextics, the kinematics and every link against every wire for its 16 samples, and adds its
-//! joint and end-effector path increments (lane l against lane l − 1, lane 0 against the
-//! previous block's last). A colliding plan scores exactly 0 whatever the rest of its path
-//! does, so with the paper's fitness (no graded penalty) a particle stops at the first block
-//! that collides: most of a young swarm collides early.
+//! A particle's K samples are nb = ⌈K/16⌉ blocks of 16 sample times, interleaved: block b
+//! holds samples b, b + nb, b + 2nb, ..., so that the first block already spans the whole path.
+//! Each block evaluates the six sextics, the kinematics and every link against every wire for
+//! its 16 samples, and adds its joint and end-effector path increments (sample k − 1 is the
+//! same lane of the block before; for block 0, the last block one lane down). A colliding
+//! plan scores exactly 0 whatever the rest of its path does, so with the paper's fitness (no
+//! graded penalty) a particle stops at the first block that collides: most of a young swarm
+//! collides, and the first block, a quarter of the samples spread over the path, finds it.
 //!
 //! Links that cannot set the clearance are skipped: a link whose DH row has a = d = 0 is a
 //! point, the end of a neighbouring link (the Puma's first, fifth and sixth), and that link's
@@ -155,12 +157,16 @@ pub fn particle(s: &FitnessScenario, x: &[f32; DIMS], early_exit: bool) -> Fitne
     let mut path = F::zero();
     let mut min_margin = inf;
     let mut collided = false;
-    let mut prev_q = [0.0f32; JOINTS];
-    let mut prev_p6 = [0.0f32; 3];
-    let blocks = k_total.div_ceil(LANES);
-    for blk in 0..blocks {
-        let k = F::iota() + (blk * LANES) as f32;
-        let valid = M::first(k_total - blk * LANES);
+    // Block b holds samples k = b + nb·l (lane l): block 0 spans the whole path at stride nb,
+    // so a colliding plan is most often found in the first block. Sample k's predecessor
+    // k − 1 is the same lane of block b − 1, and for block 0 lane l − 1 of the last block.
+    let nb = k_total.div_ceil(LANES);
+    let lane_k = F::iota() * nb as f32;
+    let mut first = ([F::zero(); JOINTS], [F::zero(); 3]);
+    let mut prev = first;
+    for blk in 0..nb {
+        let k = lane_k + blk as f32;
+        let valid = k.lt(F::splat(k_total as f32));
         // s_k = t_k / T = k/(K−1); θ = Q(s) + c (s (s − 1))³.
         let sn = k / last;
         let u = sn.mul_add(sn, -sn);
@@ -196,25 +202,26 @@ pub fn particle(s: &FitnessScenario, x: &[f32; DIMS], early_exit: bool) -> Fitne
                 break;
             }
         }
-        // Increments: lane l against lane l − 1; lane 0 against the previous block's last.
-        let step = if blk == 0 {
-            M::first(LANES).and(F::iota().gt(F::zero())).and(valid)
+        let cur = (q, pts[JOINTS - 1]);
+        if blk == 0 {
+            first = cur;
         } else {
-            valid
-        };
+            add_increments(&cur, &prev, valid, &mut dtheta, &mut path);
+        }
+        prev = cur;
+    }
+    if !(collided && stop_early) {
+        // Block 0 against the last block, one lane down (lane 0 is sample 0: no increment).
+        let mut shifted = prev;
         for i in 0..JOINTS {
-            let dq = (q[i] - q[i].shift_in(prev_q[i])).abs();
-            dtheta[i] += step.select(dq, F::zero());
-            prev_q[i] = q[i].0[LANES - 1];
+            shifted.0[i] = prev.0[i].shift_in(0.0);
         }
-        let p6 = pts[JOINTS - 1];
-        let mut g = p6;
         for c in 0..3 {
-            g[c] = p6[c] - p6[c].shift_in(prev_p6[c]);
-            prev_p6[c] = p6[c].0[LANES - 1];
+            shifted.1[c] = prev.1[c].shift_in(0.0);
         }
-        let len = super::geometry::dot(g, g).sqrt();
-        path += step.select(len, F::zero());
+        let k = lane_k;
+        let step = k.gt(F::zero()).and(k.lt(F::splat(k_total as f32)));
+        add_increments(&first, &shifted, step, &mut dtheta, &mut path);
     }
     let sum_dtheta = dtheta.iter().fold(0.0f32, |a, d| a + d.sum());
     let path_length = path.sum();
@@ -231,6 +238,26 @@ pub fn particle(s: &FitnessScenario, x: &[f32; DIMS], early_exit: bool) -> Fitne
         sum_dtheta,
         path_length,
     }
+}
+
+/// Adds the joint and end-effector increments from `prev` to `cur` (joint angles, `p_6`) in
+/// the lanes of `step`.
+#[inline(always)]
+fn add_increments(
+    cur: &([F; JOINTS], [F; 3]),
+    prev: &([F; JOINTS], [F; 3]),
+    step: M,
+    dtheta: &mut [F; JOINTS],
+    path: &mut F,
+) {
+    for i in 0..JOINTS {
+        dtheta[i] += step.select((cur.0[i] - prev.0[i]).abs(), F::zero());
+    }
+    let mut g = cur.1;
+    for c in 0..3 {
+        g[c] = cur.1[c] - prev.1[c];
+    }
+    *path += step.select(super::geometry::dot(g, g).sqrt(), F::zero());
 }
 
 /// A batch of particles, each with its scenario, ready for [`evaluate`].
@@ -262,6 +289,18 @@ impl FitnessBatch<'_> {
                     }
                 })
             });
+    }
+
+    /// [`FitnessBatch::evaluate`] on the calling thread alone.
+    pub fn evaluate_serial(&self, isa: Isa, x: &[[f32; DIMS]], f: &mut [f32]) {
+        assert_eq!(x.len(), f.len(), "one fitness per particle");
+        let (sc, pop) = (self.scenarios, self.population);
+        dispatch!(isa, (sc: &[FitnessScenario] = sc, pop: usize = pop,
+                        x: &[[f32; DIMS]] = x, f: &mut [f32] = f) -> () {
+            for (j, (x, f)) in x.iter().zip(f.iter_mut()).enumerate() {
+                *f = particle(&sc[j / pop], x, true).f;
+            }
+        })
     }
 
     /// Every particle's whole result (no early exit: `min_clearance` over every sample).

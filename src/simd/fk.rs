@@ -162,6 +162,14 @@ pub fn fk(isa: Isa, dh: &DhLanes, batch: &mut FkBatch) {
         });
 }
 
+/// [`fk`] on the calling thread alone.
+pub fn fk_serial(isa: Isa, dh: &DhLanes, batch: &mut FkBatch) {
+    let (q, out) = (&batch.q[..], &mut batch.points[..]);
+    dispatch!(isa, (dh: &DhLanes = dh, q: &[[F; JOINTS]] = q, out: &mut [[F; 3 * JOINTS]] = out) -> () {
+        fk_blocks(dh, q, out)
+    })
+}
+
 #[inline(always)]
 fn fk_blocks(dh: &DhLanes, q: &[[F; JOINTS]], out: &mut [[F; 3 * JOINTS]]) {
     for (q, out) in q.iter().zip(out.iter_mut()) {

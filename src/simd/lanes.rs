@@ -371,3 +371,73 @@ impl M {
         r
     }
 }
+
+/// Writes a block's `fields` (16 lanes each) as rows: lane l's values go to
+/// `rows[l * fields.len()..(l + 1) * fields.len()]`, for the first `lanes` lanes. With AVX2
+/// (`isa` Avx2 or Avx512) full blocks go through 8 × 8 register transposes.
+pub fn transpose_rows(isa: super::Isa, fields: &[F], rows: &mut [f32], lanes: usize) {
+    let w = fields.len();
+    assert!(rows.len() >= lanes * w, "room for {lanes} rows of {w}");
+    #[cfg(target_arch = "x86_64")]
+    if lanes == LANES && isa != super::Isa::Portable && isa.is_available() {
+        // SAFETY: AVX2 is available (checked above), and every load and store is in bounds:
+        // fields f..f+8 < w, lanes 8h..8h+8 ≤ 16, rows (8h + k)·w + f + 8 ≤ 16·w.
+        unsafe { transpose_avx2(fields, rows) };
+        return;
+    }
+    let _ = isa;
+    for (l, row) in (0..LANES).take(lanes).zip(rows.chunks_exact_mut(w)) {
+        for (v, field) in row.iter_mut().zip(fields) {
+            *v = field.0[l];
+        }
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn transpose_avx2(fields: &[F], rows: &mut [f32]) {
+    use std::arch::x86_64::*;
+    let w = fields.len();
+    let groups = w / 8;
+    for h in 0..2 {
+        for g in 0..groups {
+            let f = 8 * g;
+            let r: [__m256; 8] =
+                std::array::from_fn(|i| _mm256_loadu_ps(fields[f + i].0.as_ptr().add(8 * h)));
+            let t0 = _mm256_unpacklo_ps(r[0], r[1]);
+            let t1 = _mm256_unpackhi_ps(r[0], r[1]);
+            let t2 = _mm256_unpacklo_ps(r[2], r[3]);
+            let t3 = _mm256_unpackhi_ps(r[2], r[3]);
+            let t4 = _mm256_unpacklo_ps(r[4], r[5]);
+            let t5 = _mm256_unpackhi_ps(r[4], r[5]);
+            let t6 = _mm256_unpacklo_ps(r[6], r[7]);
+            let t7 = _mm256_unpackhi_ps(r[6], r[7]);
+            let u0 = _mm256_shuffle_ps::<0x44>(t0, t2);
+            let u1 = _mm256_shuffle_ps::<0xEE>(t0, t2);
+            let u2 = _mm256_shuffle_ps::<0x44>(t1, t3);
+            let u3 = _mm256_shuffle_ps::<0xEE>(t1, t3);
+            let u4 = _mm256_shuffle_ps::<0x44>(t4, t6);
+            let u5 = _mm256_shuffle_ps::<0xEE>(t4, t6);
+            let u6 = _mm256_shuffle_ps::<0x44>(t5, t7);
+            let u7 = _mm256_shuffle_ps::<0xEE>(t5, t7);
+            let o = [
+                _mm256_permute2f128_ps::<0x20>(u0, u4),
+                _mm256_permute2f128_ps::<0x20>(u1, u5),
+                _mm256_permute2f128_ps::<0x20>(u2, u6),
+                _mm256_permute2f128_ps::<0x20>(u3, u7),
+                _mm256_permute2f128_ps::<0x31>(u0, u4),
+                _mm256_permute2f128_ps::<0x31>(u1, u5),
+                _mm256_permute2f128_ps::<0x31>(u2, u6),
+                _mm256_permute2f128_ps::<0x31>(u3, u7),
+            ];
+            for (k, v) in o.iter().enumerate() {
+                _mm256_storeu_ps(rows.as_mut_ptr().add((8 * h + k) * w + f), *v);
+            }
+        }
+        for l in 8 * h..8 * h + 8 {
+            for f in 8 * groups..w {
+                rows[l * w + f] = fields[f].0[l];
+            }
+        }
+    }
+}

@@ -46,19 +46,33 @@ pub enum Isa {
 }
 
 impl Isa {
-    /// The best instruction set this CPU runs, or the one `PSAC_SIMD` names (`avx512`,
-    /// `avx2`, `portable`) when it is set and available.
+    /// The instruction set the engine runs on: the one `PSAC_SIMD` names (`avx512`, `avx2`,
+    /// `portable`) when it is set and available, else the faster of AVX-512 and AVX2 on this
+    /// CPU, timed once per process on a small fitness batch (about a millisecond each). Wider
+    /// is not always faster: where AVX-512 runs as two 256-bit halves (AMD Zen 4) the AVX2
+    /// build evaluates the fitness faster. Every target computes the same bits, so the choice
+    /// changes speed only.
     pub fn detect() -> Isa {
         static CHOSEN: std::sync::OnceLock<Isa> = std::sync::OnceLock::new();
         *CHOSEN.get_or_init(|| {
-            let best = Isa::available()[0];
-            match std::env::var("PSAC_SIMD")
-                .ok()
-                .as_deref()
-                .map(Isa::from_name)
-            {
+            let named = std::env::var("PSAC_SIMD").ok();
+            match named.as_deref().map(Isa::from_name) {
                 Some(Some(isa)) if isa.is_available() => isa,
-                _ => best,
+                _ => fastest(&Isa::available()),
+            }
+        })
+    }
+
+    /// The instruction set for kinematics batches ([`fk::fk`]): `PSAC_SIMD` when set, else
+    /// the faster of AVX-512 and AVX2 on this CPU for forward kinematics alone, timed once per
+    /// process (a kernel with no masks, where AVX-512's 32 registers pay off).
+    pub fn for_kinematics() -> Isa {
+        static CHOSEN: std::sync::OnceLock<Isa> = std::sync::OnceLock::new();
+        *CHOSEN.get_or_init(|| {
+            let named = std::env::var("PSAC_SIMD").ok();
+            match named.as_deref().map(Isa::from_name) {
+                Some(Some(isa)) if isa.is_available() => isa,
+                _ => fastest_fk(&Isa::available()),
             }
         })
     }
@@ -118,6 +132,79 @@ impl Isa {
             Isa::Portable => 4,
         }
     }
+}
+
+/// The fastest of `isas` (best first, ending with the portable build) on the paper scenario's
+/// fitness: each vector target timed three times on 64 particles, the best time kept.
+fn fastest(isas: &[Isa]) -> Isa {
+    let vector: Vec<Isa> = isas
+        .iter()
+        .copied()
+        .filter(|i| *i != Isa::Portable)
+        .collect();
+    if vector.len() < 2 {
+        return isas[0];
+    }
+    let p = crate::config::Config::default().fitness_params();
+    let scenario = [FitnessScenario::new(&p)];
+    let x: Vec<[f32; crate::model::DIMS]> = (0..64)
+        .map(|i| {
+            let mut x = [0.0f32; crate::model::DIMS];
+            for (d, v) in x.iter_mut().enumerate().take(crate::model::JOINTS) {
+                *v = ((i * 7 + d * 3) % 11) as f32 * 0.002 - 0.01;
+            }
+            x[crate::model::JOINTS] = 2.0 + (i % 7) as f32 * 0.4;
+            x
+        })
+        .collect();
+    let batch = FitnessBatch {
+        scenarios: &scenario,
+        population: x.len(),
+    };
+    let mut f = vec![0.0f32; x.len()];
+    let time = |isa: Isa, f: &mut [f32]| {
+        (0..3)
+            .map(|_| {
+                let t = std::time::Instant::now();
+                batch.evaluate_serial(isa, &x, f);
+                t.elapsed()
+            })
+            .min()
+            .unwrap_or_default()
+    };
+    let times: Vec<(std::time::Duration, Isa)> =
+        vector.iter().map(|&i| (time(i, &mut f), i)).collect();
+    times.iter().min_by_key(|t| t.0).map_or(isas[0], |t| t.1)
+}
+
+/// The fastest of `isas` on forward kinematics of 4096 configurations (the best of three).
+fn fastest_fk(isas: &[Isa]) -> Isa {
+    let vector: Vec<Isa> = isas
+        .iter()
+        .copied()
+        .filter(|i| *i != Isa::Portable)
+        .collect();
+    if vector.len() < 2 {
+        return isas[0];
+    }
+    let dh = DhLanes::new(&crate::model::Robot::puma560());
+    let q: Vec<[f32; crate::model::JOINTS]> = (0..4096)
+        .map(|i| std::array::from_fn(|j| ((i * 13 + j * 5) % 97) as f32 * 0.06 - 3.0))
+        .collect();
+    let mut batch = FkBatch::pack(&q);
+    let time = |isa: Isa, batch: &mut FkBatch| {
+        (0..3)
+            .map(|_| {
+                let t = std::time::Instant::now();
+                fk::fk_serial(isa, &dh, batch);
+                t.elapsed()
+            })
+            .min()
+            .unwrap_or_default()
+    };
+    let times: Vec<(std::time::Duration, Isa)> =
+        vector.iter().map(|&i| (time(i, &mut batch), i)).collect();
+    times.iter().min_by_key(|t| t.0).map_or(isas[0], |t| t.1)
 }
 
 /// Runs a kernel body compiled for an instruction set. The body is written once, as a

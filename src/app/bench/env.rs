@@ -38,7 +38,7 @@ pub struct EnvReport {
     pub cpu_threads: usize,
     /// The vectorised env's instruction set.
     pub simd_isa: &'static str,
-    /// This machine's measured float32 FMA peak (GFLOP/s).
+    /// This machine's measured float32 FMA peak on its widest target (GFLOP/s).
     pub peak_gflops: f64,
     /// Rows by instance count.
     pub rows: Vec<EnvRow>,
@@ -91,7 +91,7 @@ pub fn bench_env(ctx: &GpuContext, config: &Config, sizes: &[usize]) -> Result<E
         adapter: ctx.summary.clone(),
         cpu_threads: rayon::current_num_threads(),
         simd_isa: isa.name(),
-        peak_gflops: crate::simd::flops::measured_peak(isa, 0.5),
+        peak_gflops: crate::simd::flops::measured_peak(crate::simd::Isa::available()[0], 0.5),
         rows,
         peers: None,
     })
@@ -102,7 +102,7 @@ impl EnvReport {
     pub fn table(&self) -> String {
         let mut s = format!(
             "adapter: {}\nCPU twin: rayon float64, {} threads; vectorised CPU env: {}, float32, \
-             measured FMA peak {:.0} GFLOP/s\n\n{:>7} {:>14} {:>14} {:>14} {:>14} {:>8} {:>9} {:>8} {:>6}\n",
+             measured FMA peak (widest target) {:.0} GFLOP/s\n\n{:>7} {:>14} {:>14} {:>14} {:>14} {:>8} {:>9} {:>8} {:>6}\n",
             self.adapter, self.cpu_threads, self.simd_isa, self.peak_gflops, "N", "GPU resid./s",
             "GPU host I/O/s", "CPU f64/s", "CPU simd/s", "GPU/f64", "simd/f64", "GFLOP/s", "%peak"
         );

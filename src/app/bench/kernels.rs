@@ -47,10 +47,12 @@ pub struct KernelReport {
     pub adapter: AdapterSummary,
     /// rayon threads of the CPU baseline.
     pub cpu_threads: usize,
-    /// The vectorised engine's instruction set.
+    /// The vectorised engine's instruction set (clearance and the fitness).
     pub simd_isa: &'static str,
-    /// This machine's float32 FMA peak on that instruction set, every thread busy (GFLOP/s,
-    /// measured: independent FMA chains).
+    /// The instruction set of its kinematics batches.
+    pub simd_fk_isa: &'static str,
+    /// This machine's float32 FMA peak on its widest instruction set, every thread busy
+    /// (GFLOP/s, measured: independent FMA chains).
     pub peak_gflops: f64,
     /// Rows, kernel by kernel and size by size.
     pub rows: Vec<KernelRow>,
@@ -132,7 +134,8 @@ pub fn bench_kernels(
         let kern = time_it(|| ctx.wait(batch.submit_kernel(ctx, &fk)));
         let cpu = time_it(|| drop(cpu::fk_batch(&robot, &q)));
         let mut packed = FkBatch::pack(&q);
-        let simd_t = time_it(|| simd::fk::fk(isa, &dh, &mut packed));
+        let fk_isa = Isa::for_kinematics();
+        let simd_t = time_it(|| simd::fk::fk(fk_isa, &dh, &mut packed));
         let t = Times {
             e2e,
             kern,
@@ -218,7 +221,8 @@ pub fn bench_kernels(
         adapter: ctx.summary.clone(),
         cpu_threads: rayon::current_num_threads(),
         simd_isa: isa.name(),
-        peak_gflops: simd::flops::measured_peak(isa, 0.5),
+        simd_fk_isa: Isa::for_kinematics().name(),
+        peak_gflops: simd::flops::measured_peak(Isa::available()[0], 0.5),
         rows,
         peers: None,
     }
@@ -230,9 +234,9 @@ impl KernelReport {
         let mut s =
             format!(
             "adapter: {}\nCPU baseline: rayon float32 (scalar per item), {} threads; vectorised \
-             engine: {}, measured FMA peak {:.0} GFLOP/s\n\n{:<15} {:>9} {:>12} {:>12} {:>12} \
+             engine: {} (fk: {}), measured FMA peak (widest target) {:.0} GFLOP/s\n\n{:<15} {:>9} {:>12} {:>12} {:>12} \
              {:>12} {:>8} {:>8} {:>7}\n",
-            self.adapter, self.cpu_threads, self.simd_isa, self.peak_gflops, "kernel", "n",
+            self.adapter, self.cpu_threads, self.simd_isa, self.simd_fk_isa, self.peak_gflops, "kernel", "n",
             "GPU e2e/s", "GPU kern/s", "CPU f32/s", "CPU simd/s", "simd/f32", "GFLOP/s", "%peak"
         );
         for r in &self.rows {

@@ -228,7 +228,8 @@ pub fn bench_peers(config: &Config, part: PeerPart, quick: bool) -> Result<PeerR
                 })
                 .collect();
             let mut batch = FkBatch::pack(&q);
-            let t = rate(seconds, || simd::fk::fk(isa, &dh, &mut batch));
+            let fk_isa = Isa::for_kinematics();
+            let t = rate(seconds, || simd::fk::fk(fk_isa, &dh, &mut batch));
             let checks = both("fk", fk_n, &["max_abs_err_cm"]);
             push("fk", fk_n, "configs/s", fk_n as f64 / t, "fk", checks);
             let params = config.fitness_params();

@@ -73,19 +73,22 @@ python3 - "$raw" "$got" <<'PY'
 import csv, io, json, os, re, sys
 raw, got = sys.argv[1], sys.argv[2]
 TIMING = re.compile(r"(^|_)(wall|time|seconds|elapsed)(_|$)|_s$|_per_s$|^wall_s")
+# The vectorised engine's instruction set is the faster one on the machine (timed): every one
+# gives the same bits, so its name is not an output.
+ISA = re.compile(r"vectorised, (avx512|avx2|portable),")
 def clean(o):
     if isinstance(o, dict):
         return {k: clean(v) for k, v in o.items() if not TIMING.search(k)}
     if isinstance(o, list):
         return [clean(v) for v in o]
     if isinstance(o, str):
-        return o.replace(raw, "<DIR>")
+        return ISA.sub("vectorised, <ISA>,", o.replace(raw, "<DIR>"))
     return o
 def text(s):
     s = s.replace(raw, "<DIR>")
     s = re.sub(r"\b\d+(\.\d+)?\s?(ms|s|µs|min)\b", "<T>", s)
     s = re.sub(r"\(?\b[\d.]+(e[+-]?\d+)?\s?[\w-]*/s\)?", "<RATE>", s)
-    return s
+    return ISA.sub("vectorised, <ISA>,", s)
 for root, _, files in os.walk(raw):
     for f in sorted(files):
         src = os.path.join(root, f)

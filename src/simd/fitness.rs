@@ -268,8 +268,14 @@ pub struct FitnessBatch<'a> {
     pub population: usize,
 }
 
-/// Particles per rayon task.
+/// Particles per rayon task, at least: a plan's 200 particles make 25 tasks; large batches
+/// take bigger ones, about 16 per thread ([`chunk`]), so that scheduling stays negligible.
 const CHUNK: usize = 8;
+
+/// Particles per rayon task for a batch of `n`.
+fn chunk(n: usize) -> usize {
+    (n / (16 * rayon::current_num_threads())).max(CHUNK)
+}
 
 impl FitnessBatch<'_> {
     /// f of every particle of `x` into `f`, on `isa` (early exit on).
@@ -277,11 +283,12 @@ impl FitnessBatch<'_> {
         assert_eq!(x.len(), f.len(), "one fitness per particle");
         let pop = self.population;
         let sc = self.scenarios;
-        x.par_chunks(CHUNK)
-            .zip(f.par_chunks_mut(CHUNK))
+        let per = chunk(x.len());
+        x.par_chunks(per)
+            .zip(f.par_chunks_mut(per))
             .enumerate()
             .for_each(|(c, (x, f))| {
-                let first = c * CHUNK;
+                let first = c * per;
                 dispatch!(isa, (sc: &[FitnessScenario] = sc, pop: usize = pop, first: usize = first,
                                 x: &[[f32; DIMS]] = x, f: &mut [f32] = f) -> () {
                     for (j, (x, f)) in x.iter().zip(f.iter_mut()).enumerate() {

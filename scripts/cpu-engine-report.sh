@@ -17,6 +17,11 @@ if [ -z "$psac" ]; then
 fi
 out=docs/results/cpu-engine/report.md
 tmp=$(mktemp)
+# CPU time the hypervisor took from this VM while the benches ran (the 8th field of /proc/stat's
+# cpu line, "steal"): on a shared VM a large share makes every absolute rate low, while the
+# ratios to the peers, measured in the same minutes, hold.
+ticks() { awk '/^cpu /{print $2+$3+$4+$5+$6+$7+$8+$9, $9}' /proc/stat; }
+read -r total0 steal0 < <(ticks)
 {
   echo "# The vectorised CPU engine beside JAX and numpy"
   echo
@@ -33,6 +38,9 @@ tmp=$(mktemp)
     "$psac" bench $part --peer 2>/dev/null
     echo '```'
   done
+  read -r total1 steal1 < <(ticks)
+  echo
+  echo "CPU time taken by the hypervisor (steal) while these ran: $(( 100 * (steal1 - steal0) / (total1 - total0 + 1) ))%."
 } >"$tmp"
 mv "$tmp" "$out"
 echo "wrote $out"

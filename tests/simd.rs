@@ -79,41 +79,47 @@ fn configurations(n: usize, rng: &mut impl Rng) -> Vec<[f32; JOINTS]> {
         .collect()
 }
 
+/// The joint points of `q` on every instruction set against `robot`'s float64 kinematics
+/// (1e-4 cm), and bit-equal across instruction sets.
+fn check_fk(robot: &Robot, q: &[[f32; JOINTS]]) {
+    let dh = DhLanes::new(robot);
+    let mut first: Option<FkBatch> = None;
+    for isa in Isa::available() {
+        let mut batch = FkBatch::pack(q);
+        psac::simd::fk::fk(isa, &dh, &mut batch);
+        for (i, q) in q.iter().enumerate() {
+            let want = robot.joint_points(&q.map(|x| x as f64));
+            let got = batch.points_of(i);
+            for k in 0..=JOINTS {
+                for c in 0..3 {
+                    let e = (got[k][c] as f64 - want[k][c]).abs();
+                    assert!(
+                        e < 1e-4,
+                        "{isa:?} n {} item {i} p{k}[{c}]: {} vs {} (q {q:?})",
+                        q.len(),
+                        got[k][c],
+                        want[k][c]
+                    );
+                }
+            }
+        }
+        match &first {
+            None => first = Some(batch),
+            Some(f) => {
+                for i in 0..q.len() {
+                    assert_eq!(f.points_of(i), batch.points_of(i), "{isa:?} item {i}");
+                }
+            }
+        }
+    }
+}
+
 #[test]
 fn kinematics_match_the_float64_model_on_every_isa_and_batch_size() {
     let mut rng = common::seeded("simd_fk");
     let robot = Robot::puma560();
-    let dh = DhLanes::new(&robot);
     for n in [1, LANES - 1, LANES, LANES + 1, 1000, 100_003] {
-        let q = configurations(n, &mut rng);
-        let mut first: Option<FkBatch> = None;
-        for isa in Isa::available() {
-            let mut batch = FkBatch::pack(&q);
-            psac::simd::fk::fk(isa, &dh, &mut batch);
-            for (i, q) in q.iter().enumerate() {
-                let want = robot.joint_points(&q.map(|x| x as f64));
-                let got = batch.points_of(i);
-                for k in 0..=JOINTS {
-                    for c in 0..3 {
-                        let e = (got[k][c] as f64 - want[k][c]).abs();
-                        assert!(
-                            e < 1e-4,
-                            "{isa:?} n {n} item {i} p{k}[{c}]: {} vs {} (q {q:?})",
-                            got[k][c],
-                            want[k][c]
-                        );
-                    }
-                }
-            }
-            match &first {
-                None => first = Some(batch),
-                Some(f) => {
-                    for i in 0..n {
-                        assert_eq!(f.points_of(i), batch.points_of(i), "{isa:?} item {i}");
-                    }
-                }
-            }
-        }
+        check_fk(&robot, &configurations(n, &mut rng));
     }
 }
 
@@ -132,22 +138,8 @@ fn another_dh_table_with_offsets_matches_too() {
     for (r, (alpha, d, a, offset)) in robot.dh.iter_mut().zip(rows) {
         (r.alpha, r.d, r.a, r.offset) = (alpha, d, a, offset);
     }
-    let dh = DhLanes::new(&robot);
     let mut rng = common::seeded("simd_fk_ur");
-    let q = configurations(333, &mut rng);
-    for isa in Isa::available() {
-        let mut batch = FkBatch::pack(&q);
-        psac::simd::fk::fk(isa, &dh, &mut batch);
-        for (i, q) in q.iter().enumerate() {
-            let want = robot.joint_points(&q.map(|x| x as f64));
-            let got = batch.points_of(i);
-            for k in 0..=JOINTS {
-                for c in 0..3 {
-                    assert!((got[k][c] as f64 - want[k][c]).abs() < 1e-4, "{isa:?} {i}");
-                }
-            }
-        }
-    }
+    check_fk(&robot, &configurations(333, &mut rng));
 }
 
 fn v(p: [f32; 3]) -> V3<f64> {

@@ -134,9 +134,10 @@ impl Isa {
     }
 }
 
-/// The fastest of `isas` (best first, ending with the portable build) on the paper scenario's
-/// fitness: each vector target timed three times on 64 particles, the best time kept.
-fn fastest(isas: &[Isa]) -> Isa {
+/// The fastest vector target among `isas` (best first, ending with the portable build) at
+/// `run`, each timed three times and its best time kept; the first of `isas` where there is
+/// no choice.
+fn fastest_at(isas: &[Isa], mut run: impl FnMut(Isa)) -> Isa {
     let vector: Vec<Isa> = isas
         .iter()
         .copied()
@@ -145,6 +146,21 @@ fn fastest(isas: &[Isa]) -> Isa {
     if vector.len() < 2 {
         return isas[0];
     }
+    let mut best = (std::time::Duration::MAX, isas[0]);
+    for isa in vector {
+        for _ in 0..3 {
+            let t = std::time::Instant::now();
+            run(isa);
+            if t.elapsed() < best.0 {
+                best = (t.elapsed(), isa);
+            }
+        }
+    }
+    best.1
+}
+
+/// The fastest of `isas` on the paper scenario's fitness of 64 particles.
+fn fastest(isas: &[Isa]) -> Isa {
     let p = crate::config::Config::default().fitness_params();
     let scenario = [FitnessScenario::new(&p)];
     let x: Vec<[f32; crate::model::DIMS]> = (0..64)
@@ -162,49 +178,17 @@ fn fastest(isas: &[Isa]) -> Isa {
         population: x.len(),
     };
     let mut f = vec![0.0f32; x.len()];
-    let time = |isa: Isa, f: &mut [f32]| {
-        (0..3)
-            .map(|_| {
-                let t = std::time::Instant::now();
-                batch.evaluate_serial(isa, &x, f);
-                t.elapsed()
-            })
-            .min()
-            .unwrap_or_default()
-    };
-    let times: Vec<(std::time::Duration, Isa)> =
-        vector.iter().map(|&i| (time(i, &mut f), i)).collect();
-    times.iter().min_by_key(|t| t.0).map_or(isas[0], |t| t.1)
+    fastest_at(isas, |isa| batch.evaluate_serial(isa, &x, &mut f))
 }
 
-/// The fastest of `isas` on forward kinematics of 4096 configurations (the best of three).
+/// The fastest of `isas` on forward kinematics of 4096 configurations.
 fn fastest_fk(isas: &[Isa]) -> Isa {
-    let vector: Vec<Isa> = isas
-        .iter()
-        .copied()
-        .filter(|i| *i != Isa::Portable)
-        .collect();
-    if vector.len() < 2 {
-        return isas[0];
-    }
     let dh = DhLanes::new(&crate::model::Robot::puma560());
     let q: Vec<[f32; crate::model::JOINTS]> = (0..4096)
         .map(|i| std::array::from_fn(|j| ((i * 13 + j * 5) % 97) as f32 * 0.06 - 3.0))
         .collect();
     let mut batch = FkBatch::pack(&q);
-    let time = |isa: Isa, batch: &mut FkBatch| {
-        (0..3)
-            .map(|_| {
-                let t = std::time::Instant::now();
-                fk::fk_serial(isa, &dh, batch);
-                t.elapsed()
-            })
-            .min()
-            .unwrap_or_default()
-    };
-    let times: Vec<(std::time::Duration, Isa)> =
-        vector.iter().map(|&i| (time(i, &mut batch), i)).collect();
-    times.iter().min_by_key(|t| t.0).map_or(isas[0], |t| t.1)
+    fastest_at(isas, |isa| fk::fk_serial(isa, &dh, &mut batch))
 }
 
 /// Runs a kernel body compiled for an instruction set. The body is written once, as a

@@ -97,27 +97,6 @@ impl F {
         r
     }
 
-    /// `f` applied to every lane (not for kernel bodies: a closure is compiled for the
-    /// target only where the optimiser inlines it).
-    #[inline(always)]
-    pub fn map(self, f: impl Fn(f32) -> f32) -> F {
-        let mut r = self;
-        for l in 0..LANES {
-            r.0[l] = f(self.0[l]);
-        }
-        r
-    }
-
-    /// `f` applied lane by lane to two operands.
-    #[inline(always)]
-    pub fn zip(self, o: F, f: impl Fn(f32, f32) -> f32) -> F {
-        let mut r = self;
-        for l in 0..LANES {
-            r.0[l] = f(self.0[l], o.0[l]);
-        }
-        r
-    }
-
     /// `self · b + c`, fused (one rounding).
     #[inline(always)]
     pub fn mul_add(self, b: F, c: F) -> F {

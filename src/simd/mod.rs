@@ -123,15 +123,6 @@ impl Isa {
             .into_iter()
             .find(|i| i.name() == name)
     }
-
-    /// Float32 operations per instruction (the lane width of one vector register).
-    pub fn register_lanes(self) -> usize {
-        match self {
-            Isa::Avx512 => 16,
-            Isa::Avx2 => 8,
-            Isa::Portable => 4,
-        }
-    }
 }
 
 /// The fastest vector target among `isas` (best first, ending with the portable build) at

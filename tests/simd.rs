@@ -344,15 +344,7 @@ fn check_env(sets: &[&str], n: usize, rounds: usize) {
     for isa in Isa::available() {
         let mut reference = CpuEnv::new(setup.clone());
         let mut fast = SimdEnv::on(setup.clone(), isa).unwrap();
-        let mut out = StepBatch {
-            next_obs: psac::env::Rows::new(setup.obs_width()),
-            obs: psac::env::Rows::new(setup.obs_width()),
-            reward: vec![],
-            kind: vec![],
-            terminated: vec![],
-            truncated: vec![],
-            episode: vec![],
-        };
+        let mut out = StepBatch::empty(setup.obs_width());
         let mut batches = Vec::new();
         for (state, a) in states.iter().zip(&actions) {
             for i in 0..n {

@@ -328,6 +328,21 @@ pub struct StepBatch {
     pub episode: Vec<Option<Episode>>,
 }
 
+impl StepBatch {
+    /// No instances yet, observations of `width` values (a buffer for a step to fill).
+    pub fn empty(width: usize) -> StepBatch {
+        StepBatch {
+            next_obs: Rows::new(width),
+            obs: Rows::new(width),
+            reward: Vec::new(),
+            kind: Vec::new(),
+            terminated: Vec::new(),
+            truncated: Vec::new(),
+            episode: Vec::new(),
+        }
+    }
+}
+
 /// N environment instances stepping together.
 pub trait VecEnv {
     /// Instances.

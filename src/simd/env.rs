@@ -629,15 +629,7 @@ impl VecEnv for SimdEnv {
     }
 
     fn step(&mut self, actions: &[[f32; JOINTS]]) -> StepBatch {
-        let mut out = StepBatch {
-            next_obs: Rows::new(self.width),
-            obs: Rows::new(self.width),
-            reward: Vec::new(),
-            kind: Vec::new(),
-            terminated: Vec::new(),
-            truncated: Vec::new(),
-            episode: Vec::new(),
-        };
+        let mut out = StepBatch::empty(self.width);
         self.step_into(actions, &mut out);
         out
     }

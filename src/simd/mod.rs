@@ -54,13 +54,7 @@ impl Isa {
     /// changes speed only.
     pub fn detect() -> Isa {
         static CHOSEN: std::sync::OnceLock<Isa> = std::sync::OnceLock::new();
-        *CHOSEN.get_or_init(|| {
-            let named = std::env::var("PSAC_SIMD").ok();
-            match named.as_deref().map(Isa::from_name) {
-                Some(Some(isa)) if isa.is_available() => isa,
-                _ => fastest(&Isa::available()),
-            }
-        })
+        *CHOSEN.get_or_init(|| Isa::named().unwrap_or_else(|| fastest(&Isa::available())))
     }
 
     /// The instruction set for kinematics batches ([`fk::fk`]): `PSAC_SIMD` when set, else
@@ -68,13 +62,13 @@ impl Isa {
     /// process (a kernel with no masks, where AVX-512's 32 registers pay off).
     pub fn for_kinematics() -> Isa {
         static CHOSEN: std::sync::OnceLock<Isa> = std::sync::OnceLock::new();
-        *CHOSEN.get_or_init(|| {
-            let named = std::env::var("PSAC_SIMD").ok();
-            match named.as_deref().map(Isa::from_name) {
-                Some(Some(isa)) if isa.is_available() => isa,
-                _ => fastest_fk(&Isa::available()),
-            }
-        })
+        *CHOSEN.get_or_init(|| Isa::named().unwrap_or_else(|| fastest_fk(&Isa::available())))
+    }
+
+    /// The instruction set `PSAC_SIMD` names, when it names one this CPU runs.
+    fn named() -> Option<Isa> {
+        let name = std::env::var("PSAC_SIMD").ok()?;
+        Isa::from_name(&name).filter(|i| i.is_available())
     }
 
     /// Every instruction set this CPU runs, best first (always ends with `Portable`).

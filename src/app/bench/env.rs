@@ -68,7 +68,7 @@ pub fn bench_env(ctx: &GpuContext, config: &Config, sizes: &[usize]) -> Result<E
         let mut cpu = CpuEnv::new(setup.clone());
         let c = time_it(|| drop(cpu.step(&actions)));
         let mut fast = crate::simd::env::SimdEnv::new(setup).map_err(|e| e.to_string())?;
-        let mut out = super::peers::empty_batch(fast.obs_width());
+        let mut out = crate::env::StepBatch::empty(fast.obs_width());
         let reps = (262_144 / n).clamp(1, 64);
         let f = time_it(|| {
             for _ in 0..reps {

@@ -263,7 +263,7 @@ pub fn bench_peers(config: &Config, part: PeerPart, quick: bool) -> Result<PeerR
                 let actions: Vec<[f32; JOINTS]> = (0..n)
                     .map(|_| std::array::from_fn(|_| uniform(&mut seed, -1.0, 1.0) as f32))
                     .collect();
-                let mut out = empty_batch(env.obs_width());
+                let mut out = StepBatch::empty(env.obs_width());
                 let t = rate(seconds, || env.step_into(&actions, &mut out));
                 let checks = both(
                     "env",
@@ -328,19 +328,6 @@ fn rate(seconds: f64, mut f: impl FnMut()) -> f64 {
     }
     samples.sort_by(f64::total_cmp);
     samples[samples.len() / 2]
-}
-
-/// An empty step batch of observation width `w`.
-pub fn empty_batch(w: usize) -> StepBatch {
-    StepBatch {
-        next_obs: crate::env::Rows::new(w),
-        obs: crate::env::Rows::new(w),
-        reward: Vec::new(),
-        kind: Vec::new(),
-        terminated: Vec::new(),
-        truncated: Vec::new(),
-        episode: Vec::new(),
-    }
 }
 
 fn particles(spec: &PsoSpec, n: usize, seed: &mut u64) -> Vec<[f32; crate::model::DIMS]> {

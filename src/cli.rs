@@ -87,11 +87,12 @@ pub enum Command {
         #[command(flatten)]
         config: ConfigArgs,
     },
-    /// Train SAC online on the vectorised environment (D-SAC), or P-SAC (PSO-guided).
+    /// Train P-SAC (PSO-guided SAC, the default) or SAC from scratch (D-SAC) on the vectorised
+    /// environment.
     Train {
-        /// dsac (SAC from scratch) or psac (PSO plans pre-fill the buffer, then pre-training);
-        /// sets train.algo over --config and --set (without it, train.algo; a resumed run
-        /// keeps its own).
+        /// psac (PSO plans pre-fill the buffer, then pre-training; the default) or dsac (SAC
+        /// from scratch); sets train.algo over --config and --set (without it, train.algo; a
+        /// resumed run keeps its own).
         #[arg(long, value_enum)]
         algo: Option<crate::train::Algo>,
         /// Output directory, used as given (sets run.out_dir). Without it, a fresh numbered
@@ -170,6 +171,10 @@ pub enum Command {
     Plot {
         /// The run directory.
         dir: PathBuf,
+        /// The figure's sizes: screen, or paper (3.5 in panels at 300 dpi, text of 8 pt and
+        /// more, two panels a row).
+        #[arg(long, value_enum, default_value_t = crate::plot::Preset::Screen)]
+        preset: crate::plot::Preset,
     },
     /// Measure throughput on this machine and adapter, beside the CPU baseline (without a
     /// part: the whole engine, kernels, env, batched learners and the training loop).
@@ -251,7 +256,7 @@ pub fn run(cli: Cli) -> Result<(), Error> {
             device,
             config,
         } => app::compare::command::run(flags, &device, &config),
-        Command::Plot { dir } => app::train::plot(dir),
+        Command::Plot { dir, preset } => app::train::plot(dir, preset),
         Command::Sweep {
             action,
             config,

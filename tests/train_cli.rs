@@ -91,12 +91,15 @@ fn train_writes_metrics_config_checkpoint_and_eval_and_plot_read_them() {
         "joints.svg",
         "motion.png",
         "motion.svg",
+        "motion.gif",
     ] {
         assert!(dir.join("eval-1").join(f).is_file(), "{f}");
     }
+    let gif = std::fs::read(dir.join("eval-1/motion.gif")).unwrap();
+    assert_eq!(&gif[..6], b"GIF89a", "an animation of the episode");
     let svg = std::fs::read_to_string(dir.join("eval-1/motion.svg")).unwrap();
     assert!(svg.starts_with("<svg") && svg.contains("x (cm)") && svg.contains("end-effector path"));
-    // Titled by the run's method (this one is D-SAC, the default algo).
+    // Titled by the run's method (this one is D-SAC: SMALL sets it).
     assert!(svg.contains("D-SAC policy"), "the figure names the method");
     let traj = std::fs::read_to_string(dir.join("eval-1/trajectory.csv")).unwrap();
     let steps0 = report["per_episode"][0]["steps"].as_u64().unwrap() as usize;
@@ -590,15 +593,23 @@ fn sigint_checkpoints_the_epoch_and_the_run_resumes() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
-/// The algorithm comes from `--algo` when given, else from the config: its file or `--set`.
+/// The algorithm comes from `--algo` when given, else from the config: its file or `--set`;
+/// with neither it is P-SAC, the product's job.
 #[test]
-fn the_algorithm_is_chosen_by_the_flag_the_config_file_or_set() {
+fn the_algorithm_is_chosen_by_the_flag_the_config_file_or_set_and_defaults_to_p_sac() {
     let dir = tmp("algo");
     std::fs::create_dir_all(&dir).unwrap();
-    let file = dir.join("psac.toml");
-    std::fs::write(&file, "[train]\nalgo = \"psac\"\n").unwrap();
+    let file = dir.join("dsac.toml");
+    std::fs::write(&file, "[train]\nalgo = \"dsac\"\n").unwrap();
     let f = file.to_str().unwrap();
-    // A cheap P-SAC: one plan, few pre-training steps, one epoch.
+    // SMALL without its algo; a cheap P-SAC: one plan, few pre-training steps, one epoch.
+    let small: Vec<&str> = SMALL
+        .chunks(2)
+        .filter(|kv| kv[1] != "train.algo=dsac")
+        .flatten()
+        .copied()
+        .collect();
+    assert_eq!(small.len() + 2, SMALL.len(), "SMALL sets the algo once");
     let cheap = [
         "--set",
         "psac.plans=1",
@@ -613,15 +624,27 @@ fn the_algorithm_is_chosen_by_the_flag_the_config_file_or_set() {
         "--set",
         "pso.population=32",
     ];
-    let cases: [(&str, &[&str], &str); 4] = [
-        ("flag", &["--algo", "psac"], "psac"),
-        ("file", &["--config", f], "psac"),
-        ("set", &["--set", "train.algo=psac"], "psac"),
-        ("flag-over-file", &["--config", f, "--algo", "dsac"], "dsac"),
+    let cases: [(&str, &[&str], &str); 5] = [
+        ("default", &[], "psac"),
+        ("flag", &["--algo", "dsac"], "dsac"),
+        ("file", &["--config", f], "dsac"),
+        ("set", &["--set", "train.algo=dsac"], "dsac"),
+        ("flag-over-file", &["--config", f, "--algo", "psac"], "psac"),
     ];
     for (name, how, want) in cases {
         let out = dir.join(name);
-        let mut a = train_args(out.to_str().unwrap(), "run.env_steps=320", how);
+        let o_s = out.to_str().unwrap();
+        let mut a = vec![
+            "train",
+            "--device",
+            "cpu",
+            "--out",
+            o_s,
+            "--set",
+            "run.env_steps=320",
+        ];
+        a.extend_from_slice(&small);
+        a.extend_from_slice(how);
         a.extend_from_slice(&cheap);
         let o = psac(&a, "");
         assert!(o.status.success(), "{name}: {}", text(&o.stderr));

@@ -415,9 +415,9 @@ impl Default for SacConfig {
 #[serde(rename_all = "lowercase")]
 pub enum Algo {
     /// SAC from scratch (the paper's D-SAC baseline).
-    #[default]
     Dsac,
-    /// PSO-guided SAC (SPEC §7).
+    /// PSO-guided SAC (SPEC §7): the product's job, the default.
+    #[default]
     Psac,
 }
 
@@ -445,7 +445,7 @@ pub struct TrainConfig {
 impl Default for TrainConfig {
     fn default() -> Self {
         TrainConfig {
-            algo: Algo::Dsac,
+            algo: Algo::Psac,
             learning_starts: 2048,
             updates_per_step: 4,
             checkpoint_every: 10,

@@ -29,9 +29,12 @@ pub fn run_bytes(program: &str, args: &[&str], input: &[u8]) -> Output {
     out
 }
 
-/// A small, quick training run: 16 envs, small networks, 320 env steps per epoch, a
-/// checkpoint every epoch, one update per vector step.
+/// A small, quick training run: D-SAC (no PSO pre-fill; `--algo psac` after it wins), 16
+/// envs, small networks, 320 env steps per epoch, a checkpoint every epoch, one update per
+/// vector step.
 pub const SMALL_TRAIN: &[&str] = &[
+    "--set",
+    "train.algo=dsac",
     "--set",
     "env.num_envs=16",
     "--set",
@@ -104,6 +107,7 @@ pub fn fresh_dir(name: &str) -> std::path::PathBuf {
 /// epoch ends some).
 pub const TINY_SWEEP_SET: &str = r#"
 set = [
+  "train.algo=dsac",
   "scenario.wires=[]",
   "env.num_envs=4",
   "env.max_episode_steps=16",

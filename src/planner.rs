@@ -227,19 +227,15 @@ pub fn write_outputs(
         first.f, first.min_clearance
     );
     crate::plot::joints_png(&dir.join("joints.png"), &title, &t, &q)?;
-    let frames: Vec<[[f64; 3]; JOINTS + 1]> =
-        (0..8).map(|k| pts[k * (pts.len() - 1) / 7]).collect();
-    let times: Vec<f64> = (0..8).map(|k| t[k * (pts.len() - 1) / 7]).collect();
-    let ee: Vec<[f64; 3]> = pts.iter().map(|p| p[JOINTS]).collect();
-    crate::plot::motion_png(
-        &dir.join("motion.png"),
-        "PSO plan, scenario 0: the arm at 8 instants",
+    crate::plot::motion_figures(
+        dir,
+        "PSO plan, scenario 0",
         &crate::plot::Motion {
-            frames: &frames,
-            times: &times,
+            arm: &pts,
+            times: &t,
             time_desc: "t (s)",
-            ee: &ee,
             wires: &sc.wires,
+            link_radius: p.link_radius,
         },
     )
 }

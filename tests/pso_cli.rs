@@ -28,6 +28,7 @@ fn plan(dir: &Path, device: &str, extra: &[&str]) -> Value {
         "trajectory.csv",
         "joints.png",
         "motion.png",
+        "motion.gif",
         "config.toml",
     ] {
         assert!(dir.join(f).is_file(), "{f} missing");

@@ -547,8 +547,8 @@ pub fn export(checkpoint: PathBuf, out: PathBuf) -> Result<(), Error> {
 }
 
 /// `psac plot DIR`: draws the run's learning curves to DIR/learning_curves.png.
-pub fn plot(dir: PathBuf) -> Result<(), Error> {
-    let png = crate::train::metrics::plot_run(&dir).map_err(Error::failed)?;
+pub fn plot(dir: PathBuf, preset: crate::plot::Preset) -> Result<(), Error> {
+    let png = crate::train::metrics::plot_run(&dir, preset).map_err(Error::failed)?;
     println!("wrote {}", png.display());
     Ok(())
 }

@@ -191,7 +191,8 @@ pub fn load_policy(dir: &Path, overrides: &[String]) -> Result<(Config, Sac), Tr
     Ok((config, sac))
 }
 
-/// Writes `eval.json`, `trajectory.csv` (instance 0), `joints.png` and `motion.png` into `out`.
+/// Writes `eval.json`, `trajectory.csv` (instance 0), `joints.png`, `motion.png` and
+/// `motion.gif` into `out`.
 pub fn write_eval(
     out: &Path,
     config: &Config,
@@ -231,20 +232,15 @@ pub fn write_eval(
         &t,
         &report.path0,
     )?;
-    let frames: Vec<[[f64; 3]; JOINTS + 1]> =
-        (0..8).map(|k| pts[k * (pts.len() - 1) / 7]).collect();
-    let wires = &problem.scenarios[0].wires;
-    let times: Vec<f64> = (0..8).map(|k| (k * (pts.len() - 1) / 7) as f64).collect();
-    let ee: Vec<[f64; 3]> = pts.iter().map(|p| p[JOINTS]).collect();
-    crate::plot::motion_png(
-        &out.join("motion.png"),
-        &format!("{label}, episode 0: the arm at 8 instants"),
+    crate::plot::motion_figures(
+        out,
+        &format!("{label}, episode 0"),
         &crate::plot::Motion {
-            frames: &frames,
-            times: &times,
+            arm: &pts,
+            times: &t,
             time_desc: "env step",
-            ee: &ee,
-            wires,
+            wires: &problem.scenarios[0].wires,
+            link_radius: problem.fitness.link_radius,
         },
     )
 }

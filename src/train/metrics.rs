@@ -352,7 +352,7 @@ pub const MEMBER_LABELS: &str = "members.json";
 /// (and `.svg`). One learner: every statistic. Several (a batched sweep): one curve per member
 /// in each of AverageEpRet, success rate, Q loss and α, labelled by `DIR/members.json` when
 /// present.
-pub fn plot_run(dir: &Path) -> Result<PathBuf, String> {
+pub fn plot_run(dir: &Path, preset: crate::plot::Preset) -> Result<PathBuf, String> {
     use crate::plot::{panels_png, Panel, Series};
     let rows = read_rows(dir)?;
     if rows.is_empty() {
@@ -444,6 +444,7 @@ pub fn plot_run(dir: &Path) -> Result<PathBuf, String> {
         &format!("{}: learning curves", dir.display()),
         &panels,
         2,
+        preset,
     )?;
     Ok(out)
 }

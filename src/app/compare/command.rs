@@ -54,6 +54,9 @@ pub struct CompareFlags {
     /// Episodes per seed of the noisy-start evaluation.
     #[arg(long, default_value_t = 100)]
     pub noise_eval_episodes: usize,
+    /// The figures' sizes: screen, or paper (3.5 in panels at 300 dpi, text of 8 pt and more).
+    #[arg(long, value_enum, default_value_t = crate::plot::Preset::Screen)]
+    pub preset: crate::plot::Preset,
 }
 
 /// `config` with train.algo = `algo`.
@@ -76,6 +79,7 @@ pub fn run(flags: CompareFlags, device: &DeviceArgs, config: &ConfigArgs) -> Res
         methods,
         noise_eval,
         noise_eval_episodes,
+        preset,
     } = flags;
     if heldout_scenarios == 0 {
         return Err(InputError::new("--heldout-scenarios", 0, "must be at least 1").into());
@@ -188,6 +192,7 @@ pub fn run(flags: CompareFlags, device: &DeviceArgs, config: &ConfigArgs) -> Res
         methods: list,
         noise_eval,
         noise_eval_episodes,
+        preset,
         backend: &backend,
         command,
         log: &|m| eprintln!("{m}"),

@@ -253,6 +253,8 @@ pub struct CompareArgs<'a> {
     pub noise_eval: f64,
     /// Its episodes per seed.
     pub noise_eval_episodes: usize,
+    /// The figures' sizes.
+    pub preset: crate::plot::Preset,
     /// Where PSO and training run (one device for both).
     pub backend: &'a Backend,
     /// The command line, for the report.

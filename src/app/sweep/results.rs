@@ -292,6 +292,7 @@ fn sweep_png(out: &Path, m: &Manifest, results: &[TrialResult]) -> Result<(), St
         &format!("sweep {}: {} trials", out.display(), results.len()),
         &panels,
         keys.len(),
+        crate::plot::Preset::Screen,
     )
 }
 

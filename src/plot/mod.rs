@@ -77,6 +77,8 @@ pub struct Look {
     pub dot: u32,
     /// The most panels in a row.
     pub max_cols: usize,
+    /// The fine grid between the ticks (off in print).
+    pub fine_grid: bool,
 }
 
 impl Preset {
@@ -91,6 +93,7 @@ impl Preset {
                 line: 2,
                 dot: 4,
                 max_cols: usize::MAX,
+                fine_grid: true,
             },
             // 300 px an inch: 8 pt is an em of 33.3 px, a plotters size of 41.3.
             Preset::Paper => Look {
@@ -101,6 +104,7 @@ impl Preset {
                 line: 5,
                 dot: 9,
                 max_cols: 2,
+                fine_grid: false,
             },
         }
     }
@@ -113,10 +117,10 @@ impl Look {
         size as f64 / 1.24 * 3.5 * 72.0 / self.panel.0 as f64
     }
 
-    /// DejaVu Sans's widest common character width at the smallest text (0.55 of plotters'
-    /// size, about 0.68 em: labels fit).
+    /// DejaVu Sans's mean character width at the smallest text with some room (half of
+    /// plotters' size, 0.62 em).
     fn char_w(&self) -> f64 {
-        0.55 * self.text as f64
+        0.5 * self.text as f64
     }
 
     /// The width a legend of `labels` takes: the swatch and the longest label, at most 40% of

@@ -88,7 +88,13 @@ fn draw_panels<DB: DrawingBackend>(
     for (panel, cell) in panels.iter().zip(cells(&root, panels.len(), grid)) {
         let (w, _) = cell.dim_in_pixel();
         let labels: Vec<String> = panel.series.iter().map(|s| s.label.clone()).collect();
-        let (area, side) = cell.split_horizontally(w.saturating_sub(look.legend_width(&labels)));
+        // One curve needs no legend: the caption and the axis say what it is.
+        let legend_w = if panel.series.len() > 1 {
+            look.legend_width(&labels)
+        } else {
+            0
+        };
+        let (area, side) = cell.split_horizontally(w.saturating_sub(legend_w));
         let clip = |y: f64| match panel.y_clip {
             Some((lo, hi)) => y.clamp(lo, hi),
             None => y,
@@ -132,23 +138,40 @@ fn draw_panels<DB: DrawingBackend>(
             Some((lo, hi)) => (lo - 0.03 * (hi - lo), hi + 0.03 * (hi - lo)),
             None => range(ys.into_iter()),
         };
+        // Room for the tick labels: the y axis's longest, and as many x ticks as fit side by
+        // side with a gap of two characters.
+        let (fx, fy) = (tick_label(x1 - x0), tick_label(y1 - y0));
+        let chars = |f: &dyn Fn(&f64) -> String, a: f64, b: f64| {
+            [a, b, 0.5 * (a + b)]
+                .iter()
+                .map(|v| f(v).chars().count())
+                .max()
+                .unwrap_or(1)
+        };
+        let y_area = (chars(&fy, y0, y1) as f64 * look.char_w() + 1.8 * text as f64) as u32;
+        let (aw, _) = area.dim_in_pixel();
+        let x_ticks = ((aw.saturating_sub(y_area)) as f64
+            / ((chars(&fx, x0, x1) + 2) as f64 * look.char_w()))
+        .clamp(2.0, 10.0) as usize;
         let mut chart = ChartBuilder::on(&area)
             .caption(&panel.title, ("sans-serif", look.caption))
             .margin(text / 2 + 4)
             .x_label_area_size(3 * text + 2)
-            .y_label_area_size(5 * text)
+            .y_label_area_size(y_area)
             .build_cartesian_2d(x0..x1, y0..y1)
             .map_err(err)?;
-        chart
-            .configure_mesh()
-            .x_desc(panel.x_desc.as_str())
+        let mut mesh = chart.configure_mesh();
+        mesh.x_desc(panel.x_desc.as_str())
             .y_desc(panel.y_desc.as_str())
+            .x_labels(x_ticks)
             .label_style(label_style.clone())
             .axis_desc_style(label_style.clone())
-            .x_label_formatter(&tick_label(x1 - x0))
-            .y_label_formatter(&tick_label(y1 - y0))
-            .draw()
-            .map_err(err)?;
+            .x_label_formatter(&fx)
+            .y_label_formatter(&fy);
+        if !look.fine_grid {
+            mesh.light_line_style(WHITE);
+        }
+        mesh.draw().map_err(err)?;
         let mut entries = Vec::new();
         for (i, s) in panel.series.iter().enumerate() {
             let color = Palette99::pick(i).to_rgba();
@@ -190,7 +213,9 @@ fn draw_panels<DB: DrawingBackend>(
                 entries.push((s.label.clone(), color));
             }
         }
-        legend(&side, &entries, look)?;
+        if legend_w > 0 {
+            legend(&side, &entries, look)?;
+        }
     }
     Ok(())
 }

@@ -54,6 +54,7 @@ pub mod cpu;
 pub mod device;
 pub mod env;
 pub mod error;
+pub mod files;
 pub mod gpu;
 pub mod kernels;
 pub mod model;

@@ -198,9 +198,10 @@ pub fn write_outputs(
 ) -> Result<(), String> {
     let io = |e: std::io::Error| format!("cannot write to {}: {e}", dir.display());
     std::fs::create_dir_all(dir).map_err(io)?;
-    std::fs::write(dir.join("config.toml"), config.to_toml()).map_err(io)?;
+    crate::files::write_atomic(&dir.join("config.toml"), config.to_toml().as_bytes())
+        .map_err(io)?;
     let json = serde_json::to_string_pretty(report).expect("plain data");
-    std::fs::write(dir.join("pso.json"), json + "\n").map_err(io)?;
+    crate::files::write_atomic(&dir.join("pso.json"), (json + "\n").as_bytes()).map_err(io)?;
     let first = &report.plans[0];
     let sc = Scenario {
         start: first.start,
@@ -213,15 +214,16 @@ pub fn write_outputs(
     };
     let p = problem.fitness_for(&sc);
     let (t, q, pts) = sample_plan(&p, &first.x, 401);
-    let mut csv =
-        std::io::BufWriter::new(std::fs::File::create(dir.join("trajectory.csv")).map_err(io)?);
-    writeln!(csv, "t,q1,q2,q3,q4,q5,q6,x,y,z").map_err(io)?;
-    for k in 0..t.len() {
-        let [x, y, z] = pts[k][JOINTS];
-        let qs: Vec<String> = q[k].iter().map(|v| v.to_string()).collect();
-        writeln!(csv, "{},{},{x},{y},{z}", t[k], qs.join(",")).map_err(io)?;
-    }
-    csv.flush().map_err(io)?;
+    crate::files::write_with(&dir.join("trajectory.csv"), |csv| {
+        writeln!(csv, "t,q1,q2,q3,q4,q5,q6,x,y,z")?;
+        for k in 0..t.len() {
+            let [x, y, z] = pts[k][JOINTS];
+            let qs: Vec<String> = q[k].iter().map(|v| v.to_string()).collect();
+            writeln!(csv, "{},{},{x},{y},{z}", t[k], qs.join(","))?;
+        }
+        Ok(())
+    })
+    .map_err(io)?;
     let title = format!(
         "PSO plan, scenario 0: f = {:.4}, min clearance {:.3} cm",
         first.f, first.min_clearance

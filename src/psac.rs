@@ -652,7 +652,7 @@ impl PrefillFn for Prefill {
         self.report.pretrain_wall_s = start.elapsed().as_secs_f64();
         self.report.d1_q_loss_after = critic_loss_on(sac, &d1, &probe);
         let json = serde_json::to_string_pretty(&self.report).expect("plain data");
-        std::fs::write(dir.join("psac.json"), json + "\n")
+        crate::files::write_atomic(&dir.join("psac.json"), (json + "\n").as_bytes())
             .map_err(|e| TrainError::Io(format!("{}: {e}", dir.join("psac.json").display())))?;
         Ok(())
     }

@@ -23,8 +23,7 @@ use serde_json::{json, Value};
 use std::io::{BufRead, Write};
 use std::path::{Path, PathBuf};
 
-/// The longest line `psac plan --serve` reads (bytes); a longer one gets an error line.
-pub const MAX_LINE: usize = 1 << 20;
+use crate::app::jsonl::MAX_LINE;
 
 /// The flags of `psac plan`.
 #[derive(Debug, Clone, clap::Args)]
@@ -134,7 +133,7 @@ pub fn plan_json(r: &Result<Plan, Unplanned>) -> Value {
 }
 
 fn read_json<T: serde::de::DeserializeOwned>(flag: &str, path: &Path) -> Result<T, InputError> {
-    let text = std::fs::read_to_string(path)
+    let text = crate::files::read_text(path, crate::files::TEXT_MAX)
         .map_err(|e| InputError::about(format!("{flag} {}", path.display()), e.to_string()))?;
     serde_json::from_str(&text)
         .map_err(|e| InputError::about(format!("{flag} {}", path.display()), e.to_string()))

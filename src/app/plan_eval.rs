@@ -382,7 +382,8 @@ pub fn run(
     let text = serde_json::to_string_pretty(&report).expect("plain data");
     let write = |name: &str, body: String| {
         let p = out.join(name);
-        std::fs::write(&p, body).map_err(|e| Error::failed(format!("{}: {e}", p.display())))
+        crate::files::write_atomic(&p, body.as_bytes())
+            .map_err(|e| Error::failed(format!("{}: {e}", p.display())))
     };
     write("planner.json", text.clone() + "\n")?;
     let table = markdown(&report.methods);

@@ -466,6 +466,10 @@ pub fn eval(
     if episodes == 0 {
         return Err(InputError::new("--episodes", 0, "must be at least 1").into());
     }
+    crate::config::check_memory(
+        &format!("--episodes {episodes}"),
+        config.eval_bytes(episodes),
+    )?;
     let problem = Problem::resolve(&config)?;
     // --out, else a fresh numbered directory (made once there is something to write).
     let out_dir = |out: Option<PathBuf>| match out {
@@ -515,7 +519,7 @@ pub fn eval(
         };
         let json_text = serde_json::to_string_pretty(&held).expect("plain data");
         let path = out.join("heldout.json");
-        std::fs::write(&path, json_text + "\n")
+        crate::files::write_atomic(&path, (json_text + "\n").as_bytes())
             .map_err(|e| Error::failed(format!("{}: {e}", path.display())))?;
         text += &format!(
             "held out ({episodes} scenarios, scenario seed {seed}, 95% intervals):\n  policy  {}\n",

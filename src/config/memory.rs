@@ -171,6 +171,16 @@ pub fn check_memory(what: &str, bytes: u64) -> Result<(), ConfigError> {
     }
 }
 
+impl Config {
+    /// The memory an evaluation of `episodes` episodes holds (bytes, estimated): each keeps
+    /// its path (`env.max_episode_steps` + 1 configurations of 6 float64) and an env instance
+    /// with its observation (4 kB).
+    pub fn eval_bytes(&self, episodes: usize) -> u64 {
+        let per = (self.env.max_episode_steps as u128 + 1) * 48 + 4096;
+        to_u64(mul(&[episodes as u128, per]))
+    }
+}
+
 /// The product of `xs` in u128, saturating.
 fn mul(xs: &[u128]) -> u128 {
     xs.iter().fold(1u128, |p, &x| p.saturating_mul(x))

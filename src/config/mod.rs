@@ -69,9 +69,11 @@ impl Config {
     pub fn load(path: Option<&Path>, overrides: &[String]) -> Result<Config, ConfigError> {
         let (text, origin) = match path {
             Some(p) => (
-                std::fs::read_to_string(p).map_err(|source| ConfigError::Io {
-                    path: p.to_path_buf(),
-                    source,
+                crate::files::read_text(p, crate::files::TEXT_MAX).map_err(|source| {
+                    ConfigError::Io {
+                        path: p.to_path_buf(),
+                        source,
+                    }
                 })?,
                 p.display().to_string(),
             ),

@@ -10,6 +10,12 @@ pub fn apply_override(table: &mut toml::Table, arg: &str) -> Result<(), ConfigEr
         arg: arg.to_string(),
         message,
     };
+    // A line break would let the TOML parser read the rest as other keys and drop them.
+    if let Some(c) = arg.chars().find(|c| c.is_control() && *c != '\t') {
+        return Err(err(format!(
+            "holds the control character {c:?}: one key=value per --set, on one line"
+        )));
+    }
     let (key, raw) = arg
         .split_once('=')
         .ok_or_else(|| err("expected section.key=value".into()))?;

@@ -3,6 +3,13 @@
 use super::validate::Validator;
 use super::{Algo, Config, Distribution};
 
+/// The most fitness samples per trajectory (`pso.samples`).
+pub const MAX_SAMPLES: u64 = 1 << 16;
+/// The most corrective demonstrations per waypoint (`psac.perturb_count`).
+pub const MAX_PERTURB: u64 = 4096;
+/// The most swarm runs per scenario (`psac.plans`).
+pub const MAX_PLANS: u64 = 1024;
+
 impl Config {
     /// Integers that the engine later narrows (`as u32` for the kernels' uniforms, indices and
     /// counters, `as i32` for Adam's step exponent) must fit the narrow type, so that nothing
@@ -81,16 +88,42 @@ impl Config {
                 ),
             );
         }
+        // Work that a value makes run for hours or days without end in sight: bounded here,
+        // far above any useful setting.
+        v.at_most(
+            "pso.samples",
+            p.samples,
+            MAX_SAMPLES,
+            "each of a swarm's fitness evaluations samples its trajectory this many times",
+        );
         v.at_most(
             "psac.perturb_count",
             self.psac.perturb_count,
+            MAX_PERTURB,
+            "corrective episodes per waypoint of every plan",
+        );
+        v.at_most(
+            "psac.plans",
+            self.psac.plans,
+            MAX_PLANS,
+            "whole swarm runs per scenario",
+        );
+        v.at_most(
+            "train.eval_episodes",
+            self.train.eval_episodes,
             U32,
-            "corrective episodes are indexed in u32",
+            "evaluation episodes are indexed in u32",
         );
         // Adam's bias correction raises β to the step count as an i32.
         const I32: u128 = i32::MAX as u128;
         let t = &self.train;
-        if e.num_envs > 0 {
+        if self.psac.pretrain_steps as u128 > I32 {
+            v.fail(
+                "psac.pretrain_steps",
+                self.psac.pretrain_steps,
+                format!("at most {I32} (Adam's step count is an i32 exponent)"),
+            );
+        } else if e.num_envs > 0 {
             let updates = self.gradient_steps();
             if updates > I32 {
                 v.fail(

@@ -84,13 +84,16 @@ impl Config {
         v.non_negative("scenario.safety_margin", s.safety_margin);
         for (w, wire) in s.wires.iter().enumerate() {
             for c in 0..3 {
-                v.finite(&format!("scenario.wires[{w}].from[{c}]"), wire.from[c]);
-                v.finite(&format!("scenario.wires[{w}].to[{c}]"), wire.to[c]);
+                v.coordinate(&format!("scenario.wires[{w}].from[{c}]"), wire.from[c]);
+                v.coordinate(&format!("scenario.wires[{w}].to[{c}]"), wire.to[c]);
             }
             if let Some(radius) = wire.radius {
-                v.non_negative(&format!("scenario.wires[{w}].radius"), radius);
+                if v.non_negative(&format!("scenario.wires[{w}].radius"), radius) {
+                    v.coordinate(&format!("scenario.wires[{w}].radius"), radius);
+                }
             }
         }
+        v.coordinate("scenario.wire_radius", s.wire_radius);
 
         v.at_least("scenario.count", s.count, 1);
         let r = &s.random;
@@ -107,7 +110,9 @@ impl Config {
         );
         for c in 0..3 {
             let (lo, hi) = (r.wire_box_min[c], r.wire_box_max[c]);
-            if !(lo.is_finite() && hi.is_finite() && lo < hi) {
+            let lo_ok = v.coordinate(&format!("scenario.random.wire_box_min[{c}]"), lo);
+            let hi_ok = v.coordinate(&format!("scenario.random.wire_box_max[{c}]"), hi);
+            if lo_ok && hi_ok && lo >= hi {
                 v.fail(
                     &format!("scenario.random.wire_box_min[{c}]"),
                     lo,
@@ -306,7 +311,12 @@ impl Config {
     /// Refuses a config whose [`Config::memory_estimate_for`] one learner exceeds the memory
     /// `available` (none: the machine does not say, nothing is checked).
     fn validate_memory(&self, v: &mut Validator, available: Option<Available>) {
-        if let Some(m) = available.and_then(|a| self.memory_problem(1, &a)) {
+        if let Some(m) = available.as_ref().and_then(|a| self.memory_problem(1, a)) {
+            v.errors.push(m);
+        }
+        let eval = self.eval_bytes(self.train.eval_episodes);
+        let what = format!("train.eval_episodes = {}", self.train.eval_episodes);
+        if let Some(m) = available.and_then(|a| super::memory::memory_problem(&what, eval, &a)) {
             v.errors.push(m);
         }
     }
@@ -427,6 +437,28 @@ impl Validator {
         let ok = x.is_finite();
         if !ok {
             self.fail(field, x, "a finite number");
+        }
+        ok
+    }
+
+    /// A length in the model's space (cm): finite and within ±[`crate::model::MAX_COORDINATE`].
+    pub(super) fn coordinate(&mut self, field: &str, x: f64) -> bool {
+        let max = crate::model::MAX_COORDINATE;
+        let ok = x.is_finite() && x.abs() <= max;
+        if !ok {
+            let shown = if x.is_finite() && x.abs() >= 1e16 {
+                format!("{x:e}")
+            } else {
+                format!("{x}")
+            };
+            self.fail(
+                field,
+                shown,
+                format!(
+                    "a finite length within ±{max:e} cm (beyond it the squared distances lose \
+                     the precision a clearance needs)"
+                ),
+            );
         }
         ok
     }

@@ -18,6 +18,11 @@ pub use geometry::{
 };
 pub use reward::{step_reward, RewardKind, RewardParams, StepOutcome};
 pub use robot::{DhRow, Robot, JOINTS};
+
+/// The largest coordinate (cm) a wire end may have (and the largest wire radius): beyond it
+/// the squared lengths of the segment distance lose the precision a clearance needs (at 1e160
+/// they overflow), so configs, scenario files and the planner refuse it.
+pub const MAX_COORDINATE: f64 = 1e6;
 pub use trajectory::{Boundary, Sextic, DIMS};
 
 /// The paper's observation length (SPEC §5): q, q_l, q_g, d, d_l.

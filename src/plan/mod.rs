@@ -34,9 +34,7 @@ use certify::{Certificate, CertifyLimits, PathChecker};
 use serde::Serialize;
 use std::time::Instant;
 
-/// The largest coordinate (cm) a wire end may have: beyond it the squared lengths of the
-/// segment distance lose the precision the certificate needs.
-pub const MAX_COORDINATE: f64 = 1e6;
+pub use crate::model::MAX_COORDINATE;
 
 /// The most wires one scenario may have.
 pub const MAX_WIRES: usize = 256;

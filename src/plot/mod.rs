@@ -162,17 +162,21 @@ fn tick_label(span: f64) -> impl Fn(&f64) -> String {
     }
 }
 
-/// Draws a figure twice: as a PNG at `path` and as an SVG beside it.
+/// Draws a figure twice: as a PNG at `path` and as an SVG beside it, each rendered at a fresh
+/// temporary name and renamed into place ([`crate::files::render_to`]).
 macro_rules! png_and_svg {
     ($path:expr, $size:expr, $draw:ident ( $($arg:expr),* )) => {{
-        let path: &Path = $path;
-        let png = BitMapBackend::new(path, $size).into_drawing_area();
-        $draw(&png, $($arg),*)?;
-        png.present().map_err(err)?;
-        let svg_path = path.with_extension("svg");
-        let svg = SVGBackend::new(&svg_path, $size).into_drawing_area();
-        $draw(&svg, $($arg),*)?;
-        svg.present().map_err(err)
+        let path: &std::path::Path = $path;
+        crate::files::render_to(path, |tmp| {
+            let png = BitMapBackend::new(tmp, $size).into_drawing_area();
+            $draw(&png, $($arg),*)?;
+            png.present().map_err(err)
+        })?;
+        crate::files::render_to(&path.with_extension("svg"), |tmp| {
+            let svg = SVGBackend::new(tmp, $size).into_drawing_area();
+            $draw(&svg, $($arg),*)?;
+            svg.present().map_err(err)
+        })
     }};
 }
 use png_and_svg;

@@ -59,21 +59,23 @@ pub fn motion_figures(dir: &Path, title: &str, m: &Motion) -> Result<(), String>
     png_and_svg!(&dir.join("motion.png"), (1500, 820), draw_scene(m, &still))?;
     // The animation: the arm at up to GIF_FRAMES samples, the path so far.
     let frames = n.min(GIF_FRAMES);
-    let gif = BitMapBackend::gif(dir.join("motion.gif"), (1100, 520), GIF_DELAY_MS)
-        .map_err(err)?
-        .into_drawing_area();
-    for f in 0..frames + GIF_HOLD {
-        let k = f.min(frames - 1) * (n - 1) / (frames - 1).max(1);
-        let scene = Scene {
-            title: format!("{title}: {}", instant(m, k)),
-            shown: vec![k],
-            upto: k,
-            bar: false,
-        };
-        draw_scene(&gif, m, &scene)?;
-        gif.present().map_err(err)?;
-    }
-    Ok(())
+    crate::files::render_to(&dir.join("motion.gif"), |tmp| {
+        let gif = BitMapBackend::gif(tmp, (1100, 520), GIF_DELAY_MS)
+            .map_err(err)?
+            .into_drawing_area();
+        for f in 0..frames + GIF_HOLD {
+            let k = f.min(frames - 1) * (n - 1) / (frames - 1).max(1);
+            let scene = Scene {
+                title: format!("{title}: {}", instant(m, k)),
+                shown: vec![k],
+                upto: k,
+                bar: false,
+            };
+            draw_scene(&gif, m, &scene)?;
+            gif.present().map_err(err)?;
+        }
+        Ok(())
+    })
 }
 
 /// Sample `k`'s instant as "t 1.20 s" or "env step 12" (from [`Motion::time_desc`]).

@@ -1,4 +1,4 @@
-//! Checkpoints: one file, `DIR/checkpoint.bin`, written to `checkpoint.bin.tmp` and renamed,
+//! Checkpoints: one file, `DIR/checkpoint.bin`, written to a fresh temporary beside it and renamed,
 //! so a run killed at any instant leaves the previous checkpoint or the new one, never half
 //! of one. Layout (format 2): the magic line, three little-endian fields — u64 header length,
 //! u64 payload length, u32 CRC-32C of header and payload — then the JSON header (counters,
@@ -218,27 +218,83 @@ pub fn save(
     for b in &blobs {
         crc = crc32c::crc32c_append(crc, bytemuck::cast_slice(b));
     }
-    let tmp = path.with_extension("bin.tmp");
-    {
-        let file = std::fs::File::create(&tmp).map_err(io)?;
-        let mut w = std::io::BufWriter::with_capacity(1 << 20, file);
-        w.write_all(MAGIC).map_err(io)?;
-        w.write_all(&(json.len() as u64).to_le_bytes())
-            .map_err(io)?;
-        w.write_all(&(offset * 4).to_le_bytes()).map_err(io)?;
-        w.write_all(&crc.to_le_bytes()).map_err(io)?;
-        w.write_all(&json).map_err(io)?;
+    // Through a fresh temporary beside it (never a planted link), synced, then renamed.
+    crate::files::write_with(path, |w| {
+        w.write_all(MAGIC)?;
+        w.write_all(&(json.len() as u64).to_le_bytes())?;
+        w.write_all(&(offset * 4).to_le_bytes())?;
+        w.write_all(&crc.to_le_bytes())?;
+        w.write_all(&json)?;
         for b in &blobs {
-            w.write_all(bytemuck::cast_slice(b)).map_err(io)?;
+            w.write_all(bytemuck::cast_slice(b))?;
         }
-        let file = w.into_inner().map_err(|e| io(e.into_error()))?;
-        file.sync_all().map_err(io)?;
-    }
-    std::fs::rename(&tmp, path).map_err(io)?;
+        Ok(())
+    })
+    .map_err(io)?;
     if let Some(dir) = path.parent() {
         if let Ok(d) = std::fs::File::open(dir) {
             let _ = d.sync_all();
         }
+    }
+    Ok(())
+}
+
+/// The largest counter a checkpoint may hold: 2⁵³ (exact in float64; far beyond any run), so
+/// that nothing restored from a forged header overflows when the run goes on.
+const MAX_COUNT: u64 = 1 << 53;
+
+/// The header's counters within what the run can count on.
+fn counters_in_range(h: &Header) -> Result<(), String> {
+    let c = &h.counters;
+    for (name, v) in [
+        ("epoch", c.epoch),
+        ("env_steps", c.env_steps),
+        ("vector_steps", c.vector_steps),
+        ("updates", c.updates),
+        ("episodes", c.episodes),
+        ("sac_updates", h.sac_updates),
+    ]
+    .into_iter()
+    .chain(h.env.episodes.iter().map(|&e| ("env.episodes", e)))
+    {
+        if v > MAX_COUNT {
+            return Err(format!(
+                "header counter {name} = {v}: at most {MAX_COUNT} (2^53); a forged or damaged \
+                 header"
+            ));
+        }
+    }
+    for (i, &t) in h.adam_steps.iter().enumerate() {
+        if t > i32::MAX as u64 {
+            return Err(format!(
+                "header counter adam_steps[{i}] = {t}: at most {} (Adam's step exponent is an \
+                 i32)",
+                i32::MAX
+            ));
+        }
+    }
+    if let Some(&s) = h.env.steps.iter().find(|&&s| s == u32::MAX) {
+        return Err(format!(
+            "header env.steps holds {s}: an episode's step counter must be below {}",
+            u32::MAX
+        ));
+    }
+    if !(c.wall_s.is_finite() && c.wall_s >= 0.0) {
+        return Err(format!(
+            "header counter wall_s = {}: a finite time >= 0",
+            c.wall_s
+        ));
+    }
+    if let Some(x) = h
+        .env
+        .obs
+        .iter()
+        .chain(&h.env.returns)
+        .find(|x| !x.is_finite())
+    {
+        return Err(format!(
+            "header env state holds {x}: every value must be finite"
+        ));
     }
     Ok(())
 }
@@ -259,7 +315,7 @@ fn read_verified(path: &Path) -> Result<Verified, CheckpointError> {
         path: path.to_path_buf(),
         message,
     };
-    let mut f = std::fs::File::open(path).map_err(io)?;
+    let mut f = crate::files::open_regular(path).map_err(io)?;
     let size = f.metadata().map_err(io)?.len();
     let mut head = [0u8; MAGIC.len() + FIXED];
     let got = read_up_to(&mut f, &mut head).map_err(io)?;
@@ -315,10 +371,27 @@ fn read_verified(path: &Path) -> Result<Verified, CheckpointError> {
     }
     let header: Header =
         serde_json::from_slice(&json).map_err(|e| invalid(format!("bad header: {e}")))?;
+    counters_in_range(&header).map_err(invalid)?;
     let values: Vec<f32> = payload
         .chunks_exact(4)
         .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
         .collect();
+    // The tensors are laid end to end: none may share values with another (a forged header
+    // would load one tensor's weights into two).
+    let mut extents: Vec<(u64, u64, &String)> = header
+        .tensors
+        .iter()
+        .map(|(name, e)| (e.offset, e.offset.saturating_add(e.len), name))
+        .collect();
+    extents.sort();
+    for pair in extents.windows(2) {
+        if pair[1].0 < pair[0].1 {
+            return Err(invalid(format!(
+                "tensors {} and {} overlap (values {}..{} and {}..{}): a forged header",
+                pair[0].2, pair[1].2, pair[0].0, pair[0].1, pair[1].0, pair[1].1
+            )));
+        }
+    }
     for (name, e) in &header.tensors {
         let elems = e
             .shape

@@ -9,6 +9,7 @@ use crate::config::Config;
 use crate::env::drive::{drive, Observed};
 use crate::env::tensor::{obs_tensor, tensor_rows};
 use crate::env::{cpu::CpuEnv, EnvSetup, Outcome};
+use crate::error::InputError;
 use crate::model::JOINTS;
 use crate::problem::Problem;
 use crate::sac::config::{member, sac_shape};
@@ -97,6 +98,9 @@ pub fn evaluate(
         .map(|o| vec![std::array::from_fn(|j| o[j])])
         .collect();
     let mut done: Vec<Option<EvalEpisode>> = vec![None; episodes];
+    // The first episode and step whose state or return stopped being finite: an unusable
+    // policy (huge weights, a NaN in its metadata), an error rather than a time-out.
+    let mut non_finite: Option<(usize, usize)> = None;
     let act = |_: &CpuEnv, o: &Observed| -> Vec<[f32; JOINTS]> {
         let x = obs_tensor(o.obs, &device).reshape([1, episodes, o.obs.width()]);
         tensor_rows(sac.act(x, None).reshape([episodes, JOINTS]))
@@ -108,6 +112,12 @@ pub fn evaluate(
                 continue;
             }
             paths[i].push(std::array::from_fn(|j| b.next_obs[i][j] as f64));
+            let finite = b.next_obs[i].iter().all(|v| v.is_finite())
+                && b.episode[i].is_none_or(|e| e.ret.is_finite());
+            if !finite {
+                non_finite = Some((i, paths[i].len() - 1));
+                return ControlFlow::Break(());
+            }
             if let Some(e) = b.episode[i] {
                 let (path_length, jerk) = path_metrics(&paths[i]);
                 done[i] = Some(EvalEpisode {
@@ -126,6 +136,15 @@ pub fn evaluate(
             ControlFlow::Continue(())
         }
     });
+    if let Some((i, step)) = non_finite {
+        return Err(TrainError::Input(InputError::about(
+            "the evaluated policy",
+            format!(
+                "its state became non-finite at step {step} of episode {i}: its weights or \
+                 metadata make it unusable (non-finite actions)"
+            ),
+        )));
+    }
     let per_episode: Vec<EvalEpisode> = done
         .into_iter()
         .map(|e| e.expect("every episode ends by the time limit"))
@@ -203,7 +222,7 @@ pub fn write_eval(
     let io = |e: std::io::Error| format!("cannot write to {}: {e}", out.display());
     std::fs::create_dir_all(out).map_err(io)?;
     let json = serde_json::to_string_pretty(report).expect("plain data");
-    std::fs::write(out.join("eval.json"), json + "\n").map_err(io)?;
+    crate::files::write_atomic(&out.join("eval.json"), (json + "\n").as_bytes()).map_err(io)?;
     let robot = &problem.robot;
     let pts: Vec<[[f64; 3]; JOINTS + 1]> = report
         .path0
@@ -211,15 +230,16 @@ pub fn write_eval(
         .map(|q| robot.joint_points(q).map(|p| [p.x, p.y, p.z]))
         .collect();
     let alpha = config.env.step_size;
-    let mut csv =
-        std::io::BufWriter::new(std::fs::File::create(out.join("trajectory.csv")).map_err(io)?);
-    writeln!(csv, "step,q1,q2,q3,q4,q5,q6,x,y,z").map_err(io)?;
-    for (k, q) in report.path0.iter().enumerate() {
-        let [x, y, z] = pts[k][JOINTS];
-        let qs: Vec<String> = q.iter().map(|v| v.to_string()).collect();
-        writeln!(csv, "{k},{},{x},{y},{z}", qs.join(",")).map_err(io)?;
-    }
-    csv.flush().map_err(io)?;
+    crate::files::write_with(&out.join("trajectory.csv"), |csv| {
+        writeln!(csv, "step,q1,q2,q3,q4,q5,q6,x,y,z")?;
+        for (k, q) in report.path0.iter().enumerate() {
+            let [x, y, z] = pts[k][JOINTS];
+            let qs: Vec<String> = q.iter().map(|v| v.to_string()).collect();
+            writeln!(csv, "{k},{},{x},{y},{z}", qs.join(","))?;
+        }
+        Ok(())
+    })
+    .map_err(io)?;
     let t: Vec<f64> = (0..report.path0.len()).map(|k| k as f64).collect();
     let e0 = &report.per_episode[0];
     crate::plot::joints_png_over(

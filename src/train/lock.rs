@@ -1,8 +1,10 @@
 //! Exclusive locks on run directories (a training run, a sweep, a sweep trial): one writer per
-//! directory. The lock is the operating system's advisory lock on `DIR/.psac.lock`
-//! ([`std::fs::File::try_lock`]), held for as long as the [`RunLock`] lives, so a process
-//! killed with SIGKILL leaves no stale lock behind: the kernel drops it with the process. The
-//! file holds the holder's pid, for the message another process gets.
+//! directory. The lock is the operating system's advisory lock on the directory itself
+//! ([`std::fs::File::try_lock`] on its handle), held for as long as the [`RunLock`] lives, so
+//! nothing can be deleted to get past it, and a process killed with SIGKILL leaves no stale
+//! lock behind: the kernel drops it with the process. `DIR/.psac.lock` holds the holder's pid,
+//! for the message another process gets; it is written through a fresh temporary (a link
+//! planted there is replaced, not followed) and removed when the lock is released.
 //!
 //! Within one process, locking a directory it already holds returns the same lock (a sweep
 //! that holds a trial directory and then opens the trial's run).
@@ -10,22 +12,34 @@
 use super::TrainError;
 use crate::error::InputError;
 use std::collections::BTreeMap;
-use std::fs::{File, OpenOptions};
-use std::io::{Read, Seek, Write};
+use std::fs::File;
 use std::path::{Path, PathBuf};
 use std::sync::{Arc, Mutex, Weak};
 
-/// The lock file's name inside a locked directory.
+/// The name of the holder's pid file inside a locked directory.
 pub const LOCK_FILE: &str = ".psac.lock";
 
-/// A held lock; dropped, it is released.
+/// A directory's lock and its pid file, removed when the lock is released.
+#[derive(Debug)]
+struct Held {
+    _dir: File,
+    pid_file: PathBuf,
+}
+
+impl Drop for Held {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_file(&self.pid_file);
+    }
+}
+
+/// A held lock; dropped (its last clone), it is released.
 #[derive(Debug, Clone)]
 pub struct RunLock {
-    _file: Arc<File>,
+    _held: Arc<Held>,
 }
 
 /// The directories this process holds.
-static HELD: Mutex<BTreeMap<PathBuf, Weak<File>>> = Mutex::new(BTreeMap::new());
+static HELD: Mutex<BTreeMap<PathBuf, Weak<Held>>> = Mutex::new(BTreeMap::new());
 
 /// Locks `dir` (created if missing) for this process, or says which process holds it.
 pub fn acquire(dir: &Path) -> Result<RunLock, TrainError> {
@@ -39,44 +53,37 @@ pub fn acquire(dir: &Path) -> Result<RunLock, TrainError> {
     std::fs::create_dir_all(dir).map_err(io)?;
     let key = dir.canonicalize().map_err(io)?;
     let mut held = HELD.lock().unwrap_or_else(|p| p.into_inner());
-    if let Some(file) = held.get(&key).and_then(Weak::upgrade) {
-        return Ok(RunLock { _file: file });
+    if let Some(h) = held.get(&key).and_then(Weak::upgrade) {
+        return Ok(RunLock { _held: h });
     }
-    let path = dir.join(LOCK_FILE);
-    let mut file = OpenOptions::new()
-        .read(true)
-        .write(true)
-        .create(true)
-        .truncate(false)
-        .open(&path)
-        .map_err(io)?;
-    match file.try_lock() {
+    let handle = File::open(&key).map_err(io)?;
+    let pid_file = key.join(LOCK_FILE);
+    match handle.try_lock() {
         Ok(()) => {}
         Err(std::fs::TryLockError::WouldBlock) => {
-            let mut text = String::new();
-            let _ = file.read_to_string(&mut text);
-            let holder = match text.trim().parse::<u32>() {
-                Ok(pid) => format!("pid {pid}"),
-                Err(_) => "another process".to_string(),
-            };
+            let holder = crate::files::read_text(&pid_file, 64)
+                .ok()
+                .and_then(|t| t.trim().parse::<u32>().ok())
+                .map_or("another process".to_string(), |pid| format!("pid {pid}"));
             return Err(TrainError::Input(InputError::about(
                 dir.display().to_string(),
                 format!(
-                    "in use by another psac ({holder}, lock {}): wait for it to finish, stop it, \
-                     or choose another directory",
-                    path.display()
+                    "in use by another psac ({holder}, which holds the directory's lock): wait \
+                     for it to finish, stop it, or choose another directory"
                 ),
             )));
         }
         Err(std::fs::TryLockError::Error(e)) => return Err(io(e)),
     }
-    file.set_len(0).map_err(io)?;
-    file.rewind().map_err(io)?;
-    writeln!(file, "{}", std::process::id()).map_err(io)?;
-    let file = Arc::new(file);
+    crate::files::write_atomic(&pid_file, format!("{}\n", std::process::id()).as_bytes())
+        .map_err(io)?;
+    let h = Arc::new(Held {
+        _dir: handle,
+        pid_file,
+    });
     held.retain(|_, w| w.strong_count() > 0);
-    held.insert(key, Arc::downgrade(&file));
-    Ok(RunLock { _file: file })
+    held.insert(key, Arc::downgrade(&h));
+    Ok(RunLock { _held: h })
 }
 
 /// Takes `dir` for one training run, for as long as the returned lock lives: locks it

@@ -168,10 +168,14 @@ fn tb_record(r: &EpochRow) -> Vec<u8> {
     )
 }
 
+/// The most a metrics file may hold (bytes): a row is about 600, so 1.7 million epochs.
+pub const METRICS_MAX: u64 = 1 << 30;
+
 /// Reads `DIR/metrics.jsonl`.
 pub fn read_rows(dir: &Path) -> Result<Vec<EpochRow>, String> {
     let path = dir.join("metrics.jsonl");
-    let text = std::fs::read_to_string(&path).map_err(|e| format!("{}: {e}", path.display()))?;
+    let text = crate::files::read_text(&path, METRICS_MAX)
+        .map_err(|e| format!("{}: {e}", path.display()))?;
     parse_rows(&text, &path, false)
 }
 
@@ -243,7 +247,7 @@ impl MetricsLog {
         if epochs == 0 {
             return Ok(Vec::new());
         }
-        let text = match std::fs::read_to_string(&self.jsonl) {
+        let text = match crate::files::read_text(&self.jsonl, METRICS_MAX) {
             Ok(t) => t,
             Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
                 eprintln!(
@@ -265,7 +269,7 @@ impl MetricsLog {
             (&self.csv, csv_line(r)),
             (&self.jsonl, serde_json::to_string(r).expect("plain data")),
         ] {
-            let mut f = std::fs::OpenOptions::new().append(true).open(path)?;
+            let mut f = crate::files::open_append(path)?;
             writeln!(f, "{line}")?;
             f.sync_data()?;
         }
@@ -276,12 +280,8 @@ impl MetricsLog {
     }
 }
 
-/// Writes a file through a temporary and a rename.
-pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
-    let tmp = path.with_extension("tmp");
-    std::fs::write(&tmp, bytes)?;
-    std::fs::rename(tmp, path)
-}
+/// Writes a file through a fresh temporary and a rename (never through a planted link).
+pub use crate::files::write_atomic;
 
 /// A member's first non-finite statistic: (name, gradient step).
 pub type NonFinite = (&'static str, u64);

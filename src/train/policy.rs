@@ -23,6 +23,9 @@ use safetensors::tensor::{Dtype, SafeTensors, TensorView};
 use std::collections::HashMap;
 use std::path::Path;
 
+/// The most a policy file may hold (bytes): the paper's actor is 0.3 MB.
+const POLICY_MAX: u64 = 1 << 30;
+
 /// The format tag in the file's metadata.
 pub const FORMAT: &str = "psac-actor-1";
 
@@ -86,9 +89,7 @@ pub fn export(sac: &Sac, path: &Path) -> Result<(), String> {
     if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
     }
-    let tmp = path.with_extension("safetensors.tmp");
-    std::fs::write(&tmp, data).map_err(|e| format!("{}: {e}", tmp.display()))?;
-    std::fs::rename(&tmp, path).map_err(|e| format!("{}: {e}", path.display()))
+    crate::files::write_atomic(path, &data).map_err(|e| format!("{}: {e}", path.display()))
 }
 
 /// Loads a policy file as a one-member learner on the CPU whose actor is the file's (critics
@@ -96,7 +97,7 @@ pub fn export(sac: &Sac, path: &Path) -> Result<(), String> {
 /// (its `input_map`'s width: [`observation_of`]); `config` gives everything else.
 pub fn load(path: &Path, config: &Config) -> Result<Sac, TrainError> {
     let bad = |m: String| TrainError::Input(InputError::about(path.display().to_string(), m));
-    let bytes = std::fs::read(path).map_err(|e| bad(e.to_string()))?;
+    let bytes = crate::files::read_regular(path, POLICY_MAX).map_err(|e| bad(e.to_string()))?;
     let st = SafeTensors::deserialize(&bytes)
         .map_err(|e| bad(format!("not a safetensors file ({e})")))?;
     let (_, header) =
@@ -113,15 +114,34 @@ pub fn load(path: &Path, config: &Config) -> Result<Sac, TrainError> {
         )));
     }
     let num = |k: &str| -> Result<f64, TrainError> {
-        get(k)?
+        let v = get(k)?
             .parse::<f64>()
-            .map_err(|e| bad(format!("metadata `{k}`: {e}")))
+            .map_err(|e| bad(format!("metadata `{k}`: {e}")))?;
+        if v.is_finite() {
+            Ok(v)
+        } else {
+            Err(bad(format!(
+                "metadata `{k}` = {v}: must be a finite number"
+            )))
+        }
     };
     let hidden: Vec<usize> = get("hidden")?
         .split(',')
         .map(|w| w.trim().parse::<usize>())
         .collect::<Result<_, _>>()
         .map_err(|e| bad(format!("metadata `hidden`: {e}")))?;
+    // The widths are checked as the config's sac.hidden is, memory estimate included, before
+    // anything is allocated for them.
+    {
+        let mut c = config.clone();
+        c.sac.hidden = hidden.clone();
+        c.validate().map_err(|e| {
+            bad(format!(
+                "metadata `hidden` = \"{}\" cannot be loaded here: {e}",
+                get("hidden").map(|h| h.as_str()).unwrap_or("")
+            ))
+        })?;
+    }
     let tensor = |name: &str, shape: &[usize]| -> Result<Vec<f32>, TrainError> {
         let v = st
             .tensor(name)

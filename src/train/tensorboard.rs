@@ -110,7 +110,7 @@ pub fn header() -> Vec<u8> {
 
 /// Appends records to `path` and flushes them to disk.
 pub fn append(path: &Path, records: &[u8]) -> std::io::Result<()> {
-    let mut f = std::fs::OpenOptions::new().append(true).open(path)?;
+    let mut f = crate::files::open_append(path)?;
     f.write_all(records)?;
     f.sync_data()
 }

@@ -131,11 +131,12 @@ pub fn run(flags: CompareFlags, device: &DeviceArgs, config: &ConfigArgs) -> Res
             .into());
         }
         let text = match &config.config {
-            Some(base) => std::fs::read_to_string(base)?,
+            Some(base) => crate::files::read_text(base, crate::files::TEXT_MAX)?,
             None => String::new(),
         };
-        let overlay = std::fs::read_to_string(file)
-            .map_err(|e| InputError::new("--method", m, format!("cannot read {file}: {e}")))?;
+        let overlay =
+            crate::files::read_text(std::path::Path::new(file), crate::files::TEXT_MAX)
+                .map_err(|e| InputError::new("--method", m, format!("cannot read {file}: {e}")))?;
         // The method's file over the base file: its tables replace the base's keys.
         let merged = crate::config::Config::from_toml_layers(&text, &overlay, file, &config.set)?;
         list.push(super::Method {

@@ -345,7 +345,8 @@ pub fn compare(a: &CompareArgs) -> Result<CompareReport, Error> {
     let budget = a.config.run.env_steps;
     std::fs::create_dir_all(&a.out)
         .map_err(|e| Error::failed(format!("{}: {e}", a.out.display())))?;
-    std::fs::write(a.out.join("config.toml"), a.config.to_toml()).map_err(Error::failed)?;
+    crate::files::write_atomic(&a.out.join("config.toml"), a.config.to_toml().as_bytes())
+        .map_err(Error::failed)?;
     let base_seed = a.config.run.seed;
     let mut pso_results = Vec::new();
     let mut results: Vec<(Method, Vec<SeedResult>)> =
@@ -533,9 +534,10 @@ pub fn compare(a: &CompareArgs) -> Result<CompareReport, Error> {
         methods,
     };
     let json = serde_json::to_string_pretty(&report).expect("plain data");
-    std::fs::write(a.out.join("compare.json"), json + "\n").map_err(Error::failed)?;
+    crate::files::write_atomic(&a.out.join("compare.json"), (json + "\n").as_bytes())
+        .map_err(Error::failed)?;
     figures(a, &results, &pso_results).map_err(Error::failed)?;
     let md = markdown(a, &report);
-    std::fs::write(a.out.join("report.md"), md).map_err(Error::failed)?;
+    crate::files::write_atomic(&a.out.join("report.md"), md.as_bytes()).map_err(Error::failed)?;
     Ok(report)
 }

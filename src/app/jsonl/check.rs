@@ -69,6 +69,22 @@ pub(super) fn fits_f32(field: &str, xs: &[f64]) -> Result<(), String> {
     Ok(())
 }
 
+/// Fails when input `field` has a coordinate beyond ±[`model::MAX_COORDINATE`] cm: the
+/// squared lengths of a distance lose their precision there (and overflow at 1e155).
+pub(super) fn coordinates(field: &str, xs: &[f64]) -> Result<(), String> {
+    for (i, &x) in xs.iter().enumerate() {
+        if !(x.is_finite() && x.abs() <= model::MAX_COORDINATE) {
+            return Err(format!(
+                "{field}[{i}] = {}: must be a finite coordinate within ±{:e} cm (beyond it the \
+                 squared distances lose the precision a clearance needs)",
+                num(x),
+                model::MAX_COORDINATE
+            ));
+        }
+    }
+    Ok(())
+}
+
 /// A line's wires as flat values, for [`fits_f32`].
 pub(super) fn wire_values(wires: &Option<Vec<WireIn>>) -> Vec<f64> {
     wires

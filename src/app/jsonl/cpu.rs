@@ -1,6 +1,6 @@
 //! `psac model <op> --device cpu`: each line on the float64 model, streamed.
 
-use super::check::{distance, duration, finite, finite_all, fitness_value, F64};
+use super::check::{coordinates, distance, duration, finite, finite_all, fitness_value, F64};
 use super::input::{
     line_fitness_params, line_wires, parse_line, FitnessIn, FitnessOut, FkIn, RewardIn, SegdistIn,
     SexticIn,
@@ -25,6 +25,9 @@ pub fn eval_line(op: Op, config: &Config, line: &str) -> Result<Value, String> {
         }
         Op::Segdist => {
             let i: SegdistIn = parse_line(line)?;
+            for (name, p) in [("p1", i.p1), ("q1", i.q1), ("p2", i.p2), ("q2", i.q2)] {
+                coordinates(name, &p)?;
+            }
             let d = model::segment_distance(
                 model::v3::<f64>(i.p1),
                 model::v3(i.q1),
@@ -98,6 +101,8 @@ pub fn run(
             .and_then(|line| eval_line(op, config, &line))
             .unwrap_or_else(|e| json!({ "error": e }));
         writeln!(output, "{value}")?;
+        // Each result as soon as it is known: a stream that then fails loses none.
+        output.flush()?;
     }
     output.flush()
 }

@@ -71,6 +71,7 @@ pub fn run_gpu(
                 .map(|l| {
                     let i: SegdistIn = parse_line(text(l)?)?;
                     for (name, p) in [("p1", i.p1), ("q1", i.q1), ("p2", i.p2), ("q2", i.q2)] {
+                        super::check::coordinates(name, &p)?;
                         fits_f32(name, &p)?;
                     }
                     Ok(i)

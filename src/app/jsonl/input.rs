@@ -118,14 +118,20 @@ pub fn parse_line<T: for<'de> Deserialize<'de>>(line: &str) -> Result<T, String>
 pub fn line_wires(config: &Config, wires: &Option<Vec<WireIn>>) -> Result<Vec<Wire>, String> {
     match wires {
         None => Ok(config.wires()),
-        Some(ws) => Ok(ws
-            .iter()
-            .map(|[from, to]| Wire {
-                from: *from,
-                to: *to,
-                radius: config.scenario.wire_radius,
-            })
-            .collect()),
+        Some(ws) => {
+            for (k, [from, to]) in ws.iter().enumerate() {
+                super::check::coordinates(&format!("wires[{k}].from"), from)?;
+                super::check::coordinates(&format!("wires[{k}].to"), to)?;
+            }
+            Ok(ws
+                .iter()
+                .map(|[from, to]| Wire {
+                    from: *from,
+                    to: *to,
+                    radius: config.scenario.wire_radius,
+                })
+                .collect())
+        }
     }
 }
 

@@ -33,9 +33,13 @@ pub struct Lines<R> {
     max: usize,
 }
 
-/// The lines of `input` (see [`Lines`]), of any length.
+/// The longest line `psac model` and `psac plan --serve` read (bytes); a longer one gets an
+/// error line and the stream goes on.
+pub const MAX_LINE: usize = 1 << 20;
+
+/// The lines of `input` (see [`Lines`]), each at most [`MAX_LINE`] bytes.
 pub fn lines<R: BufRead>(input: R) -> Lines<R> {
-    lines_bounded(input, usize::MAX)
+    lines_bounded(input, MAX_LINE)
 }
 
 /// The lines of `input` (see [`Lines`]), each at most `max` bytes.

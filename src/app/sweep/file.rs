@@ -22,6 +22,9 @@ pub enum Draw {
     Choice(Vec<toml::Value>),
 }
 
+/// The most trials one sweep may make.
+pub const MAX_TRIALS: u64 = 100_000;
+
 fn default_seeds() -> Vec<u64> {
     vec![0]
 }
@@ -66,7 +69,7 @@ pub struct SweepFile {
 impl SweepFile {
     /// Reads and checks a sweep file.
     pub fn load(path: &Path) -> Result<SweepFile, TrainError> {
-        let text = std::fs::read_to_string(path)
+        let text = crate::files::read_text(path, crate::files::TEXT_MAX)
             .map_err(|e| invalid("sweep file", format!("cannot read {}: {e}", path.display())))?;
         let file: SweepFile = toml::from_str(&text)
             .map_err(|e| invalid(path.display().to_string(), e.to_string().trim_end()))?;
@@ -100,6 +103,12 @@ impl SweepFile {
                     "{k}: `run.out_dir` is set per trial by the sweep (DIR/trials/NNNN)"
                 ));
             }
+            if key.chars().any(char::is_control) {
+                return Err(format!(
+                    "{k}: key {key:?} holds a control character (a line break?): keys are \
+                     section.key on one line"
+                ));
+            }
             if key.split('.').count() < 2 || key.split('.').any(str::is_empty) {
                 return Err(format!(
                     "{k}: key `{key}` must be section.key (for example sac.actor_lr)"
@@ -124,9 +133,13 @@ impl SweepFile {
         for (key, d) in &self.random {
             claim("random", key)?;
             match d {
-                Draw::Uniform([lo, hi]) if !(lo.is_finite() && hi.is_finite() && lo < hi) => {
+                Draw::Uniform([lo, hi])
+                    if !(lo.is_finite() && hi.is_finite() && lo < hi && (hi - lo).is_finite()) =>
+                {
                     return Err(format!(
-                        "random.\"{key}\".uniform = [{lo}, {hi}]: needs finite lo < hi"
+                        "random.\"{key}\".uniform = [{lo:e}, {hi:e}]: needs finite lo < hi, \
+                         hi − lo finite too (at most {:e})",
+                        f64::MAX
                     ))
                 }
                 Draw::LogUniform([lo, hi]) if !(*lo > 0.0 && hi.is_finite() && lo < hi) => {
@@ -164,7 +177,31 @@ impl SweepFile {
                 claim("list", key)?;
             }
         }
+        let trials = self.trial_count();
+        if trials > MAX_TRIALS as u128 {
+            return Err(format!(
+                "{trials} trials ([[list]] points × [grid] values × samples × seeds): at most \
+                 {MAX_TRIALS} in one sweep (each trial is a training run); split it"
+            ));
+        }
         Ok(())
+    }
+
+    /// The trials the sweep makes (saturating): list points × grid values × draws × seeds.
+    pub fn trial_count(&self) -> u128 {
+        let grid = self
+            .grid
+            .values()
+            .fold(1u128, |n, v| n.saturating_mul(v.len() as u128));
+        let draws = if self.random.is_empty() {
+            1
+        } else {
+            self.samples as u128
+        };
+        (self.list.len().max(1) as u128)
+            .saturating_mul(grid)
+            .saturating_mul(draws)
+            .saturating_mul(self.seeds.len() as u128)
     }
 
     /// The parameter points, in trial order (list × grid × random draws).

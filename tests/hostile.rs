@@ -1,0 +1,499 @@
+//! Untrusted files and hostile runs (issue 36): FIFOs and directories where files belong,
+//! planted links, forged policies, checkpoints and sweep files, sizes that would fill memory
+//! or run without end, values whose arithmetic stops being exact, line breaks in overrides,
+//! endless input lines, and the run directory's lock. Each is a named error (exit 2) or the
+//! documented behaviour, and no file outside the run directory is touched.
+
+mod common;
+
+use common::{psac, text};
+use psac::config::Config;
+use psac::sac::Sac;
+use std::path::Path;
+use std::process::{Command, Output, Stdio};
+use std::time::{Duration, Instant};
+
+/// Exit 2 with `needle` in the message.
+fn refused(o: &Output, needle: &str) {
+    assert_eq!(o.status.code(), Some(2), "{}", text(&o.stderr));
+    assert!(text(&o.stderr).contains(needle), "{}", text(&o.stderr));
+}
+
+/// Runs psac with `args`, killed (and the test failed) if it does not end within a minute:
+/// nothing may wait forever on a FIFO.
+fn psac_within(args: &[&str]) -> Output {
+    let mut child = Command::new(env!("CARGO_BIN_EXE_psac"))
+        .args(args)
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let t0 = Instant::now();
+    while child.try_wait().unwrap().is_none() {
+        if t0.elapsed() > Duration::from_secs(60) {
+            let _ = child.kill();
+            panic!("psac {args:?} hung");
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    child.wait_with_output().unwrap()
+}
+
+fn mkfifo(path: &Path) {
+    let c = std::ffi::CString::new(path.to_str().unwrap()).unwrap();
+    assert_eq!(unsafe { libc::mkfifo(c.as_ptr(), 0o600) }, 0);
+}
+
+const SMALL: &[&str] = common::SMALL_TRAIN;
+
+fn train(out: &Path, extra: &[&str]) -> Output {
+    let mut a = vec!["train", "--device", "cpu", "--out", out.to_str().unwrap()];
+    a.extend_from_slice(SMALL);
+    a.extend_from_slice(extra);
+    psac(&a, "")
+}
+
+#[test]
+fn a_fifo_or_a_directory_where_a_file_belongs_is_refused_by_name_not_waited_on() {
+    let dir = common::fresh_dir("fifo");
+    let fifo = dir.join("config.toml");
+    mkfifo(&fifo);
+    let f = fifo.to_str().unwrap();
+    refused(&psac_within(&["check", "--config", f]), "is a FIFO");
+    let d = dir.to_str().unwrap();
+    refused(&psac_within(&["check", "--config", d]), "is a directory");
+    // A policy, a scenario file and a sweep file likewise.
+    refused(&psac_within(&["eval", "--policy", f]), "is a FIFO");
+    refused(&psac_within(&["plan", "--scenario", f]), "is a FIFO");
+    refused(
+        &psac_within(&["sweep", "plan", "--config", f, "--out", d]),
+        "is a FIFO",
+    );
+    // A FIFO as a run's checkpoint: resume refuses it.
+    let run = dir.join("run");
+    std::fs::create_dir_all(&run).unwrap();
+    mkfifo(&run.join("checkpoint.bin"));
+    std::fs::write(run.join("config.toml"), "").unwrap();
+    let o = psac_within(&["train", "--resume", run.to_str().unwrap()]);
+    assert_ne!(o.status.code(), Some(0));
+    assert!(text(&o.stderr).contains("is a FIFO"), "{}", text(&o.stderr));
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn planted_links_are_replaced_never_followed_and_the_lock_file_goes_with_the_run() {
+    let dir = common::fresh_dir("links");
+    let victim = dir.join("victim");
+    std::fs::write(&victim, "precious").unwrap();
+    let run = dir.join("run");
+    std::fs::create_dir_all(&run).unwrap();
+    for name in [".psac.lock", "config.toml", "metrics.jsonl", "psac.json"] {
+        std::os::unix::fs::symlink(&victim, run.join(name)).unwrap();
+    }
+    let o = train(&run, &["--set", "run.env_steps=320"]);
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    assert_eq!(std::fs::read_to_string(&victim).unwrap(), "precious");
+    for name in ["config.toml", "metrics.jsonl"] {
+        let m = std::fs::symlink_metadata(run.join(name)).unwrap();
+        assert!(m.is_file(), "{name} is the run's own file now");
+    }
+    // The run is over: its lock file is gone, and no temporary is left.
+    assert!(!run.join(".psac.lock").exists());
+    let names: Vec<String> = std::fs::read_dir(&run)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    assert!(names.iter().all(|n| !n.contains(".tmp")), "{names:?}");
+    // An evaluation's outputs likewise.
+    let out = dir.join("eval");
+    std::fs::create_dir_all(&out).unwrap();
+    for name in ["eval.json", "trajectory.csv", "motion.png", "motion.gif"] {
+        std::os::unix::fs::symlink(&victim, out.join(name)).unwrap();
+    }
+    let r = run.to_str().unwrap();
+    let o = psac(
+        &[
+            "eval",
+            "--checkpoint",
+            r,
+            "--episodes",
+            "2",
+            "--out",
+            out.to_str().unwrap(),
+        ],
+        "",
+    );
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    assert_eq!(std::fs::read_to_string(&victim).unwrap(), "precious");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn deleting_the_lock_file_does_not_let_a_second_run_in() {
+    let dir = common::fresh_dir("lockdel");
+    let run = dir.join("run");
+    let mut a = vec!["train", "--device", "cpu", "--out", run.to_str().unwrap()];
+    a.extend_from_slice(SMALL);
+    a.extend_from_slice(&[
+        "--set",
+        "run.env_steps=640000",
+        "--set",
+        "sac.hidden=[128,128]",
+    ]);
+    let mut first = Command::new(env!("CARGO_BIN_EXE_psac"))
+        .args(&a)
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let t0 = Instant::now();
+    while !run.join(".psac.lock").is_file() {
+        assert!(t0.elapsed() < Duration::from_secs(120), "no lock file");
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    std::fs::remove_file(run.join(".psac.lock")).unwrap();
+    let second = train(&run, &["--set", "run.env_steps=320"]);
+    let _ = first.kill();
+    let _ = first.wait();
+    refused(&second, "in use by another psac");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn overrides_and_sweep_keys_with_a_line_break_are_refused() {
+    refused(
+        &psac(&["check", "--set", "env.num_envs=8\nsac.batch_size=64"], ""),
+        "control character",
+    );
+    let dir = common::fresh_dir("newline");
+    let file = dir.join("sweep.toml");
+    std::fs::write(
+        &file,
+        format!(
+            "{}\nseeds = [0]\n[grid]\n\"sac.actor_lr\\nsac.critic_lr\" = [1e-3]\n",
+            common::TINY_SWEEP_SET
+        ),
+    )
+    .unwrap();
+    let o = psac(
+        &[
+            "sweep",
+            "plan",
+            "--config",
+            file.to_str().unwrap(),
+            "--out",
+            dir.join("out").to_str().unwrap(),
+        ],
+        "",
+    );
+    refused(&o, "control character");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn sweep_files_that_would_panic_or_never_end_are_refused_by_name() {
+    let dir = common::fresh_dir("sweeps");
+    let plan = |body: &str| {
+        let file = dir.join("s.toml");
+        std::fs::write(
+            &file,
+            format!("{}\nseeds = [0]\n{body}", common::TINY_SWEEP_SET),
+        )
+        .unwrap();
+        psac(
+            &[
+                "sweep",
+                "plan",
+                "--config",
+                file.to_str().unwrap(),
+                "--out",
+                dir.join("out").to_str().unwrap(),
+            ],
+            "",
+        )
+    };
+    refused(
+        &plan("samples = 4\n[random]\n\"sac.tau\" = { uniform = [-1.7e308, 1.7e308] }\n"),
+        "hi − lo finite",
+    );
+    let grid: String = (0..9)
+        .map(|k| {
+            format!(
+                "\"sac.hidden.{k}\" = [{}]\n",
+                (1..=10)
+                    .map(|v| v.to_string())
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            )
+        })
+        .collect();
+    refused(&plan(&format!("[grid]\n{grid}")), "1000000000 trials");
+    refused(
+        &plan("samples = 1000000000000\n[random]\n\"sac.tau\" = { uniform = [0.001, 0.01] }\n"),
+        "at most 100000 in one sweep",
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn sizes_that_pass_the_types_but_would_fill_memory_or_never_end_are_refused() {
+    for (set, needle) in [
+        (
+            "train.eval_episodes=1000000000",
+            "train.eval_episodes = 1000000000",
+        ),
+        (
+            "psac.perturb_count=4000000000",
+            "psac.perturb_count = 4000000000",
+        ),
+        ("psac.plans=100000000", "psac.plans = 100000000"),
+        ("pso.samples=4000000000", "pso.samples = 4000000000"),
+        (
+            "psac.pretrain_steps=3000000000",
+            "psac.pretrain_steps = 3000000000",
+        ),
+    ] {
+        refused(&psac(&["check", "--set", set], ""), needle);
+    }
+    // The blame for too many gradient steps lands on the key that has them.
+    let o = psac(&["check", "--set", "psac.pretrain_steps=3000000000"], "");
+    assert!(
+        !text(&o.stderr).contains("train.updates_per_step ="),
+        "{}",
+        text(&o.stderr)
+    );
+}
+
+#[test]
+fn coordinates_whose_squares_overflow_are_refused_not_computed_wrong() {
+    // A wire far beyond the arm's reach, through it: the squared lengths would overflow.
+    refused(
+        &psac(
+            &[
+                "check",
+                "--set",
+                "scenario.wires=[{from=[-1e160,30,10],to=[1e160,30,10]}]",
+            ],
+            "",
+        ),
+        "scenario.wires[0].from[0] = -1e160",
+    );
+    let line = r#"{"p1":[-1e160,0,0],"q1":[1e160,0,0],"p2":[0,99,0],"q2":[0,99,1]}"#;
+    let o = psac(
+        &["model", "segdist", "--device", "cpu"],
+        &format!("{line}\n"),
+    );
+    assert!(o.status.success());
+    let out: serde_json::Value = serde_json::from_str(text(&o.stdout).trim()).unwrap();
+    assert!(out["error"].as_str().unwrap().contains("p1[0]"), "{out}");
+    // 1e6 cm is still computed, exactly as before.
+    let line = r#"{"p1":[-1e6,0,0],"q1":[1e6,0,0],"p2":[0,99,0],"q2":[0,99,1]}"#;
+    let o = psac(
+        &["model", "segdist", "--device", "cpu"],
+        &format!("{line}\n"),
+    );
+    let out: serde_json::Value = serde_json::from_str(text(&o.stdout).trim()).unwrap();
+    assert!(
+        (out["distance"].as_f64().unwrap() - 99.0).abs() < 1e-9,
+        "{out}"
+    );
+}
+
+#[test]
+fn an_endless_line_is_an_error_line_and_the_lines_before_it_are_kept() {
+    let good = r#"{"q":[0,0,0,0,0,0]}"#;
+    let mut input = format!("{good}\n").into_bytes();
+    input.extend(std::iter::repeat_n(b' ', 3 << 20));
+    let o = common::run_bytes(env!("CARGO_BIN_EXE_psac"), &["model", "fk"], &input);
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    let lines: Vec<serde_json::Value> = text(&o.stdout)
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    assert_eq!(lines.len(), 2, "{lines:?}");
+    assert!(lines[0]["points"].is_array());
+    assert!(
+        lines[1]["error"].as_str().unwrap().contains("longer than"),
+        "{}",
+        lines[1]
+    );
+}
+
+/// A policy file of `config`'s shape, its metadata edited by `edit`, at `path`.
+fn forged_policy(
+    path: &Path,
+    config: &Config,
+    edit: impl Fn(
+        &mut std::collections::HashMap<String, String>,
+        &mut Vec<(String, Vec<f32>, Vec<usize>)>,
+    ),
+) {
+    let device = burn::tensor::Device::flex();
+    let sac = Sac::new(
+        psac::sac::config::sac_shape(config),
+        vec![psac::sac::config::member(config)],
+        &device,
+    );
+    psac::train::policy::export(&sac, path).unwrap();
+    let bytes = std::fs::read(path).unwrap();
+    let st = safetensors::SafeTensors::deserialize(&bytes).unwrap();
+    let (_, header) = safetensors::SafeTensors::read_metadata(&bytes).unwrap();
+    let mut meta = header.metadata().clone().unwrap_or_default();
+    let mut tensors: Vec<(String, Vec<f32>, Vec<usize>)> = st
+        .names()
+        .into_iter()
+        .map(|n| {
+            let v = st.tensor(n).unwrap();
+            let data = v
+                .data()
+                .chunks_exact(4)
+                .map(|c| f32::from_le_bytes(c.try_into().unwrap()))
+                .collect();
+            (n.to_string(), data, v.shape().to_vec())
+        })
+        .collect();
+    edit(&mut meta, &mut tensors);
+    let views: Vec<(String, safetensors::tensor::TensorView)> = tensors
+        .iter()
+        .map(|(n, d, s)| {
+            (
+                n.clone(),
+                safetensors::tensor::TensorView::new(
+                    safetensors::Dtype::F32,
+                    s.clone(),
+                    bytemuck::cast_slice(d),
+                )
+                .unwrap(),
+            )
+        })
+        .collect();
+    let out = safetensors::serialize(views, Some(meta)).unwrap();
+    std::fs::write(path, out).unwrap();
+}
+
+#[test]
+fn a_forged_policy_is_refused_by_name_and_a_non_finite_evaluation_is_an_error() {
+    let dir = common::fresh_dir("policy");
+    let config = Config::default();
+    let file = dir.join("p.safetensors");
+    let f = file.to_str().unwrap();
+    let eval = |f: &str| {
+        psac(
+            &[
+                "eval",
+                "--policy",
+                f,
+                "--episodes",
+                "2",
+                "--out",
+                dir.join("e").to_str().unwrap(),
+            ],
+            "",
+        )
+    };
+    forged_policy(&file, &config, |m, _| {
+        m.insert("hidden".into(), "0".into());
+    });
+    refused(&eval(f), "metadata `hidden` = \"0\"");
+    forged_policy(&file, &config, |m, _| {
+        m.insert("hidden".into(), "1000000,1000000".into());
+    });
+    refused(&eval(f), "metadata `hidden` = \"1000000,1000000\"");
+    forged_policy(&file, &config, |m, _| {
+        m.insert("log_std_max".into(), "NaN".into());
+    });
+    refused(&eval(f), "metadata `log_std_max` = NaN");
+    // Finite weights so large that the actions are not: an error, not time-outs.
+    forged_policy(&file, &config, |_, ts| {
+        for (name, data, _) in ts.iter_mut() {
+            if name.starts_with("actor.weight") {
+                data.iter_mut()
+                    .for_each(|x| *x = if *x >= 0.0 { 3e38 } else { -3e38 });
+            }
+        }
+    });
+    refused(&eval(f), "non-finite");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// An edit of a checkpoint's header.
+type HeaderEdit = Box<dyn Fn(&mut serde_json::Value)>;
+
+/// `src`'s checkpoint with its header edited by `edit` and the checksum recomputed.
+fn forge_checkpoint(src: &Path, dst: &Path, edit: impl Fn(&mut serde_json::Value)) {
+    const MAGIC_LEN: usize = b"PSAC-CHECKPOINT-2\n".len();
+    let b = std::fs::read(src.join("checkpoint.bin")).unwrap();
+    let hlen = u64::from_le_bytes(b[MAGIC_LEN..MAGIC_LEN + 8].try_into().unwrap()) as usize;
+    let start = MAGIC_LEN + 20;
+    let mut h: serde_json::Value = serde_json::from_slice(&b[start..start + hlen]).unwrap();
+    edit(&mut h);
+    let json = serde_json::to_vec(&h).unwrap();
+    let payload = &b[start + hlen..];
+    let mut out = b[..MAGIC_LEN].to_vec();
+    out.extend((json.len() as u64).to_le_bytes());
+    out.extend(b[MAGIC_LEN + 8..MAGIC_LEN + 16].iter());
+    let crc = crc32c::crc32c_append(crc32c::crc32c(&json), payload);
+    out.extend(crc.to_le_bytes());
+    out.extend(&json);
+    out.extend(payload);
+    std::fs::create_dir_all(dst).unwrap();
+    std::fs::write(dst.join("checkpoint.bin"), out).unwrap();
+    std::fs::copy(src.join("config.toml"), dst.join("config.toml")).unwrap();
+}
+
+#[test]
+fn forged_checkpoint_headers_with_a_valid_checksum_are_refused_by_name() {
+    let dir = common::fresh_dir("forged");
+    let good = dir.join("good");
+    let o = train(&good, &["--set", "run.env_steps=320"]);
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    let cases: Vec<(&str, HeaderEdit, &str)> = vec![
+        (
+            "env-steps",
+            Box::new(|h| h["counters"]["env_steps"] = u64::MAX.into()),
+            "env_steps = 18446744073709551615",
+        ),
+        (
+            "epoch",
+            Box::new(|h| h["counters"]["epoch"] = (u32::MAX as u64).into()),
+            "",
+        ),
+        (
+            "adam",
+            Box::new(|h| h["adam_steps"][0] = (1u64 << 40).into()),
+            "adam_steps[0]",
+        ),
+        (
+            "overlap",
+            Box::new(|h| {
+                let t = h["tensors"].as_object_mut().unwrap();
+                let first = t.values().next().unwrap()["offset"].clone();
+                let second = t.keys().nth(1).unwrap().clone();
+                t[&second]["offset"] = first;
+            }),
+            "overlap",
+        ),
+    ];
+    for (name, edit, needle) in cases {
+        let run = dir.join(name);
+        forge_checkpoint(&good, &run, edit);
+        let o = psac(&["train", "--resume", run.to_str().unwrap()], "");
+        if needle.is_empty() {
+            // Within range (2^32 epochs): accepted or refused, never a panic.
+            assert!(
+                matches!(o.status.code(), Some(0 | 2)),
+                "{name}: {}",
+                text(&o.stderr)
+            );
+            assert!(
+                !text(&o.stderr).contains("panicked"),
+                "{name}: {}",
+                text(&o.stderr)
+            );
+        } else {
+            refused(&o, needle);
+        }
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -82,7 +82,9 @@ fn kernels_cover_every_item_on_the_2d_path_and_in_chunks_and_big_replays_go_in_p
     let _ = std::fs::remove_dir_all(&dir);
     let open = |buffer: usize, members: usize| {
         let set: Vec<String> = [
-            "env.num_envs=16".to_string(),
+            // The learner alone (D-SAC): P-SAC's runs start from its pre-fill.
+            "train.algo=dsac".to_string(),
+            "env.num_envs=16".into(),
             "sac.hidden=[16,16]".into(),
             "sac.batch_size=32".into(),
             format!("sac.buffer_size={buffer}"),

@@ -153,6 +153,7 @@ fn the_training_loop_runs_on_the_adapter() {
         "run.epoch_env_steps=160",
         "run.env_steps=320",
         "train.learning_starts=160",
+        "train.algo=dsac",
         "train.updates_per_step=1",
         "train.checkpoint_every=1",
     ]
@@ -314,6 +315,7 @@ fn a_short_device_training_loop_gives_the_statistics_of_the_cpu_loop() {
             "run.epoch_env_steps=480",
             "run.env_steps=960",
             "train.learning_starts=160",
+            "train.algo=dsac",
             "train.updates_per_step=1",
         ]
         .iter()

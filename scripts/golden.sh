@@ -93,7 +93,7 @@ for root, _, files in os.walk(raw):
     for f in sorted(files):
         src = os.path.join(root, f)
         rel = os.path.relpath(src, raw).replace(os.sep, "__")
-        if f.endswith((".png", ".svg", ".bin", ".lock")) or "tfevents" in f or f.endswith(".in"):
+        if f.endswith((".png", ".svg", ".gif", ".bin", ".lock")) or "tfevents" in f or f.endswith(".in"):
             continue
         data = open(src, "rb").read()
         if f.endswith(".safetensors"):

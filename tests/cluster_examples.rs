@@ -351,7 +351,7 @@ fn the_optuna_loop_tells_optuna_each_runs_score() {
     let base = dir.join("base.toml");
     std::fs::write(
         &base,
-        "[scenario]\nwires = []\n[env]\nnum_envs = 4\nmax_episode_steps = 16\n[sac]\nhidden = [16, 16]\nbatch_size = 32\nbuffer_size = 2000\n[train]\nlearning_starts = 64\n[run]\nenv_steps = 128\nepoch_env_steps = 64\n",
+        "[scenario]\nwires = []\n[env]\nnum_envs = 4\nmax_episode_steps = 16\n[sac]\nhidden = [16, 16]\nbatch_size = 32\nbuffer_size = 2000\n[train]\nalgo = \"dsac\"\nlearning_starts = 64\n[run]\nenv_steps = 128\nepoch_env_steps = 64\n",
     )
     .unwrap();
     let told = dir.join("told.txt");

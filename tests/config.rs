@@ -289,7 +289,6 @@ fn narrowed_integers_are_range_checked() {
         "pso.iterations",
         "pso.samples",
         "scenario.count",
-        "psac.perturb_count",
     ] {
         let m = invalid("", &[&format!("{key}=4294967296")]);
         assert!(
@@ -323,6 +322,7 @@ fn narrowed_integers_are_range_checked() {
     let m = invalid(
         "",
         &[
+            "train.algo=dsac",
             "run.env_steps=4294967296",
             "env.num_envs=1",
             "train.updates_per_step=1",
@@ -440,8 +440,8 @@ fn memory_check_is_a_pure_function_of_the_config() {
         assert_eq!(c.memory_problem(1, &eight_gb), None);
         assert_eq!(c.memory_estimate_for(1).total(), est);
     }
-    let paper = Config::default();
-    // The parts, by the documented formula.
+    // The parts, by the documented formula, for D-SAC (no pre-fill in the buffer).
+    let paper = Config::load(None, &["train.algo=dsac".into()]).unwrap();
     let e = paper.memory_estimate_for(1);
     let h = 128 + 256 + 128;
     assert_eq!(

@@ -256,10 +256,14 @@ fn model_overflow_is_an_error_line_naming_the_field() {
     assert_eq!(code, Some(0), "{err}");
     assert_eq!(lines.len(), 3);
     assert_eq!(lines[0]["distance"], 5.0);
+    // Coordinates whose squares overflow are refused before anything is computed.
     let e = lines[1]["error"]
         .as_str()
         .expect("an error, not a null distance");
-    assert!(e.starts_with("numeric overflow: distance = "), "{e}");
+    assert!(
+        e.starts_with("p1[0] = 1e200: must be a finite coordinate"),
+        "{e}"
+    );
     assert_eq!(lines[2]["distance"], 5.0);
 
     let sextic = b"{\"theta0\":0,\"dtheta0\":0,\"ddtheta0\":0,\"thetaT\":1,\"dthetaT\":0,\"ddthetaT\":0,\"a6\":0,\"T\":2,\"t\":[1.0,1e100]}\n";

@@ -552,7 +552,11 @@ pub fn export(checkpoint: PathBuf, out: PathBuf) -> Result<(), Error> {
 
 /// `psac plot DIR`: draws the run's learning curves to DIR/learning_curves.png.
 pub fn plot(dir: PathBuf, preset: crate::plot::Preset) -> Result<(), Error> {
-    let png = crate::train::metrics::plot_run(&dir, preset).map_err(Error::failed)?;
+    // The run's metrics are the input: missing, malformed or empty is exit 2, as for `psac
+    // sweep score`; failing to write the figure is exit 1.
+    let rows =
+        crate::train::metrics::plot_rows(&dir).map_err(|e| InputError::about("psac plot", e))?;
+    let png = crate::train::metrics::plot_run(&dir, &rows, preset).map_err(Error::failed)?;
     println!("wrote {}", png.display());
     Ok(())
 }

@@ -5,6 +5,14 @@ use plotters::coord::Shift;
 use plotters::prelude::*;
 use std::path::Path;
 
+/// The largest magnitude drawn: beyond it the axis span overflows (a metric of 1e308 made
+/// the tick search spin); such values, like non-finite ones, are left out.
+const PLOT_MAX: f64 = 1e300;
+
+fn plottable(v: f64) -> bool {
+    v.abs() <= PLOT_MAX
+}
+
 /// One curve of a panel: points, and optionally a band (x, low, high) drawn under it.
 #[derive(Debug, Clone, Default)]
 pub struct Series {
@@ -109,7 +117,7 @@ fn draw_panels<DB: DrawingBackend>(
                     .chain(s.band.iter().map(|b| b.0))
                     .chain(s.dots.iter().map(|p| p.0))
             })
-            .filter(|v| v.is_finite())
+            .filter(|&v| plottable(v))
             .collect();
         let ys: Vec<f64> = panel
             .series
@@ -121,7 +129,7 @@ fn draw_panels<DB: DrawingBackend>(
                     .chain(s.band.iter().flat_map(|b| [b.1, b.2]))
                     .chain(s.dots.iter().map(|p| p.1))
             })
-            .filter(|v| v.is_finite())
+            .filter(|&v| plottable(v))
             .map(clip)
             .collect();
         if xs.is_empty() || ys.is_empty() {
@@ -178,7 +186,7 @@ fn draw_panels<DB: DrawingBackend>(
             let band: Vec<(f64, f64, f64)> = s
                 .band
                 .iter()
-                .filter(|b| b.1.is_finite() && b.2.is_finite())
+                .filter(|b| plottable(b.0) && plottable(b.1) && plottable(b.2))
                 .map(|&(x, lo, hi)| (x, clip(lo), clip(hi)))
                 .collect();
             if !band.is_empty() {
@@ -191,13 +199,13 @@ fn draw_panels<DB: DrawingBackend>(
             let dots = s
                 .dots
                 .iter()
-                .filter(|p| p.0.is_finite() && p.1.is_finite())
+                .filter(|p| plottable(p.0) && plottable(p.1))
                 .map(|&(x, y)| Circle::new((x, clip(y)), look.dot, color.filled()));
             chart.draw_series(dots).map_err(err)?;
             let pts: Vec<(f64, f64)> = s
                 .points
                 .iter()
-                .filter(|p| p.1.is_finite())
+                .filter(|p| plottable(p.0) && plottable(p.1))
                 .map(|&(x, y)| (x, clip(y)))
                 .collect();
             // A curve of one point (a one-epoch run) is a dot.

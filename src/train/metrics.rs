@@ -352,14 +352,38 @@ pub const MEMBER_LABELS: &str = "members.json";
 /// (and `.svg`). One learner: every statistic. Several (a batched sweep): one curve per member
 /// in each of AverageEpRet, success rate, Q loss and α, labelled by `DIR/members.json` when
 /// present.
-pub fn plot_run(dir: &Path, preset: crate::plot::Preset) -> Result<PathBuf, String> {
-    use crate::plot::{panels_png, Panel, Series};
+/// The rows `psac plot` draws: `DIR/metrics.jsonl` read and checked (at least one epoch, and
+/// member ids that each have rows).
+pub fn plot_rows(dir: &Path) -> Result<Vec<EpochRow>, String> {
     let rows = read_rows(dir)?;
     if rows.is_empty() {
         return Err(format!("{}: no epochs in metrics.jsonl yet", dir.display()));
     }
+    let members = rows.iter().map(|r| r.member).max().unwrap_or(0) as u64 + 1;
+    // Every member has rows: an id beyond the row count is a damaged or forged file (a curve
+    // per id up to 1e9 would fill memory).
+    if members > rows.len() as u64 {
+        return Err(format!(
+            "{}: member {} in a file of {} rows (members are numbered 0, 1, ... and each has \
+             rows): not a psac metrics file",
+            dir.join("metrics.jsonl").display(),
+            members - 1,
+            rows.len()
+        ));
+    }
+    Ok(rows)
+}
+
+/// Draws `rows` ([`plot_rows`]) as `DIR/learning_curves.png` (and `.svg`).
+pub fn plot_run(
+    dir: &Path,
+    rows: &[EpochRow],
+    preset: crate::plot::Preset,
+) -> Result<PathBuf, String> {
+    use crate::plot::{panels_png, Panel, Series};
     let members = rows.iter().map(|r| r.member).max().unwrap_or(0) + 1;
-    let labels: Vec<String> = std::fs::read(dir.join(MEMBER_LABELS))
+
+    let labels: Vec<String> = crate::files::read_regular(&dir.join(MEMBER_LABELS), 16 << 20)
         .ok()
         .and_then(|b| serde_json::from_slice(&b).ok())
         .filter(|l: &Vec<String>| l.len() == members)

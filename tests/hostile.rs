@@ -497,3 +497,60 @@ fn forged_checkpoint_headers_with_a_valid_checksum_are_refused_by_name() {
     }
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// A metrics row with every field, `over` replacing some.
+fn metrics_row(over: &[(&str, &str)]) -> String {
+    let mut fields: Vec<(String, String)> = [
+        ("epoch", "1"),
+        ("member", "0"),
+        ("env_steps", "320"),
+        ("updates", "10"),
+        ("episodes", "4"),
+        ("success_rate", "0.5"),
+        ("collision_rate", "0.5"),
+        ("out_of_range_rate", "0"),
+        ("timeout_rate", "0"),
+        ("avg_ep_ret", "1.5"),
+        ("q_loss", "2"),
+        ("pi_loss", "-1"),
+        ("alpha", "0.1"),
+        ("entropy", "-3"),
+        ("updates_per_s", "10"),
+        ("env_steps_per_s", "100"),
+        ("wall_s", "3"),
+    ]
+    .iter()
+    .map(|(k, v)| (k.to_string(), v.to_string()))
+    .collect();
+    for (k, v) in over {
+        fields.iter_mut().find(|f| f.0 == *k).unwrap().1 = v.to_string();
+    }
+    let body: Vec<String> = fields.iter().map(|(k, v)| format!("\"{k}\":{v}")).collect();
+    format!("{{{}}}\n", body.join(","))
+}
+
+#[test]
+fn plot_draws_huge_metrics_and_refuses_a_forged_member_id() {
+    let dir = common::fresh_dir("plot-huge");
+    let d = dir.to_str().unwrap();
+    // A metric at 1e308 (the tick search used to spin on it): drawn without it.
+    let rows = metrics_row(&[]) + &metrics_row(&[("epoch", "2"), ("avg_ep_ret", "1e308")]);
+    std::fs::write(dir.join("metrics.jsonl"), rows).unwrap();
+    let o = psac_within(&["plot", d]);
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    // A member id of 1e9 in a file of one row (a curve per id used to fill 22 GB).
+    std::fs::write(
+        dir.join("metrics.jsonl"),
+        metrics_row(&[("member", "1000000000")]),
+    )
+    .unwrap();
+    refused(
+        &psac_within(&["plot", d]),
+        "member 1000000000 in a file of 1 rows",
+    );
+    // Empty metrics: exit 2 from plot as from sweep score.
+    std::fs::write(dir.join("metrics.jsonl"), "").unwrap();
+    refused(&psac_within(&["plot", d]), "no epochs");
+    assert_eq!(psac_within(&["sweep", "score", d]).status.code(), Some(2));
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -102,6 +102,11 @@ pub enum Command {
         /// Continue the run in DIR from its last checkpoint (its config.toml, plus any --set).
         #[arg(long, value_name = "DIR", conflicts_with_all = ["out", "config"])]
         resume: Option<PathBuf>,
+        /// Start afresh in an --out directory that holds an earlier run's files but no
+        /// checkpoint to resume (they are removed first); without it such a directory is
+        /// refused.
+        #[arg(long, conflicts_with = "resume")]
+        force: bool,
         /// The run's seed (sets run.seed).
         #[arg(long, value_name = "N")]
         seed: Option<u64>,
@@ -230,6 +235,7 @@ pub fn run(cli: Cli) -> Result<(), Error> {
             algo,
             out,
             resume,
+            force,
             seed,
             env_steps,
             device,
@@ -242,7 +248,7 @@ pub fn run(cli: Cli) -> Result<(), Error> {
             if let Some(n) = env_steps {
                 config.set.push(format!("run.env_steps={n}"));
             }
-            app::train::train(algo, &config, out, resume, &device)
+            app::train::train(algo, &config, out, resume, force, &device)
         }
         Command::Eval {
             flags,

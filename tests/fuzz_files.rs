@@ -12,12 +12,19 @@ use psac::config::Config;
 use psac::sac::Sac;
 use std::process::Output;
 
+/// A runner of `cases` cases from this run's seed (printed; `PSAC_TEST_SEED` replays it).
 fn runner(cases: u32) -> TestRunner {
-    TestRunner::new(ProptestConfig {
-        cases,
-        failure_persistence: None,
-        ..ProptestConfig::default()
-    })
+    use proptest::test_runner::{RngAlgorithm, TestRng};
+    let seed = common::seed().to_le_bytes();
+    let bytes: Vec<u8> = (0..32).map(|i| seed[i % 8] ^ i as u8).collect();
+    TestRunner::new_with_rng(
+        ProptestConfig {
+            cases,
+            failure_persistence: None,
+            ..ProptestConfig::default()
+        },
+        TestRng::from_seed(RngAlgorithm::ChaCha, &bytes),
+    )
 }
 
 /// Numbers and strings that break parsers and arithmetic.
@@ -205,10 +212,18 @@ fn sweep_text() -> BoxedStrategy<String> {
             format!("[[list]]\n{body}")
         }),
     ];
+    // Sane sections too, so that some files pass every check and reach the trials' configs.
+    let sane = (0.0001f64..0.01, 1usize..4).prop_map(|(lr, n)| {
+        let values: Vec<String> = (0..n)
+            .map(|k| format!("{:e}", lr * (k + 1) as f64))
+            .collect();
+        format!("[grid]\n\"sac.actor_lr\" = [{}]\n", values.join(", "))
+    });
+    let section = prop_oneof![2 => sane, 3 => section];
     let seeds = prop_oneof![
-        Just("seeds = [0]".to_string()),
-        Just("seeds = []".to_string()),
-        Just("seeds = [0, 1]".to_string()),
+        3 => Just("seeds = [0]".to_string()),
+        1 => Just("seeds = []".to_string()),
+        1 => Just("seeds = [0, 1]".to_string()),
     ];
     (seeds, section)
         .prop_map(|(seeds, section)| format!("{}\n{seeds}\n{section}", common::TINY_SWEEP_SET))

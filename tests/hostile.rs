@@ -554,3 +554,68 @@ fn plot_draws_huge_metrics_and_refuses_a_forged_member_id() {
     assert_eq!(psac_within(&["sweep", "score", d]).status.code(), Some(2));
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn a_run_directory_is_owned_by_its_run() {
+    let dir = common::fresh_dir("owned");
+    let run = dir.join("run");
+    let r = run.to_str().unwrap();
+    let o = train(&run, &["--set", "run.env_steps=320"]);
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    let config_before = std::fs::read(run.join("config.toml")).unwrap();
+    let ckpt_before = std::fs::read(run.join("checkpoint.bin")).unwrap();
+    // Commands that write into a directory refuse the run's, and its own files.
+    refused(
+        &psac(&["pso", "--device", "cpu", "--out", r], ""),
+        "holds a training run",
+    );
+    refused(
+        &psac(
+            &["eval", "--checkpoint", r, "--episodes", "1", "--out", r],
+            "",
+        ),
+        "holds a training run",
+    );
+    for own in ["checkpoint.bin", "metrics.jsonl", "config.toml"] {
+        let target = run.join(own);
+        refused(
+            &psac(
+                &[
+                    "export",
+                    "--checkpoint",
+                    r,
+                    "--out",
+                    target.to_str().unwrap(),
+                ],
+                "",
+            ),
+            "is a training run's own file",
+        );
+    }
+    assert_eq!(
+        std::fs::read(run.join("config.toml")).unwrap(),
+        config_before
+    );
+    assert_eq!(
+        std::fs::read(run.join("checkpoint.bin")).unwrap(),
+        ckpt_before
+    );
+    // A run stopped before its first checkpoint leaves files: a fresh run there is refused by
+    // name, and --force removes them first (no old best policy left beside the new run).
+    std::fs::remove_file(run.join("checkpoint.bin")).unwrap();
+    std::fs::write(run.join("best.safetensors"), "old").unwrap();
+    let o = train(&run, &["--set", "run.env_steps=320"]);
+    refused(
+        &o,
+        "holds an earlier run's files (metrics.jsonl, metrics.csv, best.safetensors",
+    );
+    assert!(text(&o.stderr).contains("--force"), "{}", text(&o.stderr));
+    let o = train(&run, &["--set", "run.env_steps=320", "--force"]);
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    assert!(
+        !run.join("best.safetensors").exists(),
+        "the old run's best policy is gone"
+    );
+    assert!(run.join("checkpoint.bin").is_file());
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -27,6 +27,7 @@ pub fn pso(
         ));
     }
     let config = args.load()?;
+    crate::train::lock::refuse_run_dir("--out", &config.run.out_dir)?;
     let problem = Problem::resolve(&config)?;
     let backend = device.backend(Device::Auto)?;
     let bar = progress_bar(config.pso.iterations as u64, "pso");

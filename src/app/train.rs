@@ -74,6 +74,7 @@ pub fn train(
     config: &ConfigArgs,
     out: Option<PathBuf>,
     resume: Option<PathBuf>,
+    force: bool,
     device: &DeviceArgs,
 ) -> Result<(), Error> {
     use crate::train::Trainer;
@@ -93,6 +94,9 @@ pub fn train(
     }
     // The directory is ours before anything is planned or written (P-SAC's PSO included).
     let _lock = crate::train::claim_run_dir(&config.run.out_dir, resume.is_some())?;
+    if resume.is_none() {
+        crate::train::lock::clear_leftovers(&config.run.out_dir, force)?;
+    }
     // Signals are honoured from here on: during P-SAC's planning and pre-training too.
     crate::train::stop_on_signals();
     let algo = config.train.algo;
@@ -472,9 +476,15 @@ pub fn eval(
     )?;
     let problem = Problem::resolve(&config)?;
     // --out, else a fresh numbered directory (made once there is something to write).
-    let out_dir = |out: Option<PathBuf>| match out {
-        Some(o) => Ok(o),
-        None => numbered_dir(&base, "--out"),
+    // A run's own directory is refused: the evaluation's files would replace the run's.
+    let out_dir = |out: Option<PathBuf>| -> Result<PathBuf, Error> {
+        match out {
+            Some(o) => {
+                crate::train::lock::refuse_run_dir("--out", &o)?;
+                Ok(o)
+            }
+            None => Ok(numbered_dir(&base, "--out")?),
+        }
     };
     if !heldout.planner.is_empty() {
         let out = out_dir(out)?;
@@ -540,6 +550,7 @@ pub fn eval(
 
 /// `psac export`: writes the actor of the run in `checkpoint` (member 0) to `out`.
 pub fn export(checkpoint: PathBuf, out: PathBuf) -> Result<(), Error> {
+    crate::train::lock::refuse_run_file("--out", &out)?;
     let (_, sac) = crate::train::eval::load_policy(&checkpoint, &[])?;
     crate::train::policy::export(&sac, &out).map_err(Error::failed)?;
     println!(

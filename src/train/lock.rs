@@ -116,3 +116,100 @@ pub fn claim_run_dir(dir: &Path, resume: bool) -> Result<RunLock, TrainError> {
     }
     Ok(run_lock)
 }
+
+/// The files a training run writes besides its checkpoint and config.
+const RUN_FILES: [&str; 5] = [
+    "metrics.jsonl",
+    "metrics.csv",
+    "best.safetensors",
+    "psac.json",
+    "members.json",
+];
+/// The directories it writes.
+const RUN_DIRS: [&str; 2] = ["tb", "eval"];
+
+/// A fresh run in `dir` (locked, with no checkpoint): an earlier run's files there (a run
+/// stopped before its first checkpoint) are refused, naming them, unless `force`, which
+/// removes them, so that nothing of the old run is left beside the new one.
+pub fn clear_leftovers(dir: &Path, force: bool) -> Result<(), TrainError> {
+    let found: Vec<&str> = RUN_FILES
+        .iter()
+        .chain(&RUN_DIRS)
+        .copied()
+        .filter(|f| std::fs::symlink_metadata(dir.join(f)).is_ok())
+        .collect();
+    if found.is_empty() {
+        return Ok(());
+    }
+    if !force {
+        return Err(InputError::about(
+            dir.display().to_string(),
+            format!(
+                "holds an earlier run's files ({}) but no checkpoint to resume: choose another \
+                 --out, or pass --force to remove them and start afresh",
+                found.join(", ")
+            ),
+        )
+        .into());
+    }
+    for f in found {
+        let p = dir.join(f);
+        let gone = if RUN_DIRS.contains(&f) {
+            std::fs::remove_dir_all(&p)
+        } else {
+            std::fs::remove_file(&p)
+        };
+        gone.map_err(|e| {
+            TrainError::Input(InputError::about(
+                p.display().to_string(),
+                format!("cannot be removed for the fresh run: {e}"),
+            ))
+        })?;
+    }
+    Ok(())
+}
+
+/// Whether `dir` holds a training run: its checkpoint, or files one writes.
+pub fn holds_run(dir: &Path) -> bool {
+    std::iter::once("checkpoint.bin")
+        .chain(RUN_FILES)
+        .any(|f| std::fs::symlink_metadata(dir.join(f)).is_ok())
+}
+
+/// Refuses `flag` = `dir` as the output directory of a command that is not a training run
+/// (`psac pso --out`, `psac eval --out`) when `dir` holds one: its config.toml and the
+/// outputs would replace the run's own.
+pub fn refuse_run_dir(flag: &str, dir: &Path) -> Result<(), TrainError> {
+    if holds_run(dir) {
+        return Err(InputError::new(
+            flag,
+            dir.display(),
+            "holds a training run (its checkpoint or metrics): writing there would replace \
+             the run's own files; choose another directory",
+        )
+        .into());
+    }
+    Ok(())
+}
+
+/// Refuses `flag` = `path` when it names one of a training run's own files in a directory
+/// holding one (`psac export --out RUN/checkpoint.bin`).
+pub fn refuse_run_file(flag: &str, path: &Path) -> Result<(), TrainError> {
+    let name = path.file_name().and_then(|n| n.to_str()).unwrap_or("");
+    let own = ["checkpoint.bin", "config.toml", LOCK_FILE].contains(&name)
+        || RUN_FILES.contains(&name)
+        || RUN_DIRS.contains(&name);
+    let dir = path
+        .parent()
+        .filter(|d| !d.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
+    if own && holds_run(dir) {
+        return Err(InputError::new(
+            flag,
+            path.display(),
+            "is a training run's own file: choose another path",
+        )
+        .into());
+    }
+    Ok(())
+}

@@ -91,7 +91,13 @@ fn planted_links_are_replaced_never_followed_and_the_lock_file_goes_with_the_run
     for name in [".psac.lock", "config.toml", "metrics.jsonl", "psac.json"] {
         std::os::unix::fs::symlink(&victim, run.join(name)).unwrap();
     }
-    let o = train(&run, &["--set", "run.env_steps=320"]);
+    // Links where a run's files belong look like an earlier run's: refused, then removed by
+    // --force (the links, not what they point to).
+    refused(
+        &train(&run, &["--set", "run.env_steps=320"]),
+        "holds an earlier run's files",
+    );
+    let o = train(&run, &["--set", "run.env_steps=320", "--force"]);
     assert!(o.status.success(), "{}", text(&o.stderr));
     assert_eq!(std::fs::read_to_string(&victim).unwrap(), "precious");
     for name in ["config.toml", "metrics.jsonl"] {

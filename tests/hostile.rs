@@ -625,3 +625,79 @@ fn a_run_directory_is_owned_by_its_run() {
     assert!(run.join("checkpoint.bin").is_file());
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn an_interrupted_comparison_says_to_run_the_comparison_again() {
+    let dir = common::fresh_dir("compare-int");
+    let d = dir.to_str().unwrap();
+    let mut args = vec![
+        "compare",
+        "--device",
+        "cpu",
+        "--seeds",
+        "1",
+        "--out",
+        d,
+        "--set",
+        "run.env_steps=64000",
+    ];
+    args.extend_from_slice(SMALL);
+    args.extend_from_slice(&[
+        "--set",
+        "sac.hidden=[128,128]",
+        "--set",
+        "sac.batch_size=256",
+    ]);
+    let mut child = Command::new(env!("CARGO_BIN_EXE_psac"))
+        .args(&args)
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    // D-SAC seed 0 trains first: stop it once it has written an epoch.
+    let metrics = dir.join("dsac/seed-0/metrics.jsonl");
+    let t0 = Instant::now();
+    while std::fs::read_to_string(&metrics).map_or(0, |s| s.lines().count()) < 1 {
+        assert!(t0.elapsed() < Duration::from_secs(300), "no progress");
+        assert!(child.try_wait().unwrap().is_none(), "finished too soon");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    assert_eq!(unsafe { libc::kill(child.id() as i32, libc::SIGINT) }, 0);
+    let t0 = Instant::now();
+    while child.try_wait().unwrap().is_none() {
+        assert!(
+            t0.elapsed() < Duration::from_secs(300),
+            "SIGINT not honoured"
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let out = child.wait_with_output().unwrap();
+    assert_eq!(out.status.code(), Some(130), "{}", text(&out.stderr));
+    let err = text(&out.stderr);
+    assert!(
+        err.contains("run the same psac compare command again"),
+        "{err}"
+    );
+    assert!(!err.contains("psac train --resume"), "{err}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn a_run_whose_config_does_not_load_is_bad_input_for_every_command() {
+    let dir = common::fresh_dir("badcfg");
+    std::fs::write(dir.join("config.toml"), "garbage = [\n").unwrap();
+    let d = dir.to_str().unwrap();
+    let out = dir.join("p.safetensors");
+    for args in [
+        vec!["eval", "--checkpoint", d],
+        vec!["export", "--checkpoint", d, "--out", out.to_str().unwrap()],
+        vec![
+            "check",
+            "--config",
+            dir.join("config.toml").to_str().unwrap(),
+        ],
+    ] {
+        refused(&psac(&args, ""), "config.toml");
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}

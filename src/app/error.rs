@@ -74,6 +74,8 @@ impl From<crate::train::TrainError> for Error {
         use crate::train::TrainError;
         match e {
             TrainError::Input(e) => Error::Input(e),
+            // A run's config.toml that does not load is bad input, as for `psac check`.
+            TrainError::Config(e) => Error::Config(e),
             // A checkpoint that fails its checks is the user's file to fix or replace.
             TrainError::Checkpoint(crate::train::checkpoint::CheckpointError::Invalid {
                 path,

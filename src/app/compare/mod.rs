@@ -369,9 +369,28 @@ pub fn compare(a: &CompareArgs) -> Result<CompareReport, Error> {
                     let _ = std::fs::remove_dir_all(&dir);
                 }
                 let members = vec![crate::sac::config::member(&config)];
+                // A signal stops the comparison, not just this run: the way on is to run the
+                // same command again (it resumes this run and reuses the finished ones).
+                let stopped = |e: crate::train::TrainError| {
+                    use crate::train::TrainError::{Interrupted, PrefillInterrupted};
+                    let when = match &e {
+                        Interrupted { epoch, .. } => {
+                            format!("after epoch {epoch}, its checkpoint written")
+                        }
+                        PrefillInterrupted { stage, .. } => {
+                            format!("during P-SAC's {stage}, nothing saved")
+                        }
+                        _ => return e.into(),
+                    };
+                    Error::Interrupted(format!(
+                        "psac compare stopped by a signal in {name} seed {seed} ({when}): run \
+                         the same psac compare command again to continue the comparison"
+                    ))
+                };
                 let mut t =
-                    crate::psac::open_run(&config, problem.clone(), members, a.backend, resume)?;
-                t.run(|_| {})?;
+                    crate::psac::open_run(&config, problem.clone(), members, a.backend, resume)
+                        .map_err(stopped)?;
+                t.run(|_| {}).map_err(stopped)?;
             }
             let rows = read_rows(&dir).map_err(Error::failed)?;
             let (_, sac) = crate::train::eval::load_policy(&dir, &[])?;

@@ -110,6 +110,12 @@ pub fn create_new(path: &Path) -> std::io::Result<File> {
     options.open(path)
 }
 
+/// `e` with `path` in its message (its kind kept): for the errors that would not name the file
+/// (disk full, a directory where the file belongs).
+pub fn named(path: &Path) -> impl Fn(Error) -> Error + '_ {
+    move |e| Error::new(e.kind(), format!("{}: {e}", path.display()))
+}
+
 /// Opens the existing file `path` to append to it, never through a symbolic link.
 pub fn open_append(path: &Path) -> std::io::Result<File> {
     let mut options = OpenOptions::new();

@@ -701,3 +701,43 @@ fn a_run_whose_config_does_not_load_is_bad_input_for_every_command() {
     }
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn a_directory_where_a_run_file_belongs_is_named_once_with_exit_2() {
+    let dir = common::fresh_dir("dirfile");
+    let good = dir.join("good");
+    let o = train(&good, &["--set", "run.env_steps=320"]);
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    for name in ["metrics.jsonl", "checkpoint.bin"] {
+        let run = dir.join(name.replace('.', "-"));
+        std::fs::create_dir_all(&run).unwrap();
+        for f in [
+            "config.toml",
+            "checkpoint.bin",
+            "metrics.jsonl",
+            "metrics.csv",
+        ] {
+            std::fs::copy(good.join(f), run.join(f)).unwrap();
+        }
+        std::fs::remove_file(run.join(name)).unwrap();
+        std::fs::create_dir(run.join(name)).unwrap();
+        let o = psac(
+            &[
+                "train",
+                "--resume",
+                run.to_str().unwrap(),
+                "--env-steps",
+                "640",
+            ],
+            "",
+        );
+        refused(&o, &format!("{name}: is a directory"));
+        assert_eq!(
+            text(&o.stderr).matches("is a directory").count(),
+            1,
+            "{}",
+            text(&o.stderr)
+        );
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -84,6 +84,18 @@ impl From<crate::train::TrainError> for Error {
                 format!("checkpoint {}", path.display()),
                 message,
             )),
+            // A FIFO, directory or oversized file where the checkpoint belongs (refused by
+            // name when opened) is the user's to fix too; said once (the cause is the message).
+            TrainError::Checkpoint(crate::train::checkpoint::CheckpointError::Io {
+                path,
+                source,
+            }) if source.kind() == std::io::ErrorKind::InvalidInput => Error::Input(
+                InputError::about(format!("checkpoint {}", path.display()), source.to_string()),
+            ),
+            TrainError::Checkpoint(crate::train::checkpoint::CheckpointError::Io {
+                path,
+                source,
+            }) => Error::failed(format!("checkpoint {}: {source}", path.display())),
             e @ (TrainError::Interrupted { .. } | TrainError::PrefillInterrupted { .. }) => {
                 Error::Interrupted(e.to_string())
             }

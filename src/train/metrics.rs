@@ -231,12 +231,12 @@ impl MetricsLog {
                 t.extend(tb_record(r));
             }
         }
-        write_atomic(&log.csv, csv.as_bytes())?;
-        write_atomic(&log.jsonl, jsonl.as_bytes())?;
+        write_atomic(&log.csv, csv.as_bytes()).map_err(crate::files::named(&log.csv))?;
+        write_atomic(&log.jsonl, jsonl.as_bytes()).map_err(crate::files::named(&log.jsonl))?;
         for (m, bytes) in tb.iter().enumerate() {
             let path = tb_file(dir, m, log.members);
             std::fs::create_dir_all(path.parent().expect("in tb/"))?;
-            write_atomic(&path, bytes)?;
+            write_atomic(&path, bytes).map_err(crate::files::named(&path))?;
         }
         Ok((log, kept))
     }
@@ -256,7 +256,7 @@ impl MetricsLog {
                 );
                 return Ok(Vec::new());
             }
-            Err(e) => return Err(e),
+            Err(e) => return Err(crate::files::named(&self.jsonl)(e)),
         };
         // A torn last row is the row of an epoch after the checkpoint.
         let rows = parse_rows(&text, &self.jsonl, true).map_err(std::io::Error::other)?;
@@ -269,9 +269,10 @@ impl MetricsLog {
             (&self.csv, csv_line(r)),
             (&self.jsonl, serde_json::to_string(r).expect("plain data")),
         ] {
-            let mut f = crate::files::open_append(path)?;
-            writeln!(f, "{line}")?;
-            f.sync_data()?;
+            let named = crate::files::named(path);
+            let mut f = crate::files::open_append(path).map_err(&named)?;
+            writeln!(f, "{line}").map_err(&named)?;
+            f.sync_data().map_err(&named)?;
         }
         if r.member < self.members {
             super::tensorboard::append(&tb_file(&self.dir, r.member, self.members), &tb_record(r))?;

@@ -134,6 +134,16 @@ fn io_err(path: &Path) -> impl Fn(std::io::Error) -> TrainError + '_ {
     move |e| TrainError::Io(format!("{}: {e}", path.display()))
 }
 
+/// An I/O error whose message names its file already: a file psac refused (a FIFO or
+/// directory where it belongs, one too large) is bad input (exit 2), anything else a failure.
+fn file_err(e: std::io::Error) -> TrainError {
+    if e.kind() == std::io::ErrorKind::InvalidInput {
+        TrainError::Input(InputError::about("a run file", e.to_string()))
+    } else {
+        TrainError::Io(e.to_string())
+    }
+}
+
 impl<'e> Trainer<'e> {
     /// A fresh run of the config's single learner in `config.run.out_dir` (which must not hold
     /// a checkpoint already), or the continuation of the one there (`resume`).
@@ -244,8 +254,7 @@ impl<'e> Trainer<'e> {
                 p.fill(&mut sac, &mut replay, &dir)?;
             }
         }
-        let (log, rows) =
-            MetricsLog::open(&dir, counters.epoch, k).map_err(|e| TrainError::Io(e.to_string()))?;
+        let (log, rows) = MetricsLog::open(&dir, counters.epoch, k).map_err(file_err)?;
         // The best evaluation so far comes back from the rows kept (a resumed run).
         let best = (0..k)
             .map(|m| {
@@ -539,9 +548,7 @@ impl<'e> Trainer<'e> {
             self.evaluate_rows(&mut rows)?;
         }
         for r in &rows {
-            self.log
-                .append(r)
-                .map_err(|e| TrainError::Io(e.to_string()))?;
+            self.log.append(r).map_err(file_err)?;
         }
         Ok(rows)
     }

@@ -110,9 +110,10 @@ pub fn header() -> Vec<u8> {
 
 /// Appends records to `path` and flushes them to disk.
 pub fn append(path: &Path, records: &[u8]) -> std::io::Result<()> {
-    let mut f = crate::files::open_append(path)?;
-    f.write_all(records)?;
-    f.sync_data()
+    let named = crate::files::named(path);
+    let mut f = crate::files::open_append(path).map_err(&named)?;
+    f.write_all(records).map_err(&named)?;
+    f.sync_data().map_err(&named)
 }
 
 /// Reads an event file back, checking every record's two CRCs: the events in order, or what

@@ -249,7 +249,11 @@ fn compare(
                     r
                 }
             };
-            let boundary = base(g.reward[i]).abs() < 1e-3 && base(c.reward[i]).abs() < 1e-3;
+            // With other terms in the reward (the proximity penalty) the progress term is not
+            // the whole reward: the two then differ by exactly r⁻.
+            let by_r_minus = ((g.reward[i] - c.reward[i]).abs() - r_minus.abs()).abs() < 1e-3;
+            let boundary =
+                by_r_minus || (base(g.reward[i]).abs() < 1e-3 && base(c.reward[i]).abs() < 1e-3);
             assert!(
                 boundary,
                 "{}",

@@ -279,7 +279,6 @@ fn hostile_u64() -> BoxedStrategy<u64> {
 
 #[test]
 fn forged_checkpoint_headers_never_panic_the_loader() {
-    const MAGIC_LEN: usize = b"PSAC-CHECKPOINT-2\n".len();
     let dir = common::fresh_dir("fuzz-ckpt");
     let run = dir.join("run");
     let mut a = vec!["train", "--device", "cpu", "--out", run.to_str().unwrap()];
@@ -288,10 +287,15 @@ fn forged_checkpoint_headers_never_panic_the_loader() {
     let o = common::psac(&a, "");
     assert!(o.status.success(), "{}", common::text(&o.stderr));
     let b = std::fs::read(run.join("checkpoint.bin")).unwrap();
-    let hlen = u64::from_le_bytes(b[MAGIC_LEN..MAGIC_LEN + 8].try_into().unwrap()) as usize;
-    let start = MAGIC_LEN + 20;
-    let header: serde_json::Value = serde_json::from_slice(&b[start..start + hlen]).unwrap();
-    let payload = b[start + hlen..].to_vec();
+    let (header, _) = common::checkpoint_header(&b);
+    // `b` with the header's numbers at `edits` replaced, its checksum recomputed.
+    let forge = |edits: &[(usize, u64)], pointers: &[String]| {
+        let mut h = header.clone();
+        for (p, v) in edits {
+            *h.pointer_mut(&pointers[*p]).unwrap() = (*v).into();
+        }
+        common::with_header(&b, &h)
+    };
     let config = Config::load(Some(&run.join("config.toml")), &[]).unwrap();
     let device = burn::tensor::Device::flex();
     // Every number in the header, by its JSON pointer.
@@ -319,18 +323,7 @@ fn forged_checkpoint_headers_never_panic_the_loader() {
     let edits = proptest::collection::vec((0..pointers.len(), hostile_u64()), 1..4);
     runner(300)
         .run(&edits, |edits| {
-            let mut h = header.clone();
-            for (p, v) in &edits {
-                *h.pointer_mut(&pointers[*p]).unwrap() = (*v).into();
-            }
-            let json = serde_json::to_vec(&h).unwrap();
-            let mut out = b[..MAGIC_LEN].to_vec();
-            out.extend((json.len() as u64).to_le_bytes());
-            out.extend(&b[MAGIC_LEN + 8..MAGIC_LEN + 16]);
-            let crc = crc32c::crc32c_append(crc32c::crc32c(&json), &payload);
-            out.extend(crc.to_le_bytes());
-            out.extend(&json);
-            out.extend(&payload);
+            let out = forge(&edits, &pointers);
             std::fs::write(&file, &out).unwrap();
             let mut sac = Sac::new(
                 psac::sac::config::sac_shape(&config),
@@ -349,18 +342,7 @@ fn forged_checkpoint_headers_never_panic_the_loader() {
     std::fs::copy(run.join("config.toml"), forged.join("config.toml")).unwrap();
     runner(12)
         .run(&edits, |edits| {
-            let mut h = header.clone();
-            for (p, v) in &edits {
-                *h.pointer_mut(&pointers[*p]).unwrap() = (*v).into();
-            }
-            let json = serde_json::to_vec(&h).unwrap();
-            let mut out = b[..MAGIC_LEN].to_vec();
-            out.extend((json.len() as u64).to_le_bytes());
-            out.extend(&b[MAGIC_LEN + 8..MAGIC_LEN + 16]);
-            let crc = crc32c::crc32c_append(crc32c::crc32c(&json), &payload);
-            out.extend(crc.to_le_bytes());
-            out.extend(&json);
-            out.extend(&payload);
+            let out = forge(&edits, &pointers);
             std::fs::write(forged.join("checkpoint.bin"), &out).unwrap();
             let o = common::psac(
                 &[
@@ -401,7 +383,7 @@ fn metrics_rows() -> BoxedStrategy<String> {
         Just("-1".to_string()),
         (0.0f64..1.0).prop_map(|x| x.to_string()),
     ];
-    let row = proptest::collection::vec((0..fields.len(), value), 0..4).prop_map(move |edits| {
+    let row = move |edits: Vec<(usize, String)>| {
         let mut v: Vec<(String, String)> = fields
             .iter()
             .map(|f| (f.to_string(), "1".to_string()))
@@ -424,10 +406,17 @@ fn metrics_rows() -> BoxedStrategy<String> {
         }
         let body: Vec<String> = v.iter().map(|(k, x)| format!("\"{k}\":{x}")).collect();
         format!("{{{}}}", body.join(","))
-    });
-    proptest::collection::vec(row, 1..6)
-        .prop_map(|rows| rows.join("\n") + "\n")
-        .boxed()
+    };
+    let fuzzed = proptest::collection::vec((0..fields.len(), value), 0..4).prop_map(row);
+    // A third of the files are left clean (every row as written), so that the accepted verdict
+    // occurs whatever the seed; the rest have up to 3 hostile fields a row.
+    let clean = Just(Vec::new()).prop_map(row);
+    prop_oneof![
+        1 => proptest::collection::vec(clean, 1..6),
+        2 => proptest::collection::vec(fuzzed, 1..6),
+    ]
+    .prop_map(|rows| rows.join("\n") + "\n")
+    .boxed()
 }
 
 #[test]

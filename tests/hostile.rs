@@ -6,18 +6,12 @@
 
 mod common;
 
-use common::{psac, text};
+use common::{psac, refused, text, train_small as train};
 use psac::config::Config;
 use psac::sac::Sac;
 use std::path::Path;
 use std::process::{Command, Output, Stdio};
 use std::time::{Duration, Instant};
-
-/// Exit 2 with `needle` in the message.
-fn refused(o: &Output, needle: &str) {
-    assert_eq!(o.status.code(), Some(2), "{}", text(&o.stderr));
-    assert!(text(&o.stderr).contains(needle), "{}", text(&o.stderr));
-}
 
 /// Runs psac with `args`, killed (and the test failed) if it does not end within a minute:
 /// nothing may wait forever on a FIFO.
@@ -46,13 +40,6 @@ fn mkfifo(path: &Path) {
 }
 
 const SMALL: &[&str] = common::SMALL_TRAIN;
-
-fn train(out: &Path, extra: &[&str]) -> Output {
-    let mut a = vec!["train", "--device", "cpu", "--out", out.to_str().unwrap()];
-    a.extend_from_slice(SMALL);
-    a.extend_from_slice(extra);
-    psac(&a, "")
-}
 
 #[test]
 fn a_fifo_or_a_directory_where_a_file_belongs_is_refused_by_name_not_waited_on() {
@@ -428,23 +415,11 @@ type HeaderEdit = Box<dyn Fn(&mut serde_json::Value)>;
 
 /// `src`'s checkpoint with its header edited by `edit` and the checksum recomputed.
 fn forge_checkpoint(src: &Path, dst: &Path, edit: impl Fn(&mut serde_json::Value)) {
-    const MAGIC_LEN: usize = b"PSAC-CHECKPOINT-2\n".len();
     let b = std::fs::read(src.join("checkpoint.bin")).unwrap();
-    let hlen = u64::from_le_bytes(b[MAGIC_LEN..MAGIC_LEN + 8].try_into().unwrap()) as usize;
-    let start = MAGIC_LEN + 20;
-    let mut h: serde_json::Value = serde_json::from_slice(&b[start..start + hlen]).unwrap();
+    let (mut h, _) = common::checkpoint_header(&b);
     edit(&mut h);
-    let json = serde_json::to_vec(&h).unwrap();
-    let payload = &b[start + hlen..];
-    let mut out = b[..MAGIC_LEN].to_vec();
-    out.extend((json.len() as u64).to_le_bytes());
-    out.extend(b[MAGIC_LEN + 8..MAGIC_LEN + 16].iter());
-    let crc = crc32c::crc32c_append(crc32c::crc32c(&json), payload);
-    out.extend(crc.to_le_bytes());
-    out.extend(&json);
-    out.extend(payload);
     std::fs::create_dir_all(dst).unwrap();
-    std::fs::write(dst.join("checkpoint.bin"), out).unwrap();
+    std::fs::write(dst.join("checkpoint.bin"), common::with_header(&b, &h)).unwrap();
     std::fs::copy(src.join("config.toml"), dst.join("config.toml")).unwrap();
 }
 

@@ -3,20 +3,13 @@
 
 mod common;
 
-use common::{psac, text};
+use common::{psac, refused, text, train_small as train};
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output, Stdio};
 use std::time::{Duration, Instant};
 
 /// A small run on the CPU (see common::SMALL_TRAIN).
 const SMALL: &[&str] = common::SMALL_TRAIN;
-
-fn train(out: &Path, extra: &[&str]) -> Output {
-    let mut a = vec!["train", "--device", "cpu", "--out", out.to_str().unwrap()];
-    a.extend_from_slice(SMALL);
-    a.extend_from_slice(extra);
-    psac(&a, "")
-}
 
 fn ok(o: &Output) {
     assert!(
@@ -25,12 +18,6 @@ fn ok(o: &Output) {
         text(&o.stdout),
         text(&o.stderr)
     );
-}
-
-/// Exit 2 with `needle` in the message.
-fn refused(o: &Output, needle: &str) {
-    assert_eq!(o.status.code(), Some(2), "{}", text(&o.stderr));
-    assert!(text(&o.stderr).contains(needle), "{}", text(&o.stderr));
 }
 
 fn rows(dir: &Path) -> Vec<serde_json::Value> {

@@ -136,12 +136,10 @@ const WIRE_BAND: RGBColor = RGBColor(205, 205, 205);
 /// matter), as a cube (the longest span on every axis, centred on each axis's own range) so
 /// that every view is to scale.
 fn view_box(m: &Motion) -> [(f64, f64); 3] {
-    let extent = |i: usize| range(m.arm.iter().flatten().map(|p| p[i]));
-    let span = (0..3)
-        .map(|i| extent(i).1 - extent(i).0)
-        .fold(0.0, f64::max);
+    let extent = [0, 1, 2].map(|i| range(m.arm.iter().flatten().map(|p| p[i])));
+    let span = extent.iter().map(|(lo, hi)| hi - lo).fold(0.0, f64::max);
     let pad = 0.2 * span + m.link_radius + 5.0;
-    to_scale([0, 1, 2].map(|i| (extent(i).0 - pad, extent(i).1 + pad)))
+    to_scale(extent.map(|(lo, hi)| (lo - pad, hi + pad)))
 }
 
 fn draw_scene<DB: DrawingBackend>(

@@ -162,3 +162,45 @@ pub fn random_batch(
         terminated: t3(terminated, [k, b, 1], d),
     }
 }
+
+/// Exit 2 with `needle` in the message.
+pub fn refused(o: &Output, needle: &str) {
+    assert_eq!(o.status.code(), Some(2), "{}", text(&o.stderr));
+    assert!(text(&o.stderr).contains(needle), "{}", text(&o.stderr));
+}
+
+/// A small run ([`SMALL_TRAIN`]) on the CPU into `out`, with `extra` flags after it.
+pub fn train_small(out: &std::path::Path, extra: &[&str]) -> Output {
+    let mut a = vec!["train", "--device", "cpu", "--out", out.to_str().unwrap()];
+    a.extend_from_slice(SMALL_TRAIN);
+    a.extend_from_slice(extra);
+    psac(&a, "")
+}
+
+/// The length of a checkpoint's magic line (format 2).
+pub const CHECKPOINT_MAGIC_LEN: usize = b"PSAC-CHECKPOINT-2\n".len();
+
+/// A checkpoint's JSON header and where its payload starts.
+pub fn checkpoint_header(b: &[u8]) -> (Value, usize) {
+    let m = CHECKPOINT_MAGIC_LEN;
+    let hlen = u64::from_le_bytes(b[m..m + 8].try_into().unwrap()) as usize;
+    let start = m + 20;
+    let h = serde_json::from_slice(&b[start..start + hlen]).unwrap();
+    (h, start + hlen)
+}
+
+/// The checkpoint `b` with its header replaced by `header` and the checksum recomputed, so
+/// that only the loader's deeper checks can refuse it.
+pub fn with_header(b: &[u8], header: &Value) -> Vec<u8> {
+    let m = CHECKPOINT_MAGIC_LEN;
+    let payload = &b[checkpoint_header(b).1..];
+    let json = serde_json::to_vec(header).unwrap();
+    let mut out = b[..m].to_vec();
+    out.extend((json.len() as u64).to_le_bytes());
+    out.extend(&b[m + 8..m + 16]);
+    let crc = crc32c::crc32c_append(crc32c::crc32c(&json), payload);
+    out.extend(crc.to_le_bytes());
+    out.extend(&json);
+    out.extend(payload);
+    out
+}

@@ -397,6 +397,23 @@ fn a_forged_policy_is_refused_by_name_and_a_non_finite_evaluation_is_an_error() 
         m.insert("log_std_max".into(), "NaN".into());
     });
     refused(&eval(f), "metadata `log_std_max` = NaN");
+    // Numbers the actor clips to or divides by (a cap of -1 panicked in the clamp), and the
+    // log-std bounds out of order.
+    for (key, value, needle) in [
+        (
+            "clearance_cap",
+            "-1",
+            "metadata `clearance_cap` = -1: must be > 0",
+        ),
+        ("log_std_min", "3", "is not below `log_std_max`"),
+    ] {
+        forged_policy(&file, &config, |m, _| {
+            m.insert("clearance_threshold".into(), "10".into());
+            m.insert("clearance_cap".into(), "5".into());
+            m.insert(key.into(), value.into());
+        });
+        refused(&eval(f), needle);
+    }
     // Finite weights so large that the actions are not: an error, not time-outs.
     forged_policy(&file, &config, |_, ts| {
         for (name, data, _) in ts.iter_mut() {

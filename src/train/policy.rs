@@ -178,22 +178,37 @@ pub fn load(path: &Path, config: &Config) -> Result<Sac, TrainError> {
     if input_map.iter().any(|x| !x.is_finite()) {
         return Err(bad("tensor `input_map` holds non-finite values".into()));
     }
+    // A number the actor divides by or clips to must be positive; the log-std bounds ordered.
+    let positive = |k: &str| -> Result<f64, TrainError> {
+        let v = num(k)?;
+        if v > 0.0 {
+            Ok(v)
+        } else {
+            Err(bad(format!("metadata `{k}` = {v}: must be > 0")))
+        }
+    };
     let clearance = match (meta.get("clearance_threshold"), meta.get("clearance_cap")) {
         (None, None) => None,
         _ => Some((
             num("clearance_threshold")? as f32,
-            num("clearance_cap")? as f32,
+            positive("clearance_cap")? as f32,
         )),
     };
+    let (log_std_min, log_std_max) = (num("log_std_min")?, num("log_std_max")?);
+    if log_std_min >= log_std_max {
+        return Err(bad(format!(
+            "metadata `log_std_min` = {log_std_min} is not below `log_std_max` = {log_std_max}"
+        )));
+    }
     let shape = SacShape {
         obs_width: observation.width(),
         hidden: hidden.clone(),
-        log_std_min: num("log_std_min")?,
-        log_std_max: num("log_std_max")?,
+        log_std_min,
+        log_std_max,
         input_map,
         clearance,
         wire_range: match meta.get("wire_feature_range") {
-            Some(_) => Some(num("wire_feature_range")? as f32),
+            Some(_) => Some(positive("wire_feature_range")? as f32),
             None => None,
         },
         ..sac_shape(config)

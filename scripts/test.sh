@@ -1,11 +1,12 @@
 #!/usr/bin/env bash
 # The test command: installs what a fresh Debian machine lacks for the tests, then runs
-# `cargo test --workspace`. The kernel tests run on Mesa's software Vulkan adapter (lavapipe:
+# `cargo test --workspace` and, on a whole run, the Python front's `pytest python/`
+# (scripts/python-test.sh). The kernel tests run on Mesa's software Vulkan adapter (lavapipe:
 # mesa-vulkan-drivers, libvulkan1), the float64 cross-checks on python3, and the TensorBoard
 # and Optuna tests on those packages from PyPI (in a virtual environment); the Rust
 # toolchain itself comes from rustup (see the README's Install section).
 #
-#   scripts/test.sh [cargo test arguments...]      e.g. scripts/test.sh --test plan
+#   scripts/test.sh [cargo test arguments...]      e.g. scripts/test.sh --test plan (Rust only)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -69,4 +70,9 @@ if [ -z "${XDG_RUNTIME_DIR:-}" ] || [ ! -w "${XDG_RUNTIME_DIR}" ]; then
   export XDG_RUNTIME_DIR
 fi
 chmod 0700 "$XDG_RUNTIME_DIR"
-exec cargo test --workspace "$@"
+cargo test --workspace "$@"
+# The Python front (python/): built into a virtual environment of its own and tested with
+# pytest, on a whole run (no arguments) or with PSAC_PYTHON_TESTS=1.
+if [ "$#" -eq 0 ] || [ "${PSAC_PYTHON_TESTS:-}" = "1" ]; then
+  scripts/python-test.sh
+fi

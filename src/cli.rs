@@ -89,6 +89,10 @@ pub enum Command {
         /// Print JSON instead of text.
         #[arg(long)]
         json: bool,
+        /// Write every step (actions, observations, rewards, terminated, truncated) as NumPy
+        /// .npy files into DIR, a new directory.
+        #[arg(long, value_name = "DIR")]
+        trace: Option<PathBuf>,
         #[command(flatten)]
         config: ConfigArgs,
     },
@@ -238,8 +242,17 @@ pub fn run(cli: Cli) -> Result<(), Error> {
             steps,
             device,
             json,
+            trace,
             config,
-        } => app::pso::rollout(&config, policy, envs, steps, &device, json),
+        } => app::pso::rollout(
+            &config,
+            policy,
+            envs,
+            steps,
+            &device,
+            json,
+            trace.as_deref(),
+        ),
         Command::Train {
             algo,
             out,

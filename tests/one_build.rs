@@ -2,7 +2,9 @@
 //! of the dependencies: every package both resolutions contain gets the same features in
 //! each (cargo builds a package again, and everything that depends on it, for every distinct
 //! feature set). The test build adds the dev-dependencies, which may switch features on that
-//! the plain build does not; `Cargo.toml` asks for those in `[dependencies]` too.
+//! the plain build does not; `Cargo.toml` asks for those in `[dependencies]` too. The Python
+//! extension (`python/`, built by maturin as `-p psac-python` in the same profile) shares the
+//! build the same way.
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::process::Command;
@@ -38,6 +40,46 @@ fn features(args: &[&str]) -> BTreeMap<String, BTreeSet<String>> {
             .extend(feats.split(',').filter(|f| !f.is_empty()).map(String::from));
     }
     map
+}
+
+/// The packages whose features differ between the resolutions `a` and `b`.
+fn differing(
+    a: &BTreeMap<String, BTreeSet<String>>,
+    b: &BTreeMap<String, BTreeSet<String>>,
+) -> Vec<String> {
+    b.iter()
+        .filter_map(|(p, f)| {
+            let t = a.get(p)?;
+            (t != f).then(|| {
+                format!(
+                    "{p}: only in the first {:?}, only in the second {:?}",
+                    t.difference(f).collect::<Vec<_>>(),
+                    f.difference(t).collect::<Vec<_>>()
+                )
+            })
+        })
+        .collect()
+}
+
+#[test]
+fn the_python_extension_reuses_the_test_build() {
+    let test = features(&["--workspace", "-e", "normal,build,dev"]);
+    let ext = features(&["-p", "psac-python", "-e", "normal,build"]);
+    assert!(
+        ext.len() > 100,
+        "the extension lists the stack: {}",
+        ext.len()
+    );
+    assert!(
+        ext.keys().any(|p| p.starts_with("pyo3 ")),
+        "the extension's resolution has pyo3"
+    );
+    let differ = differing(&test, &ext);
+    assert!(
+        differ.is_empty(),
+        "maturin would build these (and what depends on them) a second time:\n{}",
+        differ.join("\n")
+    );
 }
 
 #[test]

@@ -6,8 +6,8 @@
 //! A scenario is `{"start": [6], "goal": [6], "wires": [...], "method": "hybrid"}`, every key
 //! optional (the config's start, goal and wires, and `planner.method`); a wire is
 //! `{"from": [x, y, z], "to": [x, y, z], "radius": r}` (radius optional:
-//! `scenario.wire_radius`) or `[[x, y, z], [x, y, z]]`. A plan line is the [`Plan`] with
-//! `"planned": true`; a scenario with no certified path gets the [`Unplanned`] with
+//! `scenario.wire_radius`) or `[[x, y, z], [x, y, z]]`. A plan line is the [`crate::plan::Plan`] with
+//! `"planned": true`; a scenario with no certified path gets the [`crate::plan::Unplanned`] with
 //! `"planned": false`.
 
 use super::args::{joint_angles, ConfigArgs};
@@ -15,11 +15,9 @@ use super::error::Error;
 use super::jsonl;
 use crate::config::{Config, PlanMethod};
 use crate::error::InputError;
-use crate::model::{Wire, JOINTS};
-use crate::plan::{actor::HostActor, Plan, Planner, Unplanned};
-use crate::scenario::Scenario;
-use serde::Deserialize;
-use serde_json::{json, Value};
+use crate::plan::request::{plan_json, serve_line, ScenarioIn};
+use crate::plan::Planner;
+use serde_json::json;
 use std::io::{BufRead, Write};
 use std::path::{Path, PathBuf};
 
@@ -51,85 +49,9 @@ pub struct PlanFlags {
     pub serve: bool,
 }
 
-/// A wire as input.
-#[derive(Debug, Deserialize)]
-#[serde(untagged)]
-enum WireIn {
-    Object(WireObject),
-    Pair([[f64; 3]; 2]),
-}
-
-#[derive(Debug, Deserialize)]
-#[serde(deny_unknown_fields)]
-struct WireObject {
-    from: [f64; 3],
-    to: [f64; 3],
-    radius: Option<f64>,
-}
-
-/// A scenario as input (every key optional).
-#[derive(Debug, Deserialize, Default)]
-#[serde(deny_unknown_fields)]
-struct ScenarioIn {
-    start: Option<[f64; JOINTS]>,
-    goal: Option<[f64; JOINTS]>,
-    wires: Option<Vec<WireIn>>,
-    method: Option<PlanMethod>,
-}
-
-fn wires_of(config: &Config, ws: Vec<WireIn>) -> Vec<Wire> {
-    ws.into_iter()
-        .map(|w| match w {
-            WireIn::Object(o) => Wire {
-                from: o.from,
-                to: o.to,
-                radius: o.radius.unwrap_or(config.scenario.wire_radius),
-            },
-            WireIn::Pair([from, to]) => Wire {
-                from,
-                to,
-                radius: config.scenario.wire_radius,
-            },
-        })
-        .collect()
-}
-
-impl ScenarioIn {
-    fn resolve(self, config: &Config) -> (Scenario, PlanMethod) {
-        let s = Scenario {
-            start: self.start.unwrap_or_else(|| config.start()),
-            goal: self.goal.unwrap_or_else(|| config.goal()),
-            wires: match self.wires {
-                Some(ws) => wires_of(config, ws),
-                None => config.wires(),
-            },
-        };
-        (s, self.method.unwrap_or(config.planner.method))
-    }
-}
-
 /// Loads the policy file (if any) and the config it plans with: the policy's observation.
 pub fn planner_for(config: &Config, policy: Option<&Path>) -> Result<Planner, Error> {
-    match policy {
-        Some(file) => {
-            let (config, sac) = crate::train::policy::load_for(file, config)?;
-            Ok(Planner::new(&config, Some(HostActor::of(&sac)))?)
-        }
-        None => Ok(Planner::new(config, None)?),
-    }
-}
-
-/// A plan or its absence as one JSON object.
-pub fn plan_json(r: &Result<Plan, Unplanned>) -> Value {
-    let (v, planned) = match r {
-        Ok(p) => (serde_json::to_value(p), true),
-        Err(u) => (serde_json::to_value(u), false),
-    };
-    let mut v = v.unwrap_or_else(|e| json!({ "error": e.to_string() }));
-    if let Value::Object(m) = &mut v {
-        m.insert("planned".into(), Value::Bool(planned));
-    }
-    v
+    Ok(crate::plan::request::planner_for(config, policy)?)
 }
 
 fn read_json<T: serde::de::DeserializeOwned>(flag: &str, path: &Path) -> Result<T, InputError> {
@@ -184,19 +106,6 @@ pub fn plan(flags: PlanFlags, args: &ConfigArgs) -> Result<(), Error> {
             u.best_clearance
                 .map_or("none".to_string(), |c| format!("{c:.3} cm"))
         ))),
-    }
-}
-
-/// One line of `psac plan --serve`: its plan, or an error object.
-pub fn serve_line(planner: &Planner, line: &str) -> Value {
-    let input: ScenarioIn = match serde_json::from_str(line) {
-        Ok(v) => v,
-        Err(e) => return json!({ "error": format!("malformed input: {e}") }),
-    };
-    let (s, method) = input.resolve(planner.config());
-    match planner.plan(&s, method) {
-        Ok(r) => plan_json(&r),
-        Err(e) => json!({ "error": e.to_string() }),
     }
 }
 

@@ -4,10 +4,10 @@
 use super::{emit, progress_bar};
 use crate::app::args::{ConfigArgs, DeviceArgs};
 use crate::app::error::{Error, InputError};
-use crate::device::{Backend, Device};
+use crate::device::Device;
 use crate::model::JOINTS;
 use crate::problem::Problem;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 /// `psac pso`: plans every scenario, writes the outputs to run.out_dir and prints the plans.
 pub fn pso(
@@ -76,8 +76,9 @@ pub fn rollout(
     steps: Option<usize>,
     device: &DeviceArgs,
     json: bool,
+    trace: Option<&Path>,
 ) -> Result<(), Error> {
-    use crate::env::{cpu::CpuEnv, EnvSetup, VecEnv};
+    use crate::env::EnvSetup;
     if steps == Some(0) {
         return Err(InputError::new("--steps", 0, "a rollout needs at least 1 vector step").into());
     }
@@ -103,19 +104,28 @@ pub fn rollout(
         Vec::new()
     };
     let steps = steps.unwrap_or(config.env.max_episode_steps);
-    let mut env: Box<dyn VecEnv + '_> = match &backend {
-        Backend::Cpu => Box::new(CpuEnv::new(setup.clone())),
-        Backend::Gpu(ctx) => Box::new(crate::kernels::env::GpuEnv::new(ctx, setup.clone())?),
+    let mut env = crate::env::open(setup.clone(), config.env.cpu_engine, &backend)?;
+    let mut trace = match trace {
+        Some(dir) => Some(
+            crate::app::rollout::Trace::create(dir, steps, env.num_envs(), env.obs_width())
+                .map_err(|e| InputError::about("--trace", e.to_string()))?,
+        ),
+        None => None,
     };
     let report = crate::app::rollout::rollout(
         env.as_mut(),
         policy,
         steps,
-        config.env.step_size,
         config.run.seed,
         &plans,
         &setup,
-    );
+        trace.as_mut(),
+    )
+    .map_err(|e| Error::failed(format!("--trace: {e}")))?;
+    if let Some(t) = trace {
+        t.finish()
+            .map_err(|e| Error::failed(format!("--trace: {e}")))?;
+    }
     emit(json, &report, report.table());
     Ok(())
 }

@@ -3,6 +3,9 @@
 //! Policies: `random` (uniform actions in [−1, 1]⁶, seeded by run.seed), `straight` (heads for
 //! the goal in joint space: `a = clip((q_g − q)/α_s, −1, 1)`), `pso` (replays the PSO plan of
 //! each instance's scenario, resampled into waypoints at most α_s apart on every joint).
+//!
+//! `--trace DIR` writes every step as NumPy `.npy` files ([`Trace`]), streamed as it runs:
+//! what the Python front's tests replay bit for bit.
 
 use crate::env::drive::{drive, Observed};
 use crate::env::{EnvSetup, Outcome, VecEnv};
@@ -59,17 +62,22 @@ pub fn rollout(
     env: &mut dyn VecEnv,
     policy: Policy,
     steps: usize,
-    step_size: f64,
     seed: u64,
     plans: &[Vec<[f64; JOINTS]>],
     setup: &EnvSetup,
-) -> RolloutReport {
+    mut trace: Option<&mut Trace>,
+) -> std::io::Result<RolloutReport> {
     let scenario = std::cell::RefCell::new(setup.scenario_of.clone());
     let n = env.num_envs();
+    let step_size = setup.step_size;
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
     let mut counts: HashMap<Outcome, usize> = HashMap::new();
     let mut returns = 0.0f64;
     let start = Instant::now();
+    if let Some(t) = trace.as_deref_mut() {
+        t.first(&env.observations())?;
+    }
+    let mut failed: Option<std::io::Error> = None;
     let mut act = |o: &Observed| -> Vec<[f32; JOINTS]> {
         (0..n)
             .map(|i| match policy {
@@ -95,6 +103,12 @@ pub fn rollout(
         steps,
         |_, o| act(o),
         |t| {
+            if let Some(tr) = trace.as_deref_mut() {
+                if let Err(e) = tr.step(t.actions, t.step) {
+                    failed = Some(e);
+                    return ControlFlow::Break(());
+                }
+            }
             let mut scenario = scenario.borrow_mut();
             for (i, e) in t.step.episode.iter().enumerate() {
                 if let Some(e) = e {
@@ -106,10 +120,13 @@ pub fn rollout(
             ControlFlow::Continue(())
         },
     );
+    if let Some(e) = failed {
+        return Err(e);
+    }
     let wall = start.elapsed().as_secs_f64();
     let episodes: usize = counts.values().sum();
     let rate = |o: Outcome| counts.get(&o).copied().unwrap_or(0) as f64 / episodes.max(1) as f64;
-    RolloutReport {
+    Ok(RolloutReport {
         backend: env.backend(),
         policy,
         envs: n,
@@ -121,6 +138,104 @@ pub fn rollout(
         timeout_rate: rate(Outcome::Timeout),
         mean_return: returns / episodes.max(1) as f64,
         env_steps_per_s: (n * steps) as f64 / wall,
+    })
+}
+
+/// A rollout written step by step as NumPy arrays in a directory: `obs0.npy` `[N, w]` (the
+/// first observations), and per step `actions.npy` `[S, N, 6]`, `next_obs.npy` `[S, N, w]`
+/// (before any auto-reset), `obs.npy` `[S, N, w]` (after it), `reward.npy` `[S, N]`
+/// (float32), `terminated.npy` and `truncated.npy` `[S, N]` (bool).
+pub struct Trace {
+    dir: std::path::PathBuf,
+    files: Vec<std::io::BufWriter<std::fs::File>>,
+    steps: usize,
+}
+
+/// The `.npy` (version 1.0) header of a C-order array of `descr` values with `shape`.
+fn npy_header(descr: &str, shape: &[usize]) -> Vec<u8> {
+    let dims: Vec<String> = shape.iter().map(usize::to_string).collect();
+    let dims = if dims.len() == 1 {
+        format!("{},", dims[0])
+    } else {
+        dims.join(", ")
+    };
+    let mut dict = format!("{{'descr': '{descr}', 'fortran_order': False, 'shape': ({dims}), }}");
+    // Magic (6), version (2), length (2), the dict and its newline: a multiple of 64.
+    while (10 + dict.len() + 1) % 64 != 0 {
+        dict.push(' ');
+    }
+    dict.push('\n');
+    let mut out = b"\x93NUMPY\x01\x00".to_vec();
+    out.extend_from_slice(&(dict.len() as u16).to_le_bytes());
+    out.extend_from_slice(dict.as_bytes());
+    out
+}
+
+impl Trace {
+    /// Creates `dir` (which must not exist) for `steps` steps of `n` instances observing
+    /// `width` values.
+    pub fn create(
+        dir: &std::path::Path,
+        steps: usize,
+        n: usize,
+        width: usize,
+    ) -> std::io::Result<Trace> {
+        use std::io::Write;
+        std::fs::create_dir(dir).map_err(crate::files::named(dir))?;
+        let specs: [(&str, &str, Vec<usize>); 7] = [
+            ("obs0", "<f4", vec![n, width]),
+            ("actions", "<f4", vec![steps, n, JOINTS]),
+            ("next_obs", "<f4", vec![steps, n, width]),
+            ("obs", "<f4", vec![steps, n, width]),
+            ("reward", "<f4", vec![steps, n]),
+            ("terminated", "|b1", vec![steps, n]),
+            ("truncated", "|b1", vec![steps, n]),
+        ];
+        let mut files = Vec::new();
+        for (name, descr, shape) in specs {
+            let path = dir.join(format!("{name}.npy"));
+            let file = crate::files::create_new(&path).map_err(crate::files::named(&path))?;
+            let mut w = std::io::BufWriter::new(file);
+            w.write_all(&npy_header(descr, &shape))?;
+            files.push(w);
+        }
+        Ok(Trace {
+            dir: dir.to_path_buf(),
+            files,
+            steps: 0,
+        })
+    }
+
+    fn first(&mut self, obs: &crate::env::Rows<f32>) -> std::io::Result<()> {
+        use std::io::Write;
+        self.files[0].write_all(bytemuck::cast_slice(obs.as_flat()))
+    }
+
+    fn step(
+        &mut self,
+        actions: &[[f32; JOINTS]],
+        s: &crate::env::StepBatch,
+    ) -> std::io::Result<()> {
+        use std::io::Write;
+        let bools = |v: &[bool]| v.iter().map(|&b| b as u8).collect::<Vec<u8>>();
+        let f = &mut self.files;
+        f[1].write_all(bytemuck::cast_slice(actions))?;
+        f[2].write_all(bytemuck::cast_slice(s.next_obs.as_flat()))?;
+        f[3].write_all(bytemuck::cast_slice(s.obs.as_flat()))?;
+        f[4].write_all(bytemuck::cast_slice(&s.reward))?;
+        f[5].write_all(&bools(&s.terminated))?;
+        f[6].write_all(&bools(&s.truncated))?;
+        self.steps += 1;
+        Ok(())
+    }
+
+    /// Flushes every file; the directory it wrote.
+    pub fn finish(mut self) -> std::io::Result<std::path::PathBuf> {
+        use std::io::Write;
+        for f in &mut self.files {
+            f.flush()?;
+        }
+        Ok(self.dir)
     }
 }
 

@@ -355,6 +355,10 @@ pub trait VecEnv {
     fn obs_width(&self) -> usize;
     /// One step of every instance with host actions.
     fn step(&mut self, actions: &[[f32; JOINTS]]) -> StepBatch;
+    /// [`VecEnv::step`] into `out`, whose vectors an env may reuse from step to step.
+    fn step_into(&mut self, actions: &[[f32; JOINTS]], out: &mut StepBatch) {
+        *out = self.step(actions);
+    }
     /// Where it runs, for reports.
     fn backend(&self) -> String;
     /// Everything a checkpoint needs to continue the episodes in flight.
@@ -367,6 +371,22 @@ pub trait VecEnv {
         let _ = (i, obs);
         Err(no_given_starts(&self.backend()))
     }
+}
+
+/// The environment of `setup` on `backend`: the device env on a GPU context, else the CPU
+/// engine `engine` (`env.cpu_engine`: the float64 twin or the vectorised float32 engine).
+pub fn open<'b>(
+    setup: EnvSetup,
+    engine: crate::config::CpuEngine,
+    backend: &'b crate::device::Backend,
+) -> Result<Box<dyn VecEnv + Send + 'b>, InputError> {
+    Ok(match backend {
+        crate::device::Backend::Cpu => match engine {
+            crate::config::CpuEngine::F64 => Box::new(cpu::CpuEnv::new(setup)),
+            crate::config::CpuEngine::Simd => Box::new(crate::simd::env::SimdEnv::new(setup)?),
+        },
+        crate::device::Backend::Gpu(ctx) => Box::new(crate::kernels::env::GpuEnv::new(ctx, setup)?),
+    })
 }
 
 /// Why an environment on `backend` cannot restart episodes from given states (P-SAC's

@@ -65,61 +65,107 @@ impl HostActor {
         self.width
     }
 
-    /// The network's input features of one observation (see `Sac::features`).
-    fn features(&self, obs: &[f32], out: &mut Vec<f32>) {
+    /// The fixed linear map of the observation, row-major `[w, w]`.
+    pub fn input_map(&self) -> &[f32] {
+        &self.input_map
+    }
+
+    /// The clearance feature's threshold and cap (cm), when the policy uses it.
+    pub fn clearance(&self) -> Option<(f32, f32)> {
+        self.clearance
+    }
+
+    /// The wire features' range (cm), when the policy uses them.
+    pub fn wire_range(&self) -> Option<f32> {
+        self.wire_range
+    }
+
+    /// Each layer's weights (row-major `[inputs, outputs]`) and biases, first to last; ReLU
+    /// between layers, the first 6 outputs of the last are `μ`.
+    pub fn layers(&self) -> impl Iterator<Item = (usize, usize, &[f32], &[f32])> {
+        self.layers
+            .iter()
+            .map(|l| (l.inputs, l.outputs, l.w.as_slice(), l.b.as_slice()))
+    }
+
+    /// [`HostActor::act`] of each row of `obs` (`[rows, w]` row-major) into `out`
+    /// (`[rows, 6]`), rows in parallel.
+    pub fn act_rows(&self, obs: &[f32], out: &mut [f32]) {
+        use rayon::prelude::*;
+        assert_eq!(obs.len() % self.width, 0, "whole observations");
+        assert_eq!(
+            obs.len() / self.width * ACT,
+            out.len(),
+            "one action per observation"
+        );
+        out.par_chunks_mut(ACT)
+            .zip(obs.par_chunks(self.width))
+            .for_each(|(a, o)| a.copy_from_slice(&self.act(o)));
+    }
+
+    /// The network's input features of one observation (see `Sac::features`), in float64.
+    fn features(&self, obs: &[f32], out: &mut Vec<f64>) {
         let w = self.width;
         out.clear();
         out.resize(w, 0.0);
         for (r, &o) in obs.iter().enumerate() {
             let row = &self.input_map[r * w..(r + 1) * w];
             for (y, &m) in out.iter_mut().zip(row) {
-                *y += o * m;
+                *y += o as f64 * m as f64;
             }
         }
+        let obs64 = |k: usize| obs[k] as f64;
         if let Some(range) = self.wire_range.filter(|_| w > OBS) {
-            let near = |x: f32| (1.0 - x / range).clamp(0.0, 1.0);
-            let mut shortest = f32::INFINITY;
+            let range = range as f64;
+            let near = |x: f64| (1.0 - x / range).clamp(0.0, 1.0);
+            let mut shortest = f64::INFINITY;
             for i in 0..JOINTS {
-                let v = &obs[OBS + 3 * i..OBS + 3 * i + 3];
-                let len = v.iter().map(|x| x * x).sum::<f32>().sqrt();
+                let v: [f64; 3] = std::array::from_fn(|c| obs64(OBS + 3 * i + c));
+                let len = v.iter().map(|x| x * x).sum::<f64>().sqrt();
                 shortest = shortest.min(len);
                 for c in 0..3 {
                     out[OBS + 3 * i + c] = v[c] / (len + 1e-6) * near(len);
                 }
             }
             if w > OBS + WIRE_VECTORS {
-                let g = &obs[OBS + WIRE_VECTORS..OBS + WIRE_VECTORS + MARGIN_GRADIENT];
-                let len = g.iter().map(|x| x * x).sum::<f32>().sqrt();
+                let g: Vec<f64> = (0..MARGIN_GRADIENT)
+                    .map(|j| obs64(OBS + WIRE_VECTORS + j))
+                    .collect();
+                let len = g.iter().map(|x| x * x).sum::<f64>().sqrt();
                 for (j, &gj) in g.iter().enumerate() {
                     out[OBS + WIRE_VECTORS + j] = gj / (len + 1e-6) * near(shortest);
                 }
             }
         }
         if let Some((threshold, cap)) = self.clearance {
-            for k in 3 * JOINTS..OBS {
-                out[k] = (obs[k] - threshold).clamp(0.0, cap) / cap;
+            let (threshold, cap) = (threshold as f64, cap as f64);
+            for (y, &o) in out[3 * JOINTS..OBS].iter_mut().zip(&obs[3 * JOINTS..OBS]) {
+                *y = (o as f64 - threshold).clamp(0.0, cap) / cap;
             }
         }
     }
 
     /// The mean action `tanh(μ)` of one observation (its width: [`HostActor::obs_width`]).
+    /// The features, the layers' sums and activations are float64 (of the float32 weights
+    /// and observation, exactly), so the result is the network's to about 1e-7 whatever the
+    /// order of summation, and any other faithful evaluation (an ONNX runtime's, in float64)
+    /// agrees with it to that; in float32, sums in two orders differ by up to ~4e-5 in the
+    /// action (the trained networks amplify rounding: pre-activations reach hundreds).
     pub fn act(&self, obs: &[f32]) -> [f32; ACT] {
         assert_eq!(obs.len(), self.width, "an observation's width");
         let mut x = Vec::with_capacity(self.width);
         self.features(obs, &mut x);
-        let mut y = Vec::new();
+        let mut y: Vec<f64> = Vec::new();
         let last = self.layers.len() - 1;
         for (l, layer) in self.layers.iter().enumerate() {
             y.clear();
-            y.extend_from_slice(&layer.b);
+            y.extend(layer.b.iter().map(|&b| b as f64));
             for (i, &xi) in x.iter().enumerate().take(layer.inputs) {
                 if xi == 0.0 {
                     continue;
                 }
                 let row = &layer.w[i * layer.outputs..(i + 1) * layer.outputs];
-                for (acc, &wv) in y.iter_mut().zip(row) {
-                    *acc += xi * wv;
-                }
+                axpy(&mut y, xi, row);
             }
             if l < last {
                 for v in y.iter_mut() {
@@ -128,8 +174,35 @@ impl HostActor {
             }
             std::mem::swap(&mut x, &mut y);
         }
-        std::array::from_fn(|j| x[j].tanh())
+        std::array::from_fn(|j| x[j].tanh() as f32)
     }
+}
+
+/// `y += x · row` (float32 weights, float64 sums).
+#[inline(always)]
+fn axpy_plain(y: &mut [f64], x: f64, row: &[f32]) {
+    for (acc, &w) in y.iter_mut().zip(row) {
+        *acc += x * w as f64;
+    }
+}
+
+/// [`axpy_plain`] compiled for AVX2 (four float64 lanes instead of SSE2's two; the same
+/// operations, so the same results).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn axpy_avx2(y: &mut [f64], x: f64, row: &[f32]) {
+    axpy_plain(y, x, row)
+}
+
+fn axpy(y: &mut [f64], x: f64, row: &[f32]) {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU has AVX2 (checked just above; the check is cached by std).
+            return unsafe { axpy_avx2(y, x, row) };
+        }
+    }
+    axpy_plain(y, x, row)
 }
 
 #[cfg(test)]

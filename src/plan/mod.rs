@@ -18,6 +18,7 @@
 
 pub mod actor;
 pub mod certify;
+pub mod request;
 pub mod timing;
 
 use crate::config::Config;

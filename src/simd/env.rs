@@ -630,8 +630,12 @@ impl VecEnv for SimdEnv {
 
     fn step(&mut self, actions: &[[f32; JOINTS]]) -> StepBatch {
         let mut out = StepBatch::empty(self.width);
-        self.step_into(actions, &mut out);
+        SimdEnv::step_into(self, actions, &mut out);
         out
+    }
+
+    fn step_into(&mut self, actions: &[[f32; JOINTS]], out: &mut StepBatch) {
+        SimdEnv::step_into(self, actions, out);
     }
 
     fn backend(&self) -> String {

@@ -177,7 +177,13 @@ impl Env {
         let flat = a
             .as_slice()
             .map_err(|_| value_error("actions: a C-contiguous float32 array"))?;
-        if let Some(k) = flat.iter().position(|x| !x.is_finite()) {
+        // Chunks checked without an early exit (vectorised), the first bad one searched.
+        let finite = |c: &[f32]| c.iter().fold(true, |ok, x| ok & x.is_finite());
+        let bad = flat.chunks(256).position(|c| !finite(c));
+        if let Some(k) = bad.and_then(|c| {
+            let base = c * 256;
+            flat[base..].iter().position(|x| !x.is_finite()).map(|k| base + k)
+        }) {
             return Err(value_error(format!(
                 "actions[{}, {}] = {}: actions must be finite (they are clipped to [-1, 1])",
                 k / JOINTS,
@@ -311,10 +317,11 @@ impl Env {
         steps: usize,
     ) -> PyResult<f64> {
         let a = self.actions(&actions)?;
+        let width = self.width;
         let mut guard = self.lock();
         let env = &mut *guard;
         Ok(py.detach(|| {
-            let mut out = psac::env::StepBatch::empty(0);
+            let mut out = psac::env::StepBatch::empty(width);
             let t = std::time::Instant::now();
             for _ in 0..steps {
                 env.step_into(a, &mut out);

@@ -2,7 +2,7 @@
 the same process and beside the numpy peer env (benches/peers/kernels_numpy.py, run by
 `psac bench env --peer`).
 
-    python python/bench_step.py --psac target/debug/psac > docs/results/python/report.md
+    python python/examples/bench_step.py --psac target/debug/psac > docs/results/python/report.md
 
 Each rate is env-steps/s (instances x vector steps / wall time), the best of --repeats timed
 runs of --steps vector steps after a warm-up, with one fixed batch of random actions in
@@ -74,7 +74,7 @@ def main():
     report, peer = numpy_peer(a.psac, a.config)
     print("# psac.VecEnv.step from Python")
     print()
-    print(f"Regenerate: `python python/bench_step.py --psac {a.psac} > docs/results/python/report.md` "
+    print(f"Regenerate: `python python/examples/bench_step.py --psac {a.psac} > docs/results/python/report.md` "
           "(after `pip install ./python`).")
     print()
     print("No env transitions are learned from and no updates are made: throughput only. Each rate is "
@@ -92,8 +92,7 @@ def main():
     print("| engine | N | python (steps/s) | rust (steps/s) | python / rust | numpy (steps/s) | python / numpy |")
     print("|---|---:|---:|---:|---:|---:|---:|")
     for r in results:
-        np_rate = peer.get(r["n"], {}).get("peer_rates", {}).get("numpy") if peer else None
-        np_rate = np_rate or peer.get(r["n"], {}).get("numpy")
+        np_rate = peer.get(r["n"], {}).get("numpy")
         ratio = f"{r['python'] / np_rate:.1f}" if np_rate else "-"
         np_txt = f"{np_rate:.3e}" if np_rate else "-"
         print(f"| {r['engine']} | {r['n']} | {r['python']:.3e} | {r['rust']:.3e} | "
@@ -101,8 +100,12 @@ def main():
     print()
     print("Backends: " + "; ".join(sorted({r["backend"] for r in results})))
     print()
+    print("`psac bench env --peer` in the same session (its own Rust loop, vectorised engine): " + ", ".join(
+        f"N = {n}: psac {row['psac']:.3e}, numpy {row['numpy']:.3e} env-steps/s" for n, row in sorted(peer.items())))
+    print()
     print("```json")
-    print(json.dumps({"results": results, "numpy_peer": peer}, indent=1, default=str))
+    print(json.dumps({"results": results, "numpy_peer": {str(k): v for k, v in peer.items()},
+                      "bench_provenance": report.get("provenance")}, indent=1, default=str))
     print("```")
 
 

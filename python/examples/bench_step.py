@@ -86,6 +86,10 @@ def main():
           "of `benches/peers/kernels_numpy.py` (float32, 1 thread) from `psac bench env --peer` run "
           "right after.")
     print()
+    print("The vectorised engine (`env.cpu_engine = \"simd\"`, float32) is the fast one and the one the "
+          "targets are about; the float64 engine (the default, the reference that also has the shield "
+          "and the gradient observation) is shown for completeness.")
+    print()
     print(f"Machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores; "
           f"{psac.PROVENANCE}")
     print()

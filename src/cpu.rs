@@ -3,8 +3,8 @@
 
 use crate::model::DIMS;
 use crate::model::{
-    evaluate_fitness, link_clearance, segment_distance, Clearance, FitnessParams, FitnessResult,
-    Real, Robot, Wire, JOINTS, V3,
+    evaluate_fitness, link_clearance, Clearance, FitnessParams, FitnessResult, Real, Robot, Wire,
+    JOINTS, V3,
 };
 use rayon::prelude::*;
 
@@ -26,14 +26,6 @@ pub fn clearance_batch<T: Real + Send + Sync>(
     points
         .par_iter()
         .map(|p| link_clearance(p, wires, link_radius, safety))
-        .collect()
-}
-
-/// Distance of every segment pair (twin of the `segdist` kernel).
-pub fn segdist_batch<T: Real + Send + Sync>(pairs: &[[V3<T>; 4]]) -> Vec<T> {
-    pairs
-        .par_iter()
-        .map(|p| segment_distance(p[0], p[1], p[2], p[3]))
         .collect()
 }
 

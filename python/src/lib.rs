@@ -182,7 +182,10 @@ impl Env {
         let bad = flat.chunks(256).position(|c| !finite(c));
         if let Some(k) = bad.and_then(|c| {
             let base = c * 256;
-            flat[base..].iter().position(|x| !x.is_finite()).map(|k| base + k)
+            flat[base..]
+                .iter()
+                .position(|x| !x.is_finite())
+                .map(|k| base + k)
         }) {
             return Err(value_error(format!(
                 "actions[{}, {}] = {}: actions must be finite (they are clipped to [-1, 1])",

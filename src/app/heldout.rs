@@ -172,14 +172,25 @@ pub struct HeldoutReport {
     pub pso: Option<Outcomes>,
 }
 
-/// A held-out draw with `seed`, asked for by `flag`, needs a random distribution: a fixed
-/// scenario has nothing to hold out.
+/// A held-out draw with `seed`, asked for by `flag`, needs a random distribution (a fixed
+/// scenario has nothing to hold out) and a seed other than the training draw's.
 pub fn check_heldout(config: &Config, flag: &str, seed: u64) -> Result<(), InputError> {
     if config.scenario.distribution != Distribution::Random {
         return Err(InputError::new(
             flag,
             seed,
             "needs scenario.distribution = \"random\" (a fixed scenario has nothing to hold out)",
+        ));
+    }
+    let train = config.scenario.random.seed;
+    if seed == train {
+        return Err(InputError::new(
+            flag,
+            seed,
+            format!(
+                "must differ from the training draw's scenario.random.seed ({train}): a held-out \
+                 set comes from a draw the policy was not trained on"
+            ),
         ));
     }
     Ok(())
@@ -264,6 +275,11 @@ mod tests {
         );
         let h = heldout_config(&r, "--scenario-seed", 8, 7).unwrap();
         assert_eq!((h.scenario.count, h.scenario.random.seed), (8, 7));
+        // The training draw itself is not held out.
+        let t = r.scenario.random.seed;
+        let e = heldout_config(&r, "--scenario-seed", 8, t).unwrap_err();
+        assert_eq!(e.field, "--scenario-seed");
+        assert!(e.to_string().contains("scenario.random.seed"), "{e}");
     }
 
     #[test]

@@ -339,26 +339,6 @@ impl<'a> GpuEnv<'a> {
         t
     }
 
-    /// The observation buffer (`[N, width]` f32, post-reset), for consumers on the device.
-    pub fn obs_buffer(&self) -> &wgpu::Buffer {
-        &self.obs
-    }
-
-    /// The true next observations of the last step (`[N, width]` f32).
-    pub fn next_obs_buffer(&self) -> &wgpu::Buffer {
-        &self.next_obs
-    }
-
-    /// The actions buffer (`[N, 6]` f32) the next step reads.
-    pub fn actions_buffer(&self) -> &wgpu::Buffer {
-        &self.actions
-    }
-
-    /// Per-instance step results of the last step.
-    pub fn step_out_buffer(&self) -> &wgpu::Buffer {
-        &self.step_out
-    }
-
     /// Uploads host actions for the next step.
     pub fn write_actions(&self, actions: &[[f32; JOINTS]]) {
         assert_eq!(

@@ -43,20 +43,6 @@ pub struct Frame<T: Real> {
     pub origin: V3<T>,
 }
 
-impl Frame<f64> {
-    /// The frame as a row-major homogeneous 4×4 matrix.
-    pub fn to_matrix(&self) -> [[f64; 4]; 4] {
-        let r = &self.rot;
-        let p = &self.origin;
-        [
-            [r[(0, 0)], r[(0, 1)], r[(0, 2)], p.x],
-            [r[(1, 0)], r[(1, 1)], r[(1, 2)], p.y],
-            [r[(2, 0)], r[(2, 1)], r[(2, 2)], p.z],
-            [0.0, 0.0, 0.0, 1.0],
-        ]
-    }
-}
-
 /// Joint origins `p_0..p_6` and frames `T_1..T_6` of one configuration.
 #[derive(Debug, Clone, Copy)]
 pub struct Kinematics<T: Real> {

@@ -36,3 +36,19 @@ report_psac() {
 # /proc/stat's cpu line), as "TOTAL STEAL": on a shared VM a large share makes every absolute
 # rate low, while ratios to a peer measured in the same minutes hold.
 ticks() { awk '/^cpu /{print $2+$3+$4+$5+$6+$7+$8+$9, $9}' /proc/stat; }
+
+# A Python virtual environment at $1 (created when missing; Debian keeps venv in the package
+# python3-venv, installed then, as root or with sudo). $2 names the script in messages.
+make_venv() {
+  local venv=$1 who=$2
+  [ -x "$venv/bin/python" ] && return 0
+  if ! python3 -m venv "$venv" 2>/dev/null; then
+    rm -rf "$venv"
+    echo "$who: installing python3-venv ..." >&2
+    local SUDO=""
+    [ "$(id -u)" -eq 0 ] || SUDO="sudo"
+    $SUDO apt-get update -qq
+    DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq python3-venv
+    python3 -m venv "$venv"
+  fi
+}

@@ -8,23 +8,14 @@
 #   scripts/python-test.sh [--sb3] [pytest arguments...]
 set -euo pipefail
 cd "$(dirname "$0")/.."
+. scripts/lib.sh
 sb3=0
 if [ "${1:-}" = "--sb3" ]; then
   sb3=1
   shift
 fi
 venv=${PSAC_PY_VENV:-${XDG_CACHE_HOME:-$HOME/.cache}/psac/py-venv}
-if [ ! -x "$venv/bin/python" ]; then
-  if ! python3 -m venv "$venv" 2>/dev/null; then
-    rm -rf "$venv"
-    echo "scripts/python-test.sh: installing python3-venv ..." >&2
-    SUDO=""
-    [ "$(id -u)" -eq 0 ] || SUDO="sudo"
-    $SUDO apt-get update -qq
-    DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq python3-venv
-    python3 -m venv "$venv"
-  fi
-fi
+make_venv "$venv" scripts/python-test.sh
 start=$SECONDS
 extras="test"
 [ "$sb3" -eq 1 ] && extras="test,sb3"

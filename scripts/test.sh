@@ -9,6 +9,7 @@
 #   scripts/test.sh [cargo test arguments...]      e.g. scripts/test.sh --test plan (Rust only)
 set -euo pipefail
 cd "$(dirname "$0")/.."
+. scripts/lib.sh
 
 need=()
 for pkg in mesa-vulkan-drivers libvulkan1 python3; do
@@ -44,18 +45,7 @@ command -v cargo >/dev/null || {
 # virtual environment of their own (PSAC_TEST_VENV, default ~/.cache/psac/test-venv), which
 # the tests reach as PSAC_PYTHON. Its packages are checked, and installed only when missing.
 venv=${PSAC_TEST_VENV:-${XDG_CACHE_HOME:-$HOME/.cache}/psac/test-venv}
-if [ ! -x "$venv/bin/python" ]; then
-  if ! python3 -m venv "$venv" 2>/dev/null; then
-    rm -rf "$venv"
-    # Debian's python3 keeps venv in a package of its own.
-    echo "scripts/test.sh: installing python3-venv ..." >&2
-    SUDO=""
-    [ "$(id -u)" -eq 0 ] || SUDO="sudo"
-    $SUDO apt-get update -qq
-    DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq python3-venv
-    python3 -m venv "$venv"
-  fi
-fi
+make_venv "$venv" scripts/test.sh
 if ! "$venv/bin/python" -c "import tensorboard, optuna" 2>/dev/null; then
   echo "scripts/test.sh: installing tensorboard and optuna from PyPI into $venv ..." >&2
   start=$SECONDS

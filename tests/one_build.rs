@@ -91,19 +91,7 @@ fn the_test_build_and_the_run_build_resolve_the_same_features() {
         "the run resolution lists the stack: {}",
         run.len()
     );
-    let differ: Vec<String> = run
-        .iter()
-        .filter_map(|(p, f)| {
-            let t = test.get(p)?;
-            (t != f).then(|| {
-                format!(
-                    "{p}: test-only {:?}, run-only {:?}",
-                    t.difference(f).collect::<Vec<_>>(),
-                    f.difference(t).collect::<Vec<_>>()
-                )
-            })
-        })
-        .collect();
+    let differ = differing(&test, &run);
     assert!(
         differ.is_empty(),
         "`cargo run` would build these (and what depends on them) a second time:\n{}",

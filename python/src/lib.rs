@@ -37,6 +37,26 @@ fn shape(s: &[usize]) -> String {
     }
 }
 
+/// The values of a C-contiguous float32 array `name` of `rows` (any number where `None`)
+/// rows of `width`, or the error naming its shape and what is `allowed`.
+fn rows_of<'a>(
+    a: &'a PyReadonlyArray2<'_, f32>,
+    name: &str,
+    rows: Option<usize>,
+    width: usize,
+    allowed: &str,
+) -> PyResult<&'a [f32]> {
+    let s = a.shape();
+    if s[1] != width || rows.is_some_and(|r| r != s[0]) {
+        return Err(value_error(format!(
+            "{name}: shape {}; allowed: {allowed}",
+            shape(s)
+        )));
+    }
+    a.as_slice()
+        .map_err(|_| value_error(format!("{name}: a C-contiguous float32 array")))
+}
+
 fn value_error(e: impl std::fmt::Display) -> PyErr {
     PyValueError::new_err(e.to_string())
 }
@@ -167,16 +187,13 @@ impl Env {
     }
 
     fn actions<'a>(&self, a: &'a PyReadonlyArray2<'_, f32>) -> PyResult<&'a [[f32; JOINTS]]> {
-        if a.shape() != [self.n, JOINTS] {
-            return Err(value_error(format!(
-                "actions: shape {}; allowed: ({}, {JOINTS}), one row per instance",
-                shape(a.shape()),
-                self.n
-            )));
-        }
-        let flat = a
-            .as_slice()
-            .map_err(|_| value_error("actions: a C-contiguous float32 array"))?;
+        let flat = rows_of(
+            a,
+            "actions",
+            Some(self.n),
+            JOINTS,
+            &format!("({}, {JOINTS}), one row per instance", self.n),
+        )?;
         // Chunks checked without an early exit (vectorised), the first bad one searched.
         let finite = |c: &[f32]| c.iter().fold(true, |ok, x| ok & x.is_finite());
         let bad = flat.chunks(256).position(|c| !finite(c));
@@ -362,23 +379,9 @@ impl Policy {
         let config = Config::default();
         let (config, sac) =
             psac::train::policy::load_for(Path::new(path), &config).map_err(train_error)?;
-        let mut meta = vec![
-            (
-                "observation".to_string(),
-                config.env.observation.name().to_string(),
-            ),
-            (
-                "hidden".to_string(),
-                sac.shape
-                    .hidden
-                    .iter()
-                    .map(usize::to_string)
-                    .collect::<Vec<_>>()
-                    .join(","),
-            ),
-        ];
-        meta.push(("log_std_min".into(), sac.shape.log_std_min.to_string()));
-        meta.push(("log_std_max".into(), sac.shape.log_std_max.to_string()));
+        let mut meta: Vec<(String, String)> =
+            psac::train::policy::metadata(&sac).into_iter().collect();
+        meta.sort();
         Ok(Policy {
             actor: HostActor::of(&sac),
             observation: config.env.observation.name().to_string(),
@@ -411,16 +414,8 @@ impl Policy {
         obs: PyReadonlyArray2<'py, f32>,
     ) -> PyResult<Bound<'py, PyArray2<f32>>> {
         let w = self.actor.obs_width();
-        if obs.shape()[1] != w {
-            return Err(value_error(format!(
-                "observations: shape {}; allowed: (rows, {w}) ({} observation)",
-                shape(obs.shape()),
-                self.observation
-            )));
-        }
-        let flat = obs
-            .as_slice()
-            .map_err(|_| value_error("observations: a C-contiguous float32 array"))?;
+        let allowed = format!("(rows, {w}) ({} observation)", self.observation);
+        let flat = rows_of(&obs, "observations", None, w, &allowed)?;
         let rows_n = obs.shape()[0];
         let mut out = vec![0.0f32; rows_n * JOINTS];
         py.detach(|| self.actor.act_rows(flat, &mut out));

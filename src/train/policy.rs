@@ -36,28 +36,10 @@ fn host(t: &Tensor<3>) -> Vec<f32> {
         .expect("float32 tensor")
 }
 
-/// Writes member 0's actor of `sac` to `path`.
-pub fn export(sac: &Sac, path: &Path) -> Result<(), String> {
-    let mut bytes: Vec<(String, Vec<usize>, Vec<u8>)> = Vec::new();
-    let mut put = |name: String, shape: Vec<usize>, v: Vec<f32>| {
-        bytes.push((name, shape, bytemuck::cast_slice(&v).to_vec()));
-    };
-    for (l, (w, b)) in sac.actor.weights.iter().zip(&sac.actor.biases).enumerate() {
-        let [_, i, o] = w.dims();
-        let w0 = w.clone().narrow(0, 0, 1);
-        let b0 = b.clone().narrow(0, 0, 1);
-        put(format!("actor.weight.{l}"), vec![i, o], host(&w0));
-        put(format!("actor.bias.{l}"), vec![o], host(&b0));
-    }
+/// The metadata an exported file of `sac`'s actor carries (see the module's documentation):
+/// everything a loader needs besides the tensors.
+pub fn metadata(sac: &Sac) -> HashMap<String, String> {
     let w = sac.shape.obs_width;
-    put("input_map".into(), vec![w, w], sac.shape.input_map.clone());
-    let views: Vec<(String, TensorView)> = bytes
-        .iter()
-        .map(|(n, s, d)| {
-            let v = TensorView::new(Dtype::F32, s.clone(), d).expect("consistent sizes");
-            (n.clone(), v)
-        })
-        .collect();
     let mut meta = HashMap::from([
         ("format".to_string(), FORMAT.to_string()),
         (
@@ -85,6 +67,32 @@ pub fn export(sac: &Sac, path: &Path) -> Result<(), String> {
         meta.insert("clearance_threshold".into(), threshold.to_string());
         meta.insert("clearance_cap".into(), cap.to_string());
     }
+    meta
+}
+
+/// Writes member 0's actor of `sac` to `path`.
+pub fn export(sac: &Sac, path: &Path) -> Result<(), String> {
+    let mut bytes: Vec<(String, Vec<usize>, Vec<u8>)> = Vec::new();
+    let mut put = |name: String, shape: Vec<usize>, v: Vec<f32>| {
+        bytes.push((name, shape, bytemuck::cast_slice(&v).to_vec()));
+    };
+    for (l, (w, b)) in sac.actor.weights.iter().zip(&sac.actor.biases).enumerate() {
+        let [_, i, o] = w.dims();
+        let w0 = w.clone().narrow(0, 0, 1);
+        let b0 = b.clone().narrow(0, 0, 1);
+        put(format!("actor.weight.{l}"), vec![i, o], host(&w0));
+        put(format!("actor.bias.{l}"), vec![o], host(&b0));
+    }
+    let w = sac.shape.obs_width;
+    put("input_map".into(), vec![w, w], sac.shape.input_map.clone());
+    let views: Vec<(String, TensorView)> = bytes
+        .iter()
+        .map(|(n, s, d)| {
+            let v = TensorView::new(Dtype::F32, s.clone(), d).expect("consistent sizes");
+            (n.clone(), v)
+        })
+        .collect();
+    let meta = metadata(sac);
     let data = safetensors::serialize(views, Some(meta)).map_err(|e| e.to_string())?;
     if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;

@@ -66,3 +66,10 @@ cargo test --workspace "$@"
 if [ "$#" -eq 0 ] || [ "${PSAC_PYTHON_TESTS:-}" = "1" ]; then
   scripts/python-test.sh
 fi
+# On a whole run, the library's documentation builds with no warning (every public item
+# documented, every link resolved); `cargo test` above already built the examples.
+if [ "$#" -eq 0 ]; then
+  start=$SECONDS
+  RUSTDOCFLAGS="-D warnings" cargo doc --no-deps --workspace --quiet
+  echo "scripts/test.sh: cargo doc --no-deps --workspace (warnings as errors) passed in $((SECONDS - start)) s" >&2
+fi

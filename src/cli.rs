@@ -171,7 +171,7 @@ pub enum Command {
         /// The sweep file (TOML).
         #[arg(long, short = 'c', value_name = "SWEEP.toml")]
         config: Option<PathBuf>,
-        /// The sweep directory (default runs/sweep-<file stem>).
+        /// The sweep directory (default `runs/sweep-<file stem>`).
         #[arg(long, value_name = "DIR")]
         out: Option<PathBuf>,
         /// Override any key of every trial: --set section.key=value (after the sweep file's

@@ -16,7 +16,7 @@
 //!   shared with WGSL.
 //! - [`simd`]: the vectorised CPU engine: kinematics, clearance, the fitness and the env step
 //!   for 16 items per instruction (AVX-512, AVX2 or portable, chosen at run time).
-//! - [`env`], [`pso`]: the vectorised environment (its CPU twin, the device env, the tensor
+//! - [`env`](mod@env), [`pso`]: the vectorised environment (its CPU twin, the device env, the tensor
 //!   view the learner reads, one driving loop) and the swarm.
 //! - [`planner`], [`plot`]: PSO plans and their waypoints; figures.
 //! - [`sac`]: soft actor-critic for K members at once, on burn (no wgpu types).
@@ -28,6 +28,8 @@
 //!   use: fixed-policy rollouts, the `psac model` JSON-lines interface, `psac compare`,
 //!   `psac sweep` and `psac bench`.
 //! - [`cli`]: the command line (the commands and their flags, the dispatch to [`app`]).
+
+#![warn(missing_docs)]
 
 /// The allocator psac's own programs use (the CLI in `main.rs`, the tests, the benches declare
 /// it with `#[global_allocator]`; a program that links psac as a library chooses its own): the
@@ -47,7 +49,10 @@ pub fn keep_freed_memory() {
     unsafe { libmimalloc_sys::mi_option_set(PURGE_DELAY, -1) };
 }
 
+// The binary's commands and flags: their fields are documented by their `--help` text.
+#[allow(missing_docs)]
 pub mod app;
+#[allow(missing_docs)]
 pub mod cli;
 pub mod config;
 pub mod cpu;

@@ -5,10 +5,10 @@
 use crate::config::Config;
 use crate::device::Backend;
 use crate::error::InputError;
-use crate::kernels::pso::GpuSwarms;
 use crate::model::DIMS;
 use crate::model::{evaluate_fitness, FitnessParams, Sextic, JOINTS};
 use crate::problem::Problem;
+use crate::pso::gpu::GpuSwarms;
 use crate::pso::{cpu::CpuSwarms, optimise, Progress, PsoRun, SwarmProblem, Swarms};
 use crate::scenario::Scenario;
 use serde::Serialize;

@@ -12,13 +12,13 @@
 mod common;
 
 use psac::config::Config;
+use psac::env::simd::SimdEnv;
 use psac::env::{cpu::CpuEnv, EnvSetup, StepBatch, VecEnv};
 use psac::model::{
     evaluate_fitness, link_clearance, segment_distance, FitnessParams, Robot, DIMS, JOINTS, V3,
 };
 use psac::problem::Problem;
 use psac::pso::SwarmProblem;
-use psac::simd::env::SimdEnv;
 use psac::simd::fitness::FitnessOut;
 use psac::simd::geometry::segment_distances;
 use psac::simd::{DhLanes, FitnessBatch, FitnessScenario, FkBatch, Isa, F, LANES};

@@ -11,8 +11,8 @@
 
 use kernels_tests::{ctx, rng, SIZES};
 use psac::config::Config;
+use psac::env::gpu::GpuEnv;
 use psac::env::{cpu::CpuEnv, EnvSetup, StepBatch, VecEnv};
-use psac::kernels::env::GpuEnv;
 use psac::model::{link_clearance, RewardKind, JOINTS};
 use psac::model::{MARGIN_GRADIENT, OBS, WIRE_VECTORS};
 use rand::Rng;

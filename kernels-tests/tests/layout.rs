@@ -194,7 +194,7 @@ fn segdist_structs_match() {
 
 #[test]
 fn pso_structs_match() {
-    use psac::kernels::pso::{GpuPsoParams, GpuPsoState, GpuSwarmBest};
+    use psac::pso::gpu::{GpuPsoParams, GpuPsoState, GpuSwarmBest};
     let k = KernelSource::Pso;
     check(
         k,
@@ -241,7 +241,7 @@ fn pso_structs_match() {
 #[test]
 fn rng_is_the_same_on_the_device() {
     use psac::config::Config;
-    use psac::kernels::pso::GpuSwarms;
+    use psac::pso::gpu::GpuSwarms;
     use psac::pso::{PsoSpec, Swarms};
     let c = Config::load(
         None,
@@ -267,7 +267,7 @@ fn rng_is_the_same_on_the_device() {
 
 #[test]
 fn env_structs_match() {
-    use psac::kernels::env::{GpuEnvParams, GpuEnvScenario, GpuEpisodeState, GpuStepOut};
+    use psac::env::gpu::{GpuEnvParams, GpuEnvScenario, GpuEpisodeState, GpuStepOut};
     let k = KernelSource::Env;
     check(
         k,

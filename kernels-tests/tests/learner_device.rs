@@ -6,10 +6,10 @@
 use burn::tensor::{Tensor, TensorData};
 use kernels_tests::{assert_no_mismatch, close, ctx, rng};
 use psac::config::Config;
+use psac::env::gpu::GpuEnv;
 use psac::env::tensor::{rows_tensor, tensor_rows, HostEnv, TensorEnv};
 use psac::env::{cpu::CpuEnv, EnvSetup};
 use psac::gpu::bridge::wgpu_view;
-use psac::kernels::env::GpuEnv;
 use psac::model::JOINTS;
 use psac::model::OBS;
 use rand::Rng;

@@ -7,8 +7,8 @@
 
 use kernels_tests::{ctx, rng};
 use psac::config::Config;
-use psac::kernels::pso::GpuSwarms;
 use psac::model::evaluate_fitness;
+use psac::pso::gpu::GpuSwarms;
 use psac::pso::{cpu::CpuSwarms, optimise, PsoSpec, SwarmProblem, Swarms};
 use rand::Rng;
 

@@ -135,19 +135,21 @@ fn backend(device: &str, adapter: Option<&str>) -> PyResult<&'static Backend> {
     Ok(b)
 }
 
-/// How an instance's episode ended at a step: 0 running, then [`OUTCOMES`]' order.
+/// How an instance's episode ended at a step: 0 running, else the env kernel's code of its
+/// outcome (`Outcome::code`: 1 success, 2 collision, 3 out of range, 4 timeout).
 fn outcome_code(o: Option<Outcome>) -> i8 {
-    match o {
-        None => 0,
-        Some(Outcome::Success) => 1,
-        Some(Outcome::Collision) => 2,
-        Some(Outcome::OutOfRange) => 3,
-        Some(Outcome::Timeout) => 4,
-    }
+    o.map_or(0, |o| o.code() as i8)
 }
 
-/// The names of the outcome codes.
-const OUTCOMES: [&str; 5] = ["running", "success", "collision", "out_of_range", "timeout"];
+/// The names of the outcome codes, `running` first.
+fn outcome_names() -> Vec<&'static str> {
+    let mut names = vec![""; Outcome::ALL.len() + 1];
+    names[0] = "running";
+    for o in Outcome::ALL {
+        names[o.code() as usize] = o.name();
+    }
+    names
+}
 
 type StepOut<'py> = (
     Bound<'py, PyArray2<f32>>,
@@ -489,7 +491,7 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<Policy>()?;
     m.add_function(wrap_pyfunction!(plan, m)?)?;
     m.add_function(wrap_pyfunction!(resolve_config, m)?)?;
-    m.add("OUTCOMES", OUTCOMES.to_vec())?;
+    m.add("OUTCOMES", outcome_names())?;
     m.add(
         "PROVENANCE",
         psac::provenance::Provenance::here("cpu").json().to_string(),

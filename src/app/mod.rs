@@ -12,7 +12,7 @@
 //!   scenarios, rates with 95% intervals;
 //! - [`compare`]: `psac compare`, PSO vs D-SAC vs P-SAC over seeds;
 //! - [`sweep`]: `psac sweep`, hyperparameter sweeps as batched learners;
-//! - [`bench`]: `psac bench`, throughput beside the CPU baselines;
+//! - [`bench`](mod@bench): `psac bench`, throughput beside the CPU baselines;
 //! - [`threads`]: `run.threads`, the CPU threads a command uses.
 //!
 //! The command line itself (the commands, their flags, the dispatch) is [`crate::cli`], the
@@ -47,7 +47,7 @@ fn progress_bar(len: u64, what: &str) -> indicatif::ProgressBar {
     bar
 }
 
-/// The longest message [`progress_bar`] keeps within 80 columns (with a 5-letter `what` and
+/// The longest message `progress_bar` keeps within 80 columns (with a 5-letter `what` and
 /// counts of up to 7 digits).
 pub const BAR_MESSAGE: usize = 80 - (5 + 1 + 12 + 1 + 15 + 1);
 

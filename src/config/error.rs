@@ -8,13 +8,25 @@ use std::path::PathBuf;
 pub enum ConfigError {
     /// The file could not be read.
     Io {
+        /// The file.
         path: PathBuf,
+        /// Why.
         source: std::io::Error,
     },
     /// The TOML is malformed, has an unknown key or a value of the wrong type.
-    Parse { origin: String, message: String },
+    Parse {
+        /// The file or text it came from.
+        origin: String,
+        /// What is wrong, and where.
+        message: String,
+    },
     /// A `--set` override is malformed or addresses nothing.
-    Override { arg: String, message: String },
+    Override {
+        /// The `--set` argument.
+        arg: String,
+        /// What is wrong with it.
+        message: String,
+    },
     /// Values are out of range; one problem each.
     Invalid(Vec<crate::error::InputError>),
 }

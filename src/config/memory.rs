@@ -94,7 +94,7 @@ pub struct Available {
 /// The memory this machine offers a new run: `MemAvailable` of `/proc/meminfo` (`MemTotal`
 /// where the kernel gives no `MemAvailable`), or the cgroup v2 limit `memory.max` when that is
 /// smaller (a container, a Slurm job), or what an address-space limit leaves this process
-/// ([`address_space_headroom`], `ulimit -v`) when that is smaller still; `None` when none can
+/// (`address_space_headroom`, `ulimit -v`) when that is smaller still; `None` when none can
 /// be read (nothing is checked).
 pub fn available_memory() -> Option<Available> {
     let meminfo = std::fs::read_to_string("/proc/meminfo").ok();

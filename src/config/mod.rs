@@ -1,6 +1,6 @@
 //! Typed run configuration: one TOML section per struct, defaults in one place.
 //!
-//! Each `Default` impl in `sections.rs` is the paper scenario (SPEC §1–7 with its [choice]
+//! Each `Default` impl in `sections.rs` is the paper scenario (SPEC §1–7 with its \[choice\]
 //! values), and `configs/paper.toml` spells the same values out (a test keeps them equal). A
 //! config is loaded as TOML, `--set section.key=value` overrides are applied to the TOML tree
 //! (`overrides.rs`), the tree is deserialized with `deny_unknown_fields` (errors name the key

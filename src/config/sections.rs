@@ -301,7 +301,7 @@ pub struct EnvConfig {
     pub shield_margin: f64,
     /// The training env on the CPU (`--device cpu`): `"f64"`, the float64 model instance by
     /// instance (the reference, bit-exact with the committed golden outputs), or `"simd"`,
-    /// the vectorised float32 engine (`crate::simd::env`, 16 instances per instruction; no
+    /// the vectorised float32 engine (`crate::env::simd`, 16 instances per instruction; no
     /// shield, no gradient observation). The learner, not the env, bounds training on the
     /// CPU, so the default is the reference; sweeps over thousands of instances gain from
     /// `"simd"`.

@@ -11,18 +11,22 @@
 //! step: the step returns the true final observation (`next_obs`, for the replay buffer) and
 //! the reset one (`obs`, what the agent sees next). Instance i plays scenario `i mod count`.
 //!
-//! Two implementations behind [`VecEnv`] (host actions and observations): [`cpu::CpuEnv`]
-//! (rayon over the float64 model, the fast path without a real GPU) and the device env
-//! `crate::kernels::env::GpuEnv` (`shaders/env.wgsl`). The learner sees either through
-//! [`tensor::TensorEnv`] (observations and actions as tensors on its device): the CPU env
+//! Three implementations behind [`VecEnv`] (host actions and observations), one [`open`]
+//! choosing among them: [`cpu::CpuEnv`] (rayon over the float64 model, the reference),
+//! [`simd::SimdEnv`] (the vectorised float32 engine, 16 instances per instruction) and the
+//! device env [`gpu::GpuEnv`] (`shaders/env.wgsl`). The learner sees each through
+//! [`tensor::TensorEnv`] (observations and actions as tensors on its device): a CPU env
 //! wrapped in [`tensor::HostEnv`], or the device env itself, which shares its wgpu device with
 //! burn.
 
 pub mod cpu;
 pub mod drive;
+pub mod gpu;
 pub mod rows;
+pub mod simd;
 pub mod tensor;
 
+pub use crate::model::Outcome;
 pub use rows::Rows;
 
 use crate::config::Config;
@@ -233,71 +237,6 @@ impl EnvSetup {
     }
 }
 
-/// How an episode ends: the one name for it in reports, statistics and the env kernel.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum Outcome {
-    /// Reached the goal.
-    Success,
-    /// A link touched a wire.
-    Collision,
-    /// Left the joint range.
-    OutOfRange,
-    /// Hit the time limit (`env.max_episode_steps`) without any of the above.
-    Timeout,
-}
-
-impl Outcome {
-    /// Every outcome, in the order of their codes.
-    pub const ALL: [Outcome; 4] = [
-        Outcome::Success,
-        Outcome::Collision,
-        Outcome::OutOfRange,
-        Outcome::Timeout,
-    ];
-
-    /// `StepOut::outcome` while the episode goes on (`OUTCOME_NONE` in the shaders).
-    pub const ONGOING_CODE: f32 = 0.0;
-
-    /// The code the env kernel writes into `StepOut::outcome` when the episode ends
-    /// (`OUTCOME_*` in the shaders).
-    pub const fn code(self) -> f32 {
-        match self {
-            Outcome::Success => 1.0,
-            Outcome::Collision => 2.0,
-            Outcome::OutOfRange => 3.0,
-            Outcome::Timeout => 4.0,
-        }
-    }
-
-    /// The outcome of an episode whose last step took reward branch `kind` (an ordinary step
-    /// ends an episode only at the time limit).
-    pub fn of_last_step(kind: RewardKind) -> Outcome {
-        match kind {
-            RewardKind::Success => Outcome::Success,
-            RewardKind::Collision => Outcome::Collision,
-            RewardKind::OutOfRange => Outcome::OutOfRange,
-            RewardKind::None => Outcome::Timeout,
-        }
-    }
-
-    /// Its name in reports: `success`, `collision`, `out_of_range`, `timeout`.
-    pub fn name(self) -> &'static str {
-        match self {
-            Outcome::Success => "success",
-            Outcome::Collision => "collision",
-            Outcome::OutOfRange => "out_of_range",
-            Outcome::Timeout => "timeout",
-        }
-    }
-}
-
-impl std::fmt::Display for Outcome {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(self.name())
-    }
-}
-
 /// A finished episode.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Episode {
@@ -383,9 +322,9 @@ pub fn open<'b>(
     Ok(match backend {
         crate::device::Backend::Cpu => match engine {
             crate::config::CpuEngine::F64 => Box::new(cpu::CpuEnv::new(setup)),
-            crate::config::CpuEngine::Simd => Box::new(crate::simd::env::SimdEnv::new(setup)?),
+            crate::config::CpuEngine::Simd => Box::new(crate::env::simd::SimdEnv::new(setup)?),
         },
-        crate::device::Backend::Gpu(ctx) => Box::new(crate::kernels::env::GpuEnv::new(ctx, setup)?),
+        crate::device::Backend::Gpu(ctx) => Box::new(crate::env::gpu::GpuEnv::new(ctx, setup)?),
     })
 }
 

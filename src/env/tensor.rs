@@ -1,7 +1,7 @@
 //! The environment as the learner sees it: observations in, actions out, as tensors on the
 //! learner's device. Two implementations: [`HostEnv`] over the CPU twin (the learner on a CPU
 //! backend, where host memory *is* the device) and the device env
-//! `crate::kernels::env::GpuEnv`, where the env kernels and burn share one wgpu device and
+//! `crate::env::gpu::GpuEnv`, where the env kernels and burn share one wgpu device and
 //! data moves by device-side copies only.
 
 use super::{EnvState, Episode, Outcome, Rows, VecEnv};

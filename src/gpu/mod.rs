@@ -54,7 +54,9 @@ pub enum DeviceError {
     NoAdapter,
     /// Adapters exist, but none fits the choice.
     NoMatch {
+        /// What was asked for.
         choice: AdapterChoice,
+        /// The adapters there are.
         available: Vec<String>,
     },
     /// The adapter refused the device request.

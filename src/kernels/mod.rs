@@ -1,15 +1,15 @@
 //! Host side of the WGSL kernels: `#[repr(C)]` mirrors of the shader structs, pipelines, bind
 //! groups and launches. Each kernel has the name of its shader (`shaders/<name>.wgsl`), its CPU
-//! twin in `src/model/` and its test in `kernels-tests/tests/<name>.rs`.
+//! twin in `src/model/` and its test in `kernels-tests/tests/<name>.rs`. The two kernels that
+//! hold state live in the room of what they implement: the env's (`shaders/env.wgsl`) in
+//! `crate::env::gpu`, the swarm's (`shaders/pso.wgsl`) in `crate::pso::gpu`.
 //!
 //! Each launcher offers `run` (upload, one dispatch per chunk, read back) for convenience and
 //! tests, and `prepare` + `encode` for callers that keep the data on the device. Inputs larger
 //! than one storage binding (128 MiB on lavapipe) are split into chunks.
 
 pub mod clearance;
-pub mod env;
 pub mod fk;
-pub mod pso;
 pub mod segdist;
 pub mod sextic_fitness;
 pub mod shader;

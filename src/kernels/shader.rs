@@ -3,7 +3,7 @@
 //! WGSL lives only in `shaders/`; the sizes and sentinels the shaders use are defined once, here
 //! in Rust, and written into the source as `const` declarations.
 
-use crate::env::Outcome;
+use crate::model::Outcome;
 use crate::model::{RewardKind, JOINTS};
 
 /// Shared WGSL: the DH transform, segment distances, the sextic basis, the RNG.

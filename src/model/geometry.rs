@@ -10,7 +10,7 @@
 //!
 //! Link `i` (1..6) is `p_{i-1} → p_i` with radius `r_L`; wire `w` has radius `r_w`. Link `i`
 //! touches wire `w` when `d(link_i, wire_w) < r_L + r_w + r_safe` (eq. 1, strict). Per link the
-//! feature is `d^i = min_w d(link_i, wire_w)`; `f_ob = 1` means collision-free (SPEC [fix]).
+//! feature is `d^i = min_w d(link_i, wire_w)`; `f_ob = 1` means collision-free (SPEC \[fix\]).
 
 use super::robot::Kinematics;
 use super::{Real, JOINTS, V3};

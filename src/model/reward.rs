@@ -15,7 +15,7 @@
 use super::{link_clearance, Robot, Wire, JOINTS};
 use std::f64::consts::PI;
 
-/// Reward constants and limits (SPEC §5 [choice] values are the config defaults).
+/// Reward constants and limits (SPEC §5 \[choice\] values are the config defaults).
 #[derive(Debug, Clone, PartialEq)]
 pub struct RewardParams {
     /// The arm.
@@ -168,6 +168,71 @@ pub fn step_reward(
         kind,
         terminated: kind != RewardKind::None,
         distance: c.distance,
+    }
+}
+
+/// How an episode ends: the one name for it in reports, statistics and the env kernel.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Outcome {
+    /// Reached the goal.
+    Success,
+    /// A link touched a wire.
+    Collision,
+    /// Left the joint range.
+    OutOfRange,
+    /// Hit the time limit (`env.max_episode_steps`) without any of the above.
+    Timeout,
+}
+
+impl Outcome {
+    /// Every outcome, in the order of their codes.
+    pub const ALL: [Outcome; 4] = [
+        Outcome::Success,
+        Outcome::Collision,
+        Outcome::OutOfRange,
+        Outcome::Timeout,
+    ];
+
+    /// `StepOut::outcome` while the episode goes on (`OUTCOME_NONE` in the shaders).
+    pub const ONGOING_CODE: f32 = 0.0;
+
+    /// The code the env kernel writes into `StepOut::outcome` when the episode ends
+    /// (`OUTCOME_*` in the shaders).
+    pub const fn code(self) -> f32 {
+        match self {
+            Outcome::Success => 1.0,
+            Outcome::Collision => 2.0,
+            Outcome::OutOfRange => 3.0,
+            Outcome::Timeout => 4.0,
+        }
+    }
+
+    /// The outcome of an episode whose last step took reward branch `kind` (an ordinary step
+    /// ends an episode only at the time limit).
+    pub fn of_last_step(kind: RewardKind) -> Outcome {
+        match kind {
+            RewardKind::Success => Outcome::Success,
+            RewardKind::Collision => Outcome::Collision,
+            RewardKind::OutOfRange => Outcome::OutOfRange,
+            RewardKind::None => Outcome::Timeout,
+        }
+    }
+
+    /// Its name in reports: `success`, `collision`, `out_of_range`, `timeout`.
+    pub fn name(self) -> &'static str {
+        match self {
+            Outcome::Success => "success",
+            Outcome::Collision => "collision",
+            Outcome::OutOfRange => "out_of_range",
+            Outcome::Timeout => "timeout",
+        }
+    }
+}
+
+impl std::fmt::Display for Outcome {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
     }
 }
 

@@ -7,7 +7,7 @@
 //! `h_a = (θ̈_T − 2a_2 − 30a_6 T⁴) T²`, the scaled unknowns `b_k = a_k T^k` (k = 3, 4, 5) solve
 //! `b_3 + b_4 + b_5 = h`, `3b_3 + 4b_4 + 5b_5 = h_v`, `6b_3 + 12b_4 + 20b_5 = h_a`:
 //! `b_3 = 10h − 4h_v + h_a/2`, `b_4 = −15h + 7h_v − h_a`, `b_5 = 6h − 3h_v + h_a/2`.
-//! (Written over `2T⁴`, `a_4` carries `14 θ̇_T T`: the paper's printed 7 is the SPEC [fix].)
+//! (Written over `2T⁴`, `a_4` carries `14 θ̇_T T`: the paper's printed 7 is the SPEC \[fix\].)
 //! With zero end velocities and accelerations this is
 //! `θ(t) = θ_0 + (θ_T − θ_0)(10s³ − 15s⁴ + 6s⁵) + a_6 t³(t − T)³`, `s = t/T`.
 

@@ -23,6 +23,7 @@ pub enum WireIn {
     Pair([[f64; 3]; 2]),
 }
 
+/// A wire as an object (`{"from", "to", "radius"}`).
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct WireObject {
@@ -48,6 +49,7 @@ pub struct ScenarioIn {
     pub method: Option<PlanMethod>,
 }
 
+/// The wires of `ws`, radii defaulting to `scenario.wire_radius`.
 pub fn wires_of(config: &Config, ws: Vec<WireIn>) -> Vec<Wire> {
     ws.into_iter()
         .map(|w| match w {

@@ -7,11 +7,12 @@
 //! per iteration: move, evaluate, update personal and swarm bests.
 //!
 //! The optimiser sees [`Swarms`], never wgpu: [`cpu::CpuSwarms`] (rayon over the model) and the
-//! device implementation in `crate::kernels::pso` run the same algorithm with the same random
+//! device implementation in `crate::pso::gpu` run the same algorithm with the same random
 //! numbers. The driver [`optimise`] steps them, reads back only the swarm bests every
 //! `report_every` iterations, and stops on the tolerance.
 
 pub mod cpu;
+pub mod gpu;
 
 use crate::config::Config;
 use crate::model::DIMS;

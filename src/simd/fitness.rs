@@ -260,7 +260,7 @@ fn add_increments(
     *path += step.select(super::geometry::dot(g, g).sqrt(), F::zero());
 }
 
-/// A batch of particles, each with its scenario, ready for [`evaluate`].
+/// A batch of particles, each with its scenario, ready for [`Self::evaluate`].
 pub struct FitnessBatch<'a> {
     /// The scenarios.
     pub scenarios: &'a [FitnessScenario],

@@ -23,7 +23,6 @@
 // Lane loops index several arrays by the lane on purpose: that is what vectorises.
 #![allow(clippy::needless_range_loop)]
 
-pub mod env;
 pub mod fitness;
 pub mod fk;
 pub mod flops;

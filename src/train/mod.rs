@@ -20,11 +20,11 @@ pub use lock::claim_run_dir;
 
 use crate::config::Config;
 use crate::device::Backend;
+use crate::env::gpu::GpuEnv;
 use crate::env::tensor::{EpisodeStats, HostEnv, TensorEnv};
 use crate::env::Rows;
 use crate::env::{cpu::CpuEnv, EnvSetup};
 use crate::error::InputError;
-use crate::kernels::env::GpuEnv;
 use crate::problem::Problem;
 use crate::sac::config::{member, replay_capacity, sac_shape};
 use crate::sac::replay::Replay;
@@ -125,7 +125,7 @@ pub fn make_env<'e>(
         Backend::Cpu => match config.env.cpu_engine {
             crate::config::CpuEngine::F64 => Box::new(HostEnv::new(CpuEnv::new(setup), device)),
             crate::config::CpuEngine::Simd => {
-                Box::new(HostEnv::new(crate::simd::env::SimdEnv::new(setup)?, device))
+                Box::new(HostEnv::new(crate::env::simd::SimdEnv::new(setup)?, device))
             }
         },
         Backend::Gpu(ctx) => Box::new(GpuEnv::with_learner(ctx, setup, device)?),

@@ -20,7 +20,7 @@ pub struct EnvRow {
     pub cpu_steps_per_s: f64,
     /// gpu_resident / cpu.
     pub gpu_resident_over_cpu: f64,
-    /// The vectorised CPU env (`crate::simd::env`, float32), its results written into the
+    /// The vectorised CPU env (`crate::env::simd`, float32), its results written into the
     /// step batch the caller keeps: env-steps/s.
     pub cpu_simd_steps_per_s: f64,
     /// cpu_simd / cpu.
@@ -49,8 +49,8 @@ pub struct EnvReport {
 /// Env-steps/s at each instance count on the device and on the CPU twin (random actions,
 /// the config's scenarios).
 pub fn bench_env(ctx: &GpuContext, config: &Config, sizes: &[usize]) -> Result<EnvReport, String> {
+    use crate::env::gpu::GpuEnv;
     use crate::env::{cpu::CpuEnv, EnvSetup, VecEnv};
-    use crate::kernels::env::GpuEnv;
     let mut seed = config.run.seed;
     let mut rows = Vec::new();
     let problem = crate::problem::Problem::resolve(config)?;
@@ -67,7 +67,7 @@ pub fn bench_env(ctx: &GpuContext, config: &Config, sizes: &[usize]) -> Result<E
         let host = time_it(|| drop(gpu.step(&actions)));
         let mut cpu = CpuEnv::new(setup.clone());
         let c = time_it(|| drop(cpu.step(&actions)));
-        let mut fast = crate::simd::env::SimdEnv::new(setup).map_err(|e| e.to_string())?;
+        let mut fast = crate::env::simd::SimdEnv::new(setup).map_err(|e| e.to_string())?;
         let mut out = crate::env::StepBatch::empty(fast.obs_width());
         let reps = (262_144 / n).clamp(1, 64);
         let f = time_it(|| {

@@ -259,7 +259,7 @@ pub fn bench_peers(config: &Config, part: PeerPart, quick: bool) -> Result<PeerR
         PeerPart::Env => {
             for &n in &env_ns {
                 let setup = EnvSetup::new(config, &problem, n);
-                let mut env = simd::env::SimdEnv::new(setup).map_err(|e| e.to_string())?;
+                let mut env = crate::env::simd::SimdEnv::new(setup).map_err(|e| e.to_string())?;
                 let actions: Vec<[f32; JOINTS]> = (0..n)
                     .map(|_| std::array::from_fn(|_| uniform(&mut seed, -1.0, 1.0) as f32))
                     .collect();

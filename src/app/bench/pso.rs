@@ -114,7 +114,7 @@ pub fn plan_latency(config: &Config, runs: usize, many: usize) -> Result<PlanLat
 
 /// Runs the configured swarms once on the device and once on the CPU twin.
 pub fn bench_pso(ctx: &GpuContext, config: &Config, quick: bool) -> Result<PsoBench, String> {
-    use crate::kernels::pso::GpuSwarms;
+    use crate::pso::gpu::GpuSwarms;
     use crate::pso::{cpu::CpuSwarms, optimise, SwarmProblem};
     let problem = crate::problem::Problem::resolve(config)?;
     let swarms = SwarmProblem::new(config, &problem);

@@ -331,9 +331,9 @@ fn median(mut v: Vec<f64>) -> f64 {
     v[v.len() / 2]
 }
 
-/// `--peer`: for each batch size, [`ROUNDS`] rounds of `updates` updates of psac's CPU
+/// `--peer`: for each batch size, `ROUNDS` rounds of `updates` updates of psac's CPU
 /// learner (K = 1, statistics read back after each update, as the peer reads its loss) and of
-/// the PyTorch peer (when a python with torch is found), alternating, after [`WARMUP`]
+/// the PyTorch peer (when a python with torch is found), alternating, after `WARMUP`
 /// untimed updates on both sides, with the same number of threads. Each rate is the
 /// median round; the ratio is the median of the rounds' ratios (each pair ran back to back,
 /// so a machine that drifts between rounds does not tilt it).

@@ -19,7 +19,7 @@ use std::io::{BufRead, Write};
 /// at most 1 MiB each, and their results) and its answers come as it goes.
 pub const LAUNCH_LINES: usize = 1 << 16;
 
-/// Reads the lines [`LAUNCH_LINES`] at a time, evaluates the valid ones of each such chunk in
+/// Reads the lines `LAUNCH_LINES` at a time, evaluates the valid ones of each such chunk in
 /// one batched kernel launch on `ctx`, and writes one result line per input line, in order,
 /// flushed after each chunk (`psac model <op> --device gpu`).
 pub fn run_gpu(
@@ -210,7 +210,7 @@ fn launch(
                     .map(|(i, _)| std::array::from_fn(|j| (i.q[j] - i.q_l[j]) as f32))
                     .collect();
                 let mut env =
-                    crate::kernels::env::GpuEnv::new(ctx, setup).map_err(std::io::Error::other)?;
+                    crate::env::gpu::GpuEnv::new(ctx, setup).map_err(std::io::Error::other)?;
                 let b = env.step(&actions);
                 let rows: Vec<Result<Value, String>> = (0..valid.len())
                     .map(|k| {

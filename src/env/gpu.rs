@@ -9,13 +9,13 @@
 //! encoder as the env step (no host round trip). Episode statistics are summed on the device
 //! and read back once per epoch.
 
-use super::{AsKernel, ComputeKernel, GpuDhRow, GpuWire};
 use crate::env::tensor::{EpisodeStats, StepTensors, TensorEnv};
 use crate::env::{EnvSetup, EnvState, Episode, Outcome, Rows, StepBatch, VecEnv};
 use crate::error::InputError;
 use crate::gpu::bridge::{wgpu_view, WgpuView};
 use crate::gpu::GpuContext;
 use crate::kernels::shader::KernelSource;
+use crate::kernels::{AsKernel, ComputeKernel, GpuDhRow, GpuWire};
 use crate::model::{RewardKind, JOINTS, MARGIN_GRADIENT, OBS, WIRE_VECTORS};
 use burn::tensor::{DType, Device, Tensor};
 use bytemuck::{Pod, Zeroable};

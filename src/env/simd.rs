@@ -15,13 +15,16 @@
 //! The safety shield and the gradient observation stay on the float64 env (they differ from
 //! the paper's env and are not here): [`SimdEnv::new`] says so.
 
-use super::fk::{points, DhLanes};
-use super::geometry::{inv_or_zero, point_distance2, segment_distance2};
-use super::lanes::{F, LANES, M};
-use super::{dispatch, Isa};
+// Lane loops index several arrays by the lane on purpose: that is what vectorises.
+#![allow(clippy::needless_range_loop)]
+
 use crate::env::{EnvSetup, EnvState, Episode, Outcome, Rows, StepBatch, VecEnv};
 use crate::error::InputError;
 use crate::model::{Observation, RewardKind, JOINTS, OBS};
+use crate::simd::fk::{points, DhLanes};
+use crate::simd::geometry::{inv_or_zero, point_distance2, segment_distance2};
+use crate::simd::lanes::{F, LANES, M};
+use crate::simd::{dispatch, Isa};
 use rayon::prelude::*;
 
 /// Floats per wire: position (3), direction (3), 1/|direction|², threshold.
@@ -197,11 +200,11 @@ impl SimdEnv {
         self.isa
     }
 
-    /// Counted FLOPs of one instance's step ([`super::flops::env`]), with the most wires of
+    /// Counted FLOPs of one instance's step ([`crate::simd::flops::env`]), with the most wires of
     /// any scenario.
     pub fn flops(&self) -> f64 {
         let links = self.consts.links.iter().filter(|l| !l.1).count();
-        super::flops::env(&self.dh, links, self.wires_max)
+        crate::simd::flops::env(&self.dh, links, self.wires_max)
     }
 
     /// Puts instance `i` (lane `l` of block `b`) at the start of episode `episode` of
@@ -390,7 +393,7 @@ impl Ctx<'_> {
             // next where the episode goes on.
             let rows = b * LANES * w..(b * LANES + lanes) * w;
             let next = &mut ch.next_obs[rows.clone()];
-            super::lanes::transpose_rows(self.isa, obs, next, lanes);
+            crate::simd::lanes::transpose_rows(self.isa, obs, next, lanes);
             ch.obs_out[rows].copy_from_slice(next);
             for l in 0..lanes {
                 let j = b * LANES + l;

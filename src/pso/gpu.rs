@@ -2,11 +2,11 @@
 //! three dispatches (move, `sextic_fitness`, bests) with no host round trip; only the swarm
 //! bests are read back, when the driver asks. CPU twin: [`crate::pso::cpu::CpuSwarms`].
 
-use super::sextic_fitness::{GpuFitnessOut, ScenarioSet, SexticFitnessKernel};
-use super::{AsKernel, ComputeKernel};
 use crate::error::InputError;
 use crate::gpu::GpuContext;
+use crate::kernels::sextic_fitness::{GpuFitnessOut, ScenarioSet, SexticFitnessKernel};
 use crate::kernels::shader::KernelSource;
+use crate::kernels::{AsKernel, ComputeKernel};
 use crate::model::FitnessParams;
 use crate::model::DIMS;
 use crate::pso::{PsoSpec, SwarmBest, Swarms};
@@ -143,7 +143,7 @@ impl<'a> GpuSwarms<'a> {
         let scenario_of: Vec<u32> = (0..n).map(|i| (i / spec.population) as u32).collect();
         let fit_params = ctx.uniform_from(
             "pso fitness params",
-            &super::sextic_fitness::GpuFitnessParams {
+            &crate::kernels::sextic_fitness::GpuFitnessParams {
                 n: n as u32,
                 ..set.params
             },

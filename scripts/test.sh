@@ -72,4 +72,6 @@ if [ "$#" -eq 0 ]; then
   start=$SECONDS
   RUSTDOCFLAGS="-D warnings" cargo doc --no-deps --workspace --quiet
   echo "scripts/test.sh: cargo doc --no-deps --workspace (warnings as errors) passed in $((SECONDS - start)) s" >&2
+  # A crate outside the workspace that links psac and declares its own allocator compiles.
+  scripts/library-check.sh
 fi

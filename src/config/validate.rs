@@ -27,8 +27,21 @@ impl Config {
         }
     }
 
+    /// Every section's values, section by section (the order of the errors).
     fn validate_values(&self, v: &mut Validator) {
         self.validate_planner(v);
+        self.validate_robot(v);
+        self.validate_scenario(v);
+        self.validate_trajectory(v);
+        self.validate_pso(v);
+        self.validate_env(v);
+        self.validate_sac(v);
+        self.validate_psac(v);
+        self.validate_train(v);
+    }
+
+    /// The arm: its DH table and joint limits.
+    fn validate_robot(&self, v: &mut Validator) {
         let r = &self.robot;
         if r.dh.len() != JOINTS {
             v.fail(
@@ -60,7 +73,11 @@ impl Config {
             }
         }
         v.non_negative("robot.link_radius", r.link_radius);
+    }
 
+    /// Start, goal, wires and the random distribution.
+    fn validate_scenario(&self, v: &mut Validator) {
+        let r = &self.robot;
         let s = &self.scenario;
         for (name, q) in [("scenario.start", &s.start), ("scenario.goal", &s.goal)] {
             if v.joint_vec(name, q) && r.q_min.len() == JOINTS && r.q_max.len() == JOINTS {
@@ -129,7 +146,10 @@ impl Config {
             Validator::non_negative,
         );
         v.at_least("scenario.random.max_rejections", r.max_rejections, 1);
+    }
 
+    /// The sextic family's boundary conditions and durations.
+    fn validate_trajectory(&self, v: &mut Validator) {
         let t = &self.trajectory;
         v.joint_vec("trajectory.start_velocity", &t.start_velocity);
         v.joint_vec("trajectory.start_acceleration", &t.start_acceleration);
@@ -149,7 +169,10 @@ impl Config {
                 ("trajectory.duration_max", t.duration_max),
             );
         }
+    }
 
+    /// The swarm.
+    fn validate_pso(&self, v: &mut Validator) {
         let p = &self.pso;
         v.at_least("pso.population", p.population, 1);
         v.at_least("pso.iterations", p.iterations, 1);
@@ -174,7 +197,10 @@ impl Config {
         v.at_least("pso.patience", p.patience, 1);
         v.at_least("pso.report_every", p.report_every, 1);
         v.non_negative("pso.clearance_guard", p.clearance_guard);
+    }
 
+    /// The environment.
+    fn validate_env(&self, v: &mut Validator) {
         let e = &self.env;
         v.at_least("env.num_envs", e.num_envs, 1);
         v.positive("env.step_size", e.step_size);
@@ -223,7 +249,10 @@ impl Config {
                 ));
             }
         }
+    }
 
+    /// The learner (and the start noise, checked after it).
+    fn validate_sac(&self, v: &mut Validator) {
         let a = &self.sac;
         if !(a.gamma >= 0.0 && a.gamma < 1.0) {
             v.fail("sac.gamma", a.gamma, "a discount in [0, 1)");
@@ -275,8 +304,11 @@ impl Config {
         }
         v.positive("sac.distance_scale", a.distance_scale);
 
-        v.non_negative("env.start_noise", e.start_noise);
+        v.non_negative("env.start_noise", self.env.start_noise);
+    }
 
+    /// P-SAC's pre-fill and pre-training.
+    fn validate_psac(&self, v: &mut Validator) {
         let p = &self.psac;
         v.at_least("psac.plans", p.plans, 1);
         v.non_negative("psac.plan_margin", p.plan_margin);
@@ -310,7 +342,10 @@ impl Config {
         if p.demo_reset > 0.0 {
             v.at_least("psac.demo_reset_steps", p.demo_reset_steps, 1);
         }
+    }
 
+    /// The training loop and the run.
+    fn validate_train(&self, v: &mut Validator) {
         let t = &self.train;
         v.at_least("train.checkpoint_every", t.checkpoint_every, 1);
         v.at_least("train.eval_episodes", t.eval_episodes, 1);

@@ -31,7 +31,7 @@ use crate::sac::replay::Replay;
 use crate::sac::{Batch, Member, Sac, ACT};
 use burn::tensor::{Device, Distribution, Tensor};
 use checkpoint::{Counters, Stopped};
-use metrics::{EpochRow, MetricsLog, StatsAccum};
+use metrics::{EpochRow, MetricsLog, NonFinite, StatsAccum};
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
@@ -402,6 +402,48 @@ impl<'e> Trainer<'e> {
     /// non-finite is stopped (recorded in [`Trainer::stopped`]) and the others go on. When no
     /// member is left the run fails with [`TrainError::NonFinite`].
     pub fn epoch(&mut self) -> Result<Vec<EpochRow>, TrainError> {
+        let start = Instant::now();
+        let (steps0, updates0) = (self.counters.env_steps, self.counters.updates);
+        let stats = self.act_and_learn()?;
+        // The epoch's statistics: one read-back.
+        let wall = start.elapsed().as_secs_f64();
+        self.counters.wall_s += wall;
+        self.counters.epoch += 1;
+        let episodes = self.close_episodes()?;
+        let (means, bad) = stats.finish();
+        self.stop_non_finite(&bad)?;
+        let k = self.sac.k;
+        let steps = self.counters.env_steps - steps0;
+        let updates = self.counters.updates - updates0;
+        let mut rows: Vec<EpochRow> = (0..k)
+            .filter(|&m| self.stopped[m].is_none())
+            .map(|m| {
+                EpochRow::new(
+                    m,
+                    &self.counters,
+                    &episodes[m],
+                    means.as_ref().map(|v| v[m]),
+                    updates,
+                    steps,
+                    wall,
+                )
+            })
+            .collect();
+        self.counters.episodes += episodes.iter().map(|e| e.episodes).sum::<u64>();
+        let every = self.config.train.eval_every as u64;
+        let end = self.counters.env_steps >= self.config.run.env_steps as u64;
+        if every > 0 && (end || self.counters.env_steps / every > steps0 / every) {
+            self.evaluate_rows(&mut rows)?;
+        }
+        for r in &rows {
+            self.log.append(r).map_err(file_err)?;
+        }
+        Ok(rows)
+    }
+
+    /// The epoch's env steps: act (uniform random actions while warming up, then a sample of
+    /// π), step, store, restart from D1 states (P-SAC), learn; the updates' statistics.
+    fn act_and_learn(&mut self) -> Result<StatsAccum, TrainError> {
         let c = &self.config;
         let (k, batch) = (self.sac.k, c.sac.batch_size);
         let n = self.env.num_envs() / k;
@@ -415,8 +457,6 @@ impl<'e> Trainer<'e> {
         };
         let updates_per_step = c.train.updates_per_step;
         crate::sac::draw::reseed(&self.device, epoch_seed(c.run.seed, epoch));
-        let start = Instant::now();
-        let (steps0, updates0) = (self.counters.env_steps, self.counters.updates);
         let mut stats = StatsAccum::new(k, &self.device);
         let w = self.env.obs_width();
         let mut obs = self.env.observations().reshape([k, n, w]);
@@ -505,14 +545,15 @@ impl<'e> Trainer<'e> {
                 }
             }
         }
-        // The epoch's statistics: one read-back.
-        let wall = start.elapsed().as_secs_f64();
-        self.counters.wall_s += wall;
-        self.counters.epoch += 1;
-        // The episodes one by one where the env gives them (a row each in episodes.csv), else
-        // their statistics alone.
+        Ok(stats)
+    }
+
+    /// The epoch's ended episodes, per member: one by one where the env gives them (a row
+    /// each in episodes.csv), else their statistics alone.
+    fn close_episodes(&mut self) -> Result<Vec<EpisodeStats>, TrainError> {
+        let k = self.sac.k;
         let n = self.env.num_envs();
-        let episodes = match self.env.take_episodes() {
+        Ok(match self.env.take_episodes() {
             Some(ended) => {
                 let per = (n / k).max(1);
                 let rows: Vec<metrics::EpisodeRow> = ended
@@ -531,8 +572,12 @@ impl<'e> Trainer<'e> {
                 EpisodeStats::per_member(ended.iter().map(|(i, e, _)| (*i, e)), n, k)
             }
             None => self.env.take_episode_stats(k),
-        };
-        let (means, bad) = stats.finish();
+        })
+    }
+
+    /// Stops the members whose update statistics went non-finite this epoch (`bad`); fails
+    /// when none is left (the last good checkpoint stays).
+    fn stop_non_finite(&mut self, bad: &[Option<NonFinite>]) -> Result<(), TrainError> {
         let mut first_new: Option<(usize, &'static str, u64)> = None;
         for (m, b) in bad.iter().enumerate() {
             if let (Some((quantity, update)), None) = (b, &self.stopped[m]) {
@@ -560,31 +605,6 @@ impl<'e> Trainer<'e> {
             let alive: Vec<bool> = self.stopped.iter().map(Option::is_none).collect();
             self.sac.stop_members(&alive);
         }
-        let steps = self.counters.env_steps - steps0;
-        let updates = self.counters.updates - updates0;
-        let mut rows: Vec<EpochRow> = (0..k)
-            .filter(|&m| self.stopped[m].is_none())
-            .map(|m| {
-                EpochRow::new(
-                    m,
-                    &self.counters,
-                    &episodes[m],
-                    means.as_ref().map(|v| v[m]),
-                    updates,
-                    steps,
-                    wall,
-                )
-            })
-            .collect();
-        self.counters.episodes += episodes.iter().map(|e| e.episodes).sum::<u64>();
-        let every = c.train.eval_every as u64;
-        let end = self.counters.env_steps >= c.run.env_steps as u64;
-        if every > 0 && (end || self.counters.env_steps / every > steps0 / every) {
-            self.evaluate_rows(&mut rows)?;
-        }
-        for r in &rows {
-            self.log.append(r).map_err(file_err)?;
-        }
-        Ok(rows)
+        Ok(())
     }
 }

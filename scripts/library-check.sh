@@ -19,4 +19,4 @@ if [ "${1:-}" = "--run" ]; then
 else
   CARGO_TARGET_DIR="$target" cargo check --quiet --manifest-path scripts/outside-crate/Cargo.toml
 fi
-echo "scripts/library-check.sh ${1:-}: passed in $((SECONDS - start)) s" >&2
+echo "scripts/library-check.sh${1:+ $1}: passed in $((SECONDS - start)) s" >&2

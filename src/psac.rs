@@ -346,6 +346,15 @@ pub struct PrefillReport {
     pub random: usize,
     /// Pre-training gradient steps.
     pub pretrain_steps: usize,
+    /// Env transitions the plans' replays took, every plan (kept in D1 or not).
+    pub plan_replay_transitions: usize,
+    /// Env transitions the corrective demonstrations took, every one tried (kept or not).
+    pub corrective_transitions: usize,
+    /// Env transitions the pre-fill took in all: the plans' replays, the corrective
+    /// demonstrations and the random transitions.
+    pub env_transitions: usize,
+    /// Fitness evaluations of the swarms (every particle, every iteration, every plan).
+    pub pso_evaluations: u64,
     /// Mean critic loss on D1 before and after pre-training.
     pub d1_q_loss_before: f64,
     /// After.
@@ -468,6 +477,7 @@ impl Prefill {
         let mut plans = Vec::new();
         let mut rejected = 0;
         let mut pso_wall_s = 0.0;
+        let mut pso_evaluations = 0u64;
         let mut adapter = String::new();
         let mut accepted: Vec<(usize, Vec<[f64; JOINTS]>)> = Vec::new();
         for i in 0..p.plans {
@@ -478,6 +488,7 @@ impl Prefill {
             let mut ticker = Ticker::new("PSO planning", pc.pso.iterations);
             let report = planner::plan(&pc, problem, backend, |p| ticker.tick(p.iteration))?;
             pso_wall_s += report.wall_s;
+            pso_evaluations += report.evaluations;
             adapter = report.adapter.clone();
             for (plan, sc) in report.plans.iter().zip(&problem.scenarios) {
                 let step = config.env.step_size * p.demo_action_max;
@@ -510,7 +521,7 @@ impl Prefill {
             ));
         }
         let plan_rows = d1.len();
-        let (mut tried, mut kept) = (0, 0);
+        let (mut tried, mut kept, mut corrective_transitions) = (0, 0, 0);
         let mut ticker = Ticker::new("corrective demonstrations", accepted.len());
         for (i, (scenario, w)) in accepted.iter().enumerate() {
             ticker.tick(i);
@@ -530,6 +541,7 @@ impl Prefill {
                 seed,
             );
             tried += demos.len();
+            corrective_transitions += demos.iter().map(|d| d.transitions.len()).sum::<usize>();
             for d in demos.iter().filter(|d| d.outcome == Outcome::Success) {
                 kept += 1;
                 d1_return.extend(returns_to_go(&d.transitions.reward, gamma));
@@ -538,6 +550,7 @@ impl Prefill {
         }
         ticker.tick(accepted.len());
         let random = random_transitions(config, problem, config.psac.random_transitions);
+        let plan_replay_transitions: usize = plans.iter().map(|p| p.transitions).sum();
         Ok(Prefill {
             report: PrefillReport {
                 pso_wall_s,
@@ -554,6 +567,10 @@ impl Prefill {
                 demo_rows: config.demo_rows(),
                 random: random.len(),
                 pretrain_steps: config.psac.pretrain_steps,
+                plan_replay_transitions,
+                corrective_transitions,
+                env_transitions: plan_replay_transitions + corrective_transitions + random.len(),
+                pso_evaluations,
                 d1_q_loss_before: f64::NAN,
                 d1_q_loss_after: f64::NAN,
                 pretrain_wall_s: 0.0,

@@ -339,7 +339,7 @@ fn narrowed_integers_are_range_checked() {
     assert!(!m.contains("env.max_episode_steps"), "{m}");
 }
 
-/// The `--set` refusals of issue 18 item 8: each names the estimate and the key driving it.
+/// The `--set` refusals from the memory estimate: each names the estimate and the key driving it.
 #[test]
 fn huge_sizes_are_refused_with_the_estimate() {
     let Some(avail) = psac::config::available_memory() else {

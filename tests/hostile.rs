@@ -1,4 +1,4 @@
-//! Untrusted files and hostile runs (issue 36): FIFOs and directories where files belong,
+//! Untrusted files and hostile runs: FIFOs and directories where files belong,
 //! planted links, forged policies, checkpoints and sweep files, sizes that would fill memory
 //! or run without end, values whose arithmetic stops being exact, line breaks in overrides,
 //! endless input lines, and the run directory's lock. Each is a named error (exit 2) or the
@@ -531,12 +531,12 @@ fn metrics_row(over: &[(&str, &str)]) -> String {
 fn plot_draws_huge_metrics_and_refuses_a_forged_member_id() {
     let dir = common::fresh_dir("plot-huge");
     let d = dir.to_str().unwrap();
-    // A metric at 1e308 (the tick search used to spin on it): drawn without it.
+    // A metric at 1e308 (an unbounded tick search spins on it): drawn without it.
     let rows = metrics_row(&[]) + &metrics_row(&[("epoch", "2"), ("avg_ep_ret", "1e308")]);
     std::fs::write(dir.join("metrics.jsonl"), rows).unwrap();
     let o = psac_within(&["plot", d]);
     assert!(o.status.success(), "{}", text(&o.stderr));
-    // A member id of 1e9 in a file of one row (a curve per id used to fill 22 GB).
+    // A member id of 1e9 in a file of one row (a curve per possible id would fill 22 GB).
     std::fs::write(
         dir.join("metrics.jsonl"),
         metrics_row(&[("member", "1000000000")]),

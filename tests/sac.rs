@@ -802,7 +802,7 @@ fn matmul_f64(a: &[f32], ad: [usize; 3], b: &[f32], bd: [usize; 3]) -> (Vec<f64>
     (out, bound)
 }
 
-/// flex's matmul outputs are no longer zeroed before gemm writes them (vendor/burn-flex,
+/// flex's matmul outputs are not zeroed before gemm writes them (vendor/burn-flex,
 /// PATCH.md): every element must still be written, on every path (2-D, batched, broadcast
 /// batch, the rayon batch split, transposed and offset views, k = 0, sizes that take the zeroed
 /// fallback). Each output's size is first allocated, filled with NaN and freed, so that an

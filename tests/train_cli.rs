@@ -423,8 +423,58 @@ fn compare_writes_the_report_and_the_table_as_data() {
             assert_eq!(r.last().unwrap()["env_steps"], 960, "{algo} seed {s}");
         }
     }
+    // Every env transition and update counted: P-SAC's pre-fill from its psac.json, the same
+    // in every seed's file, and none for D-SAC.
+    let f = |v: &Value| v.as_f64().unwrap();
+    let (pso_b, dsac_b, psac_b) = (
+        &methods[0]["budget"],
+        &methods[1]["budget"],
+        &methods[2]["budget"],
+    );
+    assert_eq!(f(&dsac_b["env_transitions_online"]), 960.0);
+    assert_eq!(f(&dsac_b["env_transitions_prefill"]), 0.0);
+    assert_eq!(f(&dsac_b["env_transitions_total"]), 960.0);
+    assert_eq!(f(&dsac_b["updates_pretrain"]), 0.0);
+    assert_eq!(f(&dsac_b["pso_evaluations"]), 0.0);
+    assert!(f(&dsac_b["updates_online"]) > 0.0);
+    let mut prefill = 0.0;
+    for s in 0..2 {
+        let p: Value = serde_json::from_str(
+            &std::fs::read_to_string(dir.join(format!("psac/seed-{s}/psac.json"))).unwrap(),
+        )
+        .unwrap();
+        let parts = [
+            "plan_replay_transitions",
+            "corrective_transitions",
+            "random",
+        ];
+        let sum: f64 = parts.iter().map(|k| f(&p[*k])).sum();
+        assert_eq!(f(&p["env_transitions"]), sum, "seed {s}: {p}");
+        // Discarded demonstrations count too: at least the kept rows.
+        assert!(f(&p["corrective_transitions"]) >= f(&p["corrective_rows"]));
+        assert!(f(&p["plan_replay_transitions"]) >= f(&p["plan_rows"]));
+        assert_eq!(f(&p["random"]), 320.0);
+        assert!(f(&p["pso_evaluations"]) > 0.0);
+        prefill += f(&p["env_transitions"]) / 2.0;
+    }
+    assert_eq!(f(&psac_b["env_transitions_prefill"]), prefill);
+    assert_eq!(f(&psac_b["env_transitions_total"]), prefill + 960.0);
+    assert_eq!(f(&psac_b["updates_pretrain"]), 20.0);
+    assert_eq!(
+        f(&psac_b["updates_total"]),
+        20.0 + f(&psac_b["updates_online"])
+    );
+    assert!(f(&pso_b["pso_evaluations"]) > 0.0 && f(&pso_b["env_transitions_total"]) == 0.0);
+    if let Some(online) = methods[2]["steps_to_90pct_success"].as_f64() {
+        let all = f(&methods[2]["env_transitions_to_90pct_success"]);
+        assert!(all > online, "{all} vs {online}");
+    }
     let md = std::fs::read_to_string(dir.join("report.md")).unwrap();
     assert!(md.contains("| method | final AverageEpRet (last epoch) ± 95% CI"));
+    assert!(
+        md.contains("| method | env transitions online | before online | total |"),
+        "{md}"
+    );
     // What made it: in the data and in the report.
     common::assert_provenance(&report["provenance"], Some("cpu"));
     assert!(

@@ -6,11 +6,8 @@
 //! is set to 0. A weight whose gradient is exactly 0 (a ReLU unit dead on the whole
 //! minibatch) has its m shrink by β₁ a step, into the subnormal range after about 750
 //! steps (from 1e-4), and then stay there for about 150 more; every operation on a subnormal takes a
-//! microcode assist on x86. At the end of the main job (19,000 updates) a third of the
-//! critics' m was subnormal, and from that state (its checkpoint and replay, batch 256) the
-//! CPU learner made 25–28% more updates/s with the flush than without. On the bench's fixed
-//! minibatch a fifth was subnormal after 1,500 updates, and the rate had fallen by 15% at
-//! batch 500 and by 65% at batch 16.
+//! microcode assist on x86, and a trained learner has many such moments (the rates with and
+//! without the flush: `docs/performance.md`).
 //! The parameters move the same either way (such an m moves its weight by less than
 //! lr · 2⁻¹²⁶ / ε ≈ 1e-30 · lr; the main job's metrics are the same bits).
 

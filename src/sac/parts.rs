@@ -54,10 +54,8 @@ pub(super) fn shard(b: &Batch, noise: &Noise, parts: usize) -> Vec<(Batch, Noise
 /// `rayon::join` on the learner's two-thread pool. Each thread works on its own part, and
 /// the work that the ops inside split (gemm's column blocks above its size threshold, flex's
 /// chunks) stays with its thread while the other is busy. When one part finishes first, its
-/// thread takes the rest of that work from the other. On a noisy 2-core VM the halves' times
-/// spread by ±30%, and the slower one used to set the phase: with a single-thread pool per
-/// part, an update took 2–26% longer there at batch 500 and 8–19% at 256 (about the same in
-/// its quiet minutes; with K = 8 members, 4–6% faster this way too). Which
+/// thread takes the rest of that work from the other, so the slower half does not set the
+/// phase on a noisy machine (a pool per part is slower: `docs/performance.md`). Which
 /// thread computes an element does not change its arithmetic (tested: two copies of a
 /// learner stay the same bits).
 pub(super) fn over<P: Sync, T: Send>(parts: &[P], f: impl Fn(&P) -> T + Sync) -> Vec<T> {

@@ -42,6 +42,13 @@ pub struct MethodRow {
     pub seeds_at_90pct: usize,
     /// Half-width of the 95% CI of `steps_to_90pct_success` over those seeds (Student t).
     pub steps_to_90pct_ci95: Option<f64>,
+    /// The same with every env transition before it counted: the pre-fill's (plan replays,
+    /// corrective demonstrations, random rows) added to the online steps, mean over the
+    /// seeds that got there.
+    pub env_transitions_to_90pct_success: Option<f64>,
+    /// What each seed used, mean over seeds: env transitions and gradient updates, online
+    /// and before (P-SAC's pre-fill and pre-training), and PSO fitness evaluations.
+    pub budget: Budget,
     /// Success rate of the evaluated (deterministic) trajectories, mean over seeds.
     pub eval_success_rate: f64,
     /// Collision rate of the evaluated trajectories, mean over seeds.
@@ -132,7 +139,90 @@ pub fn mean_ci95(v: &[f64]) -> (f64, f64) {
     (mean, t * (var / n as f64).sqrt())
 }
 
+/// What a training run (or PSO alone) used; means over seeds in a [`MethodRow`]. A part a
+/// run's files do not record (a P-SAC run from before the pre-fill counted its transitions)
+/// is `None`.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
+pub struct Budget {
+    /// Env transitions of the online phase (per member).
+    pub env_transitions_online: f64,
+    /// Env transitions before it: P-SAC's plan replays, corrective demonstrations (kept or
+    /// not) and random transitions; 0 for D-SAC.
+    pub env_transitions_prefill: Option<f64>,
+    /// Their sum.
+    pub env_transitions_total: Option<f64>,
+    /// Gradient updates of the online phase.
+    pub updates_online: f64,
+    /// Gradient updates before it (P-SAC's pre-training; 0 for D-SAC).
+    pub updates_pretrain: Option<f64>,
+    /// Their sum.
+    pub updates_total: Option<f64>,
+    /// PSO fitness evaluations (P-SAC's plans, or PSO alone).
+    pub pso_evaluations: Option<f64>,
+}
+
+impl Budget {
+    /// A learner's run in `dir` whose last epoch row is `last`: its `psac.json` (P-SAC's
+    /// pre-fill report) where there is one.
+    fn of_run(dir: &Path, last: Option<&EpochRow>) -> Budget {
+        let online = last.map_or(0, |r| r.env_steps) as f64;
+        let updates = last.map_or(0, |r| r.updates) as f64;
+        let (prefill, pretrain, pso) =
+            match crate::files::read_text(&dir.join("psac.json"), crate::files::TEXT_MAX) {
+                Ok(text) => {
+                    let v: serde_json::Value = serde_json::from_str(&text).unwrap_or_default();
+                    let num = |k: &str| v.get(k).and_then(serde_json::Value::as_f64);
+                    (
+                        num("env_transitions"),
+                        num("pretrain_steps"),
+                        num("pso_evaluations"),
+                    )
+                }
+                Err(_) => (Some(0.0), Some(0.0), Some(0.0)),
+            };
+        Budget {
+            env_transitions_online: online,
+            env_transitions_prefill: prefill,
+            env_transitions_total: prefill.map(|p| p + online),
+            updates_online: updates,
+            updates_pretrain: pretrain,
+            updates_total: pretrain.map(|p| p + updates),
+            pso_evaluations: pso,
+        }
+    }
+
+    /// PSO alone: `evaluations` fitness evaluations, nothing learned.
+    fn of_pso(evaluations: u64) -> Budget {
+        Budget {
+            env_transitions_prefill: Some(0.0),
+            env_transitions_total: Some(0.0),
+            updates_pretrain: Some(0.0),
+            updates_total: Some(0.0),
+            pso_evaluations: Some(evaluations as f64),
+            ..Budget::default()
+        }
+    }
+
+    /// The mean over `runs` (a part is known when every run knows it).
+    fn mean(runs: &[Budget]) -> Budget {
+        let n = runs.len().max(1) as f64;
+        let all = |f: fn(&Budget) -> Option<f64>| -> Option<f64> {
+            runs.iter().map(f).sum::<Option<f64>>().map(|s| s / n)
+        };
+        Budget {
+            env_transitions_online: runs.iter().map(|b| b.env_transitions_online).sum::<f64>() / n,
+            env_transitions_prefill: all(|b| b.env_transitions_prefill),
+            env_transitions_total: all(|b| b.env_transitions_total),
+            updates_online: runs.iter().map(|b| b.updates_online).sum::<f64>() / n,
+            updates_pretrain: all(|b| b.updates_pretrain),
+            updates_total: all(|b| b.updates_total),
+            pso_evaluations: all(|b| b.pso_evaluations),
+        }
+    }
+}
+
 struct SeedResult {
+    budget: Budget,
     rows: Vec<EpochRow>,
     eval: EvalReport,
     heldout: Option<Outcomes>,
@@ -179,6 +269,13 @@ fn row_for(method: &str, seeds: &[SeedResult]) -> MethodRow {
         .map(|x| x as f64)
         .collect();
     let ninety_ci = mean_ci95(&at_90).1;
+    let to_90_total: Vec<f64> = seeds
+        .iter()
+        .filter_map(|s| {
+            let prefill = s.budget.env_transitions_prefill?;
+            steps_to(&s.rows, 0.9).map(|x| x as f64 + prefill)
+        })
+        .collect();
     let last_train: Vec<f64> = seeds
         .iter()
         .filter_map(|s| s.rows.iter().rev().find_map(|r| r.success_rate))
@@ -192,6 +289,10 @@ fn row_for(method: &str, seeds: &[SeedResult]) -> MethodRow {
         steps_to_90pct_success: ninety,
         seeds_at_90pct: n_ninety,
         steps_to_90pct_ci95: ninety_ci.is_finite().then_some(ninety_ci),
+        env_transitions_to_90pct_success: (!to_90_total.is_empty()
+            && to_90_total.len() == n_ninety)
+            .then(|| mean(to_90_total.into_iter())),
+        budget: Budget::mean(&seeds.iter().map(|s| s.budget).collect::<Vec<_>>()),
         eval_success_rate: mean(seeds.iter().map(|s| s.eval.success_rate)),
         eval_collision_rate: mean(seeds.iter().map(|s| s.eval.collision_rate)),
         seeds_all_success: seeds
@@ -421,6 +522,7 @@ pub fn compare(a: &CompareArgs) -> Result<CompareReport, Error> {
             };
             let wall_s = rows.last().map_or(0.0, |r| r.wall_s);
             list.push(SeedResult {
+                budget: Budget::of_run(&dir, rows.last()),
                 rows,
                 eval,
                 heldout,
@@ -487,6 +589,7 @@ pub fn compare(a: &CompareArgs) -> Result<CompareReport, Error> {
             unix_time: Some(crate::train::metrics::unix_now()),
         };
         pso_results.push(SeedResult {
+            budget: Budget::of_pso(report.evaluations),
             rows: vec![row],
             eval,
             heldout,
@@ -503,6 +606,7 @@ pub fn compare(a: &CompareArgs) -> Result<CompareReport, Error> {
     (pso.steps_to_first_success, pso.seeds_with_success) = (None, 0);
     (pso.steps_to_90pct_success, pso.seeds_at_90pct) = (None, 0);
     pso.steps_to_90pct_ci95 = None;
+    pso.env_transitions_to_90pct_success = None;
     for (method, list) in &results {
         let mut row = row_for(&method.name, list);
         // The best seed: most successes on the selection draw, then fewest collisions there

@@ -104,6 +104,42 @@ fn fmt_opt(x: Option<f64>, n: usize, of: usize) -> String {
     }
 }
 
+/// What each method used, every env transition and update counted (means over seeds), and
+/// the steps to 90% counted both ways.
+fn budget_table(s: &mut String, r: &CompareReport) {
+    let n = |x: Option<f64>| x.map_or("unknown".to_string(), |v| format!("{v:.0}"));
+    let _ = writeln!(
+        s,
+        "
+Budget per seed (means): env transitions online and before it (P-SAC's plan replays,          corrective demonstrations kept or not, random rows), gradient updates online and in          pre-training, PSO fitness evaluations; env steps to 90% training success counted online          and with every earlier transition added.
+"
+    );
+    let _ = writeln!(
+        s,
+        "| method | env transitions online | before online | total | updates online | pre-training | total | PSO evaluations | to 90%: online steps | to 90%: all transitions |"
+    );
+    let _ = writeln!(s, "|---|---|---|---|---|---|---|---|---|---|");
+    for m in &r.methods {
+        let b = &m.budget;
+        let _ = writeln!(
+            s,
+            "| {} | {:.0} | {} | {} | {:.0} | {} | {} | {} | {} | {} |",
+            m.method,
+            b.env_transitions_online,
+            n(b.env_transitions_prefill),
+            n(b.env_transitions_total),
+            b.updates_online,
+            n(b.updates_pretrain),
+            n(b.updates_total),
+            n(b.pso_evaluations),
+            m.steps_to_90pct_success
+                .map_or("n/a".into(), |v| format!("{v:.0}")),
+            m.env_transitions_to_90pct_success
+                .map_or("n/a".into(), |v| format!("{v:.0}")),
+        );
+    }
+}
+
 /// The held-out (and out-of-distribution) tables: one line per method and seed, rates with
 /// their 95% Wilson intervals, and the seeds' mean.
 fn heldout_tables(s: &mut String, a: &CompareArgs, r: &CompareReport, seed: u64) {
@@ -360,6 +396,7 @@ pub(super) fn markdown(a: &CompareArgs, r: &CompareReport) -> String {
             m.wall_s
         );
     }
+    budget_table(&mut s, r);
     if let Some(h) = a.heldout_seed {
         heldout_tables(&mut s, a, r, h);
         selection_tables(&mut s, a, r, h);

@@ -52,3 +52,13 @@ make_venv() {
     python3 -m venv "$venv"
   fi
 }
+
+# A private runtime directory for Mesa: $XDG_RUNTIME_DIR where it is set and writable, else a
+# fresh one; exported, mode 0700.
+private_runtime_dir() {
+  if [ -z "${XDG_RUNTIME_DIR:-}" ] || [ ! -w "${XDG_RUNTIME_DIR}" ]; then
+    XDG_RUNTIME_DIR=$(mktemp -d)
+  fi
+  export XDG_RUNTIME_DIR
+  chmod 0700 "$XDG_RUNTIME_DIR"
+}

@@ -26,11 +26,7 @@ if [ "$sb3" -eq 1 ]; then
   export PSAC_REQUIRE_SB3=1
 fi
 # Mesa wants a private runtime directory (the software-adapter test).
-if [ -z "${XDG_RUNTIME_DIR:-}" ] || [ ! -w "${XDG_RUNTIME_DIR}" ]; then
-  XDG_RUNTIME_DIR=$(mktemp -d)
-  export XDG_RUNTIME_DIR
-fi
-chmod 0700 "$XDG_RUNTIME_DIR"
+private_runtime_dir
 # From the repository root, as the README says (python/ itself is not on the path, so
 # `import psac` is the installed package, extension included).
 exec "$venv/bin/pytest" python/ "$@"

@@ -55,11 +55,7 @@ fi
 export PSAC_PYTHON="$venv/bin/python"
 
 # Mesa wants a private runtime directory.
-if [ -z "${XDG_RUNTIME_DIR:-}" ] || [ ! -w "${XDG_RUNTIME_DIR}" ]; then
-  XDG_RUNTIME_DIR=$(mktemp -d)
-  export XDG_RUNTIME_DIR
-fi
-chmod 0700 "$XDG_RUNTIME_DIR"
+private_runtime_dir
 cargo test --workspace "$@"
 # The Python front (python/): built into a virtual environment of its own and tested with
 # pytest, on a whole run (no arguments) or with PSAC_PYTHON_TESTS=1.

@@ -80,22 +80,14 @@ fn train_error(e: psac::train::TrainError) -> PyErr {
 fn load_config(path: Option<&str>, json: Option<&str>, overrides: &[String]) -> PyResult<Config> {
     match (path, json) {
         (Some(_), Some(_)) => Err(value_error("config: a path or a dict, not both")),
-        (Some(p), None) => Config::load(Some(Path::new(p)), overrides).map_err(config_error),
-        (None, json) => {
-            let text = match json {
-                Some(j) => {
-                    let table: toml::Table = serde_json::from_str(j)
-                        .map_err(|e| value_error(format!("config dict: {e}")))?;
-                    toml::to_string(&table).map_err(|e| value_error(format!("config dict: {e}")))?
-                }
-                None => String::new(),
-            };
-            let origin = if json.is_some() {
-                "the config dict"
-            } else {
-                "built-in defaults"
-            };
-            let config = Config::from_toml_str(&text, origin, overrides).map_err(config_error)?;
+        (path, None) => Config::load(path.map(Path::new), overrides).map_err(config_error),
+        (None, Some(j)) => {
+            let table: toml::Table =
+                serde_json::from_str(j).map_err(|e| value_error(format!("config dict: {e}")))?;
+            let text =
+                toml::to_string(&table).map_err(|e| value_error(format!("config dict: {e}")))?;
+            let config =
+                Config::from_toml_str(&text, "the config dict", overrides).map_err(config_error)?;
             config.validate().map_err(config_error)?;
             Ok(config)
         }
@@ -369,7 +361,6 @@ impl Env {
 #[pyclass(module = "psac._native")]
 struct Policy {
     actor: HostActor,
-    observation: String,
     meta: Vec<(String, String)>,
 }
 
@@ -378,15 +369,13 @@ impl Policy {
     /// Loads `path` (a `psac-actor-1` safetensors file).
     #[new]
     fn new(path: &str) -> PyResult<Policy> {
-        let config = Config::default();
-        let (config, sac) =
-            psac::train::policy::load_for(Path::new(path), &config).map_err(train_error)?;
+        let sac =
+            psac::train::policy::load(Path::new(path), &Config::default()).map_err(train_error)?;
         let mut meta: Vec<(String, String)> =
             psac::train::policy::metadata(&sac).into_iter().collect();
         meta.sort();
         Ok(Policy {
             actor: HostActor::of(&sac),
-            observation: config.env.observation.name().to_string(),
             meta,
         })
     }
@@ -399,8 +388,10 @@ impl Policy {
 
     /// The observation it takes (`env.observation`).
     #[getter]
-    fn observation(&self) -> &str {
-        &self.observation
+    fn observation(&self) -> &'static str {
+        psac::model::Observation::of_width(self.actor.obs_width())
+            .expect("a loaded policy's observation")
+            .name()
     }
 
     /// The file's metadata that a loader needs, as pairs.
@@ -416,7 +407,7 @@ impl Policy {
         obs: PyReadonlyArray2<'py, f32>,
     ) -> PyResult<Bound<'py, PyArray2<f32>>> {
         let w = self.actor.obs_width();
-        let allowed = format!("(rows, {w}) ({} observation)", self.observation);
+        let allowed = format!("(rows, {w}) ({} observation)", self.observation());
         let flat = rows_of(&obs, "observations", None, w, &allowed)?;
         let rows_n = obs.shape()[0];
         let mut out = vec![0.0f32; rows_n * JOINTS];

@@ -146,9 +146,7 @@ pub fn rollout(
 /// (before any auto-reset), `obs.npy` `[S, N, w]` (after it), `reward.npy` `[S, N]`
 /// (float32), `terminated.npy` and `truncated.npy` `[S, N]` (bool).
 pub struct Trace {
-    dir: std::path::PathBuf,
     files: Vec<std::io::BufWriter<std::fs::File>>,
-    steps: usize,
 }
 
 /// The `.npy` (version 1.0) header of a C-order array of `descr` values with `shape`.
@@ -199,11 +197,7 @@ impl Trace {
             w.write_all(&npy_header(descr, &shape))?;
             files.push(w);
         }
-        Ok(Trace {
-            dir: dir.to_path_buf(),
-            files,
-            steps: 0,
-        })
+        Ok(Trace { files })
     }
 
     fn first(&mut self, obs: &crate::env::Rows<f32>) -> std::io::Result<()> {
@@ -217,25 +211,24 @@ impl Trace {
         s: &crate::env::StepBatch,
     ) -> std::io::Result<()> {
         use std::io::Write;
-        let bools = |v: &[bool]| v.iter().map(|&b| b as u8).collect::<Vec<u8>>();
         let f = &mut self.files;
         f[1].write_all(bytemuck::cast_slice(actions))?;
         f[2].write_all(bytemuck::cast_slice(s.next_obs.as_flat()))?;
         f[3].write_all(bytemuck::cast_slice(s.obs.as_flat()))?;
         f[4].write_all(bytemuck::cast_slice(&s.reward))?;
-        f[5].write_all(&bools(&s.terminated))?;
-        f[6].write_all(&bools(&s.truncated))?;
-        self.steps += 1;
+        // A bool is one byte, 0 or 1: NumPy's `|b1`.
+        f[5].write_all(bytemuck::cast_slice(&s.terminated))?;
+        f[6].write_all(bytemuck::cast_slice(&s.truncated))?;
         Ok(())
     }
 
-    /// Flushes every file; the directory it wrote.
-    pub fn finish(mut self) -> std::io::Result<std::path::PathBuf> {
+    /// Flushes every file.
+    pub fn finish(mut self) -> std::io::Result<()> {
         use std::io::Write;
         for f in &mut self.files {
             f.flush()?;
         }
-        Ok(self.dir)
+        Ok(())
     }
 }
 

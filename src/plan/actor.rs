@@ -5,6 +5,7 @@
 
 use crate::model::{JOINTS, MARGIN_GRADIENT, OBS, WIRE_VECTORS};
 use crate::sac::{Sac, ACT};
+use crate::simd::Isa;
 
 /// One layer: `y = x W + b`, `W` row-major `[inputs, outputs]`.
 #[derive(Debug, Clone)]
@@ -23,6 +24,7 @@ pub struct HostActor {
     clearance: Option<(f32, f32)>,
     wire_range: Option<f32>,
     layers: Vec<Layer>,
+    isa: Isa,
 }
 
 fn host(t: &burn::tensor::Tensor<3>) -> Vec<f32> {
@@ -57,6 +59,7 @@ impl HostActor {
             clearance: sac.shape.clearance,
             wire_range: sac.shape.wire_range,
             layers,
+            isa: Isa::detect(),
         }
     }
 
@@ -104,6 +107,7 @@ impl HostActor {
     }
 
     /// The network's input features of one observation (see `Sac::features`), in float64.
+    #[inline(always)]
     fn features(&self, obs: &[f32], out: &mut Vec<f64>) {
         let w = self.width;
         out.clear();
@@ -151,8 +155,18 @@ impl HostActor {
     /// order of summation, and any other faithful evaluation (an ONNX runtime's, in float64)
     /// agrees with it to that; in float32, sums in two orders differ by up to ~4e-5 in the
     /// action (the trained networks amplify rounding: pre-activations reach hundreds).
+    /// Compiled for the widest instruction set this CPU runs (`crate::simd::dispatch`: the
+    /// same operations in each build, so the same results).
     pub fn act(&self, obs: &[f32]) -> [f32; ACT] {
         assert_eq!(obs.len(), self.width, "an observation's width");
+        crate::simd::dispatch!(self.isa, (actor: &HostActor = self, obs: &[f32] = obs) -> [f32; ACT] {
+            actor.mean_action(obs)
+        })
+    }
+
+    /// [`HostActor::act`]'s body, inlined into each build.
+    #[inline(always)]
+    fn mean_action(&self, obs: &[f32]) -> [f32; ACT] {
         let mut x = Vec::with_capacity(self.width);
         self.features(obs, &mut x);
         let mut y: Vec<f64> = Vec::new();
@@ -165,7 +179,9 @@ impl HostActor {
                     continue;
                 }
                 let row = &layer.w[i * layer.outputs..(i + 1) * layer.outputs];
-                axpy(&mut y, xi, row);
+                for (acc, &wv) in y.iter_mut().zip(row) {
+                    *acc += xi * wv as f64;
+                }
             }
             if l < last {
                 for v in y.iter_mut() {
@@ -176,33 +192,6 @@ impl HostActor {
         }
         std::array::from_fn(|j| x[j].tanh() as f32)
     }
-}
-
-/// `y += x · row` (float32 weights, float64 sums).
-#[inline(always)]
-fn axpy_plain(y: &mut [f64], x: f64, row: &[f32]) {
-    for (acc, &w) in y.iter_mut().zip(row) {
-        *acc += x * w as f64;
-    }
-}
-
-/// [`axpy_plain`] compiled for AVX2 (four float64 lanes instead of SSE2's two; the same
-/// operations, so the same results).
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
-fn axpy_avx2(y: &mut [f64], x: f64, row: &[f32]) {
-    axpy_plain(y, x, row)
-}
-
-fn axpy(y: &mut [f64], x: f64, row: &[f32]) {
-    #[cfg(target_arch = "x86_64")]
-    {
-        if std::arch::is_x86_feature_detected!("avx2") {
-            // SAFETY: the CPU has AVX2 (checked just above; the check is cached by std).
-            return unsafe { axpy_avx2(y, x, row) };
-        }
-    }
-    axpy_plain(y, x, row)
 }
 
 #[cfg(test)]

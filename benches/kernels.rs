@@ -8,8 +8,8 @@ static ALLOCATOR: psac::Allocator = mimalloc::MiMalloc;
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
 use psac::config::Config;
-use psac::cpu;
 use psac::gpu::GpuContext;
+use psac::kernels::cpu;
 use psac::kernels::sextic_fitness::ScenarioSet;
 use psac::kernels::{ClearanceKernel, FkKernel, GpuWire, SexticFitnessKernel};
 use psac::model::DIMS;

@@ -8,8 +8,8 @@ static ALLOCATOR: psac::Allocator = mimalloc::MiMalloc;
 
 use burn::tensor::Device;
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
-use psac::app::bench::sac::bench_learner;
 use psac::config::Config;
+use psac::sac::bench_learner;
 use std::time::Duration;
 
 fn sac(c: &mut Criterion) {

@@ -5,17 +5,17 @@
 static ALLOCATOR: psac::Allocator = mimalloc::MiMalloc;
 
 use psac::config::Config;
-use psac::device::{Backend, Device};
 use psac::problem::Problem;
+use psac::Backend;
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let config = Config::load(None, &[])?; // configs/paper.toml's values
     let problem = Problem::resolve(&config)?;
-    let backend = Backend::open(Device::Cpu, None)?;
-    let report = psac::planner::plan(&config, &problem, &backend, |_| {})?;
+    let backend = Backend::Cpu;
+    let report = psac::plan::swarm::plan(&config, &problem, &backend, |_| {})?;
     let plan = &report.plans[0];
     let scenario = &problem.scenarios[plan.scenario];
-    let path = psac::planner::waypoints(
+    let path = psac::plan::swarm::waypoints(
         &problem.fitness_for(scenario),
         &plan.x,
         config.env.step_size,

@@ -1,33 +1,35 @@
 //! psac: P-SAC manipulator motion planning (PSO-planned sextic trajectories + soft actor-critic),
 //! batched in WGSL compute shaders.
 //!
-//! The engine's core, at the top level, each module above the ones it builds on:
+//! The engine, each module above the ones it builds on:
 //! - [`model`]: the float64 CPU reference of SPEC.md (kinematics, clearance, trajectory,
 //!   fitness, reward). Every kernel is tested against it.
 //! - [`config`]: typed TOML configuration with validation, `--set` overrides and derived
-//!   sizes; [`error`]: bad input as one type (field, value, rule) and the one exit-code mapping.
-//! - [`scenario`], [`problem`]: the scenarios, and the resolved problem (robot, scenarios drawn
-//!   once, reward and fitness parameters) that every consumer takes.
+//!   sizes; [`error`]: bad input as one type (field, value, rule) and the one exit-code mapping;
+//!   [`files`]: reading and writing files safely, and the provenance every output records.
+//! - [`problem`]: the scenarios (`problem::scenario`) and the resolved problem (robot,
+//!   scenarios drawn once, reward and fitness parameters) that every consumer takes.
 //! - [`gpu`]: the wgpu context (adapter choice, read-back, launch planning, the burn ↔ wgpu
-//!   buffer bridge), free of domain code; [`device`]: where work runs (`Device`, `Backend`).
-//! - [`kernels`]: host side of the WGSL kernels in `shaders/`, and their assembly with the
-//!   constants injected from Rust (`kernels::shader`).
-//! - [`cpu`], [`rng`]: the rayon CPU twins of the kernels; the counter-based random numbers
-//!   shared with WGSL.
+//!   buffer bridge) and where work runs ([`Backend`], `gpu::device`), free of domain code.
+//! - [`kernels`]: host side of the WGSL kernels in `shaders/` (parameters, bind groups,
+//!   dispatch), their assembly with the constants injected from Rust, and the rayon CPU twins.
 //! - [`simd`]: the vectorised CPU engine: kinematics, clearance, the fitness and the env step
 //!   for 16 items per instruction (AVX-512, AVX2 or portable, chosen at run time).
-//! - [`env`](mod@env), [`pso`]: the vectorised environment (its CPU twin, the device env, the tensor
-//!   view the learner reads, one driving loop) and the swarm.
-//! - [`planner`], [`plot`]: PSO plans and their waypoints; figures.
+//! - [`env`](mod@env), [`pso`]: the vectorised environment (its CPU twins, the device env, the
+//!   tensor view the learner reads, one driving loop) and the swarms (CPU and device), each
+//!   opened once for a [`Backend`].
 //! - [`sac`]: soft actor-critic for K members at once, on burn (no wgpu types).
-//! - [`train`]: the training loop, checkpoints, metrics and evaluation.
-//! - [`psac`]: P-SAC's pre-fill (PSO plans into the buffer, then pre-training).
+//! - [`train`]: the training loop, checkpoints, metrics, evaluation and exported policies.
+//! - [`psac`]: P-SAC's pre-fill (PSO plans and corrective demonstrations into the buffer,
+//!   then pre-training).
+//! - [`plan`]: PSO plans of one scenario (`plan::swarm`) and the certified planner
+//!   (policy, PSO or both, every returned path checked).
+//! - [`sweep`]: hyperparameter sweeps as batched learners, and their files.
+//! - [`plot`]: the figures.
 //!
-//! The application above it:
-//! - [`app`]: the commands' bodies, the arguments they take (`app::args`) and what only they
-//!   use: fixed-policy rollouts, the `psac model` JSON-lines interface, `psac compare`,
-//!   `psac sweep` and `psac bench`.
-//! - [`cli`]: the command line (the commands and their flags, the dispatch to [`app`]).
+//! The `psac` program (its commands and their flags) is built on this API and is not part of
+//! it. Three short programs in `examples/` show the library in use: plan a scenario with PSO,
+//! step 1024 envs, run an exported policy.
 
 #![warn(missing_docs)]
 
@@ -49,14 +51,7 @@ pub fn keep_freed_memory() {
     unsafe { libmimalloc_sys::mi_option_set(PURGE_DELAY, -1) };
 }
 
-// The binary's commands and flags: their fields are documented by their `--help` text.
-#[allow(missing_docs)]
-pub mod app;
-#[allow(missing_docs)]
-pub mod cli;
 pub mod config;
-pub mod cpu;
-pub mod device;
 pub mod env;
 pub mod error;
 pub mod files;
@@ -64,16 +59,14 @@ pub mod gpu;
 pub mod kernels;
 pub mod model;
 pub mod plan;
-pub mod planner;
 pub mod plot;
 pub mod problem;
-pub mod provenance;
 pub mod psac;
 pub mod pso;
-pub mod rng;
 pub mod sac;
-pub mod scenario;
 pub mod simd;
+pub mod sweep;
 pub mod train;
 
 pub use config::{Config, ConfigError};
+pub use gpu::device::Backend;

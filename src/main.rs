@@ -2,6 +2,11 @@
 
 use clap::Parser;
 
+// The commands' bodies and the command line, private to the binary (the library is the
+// engine; its API is `psac`'s). Their fields are documented by their `--help` text.
+#[allow(missing_docs)]
+mod app;
+
 #[global_allocator]
 static ALLOCATOR: psac::Allocator = mimalloc::MiMalloc;
 
@@ -58,8 +63,8 @@ fn main() {
         // Colour codes only on a terminal: a batch job's log stays plain text.
         .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
         .try_init();
-    let cli = psac::cli::Cli::parse();
-    if let Err(e) = psac::cli::run(cli) {
+    let cli = app::cli::Cli::parse();
+    if let Err(e) = app::cli::run(cli) {
         eprintln!("error: {e}");
         std::process::exit(e.exit_code());
     }

@@ -295,16 +295,16 @@ fn behaviour_cloning_alone_fits_the_demonstrations() {
 fn every_corrective_demonstration_replays_with_its_rewards_and_ends_in_success() {
     let c = Config::load(None, &["psac.plans=1".into()]).unwrap();
     let problem = psac::problem::Problem::resolve(&c).unwrap();
-    let plan = psac::planner::plan(
+    let plan = psac::plan::swarm::plan(
         &psac::psac::plan_config(&c, 0),
         &problem,
-        &psac::device::Backend::Cpu,
+        &psac::gpu::device::Backend::Cpu,
         |_| {},
     )
     .unwrap();
     let sc = &problem.scenarios[0];
     let step = c.env.step_size * c.psac.demo_action_max;
-    let w = psac::planner::waypoints(&problem.fitness_for(sc), &plan.plans[0].x, step);
+    let w = psac::plan::swarm::waypoints(&problem.fitness_for(sc), &plan.plans[0].x, step);
     let demos = psac::psac::corrective_demos(&c, &problem, 0, &w, 3, c.psac.perturb_scale, 11);
     assert_eq!(demos.len(), 3 * (w.len() - 1));
     let kept: Vec<_> = demos

@@ -5,8 +5,8 @@
 mod common;
 
 use common::{psac, run_bytes, text};
-use psac::app::plan_eval::dense_collides;
 use psac::config::{Config, PlanMethod};
+use psac::plan::certify::dense_collides;
 use psac::plan::{actor::HostActor, Planner};
 use psac::problem::Problem;
 use serde_json::Value;

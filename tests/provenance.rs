@@ -7,7 +7,7 @@
 mod common;
 
 use common::{assert_provenance, psac, text, SMALL_TRAIN};
-use psac::provenance::{GIT_COMMIT, VERSION};
+use psac::files::provenance::{GIT_COMMIT, VERSION};
 use serde_json::Value;
 
 /// The head of a `config.toml`: the provenance comment, then the config.
@@ -21,7 +21,10 @@ fn assert_config_head(path: &std::path::Path, adapter: &str, threads: Option<usi
         "{}: {head}",
         path.display()
     );
-    assert!(head.contains(&psac::provenance::cpu_model()), "{head}");
+    assert!(
+        head.contains(&psac::files::provenance::cpu_model()),
+        "{head}"
+    );
     assert!(head.contains(&format!("adapter {adapter}")), "{head}");
     if let Some(n) = threads {
         assert!(head.contains(&format!(", {n} threads,")), "{head}");
@@ -36,7 +39,7 @@ fn every_output_names_the_build_the_machine_the_adapter_and_the_threads() {
     assert!(v.status.success());
     assert_eq!(
         text(&v.stdout).trim(),
-        format!("psac {}", psac::provenance::VERSION_LINE)
+        format!("psac {}", psac::files::provenance::VERSION_LINE)
     );
     assert_ne!(
         GIT_COMMIT, "unknown",

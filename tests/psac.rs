@@ -2,7 +2,7 @@
 
 use burn::tensor::{Device, Distribution, Tensor};
 use psac::config::Config;
-use psac::device::Backend;
+use psac::gpu::device::Backend;
 use psac::model::{step_reward, RewardKind, JOINTS};
 use psac::psac::Prefill;
 use psac::sac::replay::Replay;

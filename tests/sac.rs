@@ -324,7 +324,7 @@ fn a_two_part_update_gives_the_same_bits_whichever_thread_runs_what() {
     // on that: two copies of a learner, updated on the same data, stay the same bits.
     let config = psac::config::Config::default();
     let d = Device::flex();
-    let (mut a, data, noise) = psac::app::bench::sac::bench_learner(&config, 1, 500, &d);
+    let (mut a, data, noise) = psac::sac::bench_learner(&config, 1, 500, &d);
     let mut b = a.clone();
     assert_eq!(a.shards(500), 2, "the update runs in two parts");
     let (mut sa, mut sb) = (Vec::new(), Vec::new());

@@ -5,7 +5,7 @@
 mod common;
 
 use common::{psac, text};
-use psac::app::sweep::{csv_header, csv_row, load_manifest, result_of, Status, TrialResult};
+use psac::sweep::{csv_header, csv_row, load_manifest, result_of, Status, TrialResult};
 use psac::train::metrics::read_rows;
 use std::path::{Path, PathBuf};
 
@@ -559,7 +559,7 @@ fn sweep_csv_cells_round_trip_through_a_csv_reader() {
         result(0, vec![64, 64], "a, \"quoted\"\nline"),
         result(1, vec![128], "plain"),
     ];
-    let bytes = psac::app::sweep::sweep_csv(&keys, &results);
+    let bytes = psac::sweep::sweep_csv(&keys, &results);
     let mut r = csv::Reader::from_reader(&bytes[..]);
     let header: Vec<String> = r.headers().unwrap().iter().map(str::to_string).collect();
     assert_eq!(header, csv_header(&keys));

@@ -95,10 +95,10 @@ fn tensorboard_lists_a_sweeps_trials_in_its_hparams_tab_at_unix_wall_times() {
         .iter()
         .map(|m| m["name"]["tag"].as_str().unwrap())
         .collect();
-    assert_eq!(metrics, psac::app::sweep::HPARAMS_METRICS);
+    assert_eq!(metrics, psac::sweep::HPARAMS_METRICS);
 
     // One session group per trial, with its values and figures as sweep.csv has them.
-    let results = psac::app::sweep::collect(&out).unwrap();
+    let results = psac::sweep::collect(&out).unwrap();
     let groups = got["groups"].as_array().unwrap();
     assert_eq!(groups.len(), 4, "{groups:?}");
     for r in &results {

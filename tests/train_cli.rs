@@ -480,8 +480,8 @@ fn compare_writes_the_report_and_the_table_as_data() {
     assert!(
         md.contains(&format!(
             "Written by psac {} (commit {}",
-            psac::provenance::VERSION,
-            psac::provenance::GIT_COMMIT
+            psac::files::provenance::VERSION,
+            psac::files::provenance::GIT_COMMIT
         )),
         "{md}"
     );
@@ -645,17 +645,6 @@ fn compare_judges_every_method_and_pso_on_heldout_and_out_of_distribution_scenar
         "{md}"
     );
     let _ = std::fs::remove_dir_all(&dir);
-}
-
-#[test]
-fn recheck_draws_skip_the_heldout_selection_and_training_seeds() {
-    use psac::app::compare::recheck_seeds;
-    // The default selection draw is the held-out seed + 1.
-    assert_eq!(recheck_seeds(1000, Some(1001), 0, 3), [1002, 1003, 1004]);
-    // A selection or training seed among them is skipped; none is the held-out seed.
-    assert_eq!(recheck_seeds(10, Some(12), 13, 3), [11, 14, 15]);
-    assert_eq!(recheck_seeds(u64::MAX - 1, None, 0, 3), [u64::MAX, 1, 2]);
-    assert!(recheck_seeds(5, None, 0, 0).is_empty());
 }
 
 #[test]

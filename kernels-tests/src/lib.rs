@@ -4,7 +4,7 @@
 //! poisoned with NaN before each launch (see `psac::gpu::GpuContext::poisoned_output`), so an
 //! element a kernel fails to write can never pass. No adapter is a test failure, never a skip.
 
-use psac::device::Backend;
+use psac::gpu::device::Backend;
 use psac::gpu::GpuContext;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;

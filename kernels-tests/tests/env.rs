@@ -118,7 +118,7 @@ fn obs_close(s: &EnvSetup, scenario: u32, g: &[f32], c: &[f32]) -> Result<(), St
 
 /// The sine of the angle between the tightest link–wire pair's axes at `q` (1 with no wire, or
 /// for a zero-length link).
-fn tightest_sin(s: &EnvSetup, sc: &psac::scenario::Scenario, q: &[f64; JOINTS]) -> f64 {
+fn tightest_sin(s: &EnvSetup, sc: &psac::problem::scenario::Scenario, q: &[f64; JOINTS]) -> f64 {
     use psac::model::{segment_distance, v3};
     let r = &s.reward;
     let pts = r.robot.joint_points(q);
@@ -150,7 +150,7 @@ fn tightest_sin(s: &EnvSetup, sc: &psac::scenario::Scenario, q: &[f64; JOINTS]) 
 /// tolerance (seen: sin 0.079, nearest points 0.3 cm apart, gradients −50.2 vs −49.9).
 fn gradient_ambiguous(
     s: &EnvSetup,
-    sc: &psac::scenario::Scenario,
+    sc: &psac::problem::scenario::Scenario,
     q: &[f64; JOINTS],
     tie: f64,
 ) -> bool {

@@ -254,7 +254,7 @@ fn rng_is_the_same_on_the_device() {
     swarm.init();
     for (i, x) in swarm.positions().iter().enumerate() {
         for (d, &xd) in x.iter().enumerate() {
-            let u = psac::rng::rand_unit(spec.seed, 0, i as u32, 2 * d as u32);
+            let u = psac::pso::rng::rand_unit(spec.seed, 0, i as u32, 2 * d as u32);
             let range = spec.hi[d] - spec.lo[d];
             let want = spec.lo[d] + u * range;
             assert!(

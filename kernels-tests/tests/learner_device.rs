@@ -301,7 +301,7 @@ fn one_sac_update_on_the_adapter_equals_the_update_on_flex() {
 /// arithmetic, carried through 50 updates; seen: 3e-7); a different seed moves them by far more.
 #[test]
 fn a_short_device_training_loop_gives_the_statistics_of_the_cpu_loop() {
-    use psac::device::Backend;
+    use psac::gpu::device::Backend;
     use psac::sac::draw;
     use psac::train::Trainer;
     let run = |backend: &Backend, tag: &str, seed: u64| {

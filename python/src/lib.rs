@@ -9,8 +9,8 @@
 use numpy::ndarray::Array2;
 use numpy::{IntoPyArray, PyArray1, PyArray2, PyReadonlyArray2, PyUntypedArrayMethods};
 use psac::config::{Config, ConfigError};
-use psac::device::{Backend, Device};
 use psac::env::{EnvSetup, Outcome, VecEnv};
+use psac::gpu::device::Backend;
 use psac::model::JOINTS;
 use psac::plan::actor::HostActor;
 use psac::plan::Planner;
@@ -104,8 +104,7 @@ static CPU: Backend = Backend::Cpu;
 fn backend(device: &str, adapter: Option<&str>) -> PyResult<&'static Backend> {
     let d = match device {
         "cpu" => return Ok(&CPU),
-        "gpu" => Device::Gpu,
-        "software" => Device::Software,
+        "gpu" | "software" => device,
         other => {
             return Err(value_error(format!(
                 "device: `{other}`; allowed: \"cpu\", \"gpu\" (a real GPU, else the software \
@@ -121,7 +120,12 @@ fn backend(device: &str, adapter: Option<&str>) -> PyResult<&'static Backend> {
     if let Some((_, b)) = devices.iter().find(|(k, _)| *k == key) {
         return Ok(b);
     }
-    let b = Backend::open(d, adapter).map_err(|e| PyRuntimeError::new_err(e.to_string()))?;
+    let b = if d == "gpu" {
+        Backend::gpu(adapter)
+    } else {
+        Backend::software()
+    };
+    let b = b.map_err(|e| PyRuntimeError::new_err(e.to_string()))?;
     let b: &'static Backend = Box::leak(Box::new(b));
     devices.push((key, b));
     Ok(b)
@@ -485,7 +489,9 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("OUTCOMES", outcome_names())?;
     m.add(
         "PROVENANCE",
-        psac::provenance::Provenance::here("cpu").json().to_string(),
+        psac::files::provenance::Provenance::here("cpu")
+            .json()
+            .to_string(),
     )?;
     Ok(())
 }

@@ -1,16 +1,44 @@
 //! The arguments the command bodies take, shared or nested by the commands of
-//! [`crate::cli`]: where the config comes from ([`ConfigArgs`]), where work runs
-//! (`crate::device::Device`, and [`DeviceArgs`], the one declaration of `--device` /
+//! [`crate::app::cli`]: where the config comes from ([`ConfigArgs`]), where work runs
+//! ([`Device`], and [`DeviceArgs`], the one declaration of `--device` /
 //! `--adapter`, opened once by [`DeviceArgs::backend`]), the `psac sweep` stages
 //! ([`SweepAction`]) and the parts of `psac bench` ([`BenchWhat`]). An adapter the user named
 //! that matches none is bad input (`Error::from(DeviceError)`).
 
 use crate::app::error::{Error, InputError};
-use crate::config::{Config, ConfigError};
-use crate::device::{Backend, Device};
-use crate::gpu::GpuContext;
 use clap::{Args, Subcommand};
+use psac::config::{Config, ConfigError};
+use psac::gpu::device::{gpu_context, software_context, Backend};
+use psac::gpu::{DeviceError, GpuContext};
 use std::path::PathBuf;
+
+/// Where work runs (`--device`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, clap::ValueEnum)]
+pub enum Device {
+    /// A real GPU when there is one (or the adapter PSAC_ADAPTER / --adapter names), else the
+    /// rayon CPU path.
+    Auto,
+    /// The CPU path (the float64 model for `model`, rayon float32 for `pso`).
+    #[default]
+    Cpu,
+    /// The WGSL kernels on the adapter PSAC_ADAPTER (or --adapter) picks: a real GPU if there
+    /// is one, else the software adapter.
+    Gpu,
+    /// The WGSL kernels on the software adapter (Mesa lavapipe).
+    Software,
+}
+
+impl Device {
+    /// Opens the backend `self` names; `adapter` (else `PSAC_ADAPTER`) names the adapter.
+    pub fn open(self, adapter: Option<&str>) -> Result<Backend, DeviceError> {
+        match self {
+            Device::Cpu => Ok(Backend::Cpu),
+            Device::Auto => Backend::auto(adapter),
+            Device::Gpu => Backend::gpu(adapter),
+            Device::Software => Backend::software(),
+        }
+    }
+}
 
 /// Where the configuration comes from; shared by every command.
 #[derive(Debug, Args, Clone, Default)]
@@ -30,7 +58,7 @@ impl ConfigArgs {
     /// Loads and validates the config, and sizes the thread pool by its `run.threads`.
     pub fn load(&self) -> Result<Config, ConfigError> {
         let c = Config::load(self.config.as_deref(), &self.overrides())?;
-        crate::app::threads::use_threads(&c);
+        psac::train::threads::use_threads(&c);
         Ok(c)
     }
 
@@ -119,8 +147,8 @@ pub struct DeviceArgs {
 }
 
 /// Six joint angles given as the flag `flag` (comma-separated): exactly six, each finite.
-pub fn joint_angles(flag: &str, q: &[f64]) -> Result<[f64; crate::model::JOINTS], InputError> {
-    let q: [f64; crate::model::JOINTS] = q.try_into().map_err(|_| {
+pub fn joint_angles(flag: &str, q: &[f64]) -> Result<[f64; psac::model::JOINTS], InputError> {
+    let q: [f64; psac::model::JOINTS] = q.try_into().map_err(|_| {
         let given: Vec<String> = q.iter().map(f64::to_string).collect();
         InputError::new(
             flag,
@@ -165,7 +193,7 @@ impl DeviceArgs {
 impl DeviceArgs {
     /// The backend of `--device` (else the command's `default`) and `--adapter`, opened once.
     pub fn backend(&self, default: Device) -> Result<Backend, Error> {
-        Ok(Backend::open(self.device_or(default), self.adapter())?)
+        Ok(self.device_or(default).open(self.adapter())?)
     }
 
     /// [`DeviceArgs::backend`] for runs of `configs` (one learner each): an opened device's
@@ -176,7 +204,7 @@ impl DeviceArgs {
     pub fn backend_for<'a>(
         &self,
         default: Device,
-        configs: impl IntoIterator<Item = &'a crate::config::Config>,
+        configs: impl IntoIterator<Item = &'a psac::config::Config>,
     ) -> Result<Backend, Error> {
         let backend = self.backend(default)?;
         if backend.context().is_some() {
@@ -190,5 +218,8 @@ impl DeviceArgs {
 
 /// The wgpu context for `device` (`gpu` or `software`; `adapter` beats `PSAC_ADAPTER`).
 pub fn open_context(device: Device, adapter: Option<&str>) -> Result<GpuContext, Error> {
-    Ok(crate::device::open_context(device, adapter)?)
+    Ok(match device {
+        Device::Software => software_context()?,
+        _ => gpu_context(adapter)?,
+    })
 }

@@ -3,11 +3,11 @@
 //! model or the kernels).
 
 use super::jsonl;
+use crate::app::args::Device;
 use crate::app::args::{open_context, ConfigArgs, DeviceArgs};
 use crate::app::error::{Error, InputError};
-use crate::config::Config;
-use crate::device::Device;
-use crate::model::{self, JOINTS};
+use psac::config::Config;
+use psac::model::{self, JOINTS};
 
 /// `psac check`: prints the resolved config and the clearance of every link at start and goal.
 pub fn check(config: &Config) -> Result<(), Error> {

@@ -2,8 +2,8 @@
 //! becomes an exit code: 2 for bad input (an [`InputError`], or a config that does not load),
 //! 130 for a stop on a signal, 1 for everything else (the machine, the files, the run).
 
-use crate::config::ConfigError;
-pub use crate::error::InputError;
+use psac::config::ConfigError;
+pub use psac::error::InputError;
 use std::fmt;
 
 /// Why a command failed.
@@ -45,13 +45,13 @@ impl From<std::io::Error> for Error {
     }
 }
 
-impl From<crate::gpu::DeviceError> for Error {
+impl From<psac::gpu::DeviceError> for Error {
     /// An adapter the user named that matches none is their input to fix (exit 2); no
     /// adapter at all, or one that refuses the device, is a failure of the machine (exit 1).
-    fn from(e: crate::gpu::DeviceError) -> Self {
+    fn from(e: psac::gpu::DeviceError) -> Self {
         match e {
-            crate::gpu::DeviceError::NoMatch { choice, available } => {
-                use crate::gpu::AdapterChoice;
+            psac::gpu::DeviceError::NoMatch { choice, available } => {
+                use psac::gpu::AdapterChoice;
                 let value = match choice {
                     AdapterChoice::Auto => "auto".to_string(),
                     AdapterChoice::Gpu => "gpu".to_string(),
@@ -69,15 +69,15 @@ impl From<crate::gpu::DeviceError> for Error {
     }
 }
 
-impl From<crate::train::TrainError> for Error {
-    fn from(e: crate::train::TrainError) -> Self {
-        use crate::train::TrainError;
+impl From<psac::train::TrainError> for Error {
+    fn from(e: psac::train::TrainError) -> Self {
+        use psac::train::TrainError;
         match e {
             TrainError::Input(e) => Error::Input(e),
             // A run's config.toml that does not load is bad input, as for `psac check`.
             TrainError::Config(e) => Error::Config(e),
             // A checkpoint that fails its checks is the user's file to fix or replace.
-            TrainError::Checkpoint(crate::train::checkpoint::CheckpointError::Invalid {
+            TrainError::Checkpoint(psac::train::checkpoint::CheckpointError::Invalid {
                 path,
                 message,
             }) => Error::Input(InputError::about(
@@ -86,13 +86,13 @@ impl From<crate::train::TrainError> for Error {
             )),
             // A FIFO, directory or oversized file where the checkpoint belongs (refused by
             // name when opened) is the user's to fix too; said once (the cause is the message).
-            TrainError::Checkpoint(crate::train::checkpoint::CheckpointError::Io {
+            TrainError::Checkpoint(psac::train::checkpoint::CheckpointError::Io {
                 path,
                 source,
             }) if source.kind() == std::io::ErrorKind::InvalidInput => Error::Input(
                 InputError::about(format!("checkpoint {}", path.display()), source.to_string()),
             ),
-            TrainError::Checkpoint(crate::train::checkpoint::CheckpointError::Io {
+            TrainError::Checkpoint(psac::train::checkpoint::CheckpointError::Io {
                 path,
                 source,
             }) => Error::failed(format!("checkpoint {}: {source}", path.display())),

@@ -7,12 +7,12 @@
 //! The intervals are Wilson score intervals (z = 1.96): unlike the normal approximation they
 //! stay inside [0, 1] and are not empty at 0 or N successes.
 
-use crate::config::{Config, Distribution};
-use crate::env::Outcome;
-use crate::error::InputError;
-use crate::planner::PsoReport;
-use crate::problem::Problem;
-use crate::train::eval::{path_metrics, EvalEpisode, EvalReport};
+use psac::config::{Config, Distribution};
+use psac::env::Outcome;
+use psac::error::InputError;
+use psac::plan::swarm::PsoReport;
+use psac::problem::Problem;
+use psac::train::eval::{path_metrics, EvalEpisode, EvalReport};
 use serde::Serialize;
 
 /// The held-out flags of `psac eval`.
@@ -42,7 +42,7 @@ pub struct HeldoutFlags {
         requires = "scenario_seed",
         conflicts_with = "pso"
     )]
-    pub planner: Vec<crate::config::PlanMethod>,
+    pub planner: Vec<psac::config::PlanMethod>,
     /// With --planner: OMPL's RRT-Connect (benches/peers/plan_ompl.py) on the same scenarios.
     #[arg(long, requires = "planner")]
     pub peer: bool,
@@ -225,8 +225,8 @@ pub fn plan_episodes(
     let mut per = Vec::new();
     let mut paths = Vec::new();
     for (p, sc) in report.plans.iter().zip(&problem.scenarios).take(episodes) {
-        let w = crate::planner::waypoints(&problem.fitness_for(sc), &p.x, config.env.step_size);
-        let (t, outcome) = crate::psac::plan_transitions(config, problem, p.scenario, &w);
+        let w = psac::plan::swarm::waypoints(&problem.fitness_for(sc), &p.x, config.env.step_size);
+        let (t, outcome) = psac::psac::plan_transitions(config, problem, p.scenario, &w);
         let (len, jerk) = path_metrics(&w[..t.len() + 1]);
         per.push(EvalEpisode {
             instance: p.scenario,
@@ -308,7 +308,7 @@ mod tests {
         // The held-out draw is the training distribution's: the same ranges.
         let spread = train.scenario.random.spread;
         for s in &a {
-            for i in 0..crate::model::JOINTS {
+            for i in 0..psac::model::JOINTS {
                 assert!((s.start[i] - train.start()[i]).abs() <= spread);
                 assert!((s.goal[i] - train.goal()[i]).abs() <= spread);
             }

@@ -2,7 +2,7 @@
 //! engine's core (`model`, `config`, `gpu`, `kernels`, `env`, `pso`, `sac`, `train`, `psac`):
 //!
 //! - [`args`]: the arguments the bodies take (the config, the device, the sweep stages, the
-//!   bench parts), declared once and flattened by every command of [`crate::cli`];
+//!   bench parts), declared once and flattened by every command of [`crate::app::cli`];
 //! - [`error`]: what a command returns, and the one mapping of failures to exit codes;
 //! - [`check`]: `psac check`, `psac fk` and `psac model`;
 //! - [`jsonl`]: the JSON-lines interface of `psac model`;
@@ -15,12 +15,13 @@
 //! - [`bench`](mod@bench): `psac bench`, throughput beside the CPU baselines;
 //! - [`threads`]: `run.threads`, the CPU threads a command uses.
 //!
-//! The command line itself (the commands, their flags, the dispatch) is [`crate::cli`], the
+//! The command line itself (the commands, their flags, the dispatch) is [`crate::app::cli`], the
 //! one module above this one; exit codes are decided by [`crate::app::error::Error::exit_code`].
 
 pub mod args;
 pub mod bench;
 pub mod check;
+pub mod cli;
 pub mod compare;
 pub mod error;
 pub mod heldout;
@@ -30,7 +31,6 @@ pub mod plan_eval;
 pub mod pso;
 pub mod rollout;
 pub mod sweep;
-pub mod threads;
 pub mod train;
 
 /// A progress bar on stderr (hidden when stderr is not a terminal): `what`, the bar, the count

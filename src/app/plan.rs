@@ -6,17 +6,17 @@
 //! A scenario is `{"start": [6], "goal": [6], "wires": [...], "method": "hybrid"}`, every key
 //! optional (the config's start, goal and wires, and `planner.method`); a wire is
 //! `{"from": [x, y, z], "to": [x, y, z], "radius": r}` (radius optional:
-//! `scenario.wire_radius`) or `[[x, y, z], [x, y, z]]`. A plan line is the [`crate::plan::Plan`] with
-//! `"planned": true`; a scenario with no certified path gets the [`crate::plan::Unplanned`] with
+//! `scenario.wire_radius`) or `[[x, y, z], [x, y, z]]`. A plan line is the [`psac::plan::Plan`] with
+//! `"planned": true`; a scenario with no certified path gets the [`psac::plan::Unplanned`] with
 //! `"planned": false`.
 
 use super::args::{joint_angles, ConfigArgs};
 use super::error::Error;
 use super::jsonl;
-use crate::config::{Config, PlanMethod};
-use crate::error::InputError;
-use crate::plan::request::{plan_json, serve_line, ScenarioIn};
-use crate::plan::Planner;
+use psac::config::{Config, PlanMethod};
+use psac::error::InputError;
+use psac::plan::request::{plan_json, serve_line, ScenarioIn};
+use psac::plan::Planner;
 use serde_json::json;
 use std::io::{BufRead, Write};
 use std::path::{Path, PathBuf};
@@ -51,11 +51,11 @@ pub struct PlanFlags {
 
 /// Loads the policy file (if any) and the config it plans with: the policy's observation.
 pub fn planner_for(config: &Config, policy: Option<&Path>) -> Result<Planner, Error> {
-    Ok(crate::plan::request::planner_for(config, policy)?)
+    Ok(psac::plan::request::planner_for(config, policy)?)
 }
 
 fn read_json<T: serde::de::DeserializeOwned>(flag: &str, path: &Path) -> Result<T, InputError> {
-    let text = crate::files::read_text(path, crate::files::TEXT_MAX)
+    let text = psac::files::read_text(path, psac::files::TEXT_MAX)
         .map_err(|e| InputError::about(format!("{flag} {}", path.display()), e.to_string()))?;
     serde_json::from_str(&text)
         .map_err(|e| InputError::about(format!("{flag} {}", path.display()), e.to_string()))

@@ -7,16 +7,14 @@
 //! scenarios in the same invocation, its paths certified by psac's check.
 
 use super::heldout::Rate;
-use crate::config::{Config, PlanMethod};
-use crate::model::{link_clearance, JOINTS};
-use crate::plan::Planner;
-use crate::scenario::Scenario;
+use psac::config::{Config, PlanMethod};
+use psac::model::JOINTS;
+use psac::plan::certify::dense_collides;
+use psac::plan::Planner;
+use psac::problem::scenario::Scenario;
 use serde::Serialize;
 use serde_json::Value;
 use std::path::Path;
-
-/// Samples per segment of the independent check of returned plans.
-pub const DENSE: usize = 100;
 
 /// Latency figures (ms).
 #[derive(Debug, Clone, Serialize)]
@@ -82,26 +80,6 @@ pub struct MethodStats {
     pub peer_reported: Option<usize>,
 }
 
-/// Whether any of `DENSE + 1` samples of any segment of `path` is within the threshold.
-pub fn dense_collides(config: &Config, s: &Scenario, path: &[[f64; JOINTS]]) -> bool {
-    let robot = config.robot_model();
-    let safety = config.scenario.safety_margin + config.planner.clearance;
-    path.windows(2).any(|w| {
-        (0..=DENSE).any(|k| {
-            let t = k as f64 / DENSE as f64;
-            let q: [f64; JOINTS] = std::array::from_fn(|j| w[0][j] + t * (w[1][j] - w[0][j]));
-            link_clearance::<f64>(
-                &robot.joint_points(&q),
-                &s.wires,
-                config.robot.link_radius,
-                safety,
-            )
-            .min_margin()
-                <= 0.0
-        })
-    })
-}
-
 fn mean(v: &[f64]) -> f64 {
     if v.is_empty() {
         0.0
@@ -116,7 +94,7 @@ pub fn judge(
     scenarios: &[Scenario],
     method: PlanMethod,
     mut progress: impl FnMut(usize),
-) -> Result<MethodStats, crate::error::InputError> {
+) -> Result<MethodStats, psac::error::InputError> {
     let config = planner.config();
     let _ = planner.plan(&scenarios[0], method)?;
     let (mut seconds, mut lengths, mut jerks, mut durations) =
@@ -237,10 +215,10 @@ pub fn judge_peer(
             })
             .unwrap_or_default();
         // Judged on psac's terms: the motion between its waypoints, at the same step.
-        let waypoints = crate::plan::timing::resample(&path, config.planner.joint_step);
+        let waypoints = psac::plan::timing::resample(&path, config.planner.joint_step);
         if planner.certify(s, &waypoints).certified {
             ok += 1;
-            let (len, jerk) = crate::train::eval::path_metrics(&waypoints);
+            let (len, jerk) = psac::train::eval::path_metrics(&waypoints);
             lengths.push(len);
             jerks.push(jerk);
         } else if dense_collides(config, s, &waypoints) {
@@ -323,22 +301,22 @@ pub struct PlannerReport {
 /// scenarios, writes `planner.json` and `planner.md` into `out` and prints the table.
 pub fn run(
     config: &Config,
-    sac: &crate::sac::Sac,
-    problem: &crate::problem::Problem,
+    sac: &psac::sac::Sac,
+    problem: &psac::problem::Problem,
     heldout: &super::heldout::HeldoutFlags,
     out: &Path,
     json: bool,
 ) -> Result<(), super::error::Error> {
     use super::error::Error;
     if heldout.peer && !(heldout.peer_time_limit > 0.0 && heldout.peer_time_limit <= 3600.0) {
-        return Err(crate::error::InputError::new(
+        return Err(psac::error::InputError::new(
             "--peer-time-limit",
             heldout.peer_time_limit,
             "a time in (0, 3600] s",
         )
         .into());
     }
-    let planner = Planner::new(config, Some(crate::plan::actor::HostActor::of(sac)))?;
+    let planner = Planner::new(config, Some(psac::plan::actor::HostActor::of(sac)))?;
     let scenarios = &problem.scenarios;
     let mut methods = Vec::new();
     for &m in &heldout.planner {
@@ -382,7 +360,7 @@ pub fn run(
     let text = serde_json::to_string_pretty(&report).expect("plain data");
     let write = |name: &str, body: String| {
         let p = out.join(name);
-        crate::files::write_atomic(&p, body.as_bytes())
+        psac::files::write_atomic(&p, body.as_bytes())
             .map_err(|e| Error::failed(format!("{}: {e}", p.display())))
     };
     write("planner.json", text.clone() + "\n")?;

@@ -2,11 +2,11 @@
 //! fixed policy in the vectorised environment).
 
 use super::{emit, progress_bar};
+use crate::app::args::Device;
 use crate::app::args::{ConfigArgs, DeviceArgs};
 use crate::app::error::{Error, InputError};
-use crate::device::Device;
-use crate::model::JOINTS;
-use crate::problem::Problem;
+use psac::model::JOINTS;
+use psac::problem::Problem;
 use std::path::{Path, PathBuf};
 
 /// `psac pso`: plans every scenario, writes the outputs to run.out_dir and prints the plans.
@@ -27,11 +27,11 @@ pub fn pso(
         ));
     }
     let config = args.load()?;
-    crate::train::lock::refuse_run_dir("--out", &config.run.out_dir)?;
+    psac::train::lock::refuse_run_dir("--out", &config.run.out_dir)?;
     let problem = Problem::resolve(&config)?;
     let backend = device.backend_for(Device::Auto, [&config])?;
     let bar = progress_bar(config.pso.iterations as u64, "pso");
-    let report = crate::planner::plan(&config, &problem, &backend, |p| {
+    let report = psac::plan::swarm::plan(&config, &problem, &backend, |p| {
         bar.set_position(p.iteration as u64);
         bar.set_message(format!(
             "best f {:.5}  feasible {:.1}%",
@@ -41,7 +41,7 @@ pub fn pso(
     })?;
     bar.finish_and_clear();
     let dir = &config.run.out_dir;
-    crate::planner::write_outputs(dir, &config, &problem, &report).map_err(Error::failed)?;
+    psac::plan::swarm::write_outputs(dir, &config, &problem, &report).map_err(Error::failed)?;
     println!(
         "planned {} scenario(s) on {}: {} iterations, {} evaluations in {:.2} s ({:.3e} evaluations/s), {} rejected draws",
         report.scenarios, report.adapter, report.iterations, report.evaluations, report.wall_s, report.evaluations_per_s, report.rejections
@@ -78,7 +78,7 @@ pub fn rollout(
     json: bool,
     trace: Option<&Path>,
 ) -> Result<(), Error> {
-    use crate::env::EnvSetup;
+    use psac::env::EnvSetup;
     if steps == Some(0) {
         return Err(InputError::new("--steps", 0, "a rollout needs at least 1 vector step").into());
     }
@@ -91,20 +91,20 @@ pub fn rollout(
     let setup = EnvSetup::new(&config, &problem, config.env.num_envs);
     let backend = device.backend_for(Device::Auto, [&config])?;
     let plans: Vec<Vec<[f64; JOINTS]>> = if policy == crate::app::rollout::Policy::Pso {
-        let report = crate::planner::plan(&config, &problem, &backend, |_| {})?;
+        let report = psac::plan::swarm::plan(&config, &problem, &backend, |_| {})?;
         report
             .plans
             .iter()
             .zip(&problem.scenarios)
             .map(|(p, s)| {
-                crate::planner::waypoints(&problem.fitness_for(s), &p.x, config.env.step_size)
+                psac::plan::swarm::waypoints(&problem.fitness_for(s), &p.x, config.env.step_size)
             })
             .collect()
     } else {
         Vec::new()
     };
     let steps = steps.unwrap_or(config.env.max_episode_steps);
-    let mut env = crate::env::open(setup.clone(), config.env.cpu_engine, &backend)?;
+    let mut env = psac::env::open(setup.clone(), config.env.cpu_engine, &backend)?;
     let mut trace = match trace {
         Some(dir) => Some(
             crate::app::rollout::Trace::create(dir, steps, env.num_envs(), env.obs_width())

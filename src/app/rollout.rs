@@ -7,9 +7,9 @@
 //! `--trace DIR` writes every step as NumPy `.npy` files ([`Trace`]), streamed as it runs:
 //! what the Python front's tests replay bit for bit.
 
-use crate::env::drive::{drive, Observed};
-use crate::env::{EnvSetup, Outcome, VecEnv};
-use crate::model::JOINTS;
+use psac::env::drive::{drive, Observed};
+use psac::env::{EnvSetup, Outcome, VecEnv};
+use psac::model::JOINTS;
 use rand::{Rng, SeedableRng};
 use serde::Serialize;
 use std::collections::HashMap;
@@ -179,7 +179,7 @@ impl Trace {
         width: usize,
     ) -> std::io::Result<Trace> {
         use std::io::Write;
-        std::fs::create_dir(dir).map_err(crate::files::named(dir))?;
+        std::fs::create_dir(dir).map_err(psac::files::named(dir))?;
         let specs: [(&str, &str, Vec<usize>); 7] = [
             ("obs0", "<f4", vec![n, width]),
             ("actions", "<f4", vec![steps, n, JOINTS]),
@@ -192,7 +192,7 @@ impl Trace {
         let mut files = Vec::new();
         for (name, descr, shape) in specs {
             let path = dir.join(format!("{name}.npy"));
-            let file = crate::files::create_new(&path).map_err(crate::files::named(&path))?;
+            let file = psac::files::create_new(&path).map_err(psac::files::named(&path))?;
             let mut w = std::io::BufWriter::new(file);
             w.write_all(&npy_header(descr, &shape))?;
             files.push(w);
@@ -200,16 +200,12 @@ impl Trace {
         Ok(Trace { files })
     }
 
-    fn first(&mut self, obs: &crate::env::Rows<f32>) -> std::io::Result<()> {
+    fn first(&mut self, obs: &psac::env::Rows<f32>) -> std::io::Result<()> {
         use std::io::Write;
         self.files[0].write_all(bytemuck::cast_slice(obs.as_flat()))
     }
 
-    fn step(
-        &mut self,
-        actions: &[[f32; JOINTS]],
-        s: &crate::env::StepBatch,
-    ) -> std::io::Result<()> {
+    fn step(&mut self, actions: &[[f32; JOINTS]], s: &psac::env::StepBatch) -> std::io::Result<()> {
         use std::io::Write;
         let f = &mut self.files;
         f[1].write_all(bytemuck::cast_slice(actions))?;

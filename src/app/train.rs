@@ -3,12 +3,12 @@
 
 use super::heldout::{self, HeldoutFlags};
 use super::{emit, progress_bar};
+use crate::app::args::Device;
 use crate::app::args::{ConfigArgs, DeviceArgs};
 use crate::app::error::{Error, InputError};
-use crate::config::Config;
-use crate::device::Device;
-use crate::env::Outcome;
-use crate::problem::Problem;
+use psac::config::Config;
+use psac::env::Outcome;
+use psac::problem::Problem;
 use std::path::{Path, PathBuf};
 
 /// Loads the config of `psac train`: fresh (`--config`, `--set`, `--out`) or resumed
@@ -29,13 +29,13 @@ fn train_config(
         // The config the last checkpoint was written under (an extended budget included).
         let ckpt = dir.join("checkpoint.bin");
         if ckpt.is_file() {
-            let text = crate::train::checkpoint::saved_config(&ckpt)
+            let text = psac::train::checkpoint::saved_config(&ckpt)
                 .map_err(|e| InputError::about("--resume", e.to_string()))?;
             if !text.is_empty() {
                 let name = ckpt.display().to_string();
                 let c = Config::from_toml_str(&text, &name, &args.overrides())?;
                 c.validate()?;
-                crate::app::threads::use_threads(&c);
+                psac::train::threads::use_threads(&c);
                 // What the networks see cannot change within a run.
                 let was = Config::from_toml_str(&text, &name, &[])?.env.observation;
                 if was != c.env.observation {
@@ -71,21 +71,21 @@ fn train_config(
 /// `psac train`: opens the run (P-SAC's pre-fill first on a fresh run), trains it to its
 /// budget with a progress bar or lines, then evaluates the policy and says what it wrote.
 pub fn train(
-    algo: Option<crate::train::Algo>,
+    algo: Option<psac::train::Algo>,
     config: &ConfigArgs,
     out: Option<PathBuf>,
     resume: Option<PathBuf>,
     force: bool,
     device: &DeviceArgs,
 ) -> Result<(), Error> {
-    use crate::train::Trainer;
+    use psac::train::Trainer;
     let mut args = config.clone();
     if let (None, Some(algo)) = (&resume, algo) {
         args.set.push(format!(
             "train.algo={}",
             toml::Value::String(match algo {
-                crate::train::Algo::Dsac => "dsac".into(),
-                crate::train::Algo::Psac => "psac".into(),
+                psac::train::Algo::Dsac => "dsac".into(),
+                psac::train::Algo::Psac => "psac".into(),
             })
         ));
     }
@@ -94,12 +94,12 @@ pub fn train(
         config.run.out_dir = numbered_dir(&config.run.out_dir, "run.out_dir")?;
     }
     // The directory is ours before anything is planned or written (P-SAC's PSO included).
-    let _lock = crate::train::claim_run_dir(&config.run.out_dir, resume.is_some())?;
+    let _lock = psac::train::claim_run_dir(&config.run.out_dir, resume.is_some())?;
     if resume.is_none() {
-        crate::train::lock::clear_leftovers(&config.run.out_dir, force)?;
+        psac::train::lock::clear_leftovers(&config.run.out_dir, force)?;
     }
     // Signals are honoured from here on: during P-SAC's planning and pre-training too.
-    crate::train::stop_on_signals();
+    psac::train::stop_on_signals();
     let algo = config.train.algo;
     let (budget, n) = (config.run.env_steps, config.env.num_envs);
     if !budget.is_multiple_of(n) {
@@ -114,15 +114,15 @@ pub fn train(
     let problem = Problem::resolve(&config)?;
     // P-SAC's steps 1–2 (PSO plans → D1 → pre-training) run for a fresh run only.
     let mut prefill = match (algo, &resume) {
-        (crate::train::Algo::Psac, None) => {
+        (psac::train::Algo::Psac, None) => {
             eprintln!(
                 "P-SAC: planning {} scenario(s) with PSO ({} swarm(s) each) ...",
                 problem.scenarios.len(),
                 config.psac.plans
             );
-            let planned = crate::psac::Prefill::plan(&config, &problem, &backend);
+            let planned = psac::psac::Prefill::plan(&config, &problem, &backend);
             // A stop ends the swarm early: whatever it left is not a pre-fill.
-            if crate::train::stop_asked() {
+            if psac::train::stop_asked() {
                 return Err(prefill_stopped(&config, out.is_none(), "PSO planning"));
             }
             let p = planned?;
@@ -142,9 +142,9 @@ pub fn train(
         resume.is_some(),
         prefill
             .as_mut()
-            .map(|p| (p.rows(), p as &mut dyn crate::train::PrefillFn)),
+            .map(|p| (p.rows(), p as &mut dyn psac::train::PrefillFn)),
     ) {
-        Err(crate::train::TrainError::PrefillInterrupted { stage, .. }) => {
+        Err(psac::train::TrainError::PrefillInterrupted { stage, .. }) => {
             return Err(prefill_stopped(&config, out.is_none(), stage));
         }
         other => other?,
@@ -152,13 +152,13 @@ pub fn train(
     eprintln!(
         "training {} on {} -> {}",
         match algo {
-            crate::train::Algo::Dsac => "D-SAC",
-            crate::train::Algo::Psac => "P-SAC",
+            psac::train::Algo::Dsac => "D-SAC",
+            psac::train::Algo::Psac => "P-SAC",
         },
         trainer.env.backend(),
         trainer.dir.display()
     );
-    crate::train::stop_on_signals();
+    psac::train::stop_on_signals();
     let budget = config.run.env_steps as u64;
     let bar = progress_bar(budget, "train");
     bar.set_position(trainer.counters.env_steps);
@@ -167,8 +167,8 @@ pub fn train(
     let started = std::time::Instant::now();
     let first = trainer.counters.env_steps;
     let warmup = match algo {
-        crate::train::Algo::Dsac => config.train.learning_starts as u64,
-        crate::train::Algo::Psac => 0,
+        psac::train::Algo::Dsac => config.train.learning_starts as u64,
+        psac::train::Algo::Psac => 0,
     };
     let mut before = first;
     let summary = trainer.run(|r| {
@@ -207,9 +207,9 @@ pub fn train(
     }
     // The trained policy, judged as `psac eval` judges it (deterministic, the CPU twin).
     let episodes = config.train.eval_episodes;
-    let report = crate::train::eval::evaluate(&config, &trainer.problem, &trainer.sac, episodes)?;
+    let report = psac::train::eval::evaluate(&config, &trainer.problem, &trainer.sac, episodes)?;
     let out = summary.dir.join("eval");
-    crate::train::eval::write_eval(&out, &config, &trainer.problem, &report, method_label(algo))
+    psac::train::eval::write_eval(&out, &config, &trainer.problem, &report, method_label(algo))
         .map_err(Error::failed)?;
     println!(
         "evaluated policy ({episodes} episodes, mean action{}): {}",
@@ -222,7 +222,7 @@ pub fn train(
         "metrics.jsonl",
         "checkpoint.bin",
     ];
-    if algo == crate::train::Algo::Psac {
+    if algo == psac::train::Algo::Psac {
         files.push("psac.json");
     }
     if trainer.best_policy_path(0).is_file() {
@@ -245,7 +245,7 @@ pub fn train(
 /// A fresh run stopped by a signal during P-SAC's `stage`, before its first checkpoint: what
 /// it wrote is removed (its directory too when the run numbered it), so that the same command
 /// starts it afresh; exit 130.
-fn prefill_stopped(config: &crate::config::Config, numbered: bool, stage: &'static str) -> Error {
+fn prefill_stopped(config: &psac::config::Config, numbered: bool, stage: &'static str) -> Error {
     let dir = &config.run.out_dir;
     for f in ["config.toml", "psac.json"] {
         let _ = std::fs::remove_file(dir.join(f));
@@ -253,10 +253,10 @@ fn prefill_stopped(config: &crate::config::Config, numbered: bool, stage: &'stat
     if numbered {
         // Its lock file too (this process holds the lock; the file may go), then the
         // directory only if that leaves it empty: anything else is not this run's to remove.
-        let _ = std::fs::remove_file(dir.join(crate::train::lock::LOCK_FILE));
+        let _ = std::fs::remove_file(dir.join(psac::train::lock::LOCK_FILE));
         let _ = std::fs::remove_dir(dir);
     }
-    crate::train::TrainError::PrefillInterrupted {
+    psac::train::TrainError::PrefillInterrupted {
         stage,
         dir: dir.display().to_string(),
     }
@@ -267,7 +267,7 @@ fn prefill_stopped(config: &crate::config::Config, numbered: bool, stage: &'stat
 /// (and the eval columns when the epoch was evaluated). `warmup`: the epoch began with
 /// random actions (D-SAC's train.learning_starts), so its steps/s is not the learner's.
 pub fn progress_line(
-    r: &crate::train::metrics::EpochRow,
+    r: &psac::train::metrics::EpochRow,
     budget: u64,
     warmup: bool,
     eta_s: Option<f64>,
@@ -294,7 +294,7 @@ pub fn progress_line(
 /// The progress bar's message (the bar shows the env steps): epoch, training success and
 /// collision, AverageEpRet, ETA (none before it can be estimated); at most
 /// [`super::BAR_MESSAGE`] characters.
-pub fn bar_line(r: &crate::train::metrics::EpochRow, eta_s: Option<f64>) -> String {
+pub fn bar_line(r: &psac::train::metrics::EpochRow, eta_s: Option<f64>) -> String {
     let ret = r.avg_ep_ret.map_or("-".to_string(), |v| {
         if v.abs() < 1000.0 {
             format!("{v:.1}")
@@ -363,17 +363,17 @@ fn numbered_dir(base: &Path, field: &str) -> Result<PathBuf, Error> {
 }
 
 /// The figures' name for a run's policy: its method.
-fn method_label(algo: crate::train::Algo) -> &'static str {
+fn method_label(algo: psac::train::Algo) -> &'static str {
     match algo {
-        crate::train::Algo::Dsac => "D-SAC policy",
-        crate::train::Algo::Psac => "P-SAC policy",
+        psac::train::Algo::Dsac => "D-SAC policy",
+        psac::train::Algo::Psac => "P-SAC policy",
     }
 }
 
 /// What an evaluation of `config`'s scenarios repeats: on one fixed scenario from its exact
 /// start the deterministic policy plays the same episode every time, and the count says so.
-fn same_episode_note(config: &crate::config::Config) -> &'static str {
-    let fixed = config.scenario.distribution == crate::config::Distribution::Fixed;
+fn same_episode_note(config: &psac::config::Config) -> &'static str {
+    let fixed = config.scenario.distribution == psac::config::Distribution::Fixed;
     if fixed && config.env.start_noise == 0.0 {
         "; the fixed scenario from its exact start, so every episode is the same one \
          (--set env.start_noise=0.05 varies the start)"
@@ -383,7 +383,7 @@ fn same_episode_note(config: &crate::config::Config) -> &'static str {
 }
 
 /// One line of an evaluation's outcome: success, collision, out of range, time-out, steps.
-fn eval_line(r: &crate::train::eval::EvalReport) -> String {
+fn eval_line(r: &psac::train::eval::EvalReport) -> String {
     let count = |o: Outcome| r.count_of(o);
     let steps = r
         .mean_steps_to_goal()
@@ -438,13 +438,13 @@ pub fn eval(
     } = flags;
     let (config, sac, base, label) = match (checkpoint, policy) {
         (Some(dir), _) => {
-            let (config, sac) = crate::train::eval::load_policy(&dir, &args.overrides())?;
-            crate::app::threads::use_threads(&config);
+            let (config, sac) = psac::train::eval::load_policy(&dir, &args.overrides())?;
+            psac::train::threads::use_threads(&config);
             let label = method_label(config.train.algo).to_string();
             (config, sac, dir.join("eval"), label)
         }
         (None, Some(file)) => {
-            let (config, sac) = crate::train::policy::load_for(&file, &args.load()?)?;
+            let (config, sac) = psac::train::policy::load_for(&file, &args.load()?)?;
             let name = file.file_name().map_or("?".into(), |n| n.to_string_lossy());
             (
                 config,
@@ -472,7 +472,7 @@ pub fn eval(
     if episodes == 0 {
         return Err(InputError::new("--episodes", 0, "must be at least 1").into());
     }
-    crate::config::check_memory(
+    psac::config::check_memory(
         &format!("--episodes {episodes}"),
         config.eval_bytes(episodes),
     )?;
@@ -482,7 +482,7 @@ pub fn eval(
     let out_dir = |out: Option<PathBuf>| -> Result<PathBuf, Error> {
         match out {
             Some(o) => {
-                crate::train::lock::refuse_run_dir("--out", &o)?;
+                psac::train::lock::refuse_run_dir("--out", &o)?;
                 Ok(o)
             }
             None => Ok(numbered_dir(&base, "--out")?),
@@ -493,10 +493,10 @@ pub fn eval(
         return super::plan_eval::run(&config, &sac, &problem, heldout, &out, json);
     }
     let t0 = std::time::Instant::now();
-    let report = crate::train::eval::evaluate(&config, &problem, &sac, episodes)?;
+    let report = psac::train::eval::evaluate(&config, &problem, &sac, episodes)?;
     let policy_s = t0.elapsed().as_secs_f64();
     let out = out_dir(out)?;
-    crate::train::eval::write_eval(&out, &config, &problem, &report, &label)
+    psac::train::eval::write_eval(&out, &config, &problem, &report, &label)
         .map_err(Error::failed)?;
     let note = if heldout.scenario_seed.is_none() {
         same_episode_note(&config)
@@ -516,7 +516,7 @@ pub fn eval(
     if let Some(seed) = heldout.scenario_seed {
         let pso = if heldout.pso {
             let backend = device.backend_for(Device::Auto, [&config])?;
-            let plans = crate::planner::plan(&config, &problem, &backend, |_| {})?;
+            let plans = psac::plan::swarm::plan(&config, &problem, &backend, |_| {})?;
             let replayed = heldout::plan_episodes(&config, &problem, &plans, episodes);
             Some(heldout::Outcomes::of(&replayed, plans.wall_s))
         } else {
@@ -531,7 +531,7 @@ pub fn eval(
         };
         let json_text = serde_json::to_string_pretty(&held).expect("plain data");
         let path = out.join("heldout.json");
-        crate::files::write_atomic(&path, (json_text + "\n").as_bytes())
+        psac::files::write_atomic(&path, (json_text + "\n").as_bytes())
             .map_err(|e| Error::failed(format!("{}: {e}", path.display())))?;
         text += &format!(
             "held out ({episodes} scenarios, scenario seed {seed}, 95% intervals):\n  policy  {}\n",
@@ -552,9 +552,9 @@ pub fn eval(
 
 /// `psac export`: writes the actor of the run in `checkpoint` (member 0) to `out`.
 pub fn export(checkpoint: PathBuf, out: PathBuf) -> Result<(), Error> {
-    crate::train::lock::refuse_run_file("--out", &out)?;
-    let (_, sac) = crate::train::eval::load_policy(&checkpoint, &[])?;
-    crate::train::policy::export(&sac, &out).map_err(Error::failed)?;
+    psac::train::lock::refuse_run_file("--out", &out)?;
+    let (_, sac) = psac::train::eval::load_policy(&checkpoint, &[])?;
+    psac::train::policy::export(&sac, &out).map_err(Error::failed)?;
     println!(
         "wrote {} (the actor of {})",
         out.display(),
@@ -564,12 +564,12 @@ pub fn export(checkpoint: PathBuf, out: PathBuf) -> Result<(), Error> {
 }
 
 /// `psac plot DIR`: draws the run's learning curves to DIR/learning_curves.png.
-pub fn plot(dir: PathBuf, preset: crate::plot::Preset) -> Result<(), Error> {
+pub fn plot(dir: PathBuf, preset: psac::plot::Preset) -> Result<(), Error> {
     // The run's metrics are the input: missing, malformed or empty is exit 2, as for `psac
     // sweep score`; failing to write the figure is exit 1.
     let rows =
-        crate::train::metrics::plot_rows(&dir).map_err(|e| InputError::about("psac plot", e))?;
-    let png = crate::train::metrics::plot_run(&dir, &rows, preset).map_err(Error::failed)?;
+        psac::train::metrics::plot_rows(&dir).map_err(|e| InputError::about("psac plot", e))?;
+    let png = psac::train::metrics::plot_run(&dir, &rows, preset).map_err(Error::failed)?;
     println!("wrote {}", png.display());
     Ok(())
 }
@@ -577,7 +577,7 @@ pub fn plot(dir: PathBuf, preset: crate::plot::Preset) -> Result<(), Error> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::train::metrics::EpochRow;
+    use psac::train::metrics::EpochRow;
 
     #[test]
     fn the_bar_says_each_thing_once_fits_80_columns_and_waits_for_an_eta() {

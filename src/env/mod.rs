@@ -36,8 +36,8 @@ use crate::model::{
     WIRE_VECTORS,
 };
 use crate::model::{JOINTS, OBS};
+use crate::problem::scenario::Scenario;
 use crate::problem::Problem;
-use crate::scenario::Scenario;
 
 /// Everything an environment batch needs.
 #[derive(Debug, Clone)]
@@ -317,14 +317,16 @@ pub trait VecEnv {
 pub fn open<'b>(
     setup: EnvSetup,
     engine: crate::config::CpuEngine,
-    backend: &'b crate::device::Backend,
+    backend: &'b crate::gpu::device::Backend,
 ) -> Result<Box<dyn VecEnv + Send + 'b>, InputError> {
     Ok(match backend {
-        crate::device::Backend::Cpu => match engine {
+        crate::gpu::device::Backend::Cpu => match engine {
             crate::config::CpuEngine::F64 => Box::new(cpu::CpuEnv::new(setup)),
             crate::config::CpuEngine::Simd => Box::new(crate::env::simd::SimdEnv::new(setup)?),
         },
-        crate::device::Backend::Gpu(ctx) => Box::new(crate::env::gpu::GpuEnv::new(ctx, setup)?),
+        crate::gpu::device::Backend::Gpu(ctx) => {
+            Box::new(crate::env::gpu::GpuEnv::new(ctx, setup)?)
+        }
     })
 }
 

@@ -9,6 +9,7 @@
 //! adapter's features minus `MAPPABLE_PRIMARY_BUFFERS`, the adapter's limits).
 
 pub mod bridge;
+pub mod device;
 
 use std::fmt;
 use wgpu::util::DeviceExt;

@@ -9,6 +9,7 @@
 //! than one storage binding (128 MiB on lavapipe) are split into chunks.
 
 pub mod clearance;
+pub mod cpu;
 pub mod fk;
 pub mod segdist;
 pub mod sextic_fitness;

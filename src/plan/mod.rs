@@ -19,6 +19,7 @@
 pub mod actor;
 pub mod certify;
 pub mod request;
+pub mod swarm;
 pub mod timing;
 
 use crate::config::Config;
@@ -26,9 +27,9 @@ pub use crate::config::{PlanMethod, PlannerConfig};
 use crate::env::{cpu::CpuEnv, EnvSetup, Outcome, VecEnv};
 use crate::error::InputError;
 use crate::model::{FitnessParams, Sextic, Wire, DIMS, JOINTS};
+use crate::problem::scenario::Scenario;
 use crate::problem::Problem;
 use crate::pso::{cpu::CpuSwarms, optimise, SwarmProblem, Swarms};
-use crate::scenario::Scenario;
 use crate::simd::Isa;
 use actor::HostActor;
 use certify::{Certificate, CertifyLimits, PathChecker};
@@ -432,13 +433,13 @@ pub fn sextic_waypoints(p: &FitnessParams, x: &[f64; DIMS], step: f64) -> Vec<[f
     // The grid: refined until its largest joint increment is at most step / 4.
     let mut n = 256;
     loop {
-        let (_, q) = crate::planner::sample_plan_joints(p, x, n + 1);
+        let (_, q) = crate::plan::swarm::sample_plan_joints(p, x, n + 1);
         let largest = q
             .windows(2)
             .flat_map(|w| (0..JOINTS).map(move |j| (w[1][j] - w[0][j]).abs()))
             .fold(0.0, f64::max);
         if largest <= 0.25 * step || n >= 1 << 20 {
-            return crate::planner::walk(&q, &p.goal, step);
+            return crate::plan::swarm::walk(&q, &p.goal, step);
         }
         n = ((n as f64 * (largest / (0.2 * step))).ceil() as usize).min(1 << 20);
     }

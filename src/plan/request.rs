@@ -8,7 +8,7 @@
 use super::{actor::HostActor, Plan, Planner, Unplanned};
 use crate::config::{Config, PlanMethod};
 use crate::model::{Wire, JOINTS};
-use crate::scenario::Scenario;
+use crate::problem::scenario::Scenario;
 use serde::Deserialize;
 use serde_json::{json, Value};
 use std::path::Path;

@@ -1,12 +1,12 @@
 //! The CPU twin of `shaders/pso.wgsl`: the same swarm algorithm, the same random numbers
-//! (`crate::rng`), the same order of operations; the fitness on the vectorised CPU engine
+//! (`crate::pso::rng`), the same order of operations; the fitness on the vectorised CPU engine
 //! ([`crate::simd::fitness`], float32, a particle's samples in the lanes, stopping at its first
 //! colliding block), rayon over particles.
 
 use super::{PsoSpec, SwarmBest, Swarms};
 use crate::model::FitnessParams;
 use crate::model::DIMS;
-use crate::rng::rand_unit;
+use crate::pso::rng::rand_unit;
 use crate::simd::{FitnessBatch, FitnessScenario, Isa};
 use rayon::prelude::*;
 

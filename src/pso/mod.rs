@@ -1,7 +1,7 @@
 //! Particle swarm optimisation of the sextic decision vector (SPEC §4), a swarm per scenario.
 //!
 //! Kennedy–Eberhart with inertia: `v ← w v + c1 r1 (pbest − x) + c2 r2 (gbest − x)` with
-//! `r1, r2 ~ U(0,1)` per particle and dimension from the counter-based [`crate::rng`], the
+//! `r1, r2 ~ U(0,1)` per particle and dimension from the counter-based [`crate::pso::rng`], the
 //! velocity clamped to `velocity_clamp × range` per dimension, positions clamped to the box.
 //! Order of one run: initialise (uniform positions and velocities), evaluate, set bests; then
 //! per iteration: move, evaluate, update personal and swarm bests.
@@ -13,6 +13,7 @@
 
 pub mod cpu;
 pub mod gpu;
+pub mod rng;
 
 use crate::config::Config;
 use crate::model::DIMS;

@@ -9,6 +9,7 @@
 //! Tensors are `[K, B, ·]`: member, sample, feature. The learner sees tensors, never wgpu.
 
 pub mod adam;
+mod bench;
 pub mod config;
 pub mod draw;
 pub mod fused;
@@ -18,6 +19,7 @@ pub mod net;
 mod parts;
 pub mod replay;
 
+pub use bench::bench_learner;
 pub use guide::Guide;
 use guide::{bc_targets, floor_prefix};
 use parts::{adam_step, over, part_ranges, shard, sum_parts};

@@ -124,7 +124,7 @@ const RUN_FILES: [&str; 7] = [
     "best.safetensors",
     "psac.json",
     "members.json",
-    crate::provenance::RUN_FILE,
+    crate::files::provenance::RUN_FILE,
     super::metrics::EPISODES_FILE,
 ];
 /// The directories it writes.

@@ -14,17 +14,18 @@ pub mod lock;
 pub mod metrics;
 pub mod policy;
 pub mod tensorboard;
+pub mod threads;
 
 pub use error::{stop_asked, stop_on_signals, TrainError, STOP};
 pub use lock::claim_run_dir;
 
 use crate::config::Config;
-use crate::device::Backend;
 use crate::env::gpu::GpuEnv;
 use crate::env::tensor::{EpisodeStats, HostEnv, TensorEnv};
 use crate::env::Rows;
 use crate::env::{cpu::CpuEnv, EnvSetup};
 use crate::error::InputError;
+use crate::gpu::device::Backend;
 use crate::problem::Problem;
 use crate::sac::config::{member, replay_capacity, sac_shape};
 use crate::sac::replay::Replay;
@@ -251,8 +252,8 @@ impl<'e> Trainer<'e> {
             }
             sac.stop_members(&stopped.iter().map(Option::is_none).collect::<Vec<_>>());
         } else {
-            let text =
-                crate::provenance::Provenance::here(&adapter).toml_comment() + &config.to_toml();
+            let text = crate::files::provenance::Provenance::here(&adapter).toml_comment()
+                + &config.to_toml();
             metrics::write_atomic(&dir.join("config.toml"), text.as_bytes())
                 .map_err(io_err(&dir))?;
             if let Some((_, p)) = prefill {
@@ -260,7 +261,7 @@ impl<'e> Trainer<'e> {
             }
         }
         // Which build, machine and adapter ran this session of the run (appended per resume).
-        crate::provenance::record_session(&dir, &adapter).map_err(io_err(&dir))?;
+        crate::files::provenance::record_session(&dir, &adapter).map_err(io_err(&dir))?;
         let (log, rows) = MetricsLog::open(&dir, counters.epoch, k).map_err(file_err)?;
         // One row per finished episode, where the env reports them one by one (the CPU env).
         if env.take_episodes().is_some() {
@@ -371,7 +372,7 @@ impl<'e> Trainer<'e> {
             &toml,
         )?;
         let path = self.dir.join("config.toml");
-        let text = crate::provenance::Provenance::here(&self.adapter).toml_comment() + &toml;
+        let text = crate::files::provenance::Provenance::here(&self.adapter).toml_comment() + &toml;
         metrics::write_atomic(&path, text.as_bytes()).map_err(io_err(&path))?;
         Ok(())
     }

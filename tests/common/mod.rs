@@ -213,10 +213,14 @@ pub fn with_header(b: &[u8], header: &Value) -> Vec<u8> {
 /// CPU, the adapter (`adapter`, when given; else any non-empty one), a thread count and a
 /// Unix time of today.
 pub fn assert_provenance(p: &Value, adapter: Option<&str>) {
-    assert_eq!(p["psac_version"], psac::provenance::VERSION, "{p}");
-    assert_eq!(p["git_commit"], psac::provenance::GIT_COMMIT, "{p}");
-    assert_eq!(p["rustc"], psac::provenance::RUSTC, "{p}");
-    assert_eq!(p["cpu"], psac::provenance::cpu_model().as_str(), "{p}");
+    assert_eq!(p["psac_version"], psac::files::provenance::VERSION, "{p}");
+    assert_eq!(p["git_commit"], psac::files::provenance::GIT_COMMIT, "{p}");
+    assert_eq!(p["rustc"], psac::files::provenance::RUSTC, "{p}");
+    assert_eq!(
+        p["cpu"],
+        psac::files::provenance::cpu_model().as_str(),
+        "{p}"
+    );
     match adapter {
         Some(a) => assert_eq!(p["adapter"], a, "{p}"),
         None => assert!(p["adapter"].as_str().is_some_and(|a| !a.is_empty()), "{p}"),

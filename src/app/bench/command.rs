@@ -1,9 +1,10 @@
 //! `psac bench [PART]` on the command line: the sizes each part measures (`--quick`: fewer,
 //! smaller ones), the PyTorch peer under `--peer`, and the report as a table or JSON.
 
+use crate::app::args::Device;
 use crate::app::args::{open_context, BenchWhat, ConfigArgs};
 use crate::app::error::{Error, InputError};
-use crate::device::{Backend, Device};
+use psac::gpu::device::Backend;
 
 /// `psac bench [PART]`: loads the config, opens the adapter, measures and prints.
 pub fn run(
@@ -111,7 +112,7 @@ fn emit(json: bool, report: &impl serde::Serialize, table: String, gpu: &Backend
         if let Some(o) = v.as_object_mut() {
             o.insert(
                 "provenance".into(),
-                crate::provenance::Provenance::here(&gpu.describe()).json(),
+                psac::files::provenance::Provenance::here(&gpu.describe()).json(),
             );
         }
         println!("{}", serde_json::to_string_pretty(&v).expect("plain data"));

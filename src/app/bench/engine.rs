@@ -3,8 +3,8 @@
 //! training loop ([`bench_loop`]) on both paths.
 
 use super::{bench_env, bench_kernels, bench_sac, EnvReport, KernelReport, SacBench};
-use crate::config::Config;
-use crate::device::Backend;
+use psac::config::Config;
+use psac::gpu::device::Backend;
 use serde::Serialize;
 use std::time::Instant;
 
@@ -87,7 +87,7 @@ pub fn bench_loop(
     // Learn from the first vector step on that fills a minibatch.
     c.train.learning_starts = 0;
     c.train.checkpoint_every = 1_000_000;
-    c.train.algo = crate::config::Algo::Dsac;
+    c.train.algo = psac::config::Algo::Dsac;
     let name = match backend {
         Backend::Cpu => "cpu".to_string(),
         Backend::Gpu(_) => "gpu".to_string(),
@@ -100,14 +100,14 @@ pub fn bench_loop(
     c.run.out_dir = dir.clone();
     let members = (0..k)
         .map(|i| {
-            let mut m = crate::sac::config::member(&c);
+            let mut m = psac::sac::config::member(&c);
             m.seed = i as u64;
             m
         })
         .collect();
     let result = (|| {
-        let problem = crate::problem::Problem::resolve(&c)?;
-        let mut t = crate::train::Trainer::open_members(c, problem, members, backend, false, None)
+        let problem = psac::problem::Problem::resolve(&c)?;
+        let mut t = psac::train::Trainer::open_members(c, problem, members, backend, false, None)
             .map_err(|e| e.to_string())?;
         t.epoch().map_err(|e| e.to_string())?;
         let rows = t.epoch().map_err(|e| e.to_string())?;

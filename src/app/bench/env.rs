@@ -2,9 +2,9 @@
 //! step) beside the CPU twin, at each instance count.
 
 use super::{time_it, uniform};
-use crate::config::Config;
-use crate::gpu::{AdapterSummary, GpuContext};
-use crate::model::JOINTS;
+use psac::config::Config;
+use psac::gpu::{AdapterSummary, GpuContext};
+use psac::model::JOINTS;
 use serde::Serialize;
 
 /// One row of `psac bench env`.
@@ -20,7 +20,7 @@ pub struct EnvRow {
     pub cpu_steps_per_s: f64,
     /// gpu_resident / cpu.
     pub gpu_resident_over_cpu: f64,
-    /// The vectorised CPU env (`crate::env::simd`, float32), its results written into the
+    /// The vectorised CPU env (`psac::env::simd`, float32), its results written into the
     /// step batch the caller keeps: env-steps/s.
     pub cpu_simd_steps_per_s: f64,
     /// cpu_simd / cpu.
@@ -49,11 +49,11 @@ pub struct EnvReport {
 /// Env-steps/s at each instance count on the device and on the CPU twin (random actions,
 /// the config's scenarios).
 pub fn bench_env(ctx: &GpuContext, config: &Config, sizes: &[usize]) -> Result<EnvReport, String> {
-    use crate::env::gpu::GpuEnv;
-    use crate::env::{cpu::CpuEnv, EnvSetup, VecEnv};
+    use psac::env::gpu::GpuEnv;
+    use psac::env::{cpu::CpuEnv, EnvSetup, VecEnv};
     let mut seed = config.run.seed;
     let mut rows = Vec::new();
-    let problem = crate::problem::Problem::resolve(config)?;
+    let problem = psac::problem::Problem::resolve(config)?;
     for &n in sizes {
         let setup = EnvSetup::new(config, &problem, n);
         let actions: Vec<[f32; JOINTS]> = (0..n)
@@ -67,8 +67,8 @@ pub fn bench_env(ctx: &GpuContext, config: &Config, sizes: &[usize]) -> Result<E
         let host = time_it(|| drop(gpu.step(&actions)));
         let mut cpu = CpuEnv::new(setup.clone());
         let c = time_it(|| drop(cpu.step(&actions)));
-        let mut fast = crate::env::simd::SimdEnv::new(setup).map_err(|e| e.to_string())?;
-        let mut out = crate::env::StepBatch::empty(fast.obs_width());
+        let mut fast = psac::env::simd::SimdEnv::new(setup).map_err(|e| e.to_string())?;
+        let mut out = psac::env::StepBatch::empty(fast.obs_width());
         let reps = (262_144 / n).clamp(1, 64);
         let f = time_it(|| {
             for _ in 0..reps {
@@ -86,12 +86,12 @@ pub fn bench_env(ctx: &GpuContext, config: &Config, sizes: &[usize]) -> Result<E
             simd_gflops: n as f64 / f * fast.flops() / 1e9,
         });
     }
-    let isa = crate::simd::Isa::detect();
+    let isa = psac::simd::Isa::detect();
     Ok(EnvReport {
         adapter: ctx.summary.clone(),
         cpu_threads: rayon::current_num_threads(),
         simd_isa: isa.name(),
-        peak_gflops: crate::simd::flops::measured_peak(crate::simd::Isa::available()[0], 0.5),
+        peak_gflops: psac::simd::flops::measured_peak(psac::simd::Isa::available()[0], 0.5),
         rows,
         peers: None,
     })

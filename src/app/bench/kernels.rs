@@ -1,15 +1,15 @@
 //! `psac bench kernels`: the fk, clearance and sextic_fitness kernels, end to end and alone,
-//! beside the rayon float32 CPU path and the vectorised CPU engine (`crate::simd`) at each
+//! beside the rayon float32 CPU path and the vectorised CPU engine (`psac::simd`) at each
 //! batch size, the engine's GFLOP/s against this machine's measured FMA peak.
 
 use super::{time_it, uniform};
-use crate::config::Config;
-use crate::cpu;
-use crate::gpu::{AdapterSummary, GpuContext};
-use crate::kernels::sextic_fitness::ScenarioSet;
-use crate::kernels::{ClearanceKernel, FkKernel, GpuWire, SexticFitnessKernel};
-use crate::model::DIMS;
-use crate::model::{Wire, JOINTS, V3};
+use psac::config::Config;
+use psac::gpu::{AdapterSummary, GpuContext};
+use psac::kernels::cpu;
+use psac::kernels::sextic_fitness::ScenarioSet;
+use psac::kernels::{ClearanceKernel, FkKernel, GpuWire, SexticFitnessKernel};
+use psac::model::DIMS;
+use psac::model::{Wire, JOINTS, V3};
 use serde::Serialize;
 use std::f64::consts::TAU;
 
@@ -98,7 +98,7 @@ pub fn bench_kernels(
     config_sizes: &[usize],
     particle_sizes: &[usize],
 ) -> KernelReport {
-    use crate::simd::{self, DhLanes, FitnessBatch, FitnessScenario, FkBatch, Isa};
+    use psac::simd::{self, DhLanes, FitnessBatch, FitnessScenario, FkBatch, Isa};
     let robot = config.robot_model();
     let isa = Isa::detect();
     let dh = DhLanes::new(&robot);

@@ -16,11 +16,11 @@ pub mod peers;
 mod pso;
 pub mod sac;
 
-pub use engine::{bench_engine, bench_loop, EngineBench, LearnerRow, LoopRow};
-pub use env::{bench_env, EnvReport, EnvRow};
-pub use kernels::{bench_kernels, KernelReport, KernelRow};
-pub use pso::{bench_pso, plan_latency, PlanLatency, PsoBench};
-pub use sac::{bench_sac, PeerBench, SacBench, SacRow};
+pub use engine::bench_engine;
+pub use env::{bench_env, EnvReport};
+pub use kernels::{bench_kernels, KernelReport};
+pub use pso::bench_pso;
+pub use sac::{bench_sac, SacBench};
 
 use std::time::Instant;
 

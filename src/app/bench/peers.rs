@@ -2,14 +2,14 @@
 //! (`benches/peers/kernels_jax.py`: jit + vmap, float32) and a numpy peer
 //! (`benches/peers/kernels_numpy.py`, float32), on the same problem, sizes and threads, in the
 //! same invocation. psac writes the problem (the config's robot, paper scenario, swarm and
-//! env) with float64 check values from `crate::model`; each peer validates its results
+//! env) with float64 check values from `psac::model`; each peer validates its results
 //! against them and reports its errors beside its rates.
 
-use crate::config::Config;
-use crate::env::{cpu::CpuEnv, EnvSetup, StepBatch, VecEnv};
-use crate::model::{evaluate_fitness, JOINTS};
-use crate::pso::{cpu::CpuSwarms, optimise, PsoSpec, SwarmProblem};
-use crate::simd::{self, FitnessBatch, FitnessScenario, FkBatch, Isa};
+use psac::config::Config;
+use psac::env::{cpu::CpuEnv, EnvSetup, StepBatch, VecEnv};
+use psac::model::{evaluate_fitness, JOINTS};
+use psac::pso::{cpu::CpuSwarms, optimise, PsoSpec, SwarmProblem};
+use psac::simd::{self, FitnessBatch, FitnessScenario, FkBatch, Isa};
 use serde::Serialize;
 use serde_json::{json, Value};
 use std::time::Instant;
@@ -120,7 +120,7 @@ fn uniform(seed: &mut u64, lo: f64, hi: f64) -> f64 {
 
 /// Measures psac's side and runs both peers on `part`, on the config's paper scenario.
 pub fn bench_peers(config: &Config, part: PeerPart, quick: bool) -> Result<PeerReport, String> {
-    let problem = crate::problem::Problem::resolve(config)?;
+    let problem = psac::problem::Problem::resolve(config)?;
     let threads = rayon::current_num_threads();
     let seconds = if quick { 0.3 } else { 1.0 };
     let (fk_n, fit_n, env_ns): (usize, usize, Vec<usize>) = if quick {
@@ -259,7 +259,7 @@ pub fn bench_peers(config: &Config, part: PeerPart, quick: bool) -> Result<PeerR
         PeerPart::Env => {
             for &n in &env_ns {
                 let setup = EnvSetup::new(config, &problem, n);
-                let mut env = crate::env::simd::SimdEnv::new(setup).map_err(|e| e.to_string())?;
+                let mut env = psac::env::simd::SimdEnv::new(setup).map_err(|e| e.to_string())?;
                 let actions: Vec<[f32; JOINTS]> = (0..n)
                     .map(|_| std::array::from_fn(|_| uniform(&mut seed, -1.0, 1.0) as f32))
                     .collect();
@@ -330,7 +330,7 @@ fn rate(seconds: f64, mut f: impl FnMut()) -> f64 {
     samples[samples.len() / 2]
 }
 
-fn particles(spec: &PsoSpec, n: usize, seed: &mut u64) -> Vec<[f32; crate::model::DIMS]> {
+fn particles(spec: &PsoSpec, n: usize, seed: &mut u64) -> Vec<[f32; psac::model::DIMS]> {
     (0..n)
         .map(|_| {
             std::array::from_fn(|d| uniform(seed, spec.lo[d] as f64, spec.hi[d] as f64) as f32)
@@ -369,7 +369,7 @@ fn run_peer(
 /// The problem file the peers read, with float64 check values.
 fn problem_file(
     config: &Config,
-    problem: &crate::problem::Problem,
+    problem: &psac::problem::Problem,
     seconds: f64,
     fk_n: usize,
     fit_n: usize,
@@ -378,7 +378,7 @@ fn problem_file(
     let robot = config.robot_model();
     let p = config.fitness_params();
     let spec = PsoSpec::from_config(config);
-    let wires = |w: &[crate::model::Wire]| -> Value {
+    let wires = |w: &[psac::model::Wire]| -> Value {
         w.iter()
             .map(|w| json!({"from": w.from, "to": w.to, "radius": w.radius}))
             .collect()
@@ -395,7 +395,7 @@ fn problem_file(
             p.iter().map(|v| json!([v.x, v.y, v.z])).collect()
         })
         .collect();
-    let xs: Vec<[f64; crate::model::DIMS]> = particles(&spec, 64, &mut seed)
+    let xs: Vec<[f64; psac::model::DIMS]> = particles(&spec, 64, &mut seed)
         .iter()
         .map(|x| x.map(f64::from))
         .collect();
@@ -456,7 +456,7 @@ fn problem_file(
             "env": {
                 "q": env_q,
                 "action": acts,
-                "next_obs": (0..n_env).map(|i| step.next_obs[i][..crate::model::OBS].to_vec()).collect::<Vec<_>>(),
+                "next_obs": (0..n_env).map(|i| step.next_obs[i][..psac::model::OBS].to_vec()).collect::<Vec<_>>(),
                 "reward": step.reward,
                 "kind": step.kind.iter().map(|k| k.code()).collect::<Vec<_>>(),
             },

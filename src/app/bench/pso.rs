@@ -1,7 +1,7 @@
 //! `psac bench pso`: the device swarm and its CPU twin on the same scenarios and seed.
 
-use crate::config::Config;
-use crate::gpu::{AdapterSummary, GpuContext};
+use psac::config::Config;
+use psac::gpu::{AdapterSummary, GpuContext};
 use serde::Serialize;
 
 /// `psac bench pso`: the device swarm and its CPU twin on the same scenarios and seed.
@@ -70,10 +70,10 @@ fn quantile(v: &[f64], q: f64) -> f64 {
 /// Plan latencies on the CPU twin: `runs` plans of the config's first scenario, and `many`
 /// random scenarios as one batch and one at a time.
 pub fn plan_latency(config: &Config, runs: usize, many: usize) -> Result<PlanLatency, String> {
-    use crate::pso::{cpu::CpuSwarms, optimise, PsoSpec, SwarmProblem};
-    let problem = crate::problem::Problem::resolve(config)?;
+    use psac::pso::{cpu::CpuSwarms, optimise, PsoSpec, SwarmProblem};
+    let problem = psac::problem::Problem::resolve(config)?;
     let sp = SwarmProblem::new(config, &problem);
-    let time_one = |spec: &PsoSpec, params: Vec<crate::model::FitnessParams>| {
+    let time_one = |spec: &PsoSpec, params: Vec<psac::model::FitnessParams>| {
         let mut s = CpuSwarms::new(spec, params);
         optimise(&mut s, spec, |_| {}).wall_s
     };
@@ -88,9 +88,9 @@ pub fn plan_latency(config: &Config, runs: usize, many: usize) -> Result<PlanLat
         .collect();
     one.sort_by(f64::total_cmp);
     let mut c = config.clone();
-    c.scenario.distribution = crate::config::Distribution::Random;
+    c.scenario.distribution = psac::config::Distribution::Random;
     c.scenario.count = many;
-    let problem = crate::problem::Problem::resolve(&c)?;
+    let problem = psac::problem::Problem::resolve(&c)?;
     let mp = SwarmProblem::new(&c, &problem);
     let many_batch_s = time_one(&mp.spec, mp.swarm_params.clone());
     let mut alone: Vec<f64> = mp
@@ -114,9 +114,9 @@ pub fn plan_latency(config: &Config, runs: usize, many: usize) -> Result<PlanLat
 
 /// Runs the configured swarms once on the device and once on the CPU twin.
 pub fn bench_pso(ctx: &GpuContext, config: &Config, quick: bool) -> Result<PsoBench, String> {
-    use crate::pso::gpu::GpuSwarms;
-    use crate::pso::{cpu::CpuSwarms, optimise, SwarmProblem};
-    let problem = crate::problem::Problem::resolve(config)?;
+    use psac::pso::gpu::GpuSwarms;
+    use psac::pso::{cpu::CpuSwarms, optimise, SwarmProblem};
+    let problem = psac::problem::Problem::resolve(config)?;
     let swarms = SwarmProblem::new(config, &problem);
     let (spec, params) = (swarms.spec, swarms.swarm_params);
     let mut gpu = GpuSwarms::new(ctx, &spec, &params)?;
@@ -129,7 +129,7 @@ pub fn bench_pso(ctx: &GpuContext, config: &Config, quick: bool) -> Result<PsoBe
     } else {
         plan_latency(config, 21, 1024)?
     };
-    let best = |r: &crate::pso::PsoRun| r.bests.iter().map(|b| b.f).fold(f32::INFINITY, f32::min);
+    let best = |r: &psac::pso::PsoRun| r.bests.iter().map(|b| b.f).fold(f32::INFINITY, f32::min);
     Ok(PsoBench {
         adapter: ctx.summary.clone(),
         cpu_threads: rayon::current_num_threads(),

@@ -3,36 +3,12 @@
 //! (`benches/peers/sac_torch.py`, a CleanRL-style update at the same sizes) run in the same
 //! invocation with the same number of threads.
 
-use crate::config::Config;
-use crate::gpu::GpuContext;
-use crate::sac::{Batch, Noise, Sac, ACT};
-use burn::tensor::{Device, Distribution, Tensor};
+use burn::tensor::Device;
+use psac::config::Config;
+use psac::gpu::GpuContext;
+pub use psac::sac::bench_learner;
 use serde::Serialize;
 use std::time::Instant;
-
-/// K learners at the config's sizes with minibatch `batch` (member i seeded i), and a random
-/// minibatch with its noise, on `d`: what every timing of the update runs.
-pub fn bench_learner(config: &Config, k: usize, batch: usize, d: &Device) -> (Sac, Batch, Noise) {
-    let members = (0..k)
-        .map(|i| {
-            let mut m = crate::sac::config::member(config);
-            m.seed = i as u64;
-            m
-        })
-        .collect();
-    let mut shape = crate::sac::config::sac_shape(config);
-    shape.batch_size = batch;
-    let sac = Sac::new(shape, members, d);
-    let r = |s: [usize; 3]| Tensor::<3>::random(s, Distribution::Normal(0.0, 1.0), d);
-    let data = Batch {
-        obs: r([k, batch, config.env.observation.width()]),
-        action: r([k, batch, ACT]).tanh(),
-        reward: r([k, batch, 1]),
-        next_obs: r([k, batch, config.env.observation.width()]),
-        terminated: Tensor::zeros([k, batch, 1], d),
-    };
-    (sac, data, Noise::standard(k, batch, d))
-}
 
 /// One row of `psac bench sac`.
 #[derive(Debug, Clone, Serialize)]
@@ -62,7 +38,7 @@ pub struct SacBench {
     /// The adapter, when one was measured.
     pub adapter: Option<String>,
     /// Its backend, type, limits, subgroup sizes and features.
-    pub adapter_details: Option<crate::gpu::AdapterSummary>,
+    pub adapter_details: Option<psac::gpu::AdapterSummary>,
     /// Whether this build has burn's autotune (the `autotune` cargo feature).
     pub autotune: bool,
     /// Minibatch size.
@@ -211,7 +187,7 @@ pub struct PeerBench {
     pub peer: Option<String>,
     /// Why the peer did not run, and how to get it.
     pub note: Option<String>,
-    /// Threads on both sides: the learner's parts ([`crate::sac::MAX_PARTS`], one thread
+    /// Threads on both sides: the learner's parts ([`psac::sac::MAX_PARTS`], one thread
     /// each) and `torch.set_num_threads`.
     pub threads: usize,
     /// Hidden widths.
@@ -339,7 +315,7 @@ fn median(mut v: Vec<f64>) -> f64 {
 /// so a machine that drifts between rounds does not tilt it).
 pub fn bench_peer(config: &Config, batches: &[usize], updates: usize) -> PeerBench {
     // psac's update runs its parts on one thread each: the peer gets as many.
-    let threads = crate::sac::MAX_PARTS;
+    let threads = psac::sac::MAX_PARTS;
     let hidden = config.sac.hidden.clone();
     let script = std::env::temp_dir().join(format!("psac-sac-torch-{}.py", std::process::id()));
     let mut note = std::fs::write(&script, TORCH_PEER).err().map(|e| {

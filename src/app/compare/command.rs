@@ -1,10 +1,10 @@
 //! `psac compare` on the command line: checks the flags, builds the methods (D-SAC, P-SAC and
 //! every `--method NAME=FILE`), runs the comparison and prints the report's summary.
 
+use crate::app::args::Device;
 use crate::app::args::{ConfigArgs, DeviceArgs};
 use crate::app::error::{Error, InputError};
-use crate::config::Config;
-use crate::device::Device;
+use psac::config::Config;
 use std::path::PathBuf;
 
 /// The flags of `psac compare`.
@@ -55,12 +55,12 @@ pub struct CompareFlags {
     #[arg(long, default_value_t = 100)]
     pub noise_eval_episodes: usize,
     /// The figures' sizes: screen, or paper (3.5 in panels at 300 dpi, text of 8 pt and more).
-    #[arg(long, value_enum, default_value_t = crate::plot::Preset::Screen)]
-    pub preset: crate::plot::Preset,
+    #[arg(long, value_enum, default_value_t = psac::plot::Preset::Screen)]
+    pub preset: psac::plot::Preset,
 }
 
 /// `config` with train.algo = `algo`.
-fn with_algo(config: &Config, algo: crate::train::Algo) -> Config {
+fn with_algo(config: &Config, algo: psac::train::Algo) -> Config {
     let mut c = config.clone();
     c.train.algo = algo;
     c
@@ -100,12 +100,12 @@ pub fn run(flags: CompareFlags, device: &DeviceArgs, config: &ConfigArgs) -> Res
         super::Method {
             name: "dsac".into(),
             label: "D-SAC".into(),
-            config: with_algo(&cfg, crate::train::Algo::Dsac),
+            config: with_algo(&cfg, psac::train::Algo::Dsac),
         },
         super::Method {
             name: "psac".into(),
             label: "P-SAC".into(),
-            config: with_algo(&cfg, crate::train::Algo::Psac),
+            config: with_algo(&cfg, psac::train::Algo::Psac),
         },
     ];
     for m in &methods {
@@ -131,15 +131,14 @@ pub fn run(flags: CompareFlags, device: &DeviceArgs, config: &ConfigArgs) -> Res
             .into());
         }
         let text = match &config.config {
-            Some(base) => crate::files::read_text(base, crate::files::TEXT_MAX)?,
+            Some(base) => psac::files::read_text(base, psac::files::TEXT_MAX)?,
             None => String::new(),
         };
-        let overlay =
-            crate::files::read_text(std::path::Path::new(file), crate::files::TEXT_MAX)
-                .map_err(|e| InputError::new("--method", m, format!("cannot read {file}: {e}")))?;
+        let overlay = psac::files::read_text(std::path::Path::new(file), psac::files::TEXT_MAX)
+            .map_err(|e| InputError::new("--method", m, format!("cannot read {file}: {e}")))?;
         // The method's file over the base file: its tables replace the base's keys.
         let merged =
-            crate::config::Config::from_toml_layers(&text, &overlay, file, &config.overrides())?;
+            psac::config::Config::from_toml_layers(&text, &overlay, file, &config.overrides())?;
         list.push(super::Method {
             name: name.into(),
             label: name.into(),
@@ -147,7 +146,7 @@ pub fn run(flags: CompareFlags, device: &DeviceArgs, config: &ConfigArgs) -> Res
         });
     }
     let cfg = list[0].config.clone();
-    crate::app::threads::use_threads(&cfg);
+    psac::train::threads::use_threads(&cfg);
     let select_seed = heldout_seed.map(|h| select_seed.unwrap_or(h.wrapping_add(1)));
     if let (Some(h), Some(v)) = (heldout_seed, select_seed) {
         let train = cfg.scenario.random.seed;
@@ -177,7 +176,7 @@ pub fn run(flags: CompareFlags, device: &DeviceArgs, config: &ConfigArgs) -> Res
         }
     }
     let backend = device.backend_for(Device::Auto, list.iter().map(|m| &m.config))?;
-    crate::train::stop_on_signals();
+    psac::train::stop_on_signals();
     // The command as a user types it (psac, not the binary's path).
     let command = std::iter::once("psac".to_string())
         .chain(std::env::args().skip(1))

@@ -14,11 +14,11 @@ mod report;
 
 use crate::app::error::Error;
 use crate::app::heldout::Outcomes;
-use crate::config::{Algo, Config};
-use crate::device::Backend;
-use crate::problem::Problem;
-use crate::train::eval::{evaluate, write_eval, EvalReport};
-use crate::train::metrics::{final_avg_ep_ret, read_rows, steps_to, EpochRow};
+use psac::config::{Algo, Config};
+use psac::gpu::device::Backend;
+use psac::problem::Problem;
+use psac::train::eval::{evaluate, write_eval, EvalReport};
+use psac::train::metrics::{final_avg_ep_ret, read_rows, steps_to, EpochRow};
 use report::{figures, markdown};
 use serde::Serialize;
 use std::path::{Path, PathBuf};
@@ -115,7 +115,7 @@ pub struct CompareReport {
     /// One row per method.
     pub methods: Vec<MethodRow>,
     /// The build, machine and adapter that wrote it.
-    pub provenance: crate::provenance::Provenance,
+    pub provenance: psac::files::provenance::Provenance,
 }
 
 /// Mean and 95% CI half-width (Student t, n − 1 degrees of freedom) of `v`.
@@ -168,7 +168,7 @@ impl Budget {
         let online = last.map_or(0, |r| r.env_steps) as f64;
         let updates = last.map_or(0, |r| r.updates) as f64;
         let (prefill, pretrain, pso) =
-            match crate::files::read_text(&dir.join("psac.json"), crate::files::TEXT_MAX) {
+            match psac::files::read_text(&dir.join("psac.json"), psac::files::TEXT_MAX) {
                 Ok(text) => {
                     let v: serde_json::Value = serde_json::from_str(&text).unwrap_or_default();
                     let num = |k: &str| v.get(k).and_then(serde_json::Value::as_f64);
@@ -357,7 +357,7 @@ pub struct CompareArgs<'a> {
     /// Its episodes per seed.
     pub noise_eval_episodes: usize,
     /// The figures' sizes.
-    pub preset: crate::plot::Preset,
+    pub preset: psac::plot::Preset,
     /// Where PSO and training run (one device for both).
     pub backend: &'a Backend,
     /// The command line, for the report.
@@ -410,7 +410,7 @@ pub fn recheck_seeds(heldout: u64, select: Option<u64>, train: u64, draws: usize
 }
 
 /// `sac` on every scenario of `c` (one episode each), timed.
-fn policy_on(c: &Config, sac: &crate::sac::Sac) -> Result<Outcomes, Error> {
+fn policy_on(c: &Config, sac: &psac::sac::Sac) -> Result<Outcomes, Error> {
     let problem = Problem::resolve(c)?;
     let t0 = std::time::Instant::now();
     let r = evaluate(c, &problem, sac, c.scenario.count)?;
@@ -422,7 +422,7 @@ fn policy_on(c: &Config, sac: &crate::sac::Sac) -> Result<Outcomes, Error> {
 fn policy_outcomes(
     a: &CompareArgs,
     config: &Config,
-    sac: &crate::sac::Sac,
+    sac: &psac::sac::Sac,
     flag: &str,
     seed: u64,
 ) -> Result<Outcomes, Error> {
@@ -448,9 +448,9 @@ pub fn compare(a: &CompareArgs) -> Result<CompareReport, Error> {
     let budget = a.config.run.env_steps;
     std::fs::create_dir_all(&a.out)
         .map_err(|e| Error::failed(format!("{}: {e}", a.out.display())))?;
-    let text = crate::provenance::Provenance::here(&a.backend.describe()).toml_comment()
+    let text = psac::files::provenance::Provenance::here(&a.backend.describe()).toml_comment()
         + &a.config.to_toml();
-    crate::files::write_atomic(&a.out.join("config.toml"), text.as_bytes())
+    psac::files::write_atomic(&a.out.join("config.toml"), text.as_bytes())
         .map_err(Error::failed)?;
     let base_seed = a.config.run.seed;
     let mut pso_results = Vec::new();
@@ -473,11 +473,11 @@ pub fn compare(a: &CompareArgs) -> Result<CompareReport, Error> {
                 if !resume {
                     let _ = std::fs::remove_dir_all(&dir);
                 }
-                let members = vec![crate::sac::config::member(&config)];
+                let members = vec![psac::sac::config::member(&config)];
                 // A signal stops the comparison, not just this run: the way on is to run the
                 // same command again (it resumes this run and reuses the finished ones).
-                let stopped = |e: crate::train::TrainError| {
-                    use crate::train::TrainError::{Interrupted, PrefillInterrupted};
+                let stopped = |e: psac::train::TrainError| {
+                    use psac::train::TrainError::{Interrupted, PrefillInterrupted};
                     let when = match &e {
                         Interrupted { epoch, .. } => {
                             format!("after epoch {epoch}, its checkpoint written")
@@ -493,12 +493,12 @@ pub fn compare(a: &CompareArgs) -> Result<CompareReport, Error> {
                     ))
                 };
                 let mut t =
-                    crate::psac::open_run(&config, problem.clone(), members, a.backend, resume)
+                    psac::psac::open_run(&config, problem.clone(), members, a.backend, resume)
                         .map_err(stopped)?;
                 t.run(|_| {}).map_err(stopped)?;
             }
             let rows = read_rows(&dir).map_err(Error::failed)?;
-            let (_, sac) = crate::train::eval::load_policy(&dir, &[])?;
+            let (_, sac) = psac::train::eval::load_policy(&dir, &[])?;
             let eval = evaluate(&config, &problem, &sac, config.train.eval_episodes)?;
             write_eval(
                 &dir.join("eval"),
@@ -542,7 +542,7 @@ pub fn compare(a: &CompareArgs) -> Result<CompareReport, Error> {
         let mut evaluated = config.clone();
         evaluated.scenario.count = config.scenario.count.min(config.train.eval_episodes);
         let problem = Problem::resolve(&evaluated)?;
-        let report = crate::planner::plan(&config, &problem, a.backend, |_| {})?;
+        let report = psac::plan::swarm::plan(&config, &problem, a.backend, |_| {})?;
         let eval = crate::app::heldout::plan_episodes(
             &config,
             &problem,
@@ -561,7 +561,7 @@ pub fn compare(a: &CompareArgs) -> Result<CompareReport, Error> {
         .map_err(Error::failed)?;
         let (heldout, ood) = heldout_outcomes(a, &config, |c| {
             let problem = Problem::resolve(c)?;
-            let plans = crate::planner::plan(c, &problem, a.backend, |_| {})?;
+            let plans = psac::plan::swarm::plan(c, &problem, a.backend, |_| {})?;
             let r = crate::app::heldout::plan_episodes(c, &problem, &plans, c.scenario.count);
             Ok(Outcomes::of(&r, plans.wall_s))
         })?;
@@ -586,7 +586,7 @@ pub fn compare(a: &CompareArgs) -> Result<CompareReport, Error> {
             wall_s,
             eval_success_rate: None,
             eval_return: None,
-            unix_time: Some(crate::train::metrics::unix_now()),
+            unix_time: Some(psac::train::metrics::unix_now()),
         };
         pso_results.push(SeedResult {
             budget: Budget::of_pso(report.evaluations),
@@ -634,8 +634,8 @@ pub fn compare(a: &CompareArgs) -> Result<CompareReport, Error> {
             .unwrap_or(0);
         let file = format!("{}.safetensors", method.name);
         let dir = a.out.join(&method.name).join(format!("seed-{best}"));
-        let (_, sac) = crate::train::eval::load_policy(&dir, &[])?;
-        crate::train::policy::export(&sac, &a.out.join(&file)).map_err(Error::failed)?;
+        let (_, sac) = psac::train::eval::load_policy(&dir, &[])?;
+        psac::train::policy::export(&sac, &a.out.join(&file)).map_err(Error::failed)?;
         let best_seed = base_seed + best as u64;
         if let Some(h) = a.heldout_seed {
             let config = seed_config(&method.config, &dir, best_seed, method.config.train.algo);
@@ -660,13 +660,16 @@ pub fn compare(a: &CompareArgs) -> Result<CompareReport, Error> {
         noise_eval_start_noise: a.noise_eval,
         noise_eval_episodes: a.noise_eval_episodes,
         methods,
-        provenance: crate::provenance::Provenance::here(&a.backend.describe()),
+        provenance: psac::files::provenance::Provenance::here(&a.backend.describe()),
     };
     let json = serde_json::to_string_pretty(&report).expect("plain data");
-    crate::files::write_atomic(&a.out.join("compare.json"), (json + "\n").as_bytes())
+    psac::files::write_atomic(&a.out.join("compare.json"), (json + "\n").as_bytes())
         .map_err(Error::failed)?;
     figures(a, &results, &pso_results).map_err(Error::failed)?;
     let md = markdown(a, &report);
-    crate::files::write_atomic(&a.out.join("report.md"), md.as_bytes()).map_err(Error::failed)?;
+    psac::files::write_atomic(&a.out.join("report.md"), md.as_bytes()).map_err(Error::failed)?;
     Ok(report)
 }
+
+#[cfg(test)]
+mod tests;

@@ -4,14 +4,14 @@
 
 use super::{mean_ci95, CompareArgs, CompareReport, Method, MethodRow, SeedResult};
 use crate::app::heldout::Outcomes;
-use crate::train::eval::EvalReport;
-use crate::train::metrics::EpochRow;
+use psac::train::eval::EvalReport;
+use psac::train::metrics::EpochRow;
 use std::fmt::Write as _;
 
 /// Mean ± CI band of a per-epoch quantity over seeds (epochs aligned by index).
-fn band(seeds: &[SeedResult], f: fn(&EpochRow) -> Option<f64>, label: &str) -> crate::plot::Series {
+fn band(seeds: &[SeedResult], f: fn(&EpochRow) -> Option<f64>, label: &str) -> psac::plot::Series {
     let epochs = seeds.iter().map(|s| s.rows.len()).min().unwrap_or(0);
-    let mut s = crate::plot::Series {
+    let mut s = psac::plot::Series {
         label: label.into(),
         ..Default::default()
     };
@@ -35,7 +35,7 @@ pub(super) fn figures(
     results: &[(Method, Vec<SeedResult>)],
     pso: &[SeedResult],
 ) -> Result<(), String> {
-    use crate::plot::{panels_png, Panel};
+    use psac::plot::{panels_png, Panel};
     let label = |m: &Method| m.label.clone();
     let panel = |title: &str, y: &str, f: fn(&EpochRow) -> Option<f64>| Panel {
         title: title.into(),
@@ -69,8 +69,8 @@ pub(super) fn figures(
         title: format!("{name}: joint angles, seed 0 ({} steps)", e.path0.len() - 1),
         x_desc: "env step".into(),
         y_desc: "joint angle (rad)".into(),
-        series: (0..crate::model::JOINTS)
-            .map(|j| crate::plot::Series {
+        series: (0..psac::model::JOINTS)
+            .map(|j| psac::plot::Series {
                 label: format!("q{}", j + 1),
                 points: e
                     .path0

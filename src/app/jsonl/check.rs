@@ -3,7 +3,7 @@
 //! that names the field.
 
 use super::input::{FitnessOut, WireIn};
-use crate::model;
+use psac::model;
 use serde_json::Value;
 
 /// `x` as written in messages: plain, or in exponent form when that is long.

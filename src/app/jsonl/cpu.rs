@@ -6,8 +6,8 @@ use super::input::{
     SexticIn,
 };
 use super::{lines, Op};
-use crate::config::Config;
-use crate::model::{self, Sextic};
+use psac::config::Config;
+use psac::model::{self, Sextic};
 use serde_json::{json, Value};
 use std::io::{BufRead, Write};
 

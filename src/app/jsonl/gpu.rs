@@ -9,9 +9,9 @@ use super::input::{
     line_fitness_params, line_wires, parse_line, FitnessIn, FitnessOut, FkIn, RewardIn, SegdistIn,
 };
 use super::{lines, Op};
-use crate::config::Config;
-use crate::kernels::{sextic_fitness::ScenarioSet, FkKernel, SegdistKernel, SexticFitnessKernel};
-use crate::model::{self, JOINTS};
+use psac::config::Config;
+use psac::kernels::{sextic_fitness::ScenarioSet, FkKernel, SegdistKernel, SexticFitnessKernel};
+use psac::model::{self, JOINTS};
 use serde_json::{json, Value};
 use std::io::{BufRead, Write};
 
@@ -26,7 +26,7 @@ pub const LAUNCH_LINES: usize = 1 << 16;
 pub fn run_gpu(
     op: Op,
     config: &Config,
-    ctx: &crate::gpu::GpuContext,
+    ctx: &psac::gpu::GpuContext,
     input: impl BufRead,
     mut output: impl Write,
 ) -> std::io::Result<()> {
@@ -49,7 +49,7 @@ pub fn run_gpu(
 fn launch(
     op: Op,
     config: &Config,
-    ctx: &crate::gpu::GpuContext,
+    ctx: &psac::gpu::GpuContext,
     lines: &[Result<String, String>],
     output: &mut impl Write,
 ) -> std::io::Result<()> {
@@ -87,7 +87,7 @@ fn count(n: usize) -> std::io::Result<u32> {
 /// `lines`, a result (or the line's error) per line into `results`.
 fn launch_fk(
     config: &Config,
-    ctx: &crate::gpu::GpuContext,
+    ctx: &psac::gpu::GpuContext,
     lines: &[Result<String, String>],
     results: &mut Vec<Result<Value, String>>,
 ) -> std::io::Result<()> {
@@ -123,7 +123,7 @@ fn launch_fk(
 /// `psac model segdist --device gpu`: one launch of the kernel over the valid lines of
 /// `lines`, a result (or the line's error) per line into `results`.
 fn launch_segdist(
-    ctx: &crate::gpu::GpuContext,
+    ctx: &psac::gpu::GpuContext,
     lines: &[Result<String, String>],
     results: &mut Vec<Result<Value, String>>,
 ) -> std::io::Result<()> {
@@ -158,7 +158,7 @@ fn launch_segdist(
 /// `lines`, a result (or the line's error) per line into `results`.
 fn launch_fitness(
     config: &Config,
-    ctx: &crate::gpu::GpuContext,
+    ctx: &psac::gpu::GpuContext,
     lines: &[Result<String, String>],
     results: &mut Vec<Result<Value, String>>,
 ) -> std::io::Result<()> {
@@ -210,14 +210,14 @@ fn launch_fitness(
 /// `lines`, a result (or the line's error) per line into `results`.
 fn launch_reward(
     config: &Config,
-    ctx: &crate::gpu::GpuContext,
+    ctx: &psac::gpu::GpuContext,
     lines: &[Result<String, String>],
     results: &mut Vec<Result<Value, String>>,
 ) -> std::io::Result<()> {
     // Through the env kernel: one instance per line, started at q_l, stepped with the
     // action q − q_l at α_s = 1 (no clipping, no time limit, no distance cap).
-    use crate::env::{EnvSetup, VecEnv};
-    use crate::scenario::Scenario;
+    use psac::env::{EnvSetup, VecEnv};
+    use psac::problem::scenario::Scenario;
     let parsed: Vec<Result<(RewardIn, Scenario), String>> = lines
         .iter()
         .map(|l| {
@@ -247,7 +247,7 @@ fn launch_reward(
             shield_margin: 0.0,
             max_steps: u32::MAX,
             distance_cap: f32::MAX as f64,
-            observation: crate::model::Observation::Paper,
+            observation: psac::model::Observation::Paper,
             scenarios: valid.iter().map(|(_, s)| s.clone()).collect(),
             scenario_of: (0..count(valid.len())?).collect(),
             scenario_stride: 0,
@@ -258,13 +258,13 @@ fn launch_reward(
             .iter()
             .map(|(i, _)| std::array::from_fn(|j| (i.q[j] - i.q_l[j]) as f32))
             .collect();
-        let mut env = crate::env::gpu::GpuEnv::new(ctx, setup).map_err(std::io::Error::other)?;
+        let mut env = psac::env::gpu::GpuEnv::new(ctx, setup).map_err(std::io::Error::other)?;
         let b = env.step(&actions);
         let rows: Vec<Result<Value, String>> = (0..valid.len())
             .map(|k| {
                 let d: Vec<f64> = b.next_obs[k][3 * JOINTS..4 * JOINTS]
                     .iter()
-                    .map(|&x| crate::kernels::clearance::no_wire_to_inf(x) as f64)
+                    .map(|&x| psac::kernels::clearance::no_wire_to_inf(x) as f64)
                     .collect();
                 let reward = b.reward[k] as f64;
                 finite("reward", reward, F32)?;

@@ -2,8 +2,8 @@
 //! config (its wire, start and goal overrides); the `fitness` output.
 
 use super::check::duration;
-use crate::config::Config;
-use crate::model::{self, Wire, JOINTS};
+use psac::config::Config;
+use psac::model::{self, Wire, JOINTS};
 use serde::{Deserialize, Serialize};
 
 /// A wire on an input line: two end points; its radius is the config's `scenario.wire_radius`.

@@ -12,14 +12,15 @@
 
 mod check;
 mod cpu;
+#[cfg(test)]
+mod fuzz;
 mod gpu;
 mod input;
 
-pub use cpu::{eval_line, run};
+#[cfg(test)]
+use cpu::eval_line;
+pub use cpu::run;
 pub use gpu::run_gpu;
-pub use input::{
-    line_fitness_params, line_wires, parse_line, FitnessIn, FitnessOut, FkIn, RewardIn, SegdistIn,
-};
 
 use std::io::BufRead;
 

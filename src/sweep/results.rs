@@ -103,7 +103,7 @@ pub(super) fn write_result(
 ) -> Result<(), TrainError> {
     let p = result_path(out, t);
     let mut v = serde_json::to_value(r).expect("plain data");
-    v["provenance"] = crate::provenance::Provenance::here(adapter).json();
+    v["provenance"] = crate::files::provenance::Provenance::here(adapter).json();
     let json = serde_json::to_string_pretty(&v).expect("plain data") + "\n";
     write_atomic(&p, json.as_bytes()).map_err(io(&p))
 }

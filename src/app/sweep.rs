@@ -2,16 +2,16 @@
 //! (`plan`, `run --trial I`, `collect`, `score`), with the results table and how to continue
 //! an interrupted stage.
 
+use crate::app::args::Device;
 use crate::app::args::{DeviceArgs, SweepAction};
 use crate::app::error::{Error, InputError};
-use crate::device::Device;
 use std::path::PathBuf;
 
 /// An interrupted sweep stage says how to continue it (finished trials are kept, the run in
 /// progress has its checkpoint).
-fn resumable(e: crate::train::TrainError, again: &str) -> Error {
+fn resumable(e: psac::train::TrainError, again: &str) -> Error {
     match e {
-        crate::train::TrainError::Interrupted { .. } => Error::Interrupted(format!(
+        psac::train::TrainError::Interrupted { .. } => Error::Interrupted(format!(
             "interrupted; finished trials are kept and the run in progress is checkpointed: \
              continue with `{again}`"
         )),
@@ -28,11 +28,11 @@ pub fn run(
     threads: Option<usize>,
     device: DeviceArgs,
 ) -> Result<(), Error> {
-    use crate::app::sweep;
+    use psac::sweep;
     // `--threads`: this process's grant (checked as run.threads is), before any trial loads.
     let grant = |threads: Option<usize>| -> Result<(), Error> {
         if let Some(n) = threads {
-            let max = crate::config::MAX_THREADS;
+            let max = psac::config::MAX_THREADS;
             if n > max {
                 return Err(InputError::new(
                     "--threads",
@@ -41,7 +41,7 @@ pub fn run(
                 )
                 .into());
             }
-            crate::app::threads::use_count(n);
+            psac::train::threads::use_count(n);
         }
         Ok(())
     };
@@ -108,7 +108,7 @@ pub fn run(
                 ))
             });
             let backend = device.backend(Device::Auto)?;
-            crate::train::stop_on_signals();
+            psac::train::stop_on_signals();
             let sets: String = set.iter().map(|s| format!(" --set {s}")).collect();
             let results = sweep::sweep(&file, &out, set, &backend, &log).map_err(|e| {
                 resumable(
@@ -143,7 +143,7 @@ pub fn run(
         }) => {
             grant(threads)?;
             let backend = device.backend(Device::Auto)?;
-            crate::train::stop_on_signals();
+            psac::train::stop_on_signals();
             let r = sweep::run_trial(&out, trial, &backend, &log).map_err(|e| {
                 resumable(
                     e,

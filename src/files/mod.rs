@@ -4,6 +4,8 @@
 //! and never through a symbolic link, then renamed over the target, so that a link planted
 //! at a run's file or temporary name redirects nothing.
 
+pub mod provenance;
+
 use std::fs::{File, OpenOptions};
 use std::io::{Error, ErrorKind, Read, Write};
 use std::path::{Path, PathBuf};

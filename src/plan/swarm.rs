@@ -3,14 +3,14 @@
 //! figures (`joints.png`, `motion.png`) beside the resolved config.
 
 use crate::config::Config;
-use crate::device::Backend;
 use crate::error::InputError;
+use crate::gpu::device::Backend;
 use crate::model::DIMS;
 use crate::model::{evaluate_fitness, FitnessParams, Sextic, JOINTS};
+use crate::problem::scenario::Scenario;
 use crate::problem::Problem;
 use crate::pso::gpu::GpuSwarms;
 use crate::pso::{cpu::CpuSwarms, optimise, Progress, PsoRun, SwarmProblem, Swarms};
-use crate::scenario::Scenario;
 use serde::Serialize;
 use std::io::Write;
 use std::path::Path;
@@ -198,8 +198,8 @@ pub fn write_outputs(
 ) -> Result<(), String> {
     let io = |e: std::io::Error| format!("cannot write to {}: {e}", dir.display());
     std::fs::create_dir_all(dir).map_err(io)?;
-    let text =
-        crate::provenance::Provenance::here(&report.adapter).toml_comment() + &config.to_toml();
+    let text = crate::files::provenance::Provenance::here(&report.adapter).toml_comment()
+        + &config.to_toml();
     crate::files::write_atomic(&dir.join("config.toml"), text.as_bytes()).map_err(io)?;
     // Streamed to the file: a report of 500 000 scenarios is about a gigabyte of JSON.
     crate::files::write_with(&dir.join("pso.json"), |w| {

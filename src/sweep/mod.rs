@@ -22,9 +22,8 @@
 //!
 //! The parts: the sweep file and its values (`file.rs`), the plan of trials, batches and trial
 //! configs (`plan.rs`), the runs of trials and batches (`run.rs`), their results, CSV, figure
-//! and score (`results.rs`), and the command line's side of it ([`command`]).
+//! and score (`results.rs`), and the command line's side of it (`psac sweep`, in the binary).
 
-pub mod command;
 mod file;
 mod plan;
 mod results;

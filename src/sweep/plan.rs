@@ -256,7 +256,8 @@ pub fn plan(file_path: &Path, out: &Path, set: &[String]) -> Result<Manifest, Tr
     }
     std::fs::create_dir_all(out).map_err(io(out))?;
     let planned =
-        crate::provenance::Provenance::here("none yet (planned by psac sweep plan)").toml_comment();
+        crate::files::provenance::Provenance::here("none yet (planned by psac sweep plan)")
+            .toml_comment();
     for (t, c) in manifest.trials.iter().zip(&configs) {
         let d = out.join(&t.dir);
         std::fs::create_dir_all(&d).map_err(io(&d))?;
@@ -297,6 +298,6 @@ pub(super) fn planned_config(out: &Path, t: &Trial) -> Result<Config, TrainError
     )
     .map_err(|e| invalid(format!("trial {}", t.index), e.to_string()))
     .inspect(|c| {
-        crate::app::threads::use_threads(c);
+        crate::train::threads::use_threads(c);
     })
 }

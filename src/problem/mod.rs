@@ -3,10 +3,12 @@
 //! consumer (the environments, the swarms, P-SAC's planning, evaluation) takes a [`Problem`]
 //! instead of re-deriving scenarios from the config, so planning N scenarios costs O(N).
 
+pub mod scenario;
+
 use crate::config::Config;
 use crate::error::InputError;
 use crate::model::{FitnessParams, RewardParams, Robot};
-use crate::scenario::{scenarios, Scenario};
+use crate::problem::scenario::{scenarios, Scenario};
 
 /// A config's problem, resolved: see the module doc.
 #[derive(Debug, Clone)]

@@ -1,319 +1,25 @@
-//! P-SAC's model-driven steps (SPEC §7, the paper's Algorithm 2), and what makes them work:
-//!
-//! 1. PSO plans every scenario of the run (one swarm per scenario, all at once; `psac.plans`
-//!    swarms with their own seeds, planned with `psac.plan_margin` cm of clearance);
-//! 2. each plan is resampled into waypoints whose per-joint increment never exceeds
-//!    `psac.demo_action_max · α_s`, and the environment's own step and reward turn consecutive
-//!    waypoints into transitions `(s, a = (q_{k+1} − q_k)/α_s, r, s', terminated)`; around each
-//!    plan that reaches the goal collision-free, corrective demonstrations start from perturbed
-//!    waypoints and steer back onto it ([`corrective_demos`], kept only when they succeed).
-//!    That is the dataset D1, with its Monte-Carlo return-to-go. D1 (kept in a protected
-//!    region when `psac.keep_dataset`) plus `psac.random_transitions` random-action
-//!    transitions fill the replay buffer, and the agent takes `psac.pretrain_steps` gradient
-//!    steps on it (behaviour cloning for the actor with `psac.pretrain_bc`);
-//! 3. online SAC as D-SAC (the trainer), D1 still in the buffer and, with `psac.demo_ratio`,
-//!    in every minibatch (`sac::config::online_guide`: BC term, MC floor).
-//!
-//! With `configs/psac-paper.toml` (one plan, no corrective demonstrations, uniform sampling,
-//! plain SAC pre-training) it is the paper's algorithm exactly.
+//! The pre-fill: PSO plans every scenario, the plans and their corrective demonstrations
+//! become D1, D1 and the random rows fill the replay buffer, and the agent pre-trains on it.
 
+use super::corrective::corrective_demos;
+use super::dataset::{
+    plan_transitions, random_transitions, returns_to_go, HostTransitions, PlanDataset,
+};
 use crate::config::Config;
-use crate::device::Backend;
-use crate::env::drive::{drive, Observed, Transition};
-use crate::env::tensor::{column_tensor, obs_tensor, rows_tensor};
-use crate::env::Rows;
-use crate::env::{cpu::CpuEnv, EnvSetup, Outcome, StepBatch};
+use crate::env::tensor::column_tensor;
+use crate::env::Outcome;
 use crate::error::InputError;
+use crate::gpu::device::Backend;
 use crate::model::JOINTS;
-use crate::planner;
+use crate::plan::swarm;
 use crate::problem::Problem;
 use crate::sac::config::BC_CLIP;
 use crate::sac::replay::Replay;
 use crate::sac::{Batch, Guide, Sac, ACT};
 use crate::train::{PrefillFn, TrainError};
 use burn::tensor::{Distribution, Tensor};
-use rand::{Rng, SeedableRng};
 use serde::Serialize;
-use std::ops::ControlFlow;
 use std::path::Path;
-
-/// Host transitions, one row each.
-#[derive(Debug, Clone)]
-pub struct HostTransitions {
-    /// s.
-    pub obs: Rows<f32>,
-    /// a.
-    pub action: Vec<[f32; JOINTS]>,
-    /// r.
-    pub reward: Vec<f32>,
-    /// s'.
-    pub next_obs: Rows<f32>,
-    /// terminated.
-    pub terminated: Vec<bool>,
-}
-
-impl HostTransitions {
-    /// None yet, of observations of `obs_width` values.
-    pub fn new(obs_width: usize) -> HostTransitions {
-        HostTransitions {
-            obs: Rows::new(obs_width),
-            action: Vec::new(),
-            reward: Vec::new(),
-            next_obs: Rows::new(obs_width),
-            terminated: Vec::new(),
-        }
-    }
-
-    /// Rows.
-    pub fn len(&self) -> usize {
-        self.obs.len()
-    }
-
-    /// No rows.
-    pub fn is_empty(&self) -> bool {
-        self.obs.is_empty()
-    }
-
-    /// Instance `i`'s row of transition `t`.
-    fn push(&mut self, t: &Transition, i: usize) {
-        let b: &StepBatch = t.step;
-        self.obs.push(&t.obs[i]);
-        self.action.push(t.actions[i]);
-        self.reward.push(b.reward[i]);
-        self.next_obs.push(&b.next_obs[i]);
-        self.terminated.push(b.terminated[i]);
-    }
-
-    /// Appends every row of `other`.
-    pub fn extend(&mut self, other: &HostTransitions) {
-        self.obs.extend(&other.obs);
-        self.action.extend_from_slice(&other.action);
-        self.reward.extend_from_slice(&other.reward);
-        self.next_obs.extend(&other.next_obs);
-        self.terminated.extend_from_slice(&other.terminated);
-    }
-
-    /// As a `[1, n, ·]` batch on `device`.
-    pub fn to_batch(&self, device: &burn::tensor::Device) -> Batch {
-        let n = self.len();
-        let col = |v: Vec<f32>| column_tensor(v, device).reshape([1, n, 1]);
-        Batch {
-            obs: obs_tensor(&self.obs, device).reshape([1, n, self.obs.width()]),
-            action: rows_tensor(&self.action, device).reshape([1, n, ACT]),
-            reward: col(self.reward.clone()),
-            next_obs: obs_tensor(&self.next_obs, device).reshape([1, n, self.obs.width()]),
-            terminated: col(self
-                .terminated
-                .iter()
-                .map(|&t| if t { 1.0 } else { 0.0 })
-                .collect()),
-        }
-    }
-}
-
-/// One scenario's part of D1.
-#[derive(Debug, Clone, Serialize)]
-pub struct PlanDataset {
-    /// Scenario index.
-    pub scenario: usize,
-    /// Waypoints (start and goal included).
-    pub waypoints: usize,
-    /// Transitions it gave.
-    pub transitions: usize,
-    /// Its return under the env's reward.
-    pub ret: f64,
-    /// How the replayed plan ended (`timeout`: its waypoints ran out first).
-    pub outcome: Outcome,
-}
-
-/// SPEC §7 step 2 for one scenario: the env's own step and reward on the waypoint actions.
-/// The episode limit is lifted (a long plan is not cut off); the replay stops at the first
-/// terminal step. Returns the transitions and how the replay ended (`Timeout` when the
-/// waypoints ran out first).
-pub fn plan_transitions(
-    config: &Config,
-    problem: &Problem,
-    scenario: usize,
-    waypoints: &[[f64; JOINTS]],
-) -> (HostTransitions, Outcome) {
-    let mut setup = EnvSetup::on(config, problem, vec![problem.scenarios[scenario].clone()]);
-    setup.max_steps = u32::MAX;
-    let alpha = setup.step_size;
-    let mut env = CpuEnv::new(setup);
-    let mut out = HostTransitions::new(config.env.observation.width());
-    let mut outcome = Outcome::Timeout;
-    let steps = waypoints.len().saturating_sub(1);
-    // a = (q_{k+1} − q_k) / α_s, from the env's current q (float64) so errors do not add up.
-    let act = |env: &CpuEnv, o: &Observed| {
-        let q = &env.observations_f64()[0];
-        let next = waypoints[o.episode_steps[0] as usize + 1];
-        vec![std::array::from_fn(|j| ((next[j] - q[j]) / alpha) as f32)]
-    };
-    drive(&mut env, steps, act, |t| {
-        out.push(t, 0);
-        match t.step.episode[0] {
-            Some(e) => {
-                outcome = e.outcome;
-                ControlFlow::Break(())
-            }
-            None => ControlFlow::Continue(()),
-        }
-    });
-    (out, outcome)
-}
-
-/// The discounted return-to-go of each step of one episode's `rewards` (its last step
-/// terminal): G_t = r_t + γ G_{t+1}, G after the end = 0.
-pub fn returns_to_go(rewards: &[f32], gamma: f64) -> Vec<f32> {
-    let mut g = 0.0f64;
-    let mut out = vec![0.0f32; rewards.len()];
-    for (t, &r) in rewards.iter().enumerate().rev() {
-        g = r as f64 + gamma * g;
-        out[t] = g as f32;
-    }
-    out
-}
-
-/// A standard-normal draw (Box–Muller).
-fn standard_normal(rng: &mut impl Rng) -> f64 {
-    let u1: f64 = 1.0 - rng.random::<f64>(); // (0, 1]
-    let u2: f64 = rng.random();
-    (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
-}
-
-/// One corrective demonstration (DART-style): an episode started at a perturbed waypoint.
-#[derive(Debug, Clone)]
-pub struct Corrective {
-    /// The waypoint it started from.
-    pub waypoint: usize,
-    /// Its start.
-    pub start: [f64; JOINTS],
-    /// Its transitions (the env's own step and reward).
-    pub transitions: HostTransitions,
-    /// How it ended (`Timeout`: not within the step limit).
-    pub outcome: Outcome,
-}
-
-/// The action that steers from `q` toward waypoint `target` of a plan: each joint's
-/// increment over α_s, clipped to ±`limit`.
-pub fn steer(q: &[f64; JOINTS], target: &[f64; JOINTS], alpha: f64, limit: f64) -> [f32; JOINTS] {
-    std::array::from_fn(|j| ((target[j] - q[j]) / alpha).clamp(-limit, limit) as f32)
-}
-
-/// The index of the waypoint at or after `from` nearest to `q` (Euclidean, joint space).
-pub fn nearest_waypoint(waypoints: &[[f64; JOINTS]], q: &[f64; JOINTS], from: usize) -> usize {
-    let d2 = |w: &[f64; JOINTS]| (0..JOINTS).map(|j| (w[j] - q[j]).powi(2)).sum::<f64>();
-    (from..waypoints.len())
-        .min_by(|&a, &b| d2(&waypoints[a]).total_cmp(&d2(&waypoints[b])))
-        .unwrap_or(from)
-}
-
-/// Corrective demonstrations around the plan `waypoints` of scenario `scenario`: `count`
-/// starts per waypoint (all but the goal), each the waypoint plus N(0, scale²) per joint;
-/// from each, every step aims with [`steer`] at the waypoint after the nearest one ahead
-/// ([`nearest_waypoint`], the goal once the plan is over), for at most the plan's length
-/// plus 100 steps, until the episode ends. All
-/// episodes run as one batched CPU env. Returns every episode (kept or not).
-pub fn corrective_demos(
-    config: &Config,
-    problem: &Problem,
-    scenario: usize,
-    waypoints: &[[f64; JOINTS]],
-    count: usize,
-    scale: f64,
-    seed: u64,
-) -> Vec<Corrective> {
-    let n_w = waypoints.len();
-    if count == 0 || n_w < 2 || scale <= 0.0 {
-        return Vec::new();
-    }
-    let base = &problem.scenarios[scenario % problem.scenarios.len()];
-    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
-    let mut origin = Vec::new();
-    let mut scenarios = Vec::new();
-    for (w, point) in waypoints[..n_w - 1].iter().enumerate() {
-        for _ in 0..count {
-            let start: [f64; JOINTS] =
-                std::array::from_fn(|j| point[j] + scale * standard_normal(&mut rng));
-            origin.push((w, start));
-            let mut sc = base.clone();
-            sc.start = start;
-            scenarios.push(sc);
-        }
-    }
-    let n = scenarios.len();
-    let mut setup = EnvSetup::on(config, problem, scenarios);
-    setup.max_steps = u32::MAX;
-    let alpha = setup.step_size;
-    let limit = config.psac.demo_action_max;
-    let mut env = CpuEnv::new(setup);
-    let mut out: Vec<Corrective> = origin
-        .iter()
-        .map(|&(waypoint, start)| Corrective {
-            waypoint,
-            start,
-            transitions: HostTransitions::new(config.env.observation.width()),
-            outcome: Outcome::Timeout,
-        })
-        .collect();
-    let mut live = vec![true; n];
-    // The plan point each episode tracks: never behind the last one, so labels depend on the
-    // state alone (the nearest waypoint ahead), not on the time since the perturbation.
-    let mut along = vec![0usize; n];
-    let act = |env: &CpuEnv, _: &Observed| -> Vec<[f32; JOINTS]> {
-        let q = env.observations_f64();
-        (0..n)
-            .map(|i| {
-                let qi: [f64; JOINTS] = std::array::from_fn(|j| q[i][j]);
-                along[i] = nearest_waypoint(waypoints, &qi, along[i]);
-                let target = waypoints[(along[i] + 1).min(n_w - 1)];
-                steer(&qi, &target, alpha, limit)
-            })
-            .collect()
-    };
-    drive(&mut env, n_w + 100, act, |t| {
-        for i in 0..n {
-            if !live[i] {
-                continue;
-            }
-            out[i].transitions.push(t, i);
-            if let Some(e) = t.step.episode[i] {
-                out[i].outcome = e.outcome;
-                live[i] = false;
-            }
-        }
-        if live.iter().any(|&l| l) {
-            ControlFlow::Continue(())
-        } else {
-            ControlFlow::Break(())
-        }
-    });
-    out
-}
-
-/// `n` random-action transitions from the problem's scenarios (seeded by run.seed).
-pub fn random_transitions(config: &Config, problem: &Problem, n: usize) -> HostTransitions {
-    let envs = config.env.num_envs.min(n.max(1));
-    let mut env = CpuEnv::new(EnvSetup::new(config, problem, envs));
-    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(config.run.seed ^ 0x005E_EDD1);
-    let mut out = HostTransitions::new(config.env.observation.width());
-    let act = |_: &CpuEnv, _: &Observed| -> Vec<[f32; JOINTS]> {
-        (0..envs)
-            .map(|_| std::array::from_fn(|_| rng.random_range(-1.0f32..=1.0)))
-            .collect()
-    };
-    drive(&mut env, usize::MAX, act, |t| {
-        for i in 0..envs.min(n - out.len()) {
-            out.push(t, i);
-        }
-        if out.len() < n {
-            ControlFlow::Continue(())
-        } else {
-            ControlFlow::Break(())
-        }
-    });
-    out
-}
 
 /// What P-SAC's steps 1–2 produced (written to `DIR/psac.json`).
 #[derive(Debug, Clone, Serialize)]
@@ -486,13 +192,13 @@ impl Prefill {
             }
             let pc = plan_config(config, i);
             let mut ticker = Ticker::new("PSO planning", pc.pso.iterations);
-            let report = planner::plan(&pc, problem, backend, |p| ticker.tick(p.iteration))?;
+            let report = swarm::plan(&pc, problem, backend, |p| ticker.tick(p.iteration))?;
             pso_wall_s += report.wall_s;
             pso_evaluations += report.evaluations;
             adapter = report.adapter.clone();
             for (plan, sc) in report.plans.iter().zip(&problem.scenarios) {
                 let step = config.env.step_size * p.demo_action_max;
-                let w = planner::waypoints(&problem.fitness_for(sc), &plan.x, step);
+                let w = swarm::waypoints(&problem.fitness_for(sc), &plan.x, step);
                 let (t, outcome) = plan_transitions(config, problem, plan.scenario, &w);
                 plans.push(PlanDataset {
                     scenario: plan.scenario,

@@ -8,7 +8,7 @@ use super::plan::{batch_dir, load_manifest, plan, planned_config, Manifest, Tria
 use super::results::{collect, read_result, result_of, write_result, Status, TrialResult};
 use super::{invalid, io};
 use crate::config::Config;
-use crate::device::Backend;
+use crate::gpu::device::Backend;
 use crate::problem::Problem;
 use crate::psac::open_run;
 use crate::sac::config::member;

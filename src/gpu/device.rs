@@ -1,26 +1,11 @@
-//! Where work runs: one choice ([`Device`], with an optional adapter name) resolved once into a
-//! [`Backend`], which hands out both psac's [`GpuContext`] (the kernels: env, swarms) and the
-//! burn device (the learner). Every command and the sweep take a `Backend`.
+//! Where work runs: a [`Backend`], opened once ([`Backend::Cpu`], [`Backend::auto`],
+//! [`Backend::gpu`], [`Backend::software`]), which hands out both psac's [`GpuContext`] (the
+//! kernels: env, swarms) and the burn device (the learner). Every command and the sweep take a
+//! `Backend`.
 
 use crate::gpu::{AdapterChoice, DeviceError, GpuContext};
 
-/// Where work runs (`--device`).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, clap::ValueEnum)]
-pub enum Device {
-    /// A real GPU when there is one (or the adapter PSAC_ADAPTER / --adapter names), else the
-    /// rayon CPU path.
-    Auto,
-    /// The CPU path (the float64 model for `model`, rayon float32 for `pso`).
-    #[default]
-    Cpu,
-    /// The WGSL kernels on the adapter PSAC_ADAPTER (or --adapter) picks: a real GPU if there
-    /// is one, else the software adapter.
-    Gpu,
-    /// The WGSL kernels on the software adapter (Mesa lavapipe).
-    Software,
-}
-
-/// A resolved [`Device`]: the CPU path, or one wgpu device shared by the kernels and burn.
+/// Where work runs: the CPU path, or one wgpu device shared by the kernels and burn.
 #[allow(clippy::large_enum_variant)] // one per process; moved, never copied in bulk
 pub enum Backend {
     /// rayon over the model (env, swarms) and burn's flex CPU backend (learner).
@@ -30,15 +15,22 @@ pub enum Backend {
 }
 
 impl Backend {
-    /// Resolves `device`; `adapter` (else `PSAC_ADAPTER`) names the adapter. `Auto` falls back
-    /// to the CPU path when no real GPU is found and none was named (and says so on stderr);
-    /// the chosen adapter is printed on stderr.
-    pub fn open(device: Device, adapter: Option<&str>) -> Result<Backend, DeviceError> {
-        Ok(match device {
-            Device::Cpu => Backend::Cpu,
-            Device::Auto => auto(adapter)?.map_or(Backend::Cpu, Backend::Gpu),
-            Device::Gpu | Device::Software => Backend::Gpu(open_context(device, adapter)?),
-        })
+    /// A real GPU (the adapter `adapter`, else `PSAC_ADAPTER`, names, when one is named), else
+    /// the CPU path when none was named (and says so on stderr). An adapter named that matches
+    /// none is an error. The chosen adapter is printed on stderr.
+    pub fn auto(adapter: Option<&str>) -> Result<Backend, DeviceError> {
+        Ok(auto(adapter)?.map_or(Backend::Cpu, Backend::Gpu))
+    }
+
+    /// The WGSL kernels on the adapter `adapter` (else `PSAC_ADAPTER`) picks: a real GPU if
+    /// there is one, else the software adapter (with a warning on stderr).
+    pub fn gpu(adapter: Option<&str>) -> Result<Backend, DeviceError> {
+        gpu_context(adapter).map(Backend::Gpu)
+    }
+
+    /// The WGSL kernels on the software adapter (Mesa lavapipe).
+    pub fn software() -> Result<Backend, DeviceError> {
+        software_context().map(Backend::Gpu)
     }
 
     /// Where work runs, in words: "cpu", or the adapter's name.
@@ -67,19 +59,21 @@ impl Backend {
     }
 }
 
-/// The wgpu context for `Gpu` or `Software` (`adapter` beats `PSAC_ADAPTER`; `Software` is
-/// always the software adapter).
-pub fn open_context(device: Device, adapter: Option<&str>) -> Result<GpuContext, DeviceError> {
-    let choice = match (device, adapter) {
-        (Device::Software, _) => AdapterChoice::Software,
-        (_, Some(a)) => AdapterChoice::parse(a),
-        _ => AdapterChoice::from_env(),
-    };
+/// The wgpu context of [`Backend::gpu`].
+pub fn gpu_context(adapter: Option<&str>) -> Result<GpuContext, DeviceError> {
+    let choice = adapter.map_or_else(AdapterChoice::from_env, AdapterChoice::parse);
     let ctx = GpuContext::new(&choice)?;
     eprintln!("adapter: {}", ctx.summary);
-    if device == Device::Gpu && ctx.adapter.get_info().device_type == wgpu::DeviceType::Cpu {
+    if ctx.adapter.get_info().device_type == wgpu::DeviceType::Cpu {
         eprintln!("{}", software_warning(&ctx.summary.name));
     }
+    Ok(ctx)
+}
+
+/// The wgpu context of [`Backend::software`].
+pub fn software_context() -> Result<GpuContext, DeviceError> {
+    let ctx = GpuContext::new(&AdapterChoice::Software)?;
+    eprintln!("adapter: {}", ctx.summary);
     Ok(ctx)
 }
 

@@ -14,7 +14,7 @@ use std::path::PathBuf;
 #[derive(Debug, Parser)]
 #[command(
     name = "psac",
-    version = crate::provenance::VERSION_LINE,
+    version = psac::files::provenance::VERSION_LINE,
     about,
     propagate_version = true
 )]
@@ -103,7 +103,7 @@ pub enum Command {
         /// from scratch); sets train.algo over --config and --set (without it, train.algo; a
         /// resumed run keeps its own).
         #[arg(long, value_enum)]
-        algo: Option<crate::train::Algo>,
+        algo: Option<psac::train::Algo>,
         /// Output directory, used as given (sets run.out_dir). Without it, a fresh numbered
         /// directory: run.out_dir-1, run.out_dir-2, ... (runs/psac-1 by default).
         #[arg(long, value_name = "DIR")]
@@ -191,8 +191,8 @@ pub enum Command {
         dir: PathBuf,
         /// The figure's sizes: screen, or paper (3.5 in panels at 300 dpi, text of 8 pt and
         /// more, two panels a row).
-        #[arg(long, value_enum, default_value_t = crate::plot::Preset::Screen)]
-        preset: crate::plot::Preset,
+        #[arg(long, value_enum, default_value_t = psac::plot::Preset::Screen)]
+        preset: psac::plot::Preset,
     },
     /// Measure throughput on this machine and adapter, beside the CPU baseline (without a
     /// part: the whole engine, kernels, env, batched learners and the training loop).
@@ -292,7 +292,7 @@ pub fn run(cli: Cli) -> Result<(), Error> {
             set,
             threads,
             device,
-        } => app::sweep::command::run(action, config, out, &set, threads, device),
+        } => app::sweep::run(action, config, out, &set, threads, device),
         Command::Bench {
             what,
             json,

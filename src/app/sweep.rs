@@ -5,6 +5,7 @@
 use crate::app::args::Device;
 use crate::app::args::{DeviceArgs, SweepAction};
 use crate::app::error::{Error, InputError};
+use psac::sweep;
 use std::path::PathBuf;
 
 /// An interrupted sweep stage says how to continue it (finished trials are kept, the run in
@@ -19,6 +20,101 @@ fn resumable(e: psac::train::TrainError, again: &str) -> Error {
     }
 }
 
+/// `--threads`: this process's grant (checked as run.threads is), before any trial loads.
+fn grant(threads: Option<usize>) -> Result<(), Error> {
+    if let Some(n) = threads {
+        let max = psac::config::MAX_THREADS;
+        if n > max {
+            return Err(InputError::new(
+                "--threads",
+                n,
+                format!("must be at most {max} (0 = every core)"),
+            )
+            .into());
+        }
+        psac::train::threads::use_count(n);
+    }
+    Ok(())
+}
+
+/// The sweep's outcome on stdout: counts, the five best trials, the files written.
+fn table(out: &std::path::Path, results: &[sweep::TrialResult]) {
+    let done = results
+        .iter()
+        .filter(|r| r.status == sweep::Status::Done)
+        .count();
+    let bad = results
+        .iter()
+        .filter(|r| r.status == sweep::Status::Nonfinite)
+        .count();
+    let mut best: Vec<&sweep::TrialResult> = results
+        .iter()
+        .filter(|r| r.final_avg_ep_ret.is_some())
+        .collect();
+    best.sort_by(|a, b| {
+        b.final_avg_ep_ret
+            .partial_cmp(&a.final_avg_ep_ret)
+            .unwrap_or(std::cmp::Ordering::Equal)
+    });
+    println!(
+        "{} trials: {done} done, {bad} stopped (non-finite), {} pending",
+        results.len(),
+        results.len() - done - bad
+    );
+    if !best.is_empty() {
+        println!(
+            "top {} of {} by final AverageEpRet (the last epoch's):",
+            best.len().min(5),
+            best.len()
+        );
+    }
+    for r in best.iter().take(5) {
+        let p: Vec<String> = r.params.iter().map(|(k, v)| format!("{k}={v}")).collect();
+        println!(
+            "  trial {:>4}  seed {:>3}  final AverageEpRet {:>10.3}  success {}  {}",
+            r.trial,
+            r.seed,
+            r.final_avg_ep_ret.unwrap_or(f64::NAN),
+            r.final_success_rate
+                .map_or("-".into(), |s| format!("{:.0}%", 100.0 * s)),
+            p.join(" ")
+        );
+    }
+    println!("wrote {}/{{sweep.csv,sweep.png}}", out.display());
+}
+
+/// `psac sweep score DIR`: one trial's score on stdout (`--metric`, or all of them as JSON).
+fn score(dir: &std::path::Path, metric: &str, json: bool) -> Result<(), Error> {
+    let r = sweep::score(&dir)?;
+    if json {
+        println!("{}", serde_json::to_string_pretty(&r).expect("plain data"));
+        return Ok(());
+    }
+    let v = match metric {
+        "final_avg_ep_ret" => r.final_avg_ep_ret,
+        "final_success_rate" => r.final_success_rate,
+        "steps_to_90" => r.steps_to_90.map(|s| s as f64),
+        other => {
+            return Err(InputError::new(
+                "--metric",
+                other,
+                "must be final_avg_ep_ret, final_success_rate or steps_to_90",
+            )
+            .into())
+        }
+    };
+    match v {
+        Some(v) => {
+            println!("{v}");
+            Ok(())
+        }
+        None => Err(Error::Failed(anyhow::anyhow!(
+            "{}: {metric} is undefined (no episode ended, or the level was never reached)",
+            dir.display()
+        ))),
+    }
+}
+
 /// `psac sweep [STAGE]`: opens the device, runs the stage and prints its outcome.
 pub fn run(
     action: Option<SweepAction>,
@@ -28,69 +124,8 @@ pub fn run(
     threads: Option<usize>,
     device: DeviceArgs,
 ) -> Result<(), Error> {
-    use psac::sweep;
-    // `--threads`: this process's grant (checked as run.threads is), before any trial loads.
-    let grant = |threads: Option<usize>| -> Result<(), Error> {
-        if let Some(n) = threads {
-            let max = psac::config::MAX_THREADS;
-            if n > max {
-                return Err(InputError::new(
-                    "--threads",
-                    n,
-                    format!("must be at most {max} (0 = every core)"),
-                )
-                .into());
-            }
-            psac::train::threads::use_count(n);
-        }
-        Ok(())
-    };
     grant(threads)?;
     let log = |m: &str| eprintln!("{m}");
-    let table = |out: &std::path::Path, results: &[sweep::TrialResult]| {
-        let done = results
-            .iter()
-            .filter(|r| r.status == sweep::Status::Done)
-            .count();
-        let bad = results
-            .iter()
-            .filter(|r| r.status == sweep::Status::Nonfinite)
-            .count();
-        let mut best: Vec<&sweep::TrialResult> = results
-            .iter()
-            .filter(|r| r.final_avg_ep_ret.is_some())
-            .collect();
-        best.sort_by(|a, b| {
-            b.final_avg_ep_ret
-                .partial_cmp(&a.final_avg_ep_ret)
-                .unwrap_or(std::cmp::Ordering::Equal)
-        });
-        println!(
-            "{} trials: {done} done, {bad} stopped (non-finite), {} pending",
-            results.len(),
-            results.len() - done - bad
-        );
-        if !best.is_empty() {
-            println!(
-                "top {} of {} by final AverageEpRet (the last epoch's):",
-                best.len().min(5),
-                best.len()
-            );
-        }
-        for r in best.iter().take(5) {
-            let p: Vec<String> = r.params.iter().map(|(k, v)| format!("{k}={v}")).collect();
-            println!(
-                "  trial {:>4}  seed {:>3}  final AverageEpRet {:>10.3}  success {}  {}",
-                r.trial,
-                r.seed,
-                r.final_avg_ep_ret.unwrap_or(f64::NAN),
-                r.final_success_rate
-                    .map_or("-".into(), |s| format!("{:.0}%", 100.0 * s)),
-                p.join(" ")
-            );
-        }
-        println!("wrote {}/{{sweep.csv,sweep.png}}", out.display());
-    };
     match action {
         None => {
             let Some(file) = config else {
@@ -163,35 +198,6 @@ pub fn run(
             table(&out, &results);
             Ok(())
         }
-        Some(SweepAction::Score { dir, metric, json }) => {
-            let r = sweep::score(&dir)?;
-            if json {
-                println!("{}", serde_json::to_string_pretty(&r).expect("plain data"));
-                return Ok(());
-            }
-            let v = match metric.as_str() {
-                "final_avg_ep_ret" => r.final_avg_ep_ret,
-                "final_success_rate" => r.final_success_rate,
-                "steps_to_90" => r.steps_to_90.map(|s| s as f64),
-                other => {
-                    return Err(InputError::new(
-                        "--metric",
-                        other,
-                        "must be final_avg_ep_ret, final_success_rate or steps_to_90",
-                    )
-                    .into())
-                }
-            };
-            match v {
-                Some(v) => {
-                    println!("{v}");
-                    Ok(())
-                }
-                None => Err(Error::Failed(anyhow::anyhow!(
-                    "{}: {metric} is undefined (no episode ended, or the level was never reached)",
-                    dir.display()
-                ))),
-            }
-        }
+        Some(SweepAction::Score { dir, metric, json }) => score(&dir, &metric, json),
     }
 }

@@ -1,13 +1,12 @@
 //! `psac train` (fresh or resumed, with its progress lines and the closing evaluation),
 //! `psac eval` (a checkpoint or an exported policy), `psac export` and `psac plot`.
 
-use super::heldout::{self, HeldoutFlags};
-use super::{emit, progress_bar};
+use super::progress_bar;
 use crate::app::args::Device;
 use crate::app::args::{ConfigArgs, DeviceArgs};
 use crate::app::error::{Error, InputError};
+use evaluation::eval_line;
 use psac::config::Config;
-use psac::env::Outcome;
 use psac::problem::Problem;
 use std::path::{Path, PathBuf};
 
@@ -68,97 +67,39 @@ fn train_config(
     Ok(args.load()?)
 }
 
-/// `psac train`: opens the run (P-SAC's pre-fill first on a fresh run), trains it to its
-/// budget with a progress bar or lines, then evaluates the policy and says what it wrote.
-pub fn train(
-    algo: Option<psac::train::Algo>,
-    config: &ConfigArgs,
-    out: Option<PathBuf>,
-    resume: Option<PathBuf>,
-    force: bool,
-    device: &DeviceArgs,
-) -> Result<(), Error> {
-    use psac::train::Trainer;
-    let mut args = config.clone();
-    if let (None, Some(algo)) = (&resume, algo) {
-        args.set.push(format!(
-            "train.algo={}",
-            toml::Value::String(match algo {
-                psac::train::Algo::Dsac => "dsac".into(),
-                psac::train::Algo::Psac => "psac".into(),
-            })
-        ));
-    }
-    let mut config = train_config(&args, out.clone(), resume.as_ref())?;
-    if out.is_none() && resume.is_none() {
-        config.run.out_dir = numbered_dir(&config.run.out_dir, "run.out_dir")?;
-    }
-    // The directory is ours before anything is planned or written (P-SAC's PSO included).
-    let _lock = psac::train::claim_run_dir(&config.run.out_dir, resume.is_some())?;
-    if resume.is_none() {
-        psac::train::lock::clear_leftovers(&config.run.out_dir, force)?;
-    }
-    // Signals are honoured from here on: during P-SAC's planning and pre-training too.
-    psac::train::stop_on_signals();
-    let algo = config.train.algo;
-    let (budget, n) = (config.run.env_steps, config.env.num_envs);
-    if !budget.is_multiple_of(n) {
-        eprintln!(
-            "run.env_steps = {budget} is not a multiple of env.num_envs = {n}: the run steps all \
-             instances together and trains {} env steps",
-            budget.div_ceil(n) * n
-        );
-    }
-    // One device for PSO, the env kernels and burn (or none: the CPU path).
-    let backend = device.backend_for(Device::Auto, [&config])?;
-    let problem = Problem::resolve(&config)?;
-    // P-SAC's steps 1–2 (PSO plans → D1 → pre-training) run for a fresh run only.
-    let mut prefill = match (algo, &resume) {
-        (psac::train::Algo::Psac, None) => {
-            eprintln!(
-                "P-SAC: planning {} scenario(s) with PSO ({} swarm(s) each) ...",
-                problem.scenarios.len(),
-                config.psac.plans
-            );
-            let planned = psac::psac::Prefill::plan(&config, &problem, &backend);
-            // A stop ends the swarm early: whatever it left is not a pre-fill.
-            if psac::train::stop_asked() {
-                return Err(prefill_stopped(&config, out.is_none(), "PSO planning"));
-            }
-            let p = planned?;
-            let r = p.report();
-            eprintln!(
-                "P-SAC: PSO took {:.1} s on {}; D1 has {} transitions ({} from {} plan(s), {} rejected; {} corrective); {} random transitions; {} pre-training steps",
-                r.pso_wall_s, r.pso_adapter, r.dataset, r.plan_rows, r.plans.len(), r.rejected_plans, r.corrective_rows, r.random, config.psac.pretrain_steps
-            );
-            Some(p)
-        }
-        _ => None,
-    };
-    let mut trainer = match Trainer::open(
-        config.clone(),
-        problem,
-        &backend,
-        resume.is_some(),
-        prefill
-            .as_mut()
-            .map(|p| (p.rows(), p as &mut dyn psac::train::PrefillFn)),
-    ) {
-        Err(psac::train::TrainError::PrefillInterrupted { stage, .. }) => {
-            return Err(prefill_stopped(&config, out.is_none(), stage));
-        }
-        other => other?,
-    };
+/// P-SAC's steps 1–2 (PSO plans → D1, the pre-training to come), with what they made on
+/// stderr; a stop during planning removes the fresh run's files.
+fn plan_prefill(
+    config: &psac::config::Config,
+    problem: &Problem,
+    backend: &psac::Backend,
+    numbered: bool,
+) -> Result<psac::psac::Prefill, Error> {
     eprintln!(
-        "training {} on {} -> {}",
-        match algo {
-            psac::train::Algo::Dsac => "D-SAC",
-            psac::train::Algo::Psac => "P-SAC",
-        },
-        trainer.env.backend(),
-        trainer.dir.display()
+        "P-SAC: planning {} scenario(s) with PSO ({} swarm(s) each) ...",
+        problem.scenarios.len(),
+        config.psac.plans
     );
-    psac::train::stop_on_signals();
+    let planned = psac::psac::Prefill::plan(config, problem, backend);
+    // A stop ends the swarm early: whatever it left is not a pre-fill.
+    if psac::train::stop_asked() {
+        return Err(prefill_stopped(config, numbered, "PSO planning"));
+    }
+    let p = planned?;
+    let r = p.report();
+    eprintln!(
+        "P-SAC: PSO took {:.1} s on {}; D1 has {} transitions ({} from {} plan(s), {} rejected; {} corrective); {} random transitions; {} pre-training steps",
+        r.pso_wall_s, r.pso_adapter, r.dataset, r.plan_rows, r.plans.len(), r.rejected_plans, r.corrective_rows, r.random, config.psac.pretrain_steps
+    );
+    Ok(p)
+}
+
+/// Trains `trainer` to its budget: a progress bar on a terminal, else one line per epoch.
+fn run_with_progress(
+    trainer: &mut psac::train::Trainer,
+    config: &psac::config::Config,
+) -> Result<psac::train::TrainSummary, Error> {
+    let algo = config.train.algo;
     let budget = config.run.env_steps as u64;
     let bar = progress_bar(budget, "train");
     bar.set_position(trainer.counters.env_steps);
@@ -188,7 +129,16 @@ pub fn train(
         before = r.env_steps;
     });
     bar.finish_and_clear();
-    let summary = summary?;
+    Ok(summary?)
+}
+
+/// What the run did and wrote on stdout, with its policy judged as `psac eval` judges it.
+fn report_trained(
+    trainer: &psac::train::Trainer,
+    summary: &psac::train::TrainSummary,
+    config: &psac::config::Config,
+) -> Result<(), Error> {
+    let algo = config.train.algo;
     let c = summary.counters;
     println!(
         "trained {} epochs: {} env steps, {} episodes, {} updates in {:.1} s on {}",
@@ -240,6 +190,85 @@ pub fn train(
         d = summary.dir.display()
     );
     Ok(())
+}
+
+/// `psac train`: opens the run (P-SAC's pre-fill first on a fresh run), trains it to its
+/// budget with a progress bar or lines, then evaluates the policy and says what it wrote.
+pub fn train(
+    algo: Option<psac::train::Algo>,
+    config: &ConfigArgs,
+    out: Option<PathBuf>,
+    resume: Option<PathBuf>,
+    force: bool,
+    device: &DeviceArgs,
+) -> Result<(), Error> {
+    use psac::train::Trainer;
+    let mut args = config.clone();
+    if let (None, Some(algo)) = (&resume, algo) {
+        args.set.push(format!(
+            "train.algo={}",
+            toml::Value::String(match algo {
+                psac::train::Algo::Dsac => "dsac".into(),
+                psac::train::Algo::Psac => "psac".into(),
+            })
+        ));
+    }
+    let mut config = train_config(&args, out.clone(), resume.as_ref())?;
+    if out.is_none() && resume.is_none() {
+        config.run.out_dir = numbered_dir(&config.run.out_dir, "run.out_dir")?;
+    }
+    // The directory is ours before anything is planned or written (P-SAC's PSO included).
+    let _lock = psac::train::claim_run_dir(&config.run.out_dir, resume.is_some())?;
+    if resume.is_none() {
+        psac::train::lock::clear_leftovers(&config.run.out_dir, force)?;
+    }
+    // Signals are honoured from here on: during P-SAC's planning and pre-training too.
+    psac::train::stop_on_signals();
+    let algo = config.train.algo;
+    let (budget, n) = (config.run.env_steps, config.env.num_envs);
+    if !budget.is_multiple_of(n) {
+        eprintln!(
+            "run.env_steps = {budget} is not a multiple of env.num_envs = {n}: the run steps all \
+             instances together and trains {} env steps",
+            budget.div_ceil(n) * n
+        );
+    }
+    // One device for PSO, the env kernels and burn (or none: the CPU path).
+    let backend = device.backend_for(Device::Auto, [&config])?;
+    let problem = Problem::resolve(&config)?;
+    // P-SAC's steps 1–2 (PSO plans → D1 → pre-training) run for a fresh run only.
+    let mut prefill = match (algo, &resume) {
+        (psac::train::Algo::Psac, None) => {
+            Some(plan_prefill(&config, &problem, &backend, out.is_none())?)
+        }
+        _ => None,
+    };
+    let mut trainer = match Trainer::open(
+        config.clone(),
+        problem,
+        &backend,
+        resume.is_some(),
+        prefill
+            .as_mut()
+            .map(|p| (p.rows(), p as &mut dyn psac::train::PrefillFn)),
+    ) {
+        Err(psac::train::TrainError::PrefillInterrupted { stage, .. }) => {
+            return Err(prefill_stopped(&config, out.is_none(), stage));
+        }
+        other => other?,
+    };
+    eprintln!(
+        "training {} on {} -> {}",
+        match algo {
+            psac::train::Algo::Dsac => "D-SAC",
+            psac::train::Algo::Psac => "P-SAC",
+        },
+        trainer.env.backend(),
+        trainer.dir.display()
+    );
+    psac::train::stop_on_signals();
+    let summary = run_with_progress(&mut trainer, &config)?;
+    report_trained(&trainer, &summary, &config)
 }
 
 /// A fresh run stopped by a signal during P-SAC's `stage`, before its first checkpoint: what
@@ -382,174 +411,6 @@ fn same_episode_note(config: &psac::config::Config) -> &'static str {
     }
 }
 
-/// One line of an evaluation's outcome: success, collision, out of range, time-out, steps.
-fn eval_line(r: &psac::train::eval::EvalReport) -> String {
-    let count = |o: Outcome| r.count_of(o);
-    let steps = r
-        .mean_steps_to_goal()
-        .map_or("-".to_string(), |s| format!("{s:.1}"));
-    format!(
-        "success {}/{n}  collision {}/{n}  out of range {}/{n}  time-out {}/{n}  mean steps to the goal {steps}  mean return {:.2}",
-        count(Outcome::Success),
-        count(Outcome::Collision),
-        count(Outcome::OutOfRange),
-        count(Outcome::Timeout),
-        r.mean_return,
-        n = r.episodes
-    )
-}
-
-/// The flags of `psac eval` besides the held-out ones, the device and the config.
-#[derive(Debug, Clone, clap::Args)]
-pub struct EvalFlags {
-    /// The run directory (holds config.toml and checkpoint.bin).
-    #[arg(long, value_name = "DIR", required_unless_present = "policy", conflicts_with_all = ["policy", "config"])]
-    pub checkpoint: Option<PathBuf>,
-    /// A policy written by `psac export` (safetensors), evaluated with no checkpoint.
-    #[arg(long, value_name = "FILE")]
-    pub policy: Option<PathBuf>,
-    /// Episodes (default train.eval_episodes).
-    #[arg(long, value_name = "E")]
-    pub episodes: Option<usize>,
-    /// Where the outputs go. Default: a fresh numbered directory, never an earlier one:
-    /// DIR/eval-1, DIR/eval-2, ... for a checkpoint, runs/eval-1, ... for a policy file.
-    #[arg(long, value_name = "OUT")]
-    pub out: Option<PathBuf>,
-    /// Print JSON instead of text.
-    #[arg(long)]
-    pub json: bool,
-}
-
-/// `psac eval`: evaluates a run's checkpoint or an exported policy, writes the outputs and
-/// prints the outcome (or JSON). With `--scenarios N --scenario-seed S`, on N fresh scenarios
-/// (and with `--pso`, the swarm on the same ones), written to `heldout.json` as well.
-pub fn eval(
-    flags: EvalFlags,
-    heldout: &HeldoutFlags,
-    device: &DeviceArgs,
-    args: &ConfigArgs,
-) -> Result<(), Error> {
-    let EvalFlags {
-        checkpoint,
-        policy,
-        episodes,
-        out,
-        json,
-    } = flags;
-    let (config, sac, base, label) = match (checkpoint, policy) {
-        (Some(dir), _) => {
-            let (config, sac) = psac::train::eval::load_policy(&dir, &args.overrides())?;
-            psac::train::threads::use_threads(&config);
-            let label = method_label(config.train.algo).to_string();
-            (config, sac, dir.join("eval"), label)
-        }
-        (None, Some(file)) => {
-            let (config, sac) = psac::train::policy::load_for(&file, &args.load()?)?;
-            let name = file.file_name().map_or("?".into(), |n| n.to_string_lossy());
-            (
-                config,
-                sac,
-                PathBuf::from("runs/eval"),
-                format!("policy {name}"),
-            )
-        }
-        (None, None) => {
-            return Err(
-                InputError::about("psac eval", "needs --checkpoint DIR or --policy FILE").into(),
-            )
-        }
-    };
-    let (config, episodes) = match (heldout.scenarios, heldout.scenario_seed) {
-        (Some(n), Some(seed)) => (
-            heldout::heldout_config(&config, "--scenario-seed", n, seed)?,
-            n,
-        ),
-        _ => {
-            let e = episodes.unwrap_or(config.train.eval_episodes);
-            (config, e)
-        }
-    };
-    if episodes == 0 {
-        return Err(InputError::new("--episodes", 0, "must be at least 1").into());
-    }
-    psac::config::check_memory(
-        &format!("--episodes {episodes}"),
-        config.eval_bytes(episodes),
-    )?;
-    let problem = Problem::resolve(&config)?;
-    // --out, else a fresh numbered directory (made once there is something to write).
-    // A run's own directory is refused: the evaluation's files would replace the run's.
-    let out_dir = |out: Option<PathBuf>| -> Result<PathBuf, Error> {
-        match out {
-            Some(o) => {
-                psac::train::lock::refuse_run_dir("--out", &o)?;
-                Ok(o)
-            }
-            None => Ok(numbered_dir(&base, "--out")?),
-        }
-    };
-    if !heldout.planner.is_empty() {
-        let out = out_dir(out)?;
-        return super::plan_eval::run(&config, &sac, &problem, heldout, &out, json);
-    }
-    let t0 = std::time::Instant::now();
-    let report = psac::train::eval::evaluate(&config, &problem, &sac, episodes)?;
-    let policy_s = t0.elapsed().as_secs_f64();
-    let out = out_dir(out)?;
-    psac::train::eval::write_eval(&out, &config, &problem, &report, &label)
-        .map_err(Error::failed)?;
-    let note = if heldout.scenario_seed.is_none() {
-        same_episode_note(&config)
-    } else {
-        ""
-    };
-    let mut text = format!(
-        "{} episodes{note}: success {:.1}%  collision {:.1}%  mean return {:.2}  path length {:.3} rad  jerk {:.3e}\n{}\n",
-        report.episodes,
-        100.0 * report.success_rate,
-        100.0 * report.collision_rate,
-        report.mean_return,
-        report.mean_path_length,
-        report.mean_jerk,
-        eval_line(&report),
-    );
-    if let Some(seed) = heldout.scenario_seed {
-        let pso = if heldout.pso {
-            let backend = device.backend_for(Device::Auto, [&config])?;
-            let plans = psac::plan::swarm::plan(&config, &problem, &backend, |_| {})?;
-            let replayed = heldout::plan_episodes(&config, &problem, &plans, episodes);
-            Some(heldout::Outcomes::of(&replayed, plans.wall_s))
-        } else {
-            None
-        };
-        let held = heldout::HeldoutReport {
-            scenario_seed: seed,
-            scenarios: episodes,
-            rejections: problem.rejections,
-            policy: heldout::Outcomes::of(&report, policy_s),
-            pso,
-        };
-        let json_text = serde_json::to_string_pretty(&held).expect("plain data");
-        let path = out.join("heldout.json");
-        psac::files::write_atomic(&path, (json_text + "\n").as_bytes())
-            .map_err(|e| Error::failed(format!("{}: {e}", path.display())))?;
-        text += &format!(
-            "held out ({episodes} scenarios, scenario seed {seed}, 95% intervals):\n  policy  {}\n",
-            held.policy.line()
-        );
-        if let Some(p) = &held.pso {
-            text += &format!("  pso     {}\n", p.line());
-        }
-        if json {
-            emit(true, &held, String::new());
-            return Ok(());
-        }
-    }
-    text += &format!("wrote {}\n", out.display());
-    emit(json, &report, text);
-    Ok(())
-}
-
 /// `psac export`: writes the actor of the run in `checkpoint` (member 0) to `out`.
 pub fn export(checkpoint: PathBuf, out: PathBuf) -> Result<(), Error> {
     psac::train::lock::refuse_run_file("--out", &out)?;
@@ -574,35 +435,8 @@ pub fn plot(dir: PathBuf, preset: psac::plot::Preset) -> Result<(), Error> {
     Ok(())
 }
 
+mod evaluation;
 #[cfg(test)]
-mod tests {
-    use super::*;
-    use psac::train::metrics::EpochRow;
+mod tests;
 
-    #[test]
-    fn the_bar_says_each_thing_once_fits_80_columns_and_waits_for_an_eta() {
-        let r = EpochRow {
-            epoch: 20,
-            env_steps: 3200,
-            success_rate: Some(1.0),
-            collision_rate: Some(0.0),
-            avg_ep_ret: Some(-12345.678),
-            ..EpochRow::default()
-        };
-        let line = bar_line(&r, Some(3723.0));
-        assert_eq!(line, "ep 20 ok 100% hit 0% ret -12346 ETA 1h02m03s");
-        // The bar's own part (what, a 12-wide bar, 7-digit counts) plus the message.
-        assert!(
-            6 + 13 + "6400000/6400000 ".len() + line.len() <= 80,
-            "{line}"
-        );
-        assert!(
-            !line.contains("3200"),
-            "the env steps are the bar's, not the message's"
-        );
-        let first = bar_line(&r, None);
-        assert!(!first.contains("ETA"), "{first}");
-        assert!(progress_line(&r, 6400, false, None).ends_with("ETA -"));
-        assert!(progress_line(&r, 6400, false, Some(7.0)).ends_with("ETA 7s"));
-    }
-}
+pub use evaluation::{eval, EvalFlags};

@@ -66,35 +66,9 @@ fn with_algo(config: &Config, algo: psac::train::Algo) -> Config {
     c
 }
 
-/// `psac compare`: every method and PSO over the seeds, then the report's summary on stdout.
-pub fn run(flags: CompareFlags, device: &DeviceArgs, config: &ConfigArgs) -> Result<(), Error> {
-    let CompareFlags {
-        seeds,
-        out,
-        heldout_seed,
-        heldout_scenarios,
-        select_seed,
-        recheck_draws,
-        ood,
-        methods,
-        noise_eval,
-        noise_eval_episodes,
-        preset,
-    } = flags;
-    if heldout_scenarios == 0 {
-        return Err(InputError::new("--heldout-scenarios", 0, "must be at least 1").into());
-    }
-    if seeds == 0 {
-        return Err(InputError::new("--seeds", 0, "must be at least 1").into());
-    }
-    if !(noise_eval.is_finite() && noise_eval >= 0.0) {
-        return Err(
-            InputError::new("--noise-eval", noise_eval, "must be a finite number >= 0").into(),
-        );
-    }
-    if noise_eval_episodes == 0 {
-        return Err(InputError::new("--noise-eval-episodes", 0, "must be at least 1").into());
-    }
+/// The methods of the comparison: D-SAC and P-SAC on the loaded config, then each
+/// `--method NAME=FILE` (the file over the base config, under the same `--set` overrides).
+fn methods_of(config: &ConfigArgs, methods: &[String]) -> Result<Vec<super::Method>, Error> {
     let cfg = config.load()?;
     let mut list = vec![
         super::Method {
@@ -108,7 +82,7 @@ pub fn run(flags: CompareFlags, device: &DeviceArgs, config: &ConfigArgs) -> Res
             config: with_algo(&cfg, psac::train::Algo::Psac),
         },
     ];
-    for m in &methods {
+    for m in methods {
         let Some((name, file)) = m.split_once('=') else {
             return Err(InputError::new(
                 "--method",
@@ -145,8 +119,17 @@ pub fn run(flags: CompareFlags, device: &DeviceArgs, config: &ConfigArgs) -> Res
             config: merged,
         });
     }
-    let cfg = list[0].config.clone();
-    psac::train::threads::use_threads(&cfg);
+    Ok(list)
+}
+
+/// The selection draw's seed (`--select-seed`, else the held-out seed + 1), refused when it
+/// is the held-out or the training draw; the held-out seed and `--ood` checked likewise.
+fn check_draws(
+    cfg: &Config,
+    heldout_seed: Option<u64>,
+    select_seed: Option<u64>,
+    ood: &[String],
+) -> Result<Option<u64>, Error> {
     let select_seed = heldout_seed.map(|h| select_seed.unwrap_or(h.wrapping_add(1)));
     if let (Some(h), Some(v)) = (heldout_seed, select_seed) {
         let train = cfg.scenario.random.seed;
@@ -172,9 +155,45 @@ pub fn run(flags: CompareFlags, device: &DeviceArgs, config: &ConfigArgs) -> Res
         crate::app::heldout::check_heldout(&cfg, "--heldout-seed", h)?;
         // Bad overrides are refused before anything runs.
         if !ood.is_empty() {
-            Config::from_toml_str(&cfg.to_toml(), "--ood", &ood)?.validate()?;
+            Config::from_toml_str(&cfg.to_toml(), "--ood", ood)?.validate()?;
         }
     }
+    Ok(select_seed)
+}
+
+/// `psac compare`: every method and PSO over the seeds, then the report's summary on stdout.
+pub fn run(flags: CompareFlags, device: &DeviceArgs, config: &ConfigArgs) -> Result<(), Error> {
+    let CompareFlags {
+        seeds,
+        out,
+        heldout_seed,
+        heldout_scenarios,
+        select_seed,
+        recheck_draws,
+        ood,
+        methods,
+        noise_eval,
+        noise_eval_episodes,
+        preset,
+    } = flags;
+    if heldout_scenarios == 0 {
+        return Err(InputError::new("--heldout-scenarios", 0, "must be at least 1").into());
+    }
+    if seeds == 0 {
+        return Err(InputError::new("--seeds", 0, "must be at least 1").into());
+    }
+    if !(noise_eval.is_finite() && noise_eval >= 0.0) {
+        return Err(
+            InputError::new("--noise-eval", noise_eval, "must be a finite number >= 0").into(),
+        );
+    }
+    if noise_eval_episodes == 0 {
+        return Err(InputError::new("--noise-eval-episodes", 0, "must be at least 1").into());
+    }
+    let list = methods_of(config, &methods)?;
+    let cfg = list[0].config.clone();
+    psac::train::threads::use_threads(&cfg);
+    let select_seed = check_draws(&cfg, heldout_seed, select_seed, &ood)?;
     let backend = device.backend_for(Device::Auto, list.iter().map(|m| &m.config))?;
     psac::train::stop_on_signals();
     // The command as a user types it (psac, not the binary's path).

@@ -327,31 +327,8 @@ fn selection_tables(s: &mut String, a: &CompareArgs, r: &CompareReport, heldout:
     }
 }
 
-pub(super) fn markdown(a: &CompareArgs, r: &CompareReport) -> String {
-    let mut s = String::new();
-    let _ = writeln!(s, "# PSO vs D-SAC vs P-SAC\n");
-    let _ = writeln!(
-        s,
-        "Regenerate: `{}` (an interrupted comparison resumes).\n",
-        r.command
-    );
-    let _ = writeln!(
-        s,
-        "{} seeds per method (run.seed = {}..{}), {} env steps per training run, {} env instances, \
-         the same networks and hyperparameters for D-SAC and P-SAC. Produced by:\n\n```\n{}\n```\n",
-        r.seeds,
-        a.config.run.seed,
-        a.config.run.seed + r.seeds as u64 - 1,
-        r.env_steps,
-        a.config.env.num_envs,
-        r.command
-    );
-    let p = &r.provenance;
-    let _ = writeln!(
-        s,
-        "Written by psac {} (commit {}, {}) on {} ({} threads), adapter {}.\n",
-        p.psac_version, p.git_commit, p.rustc, p.cpu, p.threads, p.adapter
-    );
+/// The main table: one row per method.
+fn methods_table(s: &mut String, r: &CompareReport) {
     let _ = writeln!(
         s,
         "| method | final AverageEpRet (last epoch) ± 95% CI | env steps to first success | env steps to 90% success | \
@@ -396,18 +373,10 @@ pub(super) fn markdown(a: &CompareArgs, r: &CompareReport) -> String {
             m.wall_s
         );
     }
-    budget_table(&mut s, r);
-    if let Some(h) = a.heldout_seed {
-        heldout_tables(&mut s, a, r, h);
-        selection_tables(&mut s, a, r, h);
-    }
-    if a.noise_eval > 0.0 {
-        let _ = writeln!(
-            s,
-            "\nNoisy starts: every final policy also runs {} episodes from the start plus U(±{} rad) per joint (`env.start_noise`).",
-            a.noise_eval_episodes, a.noise_eval
-        );
-    }
+}
+
+/// P-SAC against D-SAC: steps to 90% success, and whether it ends higher and earlier.
+fn verdict(s: &mut String, r: &CompareReport) {
     let d = r
         .methods
         .iter()
@@ -474,6 +443,47 @@ pub(super) fn markdown(a: &CompareArgs, r: &CompareReport) -> String {
         fmt_opt(p.steps_to_first_success, p.seeds_with_success, r.seeds),
         fmt_opt(d.steps_to_first_success, d.seeds_with_success, r.seeds)
     );
+}
+
+pub(super) fn markdown(a: &CompareArgs, r: &CompareReport) -> String {
+    let mut s = String::new();
+    let _ = writeln!(s, "# PSO vs D-SAC vs P-SAC\n");
+    let _ = writeln!(
+        s,
+        "Regenerate: `{}` (an interrupted comparison resumes).\n",
+        r.command
+    );
+    let _ = writeln!(
+        s,
+        "{} seeds per method (run.seed = {}..{}), {} env steps per training run, {} env instances, \
+         the same networks and hyperparameters for D-SAC and P-SAC. Produced by:\n\n```\n{}\n```\n",
+        r.seeds,
+        a.config.run.seed,
+        a.config.run.seed + r.seeds as u64 - 1,
+        r.env_steps,
+        a.config.env.num_envs,
+        r.command
+    );
+    let p = &r.provenance;
+    let _ = writeln!(
+        s,
+        "Written by psac {} (commit {}, {}) on {} ({} threads), adapter {}.\n",
+        p.psac_version, p.git_commit, p.rustc, p.cpu, p.threads, p.adapter
+    );
+    methods_table(&mut s, r);
+    budget_table(&mut s, r);
+    if let Some(h) = a.heldout_seed {
+        heldout_tables(&mut s, a, r, h);
+        selection_tables(&mut s, a, r, h);
+    }
+    if a.noise_eval > 0.0 {
+        let _ = writeln!(
+            s,
+            "\nNoisy starts: every final policy also runs {} episodes from the start plus U(±{} rad) per joint (`env.start_noise`).",
+            a.noise_eval_episodes, a.noise_eval
+        );
+    }
+    verdict(&mut s, r);
     let _ = writeln!(
         s,
         "\nP-SAC's buffer starts with D1 and psac.random_transitions = {} random transitions and it takes \

@@ -1,4 +1,4 @@
-use super::recheck_seeds;
+use super::run::recheck_seeds;
 
 #[test]
 fn recheck_draws_skip_the_heldout_selection_and_training_seeds() {

@@ -85,7 +85,7 @@ fn table(out: &std::path::Path, results: &[sweep::TrialResult]) {
 
 /// `psac sweep score DIR`: one trial's score on stdout (`--metric`, or all of them as JSON).
 fn score(dir: &std::path::Path, metric: &str, json: bool) -> Result<(), Error> {
-    let r = sweep::score(&dir)?;
+    let r = sweep::score(dir)?;
     if json {
         println!("{}", serde_json::to_string_pretty(&r).expect("plain data"));
         return Ok(());

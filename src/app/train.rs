@@ -157,13 +157,13 @@ fn report_trained(
     }
     // The trained policy, judged as `psac eval` judges it (deterministic, the CPU twin).
     let episodes = config.train.eval_episodes;
-    let report = psac::train::eval::evaluate(&config, &trainer.problem, &trainer.sac, episodes)?;
+    let report = psac::train::eval::evaluate(config, &trainer.problem, &trainer.sac, episodes)?;
     let out = summary.dir.join("eval");
-    psac::train::eval::write_eval(&out, &config, &trainer.problem, &report, method_label(algo))
+    psac::train::eval::write_eval(&out, config, &trainer.problem, &report, method_label(algo))
         .map_err(Error::failed)?;
     println!(
         "evaluated policy ({episodes} episodes, mean action{}): {}",
-        same_episode_note(&config),
+        same_episode_note(config),
         eval_line(&report)
     );
     let mut files = vec![

@@ -152,7 +152,7 @@ fn check_draws(
         }
     }
     if let Some(h) = heldout_seed {
-        crate::app::heldout::check_heldout(&cfg, "--heldout-seed", h)?;
+        crate::app::heldout::check_heldout(cfg, "--heldout-seed", h)?;
         // Bad overrides are refused before anything runs.
         if !ood.is_empty() {
             Config::from_toml_str(&cfg.to_toml(), "--ood", ood)?.validate()?;

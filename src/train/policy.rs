@@ -100,62 +100,77 @@ pub fn export(sac: &Sac, path: &Path) -> Result<(), String> {
     crate::files::write_atomic(path, &data).map_err(|e| format!("{}: {e}", path.display()))
 }
 
-/// Loads a policy file as a one-member learner on the CPU whose actor is the file's (critics
-/// fresh, unused): what `psac eval --policy` evaluates. The observation it takes is the file's
-/// (its `input_map`'s width: [`observation_of`]); `config` gives everything else.
-pub fn load(path: &Path, config: &Config) -> Result<Sac, TrainError> {
-    let bad = |m: String| TrainError::Input(InputError::about(path.display().to_string(), m));
-    let bytes = crate::files::read_regular(path, POLICY_MAX).map_err(|e| bad(e.to_string()))?;
-    let st = SafeTensors::deserialize(&bytes)
-        .map_err(|e| bad(format!("not a safetensors file ({e})")))?;
-    let (_, header) =
-        SafeTensors::read_metadata(&bytes).map_err(|e| bad(format!("bad header ({e})")))?;
-    let meta = header.metadata().clone().unwrap_or_default();
-    let get = |k: &str| {
-        meta.get(k)
-            .ok_or_else(|| bad(format!("metadata `{k}` missing (not a psac policy?)")))
-    };
-    if get("format")? != FORMAT {
-        return Err(bad(format!(
-            "format `{}`, this psac reads `{FORMAT}`",
-            get("format")?
-        )));
+/// A policy file being read: its tensors and metadata, and refusals that name the file.
+struct PolicyFile<'a> {
+    path: &'a Path,
+    st: SafeTensors<'a>,
+    meta: std::collections::HashMap<String, String>,
+}
+
+impl<'a> PolicyFile<'a> {
+    fn open(path: &'a Path, bytes: &'a [u8]) -> Result<PolicyFile<'a>, TrainError> {
+        let bad = |m: String| TrainError::Input(InputError::about(path.display().to_string(), m));
+        let st = SafeTensors::deserialize(bytes)
+            .map_err(|e| bad(format!("not a safetensors file ({e})")))?;
+        let (_, header) =
+            SafeTensors::read_metadata(bytes).map_err(|e| bad(format!("bad header ({e})")))?;
+        let meta = header.metadata().clone().unwrap_or_default();
+        let file = PolicyFile { path, st, meta };
+        if file.get("format")? != FORMAT {
+            return Err(file.bad(format!(
+                "format `{}`, this psac reads `{FORMAT}`",
+                file.get("format")?
+            )));
+        }
+        Ok(file)
     }
-    let num = |k: &str| -> Result<f64, TrainError> {
-        let v = get(k)?
+
+    fn bad(&self, m: String) -> TrainError {
+        TrainError::Input(InputError::about(self.path.display().to_string(), m))
+    }
+
+    fn get(&self, k: &str) -> Result<&String, TrainError> {
+        self.meta
+            .get(k)
+            .ok_or_else(|| self.bad(format!("metadata `{k}` missing (not a psac policy?)")))
+    }
+
+    /// A finite number of the metadata.
+    fn num(&self, k: &str) -> Result<f64, TrainError> {
+        let v = self
+            .get(k)?
             .parse::<f64>()
-            .map_err(|e| bad(format!("metadata `{k}`: {e}")))?;
+            .map_err(|e| self.bad(format!("metadata `{k}`: {e}")))?;
         if v.is_finite() {
             Ok(v)
         } else {
-            Err(bad(format!(
-                "metadata `{k}` = {v}: must be a finite number"
-            )))
+            Err(self.bad(format!("metadata `{k}` = {v}: must be a finite number")))
         }
-    };
-    let hidden: Vec<usize> = get("hidden")?
-        .split(',')
-        .map(|w| w.trim().parse::<usize>())
-        .collect::<Result<_, _>>()
-        .map_err(|e| bad(format!("metadata `hidden`: {e}")))?;
-    // The widths are checked as the config's sac.hidden is, memory estimate included, before
-    // anything is allocated for them.
-    {
-        let mut c = config.clone();
-        c.sac.hidden = hidden.clone();
-        c.validate().map_err(|e| {
-            bad(format!(
-                "metadata `hidden` = \"{}\" cannot be loaded here: {e}",
-                get("hidden").map(|h| h.as_str()).unwrap_or("")
-            ))
-        })?;
     }
-    let tensor = |name: &str, shape: &[usize]| -> Result<Vec<f32>, TrainError> {
-        let v = st
+
+    /// A number the actor divides by or clips to: positive.
+    fn positive(&self, k: &str) -> Result<f64, TrainError> {
+        let v = self.num(k)?;
+        if v > 0.0 {
+            Ok(v)
+        } else {
+            Err(self.bad(format!("metadata `{k}` = {v}: must be > 0")))
+        }
+    }
+
+    /// An optional positive number.
+    fn positive_opt(&self, k: &str) -> Result<Option<f64>, TrainError> {
+        self.meta.get(k).map(|_| self.positive(k)).transpose()
+    }
+
+    /// The float32 tensor `name` of shape `shape`.
+    fn tensor(&self, name: &str, shape: &[usize]) -> Result<Vec<f32>, TrainError> {
+        let v = self
+            .st
             .tensor(name)
-            .map_err(|_| bad(format!("tensor `{name}` missing")))?;
+            .map_err(|_| self.bad(format!("tensor `{name}` missing")))?;
         if v.dtype() != Dtype::F32 || v.shape() != shape {
-            return Err(bad(format!(
+            return Err(self.bad(format!(
                 "tensor `{name}` is {:?} {:?}, expected F32 {shape:?}",
                 v.dtype(),
                 v.shape()
@@ -165,92 +180,133 @@ pub fn load(path: &Path, config: &Config) -> Result<Sac, TrainError> {
             .chunks_exact(4)
             .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
             .collect())
-    };
-    let w = st
-        .tensor("input_map")
-        .map_err(|_| bad("tensor `input_map` missing".into()))?
-        .shape()
-        .first()
-        .copied()
-        .unwrap_or(0);
-    let observation = Observation::of_width(w).ok_or_else(|| {
-        bad(format!(
-            "tensor `input_map` is for observations of {w} values; psac observes {} (paper), \
-             {} (extended) or {} (gradient)",
-            Observation::Paper.width(),
-            Observation::Extended.width(),
-            Observation::Gradient.width()
-        ))
-    })?;
-    let input_map = tensor("input_map", &[w, w])?;
-    if input_map.iter().any(|x| !x.is_finite()) {
-        return Err(bad("tensor `input_map` holds non-finite values".into()));
     }
-    // A number the actor divides by or clips to must be positive; the log-std bounds ordered.
-    let positive = |k: &str| -> Result<f64, TrainError> {
-        let v = num(k)?;
-        if v > 0.0 {
-            Ok(v)
-        } else {
-            Err(bad(format!("metadata `{k}` = {v}: must be > 0")))
+
+    /// The hidden widths, checked as the config's sac.hidden is (memory estimate included)
+    /// before anything is allocated for them.
+    fn hidden(&self, config: &Config) -> Result<Vec<usize>, TrainError> {
+        let hidden: Vec<usize> = self
+            .get("hidden")?
+            .split(',')
+            .map(|w| w.trim().parse::<usize>())
+            .collect::<Result<_, _>>()
+            .map_err(|e| self.bad(format!("metadata `hidden`: {e}")))?;
+        let mut c = config.clone();
+        c.sac.hidden = hidden.clone();
+        c.validate().map_err(|e| {
+            self.bad(format!(
+                "metadata `hidden` = \"{}\" cannot be loaded here: {e}",
+                self.get("hidden").map(|h| h.as_str()).unwrap_or("")
+            ))
+        })?;
+        Ok(hidden)
+    }
+
+    /// The observation the file's `input_map` is for, and the map.
+    fn input_map(&self) -> Result<(Observation, Vec<f32>), TrainError> {
+        let w = self
+            .st
+            .tensor("input_map")
+            .map_err(|_| self.bad("tensor `input_map` missing".into()))?
+            .shape()
+            .first()
+            .copied()
+            .unwrap_or(0);
+        let observation = Observation::of_width(w).ok_or_else(|| {
+            self.bad(format!(
+                "tensor `input_map` is for observations of {w} values; psac observes {} \
+                 (paper), {} (extended) or {} (gradient)",
+                Observation::Paper.width(),
+                Observation::Extended.width(),
+                Observation::Gradient.width()
+            ))
+        })?;
+        let input_map = self.tensor("input_map", &[w, w])?;
+        if input_map.iter().any(|x| !x.is_finite()) {
+            return Err(self.bad("tensor `input_map` holds non-finite values".into()));
         }
-    };
-    let clearance = match (meta.get("clearance_threshold"), meta.get("clearance_cap")) {
-        (None, None) => None,
-        _ => Some((
-            num("clearance_threshold")? as f32,
-            positive("clearance_cap")? as f32,
-        )),
-    };
-    let (log_std_min, log_std_max) = (num("log_std_min")?, num("log_std_max")?);
-    if log_std_min >= log_std_max {
-        return Err(bad(format!(
-            "metadata `log_std_min` = {log_std_min} is not below `log_std_max` = {log_std_max}"
-        )));
+        Ok((observation, input_map))
     }
-    let shape = SacShape {
-        obs_width: observation.width(),
-        hidden: hidden.clone(),
-        log_std_min,
-        log_std_max,
-        input_map,
-        clearance,
-        wire_range: match meta.get("wire_feature_range") {
-            Some(_) => Some(positive("wire_feature_range")? as f32),
-            None => None,
-        },
-        ..sac_shape(config)
-    };
+
+    /// The actor's shape: the file's widths, observation, bounds and feature ranges, the
+    /// rest from `config`.
+    fn shape(&self, config: &Config) -> Result<SacShape, TrainError> {
+        let hidden = self.hidden(config)?;
+        let (observation, input_map) = self.input_map()?;
+        let clearance = match (
+            self.meta.get("clearance_threshold"),
+            self.meta.get("clearance_cap"),
+        ) {
+            (None, None) => None,
+            _ => Some((
+                self.num("clearance_threshold")? as f32,
+                self.positive("clearance_cap")? as f32,
+            )),
+        };
+        let (log_std_min, log_std_max) = (self.num("log_std_min")?, self.num("log_std_max")?);
+        if log_std_min >= log_std_max {
+            return Err(self.bad(format!(
+                "metadata `log_std_min` = {log_std_min} is not below `log_std_max` = {log_std_max}"
+            )));
+        }
+        Ok(SacShape {
+            obs_width: observation.width(),
+            hidden,
+            log_std_min,
+            log_std_max,
+            input_map,
+            clearance,
+            wire_range: self.positive_opt("wire_feature_range")?.map(|r| r as f32),
+            ..sac_shape(config)
+        })
+    }
+
+    /// The actor's layers for `shape`, every one finite, and no tensor besides them.
+    fn actor(&self, shape: &SacShape, device: &Device) -> Result<Mlp, TrainError> {
+        let mut sizes = vec![shape.obs_width];
+        sizes.extend(&shape.hidden);
+        sizes.push(2 * ACT);
+        let mut weights = Vec::new();
+        let mut biases = Vec::new();
+        for (l, pair) in sizes.windows(2).enumerate() {
+            let (i, o) = (pair[0], pair[1]);
+            let w = self.tensor(&format!("actor.weight.{l}"), &[i, o])?;
+            let b = self.tensor(&format!("actor.bias.{l}"), &[o])?;
+            if w.iter().chain(&b).any(|x| !x.is_finite()) {
+                return Err(self.bad(format!("layer {l} holds non-finite weights")));
+            }
+            weights.push(Tensor::from_data(TensorData::new(w, [1, i, o]), device));
+            biases.push(Tensor::from_data(TensorData::new(b, [1, 1, o]), device));
+        }
+        if self.st.names().len() != 2 * weights.len() + 1 {
+            return Err(self.bad(format!(
+                "{} tensors; a policy with hidden = [{}] has {}",
+                self.st.names().len(),
+                self.get("hidden")?,
+                2 * weights.len() + 1
+            )));
+        }
+        Ok(Mlp { weights, biases })
+    }
+}
+
+/// Loads a policy file as a one-member learner on the CPU whose actor is the file's (critics
+/// fresh, unused): what `psac eval --policy` evaluates. The observation it takes is the file's
+/// (its `input_map`'s width: [`observation_of`]); `config` gives everything else.
+pub fn load(path: &Path, config: &Config) -> Result<Sac, TrainError> {
+    let bytes = crate::files::read_regular(path, POLICY_MAX).map_err(|e| {
+        TrainError::Input(InputError::about(path.display().to_string(), e.to_string()))
+    })?;
+    let file = PolicyFile::open(path, &bytes)?;
+    let shape = file.shape(config)?;
     let device = Device::flex();
     let member = Member {
         seed: 0,
         ..crate::sac::config::member(config)
     };
+    let actor = file.actor(&shape, &device)?;
     let mut sac = Sac::new(shape, vec![member], &device);
-    let mut sizes = vec![w];
-    sizes.extend(&hidden);
-    sizes.push(2 * ACT);
-    let mut weights = Vec::new();
-    let mut biases = Vec::new();
-    for (l, pair) in sizes.windows(2).enumerate() {
-        let (i, o) = (pair[0], pair[1]);
-        let w = tensor(&format!("actor.weight.{l}"), &[i, o])?;
-        let b = tensor(&format!("actor.bias.{l}"), &[o])?;
-        if w.iter().chain(&b).any(|x| !x.is_finite()) {
-            return Err(bad(format!("layer {l} holds non-finite weights")));
-        }
-        weights.push(Tensor::from_data(TensorData::new(w, [1, i, o]), &device));
-        biases.push(Tensor::from_data(TensorData::new(b, [1, 1, o]), &device));
-    }
-    if st.names().len() != 2 * weights.len() + 1 {
-        return Err(bad(format!(
-            "{} tensors; a policy with hidden = [{}] has {}",
-            st.names().len(),
-            get("hidden")?,
-            2 * weights.len() + 1
-        )));
-    }
-    sac.actor = Mlp { weights, biases };
+    sac.actor = actor;
     Ok(sac)
 }
 

@@ -1,6 +1,12 @@
 //! Per-epoch metrics: `DIR/metrics.csv` and `DIR/metrics.jsonl`, one row per epoch and member.
 //! Learner statistics are summed on the device and read back once per epoch.
 
+mod episodes;
+mod plot;
+
+pub use episodes::{append_episodes, open_episodes, read_episodes, EpisodeRow, EPISODES_FILE};
+pub use plot::{plot_rows, plot_run, MEMBER_LABELS};
+
 use super::checkpoint::Counters;
 use crate::env::tensor::EpisodeStats;
 use crate::sac::STAT_NAMES;
@@ -299,98 +305,6 @@ impl MetricsLog {
     }
 }
 
-/// `DIR/episodes.csv`: one row per finished episode, as Stable-Baselines3's `Monitor` writes
-/// its `monitor.csv` (a first line `#{"t_start": …, "env_id": "psac"}`, then the columns `r`,
-/// `l`, `t`), with the env step, member, instance and outcome beside them. Written by the CPU
-/// env (the device env keeps its episode statistics on the device as sums).
-pub const EPISODES_FILE: &str = "episodes.csv";
-
-/// One row of `episodes.csv`.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct EpisodeRow {
-    /// Its return.
-    pub r: f64,
-    /// Its length (steps).
-    pub l: u32,
-    /// The run's wall seconds at the end of the epoch in which it ended.
-    pub t: f64,
-    /// The run's env steps (all instances) when it ended.
-    pub env_step: u64,
-    /// The member whose instance it was.
-    pub member: usize,
-    /// The instance, within its member's.
-    pub instance: usize,
-    /// How it ended: success, collision, out_of_range or timeout.
-    pub outcome: String,
-}
-
-/// Opens `DIR/episodes.csv` for a run at `env_steps`: a fresh file (its `#` line and header)
-/// when there is none, else the rows of episodes that ended after `env_steps` (written after
-/// the last checkpoint by a run that was then killed) dropped, so that a resumed run
-/// continues it with no gap and no duplicate.
-pub fn open_episodes(dir: &Path, env_steps: u64) -> std::io::Result<()> {
-    let path = dir.join(EPISODES_FILE);
-    let named = crate::files::named(&path);
-    let head = format!(
-        "#{}\n{}\n",
-        serde_json::json!({"t_start": unix_now(), "env_id": "psac"}),
-        "r,l,t,env_step,member,instance,outcome"
-    );
-    let text = match crate::files::read_text(&path, METRICS_MAX) {
-        Ok(t) => t,
-        Err(e) if e.kind() == std::io::ErrorKind::NotFound => String::new(),
-        Err(e) => return Err(named(e)),
-    };
-    let mut lines = text.lines();
-    let kept = match (lines.next(), lines.next()) {
-        (Some(first), Some(header)) if first.starts_with('#') => {
-            let mut out = format!("{first}\n{header}\n");
-            for l in lines {
-                // A row cut short by a kill, or one from after the checkpoint, goes.
-                let step = l.split(',').nth(3).and_then(|s| s.parse::<u64>().ok());
-                if l.split(',').count() == 7 && step.is_some_and(|s| s <= env_steps) {
-                    out += l;
-                    out.push('\n');
-                }
-            }
-            out
-        }
-        _ => head,
-    };
-    write_atomic(&path, kept.as_bytes()).map_err(named)
-}
-
-/// Appends `rows` to `DIR/episodes.csv` (opened by [`open_episodes`]) and flushes them.
-pub fn append_episodes(dir: &Path, rows: &[EpisodeRow]) -> std::io::Result<()> {
-    if rows.is_empty() {
-        return Ok(());
-    }
-    let path = dir.join(EPISODES_FILE);
-    let named = crate::files::named(&path);
-    let mut w = csv::WriterBuilder::new()
-        .has_headers(false)
-        .from_writer(Vec::new());
-    for r in rows {
-        w.serialize(r).expect("plain data");
-    }
-    let bytes = w.into_inner().expect("in memory");
-    let mut f = crate::files::open_append(&path).map_err(&named)?;
-    f.write_all(&bytes).map_err(&named)?;
-    f.sync_data().map_err(named)
-}
-
-/// Reads `DIR/episodes.csv` back (its rows, after the `#` line).
-pub fn read_episodes(dir: &Path) -> Result<Vec<EpisodeRow>, String> {
-    let path = dir.join(EPISODES_FILE);
-    let text = crate::files::read_text(&path, METRICS_MAX)
-        .map_err(|e| format!("{}: {e}", path.display()))?;
-    let body = text.split_once('\n').map_or("", |(_, rest)| rest);
-    csv::Reader::from_reader(body.as_bytes())
-        .deserialize()
-        .map(|row| row.map_err(|e| format!("{}: {e}", path.display())))
-        .collect()
-}
-
 /// Writes a file through a fresh temporary and a rename (never through a planted link).
 pub use crate::files::write_atomic;
 
@@ -453,135 +367,6 @@ impl StatsAccum {
         }
         (Some(means), bad)
     }
-}
-
-/// A batched run's member labels (a JSON list of strings, one per member: a sweep writes
-/// each member's varied keys), used by `psac plot` for the legends.
-pub const MEMBER_LABELS: &str = "members.json";
-
-/// `psac plot DIR`: the learning curves of `DIR/metrics.jsonl` as `DIR/learning_curves.png`
-/// (and `.svg`). One learner: every statistic. Several (a batched sweep): one curve per member
-/// in each of AverageEpRet, success rate, Q loss and α, labelled by `DIR/members.json` when
-/// present.
-/// The rows `psac plot` draws: `DIR/metrics.jsonl` read and checked (at least one epoch, and
-/// member ids that each have rows).
-pub fn plot_rows(dir: &Path) -> Result<Vec<EpochRow>, String> {
-    let rows = read_rows(dir)?;
-    if rows.is_empty() {
-        return Err(format!("{}: no epochs in metrics.jsonl yet", dir.display()));
-    }
-    let members = rows.iter().map(|r| r.member).max().unwrap_or(0) as u64 + 1;
-    // Every member has rows: an id beyond the row count is a damaged or forged file (a curve
-    // per id up to 1e9 would fill memory).
-    if members > rows.len() as u64 {
-        return Err(format!(
-            "{}: member {} in a file of {} rows (members are numbered 0, 1, ... and each has \
-             rows): not a psac metrics file",
-            dir.join("metrics.jsonl").display(),
-            members - 1,
-            rows.len()
-        ));
-    }
-    Ok(rows)
-}
-
-/// Draws `rows` ([`plot_rows`]) as `DIR/learning_curves.png` (and `.svg`).
-pub fn plot_run(
-    dir: &Path,
-    rows: &[EpochRow],
-    preset: crate::plot::Preset,
-) -> Result<PathBuf, String> {
-    use crate::plot::{panels_png, Panel, Series};
-    let members = rows.iter().map(|r| r.member).max().unwrap_or(0) + 1;
-
-    let labels: Vec<String> = crate::files::read_regular(&dir.join(MEMBER_LABELS), 16 << 20)
-        .ok()
-        .and_then(|b| serde_json::from_slice(&b).ok())
-        .filter(|l: &Vec<String>| l.len() == members)
-        .unwrap_or_else(|| (0..members).map(|m| format!("member {m}")).collect());
-    let series = |label: String, m: usize, f: fn(&EpochRow) -> Option<f64>| Series {
-        label,
-        points: rows
-            .iter()
-            .filter(|r| r.member == m)
-            .filter_map(|r| f(r).map(|y| (r.env_steps as f64, y)))
-            .collect(),
-        ..Default::default()
-    };
-    let rate = Some((0.0, 1.0));
-    let panel = |title: &str, y: &str, y_clip, curves: &[Column]| Panel {
-        title: title.into(),
-        x_desc: "env steps".into(),
-        y_desc: y.into(),
-        series: (0..members)
-            .flat_map(|m| curves.iter().map(move |(l, f)| (m, *l, *f)))
-            .map(|(m, l, f)| {
-                let label = if members > 1 {
-                    labels[m].clone()
-                } else {
-                    l.to_string()
-                };
-                series(label, m, f)
-            })
-            .collect(),
-        y_clip,
-    };
-    let ret: Column = ("AverageEpRet", |r| r.avg_ep_ret);
-    let success: Column = ("success", |r| r.success_rate);
-    let q: Column = ("Q loss", |r| r.q_loss);
-    let alpha: Column = ("α", |r| r.alpha);
-    let panels = if members > 1 {
-        vec![
-            panel("AverageEpRet", "mean episode return", None, &[ret]),
-            panel("Success rate", "fraction of episodes", rate, &[success]),
-            panel("Critic loss", "Q loss (MSE)", None, &[q]),
-            panel("Temperature α", "α", None, &[alpha]),
-        ]
-    } else {
-        let mut p = vec![
-            panel("AverageEpRet", "mean episode return", None, &[ret]),
-            panel(
-                "How episodes end",
-                "fraction of episodes",
-                rate,
-                &[
-                    success,
-                    ("collision", |r| r.collision_rate),
-                    ("out of range", |r| r.out_of_range_rate),
-                    ("time-out", |r| r.timeout_rate),
-                ],
-            ),
-            // One quantity per axis: π loss (about −1) would be flat on Q loss's (hundreds),
-            // α (about 0.005) on entropy's (about −6).
-            panel("Critic loss", "Q loss (MSE)", None, &[q]),
-            panel("Actor loss", "π loss", None, &[("π loss", |r| r.pi_loss)]),
-            panel("Temperature α", "α", None, &[alpha]),
-            panel(
-                "Policy entropy",
-                "entropy (nats)",
-                None,
-                &[("entropy", |r| r.entropy)],
-            ),
-        ];
-        if rows.iter().any(|r| r.eval_success_rate.is_some()) {
-            p.push(panel(
-                "Evaluation (deterministic policy)",
-                "success rate",
-                rate,
-                &[("eval success", |r| r.eval_success_rate)],
-            ));
-        }
-        p
-    };
-    let out = dir.join("learning_curves.png");
-    panels_png(
-        &out,
-        &format!("{}: learning curves", dir.display()),
-        &panels,
-        2,
-        preset,
-    )?;
-    Ok(out)
 }
 
 /// Final AverageEpRet of one run: the AverageEpRet of its last epoch that had episodes

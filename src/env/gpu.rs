@@ -9,140 +9,20 @@
 //! encoder as the env step (no host round trip). Episode statistics are summed on the device
 //! and read back once per epoch.
 
+mod params;
+mod tensor;
+
+pub use params::{scenarios_of, GpuEnvParams, GpuEnvScenario, GpuEpisodeState, GpuStepOut};
+
 use crate::env::tensor::{EpisodeStats, StepTensors, TensorEnv};
 use crate::env::{EnvSetup, EnvState, Episode, Outcome, Rows, StepBatch, VecEnv};
 use crate::error::InputError;
 use crate::gpu::bridge::{wgpu_view, WgpuView};
 use crate::gpu::GpuContext;
 use crate::kernels::shader::KernelSource;
-use crate::kernels::{AsKernel, ComputeKernel, GpuDhRow, GpuWire};
-use crate::model::{RewardKind, JOINTS, MARGIN_GRADIENT, OBS, WIRE_VECTORS};
+use crate::kernels::{AsKernel, ComputeKernel};
+use crate::model::{RewardKind, JOINTS};
 use burn::tensor::{DType, Device, Tensor};
-use bytemuck::{Pod, Zeroable};
-
-/// `EnvParams` of shaders/env.wgsl.
-#[repr(C)]
-#[derive(Debug, Clone, Copy, Pod, Zeroable)]
-pub struct GpuEnvParams {
-    /// DH table.
-    pub dh: [GpuDhRow; JOINTS],
-    /// Lower joint limits (6 of 8 used).
-    pub q_min: [f32; 8],
-    /// Upper joint limits.
-    pub q_max: [f32; 8],
-    /// Instances.
-    pub n: u32,
-    /// Episode limit.
-    pub max_steps: u32,
-    /// Scenarios (`EnvSetup::scenarios`).
-    pub scenario_count: u32,
-    /// `EnvSetup::scenario_stride`: how far an instance moves on after an episode (0: not).
-    pub scenario_stride: u32,
-    /// α_s.
-    pub step_size: f32,
-    /// Action clip.
-    pub action_limit: f32,
-    /// ε.
-    pub success_tolerance: f32,
-    /// Observation cap of distances.
-    pub distance_cap: f32,
-    /// R_suc.
-    pub reward_success: f32,
-    /// R_out.
-    pub reward_out_of_range: f32,
-    /// R_ob.
-    pub reward_collision: f32,
-    /// r⁻.
-    pub reward_no_progress: f32,
-    /// Guidance gain.
-    pub guide_gain: f32,
-    /// Guidance clip, low.
-    pub guide_clip_min: f32,
-    /// Guidance clip, high.
-    pub guide_clip_max: f32,
-    /// Values per observation (`EnvSetup::obs_width`: 30, 48 extended or 54 gradient).
-    pub obs_width: u32,
-    /// p of the proximity cost (0 = none).
-    pub proximity_penalty: f32,
-    /// c of the proximity cost (cm).
-    pub proximity_range: f32,
-    /// The safety shield's margin (cm; 0 = off).
-    pub shield_margin: f32,
-    /// Padding.
-    pub _pad1: u32,
-}
-
-/// `EnvScenario` of shaders/env.wgsl.
-#[repr(C)]
-#[derive(Debug, Clone, Copy, Pod, Zeroable)]
-pub struct GpuEnvScenario {
-    /// q_s.
-    pub start: [f32; JOINTS],
-    /// q_g.
-    pub goal: [f32; JOINTS],
-    /// Capped per-link distances at q_s (float64 on the host).
-    pub start_distance: [f32; JOINTS],
-    /// The extended observation's capped wire vectors at q_s (float64 on the host; zero with
-    /// the paper's observation).
-    pub start_vectors: [f32; WIRE_VECTORS],
-    /// The gradient observation's margin gradient at q_s (float64 on the host; zero with the
-    /// others).
-    pub start_gradient: [f32; MARGIN_GRADIENT],
-    /// First wire.
-    pub wire_offset: u32,
-    /// Wires.
-    pub wire_count: u32,
-}
-
-/// `EpisodeState` of shaders/env.wgsl.
-#[repr(C)]
-#[derive(Debug, Clone, Copy, Pod, Zeroable)]
-pub struct GpuEpisodeState {
-    /// Steps so far.
-    pub steps: u32,
-    /// Return so far.
-    pub ret: f32,
-}
-
-/// `StepOut` of shaders/env.wgsl.
-#[repr(C)]
-#[derive(Debug, Clone, Copy, Pod, Zeroable)]
-pub struct GpuStepOut {
-    /// Reward.
-    pub reward: f32,
-    /// `RewardKind::code`.
-    pub kind: u32,
-    /// 1 when terminated.
-    pub terminated: u32,
-    /// 1 when truncated.
-    pub truncated: u32,
-    /// The episode's return including this step.
-    pub episode_return: f32,
-    /// The episode's length including this step.
-    pub episode_length: u32,
-    /// 1.0 when terminated, else 0.0.
-    pub terminal: f32,
-    /// [`Outcome::ONGOING_CODE`] while the episode goes on, else [`Outcome::code`].
-    pub outcome: f32,
-}
-
-impl GpuStepOut {
-    /// 32-bit words of one `StepOut`: the columns of the step-out buffer seen as `[N, WORDS]`.
-    pub const WORDS: usize = std::mem::size_of::<GpuStepOut>() / 4;
-    /// Column of `reward`.
-    pub const REWARD: usize = std::mem::offset_of!(GpuStepOut, reward) / 4;
-    /// Column of `episode_return`.
-    pub const EPISODE_RETURN: usize = std::mem::offset_of!(GpuStepOut, episode_return) / 4;
-    /// Column of `terminal`.
-    pub const TERMINAL: usize = std::mem::offset_of!(GpuStepOut, terminal) / 4;
-    /// Column of `outcome`.
-    pub const OUTCOME: usize = std::mem::offset_of!(GpuStepOut, outcome) / 4;
-
-    /// How the episode ended at this step, if it did.
-    pub fn ended(&self) -> Option<Outcome> {
-        Outcome::ALL.into_iter().find(|o| o.code() == self.outcome)
-    }
-}
 
 /// Environment instances on the device.
 pub struct GpuEnv<'a> {
@@ -173,10 +53,6 @@ struct Learner {
 /// Columns of [`Learner::stats`].
 const STATS: usize = 6;
 
-fn pad8(v: &[f64; JOINTS]) -> [f32; 8] {
-    std::array::from_fn(|j| if j < JOINTS { v[j] as f32 } else { 0.0 })
-}
-
 impl<'a> GpuEnv<'a> {
     /// Uploads the scenarios and puts every instance at its start. Fails when the instances do
     /// not fit one storage binding of this device.
@@ -189,7 +65,6 @@ impl<'a> GpuEnv<'a> {
                  env (--device cpu) for noisy starts",
             ));
         }
-        let r = &setup.reward;
         let n = setup.num_envs();
         let width = setup.obs_width();
         let per_instance = (width * 4) as u64;
@@ -206,57 +81,8 @@ impl<'a> GpuEnv<'a> {
                 ),
             ));
         }
-        let params = GpuEnvParams {
-            dh: GpuDhRow::table(&r.robot),
-            q_min: pad8(&r.q_min),
-            q_max: pad8(&r.q_max),
-            n: n as u32,
-            max_steps: setup.max_steps,
-            scenario_count: setup.scenarios.len() as u32,
-            scenario_stride: setup.scenario_stride,
-            step_size: setup.step_size as f32,
-            action_limit: setup.action_limit as f32,
-            success_tolerance: r.success_tolerance as f32,
-            distance_cap: setup.distance_cap as f32,
-            reward_success: r.reward_success as f32,
-            reward_out_of_range: r.reward_out_of_range as f32,
-            reward_collision: r.reward_collision as f32,
-            reward_no_progress: r.reward_no_progress as f32,
-            guide_gain: r.guide_gain as f32,
-            guide_clip_min: r.guide_clip_min as f32,
-            guide_clip_max: r.guide_clip_max as f32,
-            obs_width: width as u32,
-            proximity_penalty: r.proximity_penalty as f32,
-            proximity_range: r.proximity_range as f32,
-            shield_margin: setup.shield_margin as f32,
-            _pad1: 0,
-        };
-        let mut wires = Vec::new();
-        let scenarios: Vec<GpuEnvScenario> = setup
-            .scenarios
-            .iter()
-            .map(|s| {
-                let offset = wires.len() as u32;
-                wires.extend(
-                    s.wires
-                        .iter()
-                        .map(|w| GpuWire::new(w, r.link_radius, r.safety_margin)),
-                );
-                // The twin's first observation gives the start's distances and (extended) vectors
-                // and (gradient) margin gradient; those it does not observe are 0.
-                let first = setup.reset_obs(s);
-                let value = |k: usize| first.get(k).map_or(0.0, |&x| x as f32);
-                GpuEnvScenario {
-                    start: s.start.map(|x| x as f32),
-                    goal: s.goal.map(|x| x as f32),
-                    start_distance: std::array::from_fn(|j| value(3 * JOINTS + j)),
-                    start_vectors: std::array::from_fn(|k| value(OBS + k)),
-                    start_gradient: std::array::from_fn(|j| value(OBS + WIRE_VECTORS + j)),
-                    wire_offset: offset,
-                    wire_count: s.wires.len() as u32,
-                }
-            })
-            .collect();
+        let params = GpuEnvParams::of(&setup);
+        let (scenarios, wires) = scenarios_of(&setup);
         let kernel = ComputeKernel::new(ctx, KernelSource::Env);
         let uniform = ctx.uniform_from("env params", &params);
         let sc = ctx.storage_from("env scenarios", &scenarios);
@@ -521,104 +347,5 @@ impl VecEnv for GpuEnv<'_> {
             .queue
             .write_buffer(&self.scenario, 0, bytemuck::cast_slice(&scenario));
         Ok(())
-    }
-}
-
-impl TensorEnv for GpuEnv<'_> {
-    fn num_envs(&self) -> usize {
-        self.setup.num_envs()
-    }
-
-    fn observations(&mut self) -> Tensor<2> {
-        let mut enc = self.ctx.device.create_command_encoder(&Default::default());
-        let mut keep = Vec::new();
-        let w = self.setup.obs_width();
-        let obs = self.copy_in(&mut enc, Buffer::Obs, w, &mut keep);
-        self.ctx.queue.submit([enc.finish()]);
-        drop(keep);
-        obs
-    }
-
-    fn obs_width(&self) -> usize {
-        self.setup.obs_width()
-    }
-
-    fn step(&mut self, actions: Tensor<2>) -> StepTensors {
-        let n = self.setup.num_envs();
-        let act = wgpu_view(&actions).expect("actions on the learner's wgpu device");
-        let mut enc = self.ctx.device.create_command_encoder(&Default::default());
-        enc.copy_buffer_to_buffer(
-            &act.buffer,
-            act.offset,
-            &self.actions,
-            0,
-            (n * JOINTS * 4) as u64,
-        );
-        self.encode_step(&mut enc);
-        let mut keep = vec![act];
-        let w = self.setup.obs_width();
-        let next_obs = self.copy_in(&mut enc, Buffer::NextObs, w, &mut keep);
-        let obs = self.copy_in(&mut enc, Buffer::Obs, w, &mut keep);
-        let out = self.copy_in(&mut enc, Buffer::StepOut, GpuStepOut::WORDS, &mut keep);
-        self.ctx.queue.submit([enc.finish()]);
-        drop(keep);
-        // The float columns of StepOut.
-        let col = |j: usize| out.clone().slice([0..n, j..j + 1]);
-        let outcome_col = col(GpuStepOut::OUTCOME);
-        let ended = outcome_col
-            .clone()
-            .greater_elem(Outcome::ONGOING_CODE)
-            .float();
-        let is = |o: Outcome| outcome_col.clone().equal_elem(o.code()).float();
-        let mut sums = vec![ended.clone()];
-        sums.extend(Outcome::ALL.map(is));
-        sums.push(col(GpuStepOut::EPISODE_RETURN) * ended);
-        let learner = self.learner();
-        learner.stats = learner.stats.clone() + Tensor::cat(sums, 1);
-        StepTensors {
-            obs,
-            next_obs,
-            reward: col(GpuStepOut::REWARD),
-            terminated: col(GpuStepOut::TERMINAL),
-        }
-    }
-
-    fn take_episode_stats(&mut self, members: usize) -> Vec<EpisodeStats> {
-        let n = self.setup.num_envs();
-        let per = n / members;
-        let learner = self.learner();
-        let sums = learner
-            .stats
-            .clone()
-            .reshape([members, per, STATS])
-            .sum_dim(1)
-            .reshape([members, STATS]);
-        let v: Vec<f32> = sums.into_data().try_into_vec().expect("float32");
-        learner.stats = Tensor::zeros([n, STATS], &learner.device);
-        v.chunks_exact(STATS)
-            .map(|r| {
-                let mut s = EpisodeStats {
-                    episodes: r[0] as u64,
-                    return_sum: r[STATS - 1] as f64,
-                    ..EpisodeStats::default()
-                };
-                for (k, o) in Outcome::ALL.into_iter().enumerate() {
-                    *s.count_of(o) = r[1 + k] as u64;
-                }
-                s
-            })
-            .collect()
-    }
-
-    fn save_state(&mut self) -> EnvState {
-        VecEnv::save_state(self)
-    }
-
-    fn restore_state(&mut self, state: &EnvState) -> Result<(), InputError> {
-        VecEnv::restore_state(self, state)
-    }
-
-    fn backend(&self) -> String {
-        format!("env and learner on {} (one wgpu device)", self.ctx.summary)
     }
 }

@@ -168,7 +168,7 @@ fn bounds_and_ranges() {
     assert!(invalid("", &["pso.velocity_clamp=0"]).contains("pso.velocity_clamp = 0"));
     assert!(invalid("", &["pso.samples=1"]).contains("pso.samples = 1: must be at least 2"));
     assert!(invalid("", &["sac.buffer_size=10"]).contains("sac.buffer_size = 10"));
-    assert!(invalid("", &["env.guide_clip_min=2"]).contains("env.guide_clip_min = 2"));
+    assert!(invalid("", &["reward.guide_clip_min=2"]).contains("reward.guide_clip_min = 2"));
     assert!(invalid(
         "",
         &["scenario.goal=[2.8369, 2.1575, 0.4422, 0.0, 0.5419, -0.3047]"]
@@ -584,4 +584,40 @@ fn psac_check_refuses_wrapping_and_huge_sizes_with_exit_2() {
             "{e}"
         );
     }
+}
+
+#[test]
+fn reward_terms_are_their_own_section_and_the_old_place_says_where_they_went() {
+    // The section deserialises into the model's type: every term, by its key.
+    let c = Config::from_toml_str(
+        "[reward]\nreward_collision = -7.5\nproximity_penalty = 0.25\n",
+        "test.toml",
+        &["reward.guide_gain=3".into()],
+    )
+    .unwrap();
+    let p = c.reward_params();
+    assert_eq!(p.terms.reward_collision, -7.5);
+    assert_eq!(p.terms.proximity_penalty, 0.25);
+    assert_eq!(p.terms.guide_gain, 3.0);
+    assert_eq!(p.terms.reward_success, 200.0, "the rest are the defaults");
+    // A term under [env], from a file or from --set, is refused naming its new key.
+    let m = invalid("[env]\nreward_collision = -5.0\n", &[]);
+    assert!(
+        m.contains("env.reward_collision") && m.contains("reward.reward_collision"),
+        "{m}"
+    );
+    let m = invalid("", &["env.proximity_range=2"]);
+    assert!(m.contains("reward.proximity_range"), "{m}");
+    // Unknown keys in [reward] are named; each term's rule names its key and value.
+    let m = invalid("[reward]\nreward_sucess = 1.0\n", &[]);
+    assert!(m.contains("reward_sucess"), "{m}");
+    let m = invalid(
+        "",
+        &["reward.proximity_range=0", "reward.reward_success=nan"],
+    );
+    assert!(
+        m.contains("reward.proximity_range = 0: must be a finite number > 0"),
+        "{m}"
+    );
+    assert!(m.contains("reward.reward_success = NaN"), "{m}");
 }

@@ -6,7 +6,7 @@
 //! The outcome does not depend on the machine's speed or on any seed: with
 //! `env.success_tolerance = 100` (more than any two joint vectors within the limits are apart)
 //! every episode succeeds on its first step, so every epoch's AvgEpRet is exactly the trial's
-//! `env.reward_success`, which the study searches. Its first three trials are enqueued with
+//! `reward.reward_success`, which the study searches. Its first three trials are enqueued with
 //! 50, −100 and 100: trial 0 completes (the median pruner's one start-up trial), trial 1 is
 //! below it at epoch 1 and must be pruned there, and trial 2 is above it and must complete as
 //! the best. The last two are sampled (either outcome is fine). A pruned run is stopped after
@@ -140,15 +140,15 @@ fn an_optuna_study_prunes_a_bad_trial_resumably_and_writes_the_best_config() {
         "--base",
         "configs/open.toml",
         "--param",
-        "env.reward_success=float:-100:100",
+        "reward.reward_success=float:-100:100",
         "--param",
         "default",
         "--enqueue",
-        r#"{"env.reward_success": 50}"#,
+        r#"{"reward.reward_success": 50}"#,
         "--enqueue",
-        r#"{"env.reward_success": -100}"#,
+        r#"{"reward.reward_success": -100}"#,
         "--enqueue",
-        r#"{"env.reward_success": 100}"#,
+        r#"{"reward.reward_success": 100}"#,
     ]
     .iter()
     .map(|s| s.to_string())
@@ -221,13 +221,13 @@ fn an_optuna_study_prunes_a_bad_trial_resumably_and_writes_the_best_config() {
         ("COMPLETE", "PRUNED", "COMPLETE"),
         "{study:#}"
     );
-    assert_eq!(trials[1]["params"]["env.reward_success"], -100.0);
+    assert_eq!(trials[1]["params"]["reward.reward_success"], -100.0);
 
     let mut pruned = vec![];
     for t in trials {
         let run = Path::new(t["dir"].as_str().unwrap()).to_path_buf();
         let m = metrics(&run);
-        let success = t["params"]["env.reward_success"].as_f64().unwrap();
+        let success = t["params"]["reward.reward_success"].as_f64().unwrap();
         // The metric reported is the one psac wrote: every epoch's AvgEpRet is reward_success.
         for row in &m {
             assert!(close(row["avg_ep_ret"].as_f64().unwrap(), success), "{row}");

@@ -100,7 +100,7 @@ fn d1_reaches_the_goal_collision_free_with_the_envs_own_rewards() {
         );
         if last {
             assert_eq!(out.kind, RewardKind::Success, "D1 ends at the goal");
-            assert_eq!(d1.reward[i] as f64, c.env.reward_success);
+            assert_eq!(d1.reward[i] as f64, c.reward.reward_success);
         }
     }
 }

@@ -431,7 +431,7 @@ fn env_step_matches_with_random_scenarios_extended_observation_and_proximity_cos
             "scenario.distribution=random",
             "scenario.random.wires_max=4",
             "env.observation=extended",
-            "env.proximity_penalty=0.5",
+            "reward.proximity_penalty=0.5",
             "env.start_noise=0.05",
         ],
         53,

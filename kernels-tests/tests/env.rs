@@ -241,7 +241,7 @@ fn compare(
         if !close(g.reward[i], c.reward[i], 0.02, 1e-3) {
             // The no-progress penalty r⁻ applies when r_q ≤ 0: at r_q ≈ 0 the two may differ by
             // exactly r⁻ (a boundary of its own); the episode returns then differ by r⁻ too.
-            let r_minus = s.reward.reward_no_progress as f32;
+            let r_minus = s.reward.terms.reward_no_progress as f32;
             let base = |r: f32| {
                 if (r - r_minus).abs() < 1e-3 {
                     r - r_minus
@@ -575,7 +575,7 @@ fn extended_observation_matches_the_float64_model_on_the_device_and_in_the_twin(
         "scenario.count=64",
         "scenario.distribution=random",
         "env.observation=extended",
-        "env.proximity_penalty=3",
+        "reward.proximity_penalty=3",
     ];
     let s = setup(&sets, n);
     let paper = setup(&sets[..2], n);

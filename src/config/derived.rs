@@ -79,15 +79,7 @@ impl Config {
             link_radius: self.robot.link_radius,
             safety_margin: self.scenario.safety_margin,
             success_tolerance: e.success_tolerance,
-            reward_success: e.reward_success,
-            reward_out_of_range: e.reward_out_of_range,
-            reward_collision: e.reward_collision,
-            reward_no_progress: e.reward_no_progress,
-            guide_gain: e.guide_gain,
-            guide_clip_min: e.guide_clip_min,
-            guide_clip_max: e.guide_clip_max,
-            proximity_penalty: e.proximity_penalty,
-            proximity_range: e.proximity_range,
+            terms: self.reward.clone(),
         }
     }
 }

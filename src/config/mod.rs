@@ -50,8 +50,10 @@ pub struct Config {
     pub trajectory: TrajectoryConfig,
     /// Particle swarm and its fitness.
     pub pso: PsoConfig,
-    /// Environment dynamics and reward.
+    /// Environment dynamics and observation.
     pub env: EnvConfig,
+    /// The reward's terms.
+    pub reward: crate::model::RewardTerms,
     /// Soft actor-critic learner.
     pub sac: SacConfig,
     /// The training loop.
@@ -128,6 +130,7 @@ impl Config {
         for arg in overrides {
             apply_override(&mut table, arg)?;
         }
+        moved_reward_keys(&table, origin)?;
         let value = toml::Value::Table(table);
         serde_path_to_error::deserialize(value).map_err(|e| {
             let path = e.path().to_string();
@@ -145,5 +148,24 @@ impl Config {
     /// The resolved config as TOML (what every run saves beside its outputs).
     pub fn to_toml(&self) -> String {
         toml::to_string_pretty(self).expect("a Config always serialises")
+    }
+}
+
+/// The reward's terms were keys of `[env]` before they were `[reward]`: a config that still
+/// sets one there is told where it went (the defaults set none there).
+fn moved_reward_keys(table: &toml::Table, origin: &str) -> Result<(), ConfigError> {
+    let Some(env) = table.get("env").and_then(toml::Value::as_table) else {
+        return Ok(());
+    };
+    let terms = crate::model::RewardTerms::default();
+    match terms.rules().iter().find(|(k, ..)| env.contains_key(*k)) {
+        Some((k, ..)) => Err(ConfigError::Parse {
+            origin: origin.to_string(),
+            message: format!(
+                "key `env.{k}`: the reward's terms are in their own table now: write it as \
+                 `reward.{k}` (under `[reward]`)"
+            ),
+        }),
+        None => Ok(()),
     }
 }

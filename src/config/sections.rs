@@ -250,7 +250,8 @@ impl Default for PsoConfig {
     }
 }
 
-/// `[env]`: environment dynamics and the region-guided reward (SPEC §5).
+/// `[env]`: environment dynamics, what the agent observes and the success tolerance (SPEC §5;
+/// the reward's terms are `[reward]`, [`crate::model::RewardTerms`]).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct EnvConfig {
@@ -260,20 +261,6 @@ pub struct EnvConfig {
     pub step_size: f64,
     /// ε: success when ‖q − q_g‖₂ < ε (rad).
     pub success_tolerance: f64,
-    /// R_suc.
-    pub reward_success: f64,
-    /// R_out.
-    pub reward_out_of_range: f64,
-    /// R_ob.
-    pub reward_collision: f64,
-    /// r⁻, added to r_q when a step makes no progress.
-    pub reward_no_progress: f64,
-    /// The gain k in α_1 = k / clip(|q − q_g|/π, lo, hi).
-    pub guide_gain: f64,
-    /// The clip's lower bound lo.
-    pub guide_clip_min: f64,
-    /// The clip's upper bound hi.
-    pub guide_clip_max: f64,
     /// Episode length limit (steps); reaching it truncates, it does not terminate.
     pub max_episode_steps: usize,
     /// Observed link–wire distances are capped here (cm): the observation of a scenario with
@@ -287,12 +274,6 @@ pub struct EnvConfig {
     /// at `distance_cap`: 48 values) or `"gradient"` (those, then per joint the derivative of
     /// the smallest link margin, cm/rad: 54 values).
     pub observation: crate::model::Observation,
-    /// Beyond the paper: an ordinary step pays `proximity_penalty · (1 − clip(m /
-    /// proximity_range, 0, 1))`, m its smallest link margin (cm beyond r_L + r_O + r_safe); 0 =
-    /// none (the paper's reward).
-    pub proximity_penalty: f64,
-    /// The margin (cm) beyond which the proximity cost is 0.
-    pub proximity_range: f64,
     /// Beyond the paper: the safety shield's margin s (cm beyond r_L + r_O + r_safe; 0 = off).
     /// Before a step, the smallest link margin m and its gradient g over the joints are taken
     /// at the current configuration; when m + g · Δq < s, the step Δq is moved along g by the
@@ -325,19 +306,10 @@ impl Default for EnvConfig {
             num_envs: 16,
             step_size: 0.05,
             success_tolerance: 0.05,
-            reward_success: 200.0,
-            reward_out_of_range: -100.0,
-            reward_collision: -100.0,
-            reward_no_progress: -1.0,
-            guide_gain: 5.0,
-            guide_clip_min: 0.08,
-            guide_clip_max: 1.0,
             max_episode_steps: 200,
             distance_cap: 200.0,
             start_noise: 0.0,
             observation: crate::model::Observation::Paper,
-            proximity_penalty: 0.0,
-            proximity_range: 5.0,
             shield_margin: 0.0,
             cpu_engine: CpuEngine::F64,
         }

@@ -35,6 +35,7 @@ impl Config {
         self.validate_trajectory(v);
         self.validate_pso(v);
         self.validate_env(v);
+        self.validate_reward(v);
         self.validate_sac(v);
         self.validate_psac(v);
         self.validate_train(v);
@@ -199,22 +200,33 @@ impl Config {
         v.non_negative("pso.clearance_guard", p.clearance_guard);
     }
 
+    /// The reward's terms, each by its rule.
+    fn validate_reward(&self, v: &mut Validator) {
+        use crate::model::Rule;
+        for (key, x, rule) in self.reward.rules() {
+            let field = format!("reward.{key}");
+            match rule {
+                Rule::Finite => v.finite(&field, x),
+                Rule::Positive => v.positive(&field, x),
+                Rule::NonNegative => v.non_negative(&field, x),
+            };
+        }
+        let r = &self.reward;
+        let valid = |x: f64| x.is_finite() && x > 0.0;
+        if valid(r.guide_clip_min) && valid(r.guide_clip_max) {
+            v.not_above(
+                ("reward.guide_clip_min", r.guide_clip_min),
+                ("reward.guide_clip_max", r.guide_clip_max),
+            );
+        }
+    }
+
     /// The environment.
     fn validate_env(&self, v: &mut Validator) {
         let e = &self.env;
         v.at_least("env.num_envs", e.num_envs, 1);
         v.positive("env.step_size", e.step_size);
         v.positive("env.success_tolerance", e.success_tolerance);
-        v.finite("env.reward_success", e.reward_success);
-        v.finite("env.reward_out_of_range", e.reward_out_of_range);
-        v.finite("env.reward_collision", e.reward_collision);
-        v.finite("env.reward_no_progress", e.reward_no_progress);
-        v.positive("env.guide_gain", e.guide_gain);
-        v.ordered(
-            ("env.guide_clip_min", e.guide_clip_min),
-            ("env.guide_clip_max", e.guide_clip_max),
-            Validator::positive,
-        );
         v.at_least("env.max_episode_steps", e.max_episode_steps, 1);
         if self.sac.wire_feature_range != 0.0 {
             v.positive("sac.wire_feature_range", self.sac.wire_feature_range);
@@ -228,8 +240,6 @@ impl Config {
             }
         }
         v.positive("env.distance_cap", e.distance_cap);
-        v.non_negative("env.proximity_penalty", e.proximity_penalty);
-        v.positive("env.proximity_range", e.proximity_range);
         v.non_negative("env.shield_margin", e.shield_margin);
         if e.cpu_engine == super::CpuEngine::Simd {
             if e.shield_margin > 0.0 {

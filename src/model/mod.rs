@@ -16,7 +16,7 @@ pub use geometry::{
     joint_axis, link_clearance, link_wire_vectors, margin_gradient, point_segment_distance,
     segment_closest, segment_distance, segment_vector, shield, tightest_margin, Clearance, Wire,
 };
-pub use reward::{step_reward, Outcome, RewardKind, RewardParams, StepOutcome};
+pub use reward::{step_reward, Outcome, RewardKind, RewardParams, RewardTerms, Rule, StepOutcome};
 pub use robot::{DhRow, Robot, JOINTS};
 
 /// The largest coordinate (cm) a wire end may have (and the largest wire radius): beyond it

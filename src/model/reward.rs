@@ -6,14 +6,97 @@
 //! default) → `R_out`; collision `f_ob(q) = 0` → `R_ob`; each of these terminates. Otherwise
 //! `R_o = r_q + [r_q ≤ 0]·r⁻` with `r_q = Σ_i α_1^i ((q_l^i − q_g^i)² − (q^i − q_g^i)²)` and
 //! `α_1^i = k / clip(|q^i − q_g^i| / π, c_lo, c_hi)` (k = 5, c = [0.08, 1] by default).
-//! Beyond the paper (`env.proximity_penalty` p > 0): an ordinary step also pays
+//! Beyond the paper (`reward.proximity_penalty` p > 0): an ordinary step also pays
 //! `p · (1 − clip(m / c, 0, 1))`, m the smallest link margin at `q` (distance − threshold) and
-//! c = `env.proximity_range`: a dense signal of how near the wires the arm is, which the
+//! c = `reward.proximity_range`: a dense signal of how near the wires the arm is, which the
 //! collision's sparse `R_ob` alone does not give. 0 by default (the paper's reward).
 //! The time limit is the environment's business (a truncation, never a terminal).
 
 use super::{link_clearance, Robot, Wire, JOINTS};
 use std::f64::consts::PI;
+
+/// `[reward]`: the terms of the region-guided reward (SPEC §5; the defaults are the paper's).
+/// The config section deserialises straight into this type, and the kernels' parameters are
+/// made from it (`env::gpu::GpuEnvParams::of`, the vectorised engine's constants): a new term
+/// is a field here with its default and [`RewardTerms::rules`] entry, its use in [`reward`],
+/// and its twins in the vectorised engine and `shaders/env.wgsl`.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RewardTerms {
+    /// R_suc, on reaching the goal.
+    pub reward_success: f64,
+    /// R_out, on leaving the joint range.
+    pub reward_out_of_range: f64,
+    /// R_ob, on a collision.
+    pub reward_collision: f64,
+    /// r⁻, added to r_q when a step makes no progress (r_q ≤ 0).
+    pub reward_no_progress: f64,
+    /// The gain k in α_1 = k / clip(|q − q_g|/π, lo, hi).
+    pub guide_gain: f64,
+    /// The clip's lower bound lo.
+    pub guide_clip_min: f64,
+    /// The clip's upper bound hi.
+    pub guide_clip_max: f64,
+    /// Beyond the paper: an ordinary step pays `proximity_penalty · (1 − clip(m /
+    /// proximity_range, 0, 1))`, m its smallest link margin (cm beyond r_L + r_O + r_safe);
+    /// 0 = none (the paper's reward).
+    pub proximity_penalty: f64,
+    /// The margin (cm) beyond which the proximity cost is 0.
+    pub proximity_range: f64,
+}
+
+impl Default for RewardTerms {
+    fn default() -> Self {
+        RewardTerms {
+            reward_success: 200.0,
+            reward_out_of_range: -100.0,
+            reward_collision: -100.0,
+            reward_no_progress: -1.0,
+            guide_gain: 5.0,
+            guide_clip_min: 0.08,
+            guide_clip_max: 1.0,
+            proximity_penalty: 0.0,
+            proximity_range: 5.0,
+        }
+    }
+}
+
+/// What a reward term must be; the config's validation checks it and names the key.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Rule {
+    /// Any finite number.
+    Finite,
+    /// A finite number > 0.
+    Positive,
+    /// A finite number >= 0.
+    NonNegative,
+}
+
+impl RewardTerms {
+    /// Every term, by its key in `[reward]`, with its value and rule (`guide_clip_min` must
+    /// also be below `guide_clip_max`).
+    pub fn rules(&self) -> [(&'static str, f64, Rule); 9] {
+        [
+            ("reward_success", self.reward_success, Rule::Finite),
+            (
+                "reward_out_of_range",
+                self.reward_out_of_range,
+                Rule::Finite,
+            ),
+            ("reward_collision", self.reward_collision, Rule::Finite),
+            ("reward_no_progress", self.reward_no_progress, Rule::Finite),
+            ("guide_gain", self.guide_gain, Rule::Positive),
+            ("guide_clip_min", self.guide_clip_min, Rule::Positive),
+            ("guide_clip_max", self.guide_clip_max, Rule::Positive),
+            (
+                "proximity_penalty",
+                self.proximity_penalty,
+                Rule::NonNegative,
+            ),
+            ("proximity_range", self.proximity_range, Rule::Positive),
+        ]
+    }
+}
 
 /// Reward constants and limits (SPEC §5 \[choice\] values are the config defaults).
 #[derive(Debug, Clone, PartialEq)]
@@ -30,24 +113,8 @@ pub struct RewardParams {
     pub safety_margin: f64,
     /// Success tolerance ε on ‖q − q_g‖₂ (rad).
     pub success_tolerance: f64,
-    /// R_suc.
-    pub reward_success: f64,
-    /// R_out.
-    pub reward_out_of_range: f64,
-    /// R_ob.
-    pub reward_collision: f64,
-    /// r⁻, added when the step makes no progress (r_q ≤ 0).
-    pub reward_no_progress: f64,
-    /// k in α_1 = k / clip(...).
-    pub guide_gain: f64,
-    /// Lower clip of |q − q_g|/π in α_1.
-    pub guide_clip_min: f64,
-    /// Upper clip of |q − q_g|/π in α_1.
-    pub guide_clip_max: f64,
-    /// p of the proximity cost (0 = none, the paper).
-    pub proximity_penalty: f64,
-    /// c of the proximity cost (cm): margins beyond it cost nothing.
-    pub proximity_range: f64,
+    /// The reward's terms (the config's `[reward]`).
+    pub terms: RewardTerms,
 }
 
 /// Which branch of the reward fired.
@@ -111,10 +178,10 @@ pub struct StepOutcome {
 }
 
 /// The proximity cost of an ordinary step whose smallest link margin is `margin` (cm; +∞ with
-/// no wires): `p · (1 − clip(margin / c, 0, 1))`, 0 when `env.proximity_penalty` is 0.
+/// no wires): `p · (1 − clip(margin / c, 0, 1))`, 0 when `reward.proximity_penalty` is 0.
 pub fn proximity_cost(p: &RewardParams, margin: f64) -> f64 {
-    if p.proximity_penalty > 0.0 {
-        p.proximity_penalty * (1.0 - (margin / p.proximity_range).clamp(0.0, 1.0))
+    if p.terms.proximity_penalty > 0.0 {
+        p.terms.proximity_penalty * (1.0 - (margin / p.terms.proximity_range).clamp(0.0, 1.0))
     } else {
         0.0
     }
@@ -138,11 +205,11 @@ pub fn step_reward(
         .sqrt();
     let out_of_range = (0..JOINTS).any(|i| q[i] <= p.q_min[i] || q[i] >= p.q_max[i]);
     let (reward, kind) = if goal_error < p.success_tolerance {
-        (p.reward_success, RewardKind::Success)
+        (p.terms.reward_success, RewardKind::Success)
     } else if out_of_range {
-        (p.reward_out_of_range, RewardKind::OutOfRange)
+        (p.terms.reward_out_of_range, RewardKind::OutOfRange)
     } else if c.f_ob == 0 {
-        (p.reward_collision, RewardKind::Collision)
+        (p.terms.reward_collision, RewardKind::Collision)
     } else {
         // r_q = Σ α_1^i ((q_l − q_g)² − (q − q_g)²): positive when the step closes in.
         let r_q: f64 = (0..JOINTS)
@@ -150,14 +217,14 @@ pub fn step_reward(
                 let err = q[i] - q_g[i];
                 let err_l = q_l[i] - q_g[i];
                 // α_1 grows as the joint nears its goal (Coulomb-like), clipped to [0.08, 1].
-                let alpha =
-                    p.guide_gain / (err.abs() / PI).clamp(p.guide_clip_min, p.guide_clip_max);
+                let alpha = p.terms.guide_gain
+                    / (err.abs() / PI).clamp(p.terms.guide_clip_min, p.terms.guide_clip_max);
                 alpha * (err_l * err_l - err * err)
             })
             .sum();
         // R_o = r_q + [r_q ≤ 0] r⁻.
         let r = if r_q <= 0.0 {
-            r_q + p.reward_no_progress
+            r_q + p.terms.reward_no_progress
         } else {
             r_q
         };
@@ -244,8 +311,8 @@ mod tests {
     fn proximity_cost_falls_linearly_to_zero_at_its_range() {
         let mut p = crate::config::Config::default().reward_params();
         assert_eq!(proximity_cost(&p, 0.0), 0.0, "off by default");
-        p.proximity_penalty = 2.0;
-        p.proximity_range = 4.0;
+        p.terms.proximity_penalty = 2.0;
+        p.terms.proximity_range = 4.0;
         for (m, want) in [
             (-1.0, 2.0),
             (0.0, 2.0),

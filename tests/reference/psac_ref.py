@@ -283,9 +283,11 @@ class Model:
         self.eta1 = float(pso["eta1"])
         self.eta2 = float(pso["eta2"])
         self.penalty = float(pso.get("penalty", 0.0))
-        self.env = {k: float(env[k]) for k in (
-            "success_tolerance", "reward_success", "reward_out_of_range", "reward_collision",
-            "reward_no_progress", "guide_gain", "guide_clip_min", "guide_clip_max")}
+        reward = cfg["reward"]
+        self.env = {"success_tolerance": float(env["success_tolerance"])}
+        self.env.update({k: float(reward[k]) for k in (
+            "reward_success", "reward_out_of_range", "reward_collision",
+            "reward_no_progress", "guide_gain", "guide_clip_min", "guide_clip_max")})
 
     def wires_from(self, obj):
         """Wires of a request: the override in obj["wires"] or the config's."""

@@ -419,7 +419,7 @@ fn problem_file(
     let step = env.step(&acts);
     let r = &setup.reward;
     let e = &config.env;
-    Ok(json!({
+    let mut v = json!({
         "seconds": seconds,
         "robot": {"dh": robot.dh.iter().map(|r| json!({"alpha": r.alpha, "d": r.d, "a": r.a, "offset": r.offset})).collect::<Vec<_>>()},
         "fitness": {
@@ -437,11 +437,7 @@ fn problem_file(
             "step_size": e.step_size, "action_limit": setup.action_limit,
             "max_steps": e.max_episode_steps, "distance_cap": e.distance_cap,
             "q_min": r.q_min, "q_max": r.q_max, "success_tolerance": r.success_tolerance,
-            "reward_success": r.reward_success, "reward_out_of_range": r.reward_out_of_range,
-            "reward_collision": r.reward_collision, "reward_no_progress": r.reward_no_progress,
-            "guide_gain": r.guide_gain, "guide_clip_min": r.guide_clip_min,
-            "guide_clip_max": r.guide_clip_max, "proximity_penalty": r.proximity_penalty,
-            "proximity_range": r.proximity_range, "link_radius": r.link_radius,
+            "link_radius": r.link_radius,
             "safety_margin": r.safety_margin, "start": sc.start, "goal": sc.goal,
             "wires": wires(&sc.wires),
         },
@@ -461,5 +457,11 @@ fn problem_file(
                 "kind": step.kind.iter().map(|k| k.code()).collect::<Vec<_>>(),
             },
         },
-    }))
+    });
+    // The reward's terms by their config keys, whatever they are.
+    let terms = serde_json::to_value(&r.terms).expect("plain data");
+    if let (Some(env), Value::Object(t)) = (v["env"].as_object_mut(), terms) {
+        env.extend(t);
+    }
+    Ok(v)
 }

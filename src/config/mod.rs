@@ -12,14 +12,17 @@
 
 mod derived;
 mod error;
+mod learning;
 mod memory;
 mod overrides;
 mod planner;
 mod ranges;
 mod sections;
 mod validate;
+mod validator;
 
 pub use error::ConfigError;
+pub use learning::{Algo, PsacConfig, RunConfig, SacConfig, TrainConfig};
 pub use memory::{
     available_memory, check_memory, env_instance_bytes, format_bytes, memory_problem,
     replay_row_floats, Available, MemoryEstimate, PARTICLE_BYTES, SCENARIO_BYTES,
@@ -28,9 +31,8 @@ pub use memory::{
 pub use overrides::apply_override;
 pub use planner::{PlanMethod, PlannerConfig};
 pub use sections::{
-    Algo, CpuEngine, Distribution, EnvConfig, PsacConfig, PsoConfig, RandomScenarioConfig,
-    RobotConfig, RunConfig, SacConfig, ScenarioConfig, StartGoal, TrainConfig, TrajectoryConfig,
-    WireConfig,
+    CpuEngine, Distribution, EnvConfig, PsoConfig, RandomScenarioConfig, RobotConfig,
+    ScenarioConfig, StartGoal, TrajectoryConfig, WireConfig,
 };
 pub use validate::MAX_THREADS;
 

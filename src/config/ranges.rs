@@ -1,6 +1,6 @@
 //! The integers that the engine later narrows must fit the narrow type.
 
-use super::validate::Validator;
+use super::validator::Validator;
 use super::{Algo, Config, Distribution};
 
 /// The most fitness samples per trajectory (`pso.samples`).
@@ -88,8 +88,14 @@ impl Config {
                 ),
             );
         }
-        // Work that a value makes run for hours or days without end in sight: bounded here,
-        // far above any useful setting.
+        self.validate_bounds(v);
+    }
+
+    /// Work that a value makes run for hours or days without end in sight, bounded far above
+    /// any useful setting; Adam's step count within its i32 exponent.
+    fn validate_bounds(&self, v: &mut Validator) {
+        const U32: u64 = u32::MAX as u64;
+        let (e, p) = (&self.env, &self.pso);
         v.at_most(
             "pso.samples",
             p.samples,

@@ -1,6 +1,7 @@
 //! Panels of curves on a grid: learning curves, comparisons, sweeps.
 
 use super::{ensure_font, err, legend, png_and_svg, range, tick_label, Look, Preset};
+use plotters::coord::types::RangedCoordf64;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 use std::path::Path;
@@ -80,6 +81,104 @@ fn cells<DB: DrawingBackend>(
     out
 }
 
+/// `panel`'s y clip as a function.
+fn clip_of(panel: &Panel) -> impl Fn(f64) -> f64 + '_ {
+    move |y: f64| match panel.y_clip {
+        Some((lo, hi)) => y.clamp(lo, hi),
+        None => y,
+    }
+}
+
+/// The x and y ranges of `panel`'s plottable values (y clipped), if it has any.
+fn extent(panel: &Panel) -> Option<((f64, f64), (f64, f64))> {
+    let clip = clip_of(panel);
+    let xs: Vec<f64> = panel
+        .series
+        .iter()
+        .flat_map(|s| {
+            s.points
+                .iter()
+                .map(|p| p.0)
+                .chain(s.band.iter().map(|b| b.0))
+                .chain(s.dots.iter().map(|p| p.0))
+        })
+        .filter(|&v| plottable(v))
+        .collect();
+    let ys: Vec<f64> = panel
+        .series
+        .iter()
+        .flat_map(|s| {
+            s.points
+                .iter()
+                .map(|p| p.1)
+                .chain(s.band.iter().flat_map(|b| [b.1, b.2]))
+                .chain(s.dots.iter().map(|p| p.1))
+        })
+        .filter(|&v| plottable(v))
+        .map(clip)
+        .collect();
+    if xs.is_empty() || ys.is_empty() {
+        return None;
+    }
+    let (x0, x1) = range(xs.into_iter());
+    let (y0, y1) = match panel.y_clip {
+        Some((lo, hi)) => (lo - 0.03 * (hi - lo), hi + 0.03 * (hi - lo)),
+        None => range(ys.into_iter()),
+    };
+    Some(((x0, x1), (y0, y1)))
+}
+
+/// `panel`'s series on `chart`: bands, dots and curves; the legend's entries.
+fn draw_series<DB: DrawingBackend>(
+    chart: &mut ChartContext<'_, DB, Cartesian2d<RangedCoordf64, RangedCoordf64>>,
+    panel: &Panel,
+    look: &Look,
+) -> Result<Vec<(String, RGBAColor)>, String> {
+    let clip = clip_of(panel);
+    let mut entries = Vec::new();
+    for (i, s) in panel.series.iter().enumerate() {
+        let color = Palette99::pick(i).to_rgba();
+        let band: Vec<(f64, f64, f64)> = s
+            .band
+            .iter()
+            .filter(|b| plottable(b.0) && plottable(b.1) && plottable(b.2))
+            .map(|&(x, lo, hi)| (x, clip(lo), clip(hi)))
+            .collect();
+        if !band.is_empty() {
+            let mut poly: Vec<(f64, f64)> = band.iter().map(|b| (b.0, b.2)).collect();
+            poly.extend(band.iter().rev().map(|b| (b.0, b.1)));
+            chart
+                .draw_series(std::iter::once(Polygon::new(poly, color.mix(0.2).filled())))
+                .map_err(err)?;
+        }
+        let dots = s
+            .dots
+            .iter()
+            .filter(|p| plottable(p.0) && plottable(p.1))
+            .map(|&(x, y)| Circle::new((x, clip(y)), look.dot, color.filled()));
+        chart.draw_series(dots).map_err(err)?;
+        let pts: Vec<(f64, f64)> = s
+            .points
+            .iter()
+            .filter(|p| plottable(p.0) && plottable(p.1))
+            .map(|&(x, y)| (x, clip(y)))
+            .collect();
+        // A curve of one point (a one-epoch run) is a dot.
+        if let [p] = pts[..] {
+            chart
+                .draw_series(std::iter::once(Circle::new(p, look.dot, color.filled())))
+                .map_err(err)?;
+        }
+        chart
+            .draw_series(LineSeries::new(pts, color.stroke_width(look.line)))
+            .map_err(err)?;
+        if !s.label.is_empty() {
+            entries.push((s.label.clone(), color));
+        }
+    }
+    Ok(entries)
+}
+
 fn draw_panels<DB: DrawingBackend>(
     root: &DrawingArea<DB, Shift>,
     title: &str,
@@ -103,36 +202,7 @@ fn draw_panels<DB: DrawingBackend>(
             0
         };
         let (area, side) = cell.split_horizontally(w.saturating_sub(legend_w));
-        let clip = |y: f64| match panel.y_clip {
-            Some((lo, hi)) => y.clamp(lo, hi),
-            None => y,
-        };
-        let xs: Vec<f64> = panel
-            .series
-            .iter()
-            .flat_map(|s| {
-                s.points
-                    .iter()
-                    .map(|p| p.0)
-                    .chain(s.band.iter().map(|b| b.0))
-                    .chain(s.dots.iter().map(|p| p.0))
-            })
-            .filter(|&v| plottable(v))
-            .collect();
-        let ys: Vec<f64> = panel
-            .series
-            .iter()
-            .flat_map(|s| {
-                s.points
-                    .iter()
-                    .map(|p| p.1)
-                    .chain(s.band.iter().flat_map(|b| [b.1, b.2]))
-                    .chain(s.dots.iter().map(|p| p.1))
-            })
-            .filter(|&v| plottable(v))
-            .map(clip)
-            .collect();
-        if xs.is_empty() || ys.is_empty() {
+        let Some(((x0, x1), (y0, y1))) = extent(panel) else {
             area.draw(&Text::new(
                 format!("{}: no data yet", panel.title),
                 (20, 20),
@@ -140,11 +210,6 @@ fn draw_panels<DB: DrawingBackend>(
             ))
             .map_err(err)?;
             continue;
-        }
-        let (x0, x1) = range(xs.into_iter());
-        let (y0, y1) = match panel.y_clip {
-            Some((lo, hi)) => (lo - 0.03 * (hi - lo), hi + 0.03 * (hi - lo)),
-            None => range(ys.into_iter()),
         };
         // Room for the tick labels: the y axis's longest, and as many x ticks as fit side by
         // side with a gap of two characters.
@@ -180,47 +245,7 @@ fn draw_panels<DB: DrawingBackend>(
             mesh.light_line_style(WHITE);
         }
         mesh.draw().map_err(err)?;
-        let mut entries = Vec::new();
-        for (i, s) in panel.series.iter().enumerate() {
-            let color = Palette99::pick(i).to_rgba();
-            let band: Vec<(f64, f64, f64)> = s
-                .band
-                .iter()
-                .filter(|b| plottable(b.0) && plottable(b.1) && plottable(b.2))
-                .map(|&(x, lo, hi)| (x, clip(lo), clip(hi)))
-                .collect();
-            if !band.is_empty() {
-                let mut poly: Vec<(f64, f64)> = band.iter().map(|b| (b.0, b.2)).collect();
-                poly.extend(band.iter().rev().map(|b| (b.0, b.1)));
-                chart
-                    .draw_series(std::iter::once(Polygon::new(poly, color.mix(0.2).filled())))
-                    .map_err(err)?;
-            }
-            let dots = s
-                .dots
-                .iter()
-                .filter(|p| plottable(p.0) && plottable(p.1))
-                .map(|&(x, y)| Circle::new((x, clip(y)), look.dot, color.filled()));
-            chart.draw_series(dots).map_err(err)?;
-            let pts: Vec<(f64, f64)> = s
-                .points
-                .iter()
-                .filter(|p| plottable(p.0) && plottable(p.1))
-                .map(|&(x, y)| (x, clip(y)))
-                .collect();
-            // A curve of one point (a one-epoch run) is a dot.
-            if let [p] = pts[..] {
-                chart
-                    .draw_series(std::iter::once(Circle::new(p, look.dot, color.filled())))
-                    .map_err(err)?;
-            }
-            chart
-                .draw_series(LineSeries::new(pts, color.stroke_width(look.line)))
-                .map_err(err)?;
-            if !s.label.is_empty() {
-                entries.push((s.label.clone(), color));
-            }
-        }
+        let entries = draw_series(&mut chart, panel, look)?;
         if legend_w > 0 {
             legend(&side, &entries, look)?;
         }

@@ -84,31 +84,30 @@ fn pad8(a: &[f32; DIMS]) -> [f32; 8] {
     std::array::from_fn(|d| if d < DIMS { a[d] } else { 0.0 })
 }
 
-impl<'a> GpuSwarms<'a> {
-    /// One swarm per scenario (fitness parameters as the swarms should see them).
-    pub fn new(
-        ctx: &'a GpuContext,
-        spec: &PsoSpec,
-        scenarios: &[FitnessParams],
-    ) -> Result<GpuSwarms<'a>, InputError> {
-        let set = ScenarioSet::new(scenarios).map_err(|m| InputError::about("scenarios", m))?;
-        let n = spec.population * scenarios.len();
-        let bytes = (n * std::mem::size_of::<GpuFitnessOut>()) as u64;
-        if bytes > ctx.max_binding() {
-            return Err(InputError::about(
-                format!(
-                    "{} swarms × pso.population {} = {n} particles",
-                    scenarios.len(),
-                    spec.population
-                ),
-                format!(
-                    "their fitness results need {bytes} bytes, more than this device's {}-byte \
-                     storage binding; use fewer scenarios or particles per run",
-                    ctx.max_binding()
-                ),
-            ));
-        }
-        let params = GpuPsoParams {
+/// The particles of `swarms` swarms, when their fitness results fit one storage binding.
+fn fits(ctx: &GpuContext, spec: &PsoSpec, swarms: usize) -> Result<usize, InputError> {
+    let n = spec.population * swarms;
+    let bytes = (n * std::mem::size_of::<GpuFitnessOut>()) as u64;
+    if bytes > ctx.max_binding() {
+        return Err(InputError::about(
+            format!(
+                "{} swarms × pso.population {} = {n} particles",
+                swarms, spec.population
+            ),
+            format!(
+                "their fitness results need {bytes} bytes, more than this device's {}-byte \
+                 storage binding; use fewer scenarios or particles per run",
+                ctx.max_binding()
+            ),
+        ));
+    }
+    Ok(n)
+}
+
+impl GpuPsoParams {
+    /// The kernels' parameters for `swarms` swarms of `spec`, `n` particles in all.
+    fn of(spec: &PsoSpec, n: usize, swarms: usize) -> GpuPsoParams {
+        GpuPsoParams {
             lo: pad8(&spec.lo),
             hi: pad8(&spec.hi),
             vmax: pad8(&spec.vmax),
@@ -117,10 +116,23 @@ impl<'a> GpuSwarms<'a> {
             c2: spec.c2,
             population: spec.population as u32,
             n_particles: n as u32,
-            n_swarms: scenarios.len() as u32,
+            n_swarms: swarms as u32,
             seed_lo: spec.seed as u32,
             seed_hi: (spec.seed >> 32) as u32,
-        };
+        }
+    }
+}
+
+impl<'a> GpuSwarms<'a> {
+    /// One swarm per scenario (fitness parameters as the swarms should see them).
+    pub fn new(
+        ctx: &'a GpuContext,
+        spec: &PsoSpec,
+        scenarios: &[FitnessParams],
+    ) -> Result<GpuSwarms<'a>, InputError> {
+        let set = ScenarioSet::new(scenarios).map_err(|m| InputError::about("scenarios", m))?;
+        let n = fits(ctx, spec, scenarios.len())?;
+        let params = GpuPsoParams::of(spec, n, scenarios.len());
         let words = n * DIMS;
         let uniform = ctx.uniform_from("pso params", &params);
         let x = ctx.poisoned_output("pso x", words);

@@ -13,6 +13,7 @@ use crate::problem::Problem;
 use crate::psac::open_run;
 use crate::sac::config::member;
 use crate::train::metrics::{read_rows, write_atomic, EpochRow, MetricsLog};
+use crate::train::Trainer;
 use crate::train::{stop_asked, TrainError};
 use std::path::Path;
 
@@ -76,6 +77,115 @@ pub fn run_trial(
     Ok(r)
 }
 
+/// The trials a batch trains: a resumed batch keeps its members (`members_file`); a fresh
+/// one trains those of `all` not yet finished (some may have been run alone with `psac sweep
+/// run --trial`).
+fn batch_trials<'m>(
+    out: &Path,
+    manifest: &'m Manifest,
+    all: &[&'m Trial],
+    resume: bool,
+    members_file: &Path,
+) -> Result<Vec<&'m Trial>, TrainError> {
+    Ok(if resume && members_file.is_file() {
+        let text = std::fs::read_to_string(members_file).map_err(io(members_file))?;
+        let ids: Vec<usize> = serde_json::from_str(&text)
+            .map_err(|e| TrainError::Io(format!("{}: {e}", members_file.display())))?;
+        ids.iter()
+            .map(|&i| {
+                manifest.trials.get(i).ok_or_else(|| {
+                    TrainError::Io(format!("{}: no trial {i}", members_file.display()))
+                })
+            })
+            .collect::<Result<_, _>>()?
+    } else {
+        let mut open = Vec::new();
+        for t in all {
+            if read_result(out, t)?.is_none() {
+                open.push(*t);
+            }
+        }
+        open
+    })
+}
+
+/// Each member's varied keys, for the legends of `psac plot` on the batch directory.
+fn member_labels(manifest: &Manifest, trials: &[&Trial]) -> Vec<String> {
+    trials
+        .iter()
+        .map(|t| {
+            let mut l: Vec<String> = manifest
+                .keys
+                .iter()
+                .filter_map(|key| Some(format!("{key}={}", value_text(t.params.get(key)?))))
+                .collect();
+            l.push(format!("seed={}", t.seed));
+            l.join(", ")
+        })
+        .collect()
+}
+
+/// Member `m` of the batch in `dir` written out as trial `t`'s own run: its metrics rows,
+/// its checkpoint when it finished, its best policy, the pre-fill report and its result.
+#[allow(clippy::too_many_arguments)]
+fn write_member(
+    out: &Path,
+    dir: &Path,
+    trainer: &mut Trainer<'_>,
+    rows: &[EpochRow],
+    all_stopped: &Option<String>,
+    (m, t): (usize, &Trial),
+    (b, k): (usize, usize),
+    log: Log,
+) -> Result<(), TrainError> {
+    let tdir = out.join(&t.dir);
+    if read_result(out, t)?.is_some() {
+        // Finished alone while this batch was stopped: its own files are kept as they are.
+        log(&format!(
+            "trial {}: already finished on its own; its files are kept",
+            t.index
+        ));
+        return Ok(());
+    }
+    let mut own: Vec<EpochRow> = rows.iter().filter(|r| r.member == m).cloned().collect();
+    for r in &mut own {
+        r.member = 0;
+    }
+    let (mut metrics, _) = MetricsLog::open(&tdir, 0, 1).map_err(io(&tdir))?;
+    for r in &own {
+        metrics.append(r).map_err(io(&tdir))?;
+    }
+    let stopped = trainer.stopped[m].clone();
+    let (status, message) = match (&stopped, &all_stopped) {
+        (Some(s), _) => (
+            Status::Nonfinite,
+            Some(format!(
+                "{} became non-finite at gradient step {} (epoch {}); the member was stopped",
+                s.quantity, s.update, s.epoch
+            )),
+        ),
+        (None, Some(e)) => (Status::Nonfinite, Some(e.clone())),
+        (None, None) => (Status::Done, None),
+    };
+    if status == Status::Done {
+        trainer.member_checkpoint(m, &tdir)?;
+    }
+    // Its best policy (train.eval_every), as a one-learner run keeps it.
+    let best = trainer.best_policy_path(m);
+    if best.is_file() {
+        let to = tdir.join("best.safetensors");
+        std::fs::copy(&best, &to).map_err(io(&to))?;
+    }
+    // P-SAC's pre-fill report (the same D1 for every member).
+    let psac_json = dir.join("psac.json");
+    if psac_json.is_file() {
+        std::fs::copy(&psac_json, tdir.join("psac.json")).map_err(io(&psac_json))?;
+    }
+    let r = result_of(&own, t, status, message, Some(b), k);
+    write_result(out, t, &r, &trainer.adapter)?;
+    Ok(())
+}
+
 /// Trains batch `b` of the manifest (resuming it if it has a checkpoint) and writes its
 /// trials' metrics, checkpoints and results.
 fn run_batch(
@@ -97,29 +207,8 @@ fn run_batch(
         .collect::<Result<Vec<_>, _>>()?;
     let dir = batch_dir(out, b);
     let resume = dir.join("checkpoint.bin").is_file();
-    // A resumed batch keeps its members; a fresh one trains only the trials not yet finished
-    // (some may have been run alone with `psac sweep run --trial`).
     let members_file = dir.join(BATCH_TRIALS);
-    let trials: Vec<&Trial> = if resume && members_file.is_file() {
-        let text = std::fs::read_to_string(&members_file).map_err(io(&members_file))?;
-        let ids: Vec<usize> = serde_json::from_str(&text)
-            .map_err(|e| TrainError::Io(format!("{}: {e}", members_file.display())))?;
-        ids.iter()
-            .map(|&i| {
-                manifest.trials.get(i).ok_or_else(|| {
-                    TrainError::Io(format!("{}: no trial {i}", members_file.display()))
-                })
-            })
-            .collect::<Result<_, _>>()?
-    } else {
-        let mut open = Vec::new();
-        for t in &all {
-            if read_result(out, t)?.is_none() {
-                open.push(*t);
-            }
-        }
-        open
-    };
+    let trials = batch_trials(out, manifest, &all, resume, &members_file)?;
     if trials.is_empty() {
         log(&format!("batch {}: every trial already finished", b + 1));
         return Ok(());
@@ -143,19 +232,7 @@ fn run_batch(
     write_atomic(&members_file, &serde_json::to_vec(&ids).expect("numbers"))
         .map_err(io(&members_file))?;
     let k = trials.len();
-    // Each member's varied keys, for the legends of `psac plot` on the batch directory.
-    let labels: Vec<String> = trials
-        .iter()
-        .map(|t| {
-            let mut l: Vec<String> = manifest
-                .keys
-                .iter()
-                .filter_map(|key| Some(format!("{key}={}", value_text(t.params.get(key)?))))
-                .collect();
-            l.push(format!("seed={}", t.seed));
-            l.join(", ")
-        })
-        .collect();
+    let labels = member_labels(manifest, &trials);
     let p = dir.join(crate::train::metrics::MEMBER_LABELS);
     write_atomic(&p, &serde_json::to_vec(&labels).expect("strings")).map_err(io(&p))?;
     log(&format!(
@@ -189,51 +266,16 @@ fn run_batch(
     };
     let rows = read_rows(&dir).map_err(TrainError::Io)?;
     for (m, t) in trials.iter().enumerate() {
-        let tdir = out.join(&t.dir);
-        if read_result(out, t)?.is_some() {
-            // Finished alone while this batch was stopped: its own files are kept as they are.
-            log(&format!(
-                "trial {}: already finished on its own; its files are kept",
-                t.index
-            ));
-            continue;
-        }
-        let mut own: Vec<EpochRow> = rows.iter().filter(|r| r.member == m).cloned().collect();
-        for r in &mut own {
-            r.member = 0;
-        }
-        let (mut metrics, _) = MetricsLog::open(&tdir, 0, 1).map_err(io(&tdir))?;
-        for r in &own {
-            metrics.append(r).map_err(io(&tdir))?;
-        }
-        let stopped = trainer.stopped[m].clone();
-        let (status, message) = match (&stopped, &all_stopped) {
-            (Some(s), _) => (
-                Status::Nonfinite,
-                Some(format!(
-                    "{} became non-finite at gradient step {} (epoch {}); the member was stopped",
-                    s.quantity, s.update, s.epoch
-                )),
-            ),
-            (None, Some(e)) => (Status::Nonfinite, Some(e.clone())),
-            (None, None) => (Status::Done, None),
-        };
-        if status == Status::Done {
-            trainer.member_checkpoint(m, &tdir)?;
-        }
-        // Its best policy (train.eval_every), as a one-learner run keeps it.
-        let best = trainer.best_policy_path(m);
-        if best.is_file() {
-            let to = tdir.join("best.safetensors");
-            std::fs::copy(&best, &to).map_err(io(&to))?;
-        }
-        // P-SAC's pre-fill report (the same D1 for every member).
-        let psac_json = dir.join("psac.json");
-        if psac_json.is_file() {
-            std::fs::copy(&psac_json, tdir.join("psac.json")).map_err(io(&psac_json))?;
-        }
-        let r = result_of(&own, t, status, message, Some(b), k);
-        write_result(out, t, &r, &trainer.adapter)?;
+        write_member(
+            out,
+            &dir,
+            &mut trainer,
+            &rows,
+            &all_stopped,
+            (m, t),
+            (b, k),
+            log,
+        )?;
     }
     // The trials hold everything now; the batch keeps its config and metrics.
     let ckpt = dir.join("checkpoint.bin");

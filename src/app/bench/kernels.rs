@@ -91,6 +91,61 @@ fn row(
     }
 }
 
+/// The fitness kernel, its rayon twin and the vectorised engine at each of `particle_sizes`.
+fn fitness_rows(
+    ctx: &GpuContext,
+    config: &Config,
+    fitness: &SexticFitnessKernel,
+    particle_sizes: &[usize],
+    seed: &mut u64,
+) -> Vec<KernelRow> {
+    use psac::simd::{FitnessBatch, FitnessScenario, Isa};
+    let isa = Isa::detect();
+    let mut rows = Vec::new();
+    let params = config.fitness_params();
+    let set = ScenarioSet::new(std::slice::from_ref(&params)).expect("one scenario");
+    let t = &config.trajectory;
+    for &n in particle_sizes {
+        let x: Vec<[f32; DIMS]> = (0..n)
+            .map(|_| {
+                let mut x: [f32; DIMS] =
+                    std::array::from_fn(|_| uniform(seed, t.a6_min, t.a6_max) as f32);
+                x[JOINTS] = uniform(seed, t.duration_min, t.duration_max) as f32;
+                x
+            })
+            .collect();
+        let idx = vec![0u32; n];
+        let batch = fitness.prepare(ctx, &set, &x, &idx);
+        let e2e = time_it(|| drop(fitness.run(ctx, &set, &x, &idx)));
+        let kern = time_it(|| ctx.wait(batch.submit_kernel(ctx, fitness)));
+        let scenarios = std::slice::from_ref(&params);
+        let cpu = time_it(|| drop(cpu::fitness_batch(scenarios, &x, &idx)));
+        let fast = [FitnessScenario::new(&params)];
+        let batch = FitnessBatch {
+            scenarios: &fast,
+            population: n,
+        };
+        let mut f = vec![0.0f32; n];
+        let simd_t = time_it(|| batch.evaluate(isa, &x, &mut f));
+        let t = Times {
+            e2e,
+            kern,
+            cpu,
+            simd: simd_t,
+        };
+        let flops = fast[0].flops();
+        rows.push(row(
+            "sextic_fitness",
+            n,
+            "particle-evaluations",
+            n as f64,
+            t,
+            flops,
+        ));
+    }
+    rows
+}
+
 /// Runs every kernel at `config_sizes` (fk, clearance) and `particle_sizes` (fitness).
 pub fn bench_kernels(
     ctx: &GpuContext,
@@ -98,7 +153,7 @@ pub fn bench_kernels(
     config_sizes: &[usize],
     particle_sizes: &[usize],
 ) -> KernelReport {
-    use psac::simd::{self, DhLanes, FitnessBatch, FitnessScenario, FkBatch, Isa};
+    use psac::simd::{self, DhLanes, FkBatch, Isa};
     let robot = config.robot_model();
     let isa = Isa::detect();
     let dh = DhLanes::new(&robot);
@@ -176,47 +231,13 @@ pub fn bench_kernels(
         rows.push(row("clearance", n, "link-wire pairs", pairs, t, pair_flops));
     }
 
-    let params = config.fitness_params();
-    let set = ScenarioSet::new(std::slice::from_ref(&params)).expect("one scenario");
-    let t = &config.trajectory;
-    for &n in particle_sizes {
-        let x: Vec<[f32; DIMS]> = (0..n)
-            .map(|_| {
-                let mut x: [f32; DIMS] =
-                    std::array::from_fn(|_| uniform(&mut seed, t.a6_min, t.a6_max) as f32);
-                x[JOINTS] = uniform(&mut seed, t.duration_min, t.duration_max) as f32;
-                x
-            })
-            .collect();
-        let idx = vec![0u32; n];
-        let batch = fitness.prepare(ctx, &set, &x, &idx);
-        let e2e = time_it(|| drop(fitness.run(ctx, &set, &x, &idx)));
-        let kern = time_it(|| ctx.wait(batch.submit_kernel(ctx, &fitness)));
-        let scenarios = std::slice::from_ref(&params);
-        let cpu = time_it(|| drop(cpu::fitness_batch(scenarios, &x, &idx)));
-        let fast = [FitnessScenario::new(&params)];
-        let batch = FitnessBatch {
-            scenarios: &fast,
-            population: n,
-        };
-        let mut f = vec![0.0f32; n];
-        let simd_t = time_it(|| batch.evaluate(isa, &x, &mut f));
-        let t = Times {
-            e2e,
-            kern,
-            cpu,
-            simd: simd_t,
-        };
-        let flops = fast[0].flops();
-        rows.push(row(
-            "sextic_fitness",
-            n,
-            "particle-evaluations",
-            n as f64,
-            t,
-            flops,
-        ));
-    }
+    rows.extend(fitness_rows(
+        ctx,
+        config,
+        &fitness,
+        particle_sizes,
+        &mut seed,
+    ));
     KernelReport {
         adapter: ctx.summary.clone(),
         cpu_threads: rayon::current_num_threads(),

@@ -5,6 +5,9 @@
 //! env) with float64 check values from `psac::model`; each peer validates its results
 //! against them and reports its errors beside its rates.
 
+mod problem;
+use problem::problem_file;
+
 use psac::config::Config;
 use psac::env::{cpu::CpuEnv, EnvSetup, StepBatch, VecEnv};
 use psac::model::{evaluate_fitness, JOINTS};
@@ -118,6 +121,215 @@ fn uniform(seed: &mut u64, lo: f64, hi: f64) -> f64 {
     super::uniform(seed, lo, hi)
 }
 
+/// What the peers reported (`None`: the peer did not run).
+struct Peers {
+    jax: Option<Value>,
+    numpy: Option<Value>,
+}
+
+impl Peers {
+    /// Runs both peer scripts on `problem_path` for the parts `what`; a peer that does not run
+    /// leaves a note saying how to get it.
+    fn run(
+        problem_path: &std::path::Path,
+        what: &[&str],
+        threads: usize,
+        notes: &mut Vec<String>,
+    ) -> Peers {
+        let dir = problem_path
+            .parent()
+            .expect("a file in the peers' directory");
+        let mut got = [None, None];
+        for (slot, (name, script, install)) in got.iter_mut().zip([
+            ("jax", JAX_PEER, "pip install 'jax[cpu]'"),
+            ("numpy", NUMPY_PEER, "pip install numpy"),
+        ]) {
+            eprintln!("running the {name} peer ({}) ...", what.join(", "));
+            match run_peer(dir, name, script, problem_path, what, threads) {
+                Ok(v) => *slot = Some(v),
+                Err(e) => notes.push(format!(
+                    "the {name} peer did not run: {e} (to get it: {install}; PSAC_PYTHON picks the python)"
+                )),
+            }
+        }
+        let [jax, numpy] = got;
+        Peers { jax, numpy }
+    }
+
+    /// A peer's rate for `key` at size `n`.
+    fn rate_of(v: &Option<Value>, key: &str, n: usize) -> Option<f64> {
+        v.as_ref()?[key]
+            .as_array()?
+            .iter()
+            .find(|r| r["n"].as_u64() == Some(n as u64))?["per_s"]
+            .as_f64()
+    }
+
+    /// A peer's own check figures for `key` at size `n`.
+    fn check_of(v: &Option<Value>, key: &str, n: usize, fields: &[&str]) -> String {
+        let Some(r) = v.as_ref().and_then(|v| {
+            v[key]
+                .as_array()?
+                .iter()
+                .find(|r| r["n"].as_u64() == Some(n as u64))
+                .cloned()
+        }) else {
+            return String::new();
+        };
+        fields
+            .iter()
+            .map(|f| format!("{f} {}", r[*f]))
+            .collect::<Vec<_>>()
+            .join(", ")
+    }
+
+    /// psac's rate `psac` for `what` beside both peers' rates and checks.
+    fn row(&self, what: &str, n: usize, unit: &'static str, psac: f64, fields: &[&str]) -> PeerRow {
+        let key = what;
+        let (j, p) = (
+            Peers::rate_of(&self.jax, key, n),
+            Peers::rate_of(&self.numpy, key, n),
+        );
+        let checks = format!(
+            "JAX: {}; numpy: {}",
+            Peers::check_of(&self.jax, key, n, fields),
+            Peers::check_of(&self.numpy, key, n, fields)
+        );
+        PeerRow {
+            what: what.into(),
+            n,
+            unit,
+            psac,
+            jax: j,
+            numpy: p,
+            psac_over_jax: j.map(|j| psac / j),
+            psac_over_numpy: p.map(|p| psac / p),
+            checks,
+        }
+    }
+}
+
+/// Kinematics and the fitness on the vectorised engine, beside the peers.
+fn kernel_rows(
+    config: &Config,
+    peers: &Peers,
+    seconds: f64,
+    (fk_n, fit_n): (usize, usize),
+    seed: &mut u64,
+) -> Vec<PeerRow> {
+    let robot = config.robot_model();
+    let dh = simd::DhLanes::new(&robot);
+    let q: Vec<[f32; JOINTS]> = (0..fk_n)
+        .map(|_| {
+            std::array::from_fn(|_| {
+                uniform(seed, -std::f64::consts::PI, std::f64::consts::PI) as f32
+            })
+        })
+        .collect();
+    let mut batch = FkBatch::pack(&q);
+    let fk_isa = Isa::for_kinematics();
+    let t = rate(seconds, || simd::fk::fk(fk_isa, &dh, &mut batch));
+    let fk = peers.row(
+        "fk",
+        fk_n,
+        "configs/s",
+        fk_n as f64 / t,
+        &["max_abs_err_cm"],
+    );
+    let params = config.fitness_params();
+    let spec = PsoSpec::from_config(config);
+    let x = particles(&spec, fit_n, seed);
+    let fast = [FitnessScenario::new(&params)];
+    let fb = FitnessBatch {
+        scenarios: &fast,
+        population: fit_n,
+    };
+    let mut f = vec![0.0; fit_n];
+    let isa = Isa::detect();
+    let t = rate(seconds, || fb.evaluate(isa, &x, &mut f));
+    let fitness = peers.row(
+        "fitness",
+        fit_n,
+        "evaluations/s",
+        fit_n as f64 / t,
+        &["max_abs_err_f", "max_abs_err_clearance", "f_ob_mismatches"],
+    );
+    vec![fk, fitness]
+}
+
+/// The vectorised env at each size of `env_ns`, beside the peers.
+fn env_rows(
+    config: &Config,
+    problem: &psac::problem::Problem,
+    peers: &Peers,
+    seconds: f64,
+    env_ns: &[usize],
+    seed: &mut u64,
+) -> Result<Vec<PeerRow>, String> {
+    let mut rows = Vec::new();
+    for &n in env_ns {
+        let setup = EnvSetup::new(config, problem, n);
+        let mut env = psac::env::simd::SimdEnv::new(setup).map_err(|e| e.to_string())?;
+        let actions: Vec<[f32; JOINTS]> = (0..n)
+            .map(|_| std::array::from_fn(|_| uniform(seed, -1.0, 1.0) as f32))
+            .collect();
+        let mut out = StepBatch::empty(env.obs_width());
+        let t = rate(seconds, || env.step_into(&actions, &mut out));
+        rows.push(peers.row(
+            "env",
+            n,
+            "env-steps/s",
+            n as f64 / t,
+            &["max_abs_err_obs", "max_abs_err_reward", "kind_mismatches"],
+        ));
+    }
+    Ok(rows)
+}
+
+/// One swarm's plan on the CPU (median of repeats), beside the peers' plans.
+fn pso_row(
+    config: &Config,
+    problem: &psac::problem::Problem,
+    peers: &Peers,
+    quick: bool,
+) -> PeerRow {
+    let sp = SwarmProblem::new(config, problem);
+    let spec = sp.spec.clone();
+    let one = vec![sp.swarm_params[0].clone()];
+    let mut times = Vec::new();
+    for k in 0..(if quick { 5 } else { 21 }) {
+        let spec = PsoSpec {
+            seed: spec.seed.wrapping_add(k),
+            ..spec.clone()
+        };
+        let mut s = CpuSwarms::new(&spec, one.clone());
+        times.push(optimise(&mut s, &spec, |_| {}).wall_s);
+    }
+    times.sort_by(f64::total_cmp);
+    let p50 = times[times.len() / 2];
+    let peer_t = |v: &Option<Value>| v.as_ref()?["pso"]["wall_s_p50"].as_f64();
+    let (j, p) = (peer_t(&peers.jax), peer_t(&peers.numpy));
+    let best = |v: &Option<Value>| {
+        v.as_ref()
+            .map_or("-".to_string(), |v| format!("{}", v["pso"]["best_f"]))
+    };
+    PeerRow {
+        what: "pso plan".into(),
+        n: spec.population,
+        unit: "s per plan (p50)",
+        psac: p50,
+        jax: j,
+        numpy: p,
+        psac_over_jax: j.map(|j| j / p50),
+        psac_over_numpy: p.map(|p| p / p50),
+        checks: format!(
+            "best f: JAX {}, numpy {}",
+            best(&peers.jax),
+            best(&peers.numpy)
+        ),
+    }
+}
+
 /// Measures psac's side and runs both peers on `part`, on the config's paper scenario.
 pub fn bench_peers(config: &Config, part: PeerPart, quick: bool) -> Result<PeerReport, String> {
     let problem = psac::problem::Problem::resolve(config)?;
@@ -140,176 +352,22 @@ pub fn bench_peers(config: &Config, part: PeerPart, quick: bool) -> Result<PeerR
     std::fs::write(&problem_path, problem_json.to_string())
         .map_err(|e| format!("{}: {e}", problem_path.display()))?;
     let mut notes = Vec::new();
-    let mut results = Vec::new();
-    for (name, script, install) in [
-        ("jax", JAX_PEER, "pip install 'jax[cpu]'"),
-        ("numpy", NUMPY_PEER, "pip install numpy"),
-    ] {
-        eprintln!("running the {name} peer ({}) ...", what.join(", "));
-        match run_peer(&dir, name, script, &problem_path, what, threads) {
-            Ok(v) => results.push((name, Some(v))),
-            Err(e) => {
-                notes.push(format!(
-                    "the {name} peer did not run: {e} (to get it: {install}; PSAC_PYTHON picks the python)"
-                ));
-                results.push((name, None));
-            }
-        }
-    }
+    let peers = Peers::run(&problem_path, what, threads, &mut notes);
     let _ = std::fs::remove_dir_all(&dir);
-    let peer = |name: &str| {
-        results
-            .iter()
-            .find(|r| r.0 == name)
-            .and_then(|r| r.1.clone())
-    };
-    let (jax, numpy) = (peer("jax"), peer("numpy"));
     let label = |v: &Option<Value>| {
         v.as_ref()
             .and_then(|v| v["peer"].as_str().map(String::from))
     };
-    let mut rows = Vec::new();
     eprintln!("measuring psac's vectorised engine ...");
-    let isa = Isa::detect();
     let mut seed = config.run.seed ^ 0x5EED;
-    let rate_of = |v: &Option<Value>, key: &str, n: usize| -> Option<f64> {
-        v.as_ref()?[key]
-            .as_array()?
-            .iter()
-            .find(|r| r["n"].as_u64() == Some(n as u64))?["per_s"]
-            .as_f64()
+    let rows = match part {
+        PeerPart::Kernels => kernel_rows(config, &peers, seconds, (fk_n, fit_n), &mut seed),
+        PeerPart::Env => env_rows(config, &problem, &peers, seconds, &env_ns, &mut seed)?,
+        PeerPart::Pso => vec![pso_row(config, &problem, &peers, quick)],
     };
-    let check_of = |v: &Option<Value>, key: &str, n: usize, fields: &[&str]| -> String {
-        let Some(r) = v.as_ref().and_then(|v| {
-            v[key]
-                .as_array()?
-                .iter()
-                .find(|r| r["n"].as_u64() == Some(n as u64))
-                .cloned()
-        }) else {
-            return String::new();
-        };
-        fields
-            .iter()
-            .map(|f| format!("{f} {}", r[*f]))
-            .collect::<Vec<_>>()
-            .join(", ")
-    };
-    let both = |key: &str, n: usize, fields: &[&str]| {
-        let (j, p) = (
-            check_of(&jax, key, n, fields),
-            check_of(&numpy, key, n, fields),
-        );
-        format!("JAX: {j}; numpy: {p}")
-    };
-    let mut push = |what: &str, n: usize, unit: &'static str, psac: f64, key: &str, checks| {
-        let (j, p) = (rate_of(&jax, key, n), rate_of(&numpy, key, n));
-        rows.push(PeerRow {
-            what: what.into(),
-            n,
-            unit,
-            psac,
-            jax: j,
-            numpy: p,
-            psac_over_jax: j.map(|j| psac / j),
-            psac_over_numpy: p.map(|p| psac / p),
-            checks,
-        });
-    };
-    match part {
-        PeerPart::Kernels => {
-            let robot = config.robot_model();
-            let dh = simd::DhLanes::new(&robot);
-            let q: Vec<[f32; JOINTS]> = (0..fk_n)
-                .map(|_| {
-                    std::array::from_fn(|_| {
-                        uniform(&mut seed, -std::f64::consts::PI, std::f64::consts::PI) as f32
-                    })
-                })
-                .collect();
-            let mut batch = FkBatch::pack(&q);
-            let fk_isa = Isa::for_kinematics();
-            let t = rate(seconds, || simd::fk::fk(fk_isa, &dh, &mut batch));
-            let checks = both("fk", fk_n, &["max_abs_err_cm"]);
-            push("fk", fk_n, "configs/s", fk_n as f64 / t, "fk", checks);
-            let params = config.fitness_params();
-            let spec = PsoSpec::from_config(config);
-            let x = particles(&spec, fit_n, &mut seed);
-            let fast = [FitnessScenario::new(&params)];
-            let fb = FitnessBatch {
-                scenarios: &fast,
-                population: fit_n,
-            };
-            let mut f = vec![0.0; fit_n];
-            let t = rate(seconds, || fb.evaluate(isa, &x, &mut f));
-            let checks = both(
-                "fitness",
-                fit_n,
-                &["max_abs_err_f", "max_abs_err_clearance", "f_ob_mismatches"],
-            );
-            push(
-                "fitness",
-                fit_n,
-                "evaluations/s",
-                fit_n as f64 / t,
-                "fitness",
-                checks,
-            );
-        }
-        PeerPart::Env => {
-            for &n in &env_ns {
-                let setup = EnvSetup::new(config, &problem, n);
-                let mut env = psac::env::simd::SimdEnv::new(setup).map_err(|e| e.to_string())?;
-                let actions: Vec<[f32; JOINTS]> = (0..n)
-                    .map(|_| std::array::from_fn(|_| uniform(&mut seed, -1.0, 1.0) as f32))
-                    .collect();
-                let mut out = StepBatch::empty(env.obs_width());
-                let t = rate(seconds, || env.step_into(&actions, &mut out));
-                let checks = both(
-                    "env",
-                    n,
-                    &["max_abs_err_obs", "max_abs_err_reward", "kind_mismatches"],
-                );
-                push("env", n, "env-steps/s", n as f64 / t, "env", checks);
-            }
-        }
-        PeerPart::Pso => {
-            let sp = SwarmProblem::new(config, &problem);
-            let spec = sp.spec.clone();
-            let one = vec![sp.swarm_params[0].clone()];
-            let mut times = Vec::new();
-            for k in 0..(if quick { 5 } else { 21 }) {
-                let spec = PsoSpec {
-                    seed: spec.seed.wrapping_add(k),
-                    ..spec.clone()
-                };
-                let mut s = CpuSwarms::new(&spec, one.clone());
-                times.push(optimise(&mut s, &spec, |_| {}).wall_s);
-            }
-            times.sort_by(f64::total_cmp);
-            let p50 = times[times.len() / 2];
-            let peer_t = |v: &Option<Value>| v.as_ref()?["pso"]["wall_s_p50"].as_f64();
-            let (j, p) = (peer_t(&jax), peer_t(&numpy));
-            let best = |v: &Option<Value>| {
-                v.as_ref()
-                    .map_or("-".to_string(), |v| format!("{}", v["pso"]["best_f"]))
-            };
-            rows.push(PeerRow {
-                what: "pso plan".into(),
-                n: spec.population,
-                unit: "s per plan (p50)",
-                psac: p50,
-                jax: j,
-                numpy: p,
-                psac_over_jax: j.map(|j| j / p50),
-                psac_over_numpy: p.map(|p| p / p50),
-                checks: format!("best f: JAX {}, numpy {}", best(&jax), best(&numpy)),
-            });
-        }
-    }
     Ok(PeerReport {
-        jax: label(&jax),
-        numpy: label(&numpy),
+        jax: label(&peers.jax),
+        numpy: label(&peers.numpy),
         notes,
         threads,
         rows,
@@ -364,104 +422,4 @@ fn run_peer(
     let stdout = String::from_utf8_lossy(&out.stdout);
     let line = stdout.lines().last().unwrap_or("");
     serde_json::from_str(line).map_err(|e| format!("it printed {line:?}, not JSON: {e}"))
-}
-
-/// The problem file the peers read, with float64 check values.
-fn problem_file(
-    config: &Config,
-    problem: &psac::problem::Problem,
-    seconds: f64,
-    fk_n: usize,
-    fit_n: usize,
-    env_ns: &[usize],
-) -> Result<Value, String> {
-    let robot = config.robot_model();
-    let p = config.fitness_params();
-    let spec = PsoSpec::from_config(config);
-    let wires = |w: &[psac::model::Wire]| -> Value {
-        w.iter()
-            .map(|w| json!({"from": w.from, "to": w.to, "radius": w.radius}))
-            .collect()
-    };
-    let mut seed = 0xC0FFEE;
-    // Checks: kinematics and fitness of random inputs, one env step from rest at random q.
-    let qs: Vec<[f64; JOINTS]> = (0..64)
-        .map(|_| std::array::from_fn(|_| uniform(&mut seed, -3.0, 3.0)))
-        .collect();
-    let points: Vec<Value> = qs
-        .iter()
-        .map(|q| {
-            let p = robot.joint_points(q);
-            p.iter().map(|v| json!([v.x, v.y, v.z])).collect()
-        })
-        .collect();
-    let xs: Vec<[f64; psac::model::DIMS]> = particles(&spec, 64, &mut seed)
-        .iter()
-        .map(|x| x.map(f64::from))
-        .collect();
-    let fits: Vec<_> = xs.iter().map(|x| evaluate_fitness(&p, x)).collect();
-    let n_env = 64;
-    let setup = EnvSetup::new(config, problem, n_env);
-    let sc = &problem.scenarios[0];
-    let mut env = CpuEnv::new(setup.clone());
-    let mut env_q = Vec::new();
-    for i in 0..n_env {
-        let q: [f64; JOINTS] = std::array::from_fn(|j| sc.start[j] + uniform(&mut seed, -0.6, 0.6));
-        let d = setup.distances(sc, &q);
-        let mut obs = vec![0.0; setup.obs_width()];
-        setup.observe(sc, &q, &q, &d, &d, &mut obs);
-        env.start_from(i, &obs).map_err(|e| e.to_string())?;
-        env_q.push(q);
-    }
-    let acts: Vec<[f32; JOINTS]> = (0..n_env)
-        .map(|_| std::array::from_fn(|_| uniform(&mut seed, -1.0, 1.0) as f32))
-        .collect();
-    let step = env.step(&acts);
-    let r = &setup.reward;
-    let e = &config.env;
-    let mut v = json!({
-        "seconds": seconds,
-        "robot": {"dh": robot.dh.iter().map(|r| json!({"alpha": r.alpha, "d": r.d, "a": r.a, "offset": r.offset})).collect::<Vec<_>>()},
-        "fitness": {
-            "link_radius": p.link_radius, "safety_margin": p.safety_margin,
-            "start": p.start, "goal": p.goal, "end_derivatives": p.end_derivatives,
-            "wires": wires(&p.wires), "samples": p.samples,
-            "eta_joint": p.eta_joint, "eta_path": p.eta_path, "penalty": p.penalty,
-        },
-        "pso": {
-            "population": spec.population, "iterations": spec.iterations,
-            "inertia": spec.inertia, "c1": spec.c1, "c2": spec.c2,
-            "lo": spec.lo, "hi": spec.hi, "vmax": spec.vmax,
-        },
-        "env": {
-            "step_size": e.step_size, "action_limit": setup.action_limit,
-            "max_steps": e.max_episode_steps, "distance_cap": e.distance_cap,
-            "q_min": r.q_min, "q_max": r.q_max, "success_tolerance": r.success_tolerance,
-            "link_radius": r.link_radius,
-            "safety_margin": r.safety_margin, "start": sc.start, "goal": sc.goal,
-            "wires": wires(&sc.wires),
-        },
-        "sizes": {"fk": [fk_n], "fitness": [fit_n], "env": env_ns},
-        "checks": {
-            "fk": {"q": qs, "points": points},
-            "fitness": {
-                "x": xs,
-                "f": fits.iter().map(|f| f.f).collect::<Vec<_>>(),
-                "min_clearance": fits.iter().map(|f| if f.min_clearance.is_finite() { json!(f.min_clearance) } else { Value::Null }).collect::<Vec<_>>(),
-            },
-            "env": {
-                "q": env_q,
-                "action": acts,
-                "next_obs": (0..n_env).map(|i| step.next_obs[i][..psac::model::OBS].to_vec()).collect::<Vec<_>>(),
-                "reward": step.reward,
-                "kind": step.kind.iter().map(|k| k.code()).collect::<Vec<_>>(),
-            },
-        },
-    });
-    // The reward's terms by their config keys, whatever they are.
-    let terms = serde_json::to_value(&r.terms).expect("plain data");
-    if let (Some(env), Value::Object(t)) = (v["env"].as_object_mut(), terms) {
-        env.extend(t);
-    }
-    Ok(v)
 }

@@ -330,6 +330,31 @@ pub fn open<'b>(
     })
 }
 
+/// The env of `setup` as a learner on `device` sees it ([`tensor::TensorEnv`]): the CPU
+/// engine `engine` behind a host-to-tensor view, or the device env sharing `backend`'s device
+/// with the learner (`device` is then its burn device).
+pub fn open_learner<'b>(
+    setup: EnvSetup,
+    engine: crate::config::CpuEngine,
+    backend: &'b crate::gpu::device::Backend,
+    device: &burn::tensor::Device,
+) -> Result<Box<dyn tensor::TensorEnv + 'b>, InputError> {
+    use tensor::HostEnv;
+    Ok(match backend {
+        crate::gpu::device::Backend::Cpu => match engine {
+            crate::config::CpuEngine::F64 => {
+                Box::new(HostEnv::new(cpu::CpuEnv::new(setup), device))
+            }
+            crate::config::CpuEngine::Simd => {
+                Box::new(HostEnv::new(crate::env::simd::SimdEnv::new(setup)?, device))
+            }
+        },
+        crate::gpu::device::Backend::Gpu(ctx) => {
+            Box::new(crate::env::gpu::GpuEnv::with_learner(ctx, setup, device)?)
+        }
+    })
+}
+
 /// Why an environment on `backend` cannot restart episodes from given states (P-SAC's
 /// `psac.demo_reset`): only the CPU env can.
 pub fn no_given_starts(backend: &str) -> InputError {

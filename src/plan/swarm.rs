@@ -9,8 +9,7 @@ use crate::model::DIMS;
 use crate::model::{evaluate_fitness, FitnessParams, Sextic, JOINTS};
 use crate::problem::scenario::Scenario;
 use crate::problem::Problem;
-use crate::pso::gpu::GpuSwarms;
-use crate::pso::{cpu::CpuSwarms, optimise, Progress, PsoRun, SwarmProblem, Swarms};
+use crate::pso::{optimise, Progress, PsoRun, SwarmProblem};
 use serde::Serialize;
 use std::io::Write;
 use std::path::Path;
@@ -91,18 +90,9 @@ pub fn plan(
         swarm_params,
         spec,
     } = SwarmProblem::new(config, problem);
-    let (run, adapter): (PsoRun, String) = match backend {
-        Backend::Cpu => {
-            let mut s = CpuSwarms::new(&spec, swarm_params);
-            let name = s.backend();
-            (optimise(&mut s, &spec, on_progress), name)
-        }
-        Backend::Gpu(ctx) => {
-            let mut s = GpuSwarms::new(ctx, &spec, &swarm_params)?;
-            let name = s.backend();
-            (optimise(&mut s, &spec, on_progress), name)
-        }
-    };
+    let mut swarms = crate::pso::open(&spec, swarm_params, backend)?;
+    let adapter = swarms.backend();
+    let run: PsoRun = optimise(&mut *swarms, &spec, on_progress);
     let plans: Vec<PlanRecord> = run
         .bests
         .iter()

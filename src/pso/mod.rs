@@ -203,6 +203,21 @@ fn progress_of(bests: &[SwarmBest], iteration: usize, iterations: usize) -> Prog
     }
 }
 
+/// The swarms of `spec` over `swarm_params` (one per scenario) where `backend` runs them: the
+/// rayon CPU swarms, or the WGSL swarms on its device. The one place the choice is made.
+pub fn open<'b>(
+    spec: &PsoSpec,
+    swarm_params: Vec<FitnessParams>,
+    backend: &'b crate::gpu::device::Backend,
+) -> Result<Box<dyn Swarms + 'b>, crate::error::InputError> {
+    Ok(match backend {
+        crate::gpu::device::Backend::Cpu => Box::new(cpu::CpuSwarms::new(spec, swarm_params)),
+        crate::gpu::device::Backend::Gpu(ctx) => {
+            Box::new(gpu::GpuSwarms::new(ctx, spec, &swarm_params)?)
+        }
+    })
+}
+
 /// Runs the swarms to the budget or the tolerance (or a stop asked for), reporting every
 /// `report_every` iterations.
 pub fn optimise(

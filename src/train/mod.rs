@@ -21,10 +21,9 @@ pub use error::{stop_asked, stop_on_signals, TrainError, STOP};
 pub use lock::claim_run_dir;
 
 use crate::config::Config;
-use crate::env::gpu::GpuEnv;
-use crate::env::tensor::{EpisodeStats, HostEnv, TensorEnv};
+use crate::env::tensor::{EpisodeStats, TensorEnv};
+use crate::env::EnvSetup;
 use crate::env::Rows;
-use crate::env::{cpu::CpuEnv, EnvSetup};
 use crate::error::InputError;
 use crate::gpu::device::Backend;
 use crate::problem::Problem;
@@ -123,15 +122,12 @@ pub fn make_env<'e>(
         )
         .into());
     }
-    Ok(match backend {
-        Backend::Cpu => match config.env.cpu_engine {
-            crate::config::CpuEngine::F64 => Box::new(HostEnv::new(CpuEnv::new(setup), device)),
-            crate::config::CpuEngine::Simd => {
-                Box::new(HostEnv::new(crate::env::simd::SimdEnv::new(setup)?, device))
-            }
-        },
-        Backend::Gpu(ctx) => Box::new(GpuEnv::with_learner(ctx, setup, device)?),
-    })
+    Ok(crate::env::open_learner(
+        setup,
+        config.env.cpu_engine,
+        backend,
+        device,
+    )?)
 }
 
 fn io_err(path: &Path) -> impl Fn(std::io::Error) -> TrainError + '_ {

@@ -70,4 +70,9 @@ if [ "$#" -eq 0 ]; then
   echo "scripts/test.sh: cargo doc --no-deps --workspace (warnings as errors) passed in $((SECONDS - start)) s" >&2
   # A crate outside the workspace that links psac and declares its own allocator compiles.
   scripts/library-check.sh
+  # The house: no module imports one that imports it, no production file over 500 lines, no
+  # function over 120.
+  python3 scripts/import_cycles.py | tail -1 | grep -qx 'CYCLES: \[\]' \
+    || { python3 scripts/import_cycles.py; echo "scripts/test.sh: an import cycle" >&2; exit 1; }
+  python3 scripts/sizes.py
 fi

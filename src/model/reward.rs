@@ -18,7 +18,7 @@ use std::f64::consts::PI;
 /// `[reward]`: the terms of the region-guided reward (SPEC §5; the defaults are the paper's).
 /// The config section deserialises straight into this type, and the kernels' parameters are
 /// made from it (`env::gpu::GpuEnvParams::of`, the vectorised engine's constants): a new term
-/// is a field here with its default and [`RewardTerms::rules`] entry, its use in [`reward`],
+/// is a field here with its default and [`RewardTerms::rules`] entry, its use in [`step_reward`],
 /// and its twins in the vectorised engine and `shaders/env.wgsl`.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(deny_unknown_fields, default)]

@@ -11,7 +11,7 @@ static ALLOCATOR: std::alloc::System = std::alloc::System;
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let config = Config::load(None, &["env.num_envs=8".into()])?;
     let problem = Problem::resolve(&config)?;
-    let backend = psac::device::Backend::Cpu;
+    let backend = psac::Backend::Cpu;
     let setup = EnvSetup::new(&config, &problem, config.env.num_envs);
     let mut env = psac::env::open(setup, config.env.cpu_engine, &backend)?;
     let mut obs = env.observations();

@@ -1,0 +1,102 @@
+#!/usr/bin/env bash
+# Judges a committed study's exported policies (and PSO) again on a fresh held-out draw, one
+# used for nothing else, in distribution and out of it:
+#   scripts/fresh-draw.sh docs/results/generalise SEED [--ood KEY=VALUE ...]
+# Each policy runs under its own best seed's resolved config (compare.json's best_seed), on
+# 256 scenarios drawn with scenario.random.seed = SEED (and with the --ood overrides), with
+# `psac eval --policy ... --scenarios 256 --scenario-seed SEED --pso --json`. Writes
+# STUDY/fresh-draw-SEED.json and STUDY/fresh-draw-SEED.md.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+source scripts/lib.sh
+private_runtime_dir
+study=$1
+seed=$2
+shift 2
+ood=()
+while [ "$#" -gt 0 ]; do
+  [ "$1" = "--ood" ] || { echo "scripts/fresh-draw.sh: expected --ood KEY=VALUE, got $1" >&2; exit 2; }
+  ood+=(--set "$2")
+  shift 2
+done
+psac=${PSAC:-target/debug/psac}
+[ -x "$psac" ] || cargo build --quiet
+out=$(mktemp -d)
+trap 'rm -rf "$out"' EXIT
+methods=$(python3 -c "import json,sys; d=json.load(open(sys.argv[1])); print(' '.join(f\"{m['method']}:{m['best_seed']}\" for m in d['methods'] if m.get('policy')))" "$study/compare.json")
+for ms in $methods; do
+  m=${ms%%:*}
+  s=${ms##*:}
+  cfg="$study/$m/seed-$s/config.toml"
+  for set in in ood; do
+    extra=()
+    [ "$set" = ood ] && extra=("${ood[@]}")
+    # PSO once per set (it does not depend on the policy).
+    pso=()
+    [ ! -e "$out/pso-$set" ] && pso=(--pso) && touch "$out/pso-$set"
+    echo "fresh draw $seed: $m (seed $s), $set ..." >&2
+    "$psac" eval --policy "$study/$m.safetensors" --config "$cfg" ${extra[@]+"${extra[@]}"} \
+      --scenarios 256 --scenario-seed "$seed" "${pso[@]+"${pso[@]}"}" --device cpu --json \
+      --out "$out/$m-$set" > "$out/$m-$set.json"
+  done
+done
+python3 - "$study" "$seed" "$out" "$methods" "$*" "${ood[*]+${ood[*]}}" <<'PY'
+import json, os, sys
+study, seed, out, methods, _, ood = sys.argv[1:7]
+rows = {}
+for ms in methods.split():
+    m, s = ms.split(":")
+    for st in ("in", "ood"):
+        rows[(m, st)] = (int(s), json.load(open(os.path.join(out, f"{m}-{st}.json"))))
+res = {"scenario_seed": int(seed), "scenarios": 256, "ood_overrides": ood.replace("--set ", "").split(),
+       "results": [{"method": m, "best_seed": s, "set": st, **r} for (m, st), (s, r) in rows.items()]}
+with open(os.path.join(study, f"fresh-draw-{seed}.json"), "w") as f:
+    json.dump(res, f, indent=2)
+    f.write("\n")
+pct = lambda o: f"{100*o['rate']:.1f}% [{100*o['lo']:.1f}, {100*o['hi']:.1f}]"
+cmd = f"scripts/fresh-draw.sh {study} {seed}" + "".join(f" --ood {x}" for x in res["ood_overrides"])
+lines = [f"# {os.path.basename(study)}: the exported policies on a fresh held-out draw (seed {seed})", "",
+         f"Regenerate: `{cmd}` (it reads the committed policies and their seeds' configs; nothing is trained).", "",
+         f"256 scenarios drawn with scenario.random.seed = {seed}, a draw used for nothing else: not for training "
+         "(scenario.random.seed of the runs), not for choosing the exported seeds (the study chose them on its "
+         "held-out draw), not for any setting. Each exported policy runs deterministically (mean action) under "
+         "its best seed's resolved config; PSO's plan is replayed in the env. Out of distribution: the same "
+         "draw with " + ", ".join(f"`{x}`" for x in res["ood_overrides"]) + ". Rates with 95% Wilson intervals.", ""]
+for st, title in (("in", "In distribution"), ("ood", "Out of distribution")):
+    lines += [f"## {title}", "", "| method | exported seed | success | collision | out of range | time-out | steps to the goal |",
+              "|---|---|---|---|---|---|---|"]
+    pso = next(r for (m, s2), (_, r) in rows.items() if s2 == st and r.get("pso"))["pso"]
+    steps = f"{pso['mean_steps_to_goal']:.1f}" if pso["mean_steps_to_goal"] else "-"
+    lines.append(f"| pso | - | {pct(pso['success'])} | {pct(pso['collision'])} | {pct(pso['out_of_range'])} | {pct(pso['timeout'])} | {steps} |")
+    for (m, s2), (s, r) in rows.items():
+        if s2 != st:
+            continue
+        p = r["policy"]
+        steps = f"{p['mean_steps_to_goal']:.1f}" if p["mean_steps_to_goal"] else "-"
+        lines.append(f"| {m} | {s} | {pct(p['success'])} | {pct(p['collision'])} | {pct(p['out_of_range'])} | {pct(p['timeout'])} | {steps} |")
+    lines.append("")
+# What each exported seed's training used, from its run files (metrics.jsonl's last row,
+# psac.json): env transitions of every kind, and gradient updates.
+lines += ["## What the exported seeds were trained with", "",
+          "| method | seed | online env steps | plan replays | corrective demonstrations (kept) | random rows | env transitions in all | updates (online + pre-training) |",
+          "|---|---|---:|---:|---:|---:|---:|---:|"]
+done = set()
+for (m, _), (s, _) in rows.items():
+    if m in done:
+        continue
+    done.add(m)
+    d = os.path.join(study, m, f"seed-{s}")
+    last = json.loads(open(os.path.join(d, "metrics.jsonl")).read().strip().splitlines()[-1])
+    pj = os.path.join(d, "psac.json")
+    pre = json.load(open(pj)) if os.path.exists(pj) else {}
+    plan, corr, rand = pre.get("plan_rows", 0), pre.get("corrective_rows", 0), pre.get("random", 0)
+    total = last["env_steps"] + plan + corr + rand
+    upd = f"{last['updates']:,} + {pre.get('pretrain_steps', 0):,}"
+    lines.append(f"| {m} | {s} | {last['env_steps']:,} | {plan:,} | {corr:,} | {rand:,} | {total:,} | {upd} |")
+lines += ["", "Corrective demonstrations that failed were run in the env and discarded; these runs' "
+          "`psac.json` predates counting their transitions (`corrective_tried` episodes are recorded), "
+          "so the totals are lower bounds for P-SAC.", ""]
+with open(os.path.join(study, f"fresh-draw-{seed}.md"), "w") as f:
+    f.write("\n".join(lines))
+print("\n".join(lines))
+PY

@@ -1,9 +1,11 @@
 #!/usr/bin/env bash
 # Judges a committed study's exported policies (and PSO) again on a fresh held-out draw, one
 # used for nothing else, in distribution and out of it:
-#   scripts/fresh-draw.sh docs/results/generalise SEED [--ood KEY=VALUE ...]
+#   scripts/fresh-draw.sh docs/results/generalise SEED [--ood KEY=VALUE ...] [--variant NAME KEY=VALUE ...]
 # Each policy runs under its own best seed's resolved config (compare.json's best_seed), on
-# 256 scenarios drawn with scenario.random.seed = SEED (and with the --ood overrides), with
+# 256 scenarios drawn with scenario.random.seed = SEED: as trained, with the --ood overrides
+# (out of distribution), and with each --variant's overrides (e.g. `--variant unshielded
+# env.shield_margin=0`), with
 # `psac eval --policy ... --scenarios 256 --scenario-seed SEED --pso --json`. Writes
 # STUDY/fresh-draw-SEED.json and STUDY/fresh-draw-SEED.md.
 set -euo pipefail
@@ -13,24 +15,33 @@ private_runtime_dir
 study=$1
 seed=$2
 shift 2
+out=$(mktemp -d)
+trap 'rm -rf "$out"' EXIT
+# One file per set of overrides: "in" (none), "ood", and each variant.
+: > "$out/sets-in"
+sets="in"
 ood=()
 while [ "$#" -gt 0 ]; do
-  [ "$1" = "--ood" ] || { echo "scripts/fresh-draw.sh: expected --ood KEY=VALUE, got $1" >&2; exit 2; }
-  ood+=(--set "$2")
-  shift 2
+  case "$1" in
+    --ood) ood+=("$2"); echo "$2" >> "$out/sets-ood"; shift 2 ;;
+    --variant) echo "$3" >> "$out/sets-$2"; shift 3 ;;
+    *) echo "scripts/fresh-draw.sh: expected --ood KEY=VALUE or --variant NAME KEY=VALUE, got $1" >&2; exit 2 ;;
+  esac
+done
+for f in "$out"/sets-*; do
+  n=${f##*/sets-}
+  [ "$n" = in ] || sets="$sets $n"
 done
 psac=${PSAC:-target/debug/psac}
 [ -x "$psac" ] || cargo build --quiet
-out=$(mktemp -d)
-trap 'rm -rf "$out"' EXIT
 methods=$(python3 -c "import json,sys; d=json.load(open(sys.argv[1])); print(' '.join(f\"{m['method']}:{m['best_seed']}\" for m in d['methods'] if m.get('policy')))" "$study/compare.json")
 for ms in $methods; do
   m=${ms%%:*}
   s=${ms##*:}
   cfg="$study/$m/seed-$s/config.toml"
-  for set in in ood; do
+  for set in $sets; do
     extra=()
-    [ "$set" = ood ] && extra=("${ood[@]}")
+    while read -r kv; do extra+=(--set "$kv"); done < "$out/sets-$set"
     # PSO once per set (it does not depend on the policy).
     pso=()
     [ ! -e "$out/pso-$set" ] && pso=(--pso) && touch "$out/pso-$set"
@@ -40,30 +51,38 @@ for ms in $methods; do
       --out "$out/$m-$set" > "$out/$m-$set.json"
   done
 done
-python3 - "$study" "$seed" "$out" "$methods" "$*" "${ood[*]+${ood[*]}}" <<'PY'
+python3 - "$study" "$seed" "$out" "$methods" "$sets" <<'PY'
 import json, os, sys
-study, seed, out, methods, _, ood = sys.argv[1:7]
+study, seed, out, methods, sets = sys.argv[1:6]
+sets = sets.split()
+over = {st: open(os.path.join(out, f"sets-{st}")).read().split() for st in sets}
 rows = {}
 for ms in methods.split():
     m, s = ms.split(":")
-    for st in ("in", "ood"):
+    for st in sets:
         rows[(m, st)] = (int(s), json.load(open(os.path.join(out, f"{m}-{st}.json"))))
-res = {"scenario_seed": int(seed), "scenarios": 256, "ood_overrides": ood.replace("--set ", "").split(),
+res = {"scenario_seed": int(seed), "scenarios": 256, "sets": over, "ood_overrides": over.get("ood", []),
        "results": [{"method": m, "best_seed": s, "set": st, **r} for (m, st), (s, r) in rows.items()]}
 with open(os.path.join(study, f"fresh-draw-{seed}.json"), "w") as f:
     json.dump(res, f, indent=2)
     f.write("\n")
 pct = lambda o: f"{100*o['rate']:.1f}% [{100*o['lo']:.1f}, {100*o['hi']:.1f}]"
-cmd = f"scripts/fresh-draw.sh {study} {seed}" + "".join(f" --ood {x}" for x in res["ood_overrides"])
+cmd = f"scripts/fresh-draw.sh {study} {seed}" + "".join(f" --ood {x}" for x in over.get("ood", [])) + "".join(
+    f" --variant {st} {x}" for st in sets if st not in ("in", "ood") for x in over[st])
 lines = [f"# {os.path.basename(study)}: the exported policies on a fresh held-out draw (seed {seed})", "",
          f"Regenerate: `{cmd}` (it reads the committed policies and their seeds' configs; nothing is trained).", "",
          f"256 scenarios drawn with scenario.random.seed = {seed}, a draw used for nothing else: not for training "
          "(scenario.random.seed of the runs), not for choosing the exported seeds (the study chose them on its "
          "held-out draw), not for any setting. Each exported policy runs deterministically (mean action) under "
-         "its best seed's resolved config; PSO's plan is replayed in the env. Out of distribution: the same "
-         "draw with " + ", ".join(f"`{x}`" for x in res["ood_overrides"]) + ". Rates with 95% Wilson intervals.", ""]
-for st, title in (("in", "In distribution"), ("ood", "Out of distribution")):
-    lines += [f"## {title}", "", "| method | exported seed | success | collision | out of range | time-out | steps to the goal |",
+         "its best seed's resolved config; PSO's plan is replayed in the env. Rates with 95% Wilson intervals.", ""]
+def title(st):
+    if st == "in":
+        return "In distribution, as trained"
+    what = ", ".join(f"`{x}`" for x in over[st])
+    return f"Out of distribution ({what})" if st == "ood" else f"{st} ({what})"
+for st in sets:
+    title_st = title(st)
+    lines += [f"## {title_st}", "", "| method | exported seed | success | collision | out of range | time-out | steps to the goal |",
               "|---|---|---|---|---|---|---|"]
     pso = next(r for (m, s2), (_, r) in rows.items() if s2 == st and r.get("pso"))["pso"]
     steps = f"{pso['mean_steps_to_goal']:.1f}" if pso["mean_steps_to_goal"] else "-"

@@ -29,6 +29,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         ended += step.episode.iter().flatten().count();
         obs = step.obs;
     }
-    println!("psac {} outside its workspace, system allocator: {ended} episodes ended", env!("CARGO_PKG_VERSION"));
+    println!(
+        "psac {} outside its workspace, system allocator: {ended} episodes ended",
+        env!("CARGO_PKG_VERSION")
+    );
     Ok(())
 }

@@ -11,8 +11,7 @@ cd "$(dirname "$0")/.."
 source scripts/lib.sh
 private_runtime_dir
 seeds=${1:-3}
-psac=${PSAC:-target/debug/psac}
-[ -x "$psac" ] || cargo build --quiet
+psac=$(psac_binary)
 out=$(mktemp -d)
 trap 'rm -rf "$out"' EXIT
 rate() { # eval's JSON -> "success% / collision%"

@@ -32,8 +32,7 @@ for f in "$out"/sets-*; do
   n=${f##*/sets-}
   [ "$n" = in ] || sets="$sets $n"
 done
-psac=${PSAC:-target/debug/psac}
-[ -x "$psac" ] || cargo build --quiet
+psac=$(psac_binary)
 methods=$(python3 -c "import json,sys; d=json.load(open(sys.argv[1])); print(' '.join(f\"{m['method']}:{m['best_seed']}\" for m in d['methods'] if m.get('policy')))" "$study/compare.json")
 for ms in $methods; do
   m=${ms%%:*}

@@ -62,3 +62,11 @@ private_runtime_dir() {
   export XDG_RUNTIME_DIR
   chmod 0700 "$XDG_RUNTIME_DIR"
 }
+
+# The psac binary a study script runs: $PSAC, else the workspace's debug build (under
+# $CARGO_TARGET_DIR when set), built first when it is missing.
+psac_binary() {
+  local bin=${PSAC:-${CARGO_TARGET_DIR:-target}/debug/psac}
+  [ -x "$bin" ] || cargo build --quiet >&2
+  echo "$bin"
+}

@@ -8,8 +8,7 @@ cd "$(dirname "$0")/.."
 source scripts/lib.sh
 private_runtime_dir
 seeds=${1:-5}
-psac=${PSAC:-target/debug/psac}
-[ -x "$psac" ] || cargo build --quiet
+psac=$(psac_binary)
 out=${PAPER_MATCHED_OUT:-runs/paper-preset-matched}
 mkdir -p "$out"
 echo "# The paper preset with D-SAC's update count"

@@ -312,6 +312,41 @@ pub trait VecEnv {
     }
 }
 
+/// An env behind a box (what [`open`] returns) is an env: every method, the provided ones too,
+/// is the boxed env's own.
+impl<E: VecEnv + ?Sized> VecEnv for Box<E> {
+    fn num_envs(&self) -> usize {
+        (**self).num_envs()
+    }
+    fn reset(&mut self) {
+        (**self).reset()
+    }
+    fn observations(&mut self) -> Rows<f32> {
+        (**self).observations()
+    }
+    fn obs_width(&self) -> usize {
+        (**self).obs_width()
+    }
+    fn step(&mut self, actions: &[[f32; JOINTS]]) -> StepBatch {
+        (**self).step(actions)
+    }
+    fn step_into(&mut self, actions: &[[f32; JOINTS]], out: &mut StepBatch) {
+        (**self).step_into(actions, out)
+    }
+    fn backend(&self) -> String {
+        (**self).backend()
+    }
+    fn save_state(&mut self) -> EnvState {
+        (**self).save_state()
+    }
+    fn restore_state(&mut self, state: &EnvState) -> Result<(), InputError> {
+        (**self).restore_state(state)
+    }
+    fn start_from(&mut self, i: usize, obs: &[f64]) -> Result<(), InputError> {
+        (**self).start_from(i, obs)
+    }
+}
+
 /// The environment of `setup` on `backend`: the device env on a GPU context, else the CPU
 /// engine `engine` (`env.cpu_engine`: the float64 twin or the vectorised float32 engine).
 pub fn open<'b>(
@@ -330,25 +365,19 @@ pub fn open<'b>(
     })
 }
 
-/// The env of `setup` as a learner on `device` sees it ([`tensor::TensorEnv`]): the CPU
-/// engine `engine` behind a host-to-tensor view, or the device env sharing `backend`'s device
-/// with the learner (`device` is then its burn device).
+/// The env of `setup` as a learner on `device` sees it ([`tensor::TensorEnv`]): [`open`]'s
+/// CPU engine behind a host-to-tensor view, or the device env sharing `backend`'s device with
+/// the learner (`device` is then its burn device).
 pub fn open_learner<'b>(
     setup: EnvSetup,
     engine: crate::config::CpuEngine,
     backend: &'b crate::gpu::device::Backend,
     device: &burn::tensor::Device,
 ) -> Result<Box<dyn tensor::TensorEnv + 'b>, InputError> {
-    use tensor::HostEnv;
     Ok(match backend {
-        crate::gpu::device::Backend::Cpu => match engine {
-            crate::config::CpuEngine::F64 => {
-                Box::new(HostEnv::new(cpu::CpuEnv::new(setup), device))
-            }
-            crate::config::CpuEngine::Simd => {
-                Box::new(HostEnv::new(crate::env::simd::SimdEnv::new(setup)?, device))
-            }
-        },
+        crate::gpu::device::Backend::Cpu => {
+            Box::new(tensor::HostEnv::new(open(setup, engine, backend)?, device))
+        }
         crate::gpu::device::Backend::Gpu(ctx) => {
             Box::new(crate::env::gpu::GpuEnv::with_learner(ctx, setup, device)?)
         }

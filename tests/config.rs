@@ -621,3 +621,16 @@ fn reward_terms_are_their_own_section_and_the_old_place_says_where_they_went() {
     );
     assert!(m.contains("reward.reward_success = NaN"), "{m}");
 }
+
+#[test]
+fn every_reward_term_has_a_rule() {
+    // The validation walks `rules()`: a term added to the section without a rule entry would
+    // go unchecked, and the check for terms left under [env] would not know it.
+    let terms = psac::model::RewardTerms::default();
+    let section = toml::Table::try_from(&terms).unwrap();
+    let mut keys: Vec<&str> = section.keys().map(String::as_str).collect();
+    let mut ruled: Vec<&str> = terms.rules().iter().map(|r| r.0).collect();
+    keys.sort_unstable();
+    ruled.sort_unstable();
+    assert_eq!(keys, ruled);
+}

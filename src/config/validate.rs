@@ -200,24 +200,23 @@ impl Config {
         v.non_negative("pso.clearance_guard", p.clearance_guard);
     }
 
-    /// The reward's terms, each by its rule.
+    /// The reward's terms, each by its rule, and the guide's clip ordered.
     fn validate_reward(&self, v: &mut Validator) {
         use crate::model::Rule;
+        let mut valid = std::collections::BTreeMap::new();
         for (key, x, rule) in self.reward.rules() {
             let field = format!("reward.{key}");
-            match rule {
+            let ok = match rule {
                 Rule::Finite => v.finite(&field, x),
                 Rule::Positive => v.positive(&field, x),
                 Rule::NonNegative => v.non_negative(&field, x),
             };
+            valid.insert(key, (field, x, ok));
         }
-        let r = &self.reward;
-        let valid = |x: f64| x.is_finite() && x > 0.0;
-        if valid(r.guide_clip_min) && valid(r.guide_clip_max) {
-            v.not_above(
-                ("reward.guide_clip_min", r.guide_clip_min),
-                ("reward.guide_clip_max", r.guide_clip_max),
-            );
+        if let (Some((lo, a, true)), Some((hi, b, true))) =
+            (valid.get("guide_clip_min"), valid.get("guide_clip_max"))
+        {
+            v.not_above((lo, *a), (hi, *b));
         }
     }
 

@@ -74,7 +74,7 @@ pub enum Rule {
 
 impl RewardTerms {
     /// Every term, by its key in `[reward]`, with its value and rule (`guide_clip_min` must
-    /// also be below `guide_clip_max`).
+    /// also be at most `guide_clip_max`).
     pub fn rules(&self) -> [(&'static str, f64, Rule); 9] {
         [
             ("reward_success", self.reward_success, Rule::Finite),

@@ -125,65 +125,85 @@ fn member_labels(manifest: &Manifest, trials: &[&Trial]) -> Vec<String> {
         .collect()
 }
 
-/// Member `m` of the batch in `dir` written out as trial `t`'s own run: its metrics rows,
-/// its checkpoint when it finished, its best policy, the pre-fill report and its result.
-#[allow(clippy::too_many_arguments)]
-fn write_member(
-    out: &Path,
-    dir: &Path,
-    trainer: &mut Trainer<'_>,
-    rows: &[EpochRow],
-    all_stopped: &Option<String>,
-    (m, t): (usize, &Trial),
-    (b, k): (usize, usize),
-    log: Log,
-) -> Result<(), TrainError> {
-    let tdir = out.join(&t.dir);
-    if read_result(out, t)?.is_some() {
-        // Finished alone while this batch was stopped: its own files are kept as they are.
-        log(&format!(
-            "trial {}: already finished on its own; its files are kept",
-            t.index
-        ));
-        return Ok(());
+/// A batch that has run (to its budget, or until every member was stopped), whose members
+/// are written out as their trials' own runs.
+struct RanBatch<'a> {
+    /// The sweep directory.
+    out: &'a Path,
+    /// The batch's directory.
+    dir: &'a Path,
+    /// Its index in the manifest.
+    b: usize,
+    /// Its members.
+    k: usize,
+    /// Its metrics rows, every member's.
+    rows: Vec<EpochRow>,
+    /// Why the whole run stopped, when every member went non-finite.
+    all_stopped: Option<String>,
+    log: Log<'a>,
+}
+
+impl RanBatch<'_> {
+    /// Member `m` written out as trial `t`'s own run: its metrics rows, its checkpoint when
+    /// it finished, its best policy, the pre-fill report and its result.
+    fn write_member(
+        &self,
+        trainer: &mut Trainer<'_>,
+        m: usize,
+        t: &Trial,
+    ) -> Result<(), TrainError> {
+        let (out, dir) = (self.out, self.dir);
+        let tdir = out.join(&t.dir);
+        if read_result(out, t)?.is_some() {
+            // Finished alone while this batch was stopped: its own files are kept as they are.
+            (self.log)(&format!(
+                "trial {}: already finished on its own; its files are kept",
+                t.index
+            ));
+            return Ok(());
+        }
+        let mut own: Vec<EpochRow> = self
+            .rows
+            .iter()
+            .filter(|r| r.member == m)
+            .cloned()
+            .collect();
+        for r in &mut own {
+            r.member = 0;
+        }
+        let (mut metrics, _) = MetricsLog::open(&tdir, 0, 1).map_err(io(&tdir))?;
+        for r in &own {
+            metrics.append(r).map_err(io(&tdir))?;
+        }
+        let (status, message) = match (&trainer.stopped[m], &self.all_stopped) {
+            (Some(s), _) => (
+                Status::Nonfinite,
+                Some(format!(
+                    "{} became non-finite at gradient step {} (epoch {}); the member was stopped",
+                    s.quantity, s.update, s.epoch
+                )),
+            ),
+            (None, Some(e)) => (Status::Nonfinite, Some(e.clone())),
+            (None, None) => (Status::Done, None),
+        };
+        if status == Status::Done {
+            trainer.member_checkpoint(m, &tdir)?;
+        }
+        // Its best policy (train.eval_every), as a one-learner run keeps it.
+        let best = trainer.best_policy_path(m);
+        if best.is_file() {
+            let to = tdir.join("best.safetensors");
+            std::fs::copy(&best, &to).map_err(io(&to))?;
+        }
+        // P-SAC's pre-fill report (the same D1 for every member).
+        let psac_json = dir.join("psac.json");
+        if psac_json.is_file() {
+            std::fs::copy(&psac_json, tdir.join("psac.json")).map_err(io(&psac_json))?;
+        }
+        let r = result_of(&own, t, status, message, Some(self.b), self.k);
+        write_result(out, t, &r, &trainer.adapter)?;
+        Ok(())
     }
-    let mut own: Vec<EpochRow> = rows.iter().filter(|r| r.member == m).cloned().collect();
-    for r in &mut own {
-        r.member = 0;
-    }
-    let (mut metrics, _) = MetricsLog::open(&tdir, 0, 1).map_err(io(&tdir))?;
-    for r in &own {
-        metrics.append(r).map_err(io(&tdir))?;
-    }
-    let stopped = trainer.stopped[m].clone();
-    let (status, message) = match (&stopped, &all_stopped) {
-        (Some(s), _) => (
-            Status::Nonfinite,
-            Some(format!(
-                "{} became non-finite at gradient step {} (epoch {}); the member was stopped",
-                s.quantity, s.update, s.epoch
-            )),
-        ),
-        (None, Some(e)) => (Status::Nonfinite, Some(e.clone())),
-        (None, None) => (Status::Done, None),
-    };
-    if status == Status::Done {
-        trainer.member_checkpoint(m, &tdir)?;
-    }
-    // Its best policy (train.eval_every), as a one-learner run keeps it.
-    let best = trainer.best_policy_path(m);
-    if best.is_file() {
-        let to = tdir.join("best.safetensors");
-        std::fs::copy(&best, &to).map_err(io(&to))?;
-    }
-    // P-SAC's pre-fill report (the same D1 for every member).
-    let psac_json = dir.join("psac.json");
-    if psac_json.is_file() {
-        std::fs::copy(&psac_json, tdir.join("psac.json")).map_err(io(&psac_json))?;
-    }
-    let r = result_of(&own, t, status, message, Some(b), k);
-    write_result(out, t, &r, &trainer.adapter)?;
-    Ok(())
 }
 
 /// Trains batch `b` of the manifest (resuming it if it has a checkpoint) and writes its
@@ -259,23 +279,22 @@ fn run_batch(
             ));
         }
     });
-    let all_stopped = match outcome {
-        Ok(_) => None,
-        Err(e @ TrainError::NonFinite { .. }) => Some(e.to_string()),
-        Err(e) => return Err(e),
+    let ran = RanBatch {
+        out,
+        dir: &dir,
+        b,
+        k,
+        // A failure other than every member stopping ends here, before any file is read.
+        all_stopped: match outcome {
+            Ok(_) => None,
+            Err(e @ TrainError::NonFinite { .. }) => Some(e.to_string()),
+            Err(e) => return Err(e),
+        },
+        rows: read_rows(&dir).map_err(TrainError::Io)?,
+        log,
     };
-    let rows = read_rows(&dir).map_err(TrainError::Io)?;
     for (m, t) in trials.iter().enumerate() {
-        write_member(
-            out,
-            &dir,
-            &mut trainer,
-            &rows,
-            &all_stopped,
-            (m, t),
-            (b, k),
-            log,
-        )?;
+        ran.write_member(&mut trainer, m, t)?;
     }
     // The trials hold everything now; the batch keeps its config and metrics.
     let ckpt = dir.join("checkpoint.bin");

@@ -97,8 +97,8 @@ fn plan_prefill(
 /// Trains `trainer` to its budget: a progress bar on a terminal, else one line per epoch.
 fn run_with_progress(
     trainer: &mut psac::train::Trainer,
-    config: &psac::config::Config,
 ) -> Result<psac::train::TrainSummary, Error> {
+    let config = &trainer.config;
     let algo = config.train.algo;
     let budget = config.run.env_steps as u64;
     let bar = progress_bar(budget, "train");
@@ -136,8 +136,8 @@ fn run_with_progress(
 fn report_trained(
     trainer: &psac::train::Trainer,
     summary: &psac::train::TrainSummary,
-    config: &psac::config::Config,
 ) -> Result<(), Error> {
+    let config = &trainer.config;
     let algo = config.train.algo;
     let c = summary.counters;
     println!(
@@ -267,8 +267,8 @@ pub fn train(
         trainer.dir.display()
     );
     psac::train::stop_on_signals();
-    let summary = run_with_progress(&mut trainer, &config)?;
-    report_trained(&trainer, &summary, &config)
+    let summary = run_with_progress(&mut trainer)?;
+    report_trained(&trainer, &summary)
 }
 
 /// A fresh run stopped by a signal during P-SAC's `stage`, before its first checkpoint: what

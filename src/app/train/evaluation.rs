@@ -44,22 +44,19 @@ fn policy_source(
     })
 }
 
-/// The held-out judgement of `psac eval --scenarios N --scenario-seed S`: the policy's
-/// outcomes (`report`, in `policy_s`) and, with `--pso`, the swarm's on the same scenarios,
-/// written to `heldout.json` in `out` and added to `text`.
-#[allow(clippy::too_many_arguments)]
+/// The held-out report of `psac eval --scenarios N --scenario-seed S`: the policy's
+/// outcomes `policy` and, with `--pso`, the swarm's on the same scenarios, written to
+/// `heldout.json` in `out`.
 fn heldout_report(
     config: &Config,
     problem: &Problem,
-    report: &psac::train::eval::EvalReport,
-    policy_s: f64,
+    policy: heldout::Outcomes,
     heldout: &HeldoutFlags,
     seed: u64,
     device: &DeviceArgs,
     out: &Path,
-    text: &mut String,
 ) -> Result<heldout::HeldoutReport, Error> {
-    let episodes = report.episodes;
+    let episodes = policy.episodes;
     let pso = if heldout.pso {
         let backend = device.backend_for(Device::Auto, [config])?;
         let plans = psac::plan::swarm::plan(config, problem, &backend, |_| {})?;
@@ -72,20 +69,13 @@ fn heldout_report(
         scenario_seed: seed,
         scenarios: episodes,
         rejections: problem.rejections,
-        policy: heldout::Outcomes::of(report, policy_s),
+        policy,
         pso,
     };
     let json_text = serde_json::to_string_pretty(&held).expect("plain data");
     let path = out.join("heldout.json");
     psac::files::write_atomic(&path, (json_text + "\n").as_bytes())
         .map_err(|e| Error::failed(format!("{}: {e}", path.display())))?;
-    *text += &format!(
-        "held out ({episodes} scenarios, scenario seed {seed}, 95% intervals):\n  policy  {}\n",
-        held.policy.line()
-    );
-    if let Some(p) = &held.pso {
-        *text += &format!("  pso     {}\n", p.line());
-    }
     Ok(held)
 }
 
@@ -199,9 +189,16 @@ pub fn eval(
         eval_line(&report),
     );
     if let Some(seed) = heldout.scenario_seed {
-        let held = heldout_report(
-            &config, &problem, &report, policy_s, heldout, seed, device, &out, &mut text,
-        )?;
+        let policy = heldout::Outcomes::of(&report, policy_s);
+        let held = heldout_report(&config, &problem, policy, heldout, seed, device, &out)?;
+        text += &format!(
+            "held out ({} scenarios, scenario seed {seed}, 95% intervals):\n  policy  {}\n",
+            held.scenarios,
+            held.policy.line()
+        );
+        if let Some(p) = &held.pso {
+            text += &format!("  pso     {}\n", p.line());
+        }
         if json {
             emit(true, &held, String::new());
             return Ok(());

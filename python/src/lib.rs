@@ -102,9 +102,10 @@ static DEVICES: OnceLock<Mutex<Vec<(String, &'static Backend)>>> = OnceLock::new
 static CPU: Backend = Backend::Cpu;
 
 fn backend(device: &str, adapter: Option<&str>) -> PyResult<&'static Backend> {
-    let d = match device {
+    let open: fn(Option<&str>) -> Result<Backend, psac::gpu::DeviceError> = match device {
         "cpu" => return Ok(&CPU),
-        "gpu" | "software" => device,
+        "gpu" => Backend::gpu,
+        "software" => |_| Backend::software(),
         other => {
             return Err(value_error(format!(
                 "device: `{other}`; allowed: \"cpu\", \"gpu\" (a real GPU, else the software \
@@ -120,12 +121,7 @@ fn backend(device: &str, adapter: Option<&str>) -> PyResult<&'static Backend> {
     if let Some((_, b)) = devices.iter().find(|(k, _)| *k == key) {
         return Ok(b);
     }
-    let b = if d == "gpu" {
-        Backend::gpu(adapter)
-    } else {
-        Backend::software()
-    };
-    let b = b.map_err(|e| PyRuntimeError::new_err(e.to_string()))?;
+    let b = open(adapter).map_err(|e| PyRuntimeError::new_err(e.to_string()))?;
     let b: &'static Backend = Box::leak(Box::new(b));
     devices.push((key, b));
     Ok(b)

@@ -107,9 +107,14 @@ struct PolicyFile<'a> {
     meta: std::collections::HashMap<String, String>,
 }
 
+/// `path` refused as a policy file, for `why`.
+fn refused(path: &Path, why: String) -> TrainError {
+    TrainError::Input(InputError::about(path.display().to_string(), why))
+}
+
 impl<'a> PolicyFile<'a> {
     fn open(path: &'a Path, bytes: &'a [u8]) -> Result<PolicyFile<'a>, TrainError> {
-        let bad = |m: String| TrainError::Input(InputError::about(path.display().to_string(), m));
+        let bad = |m: String| refused(path, m);
         let st = SafeTensors::deserialize(bytes)
             .map_err(|e| bad(format!("not a safetensors file ({e})")))?;
         let (_, header) =
@@ -126,7 +131,7 @@ impl<'a> PolicyFile<'a> {
     }
 
     fn bad(&self, m: String) -> TrainError {
-        TrainError::Input(InputError::about(self.path.display().to_string(), m))
+        refused(self.path, m)
     }
 
     fn get(&self, k: &str) -> Result<&String, TrainError> {
@@ -294,9 +299,8 @@ impl<'a> PolicyFile<'a> {
 /// fresh, unused): what `psac eval --policy` evaluates. The observation it takes is the file's
 /// (its `input_map`'s width: [`observation_of`]); `config` gives everything else.
 pub fn load(path: &Path, config: &Config) -> Result<Sac, TrainError> {
-    let bytes = crate::files::read_regular(path, POLICY_MAX).map_err(|e| {
-        TrainError::Input(InputError::about(path.display().to_string(), e.to_string()))
-    })?;
+    let bytes =
+        crate::files::read_regular(path, POLICY_MAX).map_err(|e| refused(path, e.to_string()))?;
     let file = PolicyFile::open(path, &bytes)?;
     let shape = file.shape(config)?;
     let device = Device::flex();

@@ -183,9 +183,8 @@ impl Peers {
             .join(", ")
     }
 
-    /// psac's rate `psac` for `what` beside both peers' rates and checks.
-    fn row(&self, what: &str, n: usize, unit: &'static str, psac: f64, fields: &[&str]) -> PeerRow {
-        let key = what;
+    /// psac's rate `psac` for `key` beside both peers' rates and checks.
+    fn row(&self, key: &str, n: usize, unit: &'static str, psac: f64, fields: &[&str]) -> PeerRow {
         let (j, p) = (
             Peers::rate_of(&self.jax, key, n),
             Peers::rate_of(&self.numpy, key, n),
@@ -196,7 +195,7 @@ impl Peers {
             Peers::check_of(&self.numpy, key, n, fields)
         );
         PeerRow {
-            what: what.into(),
+            what: key.into(),
             n,
             unit,
             psac,

@@ -5,7 +5,7 @@
 static ALLOCATOR: psac::Allocator = mimalloc::MiMalloc;
 
 use psac::config::Config;
-use psac::problem::Problem;
+use psac::run::Run;
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let path = std::env::args().nth(1).unwrap_or_else(|| {
@@ -17,8 +17,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     });
     let base = Config::load(None, &[])?;
     let (config, policy) = psac::train::policy::load_for(path.as_ref(), &base)?;
-    let problem = Problem::resolve(&config)?;
-    let report = psac::train::eval::evaluate(&config, &problem, &policy, 1)?;
+    let run = Run::resolve(config)?;
+    let report = psac::train::eval::evaluate(&run, &policy, 1)?;
     println!(
         "{path}: success {:.0}%, collision {:.0}%, return {:.2}, path length {:.3} rad",
         100.0 * report.success_rate,

@@ -19,6 +19,8 @@
 //!   tensor view the learner reads, one driving loop) and the swarms (CPU and device), each
 //!   opened once for a [`Backend`].
 //! - [`sac`]: soft actor-critic for K members at once, on burn (no wgpu types).
+//! - [`run`]: a config resolved once ([`run::Run`]: the problem, the base environment, the
+//!   swarm spec, the learner's shape and member) for the modules above to take.
 //! - [`train`]: the training loop, checkpoints, metrics, evaluation and exported policies.
 //! - [`psac`]: P-SAC's pre-fill (PSO plans and corrective demonstrations into the buffer,
 //!   then pre-training).
@@ -63,6 +65,7 @@ pub mod plot;
 pub mod problem;
 pub mod psac;
 pub mod pso;
+pub mod run;
 pub mod sac;
 pub mod simd;
 pub mod sweep;

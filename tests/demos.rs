@@ -294,10 +294,11 @@ fn behaviour_cloning_alone_fits_the_demonstrations() {
 #[test]
 fn every_corrective_demonstration_replays_with_its_rewards_and_ends_in_success() {
     let c = Config::load(None, &["psac.plans=1".into()]).unwrap();
-    let problem = psac::problem::Problem::resolve(&c).unwrap();
+    let run = psac::run::Run::resolve(c.clone()).unwrap();
+    let problem = &run.problem;
     let plan = psac::plan::swarm::plan(
-        &psac::psac::plan_config(&c, 0),
-        &problem,
+        problem,
+        run.plan_swarms(0),
         &psac::gpu::device::Backend::Cpu,
         |_| {},
     )
@@ -305,7 +306,7 @@ fn every_corrective_demonstration_replays_with_its_rewards_and_ends_in_success()
     let sc = &problem.scenarios[0];
     let step = c.env.step_size * c.psac.demo_action_max;
     let w = psac::plan::swarm::waypoints(&problem.fitness_for(sc), &plan.plans[0].x, step);
-    let demos = psac::psac::corrective_demos(&c, &problem, 0, &w, 3, c.psac.perturb_scale, 11);
+    let demos = psac::psac::corrective_demos(&run, 0, &w, 3, c.psac.perturb_scale, 11);
     assert_eq!(demos.len(), 3 * (w.len() - 1));
     let kept: Vec<_> = demos
         .iter()
@@ -320,7 +321,7 @@ fn every_corrective_demonstration_replays_with_its_rewards_and_ends_in_success()
     for (n, demo) in kept.iter().enumerate() {
         let t = &demo.transitions;
         // Replayed from its start in a fresh env with its own actions.
-        let mut setup = EnvSetup::new(&c, &problem, 1);
+        let mut setup = EnvSetup::new(&c, problem, 1);
         setup.scenarios[0].start = demo.start;
         setup.max_steps = u32::MAX;
         let mut env = CpuEnv::new(setup);

@@ -183,7 +183,10 @@ fn every_returned_plan_is_clear_and_hybrid_is_never_below_pso() {
                     assert!(p.certificate.certified);
                     assert_eq!(p.waypoints[0], s.start);
                     assert_eq!(*p.waypoints.last().unwrap(), s.goal);
-                    assert!(!dense_collides(&config, s, &p.waypoints), "{method:?}");
+                    assert!(
+                        !dense_collides(planner.run(), s, &p.waypoints),
+                        "{method:?}"
+                    );
                 }
                 Err(u) => assert_eq!(u.reason, "no certified path found"),
             }

@@ -33,12 +33,7 @@ fn config(extra: &[&str]) -> Config {
 
 /// P-SAC's D1 for `c` on the CPU.
 fn plan(c: &Config) -> Prefill {
-    Prefill::plan(
-        c,
-        &psac::problem::Problem::resolve(c).unwrap(),
-        &Backend::Cpu,
-    )
-    .unwrap()
+    Prefill::plan(&psac::run::Run::resolve(c.clone()).unwrap(), &Backend::Cpu).unwrap()
 }
 
 #[test]

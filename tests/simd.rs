@@ -216,7 +216,7 @@ fn segment_distances_match_the_float64_model_including_degenerate_pairs() {
 /// The fitness scenarios of a config (the swarm's own, with the clearance guard).
 fn scenarios(sets: &[&str]) -> Vec<FitnessParams> {
     let c = config(sets);
-    SwarmProblem::new(&c, &Problem::resolve(&c).unwrap()).swarm_params
+    SwarmProblem::of(&c, &Problem::resolve(&c).unwrap()).swarm_params
 }
 
 fn particles(params: &[FitnessParams], pop: usize, rng: &mut impl Rng) -> Vec<[f32; DIMS]> {

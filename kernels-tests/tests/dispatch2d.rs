@@ -137,7 +137,7 @@ fn kernels_cover_every_item_on_the_2d_path_and_in_chunks_and_big_replays_go_in_p
             .unwrap()
     };
     let before = next_obs(&t.replay);
-    let config = t.config.clone();
+    let config = t.run.config.clone();
     drop(t);
     let back = open_on_device(config, 32, true).expect("resumed");
     assert_eq!((back.replay.parts(), back.replay.len), (8, 160));
@@ -170,6 +170,6 @@ fn open_on_device(
             m
         })
         .collect();
-    let problem = psac::problem::Problem::resolve(&config).unwrap();
-    psac::train::Trainer::open_members(config, problem, ms, kernels_tests::backend(), resume, None)
+    let run = psac::run::Run::resolve(config).unwrap();
+    psac::train::Trainer::open_members(run, ms, kernels_tests::backend(), resume, None)
 }

@@ -162,8 +162,8 @@ fn the_training_loop_runs_on_the_adapter() {
     .chain([format!("run.out_dir={:?}", dir.display().to_string())])
     .collect();
     let config = Config::load(None, &set).unwrap();
-    let problem = psac::problem::Problem::resolve(&config).unwrap();
-    let mut t = Trainer::open(config, problem, kernels_tests::backend(), false, None).unwrap();
+    let run = psac::run::Run::resolve(config).unwrap();
+    let mut t = Trainer::open(run, kernels_tests::backend(), false, None).unwrap();
     let mut seen = Vec::new();
     let summary = t.run(|r| seen.push(r.clone())).unwrap();
     assert_eq!(seen.len(), 2);
@@ -327,8 +327,8 @@ fn a_short_device_training_loop_gives_the_statistics_of_the_cpu_loop() {
         .collect();
         let config = Config::load(None, &set).unwrap();
         draw::draw_on_host(seed);
-        let problem = psac::problem::Problem::resolve(&config).unwrap();
-        let mut t = Trainer::open(config, problem, backend, false, None).unwrap();
+        let resolved = psac::run::Run::resolve(config).unwrap();
+        let mut t = Trainer::open(resolved, backend, false, None).unwrap();
         let mut rows = Vec::new();
         t.run(|r| rows.push(r.clone())).unwrap();
         draw::draw_on_device();

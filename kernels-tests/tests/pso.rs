@@ -16,7 +16,7 @@ fn setup(sets: &[&str], seed: u64) -> (PsoSpec, Vec<psac::model::FitnessParams>)
     let mut sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
     sets.push(format!("run.seed={seed}"));
     let c = Config::load(None, &sets).unwrap();
-    let p = SwarmProblem::new(&c, &psac::problem::Problem::resolve(&c).unwrap());
+    let p = SwarmProblem::of(&c, &psac::problem::Problem::resolve(&c).unwrap());
     (p.spec, p.swarm_params)
 }
 

@@ -14,7 +14,7 @@ use psac::gpu::device::Backend;
 use psac::model::JOINTS;
 use psac::plan::actor::HostActor;
 use psac::plan::Planner;
-use psac::problem::Problem;
+use psac::run::Run;
 use pyo3::exceptions::{PyOSError, PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
 use std::path::Path;
@@ -223,8 +223,7 @@ impl Env {
     ) -> PyResult<Env> {
         let config = load_config(path, json, &overrides)?;
         let backend = backend(device, adapter)?;
-        let problem = Problem::resolve(&config).map_err(value_error)?;
-        let setup = EnvSetup::new(&config, &problem, config.env.num_envs);
+        let setup = Run::resolve(config.clone()).map_err(value_error)?.env;
         let env =
             psac::env::open(setup.clone(), config.env.cpu_engine, backend).map_err(value_error)?;
         Ok(Env {

@@ -11,7 +11,7 @@ use psac::config::{Config, Distribution};
 use psac::env::Outcome;
 use psac::error::InputError;
 use psac::plan::swarm::PsoReport;
-use psac::problem::Problem;
+use psac::run::Run;
 use psac::train::eval::{path_metrics, EvalEpisode, EvalReport};
 use serde::Serialize;
 
@@ -216,17 +216,13 @@ pub fn heldout_config(
 
 /// The swarm's plans in `report` replayed in the env (the first `episodes` scenarios of
 /// `problem`), as evaluation episodes: how PSO alone does on those scenarios.
-pub fn plan_episodes(
-    config: &Config,
-    problem: &Problem,
-    report: &PsoReport,
-    episodes: usize,
-) -> EvalReport {
+pub fn plan_episodes(run: &Run, report: &PsoReport, episodes: usize) -> EvalReport {
+    let problem = &run.problem;
     let mut per = Vec::new();
     let mut paths = Vec::new();
     for (p, sc) in report.plans.iter().zip(&problem.scenarios).take(episodes) {
-        let w = psac::plan::swarm::waypoints(&problem.fitness_for(sc), &p.x, config.env.step_size);
-        let (t, outcome) = psac::psac::plan_transitions(config, problem, p.scenario, &w);
+        let w = psac::plan::swarm::waypoints(&problem.fitness_for(sc), &p.x, run.env.step_size);
+        let (t, outcome) = psac::psac::plan_transitions(run, p.scenario, &w);
         let (len, jerk) = path_metrics(&w[..t.len() + 1]);
         per.push(EvalEpisode {
             instance: p.scenario,
@@ -244,6 +240,7 @@ pub fn plan_episodes(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use psac::problem::Problem;
 
     #[test]
     fn wilson_intervals_match_their_closed_form_values() {

@@ -7,7 +7,7 @@
 //! scenarios in the same invocation, its paths certified by psac's check.
 
 use super::heldout::Rate;
-use psac::config::{Config, PlanMethod};
+use psac::config::PlanMethod;
 use psac::model::JOINTS;
 use psac::plan::certify::dense_collides;
 use psac::plan::Planner;
@@ -95,7 +95,6 @@ pub fn judge(
     method: PlanMethod,
     mut progress: impl FnMut(usize),
 ) -> Result<MethodStats, psac::error::InputError> {
-    let config = planner.config();
     let _ = planner.plan(&scenarios[0], method)?;
     let (mut seconds, mut lengths, mut jerks, mut durations) =
         (Vec::new(), Vec::new(), Vec::new(), Vec::new());
@@ -107,7 +106,7 @@ pub fn judge(
             Ok(p) => {
                 seconds.push(p.latency_s);
                 ok += 1;
-                if dense_collides(config, s, &p.waypoints) {
+                if dense_collides(planner.run(), s, &p.waypoints) {
                     collisions += 1;
                 }
                 lengths.push(p.path_length);
@@ -221,7 +220,7 @@ pub fn judge_peer(
             let (len, jerk) = psac::train::eval::path_metrics(&waypoints);
             lengths.push(len);
             jerks.push(jerk);
-        } else if dense_collides(config, s, &waypoints) {
+        } else if dense_collides(planner.run(), s, &waypoints) {
             collisions += 1;
         }
     }
@@ -300,9 +299,8 @@ pub struct PlannerReport {
 /// `psac eval --planner ...`: judges the planner with `sac`'s actor on `problem`'s held-out
 /// scenarios, writes `planner.json` and `planner.md` into `out` and prints the table.
 pub fn run(
-    config: &Config,
+    run: &psac::run::Run,
     sac: &psac::sac::Sac,
-    problem: &psac::problem::Problem,
     heldout: &super::heldout::HeldoutFlags,
     out: &Path,
     json: bool,
@@ -316,8 +314,8 @@ pub fn run(
         )
         .into());
     }
-    let planner = Planner::new(config, Some(psac::plan::actor::HostActor::of(sac)))?;
-    let scenarios = &problem.scenarios;
+    let planner = Planner::new(&run.config, Some(psac::plan::actor::HostActor::of(sac)))?;
+    let scenarios = &run.problem.scenarios;
     let mut methods = Vec::new();
     for &m in &heldout.planner {
         let t0 = std::time::Instant::now();
@@ -348,9 +346,11 @@ pub fn run(
         }
     }
     let report = PlannerReport {
-        scenario_seed: heldout.scenario_seed.unwrap_or(config.scenario.random.seed),
+        scenario_seed: heldout
+            .scenario_seed
+            .unwrap_or(run.config.scenario.random.seed),
         scenarios: scenarios.len(),
-        rejections: problem.rejections,
+        rejections: run.problem.rejections,
         threads: rayon::current_num_threads(),
         peer_time_limit_s: heldout.peer.then_some(heldout.peer_time_limit),
         methods,

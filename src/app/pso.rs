@@ -6,7 +6,7 @@ use crate::app::args::Device;
 use crate::app::args::{ConfigArgs, DeviceArgs};
 use crate::app::error::{Error, InputError};
 use psac::model::JOINTS;
-use psac::problem::Problem;
+use psac::run::Run;
 use std::path::{Path, PathBuf};
 
 /// `psac pso`: plans every scenario, writes the outputs to run.out_dir and prints the plans.
@@ -28,10 +28,10 @@ pub fn pso(
     }
     let config = args.load()?;
     psac::train::lock::refuse_run_dir("--out", &config.run.out_dir)?;
-    let problem = Problem::resolve(&config)?;
+    let run = Run::resolve(config.clone())?;
     let backend = device.backend_for(Device::Auto, [&config])?;
     let bar = progress_bar(config.pso.iterations as u64, "pso");
-    let report = psac::plan::swarm::plan(&config, &problem, &backend, |p| {
+    let report = psac::plan::swarm::plan(&run.problem, run.swarms(), &backend, |p| {
         bar.set_position(p.iteration as u64);
         bar.set_message(format!(
             "best f {:.5}  feasible {:.1}%",
@@ -41,7 +41,7 @@ pub fn pso(
     })?;
     bar.finish_and_clear();
     let dir = &config.run.out_dir;
-    psac::plan::swarm::write_outputs(dir, &config, &problem, &report).map_err(Error::failed)?;
+    psac::plan::swarm::write_outputs(dir, &run, &report).map_err(Error::failed)?;
     println!(
         "planned {} scenario(s) on {}: {} iterations, {} evaluations in {:.2} s ({:.3e} evaluations/s), {} rejected draws",
         report.scenarios, report.adapter, report.iterations, report.evaluations, report.wall_s, report.evaluations_per_s, report.rejections
@@ -78,7 +78,6 @@ pub fn rollout(
     json: bool,
     trace: Option<&Path>,
 ) -> Result<(), Error> {
-    use psac::env::EnvSetup;
     if steps == Some(0) {
         return Err(InputError::new("--steps", 0, "a rollout needs at least 1 vector step").into());
     }
@@ -87,11 +86,11 @@ pub fn rollout(
         args.set.push(format!("env.num_envs={n}"));
     }
     let config = args.load()?;
-    let problem = Problem::resolve(&config)?;
-    let setup = EnvSetup::new(&config, &problem, config.env.num_envs);
+    let run = Run::resolve(config.clone())?;
+    let (problem, setup) = (&run.problem, &run.env);
     let backend = device.backend_for(Device::Auto, [&config])?;
     let plans: Vec<Vec<[f64; JOINTS]>> = if policy == crate::app::rollout::Policy::Pso {
-        let report = psac::plan::swarm::plan(&config, &problem, &backend, |_| {})?;
+        let report = psac::plan::swarm::plan(problem, run.swarms(), &backend, |_| {})?;
         report
             .plans
             .iter()
@@ -118,7 +117,7 @@ pub fn rollout(
         steps,
         config.run.seed,
         &plans,
-        &setup,
+        setup,
         trace.as_mut(),
     )
     .map_err(|e| Error::failed(format!("--trace: {e}")))?;

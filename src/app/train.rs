@@ -7,7 +7,7 @@ use crate::app::args::{ConfigArgs, DeviceArgs};
 use crate::app::error::{Error, InputError};
 use evaluation::eval_line;
 use psac::config::Config;
-use psac::problem::Problem;
+use psac::run::Run;
 use std::path::{Path, PathBuf};
 
 /// Loads the config of `psac train`: fresh (`--config`, `--set`, `--out`) or resumed
@@ -70,17 +70,17 @@ fn train_config(
 /// P-SAC's steps 1–2 (PSO plans → D1, the pre-training to come), with what they made on
 /// stderr; a stop during planning removes the fresh run's files.
 fn plan_prefill(
-    config: &psac::config::Config,
-    problem: &Problem,
+    run: &Run,
     backend: &psac::Backend,
     numbered: bool,
 ) -> Result<psac::psac::Prefill, Error> {
+    let (config, problem) = (&run.config, &run.problem);
     eprintln!(
         "P-SAC: planning {} scenario(s) with PSO ({} swarm(s) each) ...",
         problem.scenarios.len(),
         config.psac.plans
     );
-    let planned = psac::psac::Prefill::plan(config, problem, backend);
+    let planned = psac::psac::Prefill::plan(run, backend);
     // A stop ends the swarm early: whatever it left is not a pre-fill.
     if psac::train::stop_asked() {
         return Err(prefill_stopped(config, numbered, "PSO planning"));
@@ -98,7 +98,7 @@ fn plan_prefill(
 fn run_with_progress(
     trainer: &mut psac::train::Trainer,
 ) -> Result<psac::train::TrainSummary, Error> {
-    let config = &trainer.config;
+    let config = &trainer.run.config;
     let algo = config.train.algo;
     let budget = config.run.env_steps as u64;
     let bar = progress_bar(budget, "train");
@@ -137,7 +137,7 @@ fn report_trained(
     trainer: &psac::train::Trainer,
     summary: &psac::train::TrainSummary,
 ) -> Result<(), Error> {
-    let config = &trainer.config;
+    let config = &trainer.run.config;
     let algo = config.train.algo;
     let c = summary.counters;
     println!(
@@ -157,9 +157,9 @@ fn report_trained(
     }
     // The trained policy, judged as `psac eval` judges it (deterministic, the CPU twin).
     let episodes = config.train.eval_episodes;
-    let report = psac::train::eval::evaluate(config, &trainer.problem, &trainer.sac, episodes)?;
+    let report = psac::train::eval::evaluate(&trainer.run, &trainer.sac, episodes)?;
     let out = summary.dir.join("eval");
-    psac::train::eval::write_eval(&out, config, &trainer.problem, &report, method_label(algo))
+    psac::train::eval::write_eval(&out, &trainer.run, &report, method_label(algo))
         .map_err(Error::failed)?;
     println!(
         "evaluated policy ({episodes} episodes, mean action{}): {}",
@@ -235,17 +235,14 @@ pub fn train(
     }
     // One device for PSO, the env kernels and burn (or none: the CPU path).
     let backend = device.backend_for(Device::Auto, [&config])?;
-    let problem = Problem::resolve(&config)?;
+    let run = Run::resolve(config.clone())?;
     // P-SAC's steps 1–2 (PSO plans → D1 → pre-training) run for a fresh run only.
     let mut prefill = match (algo, &resume) {
-        (psac::train::Algo::Psac, None) => {
-            Some(plan_prefill(&config, &problem, &backend, out.is_none())?)
-        }
+        (psac::train::Algo::Psac, None) => Some(plan_prefill(&run, &backend, out.is_none())?),
         _ => None,
     };
     let mut trainer = match Trainer::open(
-        config.clone(),
-        problem,
+        run,
         &backend,
         resume.is_some(),
         prefill

@@ -109,6 +109,10 @@ pub trait TensorEnv {
         let _ = (share, states, rng);
         Err(super::no_given_starts(&self.backend()))
     }
+    /// Whether [`TensorEnv::demo_reset`] can restart instances from given states.
+    fn takes_given_starts(&self) -> bool {
+        false
+    }
     /// Where the environment and the learner run.
     fn backend(&self) -> String;
 }
@@ -259,6 +263,9 @@ impl<E: VecEnv> TensorEnv for HostEnv<E> {
         Ok(())
     }
 
+    fn takes_given_starts(&self) -> bool {
+        true
+    }
     fn demo_reset(
         &mut self,
         share: f64,

@@ -41,6 +41,12 @@ impl Backend {
         }
     }
 
+    /// The largest storage binding (bytes) one tensor may take where tensors live in wgpu
+    /// buffers; `None` on the CPU path (no such limit).
+    pub fn max_binding(&self) -> Option<u64> {
+        self.context().map(GpuContext::max_binding)
+    }
+
     /// The wgpu context, on the GPU path.
     pub fn context(&self) -> Option<&GpuContext> {
         match self {

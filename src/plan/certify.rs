@@ -335,25 +335,21 @@ impl Certificate {
 /// Samples per segment of the independent check of returned plans.
 pub const DENSE: usize = 100;
 
-/// Whether any of `DENSE + 1` samples of any segment of `path` is within the threshold.
+/// Whether any of `DENSE + 1` samples of any segment of `path` is within the threshold of
+/// `run`'s arm in scenario `s` (its safety margin plus `planner.clearance`).
 pub fn dense_collides(
-    config: &crate::config::Config,
+    run: &crate::run::Run,
     s: &crate::problem::scenario::Scenario,
     path: &[[f64; JOINTS]],
 ) -> bool {
-    let robot = config.robot_model();
-    let safety = config.scenario.safety_margin + config.planner.clearance;
+    let (robot, r) = (&run.problem.robot, &run.problem.reward);
+    let safety = r.safety_margin + run.config.planner.clearance;
     path.windows(2).any(|w| {
         (0..=DENSE).any(|k| {
             let t = k as f64 / DENSE as f64;
             let q: [f64; JOINTS] = std::array::from_fn(|j| w[0][j] + t * (w[1][j] - w[0][j]));
-            link_clearance::<f64>(
-                &robot.joint_points(&q),
-                &s.wires,
-                config.robot.link_radius,
-                safety,
-            )
-            .min_margin()
+            link_clearance::<f64>(&robot.joint_points(&q), &s.wires, r.link_radius, safety)
+                .min_margin()
                 <= 0.0
         })
     })

@@ -26,12 +26,13 @@ pub use sextic::{fit_sextic, sextic_waypoints};
 
 use crate::config::Config;
 pub use crate::config::{PlanMethod, PlannerConfig};
-use crate::env::{cpu::CpuEnv, EnvSetup, Outcome, VecEnv};
+use crate::env::{cpu::CpuEnv, Outcome, VecEnv};
 use crate::error::InputError;
 use crate::model::{FitnessParams, Sextic, Wire, DIMS, JOINTS};
 use crate::problem::scenario::Scenario;
 use crate::problem::Problem;
 use crate::pso::{cpu::CpuSwarms, optimise, SwarmProblem, Swarms};
+use crate::run::Run;
 use crate::simd::Isa;
 use actor::HostActor;
 use certify::{Certificate, CertifyLimits, PathChecker};
@@ -104,8 +105,8 @@ pub struct Unplanned {
 
 /// A planner for one config (arm, env, swarm, planner settings) and optionally a policy.
 pub struct Planner {
-    config: Config,
-    problem: Problem,
+    /// The config's run on a single scenario (the problem's arm, reward, env and swarm).
+    run: Run,
     actor: Option<HostActor>,
     isa: Isa,
 }
@@ -133,25 +134,28 @@ impl Planner {
         let mut one = config.clone();
         one.scenario.count = 1;
         one.scenario.distribution = crate::config::Distribution::Fixed;
-        let problem = Problem::resolve(&one)?;
         Ok(Planner {
-            config: config.clone(),
-            problem,
+            run: Run::resolve(one)?,
             actor,
             isa: Isa::detect(),
         })
     }
 
-    /// The config it plans with.
+    /// The config it plans with (its scenario the configured one).
     pub fn config(&self) -> &Config {
-        &self.config
+        &self.run.config
+    }
+
+    /// The resolved run it plans with.
+    pub fn run(&self) -> &Run {
+        &self.run
     }
 
     /// Checks a scenario before planning it: finite numbers, coordinates within
     /// ±[`MAX_COORDINATE`], radii ≥ 0, at most [`MAX_WIRES`] wires, start and goal inside
     /// the joint limits.
     pub fn validate(&self, s: &Scenario) -> Result<(), InputError> {
-        let r = &self.config.robot;
+        let r = &self.run.config.robot;
         for (name, q) in [("start", &s.start), ("goal", &s.goal)] {
             for (j, &x) in q.iter().enumerate() {
                 if !(x > r.q_min[j] && x < r.q_max[j]) {
@@ -203,17 +207,17 @@ impl Planner {
     }
 
     fn checker<'a>(&'a self, wires: &'a [Wire]) -> PathChecker<'a> {
-        let r = &self.problem.reward;
+        let r = &self.run.problem.reward;
         PathChecker::new(
-            &self.problem.robot,
+            &self.run.problem.robot,
             wires,
             r.link_radius,
             r.safety_margin,
             r.q_min,
             r.q_max,
             CertifyLimits {
-                min_step: self.config.planner.min_step,
-                clearance: self.config.planner.clearance,
+                min_step: self.run.config.planner.min_step,
+                clearance: self.run.config.planner.clearance,
             },
         )
     }
@@ -291,7 +295,7 @@ impl Planner {
                 latency_s,
             }));
         };
-        let p = &self.config.planner;
+        let p = &self.run.config.planner;
         let vmax: [f64; JOINTS] = std::array::from_fn(|j| p.max_velocity[j]);
         let amax: [f64; JOINTS] = std::array::from_fn(|j| p.max_acceleration[j]);
         let times = timing::time_parameterise(&c.waypoints, &vmax, &amax);
@@ -316,7 +320,7 @@ impl Planner {
         if path.last() != Some(&s.goal) {
             path.push(s.goal);
         }
-        let waypoints = timing::resample(&path, self.config.planner.joint_step);
+        let waypoints = timing::resample(&path, self.run.config.planner.joint_step);
         Candidate {
             certificate: self.certify(s, &waypoints),
             waypoints,
@@ -328,12 +332,12 @@ impl Planner {
     fn rollout(&self, s: &Scenario) -> (Vec<[f64; JOINTS]>, Outcome) {
         let actor = self.actor.as_ref().expect("checked by plan");
         // The arm, reward and limits are the problem's; the one scenario is `s`.
-        let mut setup = EnvSetup::on(&self.config, &self.problem, vec![s.clone()]);
+        let mut setup = self.run.env.on(vec![s.clone()]);
         setup.start_noise = 0.0;
         let mut env = CpuEnv::new(setup);
         let mut path = vec![s.start];
         let mut obs = vec![0f32; actor.obs_width()];
-        for _ in 0..self.config.env.max_episode_steps {
+        for _ in 0..self.run.config.env.max_episode_steps {
             for (o, &x) in obs.iter_mut().zip(env.observations_f64()[0].iter()) {
                 *o = x as f32;
             }
@@ -352,7 +356,7 @@ impl Planner {
         Problem {
             scenarios: vec![s.clone()],
             rejections: 0,
-            ..self.problem.clone()
+            ..self.run.problem.clone()
         }
     }
 
@@ -361,12 +365,12 @@ impl Planner {
     /// last candidate and the iterations run.
     fn swarm(&self, s: &Scenario, seed: Option<&[[f64; JOINTS]]>) -> (Candidate, usize) {
         let problem = self.problem_of(s);
-        let sp = SwarmProblem::new(&self.config, &problem);
+        let sp = SwarmProblem::new(&problem, self.run.pso.clone(), self.run.clearance_guard);
         let params = &sp.params[0];
         let mut swarms = CpuSwarms::on(&sp.spec, sp.swarm_params.clone(), self.isa);
         let to_candidate = |x: [f32; DIMS]| {
             let x = x.map(f64::from);
-            let w = sextic_waypoints(params, &x, self.config.planner.joint_step);
+            let w = sextic_waypoints(params, &x, self.run.config.planner.joint_step);
             Candidate {
                 certificate: self.certify(s, &w),
                 waypoints: w,
@@ -378,7 +382,7 @@ impl Planner {
         };
         swarms.plant(0, vec![fit_sextic(params, &sp.spec, path)]);
         swarms.init();
-        let (every, budget) = (self.config.planner.check_every, sp.spec.iterations);
+        let (every, budget) = (self.run.config.planner.check_every, sp.spec.iterations);
         let mut done = 0;
         // The last best certified, kept: a best that has not moved is not certified again.
         let mut last: Option<([f32; DIMS], Candidate)> = None;

@@ -2,7 +2,6 @@
 //! write the plans (`pso.json`), the first plan sampled finely (`trajectory.csv`) and its
 //! figures (`joints.png`, `motion.png`) beside the resolved config.
 
-use crate::config::Config;
 use crate::error::InputError;
 use crate::gpu::device::Backend;
 use crate::model::DIMS;
@@ -10,6 +9,7 @@ use crate::model::{evaluate_fitness, FitnessParams, Sextic, JOINTS};
 use crate::problem::scenario::Scenario;
 use crate::problem::Problem;
 use crate::pso::{optimise, Progress, PsoRun, SwarmProblem};
+use crate::run::Run;
 use serde::Serialize;
 use std::io::Write;
 use std::path::Path;
@@ -77,11 +77,11 @@ pub struct PsoReport {
     pub plans: Vec<PlanRecord>,
 }
 
-/// Plans every scenario of `problem` with the `[pso]` settings of `config` (seeded by its
-/// `run.seed`), reporting progress through `on_progress`.
+/// Plans every scenario of `problem` with its `swarms` (one per scenario: `Run::swarms`, or
+/// P-SAC's `Run::plan_swarms`) on `backend`, reporting progress through `on_progress`.
 pub fn plan(
-    config: &Config,
     problem: &Problem,
+    swarms: SwarmProblem,
     backend: &Backend,
     on_progress: impl FnMut(&Progress),
 ) -> Result<PsoReport, InputError> {
@@ -89,7 +89,7 @@ pub fn plan(
         params,
         swarm_params,
         spec,
-    } = SwarmProblem::new(config, problem);
+    } = swarms;
     let mut swarms = crate::pso::open(&spec, swarm_params, backend)?;
     let adapter = swarms.backend();
     let run: PsoRun = optimise(&mut *swarms, &spec, on_progress);
@@ -103,7 +103,7 @@ pub fn plan(
         .collect();
     Ok(PsoReport {
         adapter,
-        seed: config.run.seed,
+        seed: spec.seed,
         scenarios: plans.len(),
         rejections: problem.rejections,
         population: spec.population,
@@ -180,12 +180,8 @@ pub(crate) fn sample_plan_joints(
 
 /// Writes `pso.json`, `trajectory.csv` (plan of scenario 0), `joints.png`, `motion.png` and
 /// `config.toml` (the resolved config) into `dir`.
-pub fn write_outputs(
-    dir: &Path,
-    config: &Config,
-    problem: &Problem,
-    report: &PsoReport,
-) -> Result<(), String> {
+pub fn write_outputs(dir: &Path, run: &Run, report: &PsoReport) -> Result<(), String> {
+    let (config, problem) = (&run.config, &run.problem);
     let io = |e: std::io::Error| format!("cannot write to {}: {e}", dir.display());
     std::fs::create_dir_all(dir).map_err(io)?;
     let text = crate::files::provenance::Provenance::here(&report.adapter).toml_comment()
@@ -274,6 +270,7 @@ pub(crate) fn walk(q: &[[f64; JOINTS]], goal: &[f64; JOINTS], step: f64) -> Vec<
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::config::Config;
 
     #[test]
     fn waypoints_step_at_most_alpha_and_end_at_the_goal() {

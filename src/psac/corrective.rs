@@ -2,11 +2,10 @@
 //! plan that steer back onto it, kept only when they succeed.
 
 use super::dataset::{standard_normal, HostTransitions};
-use crate::config::Config;
 use crate::env::drive::{drive, Observed};
-use crate::env::{cpu::CpuEnv, EnvSetup, Outcome};
+use crate::env::{cpu::CpuEnv, Outcome};
 use crate::model::JOINTS;
-use crate::problem::Problem;
+use crate::run::Run;
 use rand::SeedableRng;
 use std::ops::ControlFlow;
 
@@ -44,8 +43,7 @@ pub fn nearest_waypoint(waypoints: &[[f64; JOINTS]], q: &[f64; JOINTS], from: us
 /// plus 100 steps, until the episode ends. All
 /// episodes run as one batched CPU env. Returns every episode (kept or not).
 pub fn corrective_demos(
-    config: &Config,
-    problem: &Problem,
+    run: &Run,
     scenario: usize,
     waypoints: &[[f64; JOINTS]],
     count: usize,
@@ -56,7 +54,7 @@ pub fn corrective_demos(
     if count == 0 || n_w < 2 || scale <= 0.0 {
         return Vec::new();
     }
-    let base = &problem.scenarios[scenario % problem.scenarios.len()];
+    let base = &run.problem.scenarios[scenario % run.problem.scenarios.len()];
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
     let mut origin = Vec::new();
     let mut scenarios = Vec::new();
@@ -71,17 +69,17 @@ pub fn corrective_demos(
         }
     }
     let n = scenarios.len();
-    let mut setup = EnvSetup::on(config, problem, scenarios);
+    let mut setup = run.env.on(scenarios);
     setup.max_steps = u32::MAX;
     let alpha = setup.step_size;
-    let limit = config.psac.demo_action_max;
+    let limit = run.config.psac.demo_action_max;
     let mut env = CpuEnv::new(setup);
     let mut out: Vec<Corrective> = origin
         .iter()
         .map(|&(waypoint, start)| Corrective {
             waypoint,
             start,
-            transitions: HostTransitions::new(config.env.observation.width()),
+            transitions: HostTransitions::new(run.env.obs_width()),
             outcome: Outcome::Timeout,
         })
         .collect();

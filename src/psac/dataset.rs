@@ -1,13 +1,12 @@
 //! D1's rows on the host: the plans' transitions with their return-to-go, and the random-action
 //! transitions beside them.
 
-use crate::config::Config;
 use crate::env::drive::{drive, Observed, Transition};
 use crate::env::tensor::{column_tensor, obs_tensor, rows_tensor};
 use crate::env::Rows;
-use crate::env::{cpu::CpuEnv, EnvSetup, Outcome, StepBatch};
+use crate::env::{cpu::CpuEnv, Outcome, StepBatch};
 use crate::model::JOINTS;
-use crate::problem::Problem;
+use crate::run::Run;
 use crate::sac::{Batch, ACT};
 use rand::{Rng, SeedableRng};
 use serde::Serialize;
@@ -107,16 +106,15 @@ pub struct PlanDataset {
 /// terminal step. Returns the transitions and how the replay ended (`Timeout` when the
 /// waypoints ran out first).
 pub fn plan_transitions(
-    config: &Config,
-    problem: &Problem,
+    run: &Run,
     scenario: usize,
     waypoints: &[[f64; JOINTS]],
 ) -> (HostTransitions, Outcome) {
-    let mut setup = EnvSetup::on(config, problem, vec![problem.scenarios[scenario].clone()]);
+    let mut setup = run.env.on(vec![run.problem.scenarios[scenario].clone()]);
     setup.max_steps = u32::MAX;
     let alpha = setup.step_size;
+    let mut out = HostTransitions::new(setup.obs_width());
     let mut env = CpuEnv::new(setup);
-    let mut out = HostTransitions::new(config.env.observation.width());
     let mut outcome = Outcome::Timeout;
     let steps = waypoints.len().saturating_sub(1);
     // a = (q_{k+1} − q_k) / α_s, from the env's current q (float64) so errors do not add up.
@@ -158,11 +156,11 @@ pub(super) fn standard_normal(rng: &mut impl Rng) -> f64 {
 }
 
 /// `n` random-action transitions from the problem's scenarios (seeded by run.seed).
-pub fn random_transitions(config: &Config, problem: &Problem, n: usize) -> HostTransitions {
-    let envs = config.env.num_envs.min(n.max(1));
-    let mut env = CpuEnv::new(EnvSetup::new(config, problem, envs));
-    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(config.run.seed ^ 0x005E_EDD1);
-    let mut out = HostTransitions::new(config.env.observation.width());
+pub fn random_transitions(run: &Run, n: usize) -> HostTransitions {
+    let envs = run.env.num_envs().min(n.max(1));
+    let mut env = CpuEnv::new(run.env.clone().with_instances(envs));
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(run.config.run.seed ^ 0x005E_EDD1);
+    let mut out = HostTransitions::new(run.env.obs_width());
     let act = |_: &CpuEnv, _: &Observed| -> Vec<[f32; JOINTS]> {
         (0..envs)
             .map(|_| std::array::from_fn(|_| rng.random_range(-1.0f32..=1.0)))

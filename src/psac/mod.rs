@@ -12,7 +12,7 @@
 //!    transitions fill the replay buffer, and the agent takes `psac.pretrain_steps` gradient
 //!    steps on it (behaviour cloning for the actor with `psac.pretrain_bc`);
 //! 3. online SAC as D-SAC (the trainer), D1 still in the buffer and, with `psac.demo_ratio`,
-//!    in every minibatch (`sac::config::online_guide`: BC term, MC floor).
+//!    in every minibatch (`run::Run::online_guide`: BC term, MC floor).
 //!
 //! With `configs/psac-paper.toml` (one plan, no corrective demonstrations, uniform sampling,
 //! plain SAC pre-training) it is the paper's algorithm exactly.
@@ -26,5 +26,5 @@ pub use dataset::{
     plan_transitions, random_transitions, returns_to_go, HostTransitions, PlanDataset,
 };
 pub use prefill::{
-    critic_loss_chunked, critic_loss_on, open_run, plan_config, Prefill, PrefillReport, LOSS_CHUNK,
+    critic_loss_chunked, critic_loss_on, open_run, Prefill, PrefillReport, LOSS_CHUNK,
 };

@@ -5,14 +5,14 @@ use super::corrective::corrective_demos;
 use super::dataset::{
     plan_transitions, random_transitions, returns_to_go, HostTransitions, PlanDataset,
 };
-use crate::config::Config;
+use crate::config::PsacConfig;
 use crate::env::tensor::column_tensor;
 use crate::env::Outcome;
 use crate::error::InputError;
 use crate::gpu::device::Backend;
 use crate::model::JOINTS;
 use crate::plan::swarm;
-use crate::problem::Problem;
+use crate::run::Run;
 use crate::sac::config::BC_CLIP;
 use crate::sac::replay::Replay;
 use crate::sac::{Batch, Guide, Sac, ACT};
@@ -71,21 +71,17 @@ pub struct PrefillReport {
 
 /// P-SAC's pre-fill: D1 and random transitions, and the pre-training.
 pub struct Prefill {
-    config: Config,
+    /// `[psac]`.
+    psac: PsacConfig,
+    /// run.seed (the pre-training's random stream).
+    seed: u64,
+    /// Rows of D1 in every minibatch (`psac.demo_ratio`).
+    demo_rows: usize,
     d1: HostTransitions,
     /// D1's return-to-go, row by row.
     d1_return: Vec<f32>,
     random: HostTransitions,
     report: PrefillReport,
-}
-
-/// The config P-SAC's swarm `i` (of `psac.plans`) plans with: its own seed (swarm 0 keeps
-/// run.seed) and the clearance guard raised to `psac.plan_margin`.
-pub fn plan_config(config: &Config, i: usize) -> Config {
-    let mut c = config.clone();
-    c.run.seed = config.run.seed ^ (i as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15);
-    c.pso.clearance_guard = c.pso.clearance_guard.max(config.psac.plan_margin);
-    c
 }
 
 /// Progress of one of P-SAC's pre-fill stages as log lines (`psac::progress`, on stderr like
@@ -142,7 +138,8 @@ impl Ticker {
 /// held together before they join D1, each at most `env.max_episode_steps` rows, and D1 may be
 /// copied once as it grows. Found at run time: a plan's waypoints are known only once PSO has
 /// found it.
-fn check_demo_memory(config: &Config, d1_rows: usize, waypoints: usize) -> Result<(), InputError> {
+fn check_demo_memory(run: &Run, d1_rows: usize, waypoints: usize) -> Result<(), InputError> {
+    let config = &run.config;
     let Some(available) = crate::config::available_memory() else {
         return Ok(());
     };
@@ -171,11 +168,8 @@ impl Prefill {
     /// Steps 1–2 up to D1: plans every scenario with PSO on `backend` (`psac.plans` swarms
     /// each), replays the plans, and adds the corrective demonstrations around each plan that
     /// reached the goal.
-    pub fn plan(
-        config: &Config,
-        problem: &Problem,
-        backend: &Backend,
-    ) -> Result<Prefill, InputError> {
+    pub fn plan(run: &Run, backend: &Backend) -> Result<Prefill, InputError> {
+        let (config, problem) = (&run.config, &run.problem);
         let p = &config.psac;
         let gamma = config.sac.gamma;
         let mut d1 = HostTransitions::new(config.env.observation.width());
@@ -190,16 +184,16 @@ impl Prefill {
             if crate::error::stop_asked() {
                 break;
             }
-            let pc = plan_config(config, i);
-            let mut ticker = Ticker::new("PSO planning", pc.pso.iterations);
-            let report = swarm::plan(&pc, problem, backend, |p| ticker.tick(p.iteration))?;
+            let swarms = run.plan_swarms(i);
+            let mut ticker = Ticker::new("PSO planning", swarms.spec.iterations);
+            let report = swarm::plan(problem, swarms, backend, |p| ticker.tick(p.iteration))?;
             pso_wall_s += report.wall_s;
             pso_evaluations += report.evaluations;
             adapter = report.adapter.clone();
             for (plan, sc) in report.plans.iter().zip(&problem.scenarios) {
                 let step = config.env.step_size * p.demo_action_max;
                 let w = swarm::waypoints(&problem.fitness_for(sc), &plan.x, step);
-                let (t, outcome) = plan_transitions(config, problem, plan.scenario, &w);
+                let (t, outcome) = plan_transitions(run, plan.scenario, &w);
                 plans.push(PlanDataset {
                     scenario: plan.scenario,
                     waypoints: w.len(),
@@ -235,17 +229,9 @@ impl Prefill {
             if crate::error::stop_asked() {
                 break;
             }
-            check_demo_memory(config, d1.len(), w.len())?;
+            check_demo_memory(run, d1.len(), w.len())?;
             let seed = config.run.seed ^ 0xDA27_0000 ^ (i as u64).wrapping_mul(0x9E37_79B9);
-            let demos = corrective_demos(
-                config,
-                problem,
-                *scenario,
-                w,
-                p.perturb_count,
-                p.perturb_scale,
-                seed,
-            );
+            let demos = corrective_demos(run, *scenario, w, p.perturb_count, p.perturb_scale, seed);
             tried += demos.len();
             corrective_transitions += demos.iter().map(|d| d.transitions.len()).sum::<usize>();
             for d in demos.iter().filter(|d| d.outcome == Outcome::Success) {
@@ -255,7 +241,7 @@ impl Prefill {
             }
         }
         ticker.tick(accepted.len());
-        let random = random_transitions(config, problem, config.psac.random_transitions);
+        let random = random_transitions(run, config.psac.random_transitions);
         let plan_replay_transitions: usize = plans.iter().map(|p| p.transitions).sum();
         Ok(Prefill {
             report: PrefillReport {
@@ -281,7 +267,9 @@ impl Prefill {
                 d1_q_loss_after: f64::NAN,
                 pretrain_wall_s: 0.0,
             },
-            config: config.clone(),
+            psac: config.psac.clone(),
+            seed: config.run.seed,
+            demo_rows: config.demo_rows(),
             d1,
             d1_return,
             random,
@@ -350,7 +338,7 @@ impl PrefillFn for Prefill {
         let each = |b: Batch| b.map(|t| t.clone().repeat_dim(0, k));
         let d1 = each(self.d1.to_batch(&device));
         replay.insert(&d1);
-        if self.config.psac.keep_dataset {
+        if self.psac.keep_dataset {
             replay.protect_current();
             let n = self.d1_return.len();
             let g = column_tensor(self.d1_return.clone(), &device).reshape([1, n, 1]);
@@ -360,10 +348,7 @@ impl PrefillFn for Prefill {
             replay.insert(&each(self.random.to_batch(&device)));
         }
         // Pre-training: gradient steps on the filled buffer, seeded apart from the online epochs.
-        crate::sac::draw::reseed(
-            &device,
-            crate::train::epoch_seed(self.config.run.seed, u64::MAX),
-        );
+        crate::sac::draw::reseed(&device, crate::train::epoch_seed(self.seed, u64::MAX));
         let probe = crate::sac::draw::random(
             [k, d1.obs.dims()[1], ACT],
             Distribution::Normal(0.0, 1.0),
@@ -371,12 +356,12 @@ impl PrefillFn for Prefill {
         );
         self.report.d1_q_loss_before = critic_loss_on(sac, &d1, &probe);
         let start = std::time::Instant::now();
-        let p = &self.config.psac;
+        let p = &self.psac;
         if p.pretrain_alpha > 0.0 {
             sac.set_alpha(p.pretrain_alpha);
         }
         let guide = Guide {
-            demos: self.config.demo_rows(),
+            demos: self.demo_rows,
             floor: None,
             bc_weight: if p.pretrain_bc {
                 p.bc_weight.max(1.0)
@@ -413,23 +398,22 @@ impl PrefillFn for Prefill {
     }
 }
 
-/// Opens a training run of `config` for `members`: fresh (P-SAC's pre-fill first when it is a
+/// Opens a training run of `run` for `members`: fresh (P-SAC's pre-fill first when it is a
 /// P-SAC run, PSO on `backend` too) or resumed from its checkpoint.
 pub fn open_run<'e>(
-    config: &Config,
-    problem: Problem,
+    run: Run,
     members: Vec<crate::sac::Member>,
     backend: &'e Backend,
     resume: bool,
 ) -> Result<crate::train::Trainer<'e>, TrainError> {
-    let mut prefill = match (config.train.algo, resume) {
+    let mut prefill = match (run.config.train.algo, resume) {
         (crate::config::Algo::Psac, false) => {
-            let planned = Prefill::plan(config, &problem, backend);
+            let planned = Prefill::plan(&run, backend);
             // A stop ends the swarm early: whatever it left is not a pre-fill.
             if crate::error::stop_asked() {
                 return Err(TrainError::PrefillInterrupted {
                     stage: "PSO planning",
-                    dir: config.run.out_dir.display().to_string(),
+                    dir: run.config.run.out_dir.display().to_string(),
                 });
             }
             Some(planned?)
@@ -437,8 +421,7 @@ pub fn open_run<'e>(
         _ => None,
     };
     crate::train::Trainer::open_members(
-        config.clone(),
-        problem,
+        run,
         members,
         backend,
         resume,

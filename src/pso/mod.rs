@@ -123,20 +123,30 @@ pub struct SwarmProblem {
 }
 
 impl SwarmProblem {
-    /// A swarm per scenario of `problem`, with the `[pso]` settings of `config` (its seed
-    /// `run.seed`, its guard `pso.clearance_guard`).
-    pub fn new(config: &Config, problem: &Problem) -> SwarmProblem {
+    /// A swarm per scenario of `problem` with the constants `spec`, optimising with `guard` cm
+    /// of clearance added to the safety margin (see [`guarded`]).
+    pub fn new(problem: &Problem, spec: PsoSpec, guard: f64) -> SwarmProblem {
         let params: Vec<FitnessParams> = problem
             .scenarios
             .iter()
             .map(|s| problem.fitness_for(s))
             .collect();
-        let swarm_params = guarded(&params, config.pso.clearance_guard);
+        let swarm_params = guarded(&params, guard);
         SwarmProblem {
             params,
             swarm_params,
-            spec: PsoSpec::from_config(config),
+            spec,
         }
+    }
+
+    /// The swarms of `config`'s `[pso]` (its seed `run.seed`, its guard `pso.clearance_guard`)
+    /// on `problem`.
+    pub fn of(config: &Config, problem: &Problem) -> SwarmProblem {
+        SwarmProblem::new(
+            problem,
+            PsoSpec::from_config(config),
+            config.pso.clearance_guard,
+        )
     }
 }
 

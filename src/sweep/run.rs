@@ -9,8 +9,8 @@ use super::results::{collect, read_result, result_of, write_result, Status, Tria
 use super::{invalid, io};
 use crate::config::Config;
 use crate::gpu::device::Backend;
-use crate::problem::Problem;
 use crate::psac::open_run;
+use crate::run::Run;
 use crate::sac::config::member;
 use crate::train::metrics::{read_rows, write_atomic, EpochRow, MetricsLog};
 use crate::train::Trainer;
@@ -49,8 +49,9 @@ pub fn run_trial(
     let config = planned_config(out, t)?;
     let dir = config.run.out_dir.clone();
     let resume = dir.join("checkpoint.bin").is_file();
-    let problem = Problem::resolve(&config)?;
-    let mut trainer = open_run(&config, problem, vec![member(&config)], backend, resume)?;
+    let run = Run::resolve(config.clone())?;
+    let members = vec![run.member.clone()];
+    let mut trainer = open_run(run, members, backend, resume)?;
     log(&format!(
         "trial {index}: {} on {}{}",
         dir.display(),
@@ -246,8 +247,7 @@ fn run_batch(
         // A batch interrupted before its first checkpoint starts over.
         std::fs::remove_dir_all(&dir).map_err(io(&dir))?;
     }
-    let problem = Problem::resolve(&config)?;
-    let mut trainer = open_run(&config, problem, members, backend, resume)?;
+    let mut trainer = open_run(Run::resolve(config.clone())?, members, backend, resume)?;
     let ids: Vec<usize> = trials.iter().map(|t| t.index).collect();
     write_atomic(&members_file, &serde_json::to_vec(&ids).expect("numbers"))
         .map_err(io(&members_file))?;

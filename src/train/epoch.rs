@@ -37,8 +37,8 @@ impl<'e> Trainer<'e> {
             })
             .collect();
         self.counters.episodes += episodes.iter().map(|e| e.episodes).sum::<u64>();
-        let every = self.config.train.eval_every as u64;
-        let end = self.counters.env_steps >= self.config.run.env_steps as u64;
+        let every = self.run.config.train.eval_every as u64;
+        let end = self.counters.env_steps >= self.run.config.run.env_steps as u64;
         if every > 0 && (end || self.counters.env_steps / every > steps0 / every) {
             self.evaluate_rows(&mut rows)?;
         }
@@ -51,7 +51,7 @@ impl<'e> Trainer<'e> {
     /// The epoch's env steps: act (uniform random actions while warming up, then a sample of
     /// π), step, store, restart from D1 states (P-SAC), learn; the updates' statistics.
     fn act_and_learn(&mut self) -> Result<StatsAccum, TrainError> {
-        let c = &self.config;
+        let c = &self.run.config;
         let (k, batch) = (self.sac.k, c.sac.batch_size);
         let n = self.env.num_envs() / k;
         let epoch = self.counters.epoch;
@@ -142,7 +142,7 @@ impl<'e> Trainer<'e> {
                     let s = match c.train.algo {
                         Algo::Psac => self.sac.learn_guided(
                             &self.replay,
-                            crate::sac::config::online_guide(c, self.counters.env_steps),
+                            self.run.online_guide(self.counters.env_steps),
                             c.psac.mc_floor,
                         ),
                         Algo::Dsac => self.sac.learn_from(&self.replay),

@@ -8,10 +8,10 @@ use super::{checkpoint, TrainError};
 use crate::config::Config;
 use crate::env::drive::{drive, Observed};
 use crate::env::tensor::{obs_tensor, tensor_rows};
-use crate::env::{cpu::CpuEnv, EnvSetup, Outcome};
+use crate::env::{cpu::CpuEnv, Outcome};
 use crate::error::InputError;
 use crate::model::JOINTS;
-use crate::problem::Problem;
+use crate::run::Run;
 use crate::sac::config::{member, sac_shape};
 use crate::sac::Sac;
 use burn::tensor::Device;
@@ -83,13 +83,8 @@ pub fn path_metrics(q: &[[f64; JOINTS]]) -> (f64, f64) {
 }
 
 /// Runs `episodes` deterministic episodes of `sac` on the problem's scenarios.
-pub fn evaluate(
-    config: &Config,
-    problem: &Problem,
-    sac: &Sac,
-    episodes: usize,
-) -> Result<EvalReport, TrainError> {
-    let setup = EnvSetup::new(config, problem, episodes);
+pub fn evaluate(run: &Run, sac: &Sac, episodes: usize) -> Result<EvalReport, TrainError> {
+    let setup = run.env.clone().with_instances(episodes);
     let device = sac.device().clone();
     let mut env = CpuEnv::new(setup);
     let mut paths: Vec<Vec<[f64; JOINTS]>> = env
@@ -105,7 +100,7 @@ pub fn evaluate(
         let x = obs_tensor(o.obs, &device).reshape([1, episodes, o.obs.width()]);
         tensor_rows(sac.act(x, None).reshape([episodes, JOINTS]))
     };
-    drive(&mut env, config.env.max_episode_steps, act, |t| {
+    drive(&mut env, run.config.env.max_episode_steps, act, |t| {
         let b = t.step;
         for i in 0..episodes {
             if done[i].is_some() {
@@ -212,17 +207,12 @@ pub fn load_policy(dir: &Path, overrides: &[String]) -> Result<(Config, Sac), Tr
 
 /// Writes `eval.json`, `trajectory.csv` (instance 0), `joints.png`, `motion.png` and
 /// `motion.gif` into `out`.
-pub fn write_eval(
-    out: &Path,
-    config: &Config,
-    problem: &Problem,
-    report: &EvalReport,
-    label: &str,
-) -> Result<(), String> {
+pub fn write_eval(out: &Path, run: &Run, report: &EvalReport, label: &str) -> Result<(), String> {
     let io = |e: std::io::Error| format!("cannot write to {}: {e}", out.display());
     std::fs::create_dir_all(out).map_err(io)?;
     let json = serde_json::to_string_pretty(report).expect("plain data");
     crate::files::write_atomic(&out.join("eval.json"), (json + "\n").as_bytes()).map_err(io)?;
+    let (config, problem) = (&run.config, &run.problem);
     let robot = &problem.robot;
     let pts: Vec<[[f64; 3]; JOINTS + 1]> = report
         .path0

@@ -20,14 +20,11 @@ pub mod threads;
 pub use error::{stop_asked, stop_on_signals, TrainError, STOP};
 pub use lock::claim_run_dir;
 
-use crate::config::Config;
 use crate::env::tensor::{EpisodeStats, TensorEnv};
-use crate::env::EnvSetup;
 use crate::env::Rows;
 use crate::error::InputError;
 use crate::gpu::device::Backend;
-use crate::problem::Problem;
-use crate::sac::config::{member, replay_capacity, sac_shape};
+use crate::run::Run;
 use crate::sac::replay::Replay;
 use crate::sac::{Batch, Member, Sac, ACT};
 use burn::tensor::{Device, Distribution, Tensor};
@@ -70,10 +67,9 @@ pub type Prefill<'p> = &'p mut dyn PrefillFn;
 
 /// Everything a training run holds.
 pub struct Trainer<'e> {
-    /// The run's config (resolved, saved as `DIR/config.toml`).
-    pub config: Config,
-    /// Its problem (the scenarios the env plays and the evaluation uses).
-    pub problem: Problem,
+    /// The resolved run (its config saved as `DIR/config.toml`; its problem the scenarios
+    /// the env plays and the evaluation uses).
+    pub run: Run,
     /// The run directory.
     pub dir: PathBuf,
     /// The learners.
@@ -101,18 +97,21 @@ fn better(x: (f64, f64), best: Option<(f64, f64)>) -> bool {
     best.is_none_or(|b| x.0 > b.0 || (x.0 == b.0 && x.1 > b.1))
 }
 
-/// Builds the environment for `backend`.
+/// Builds the environment of `members` learners for `backend`.
 pub fn make_env<'e>(
-    config: &Config,
-    problem: &Problem,
+    run: &Run,
     backend: &'e Backend,
     device: &Device,
     members: usize,
 ) -> Result<Box<dyn TensorEnv + 'e>, TrainError> {
-    let setup = EnvSetup::for_members(config, problem, config.env.num_envs, members);
-    if matches!(backend, Backend::Gpu(_))
-        && config.train.algo == Algo::Psac
-        && config.psac.demo_reset > 0.0
+    let config = &run.config;
+    let env = crate::env::open_learner(
+        run.env.for_members(members),
+        config.env.cpu_engine,
+        backend,
+        device,
+    )?;
+    if config.train.algo == Algo::Psac && config.psac.demo_reset > 0.0 && !env.takes_given_starts()
     {
         return Err(InputError::new(
             "psac.demo_reset",
@@ -122,12 +121,7 @@ pub fn make_env<'e>(
         )
         .into());
     }
-    Ok(crate::env::open_learner(
-        setup,
-        config.env.cpu_engine,
-        backend,
-        device,
-    )?)
+    Ok(env)
 }
 
 fn io_err(path: &Path) -> impl Fn(std::io::Error) -> TrainError + '_ {
@@ -149,13 +143,14 @@ fn file_err(e: std::io::Error) -> TrainError {
 /// members are kept in parts that fit one, and a run whose single member does not fit is
 /// refused.
 fn new_replay(
-    config: &Config,
+    run: &Run,
     backend: &Backend,
     device: &Device,
     k: usize,
     prefill_rows: usize,
 ) -> Result<Replay, TrainError> {
-    let capacity = replay_capacity(config, prefill_rows);
+    let config = &run.config;
+    let capacity = run.replay_capacity(prefill_rows);
     if prefill_rows > 0 && capacity < prefill_rows + config.env.num_envs {
         return Err(InputError::new(
             "sac.buffer_size",
@@ -169,13 +164,13 @@ fn new_replay(
         )
         .into());
     }
-    Ok(match backend {
-        Backend::Gpu(ctx) => Replay::within_binding(
+    Ok(match backend.max_binding() {
+        Some(max_binding) => Replay::within_binding(
             k,
             capacity,
             config.env.observation.width(),
             device,
-            ctx.max_binding(),
+            max_binding,
         )
         .map_err(|m| {
             InputError::about(
@@ -184,13 +179,13 @@ fn new_replay(
                     "{m} on this adapter ({}); the run needs {} of memory in all ({k} \
                          member(s), {} of it the replay buffer): lower sac.buffer_size or \
                          run.env_steps",
-                    ctx.summary.name,
+                    backend.describe(),
                     crate::config::format_bytes(config.memory_estimate_for(k).total()),
                     crate::config::format_bytes(config.memory_estimate_for(k).replay),
                 ),
             )
         })?,
-        Backend::Cpu => Replay::new(k, capacity, config.env.observation.width(), device),
+        None => Replay::new(k, capacity, config.env.observation.width(), device),
     })
 }
 
@@ -198,13 +193,13 @@ fn new_replay(
 /// extended budget), the env's episodes; its counters and stopped members.
 fn resume_from(
     ckpt: &Path,
-    config: &Config,
+    run: &Run,
     sac: &mut Sac,
     replay: &mut Replay,
     env: &mut dyn TensorEnv,
     device: &Device,
 ) -> Result<(Counters, Vec<Option<Stopped>>), TrainError> {
-    let k = sac.k;
+    let (k, config) = (sac.k, &run.config);
     let grow = checkpoint::Grow {
         env_steps: config.run.env_steps as u64,
         buffer_size: config.sac.buffer_size,
@@ -216,7 +211,7 @@ fn resume_from(
             "the replay ring grows from {} to {} rows for the run's budget of {} env steps",
             r.saved_replay_capacity, r.replay_capacity, config.run.env_steps
         );
-    } else if r.replay_capacity < replay_capacity(config, 0) {
+    } else if r.replay_capacity < run.replay_capacity(0) {
         eprintln!(
             "the replay ring stays at {} rows (it is full: the oldest rows are replaced, \
              as sac.buffer_size would do)",
@@ -234,17 +229,16 @@ fn resume_from(
 }
 
 impl<'e> Trainer<'e> {
-    /// A fresh run of the config's single learner in `config.run.out_dir` (which must not hold
-    /// a checkpoint already), or the continuation of the one there (`resume`).
+    /// A fresh run of the run's single learner in `run.out_dir` (which must not hold a
+    /// checkpoint already), or the continuation of the one there (`resume`).
     pub fn open(
-        config: Config,
-        problem: Problem,
+        run: Run,
         backend: &'e Backend,
         resume: bool,
         prefill: Option<(usize, Prefill<'_>)>,
     ) -> Result<Trainer<'e>, TrainError> {
-        let members = vec![member(&config)];
-        Trainer::open_members(config, problem, members, backend, resume, prefill)
+        let members = vec![run.member.clone()];
+        Trainer::open_members(run, members, backend, resume, prefill)
     }
 
     /// As [`Trainer::open`] for K = `members.len()` learners trained together in the same
@@ -252,8 +246,7 @@ impl<'e> Trainer<'e> {
     /// region of the replay buffer and its own metrics rows (column `member`). Everything else
     /// (architecture, minibatch, env and reward constants, budget) is the config's.
     pub fn open_members(
-        config: Config,
-        problem: Problem,
+        run: Run,
         members: Vec<Member>,
         backend: &'e Backend,
         resume: bool,
@@ -262,21 +255,22 @@ impl<'e> Trainer<'e> {
         if members.is_empty() {
             return Err(InputError::about("members", "a training run needs at least one").into());
         }
+        let config = &run.config;
         let dir = config.run.out_dir.clone();
         let run_lock = claim_run_dir(&dir, resume)?;
         let ckpt = dir.join("checkpoint.bin");
         let device = backend.burn_device().map_err(TrainError::Device)?;
         let k = members.len();
         let prefill_rows = prefill.as_ref().map_or(0, |p| p.0);
-        let mut replay = new_replay(&config, backend, &device, k, prefill_rows)?;
-        let mut sac = Sac::new(sac_shape(&config), members, &device);
-        let mut env = make_env(&config, &problem, backend, &device, k)?;
+        let mut replay = new_replay(&run, backend, &device, k, prefill_rows)?;
+        let mut sac = Sac::new(run.shape.clone(), members, &device);
+        let mut env = make_env(&run, backend, &device, k)?;
         let adapter = backend.describe();
         let mut counters = Counters::default();
         let mut stopped = vec![None; k];
         if resume {
             (counters, stopped) =
-                resume_from(&ckpt, &config, &mut sac, &mut replay, &mut *env, &device)?;
+                resume_from(&ckpt, &run, &mut sac, &mut replay, &mut *env, &device)?;
         } else {
             let text = crate::files::provenance::Provenance::here(&adapter).toml_comment()
                 + &config.to_toml();
@@ -303,8 +297,7 @@ impl<'e> Trainer<'e> {
             })
             .collect();
         Ok(Trainer {
-            config,
-            problem,
+            run,
             dir,
             sac,
             replay,
@@ -321,7 +314,7 @@ impl<'e> Trainer<'e> {
 
     /// Runs epochs until the budget (`run.env_steps`) is spent; `on_epoch` sees each row.
     pub fn run(&mut self, mut on_epoch: impl FnMut(&EpochRow)) -> Result<TrainSummary, TrainError> {
-        let budget = self.config.run.env_steps as u64;
+        let budget = self.run.config.run.env_steps as u64;
         let mut last = None;
         while self.counters.env_steps < budget {
             let rows = self.epoch()?;
@@ -331,7 +324,7 @@ impl<'e> Trainer<'e> {
             last = rows.into_iter().next();
             let done = self.counters.env_steps >= budget;
             let stop = stop_asked();
-            let every = self.config.train.checkpoint_every as u64;
+            let every = self.run.config.train.checkpoint_every as u64;
             if done || stop || self.counters.epoch.is_multiple_of(every) {
                 self.checkpoint()?;
             }
@@ -365,11 +358,11 @@ impl<'e> Trainer<'e> {
     /// a member's policy in [`Trainer::best_policy_path`] when it beats its best so far (higher
     /// success rate, then higher mean return). Uses no training randomness.
     fn evaluate_rows(&mut self, rows: &mut [EpochRow]) -> Result<(), TrainError> {
-        let episodes = self.config.train.eval_episodes;
+        let episodes = self.run.config.train.eval_episodes;
         for r in rows {
             let m = r.member;
             let one = self.sac.select(m);
-            let report = eval::evaluate(&self.config, &self.problem, &one, episodes)?;
+            let report = eval::evaluate(&self.run, &one, episodes)?;
             let score = (report.success_rate, report.mean_return);
             r.eval_success_rate = Some(score.0);
             r.eval_return = Some(score.1);
@@ -387,7 +380,7 @@ impl<'e> Trainer<'e> {
     /// reads the config the checkpoint holds.
     pub fn checkpoint(&mut self) -> Result<(), TrainError> {
         let state = self.env.save_state();
-        let toml = self.config.to_toml();
+        let toml = self.run.config.to_toml();
         checkpoint::save(
             &self.dir.join("checkpoint.bin"),
             &self.sac,

@@ -106,8 +106,8 @@ pub fn bench_loop(
         })
         .collect();
     let result = (|| {
-        let problem = psac::problem::Problem::resolve(&c)?;
-        let mut t = psac::train::Trainer::open_members(c, problem, members, backend, false, None)
+        let run = psac::run::Run::resolve(c)?;
+        let mut t = psac::train::Trainer::open_members(run, members, backend, false, None)
             .map_err(|e| e.to_string())?;
         t.epoch().map_err(|e| e.to_string())?;
         let rows = t.epoch().map_err(|e| e.to_string())?;

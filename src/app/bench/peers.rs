@@ -292,7 +292,7 @@ fn pso_row(
     peers: &Peers,
     quick: bool,
 ) -> PeerRow {
-    let sp = SwarmProblem::new(config, problem);
+    let sp = SwarmProblem::of(config, problem);
     let spec = sp.spec.clone();
     let one = vec![sp.swarm_params[0].clone()];
     let mut times = Vec::new();

@@ -72,7 +72,7 @@ fn quantile(v: &[f64], q: f64) -> f64 {
 pub fn plan_latency(config: &Config, runs: usize, many: usize) -> Result<PlanLatency, String> {
     use psac::pso::{cpu::CpuSwarms, optimise, PsoSpec, SwarmProblem};
     let problem = psac::problem::Problem::resolve(config)?;
-    let sp = SwarmProblem::new(config, &problem);
+    let sp = SwarmProblem::of(config, &problem);
     let time_one = |spec: &PsoSpec, params: Vec<psac::model::FitnessParams>| {
         let mut s = CpuSwarms::new(spec, params);
         optimise(&mut s, spec, |_| {}).wall_s
@@ -91,7 +91,7 @@ pub fn plan_latency(config: &Config, runs: usize, many: usize) -> Result<PlanLat
     c.scenario.distribution = psac::config::Distribution::Random;
     c.scenario.count = many;
     let problem = psac::problem::Problem::resolve(&c)?;
-    let mp = SwarmProblem::new(&c, &problem);
+    let mp = SwarmProblem::of(&c, &problem);
     let many_batch_s = time_one(&mp.spec, mp.swarm_params.clone());
     let mut alone: Vec<f64> = mp
         .swarm_params
@@ -117,7 +117,7 @@ pub fn bench_pso(ctx: &GpuContext, config: &Config, quick: bool) -> Result<PsoBe
     use psac::pso::gpu::GpuSwarms;
     use psac::pso::{cpu::CpuSwarms, optimise, SwarmProblem};
     let problem = psac::problem::Problem::resolve(config)?;
-    let swarms = SwarmProblem::new(config, &problem);
+    let swarms = SwarmProblem::of(config, &problem);
     let (spec, params) = (swarms.spec, swarms.swarm_params);
     let mut gpu = GpuSwarms::new(ctx, &spec, &params)?;
     let g = optimise(&mut gpu, &spec, |_| {});

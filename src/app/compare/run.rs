@@ -6,7 +6,7 @@ use super::{row_for, Budget, CompareArgs, CompareReport, Method, MethodRow, Rech
 use crate::app::error::Error;
 use crate::app::heldout::Outcomes;
 use psac::config::{Algo, Config};
-use psac::problem::Problem;
+use psac::run::Run;
 use psac::train::eval::{evaluate, write_eval};
 use psac::train::metrics::{final_avg_ep_ret, read_rows, EpochRow};
 use std::path::Path;
@@ -56,9 +56,9 @@ pub fn recheck_seeds(heldout: u64, select: Option<u64>, train: u64, draws: usize
 
 /// `sac` on every scenario of `c` (one episode each), timed.
 fn policy_on(c: &Config, sac: &psac::sac::Sac) -> Result<Outcomes, Error> {
-    let problem = Problem::resolve(c)?;
+    let run = Run::resolve(c.clone())?;
     let t0 = std::time::Instant::now();
-    let r = evaluate(c, &problem, sac, c.scenario.count)?;
+    let r = evaluate(&run, sac, c.scenario.count)?;
     Ok(Outcomes::of(&r, t0.elapsed().as_secs_f64()))
 }
 
@@ -146,7 +146,7 @@ fn learned_seed(a: &CompareArgs, method: &Method, s: u64, seed: u64) -> Result<S
     let dir = a.out.join(name).join(format!("seed-{s}"));
     let algo = method.config.train.algo;
     let config = seed_config(&method.config, &dir, seed, algo);
-    let problem = Problem::resolve(&config)?;
+    let run = Run::resolve(config.clone())?;
     if !is_finished(&dir, budget) {
         let resume = dir.join("checkpoint.bin").is_file();
         (a.log)(&format!(
@@ -156,7 +156,7 @@ fn learned_seed(a: &CompareArgs, method: &Method, s: u64, seed: u64) -> Result<S
         if !resume {
             let _ = std::fs::remove_dir_all(&dir);
         }
-        let members = vec![psac::sac::config::member(&config)];
+        let members = vec![run.member.clone()];
         // A signal stops the comparison, not just this run: the way on is to run the
         // same command again (it resumes this run and reuses the finished ones).
         let stopped = |e: psac::train::TrainError| {
@@ -175,17 +175,16 @@ fn learned_seed(a: &CompareArgs, method: &Method, s: u64, seed: u64) -> Result<S
                  the same psac compare command again to continue the comparison"
             ))
         };
-        let mut t = psac::psac::open_run(&config, problem.clone(), members, a.backend, resume)
-            .map_err(stopped)?;
+        let mut t =
+            psac::psac::open_run(run.clone(), members, a.backend, resume).map_err(stopped)?;
         t.run(|_| {}).map_err(stopped)?;
     }
     let rows = read_rows(&dir).map_err(Error::failed)?;
     let (_, sac) = psac::train::eval::load_policy(&dir, &[])?;
-    let eval = evaluate(&config, &problem, &sac, config.train.eval_episodes)?;
+    let eval = evaluate(&run, &sac, config.train.eval_episodes)?;
     write_eval(
         &dir.join("eval"),
-        &config,
-        &problem,
+        &run,
         &eval,
         &format!("{name} seed {seed}"),
     )
@@ -198,7 +197,11 @@ fn learned_seed(a: &CompareArgs, method: &Method, s: u64, seed: u64) -> Result<S
     let noisy = if a.noise_eval > 0.0 {
         let mut c = config.clone();
         c.env.start_noise = a.noise_eval;
-        Some(evaluate(&c, &problem, &sac, a.noise_eval_episodes)?)
+        Some(evaluate(
+            &Run::of(c, run.problem.clone()),
+            &sac,
+            a.noise_eval_episodes,
+        )?)
     } else {
         None
     };
@@ -226,24 +229,18 @@ fn pso_seed(a: &CompareArgs, s: u64, seed: u64) -> Result<SeedResult, Error> {
     let t0 = std::time::Instant::now();
     let mut evaluated = config.clone();
     evaluated.scenario.count = config.scenario.count.min(config.train.eval_episodes);
-    let problem = Problem::resolve(&evaluated)?;
-    let report = psac::plan::swarm::plan(&config, &problem, a.backend, |_| {})?;
-    let eval =
-        crate::app::heldout::plan_episodes(&config, &problem, &report, config.train.eval_episodes);
+    // The swarm constants do not depend on the scenario count: the run of `evaluated` plans
+    // as `config`'s would.
+    let run = Run::resolve(evaluated)?;
+    let report = psac::plan::swarm::plan(&run.problem, run.swarms(), a.backend, |_| {})?;
+    let eval = crate::app::heldout::plan_episodes(&run, &report, config.train.eval_episodes);
     let wall_s = t0.elapsed().as_secs_f64();
     let pso_dir = a.out.join("pso").join(format!("seed-{s}"));
-    write_eval(
-        &pso_dir,
-        &config,
-        &problem,
-        &eval,
-        &format!("pso seed {seed}"),
-    )
-    .map_err(Error::failed)?;
+    write_eval(&pso_dir, &run, &eval, &format!("pso seed {seed}")).map_err(Error::failed)?;
     let (heldout, ood) = heldout_outcomes(a, &config, |c| {
-        let problem = Problem::resolve(c)?;
-        let plans = psac::plan::swarm::plan(c, &problem, a.backend, |_| {})?;
-        let r = crate::app::heldout::plan_episodes(c, &problem, &plans, c.scenario.count);
+        let run = Run::resolve(c.clone())?;
+        let plans = psac::plan::swarm::plan(&run.problem, run.swarms(), a.backend, |_| {})?;
+        let r = crate::app::heldout::plan_episodes(&run, &plans, c.scenario.count);
         Ok(Outcomes::of(&r, plans.wall_s))
     })?;
     // PSO does not learn: its "epochs" are the one replayed episode.

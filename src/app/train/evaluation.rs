@@ -9,7 +9,7 @@ use crate::app::error::{Error, InputError};
 use crate::app::heldout::{self, HeldoutFlags};
 use psac::config::Config;
 use psac::env::Outcome;
-use psac::problem::Problem;
+use psac::run::Run;
 use std::path::{Path, PathBuf};
 
 /// The policy `psac eval` judges (a run's checkpoint, or an exported file under `args`'s
@@ -48,8 +48,7 @@ fn policy_source(
 /// outcomes `policy` and, with `--pso`, the swarm's on the same scenarios, written to
 /// `heldout.json` in `out`.
 fn heldout_report(
-    config: &Config,
-    problem: &Problem,
+    run: &Run,
     policy: heldout::Outcomes,
     heldout: &HeldoutFlags,
     seed: u64,
@@ -58,9 +57,9 @@ fn heldout_report(
 ) -> Result<heldout::HeldoutReport, Error> {
     let episodes = policy.episodes;
     let pso = if heldout.pso {
-        let backend = device.backend_for(Device::Auto, [config])?;
-        let plans = psac::plan::swarm::plan(config, problem, &backend, |_| {})?;
-        let replayed = heldout::plan_episodes(config, problem, &plans, episodes);
+        let backend = device.backend_for(Device::Auto, [&run.config])?;
+        let plans = psac::plan::swarm::plan(&run.problem, run.swarms(), &backend, |_| {})?;
+        let replayed = heldout::plan_episodes(run, &plans, episodes);
         Some(heldout::Outcomes::of(&replayed, plans.wall_s))
     } else {
         None
@@ -68,7 +67,7 @@ fn heldout_report(
     let held = heldout::HeldoutReport {
         scenario_seed: seed,
         scenarios: episodes,
-        rejections: problem.rejections,
+        rejections: run.problem.rejections,
         policy,
         pso,
     };
@@ -151,7 +150,7 @@ pub fn eval(
         &format!("--episodes {episodes}"),
         config.eval_bytes(episodes),
     )?;
-    let problem = Problem::resolve(&config)?;
+    let run = Run::resolve(config.clone())?;
     // --out, else a fresh numbered directory (made once there is something to write).
     // A run's own directory is refused: the evaluation's files would replace the run's.
     let out_dir = |out: Option<PathBuf>| -> Result<PathBuf, Error> {
@@ -165,14 +164,13 @@ pub fn eval(
     };
     if !heldout.planner.is_empty() {
         let out = out_dir(out)?;
-        return crate::app::plan_eval::run(&config, &sac, &problem, heldout, &out, json);
+        return crate::app::plan_eval::run(&run, &sac, heldout, &out, json);
     }
     let t0 = std::time::Instant::now();
-    let report = psac::train::eval::evaluate(&config, &problem, &sac, episodes)?;
+    let report = psac::train::eval::evaluate(&run, &sac, episodes)?;
     let policy_s = t0.elapsed().as_secs_f64();
     let out = out_dir(out)?;
-    psac::train::eval::write_eval(&out, &config, &problem, &report, &label)
-        .map_err(Error::failed)?;
+    psac::train::eval::write_eval(&out, &run, &report, &label).map_err(Error::failed)?;
     let note = if heldout.scenario_seed.is_none() {
         same_episode_note(&config)
     } else {
@@ -190,7 +188,7 @@ pub fn eval(
     );
     if let Some(seed) = heldout.scenario_seed {
         let policy = heldout::Outcomes::of(&report, policy_s);
-        let held = heldout_report(&config, &problem, policy, heldout, seed, device, &out)?;
+        let held = heldout_report(&run, policy, heldout, seed, device, &out)?;
         text += &format!(
             "held out ({} scenarios, scenario seed {seed}, 95% intervals):\n  policy  {}\n",
             held.scenarios,

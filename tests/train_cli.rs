@@ -356,6 +356,16 @@ fn bad_train_input_is_named() {
 fn compare_writes_the_report_and_the_table_as_data() {
     let dir = tmp("compare");
     let d = dir.to_str().unwrap();
+    // The budget in the base file, and a method of its own budget laid over it.
+    std::fs::create_dir_all(&dir).unwrap();
+    let (base, short) = (dir.join("base.toml"), dir.join("short.toml"));
+    std::fs::write(&base, "[run]\nenv_steps = 960\n").unwrap();
+    std::fs::write(
+        &short,
+        "[train]\nalgo = \"dsac\"\n\n[run]\nenv_steps = 640\n",
+    )
+    .unwrap();
+    let method = format!("short={}", short.display());
     let mut args = vec![
         "compare",
         "--device",
@@ -364,8 +374,10 @@ fn compare_writes_the_report_and_the_table_as_data() {
         "2",
         "--out",
         d,
-        "--set",
-        "run.env_steps=960",
+        "--config",
+        base.to_str().unwrap(),
+        "--method",
+        &method,
     ];
     args.extend_from_slice(SMALL);
     args.extend_from_slice(&[
@@ -383,7 +395,7 @@ fn compare_writes_the_report_and_the_table_as_data() {
         .iter()
         .map(|m| m["method"].as_str().unwrap())
         .collect();
-    assert_eq!(names, ["pso", "dsac", "psac"]);
+    assert_eq!(names, ["pso", "dsac", "psac", "short"]);
     for m in methods {
         for key in [
             "final_avg_ep_ret",
@@ -416,11 +428,12 @@ fn compare_writes_the_report_and_the_table_as_data() {
         methods[0]["steps_to_first_success"].is_null(),
         "PSO takes no env steps"
     );
-    // The same budget and seeds for both learners: 3 epochs each, two seeds.
-    for algo in ["dsac", "psac"] {
+    // The same budget and seeds for both learners: 3 epochs each, two seeds; the method's
+    // own budget for it.
+    for (algo, budget) in [("dsac", 960), ("psac", 960), ("short", 640)] {
         for s in 0..2 {
             let r = rows(&dir.join(algo).join(format!("seed-{s}")));
-            assert_eq!(r.last().unwrap()["env_steps"], 960, "{algo} seed {s}");
+            assert_eq!(r.last().unwrap()["env_steps"], budget, "{algo} seed {s}");
         }
     }
     // Every env transition and update counted: P-SAC's pre-fill from its psac.json, the same
@@ -432,6 +445,7 @@ fn compare_writes_the_report_and_the_table_as_data() {
         &methods[2]["budget"],
     );
     assert_eq!(f(&dsac_b["env_transitions_online"]), 960.0);
+    assert_eq!(f(&methods[3]["budget"]["env_transitions_online"]), 640.0);
     assert_eq!(f(&dsac_b["env_transitions_prefill"]), 0.0);
     assert_eq!(f(&dsac_b["env_transitions_total"]), 960.0);
     assert_eq!(f(&dsac_b["updates_pretrain"]), 0.0);
@@ -486,12 +500,14 @@ fn compare_writes_the_report_and_the_table_as_data() {
         "{md}"
     );
     assert!(md.contains("## Verdict") && md.contains("```toml"));
+    assert!(md.contains("budget of their own (online env steps per training run): short 640."));
     assert!(dir.join("learning_curves.png").is_file() && dir.join("joints.png").is_file());
     // Run again: every run is finished, nothing is retrained, the table is the same.
     let again = psac(&args, "");
     assert!(again.status.success(), "{}", text(&again.stderr));
+    // A method whose budget is not the base's is finished at its own.
     assert!(
-        !text(&again.stderr).contains("training"),
+        !text(&again.stderr).contains("training") && !text(&again.stderr).contains("resuming"),
         "{}",
         text(&again.stderr)
     );

@@ -464,6 +464,19 @@ pub(super) fn markdown(a: &CompareArgs, r: &CompareReport) -> String {
         a.config.env.num_envs,
         r.command
     );
+    let own: Vec<String> = a
+        .methods
+        .iter()
+        .filter(|m| m.config.run.env_steps != r.env_steps)
+        .map(|m| format!("{} {}", m.name, m.config.run.env_steps))
+        .collect();
+    if !own.is_empty() {
+        let _ = writeln!(
+            s,
+            "Methods with a budget of their own (online env steps per training run): {}.\n",
+            own.join(", ")
+        );
+    }
     let p = &r.provenance;
     let _ = writeln!(
         s,

@@ -139,9 +139,10 @@ pub fn compare(a: &CompareArgs) -> Result<CompareReport, Error> {
 }
 
 /// Trains (or resumes, or reuses) `method`'s run of seed `s` (run.seed `seed`) in
-/// `DIR/<method>/seed-s` and evaluates its final policy.
+/// `DIR/<method>/seed-s` and evaluates its final policy. Its budget is the method's own
+/// `run.env_steps` (a method file may give a baseline more, e.g. D-SAC at 3×).
 fn learned_seed(a: &CompareArgs, method: &Method, s: u64, seed: u64) -> Result<SeedResult, Error> {
-    let budget = a.config.run.env_steps;
+    let budget = method.config.run.env_steps;
     let name = method.name.as_str();
     let dir = a.out.join(name).join(format!("seed-{s}"));
     let algo = method.config.train.algo;

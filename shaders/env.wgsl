@@ -38,7 +38,8 @@ struct EnvParams {
     proximity_penalty: f32,
     proximity_range: f32,
     shield_margin: f32,
-    _pad1: u32,
+    // 1: the shield over every pair and along the step (env.shield = "all"), 0: the tightest pair.
+    shield_all: u32,
 }
 
 struct EnvScenario {
@@ -105,7 +106,9 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
     }
     // The safety shield (beyond the paper; off at 0): a step whose first-order predicted
     // smallest margin falls below shield_margin moves along the margin's gradient at q_l.
-    if (params.shield_margin > 0.0) {
+    if (params.shield_margin > 0.0 && params.shield_all != 0u) {
+        dq = shield_all(params.dh, q_l, dq, sc.wire_offset, sc.wire_count, params.shield_margin, params.step_size * params.action_limit);
+    } else if (params.shield_margin > 0.0) {
         let t = tightest_margin(joint_points(params.dh, q_l), joint_axes(params.dh, q_l), sc.wire_offset, sc.wire_count);
         var predicted = t.margin;
         var gg = 0.0;

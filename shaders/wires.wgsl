@@ -58,6 +58,82 @@ fn link_wire_vector(a: vec3<f32>, b: vec3<f32>, first: u32, count: u32, cap: f32
 // link's index, 0 after, with a the link's point nearest the wire and u the vector from it to
 // the wire; zero for an empty slice and where u = 0. Twin: src/model/geometry.rs
 // (tightest_margin, margin_gradient).
+// The shield over every pair and along the step (env.shield = "all"): the step dq from q_l
+// projected onto each pair's half-space m_p + g_p · dq ≥ s in turn (then clipped to ±limit),
+// SHIELD_SWEEPS sweeps; then halved while the clearance at SHIELD_ALONG of it touches a wire,
+// SHIELD_HALVINGS times, else not taken. Twin: src/model/shield.rs (shield_all).
+fn shield_all(dh: array<DhRow, JOINTS>, q_l: array<f32, JOINTS>, dq_in: array<f32, JOINTS>, first: u32, count: u32, s: f32, limit: f32) -> array<f32, JOINTS> {
+    var dq = dq_in;
+    if (count == 0u) {
+        return dq;
+    }
+    var points = joint_points(dh, q_l);
+    var z = joint_axes(dh, q_l);
+    for (var sweep = 0u; sweep < SHIELD_SWEEPS; sweep = sweep + 1u) {
+        var moved = false;
+        for (var i = 0u; i < JOINTS; i = i + 1u) {
+            for (var w = 0u; w < count; w = w + 1u) {
+                let wire = wires[first + w];
+                let c = segment_closest(points[i], points[i + 1u], wire.p, wire.q);
+                let d = length(c.u);
+                var g: array<f32, JOINTS>;
+                var predicted = d - wire.threshold;
+                var gg = 0.0;
+                for (var j = 0u; j < JOINTS; j = j + 1u) {
+                    g[j] = 0.0;
+                    if (j <= i && d > 0.0) {
+                        g[j] = dot(-c.u / d, cross(z[j], c.a - points[j]));
+                    }
+                    predicted = predicted + g[j] * dq[j];
+                    gg = gg + g[j] * g[j];
+                }
+                if (predicted < s && gg > 0.0) {
+                    let k = (s - predicted) / gg;
+                    for (var j = 0u; j < JOINTS; j = j + 1u) {
+                        dq[j] = clamp(dq[j] + k * g[j], -limit, limit);
+                    }
+                    moved = true;
+                }
+            }
+        }
+        if (!moved) {
+            break;
+        }
+    }
+    for (var h = 0u; h < SHIELD_HALVINGS; h = h + 1u) {
+        if (!step_touches(dh, q_l, dq, first, count)) {
+            return dq;
+        }
+        for (var j = 0u; j < JOINTS; j = j + 1u) {
+            dq[j] = dq[j] * 0.5;
+        }
+    }
+    if (step_touches(dh, q_l, dq, first, count)) {
+        for (var j = 0u; j < JOINTS; j = j + 1u) {
+            dq[j] = 0.0;
+        }
+    }
+    return dq;
+}
+
+// Whether the arm touches a wire of the slice at SHIELD_ALONG of the step dq from q_l.
+fn step_touches(dh: array<DhRow, JOINTS>, q_l: array<f32, JOINTS>, dq: array<f32, JOINTS>, first: u32, count: u32) -> bool {
+    var along = SHIELD_ALONG;
+    for (var a = 0u; a < SHIELD_ALONG_COUNT; a = a + 1u) {
+        var q: array<f32, JOINTS>;
+        for (var j = 0u; j < JOINTS; j = j + 1u) {
+            q[j] = q_l[j] + along[a] * dq[j];
+        }
+        let pts = joint_points(dh, q);
+        for (var link = 0u; link < JOINTS; link = link + 1u) {
+            if (link_clearance(pts[link], pts[link + 1u], first, count).margin < 0.0) {
+                return true;
+            }
+        }
+    }
+    return false;
+}
+
 struct TightestMargin {
     margin: f32,
     gradient: array<f32, JOINTS>,

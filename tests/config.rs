@@ -634,3 +634,37 @@ fn every_reward_term_has_a_rule() {
     ruled.sort_unstable();
     assert_eq!(keys, ruled);
 }
+
+#[test]
+fn the_shield_choice_is_named_and_needs_the_shield_on() {
+    let c = Config::load(
+        None,
+        &["env.shield=all".into(), "env.shield_margin=1".into()],
+    )
+    .unwrap();
+    assert_eq!(c.env.shield, psac::config::Shield::All);
+    assert_eq!(
+        Config::default().env.shield,
+        psac::config::Shield::Tightest,
+        "the committed studies' shield"
+    );
+    let m = invalid("", &["env.shield=every"]);
+    assert!(
+        m.contains("env.shield") && m.contains("`every`") && m.contains("`tightest` or `all`"),
+        "{m}"
+    );
+    let m = invalid("", &["env.shield=all"]);
+    assert!(
+        m.contains("env.shield") && m.contains("env.shield_margin > 0"),
+        "{m}"
+    );
+    let m = invalid(
+        "",
+        &[
+            "env.shield=all",
+            "env.shield_margin=1",
+            "env.cpu_engine=simd",
+        ],
+    );
+    assert!(m.contains("env.shield_margin"), "{m}");
+}

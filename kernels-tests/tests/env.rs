@@ -898,3 +898,92 @@ fn shielded_env_matches_the_cpu_twin_and_collides_less() {
         "{shielded} collisions shielded vs {unshielded}"
     );
 }
+
+#[test]
+fn the_all_pairs_shield_matches_the_cpu_twin_and_never_collides() {
+    // env.shield = "all", 1 cm: 512 instances over 64 random scenarios, 300 random steps with
+    // resets. The kernel agrees with the twin (`compare`), except that an instance whose step
+    // differs where the float64 shield itself changes under a 3e-3 cm shift of every margin
+    // (a projection or a halving decided at its threshold, which float32 may decide the other
+    // way) is set aside from then on; the twin's step is the float64 `shield_all`; and no twin
+    // step ends in a collision (the shield checks the step's end).
+    let mut rng = rng(23);
+    let n = 512;
+    let sets = [
+        "scenario.count=64",
+        "scenario.distribution=random",
+        "env.observation=gradient",
+        "env.shield_margin=1",
+        "env.shield=all",
+    ];
+    let s = setup(&sets, n);
+    let mut gpu = GpuEnv::new(ctx(), s.clone()).unwrap();
+    let mut cpu = CpuEnv::new(s.clone());
+    let mut live = vec![true; n];
+    let (mut collisions, mut corrected, mut ambiguous) = (0usize, 0usize, 0usize);
+    let r = s.reward.clone();
+    let twin = |q_l: &[f64; JOINTS], wires: &[psac::model::Wire], dq, safety: f64| {
+        let r = psac::model::RewardParams {
+            safety_margin: safety,
+            ..r.clone()
+        };
+        psac::model::shield_all(&r, q_l, wires, dq, 1.0, s.step_size)
+    };
+    for step in 0..300 {
+        let actions: Vec<[f32; JOINTS]> = (0..n)
+            .map(|_| std::array::from_fn(|_| rng.random_range(-1.0..1.0f32)))
+            .collect();
+        let before = cpu.scenarios().to_vec();
+        let state = cpu.observations_f64().clone();
+        let (g, c) = (gpu.step(&actions), cpu.step(&actions));
+        for i in 0..n {
+            let next = c.episode[i].map_or(before[i], |_| s.next_scenario(before[i]));
+            let differs = g.kind[i] != c.kind[i]
+                || obs_close(&s, before[i], &g.next_obs[i], &c.next_obs[i]).is_err()
+                || obs_close(&s, next, &g.obs[i], &c.obs[i]).is_err();
+            if !(live[i] && differs) {
+                continue;
+            }
+            let q_l: [f64; JOINTS] = std::array::from_fn(|j| state[i][j]);
+            let wires = &s.scenarios[before[i] as usize].wires;
+            let dq: [f64; JOINTS] = std::array::from_fn(|j| s.step_size * actions[i][j] as f64);
+            let at = twin(&q_l, wires, dq, r.safety_margin);
+            let shifted =
+                [r.safety_margin - 3e-3, r.safety_margin + 3e-3].map(|m| twin(&q_l, wires, dq, m));
+            if shifted
+                .iter()
+                .any(|o| o.iter().zip(&at).any(|(a, b)| (a - b).abs() > 1e-6))
+            {
+                live[i] = false;
+                ambiguous += 1;
+            }
+        }
+        for i in compare(&s, &before, &g, &c, &live, step) {
+            live[i] = false;
+        }
+        let after = cpu.observations_f64();
+        for i in (0..n).filter(|&i| c.episode[i].is_none()) {
+            let q_l: [f64; JOINTS] = std::array::from_fn(|j| state[i][j]);
+            let wires = &s.scenarios[before[i] as usize].wires;
+            let raw: [f64; JOINTS] = std::array::from_fn(|j| s.step_size * actions[i][j] as f64);
+            let dq = twin(&q_l, wires, raw, r.safety_margin);
+            for j in 0..JOINTS {
+                assert!(
+                    (after[i][j] - (q_l[j] + dq[j])).abs() < 1e-12,
+                    "step {step} {i}"
+                );
+            }
+            corrected += usize::from(dq.iter().zip(&raw).any(|(d, a)| (d - a).abs() > 1e-9));
+        }
+        collisions += c
+            .kind
+            .iter()
+            .filter(|k| **k == RewardKind::Collision)
+            .count();
+    }
+    let aside = live.iter().filter(|l| !**l).count();
+    eprintln!("{collisions} collisions; {corrected} steps corrected; {aside} aside ({ambiguous} ambiguous)");
+    assert!(corrected > 1000, "{corrected} steps corrected");
+    assert!(aside * 20 <= n, "{aside} of {n} instances set aside");
+    assert_eq!(collisions, 0, "no shielded step ends in a wire");
+}

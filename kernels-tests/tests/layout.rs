@@ -311,7 +311,7 @@ fn env_structs_match() {
             ),
             ("proximity_range", offset_of!(GpuEnvParams, proximity_range)),
             ("shield_margin", offset_of!(GpuEnvParams, shield_margin)),
-            ("_pad1", offset_of!(GpuEnvParams, _pad1)),
+            ("shield_all", offset_of!(GpuEnvParams, shield_all)),
         ],
     );
     check(

@@ -32,7 +32,7 @@ pub use overrides::apply_override;
 pub use planner::{PlanMethod, PlannerConfig};
 pub use sections::{
     CpuEngine, Distribution, EnvConfig, PsoConfig, RandomScenarioConfig, RobotConfig,
-    ScenarioConfig, StartGoal, TrajectoryConfig, WireConfig,
+    ScenarioConfig, Shield, StartGoal, TrajectoryConfig, WireConfig,
 };
 pub use validate::MAX_THREADS;
 

@@ -279,6 +279,12 @@ pub struct EnvConfig {
     /// least that makes it s (then clipped to the action space), as a robot controller's
     /// collision guard would. The agent's action is stored as it chose it.
     pub shield_margin: f64,
+    /// Which shield (with `shield_margin` > 0): `"tightest"`, the tightest pair's first-order
+    /// margin at the step's end (above), or `"all"`, every link–wire pair projected in turn,
+    /// then the step halved while the true clearance at its middle or end touches a wire
+    /// ([`crate::model::shield_all`]; the device env's kernel too, not the vectorised CPU
+    /// engine, which has no shield).
+    pub shield: Shield,
     /// The training env on the CPU (`--device cpu`): `"f64"`, the float64 model instance by
     /// instance (the reference, bit-exact with the committed golden outputs), or `"simd"`,
     /// the vectorised float32 engine (`crate::env::simd`, 16 instances per instruction; no
@@ -286,6 +292,17 @@ pub struct EnvConfig {
     /// CPU, so the default is the reference; sweeps over thousands of instances gain from
     /// `"simd"`.
     pub cpu_engine: CpuEngine,
+}
+
+/// `env.shield`: which safety shield steps pass through.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Shield {
+    /// The tightest pair's first-order margin at the step's end.
+    #[default]
+    Tightest,
+    /// Every pair, and the true clearance along the step.
+    All,
 }
 
 /// `env.cpu_engine`: which CPU implementation steps the training env.
@@ -310,6 +327,7 @@ impl Default for EnvConfig {
             start_noise: 0.0,
             observation: crate::model::Observation::Paper,
             shield_margin: 0.0,
+            shield: Shield::Tightest,
             cpu_engine: CpuEngine::F64,
         }
     }

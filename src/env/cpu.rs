@@ -2,8 +2,9 @@
 //! termination and auto-reset.
 
 use super::{EnvSetup, EnvState, Episode, Outcome, Rows, StepBatch, VecEnv};
+use crate::config::Shield;
 use crate::error::InputError;
-use crate::model::{shield, step_reward, tightest_margin, RewardKind, JOINTS};
+use crate::model::{shield, shield_all, step_reward, tightest_margin, RewardKind, JOINTS};
 use rayon::prelude::*;
 
 /// Environment instances on the CPU, state in float64.
@@ -101,11 +102,20 @@ impl VecEnv for CpuEnv {
                 });
                 if s.shield_margin > 0.0 {
                     let r = &s.reward;
-                    let kinematics = r.robot.kinematics(&q_l);
-                    let (m, g) =
-                        tightest_margin(&kinematics, &sc.wires, r.link_radius, r.safety_margin);
                     let limit = s.step_size * s.action_limit;
-                    dq = shield(m, &g, dq, s.shield_margin, limit);
+                    dq = match s.shield {
+                        Shield::Tightest => {
+                            let kinematics = r.robot.kinematics(&q_l);
+                            let (m, g) = tightest_margin(
+                                &kinematics,
+                                &sc.wires,
+                                r.link_radius,
+                                r.safety_margin,
+                            );
+                            shield(m, &g, dq, s.shield_margin, limit)
+                        }
+                        Shield::All => shield_all(r, &q_l, &sc.wires, dq, s.shield_margin, limit),
+                    };
                 }
                 let q: [f64; JOINTS] = std::array::from_fn(|j| q_l[j] + dq[j]);
                 let out = step_reward(&s.reward, &q_l, &q, &sc.goal, &sc.wires);

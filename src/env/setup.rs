@@ -22,6 +22,8 @@ pub struct EnvSetup {
     /// predicted smallest margin falls below s is moved along the margin's gradient until it
     /// does not ([`crate::model::shield`]).
     pub shield_margin: f64,
+    /// Which shield ([`crate::config::Shield`]).
+    pub shield: crate::config::Shield,
     /// Episode limit.
     pub max_steps: u32,
     /// Observation cap of distances (and of the extended observation's vectors).
@@ -51,6 +53,7 @@ impl EnvSetup {
             step_size: config.env.step_size,
             action_limit: 1.0,
             shield_margin: config.env.shield_margin,
+            shield: config.env.shield,
             max_steps: config.env.max_episode_steps as u32,
             distance_cap: config.env.distance_cap,
             observation: config.env.observation,
@@ -99,6 +102,7 @@ impl EnvSetup {
             step_size: self.step_size,
             action_limit: self.action_limit,
             shield_margin: self.shield_margin,
+            shield: self.shield,
             max_steps: self.max_steps,
             distance_cap: self.distance_cap,
             observation: self.observation,

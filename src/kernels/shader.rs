@@ -100,7 +100,11 @@ pub fn constants() -> String {
          const OUTCOME_SUCCESS: f32 = {o1:?};\n\
          const OUTCOME_COLLISION: f32 = {o2:?};\n\
          const OUTCOME_OUT_OF_RANGE: f32 = {o3:?};\n\
-         const OUTCOME_TIMEOUT: f32 = {o4:?};\n",
+         const OUTCOME_TIMEOUT: f32 = {o4:?};\n\
+         const SHIELD_SWEEPS: u32 = {sweeps}u;\n\
+         const SHIELD_HALVINGS: u32 = {halvings}u;\n\
+         const SHIELD_ALONG_COUNT: u32 = {along_n}u;\n\
+         const SHIELD_ALONG: array<f32, {along_n}> = array<f32, {along_n}>({along});\n",
         points = JOINTS + 1,
         dims = crate::model::DIMS,
         wg = crate::gpu::WORKGROUP_SIZE,
@@ -117,6 +121,12 @@ pub fn constants() -> String {
         o2 = Outcome::Collision.code(),
         o3 = Outcome::OutOfRange.code(),
         o4 = Outcome::Timeout.code(),
+        sweeps = crate::model::shield::SWEEPS,
+        halvings = crate::model::shield::HALVINGS,
+        along_n = crate::model::shield::ALONG.len(),
+        along = crate::model::shield::ALONG
+            .map(|t| format!("{t:?}"))
+            .join(", "),
     )
 }
 

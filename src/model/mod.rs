@@ -9,6 +9,7 @@ pub mod fitness;
 pub mod geometry;
 pub mod reward;
 pub mod robot;
+pub mod shield;
 pub mod trajectory;
 
 pub use fitness::{evaluate_fitness, FitnessParams, FitnessResult};
@@ -18,6 +19,7 @@ pub use geometry::{
 };
 pub use reward::{step_reward, Outcome, RewardKind, RewardParams, RewardTerms, Rule, StepOutcome};
 pub use robot::{DhRow, Robot, JOINTS};
+pub use shield::{pair_margins, shield_all};
 
 /// The largest coordinate (cm) a wire end may have (and the largest wire radius): beyond it
 /// the squared lengths of the segment distance lose the precision a clearance needs (at 1e160

@@ -10,6 +10,7 @@
 //! the methods from `--method`) is [`command`].
 
 pub mod command;
+mod figures;
 mod report;
 mod run;
 

@@ -1,7 +1,8 @@
 //! The comparison's runs: each learning method's seeds trained (or resumed) and evaluated,
 //! PSO's plans, the rows and the report.
 
-use super::report::{figures, markdown};
+use super::figures::figures;
+use super::report::markdown;
 use super::{row_for, Budget, CompareArgs, CompareReport, Method, MethodRow, Recheck, SeedResult};
 use crate::app::error::Error;
 use crate::app::heldout::Outcomes;

@@ -245,6 +245,7 @@ fn launch_reward(
             step_size: 1.0,
             action_limit: f32::MAX as f64,
             shield_margin: 0.0,
+            shield: psac::config::Shield::Tightest,
             max_steps: u32::MAX,
             distance_cap: f32::MAX as f64,
             observation: psac::model::Observation::Paper,

@@ -58,8 +58,9 @@ pub struct GpuEnvParams {
     pub proximity_range: f32,
     /// The safety shield's margin (cm; 0 = off).
     pub shield_margin: f32,
-    /// Padding.
-    pub _pad1: u32,
+    /// 1: the shield over every pair and along the step (`env.shield = "all"`), 0: the
+    /// tightest pair's.
+    pub shield_all: u32,
 }
 
 /// `EnvScenario` of shaders/env.wgsl.
@@ -164,7 +165,7 @@ impl GpuEnvParams {
             proximity_penalty: r.terms.proximity_penalty as f32,
             proximity_range: r.terms.proximity_range as f32,
             shield_margin: setup.shield_margin as f32,
-            _pad1: 0,
+            shield_all: u32::from(setup.shield == crate::config::Shield::All),
         }
     }
 }

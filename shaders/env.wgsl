@@ -40,6 +40,11 @@ struct EnvParams {
     shield_margin: f32,
     // 1: the shield over every pair and along the step (env.shield = "all"), 0: the tightest pair.
     shield_all: u32,
+    // The shield's penalty per unit of action it changed (0 = none).
+    shield_penalty: f32,
+    _pad1: u32,
+    _pad2: u32,
+    _pad3: u32,
 }
 
 struct EnvScenario {
@@ -106,6 +111,7 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
     }
     // The safety shield (beyond the paper; off at 0): a step whose first-order predicted
     // smallest margin falls below shield_margin moves along the margin's gradient at q_l.
+    let raw = dq;
     if (params.shield_margin > 0.0 && params.shield_all != 0u) {
         dq = shield_all(params.dh, q_l, dq, sc.wire_offset, sc.wire_count, params.shield_margin, params.step_size * params.action_limit);
     } else if (params.shield_margin > 0.0) {
@@ -170,6 +176,14 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
         // Beyond the paper: the proximity cost (0 unless proximity_penalty > 0).
         if (params.proximity_penalty > 0.0) {
             reward = reward - params.proximity_penalty * (1.0 - clamp(min_margin / params.proximity_range, 0.0, 1.0));
+        }
+        // Beyond the paper: the shield's corrections as a cost (0 unless shield_penalty > 0).
+        if (params.shield_penalty > 0.0) {
+            var moved = 0.0;
+            for (var j = 0u; j < JOINTS; j = j + 1u) {
+                moved = moved + (dq[j] - raw[j]) * (dq[j] - raw[j]);
+            }
+            reward = reward - params.shield_penalty * sqrt(moved) / params.step_size;
         }
     }
     // The true next observation [q, q_l, q_g, d, d_l].

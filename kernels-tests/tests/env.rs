@@ -901,8 +901,8 @@ fn shielded_env_matches_the_cpu_twin_and_collides_less() {
 
 #[test]
 fn the_all_pairs_shield_matches_the_cpu_twin_and_never_collides() {
-    // env.shield = "all", 1 cm: 512 instances over 64 random scenarios, 300 random steps with
-    // resets. The kernel agrees with the twin (`compare`), except that an instance whose step
+    // env.shield = "all", 1 cm, its corrections charged (reward.shield_penalty = 2): 512
+    // instances over 64 random scenarios, 300 random steps with resets. The kernel agrees with the twin (`compare`), except that an instance whose step
     // differs where the float64 shield itself changes under a 3e-3 cm shift of every margin
     // (a projection or a halving decided at its threshold, which float32 may decide the other
     // way) is set aside from then on; the twin's step is the float64 `shield_all`; and no twin
@@ -915,6 +915,7 @@ fn the_all_pairs_shield_matches_the_cpu_twin_and_never_collides() {
         "env.observation=gradient",
         "env.shield_margin=1",
         "env.shield=all",
+        "reward.shield_penalty=2",
     ];
     let s = setup(&sets, n);
     let mut gpu = GpuEnv::new(ctx(), s.clone()).unwrap();

@@ -312,6 +312,10 @@ fn env_structs_match() {
             ("proximity_range", offset_of!(GpuEnvParams, proximity_range)),
             ("shield_margin", offset_of!(GpuEnvParams, shield_margin)),
             ("shield_all", offset_of!(GpuEnvParams, shield_all)),
+            ("shield_penalty", offset_of!(GpuEnvParams, shield_penalty)),
+            ("_pad1", offset_of!(GpuEnvParams, _pad1)),
+            ("_pad2", offset_of!(GpuEnvParams, _pad2)),
+            ("_pad3", offset_of!(GpuEnvParams, _pad3)),
         ],
     );
     check(

@@ -240,6 +240,13 @@ impl Config {
         }
         v.positive("env.distance_cap", e.distance_cap);
         v.non_negative("env.shield_margin", e.shield_margin);
+        if self.reward.shield_penalty > 0.0 && e.shield_margin == 0.0 {
+            v.errors.push(InputError::new(
+                "reward.shield_penalty",
+                self.reward.shield_penalty,
+                "needs the shield on: env.shield_margin > 0 (it charges the shield's corrections)",
+            ));
+        }
         if e.shield == super::Shield::All && e.shield_margin == 0.0 {
             v.errors.push(InputError::new(
                 "env.shield",

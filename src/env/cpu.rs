@@ -100,6 +100,7 @@ impl VecEnv for CpuEnv {
                 let mut dq: [f64; JOINTS] = std::array::from_fn(|j| {
                     s.step_size * (a[j] as f64).clamp(-s.action_limit, s.action_limit)
                 });
+                let raw = dq;
                 if s.shield_margin > 0.0 {
                     let r = &s.reward;
                     let limit = s.step_size * s.action_limit;
@@ -118,7 +119,12 @@ impl VecEnv for CpuEnv {
                     };
                 }
                 let q: [f64; JOINTS] = std::array::from_fn(|j| q_l[j] + dq[j]);
-                let out = step_reward(&s.reward, &q_l, &q, &sc.goal, &sc.wires);
+                let mut out = step_reward(&s.reward, &q_l, &q, &sc.goal, &sc.wires);
+                let penalty = s.reward.terms.shield_penalty;
+                if penalty > 0.0 && out.kind == RewardKind::None {
+                    let moved = (0..JOINTS).map(|j| (dq[j] - raw[j]).powi(2)).sum::<f64>();
+                    out.reward -= penalty * moved.sqrt() / s.step_size;
+                }
                 let d = out.distance.map(|d| d.min(s.distance_cap));
                 let d_l: [f64; JOINTS] = std::array::from_fn(|j| obs[3 * JOINTS + j]);
                 let mut next = vec![0.0; obs.len()];
@@ -225,5 +231,60 @@ impl VecEnv for CpuEnv {
             "cpu (rayon, {} threads, float64)",
             rayon::current_num_threads()
         )
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::Config;
+    use rand::{Rng, SeedableRng};
+
+    #[test]
+    fn the_shield_penalty_charges_each_ordinary_step_the_action_the_shield_changed() {
+        let setup = |penalty: f64| {
+            let sets = [
+                "scenario.count=32".to_string(),
+                "scenario.distribution=random".to_string(),
+                "env.shield_margin=1".to_string(),
+                "env.shield=all".to_string(),
+                format!("reward.shield_penalty={penalty}"),
+            ];
+            let run = crate::run::Run::resolve(Config::load(None, &sets).unwrap()).unwrap();
+            run.env.with_instances(256)
+        };
+        let (s, lambda) = (setup(0.0), 2.5);
+        let (mut plain, mut charged) = (CpuEnv::new(s.clone()), CpuEnv::new(setup(lambda)));
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+        let mut corrected = 0;
+        for _ in 0..60 {
+            let actions: Vec<[f32; JOINTS]> = (0..256)
+                .map(|_| std::array::from_fn(|_| rng.random_range(-1.0..1.0f32)))
+                .collect();
+            let q_l = plain.observations_f64().clone();
+            let (a, b) = (plain.step(&actions), charged.step(&actions));
+            assert_eq!(a.next_obs, b.next_obs, "the penalty changes no state");
+            for i in 0..256 {
+                let moved: f64 = (0..JOINTS)
+                    .map(|j| {
+                        let raw = s.step_size * actions[i][j] as f64;
+                        (a.next_obs[i][j] as f64 - q_l[i][j] - raw).powi(2)
+                    })
+                    .sum::<f64>()
+                    .sqrt();
+                let want = if a.kind[i] == RewardKind::None {
+                    lambda * moved / s.step_size
+                } else {
+                    0.0
+                };
+                let got = (a.reward[i] - b.reward[i]) as f64;
+                assert!(
+                    (got - want).abs() < 1e-3 * (1.0 + want),
+                    "{i}: {got} vs {want}"
+                );
+                corrected += usize::from(want > 1e-3);
+            }
+        }
+        assert!(corrected > 100, "{corrected} charged steps");
     }
 }

@@ -43,6 +43,11 @@ pub struct RewardTerms {
     pub proximity_penalty: f64,
     /// The margin (cm) beyond which the proximity cost is 0.
     pub proximity_range: f64,
+    /// Beyond the paper: with the safety shield on (`env.shield_margin` > 0), an ordinary step
+    /// the shield moved pays `shield_penalty · |Δa|`, Δa the change it made to the action (the
+    /// step's change over α_s, per joint; Euclidean): the shield's corrections as a training
+    /// signal, so that the policy learns the steps it would not need corrected. 0 = none.
+    pub shield_penalty: f64,
 }
 
 impl Default for RewardTerms {
@@ -57,6 +62,7 @@ impl Default for RewardTerms {
             guide_clip_max: 1.0,
             proximity_penalty: 0.0,
             proximity_range: 5.0,
+            shield_penalty: 0.0,
         }
     }
 }
@@ -75,7 +81,7 @@ pub enum Rule {
 impl RewardTerms {
     /// Every term, by its key in `[reward]`, with its value and rule (`guide_clip_min` must
     /// also be at most `guide_clip_max`).
-    pub fn rules(&self) -> [(&'static str, f64, Rule); 9] {
+    pub fn rules(&self) -> [(&'static str, f64, Rule); 10] {
         [
             ("reward_success", self.reward_success, Rule::Finite),
             (
@@ -94,6 +100,7 @@ impl RewardTerms {
                 Rule::NonNegative,
             ),
             ("proximity_range", self.proximity_range, Rule::Positive),
+            ("shield_penalty", self.shield_penalty, Rule::NonNegative),
         ]
     }
 }

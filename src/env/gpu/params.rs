@@ -61,6 +61,14 @@ pub struct GpuEnvParams {
     /// 1: the shield over every pair and along the step (`env.shield = "all"`), 0: the
     /// tightest pair's.
     pub shield_all: u32,
+    /// The shield's penalty per unit of action it changed (0 = none).
+    pub shield_penalty: f32,
+    /// Padding.
+    pub _pad1: u32,
+    /// Padding.
+    pub _pad2: u32,
+    /// Padding.
+    pub _pad3: u32,
 }
 
 /// `EnvScenario` of shaders/env.wgsl.
@@ -166,6 +174,10 @@ impl GpuEnvParams {
             proximity_range: r.terms.proximity_range as f32,
             shield_margin: setup.shield_margin as f32,
             shield_all: u32::from(setup.shield == crate::config::Shield::All),
+            shield_penalty: r.terms.shield_penalty as f32,
+            _pad1: 0,
+            _pad2: 0,
+            _pad3: 0,
         }
     }
 }

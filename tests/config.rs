@@ -653,11 +653,14 @@ fn the_shield_choice_is_named_and_needs_the_shield_on() {
         m.contains("env.shield") && m.contains("`every`") && m.contains("`tightest` or `all`"),
         "{m}"
     );
-    let m = invalid("", &["env.shield=all"]);
-    assert!(
-        m.contains("env.shield") && m.contains("env.shield_margin > 0"),
-        "{m}"
-    );
+    // Like the other shield settings, it waits for the shield: turning the shield off
+    // (env.shield_margin = 0, to judge a policy alone) needs no other override.
+    let off = [
+        "env.shield=all",
+        "reward.shield_penalty=4",
+        "env.shield_margin=0",
+    ];
+    Config::load(None, &off.map(String::from)).unwrap();
     let m = invalid(
         "",
         &[

@@ -281,7 +281,8 @@ pub struct EnvConfig {
     pub shield_margin: f64,
     /// Which shield (with `shield_margin` > 0): `"tightest"`, the tightest pair's first-order
     /// margin at the step's end (above), or `"all"`, every link–wire pair projected in turn,
-    /// then the step halved while the true clearance at its middle or end touches a wire
+    /// then the step halved while the true clearance at its middle or end touches a wire (no
+    /// effect while `shield_margin` = 0)
     /// ([`crate::model::shield_all`]; the device env's kernel too, not the vectorised CPU
     /// engine, which has no shield).
     pub shield: Shield,

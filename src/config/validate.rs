@@ -240,20 +240,6 @@ impl Config {
         }
         v.positive("env.distance_cap", e.distance_cap);
         v.non_negative("env.shield_margin", e.shield_margin);
-        if self.reward.shield_penalty > 0.0 && e.shield_margin == 0.0 {
-            v.errors.push(InputError::new(
-                "reward.shield_penalty",
-                self.reward.shield_penalty,
-                "needs the shield on: env.shield_margin > 0 (it charges the shield's corrections)",
-            ));
-        }
-        if e.shield == super::Shield::All && e.shield_margin == 0.0 {
-            v.errors.push(InputError::new(
-                "env.shield",
-                "all",
-                "needs the shield on: env.shield_margin > 0 (it is 0, the shield is off)",
-            ));
-        }
         if e.cpu_engine == super::CpuEngine::Simd {
             if e.shield_margin > 0.0 {
                 v.errors.push(InputError::new(

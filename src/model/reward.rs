@@ -46,7 +46,8 @@ pub struct RewardTerms {
     /// Beyond the paper: with the safety shield on (`env.shield_margin` > 0), an ordinary step
     /// the shield moved pays `shield_penalty · |Δa|`, Δa the change it made to the action (the
     /// step's change over α_s, per joint; Euclidean): the shield's corrections as a training
-    /// signal, so that the policy learns the steps it would not need corrected. 0 = none.
+    /// signal, so that the policy learns the steps it would not need corrected. 0 = none; no
+    /// effect while the shield is off.
     pub shield_penalty: f64,
 }
 

@@ -160,6 +160,10 @@ pub struct Budget {
     pub updates_total: Option<f64>,
     /// PSO fitness evaluations (P-SAC's plans, or PSO alone).
     pub pso_evaluations: Option<f64>,
+    /// The pre-fill's transitions are a lower bound: a `psac.json` from before they were
+    /// counted, whose plan replays, kept corrective demonstrations and random rows are summed
+    /// (the discarded demonstrations were not recorded).
+    pub prefill_lower_bound: bool,
 }
 
 impl Budget {
@@ -168,16 +172,24 @@ impl Budget {
     fn of_run(dir: &Path, last: Option<&EpochRow>) -> Budget {
         let online = last.map_or(0, |r| r.env_steps) as f64;
         let updates = last.map_or(0, |r| r.updates) as f64;
+        let mut lower_bound = false;
         let (prefill, pretrain, pso) =
             match psac::files::read_text(&dir.join("psac.json"), psac::files::TEXT_MAX) {
                 Ok(text) => {
                     let v: serde_json::Value = serde_json::from_str(&text).unwrap_or_default();
                     let num = |k: &str| v.get(k).and_then(serde_json::Value::as_f64);
-                    (
-                        num("env_transitions"),
-                        num("pretrain_steps"),
-                        num("pso_evaluations"),
-                    )
+                    let prefill = num("env_transitions").or_else(|| {
+                        let replays: Option<f64> = v
+                            .get("plans")?
+                            .as_array()?
+                            .iter()
+                            .map(|p| p.get("transitions").and_then(serde_json::Value::as_f64))
+                            .sum();
+                        lower_bound = true;
+                        Some(replays? + num("corrective_rows")? + num("random")?)
+                    });
+                    lower_bound &= prefill.is_some();
+                    (prefill, num("pretrain_steps"), num("pso_evaluations"))
                 }
                 Err(_) => (Some(0.0), Some(0.0), Some(0.0)),
             };
@@ -189,6 +201,7 @@ impl Budget {
             updates_pretrain: pretrain,
             updates_total: pretrain.map(|p| p + updates),
             pso_evaluations: pso,
+            prefill_lower_bound: lower_bound,
         }
     }
 
@@ -218,6 +231,7 @@ impl Budget {
             updates_pretrain: all(|b| b.updates_pretrain),
             updates_total: all(|b| b.updates_total),
             pso_evaluations: all(|b| b.pso_evaluations),
+            prefill_lower_bound: runs.iter().any(|b| b.prefill_lower_bound),
         }
     }
 }

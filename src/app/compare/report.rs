@@ -18,9 +18,17 @@ fn budget_table(s: &mut String, r: &CompareReport) {
     let n = |x: Option<f64>| x.map_or("unknown".to_string(), |v| format!("{v:.0}"));
     let _ = writeln!(
         s,
-        "
-Budget per seed (means): env transitions online and before it (P-SAC's plan replays,          corrective demonstrations kept or not, random rows), gradient updates online and in          pre-training, PSO fitness evaluations; env steps to 90% training success counted online          and with every earlier transition added.
-"
+        "\nBudget per seed (means): env transitions online and before it (P-SAC's plan replays, \
+         corrective demonstrations kept or not, random rows), gradient updates online and in \
+         pre-training, PSO fitness evaluations; env steps to 90% training success counted online \
+         and with every earlier transition added.{}\n",
+        if r.methods.iter().any(|m| m.budget.prefill_lower_bound) {
+            " A \"≥\" marks a run whose `psac.json` predates counting the pre-fill's transitions: \
+             its plan replays, kept corrective demonstrations and random rows, the discarded \
+             demonstrations left out."
+        } else {
+            ""
+        }
     );
     let _ = writeln!(
         s,
@@ -29,13 +37,21 @@ Budget per seed (means): env transitions online and before it (P-SAC's plan repl
     let _ = writeln!(s, "|---|---|---|---|---|---|---|---|---|---|");
     for m in &r.methods {
         let b = &m.budget;
+        let at_least = |x: Option<f64>| {
+            let v = n(x);
+            if b.prefill_lower_bound && x.is_some() {
+                format!("≥ {v}")
+            } else {
+                v
+            }
+        };
         let _ = writeln!(
             s,
             "| {} | {:.0} | {} | {} | {:.0} | {} | {} | {} | {} | {} |",
             m.method,
             b.env_transitions_online,
-            n(b.env_transitions_prefill),
-            n(b.env_transitions_total),
+            at_least(b.env_transitions_prefill),
+            at_least(b.env_transitions_total),
             b.updates_online,
             n(b.updates_pretrain),
             n(b.updates_total),
@@ -43,7 +59,7 @@ Budget per seed (means): env transitions online and before it (P-SAC's plan repl
             m.steps_to_90pct_success
                 .map_or("n/a".into(), |v| format!("{v:.0}")),
             m.env_transitions_to_90pct_success
-                .map_or("n/a".into(), |v| format!("{v:.0}")),
+                .map_or("n/a".into(), |v| at_least(Some(v))),
         );
     }
 }

@@ -96,9 +96,10 @@ for st in sets:
 # What each exported seed's training used, from its run files (metrics.jsonl's last row,
 # psac.json): env transitions of every kind, and gradient updates.
 lines += ["## What the exported seeds were trained with", "",
-          "| method | seed | online env steps | plan replays | corrective demonstrations (kept) | random rows | env transitions in all | updates (online + pre-training) |",
+          "| method | seed | online env steps | plan replays | corrective demonstrations | random rows | env transitions in all | updates (online + pre-training) |",
           "|---|---|---:|---:|---:|---:|---:|---:|"]
 done = set()
+old = False
 for (m, _), (s, _) in rows.items():
     if m in done:
         continue
@@ -107,13 +108,23 @@ for (m, _), (s, _) in rows.items():
     last = json.loads(open(os.path.join(d, "metrics.jsonl")).read().strip().splitlines()[-1])
     pj = os.path.join(d, "psac.json")
     pre = json.load(open(pj)) if os.path.exists(pj) else {}
-    plan, corr, rand = pre.get("plan_rows", 0), pre.get("corrective_rows", 0), pre.get("random", 0)
-    total = last["env_steps"] + plan + corr + rand
+    rand = pre.get("random", 0)
+    if "env_transitions" in pre or not pre:
+        # Counted: every replayed and every corrective episode's transitions, kept or not.
+        plan, corr = pre.get("plan_replay_transitions", 0), pre.get("corrective_transitions", 0)
+        total, mark = last["env_steps"] + pre.get("env_transitions", 0), ""
+    else:
+        # From before the count: the kept rows only, a lower bound.
+        plan, corr, mark, old = pre.get("plan_rows", 0), pre.get("corrective_rows", 0), "≥ ", True
+        total = last["env_steps"] + plan + corr + rand
     upd = f"{last['updates']:,} + {pre.get('pretrain_steps', 0):,}"
-    lines.append(f"| {m} | {s} | {last['env_steps']:,} | {plan:,} | {corr:,} | {rand:,} | {total:,} | {upd} |")
-lines += ["", "Corrective demonstrations that failed were run in the env and discarded; these runs' "
-          "`psac.json` predates counting their transitions (`corrective_tried` episodes are recorded), "
-          "so the totals are lower bounds for P-SAC.", ""]
+    lines.append(f"| {m} | {s} | {last['env_steps']:,} | {mark}{plan:,} | {mark}{corr:,} | {rand:,} | {mark}{total:,} | {upd} |")
+lines += ["", "Plan replays and corrective demonstrations count every episode run in the env, the "
+          "failed ones that were discarded too."]
+if old:
+    lines += ["A \"≥\" marks a run whose `psac.json` predates counting them: its kept rows only "
+              "(`corrective_tried` episodes are recorded), a lower bound."]
+lines += [""]
 with open(os.path.join(study, f"fresh-draw-{seed}.md"), "w") as f:
     f.write("\n".join(lines))
 print("\n".join(lines))

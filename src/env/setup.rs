@@ -20,7 +20,7 @@ pub struct EnvSetup {
     pub action_limit: f64,
     /// The safety shield's margin s (cm; 0 = off, the paper): a step whose first-order
     /// predicted smallest margin falls below s is moved along the margin's gradient until it
-    /// does not ([`crate::model::shield`]).
+    /// does not ([`crate::model::shield()`]).
     pub shield_margin: f64,
     /// Which shield ([`crate::config::Shield`]).
     pub shield: crate::config::Shield,

@@ -1,5 +1,5 @@
 //! The safety shield over every link–wire pair and along the step (`env.shield = "all"`,
-//! beyond the paper). [`super::shield`] (`"tightest"`) projects a step onto one half-space:
+//! beyond the paper). [`super::shield()`] (`"tightest"`) projects a step onto one half-space:
 //! the tightest pair's first-order margin at the step's end. Two things slip past it: a second
 //! pair that the step closes while the tightest one opens, and curvature (the first-order
 //! prediction says clear, the true margin at the end does not). [`shield_all`]:

@@ -20,7 +20,10 @@ fn a_prefill_report_from_before_the_count_gives_a_lower_bound_and_says_so() {
     let b = super::Budget::of_run(&dir, None);
     assert_eq!(b.env_transitions_prefill, Some(3130.0));
     assert!(b.prefill_lower_bound);
-    assert_eq!((b.updates_pretrain, b.pso_evaluations), (Some(3000.0), None));
+    assert_eq!(
+        (b.updates_pretrain, b.pso_evaluations),
+        (Some(3000.0), None)
+    );
     let new = r#"{"env_transitions": 5000, "plans": [{"transitions": 40}],
         "corrective_rows": 1000, "random": 2048, "pretrain_steps": 3000, "pso_evaluations": 7}"#;
     std::fs::write(dir.join("psac.json"), new).unwrap();

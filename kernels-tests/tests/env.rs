@@ -795,120 +795,151 @@ fn gradient_observation_matches_the_float64_model_on_the_device_and_in_the_twin(
     );
 }
 
-#[test]
-fn shielded_env_matches_the_cpu_twin_and_collides_less() {
-    // env.shield_margin = 1 cm, 512 instances over 64 random scenarios, 300 random steps with
-    // resets: the kernel agrees with the twin (`compare`), except that an instance whose step
-    // differs after its tightest pair was ambiguous (`gradient_ambiguous`: float32 may pick
-    // the other pair, so another correction) is set aside from then on; the twin's step is the
-    // float64 model's shield; and the same random actions without the shield collide several
-    // times as often.
-    let mut rng = rng(19);
+/// What a shielded run of random actions gave.
+struct Shielded {
+    /// Twin steps that ended in a collision.
+    collisions: usize,
+    /// The same actions' collisions without the shield.
+    unshielded: usize,
+    /// Twin steps the shield changed.
+    corrected: usize,
+    /// Instances set aside (ambiguous, or differing).
+    aside: usize,
+    /// Of them, set aside as ambiguous.
+    ambiguous: usize,
+}
+
+type Scenario = psac::problem::scenario::Scenario;
+
+/// `sets` (a shield on) for 512 instances over 64 random scenarios, 300 random steps from
+/// `seed`, with resets. The kernel agrees with the twin (`compare`), except that an instance
+/// whose step differs where `ambiguous(setup, scenario, q_l, raw step)` says float32 may decide
+/// it the other way is set aside from then on; each twin step that did not end an episode is
+/// `twin(setup, scenario, q_l, raw step)`; the same actions also go through the env without
+/// the shield (`sets` less `shield_sets`, the last ones).
+fn shielded_run(
+    sets: &[&str],
+    shield_sets: usize,
+    seed: u64,
+    ambiguous: impl Fn(&EnvSetup, &Scenario, &[f64; JOINTS], [f64; JOINTS]) -> bool,
+    twin: impl Fn(&EnvSetup, &Scenario, &[f64; JOINTS], [f64; JOINTS]) -> [f64; JOINTS],
+) -> Shielded {
+    let mut rng = rng(seed);
     let n = 512;
-    let sets = [
-        "scenario.count=64",
-        "scenario.distribution=random",
-        "env.observation=gradient",
-        "env.shield_margin=1",
-    ];
-    let s = setup(&sets, n);
-    let plain = setup(&sets[..3], n);
+    let s = setup(sets, n);
+    let plain = setup(&sets[..sets.len() - shield_sets], n);
     let mut gpu = GpuEnv::new(ctx(), s.clone()).unwrap();
     let mut cpu = CpuEnv::new(s.clone());
     let mut cpu_plain = CpuEnv::new(plain);
     let mut live = vec![true; n];
-    let (mut shielded, mut unshielded, mut ambiguous) = (0usize, 0usize, 0usize);
-    let mut corrected = 0usize;
-    use psac::model::{shield, tightest_margin};
+    let mut out = Shielded {
+        collisions: 0,
+        unshielded: 0,
+        corrected: 0,
+        aside: 0,
+        ambiguous: 0,
+    };
+    let raw = |a: &[f32; JOINTS]| std::array::from_fn(|j| s.step_size * a[j] as f64);
     for step in 0..300 {
         let actions: Vec<[f32; JOINTS]> = (0..n)
             .map(|_| std::array::from_fn(|_| rng.random_range(-1.0..1.0f32)))
             .collect();
         let before = cpu.scenarios().to_vec();
         let state = cpu.observations_f64().clone();
+        let q_l = |i: usize| -> [f64; JOINTS] { std::array::from_fn(|j| state[i][j]) };
         let (g, c, p) = (
             gpu.step(&actions),
             cpu.step(&actions),
             cpu_plain.step(&actions),
         );
-        // An instance whose tightest pair was ambiguous before the step (float32 may have
-        // taken the other pair's correction) and whose step then differs is set aside; any
-        // other difference fails as in `compare`.
-        let mut differs = vec![false; n];
         for i in 0..n {
             let next = c.episode[i].map_or(before[i], |_| s.next_scenario(before[i]));
-            differs[i] = g.kind[i] != c.kind[i]
+            let differs = g.kind[i] != c.kind[i]
                 || obs_close(&s, before[i], &g.next_obs[i], &c.next_obs[i]).is_err()
                 || obs_close(&s, next, &g.obs[i], &c.obs[i]).is_err();
-        }
-        let suspects: Vec<usize> = (0..n).filter(|&i| live[i] && differs[i]).collect();
-        for i in suspects {
-            let q: [f64; JOINTS] = std::array::from_fn(|j| state[i][j]);
-            // The float32 state drifts ~1e-5 rad from the twin's, ~1e-3 cm of margin.
-            if gradient_ambiguous(&s, &s.scenarios[before[i] as usize], &q, 3e-3) {
+            let sc = &s.scenarios[before[i] as usize];
+            if live[i] && differs && ambiguous(&s, sc, &q_l(i), raw(&actions[i])) {
                 live[i] = false;
-                ambiguous += 1;
+                out.ambiguous += 1;
             }
         }
         for i in compare(&s, &before, &g, &c, &live, step) {
             live[i] = false;
         }
-        // The twin's step is the float64 model's shield on the clipped action.
         let after = cpu.observations_f64();
-        let r = &s.reward;
         for i in (0..n).filter(|&i| c.episode[i].is_none()) {
-            let q_l: [f64; JOINTS] = std::array::from_fn(|j| state[i][j]);
             let sc = &s.scenarios[before[i] as usize];
-            let kin = r.robot.kinematics(&q_l);
-            let (m, grad) = tightest_margin(&kin, &sc.wires, r.link_radius, r.safety_margin);
-            let dq = std::array::from_fn(|j| s.step_size * (actions[i][j] as f64));
-            let dq = shield(m, &grad, dq, 1.0, s.step_size);
+            let (from, a) = (q_l(i), raw(&actions[i]));
+            let dq = twin(&s, sc, &from, a);
             for j in 0..JOINTS {
                 assert!(
-                    (after[i][j] - (q_l[j] + dq[j])).abs() < 1e-12,
+                    (after[i][j] - (from[j] + dq[j])).abs() < 1e-12,
                     "step {step} {i}"
                 );
             }
-            corrected += usize::from(
-                dq.iter()
-                    .zip(&actions[i])
-                    .any(|(d, a)| (d - s.step_size * (*a as f64)).abs() > 1e-9),
-            );
+            out.corrected += usize::from(dq.iter().zip(&a).any(|(d, a)| (d - a).abs() > 1e-9));
         }
-        shielded += c
-            .kind
-            .iter()
-            .filter(|k| **k == RewardKind::Collision)
-            .count();
-        unshielded += p
-            .kind
-            .iter()
-            .filter(|k| **k == RewardKind::Collision)
-            .count();
+        let collided = |b: &StepBatch| {
+            b.kind
+                .iter()
+                .filter(|k| **k == RewardKind::Collision)
+                .count()
+        };
+        out.collisions += collided(&c);
+        out.unshielded += collided(&p);
     }
-    let aside = live.iter().filter(|l| !**l).count();
+    out.aside = live.iter().filter(|l| !**l).count();
     eprintln!(
-        "collisions: {shielded} shielded, {unshielded} not; {corrected} steps corrected; \
-         {aside} aside ({ambiguous} ambiguous)"
+        "collisions: {} shielded, {} not; {} steps corrected; {} aside ({} ambiguous)",
+        out.collisions, out.unshielded, out.corrected, out.aside, out.ambiguous
     );
-    assert!(corrected > 1000, "{corrected} steps corrected");
-    assert!(aside * 20 <= n, "{aside} of {n} instances set aside");
+    out
+}
+
+#[test]
+fn shielded_env_matches_the_cpu_twin_and_collides_less() {
+    // env.shield_margin = 1 cm (the tightest pair): an instance is ambiguous when its tightest
+    // pair was (`gradient_ambiguous`: float32 may pick the other pair, so another correction);
+    // the twin's step is the float64 model's shield on the clipped action; the same random
+    // actions without the shield collide several times as often.
+    use psac::model::{shield, tightest_margin};
+    let sets = [
+        "scenario.count=64",
+        "scenario.distribution=random",
+        "env.observation=gradient",
+        "env.shield_margin=1",
+    ];
+    // The float32 state drifts ~1e-5 rad from the twin's, ~1e-3 cm of margin.
+    let ambiguous =
+        |s: &EnvSetup, sc: &Scenario, q: &[f64; JOINTS], _| gradient_ambiguous(s, sc, q, 3e-3);
+    let twin = |s: &EnvSetup, sc: &Scenario, q_l: &[f64; JOINTS], dq| {
+        let r = &s.reward;
+        let kin = r.robot.kinematics(q_l);
+        let (m, grad) = tightest_margin(&kin, &sc.wires, r.link_radius, r.safety_margin);
+        shield(m, &grad, dq, 1.0, s.step_size)
+    };
+    let r = shielded_run(&sets, 1, 19, ambiguous, twin);
+    assert!(r.corrected > 1000, "{} steps corrected", r.corrected);
     assert!(
-        unshielded > 200 && shielded * 4 < unshielded,
-        "{shielded} collisions shielded vs {unshielded}"
+        r.aside * 20 <= 512,
+        "{} of 512 instances set aside",
+        r.aside
+    );
+    assert!(
+        r.unshielded > 200 && r.collisions * 4 < r.unshielded,
+        "{} collisions shielded vs {}",
+        r.collisions,
+        r.unshielded
     );
 }
 
 #[test]
 fn the_all_pairs_shield_matches_the_cpu_twin_and_never_collides() {
-    // env.shield = "all", 1 cm, its corrections charged (reward.shield_penalty = 2): 512
-    // instances over 64 random scenarios, 300 random steps with resets. The kernel agrees with the twin (`compare`), except that an instance whose step
-    // differs where the float64 shield itself changes under a 3e-3 cm shift of every margin
-    // (a projection or a halving decided at its threshold, which float32 may decide the other
-    // way) is set aside from then on; the twin's step is the float64 `shield_all`; and no twin
-    // step ends in a collision (the shield checks the step's end).
-    let mut rng = rng(23);
-    let n = 512;
+    // env.shield = "all", 1 cm, its corrections charged (reward.shield_penalty = 2): an
+    // instance is ambiguous where the float64 shield itself changes under a 3e-3 cm shift of
+    // every margin (a projection or a halving decided at its threshold, which float32 may
+    // decide the other way); the twin's step is the float64 `shield_all`; no twin step ends in
+    // a collision (the shield checks the step's end).
     let sets = [
         "scenario.count=64",
         "scenario.distribution=random",
@@ -917,74 +948,31 @@ fn the_all_pairs_shield_matches_the_cpu_twin_and_never_collides() {
         "env.shield=all",
         "reward.shield_penalty=2",
     ];
-    let s = setup(&sets, n);
-    let mut gpu = GpuEnv::new(ctx(), s.clone()).unwrap();
-    let mut cpu = CpuEnv::new(s.clone());
-    let mut live = vec![true; n];
-    let (mut collisions, mut corrected, mut ambiguous) = (0usize, 0usize, 0usize);
-    let r = s.reward.clone();
-    let twin = |q_l: &[f64; JOINTS], wires: &[psac::model::Wire], dq, safety: f64| {
+    let at = |s: &EnvSetup, sc: &Scenario, q_l: &[f64; JOINTS], dq, safety: f64| {
         let r = psac::model::RewardParams {
             safety_margin: safety,
-            ..r.clone()
+            ..s.reward.clone()
         };
-        psac::model::shield_all(&r, q_l, wires, dq, 1.0, s.step_size)
+        psac::model::shield_all(&r, q_l, &sc.wires, dq, 1.0, s.step_size)
     };
-    for step in 0..300 {
-        let actions: Vec<[f32; JOINTS]> = (0..n)
-            .map(|_| std::array::from_fn(|_| rng.random_range(-1.0..1.0f32)))
-            .collect();
-        let before = cpu.scenarios().to_vec();
-        let state = cpu.observations_f64().clone();
-        let (g, c) = (gpu.step(&actions), cpu.step(&actions));
-        for i in 0..n {
-            let next = c.episode[i].map_or(before[i], |_| s.next_scenario(before[i]));
-            let differs = g.kind[i] != c.kind[i]
-                || obs_close(&s, before[i], &g.next_obs[i], &c.next_obs[i]).is_err()
-                || obs_close(&s, next, &g.obs[i], &c.obs[i]).is_err();
-            if !(live[i] && differs) {
-                continue;
-            }
-            let q_l: [f64; JOINTS] = std::array::from_fn(|j| state[i][j]);
-            let wires = &s.scenarios[before[i] as usize].wires;
-            let dq: [f64; JOINTS] = std::array::from_fn(|j| s.step_size * actions[i][j] as f64);
-            let at = twin(&q_l, wires, dq, r.safety_margin);
-            let shifted =
-                [r.safety_margin - 3e-3, r.safety_margin + 3e-3].map(|m| twin(&q_l, wires, dq, m));
-            if shifted
-                .iter()
-                .any(|o| o.iter().zip(&at).any(|(a, b)| (a - b).abs() > 1e-6))
-            {
-                live[i] = false;
-                ambiguous += 1;
-            }
-        }
-        for i in compare(&s, &before, &g, &c, &live, step) {
-            live[i] = false;
-        }
-        let after = cpu.observations_f64();
-        for i in (0..n).filter(|&i| c.episode[i].is_none()) {
-            let q_l: [f64; JOINTS] = std::array::from_fn(|j| state[i][j]);
-            let wires = &s.scenarios[before[i] as usize].wires;
-            let raw: [f64; JOINTS] = std::array::from_fn(|j| s.step_size * actions[i][j] as f64);
-            let dq = twin(&q_l, wires, raw, r.safety_margin);
-            for j in 0..JOINTS {
-                assert!(
-                    (after[i][j] - (q_l[j] + dq[j])).abs() < 1e-12,
-                    "step {step} {i}"
-                );
-            }
-            corrected += usize::from(dq.iter().zip(&raw).any(|(d, a)| (d - a).abs() > 1e-9));
-        }
-        collisions += c
-            .kind
-            .iter()
-            .filter(|k| **k == RewardKind::Collision)
-            .count();
-    }
-    let aside = live.iter().filter(|l| !**l).count();
-    eprintln!("{collisions} collisions; {corrected} steps corrected; {aside} aside ({ambiguous} ambiguous)");
-    assert!(corrected > 1000, "{corrected} steps corrected");
-    assert!(aside * 20 <= n, "{aside} of {n} instances set aside");
-    assert_eq!(collisions, 0, "no shielded step ends in a wire");
+    let twin = |s: &EnvSetup, sc: &Scenario, q_l: &[f64; JOINTS], dq| {
+        at(s, sc, q_l, dq, s.reward.safety_margin)
+    };
+    let ambiguous = |s: &EnvSetup, sc: &Scenario, q_l: &[f64; JOINTS], dq| {
+        let m = s.reward.safety_margin;
+        let nominal = at(s, sc, q_l, dq, m);
+        [m - 3e-3, m + 3e-3].iter().any(|&shifted| {
+            let o = at(s, sc, q_l, dq, shifted);
+            o.iter().zip(&nominal).any(|(a, b)| (a - b).abs() > 1e-6)
+        })
+    };
+    let r = shielded_run(&sets, 3, 23, ambiguous, twin);
+    assert!(r.corrected > 1000, "{} steps corrected", r.corrected);
+    assert!(
+        r.aside * 20 <= 512,
+        "{} of 512 instances set aside",
+        r.aside
+    );
+    assert_eq!(r.collisions, 0, "no shielded step ends in a wire");
+    assert!(r.unshielded > 200, "{} collisions unshielded", r.unshielded);
 }

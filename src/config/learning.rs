@@ -156,6 +156,10 @@ pub struct PsacConfig {
     /// Pre-training fits the actor by behaviour cloning alone (with the critics as usual)
     /// instead of plain SAC steps.
     pub pretrain_bc: bool,
+    /// After behaviour-cloning pre-training (`pretrain_bc`), the actor's Adam moments start
+    /// over for online learning: the cloning's gradients do not set the first online steps'
+    /// scale. No effect without `pretrain_bc`.
+    pub actor_adam_reset: bool,
     /// α during pre-training and at the hand-over to online learning (held fixed during
     /// pre-training); 0 = α learns in pre-training as in online learning (the paper).
     pub pretrain_alpha: f64,
@@ -184,6 +188,7 @@ impl Default for PsacConfig {
             q_filter: false,
             mc_floor: true,
             pretrain_bc: true,
+            actor_adam_reset: true,
             pretrain_alpha: 0.01,
             demo_reset: 0.0,
             demo_reset_steps: 32_000,

@@ -386,7 +386,7 @@ impl PrefillFn for Prefill {
             sac.learn_guided(replay, guide.clone(), p.mc_floor);
         }
         ticker.tick(p.pretrain_steps);
-        if p.pretrain_bc {
+        if p.pretrain_bc && p.actor_adam_reset {
             sac.reset_actor_optimiser();
         }
         self.report.pretrain_wall_s = start.elapsed().as_secs_f64();

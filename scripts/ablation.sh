@@ -1,0 +1,94 @@
+#!/usr/bin/env bash
+# The ablation on the paper scenario: from the default config remove one ingredient at a time
+# (configs/ablation/no-*.toml, one-plan.toml), and from the paper preset
+# (configs/psac-paper.toml) add one at a time (configs/ablation/add-*.toml), 3 seeds each
+# (run.seed 0..2), every run judged as `psac compare` judges it (evaluation episodes, noisy
+# starts). Two resumable comparisons, then the summary:
+#   scripts/ablation.sh            # both studies, then docs/results/ablation/report.md
+#   scripts/ablation.sh report     # the summary alone, from the two compare.json files
+# The default's and the preset's own runs (seeds 0..2) are the paper study's
+# (docs/results/paper/{psac,psac-paper}/seed-*), copied when present: the same configs and
+# seeds train the same runs. About 1 hour (removals) and 20 minutes (additions) on 2 cores.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+source scripts/lib.sh
+private_runtime_dir
+out=docs/results/ablation
+mode=${1:-all}
+if [ "$mode" != report ]; then
+  psac=$(psac_binary)
+  mkdir -p "$out/remove" "$out/add"
+  reuse() { # paper method -> study/method
+    for s in 0 1 2; do
+      src=docs/results/paper/$1/seed-$s
+      dst=$2/seed-$s
+      if [ -e "$src/checkpoint.bin" ] && [ ! -e "$dst" ]; then
+        mkdir -p "$2"
+        cp -a "$src" "$dst"
+      fi
+    done
+  }
+  reuse psac "$out/remove/psac"
+  reuse dsac "$out/remove/dsac"
+  reuse psac-paper "$out/add/psac"
+  removals=()
+  for f in configs/ablation/no-*.toml configs/ablation/one-plan.toml; do
+    n=$(basename "$f" .toml)
+    removals+=(--method "$n=$f")
+  done
+  additions=()
+  for f in configs/ablation/add-*.toml; do
+    n=$(basename "$f" .toml)
+    additions+=(--method "$n=$f")
+  done
+  "$psac" compare --seeds 3 --device cpu --out "$out/remove" "${removals[@]}"
+  "$psac" compare --config configs/psac-paper.toml --seeds 3 --device cpu --out "$out/add" \
+    "${additions[@]}"
+fi
+python3 - "$out" <<'PY'
+import json, os, sys
+out = sys.argv[1]
+lines = ["# Ablation on the paper scenario", "",
+         "Regenerate: `scripts/ablation.sh` (two resumable `psac compare` runs, then this "
+         "summary; `scripts/ablation.sh report` rewrites the summary alone). Each row: 3 seeds "
+         "(run.seed 0..2), 64k online env steps, judged deterministically (the evaluation "
+         "episodes from the exact start, and 100 episodes from starts perturbed by ±0.05 rad). "
+         "Per-seed figures, budgets and the configs are in each study's `report.md`.", ""]
+def study(name, title, base):
+    path = os.path.join(out, name, "compare.json")
+    if not os.path.exists(path):
+        lines.extend([f"## {title}", "", f"(not run yet: {path} is missing)", ""])
+        return
+    d = json.load(open(path))
+    lines.extend([f"## {title}", "", f"`{d['command']}`", "",
+                  "| method | eval success | seeds all-success | noisy-start success | env steps to 90% (seeds) | final AverageEpRet ± 95% CI | env transitions in all | updates in all |",
+                  "|---|---|---|---|---|---|---|---|"])
+    for m in d["methods"]:
+        if m["method"] == "pso":
+            continue
+        pct = lambda x: "-" if x is None else f"{100 * x:.0f}%"
+        steps = m.get("steps_to_90pct_success")
+        reached = m.get("seeds_at_90pct")
+        seeds = d["seeds"]
+        at90 = "never" if steps is None else f"{steps:,.0f}"
+        if reached is not None:
+            at90 += f" ({reached}/{seeds})"
+        b = m.get("budget", {})
+        lb = "≥ " if b.get("prefill_lower_bound") else ""
+        fmt = lambda x: "unknown" if x is None else f"{lb}{x:,.0f}"
+        lines.append(
+            f"| {base if m['method'] == 'psac' else m['method']} | {pct(m.get('eval_success_rate'))} "
+            f"| {m.get('seeds_all_success', '-')}/{d['seeds']} | {pct(m.get('noisy_start_success_rate'))} "
+            f"| {at90} "
+            f"| {m.get('final_avg_ep_ret', float('nan')):.1f} ± {m.get('ci95', float('nan')):.1f} "
+            f"| {fmt(b.get('env_transitions_total'))} | {fmt(b.get('updates_total'))} |")
+    lines.append("")
+study("remove", "Removed from the default, one at a time", "default (nothing removed)")
+study("add", "Added to the paper preset, one at a time", "paper preset (nothing added)")
+findings = os.path.join(out, "findings.md")
+if os.path.exists(findings):
+    lines.extend(["## What it shows", "", open(findings).read().strip(), ""])
+with open(os.path.join(out, "report.md"), "w") as f:
+    f.write("\n".join(lines))
+print("\n".join(lines))
+PY

@@ -5,6 +5,7 @@
 # (run.seed 0..2), every run judged as `psac compare` judges it (evaluation episodes, noisy
 # starts). Two resumable comparisons, then the summary:
 #   scripts/ablation.sh            # both studies, then docs/results/ablation/report.md
+#   scripts/ablation.sh remove     # (or add) one of them, then the summary
 #   scripts/ablation.sh report     # the summary alone, from the two compare.json files
 # The default's and the preset's own runs (seeds 0..2) are the paper study's
 # (docs/results/paper/{psac,psac-paper}/seed-*), copied when present: the same configs and
@@ -15,6 +16,7 @@ source scripts/lib.sh
 private_runtime_dir
 out=docs/results/ablation
 mode=${1:-all}
+case "$mode" in all | remove | add | report) ;; *) echo "usage: scripts/ablation.sh [remove|add|report]" >&2; exit 2 ;; esac
 if [ "$mode" != report ]; then
   psac=$(psac_binary)
   mkdir -p "$out/remove" "$out/add"
@@ -41,9 +43,13 @@ if [ "$mode" != report ]; then
     n=$(basename "$f" .toml)
     additions+=(--method "$n=$f")
   done
-  "$psac" compare --seeds 3 --device cpu --out "$out/remove" "${removals[@]}"
-  "$psac" compare --config configs/psac-paper.toml --seeds 3 --device cpu --out "$out/add" \
-    "${additions[@]}"
+  if [ "$mode" != add ]; then
+    "$psac" compare --seeds 3 --device cpu --out "$out/remove" "${removals[@]}"
+  fi
+  if [ "$mode" != remove ]; then
+    "$psac" compare --config configs/psac-paper.toml --seeds 3 --device cpu --out "$out/add" \
+      "${additions[@]}"
+  fi
 fi
 python3 - "$out" <<'PY'
 import json, os, sys

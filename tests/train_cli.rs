@@ -511,6 +511,29 @@ fn compare_writes_the_report_and_the_table_as_data() {
         "{}",
         text(&again.stderr)
     );
+    // The figures again from the files alone: nothing trained or evaluated, the report kept.
+    let report_before = std::fs::read_to_string(dir.join("report.md")).unwrap();
+    for f in ["learning_curves.png", "joints.png", "learning_curves.svg"] {
+        std::fs::remove_file(dir.join(f)).unwrap();
+    }
+    let mut only = args.clone();
+    only.push("--figures-only");
+    let out = psac(&only, "");
+    assert!(out.status.success(), "{}", text(&out.stderr));
+    assert!(text(&out.stdout).contains("learning_curves.png"));
+    for f in ["learning_curves.png", "joints.png", "learning_curves.svg"] {
+        assert!(dir.join(f).is_file(), "{f} drawn again");
+    }
+    assert_eq!(std::fs::read_to_string(dir.join("report.md")).unwrap(), report_before);
+    // A run's missing trajectory is named.
+    std::fs::remove_file(dir.join("short/seed-0/eval/trajectory.csv")).unwrap();
+    let out = psac(&only, "");
+    assert!(!out.status.success());
+    assert!(
+        text(&out.stderr).contains("short/seed-0/eval/trajectory.csv"),
+        "{}",
+        text(&out.stderr)
+    );
     let _ = std::fs::remove_dir_all(&dir);
 }
 

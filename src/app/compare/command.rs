@@ -57,6 +57,11 @@ pub struct CompareFlags {
     /// The figures' sizes: screen, or paper (3.5 in panels at 300 dpi, text of 8 pt and more).
     #[arg(long, value_enum, default_value_t = psac::plot::Preset::Screen)]
     pub preset: psac::plot::Preset,
+    /// Only draw the figures again (learning_curves and joints) from the runs already in
+    /// --out: each seed's metrics.jsonl and seed 0's evaluated trajectory.csv. Nothing is
+    /// trained or evaluated, and the report is left as it is.
+    #[arg(long)]
+    pub figures_only: bool,
 }
 
 /// `config` with train.algo = `algo`.
@@ -175,6 +180,7 @@ pub fn run(flags: CompareFlags, device: &DeviceArgs, config: &ConfigArgs) -> Res
         noise_eval,
         noise_eval_episodes,
         preset,
+        figures_only,
     } = flags;
     if heldout_scenarios == 0 {
         return Err(InputError::new("--heldout-scenarios", 0, "must be at least 1").into());
@@ -191,6 +197,19 @@ pub fn run(flags: CompareFlags, device: &DeviceArgs, config: &ConfigArgs) -> Res
         return Err(InputError::new("--noise-eval-episodes", 0, "must be at least 1").into());
     }
     let list = methods_of(config, &methods)?;
+    if figures_only {
+        let names: Vec<(String, String)> = list
+            .iter()
+            .map(|m| (m.name.clone(), m.label.clone()))
+            .collect();
+        let curves = super::figures::committed(&out, seeds, &names).map_err(Error::failed)?;
+        super::figures::figures(&out, preset, &curves).map_err(Error::failed)?;
+        println!(
+            "wrote {0}/learning_curves.png and {0}/joints.png (and their SVGs) from the runs there",
+            out.display()
+        );
+        return Ok(());
+    }
     let cfg = list[0].config.clone();
     psac::train::threads::use_threads(&cfg);
     let select_seed = check_draws(&cfg, heldout_seed, select_seed, &ood)?;

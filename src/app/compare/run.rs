@@ -133,7 +133,25 @@ pub fn compare(a: &CompareArgs) -> Result<CompareReport, Error> {
     let json = serde_json::to_string_pretty(&report).expect("plain data");
     psac::files::write_atomic(&a.out.join("compare.json"), (json + "\n").as_bytes())
         .map_err(Error::failed)?;
-    figures(a, &results, &pso_results).map_err(Error::failed)?;
+    let curves = super::figures::Curves {
+        learners: results
+            .iter()
+            .map(|(m, list)| {
+                (
+                    m.label.clone(),
+                    list.iter().map(|s| s.rows.clone()).collect(),
+                )
+            })
+            .collect(),
+        paths: std::iter::once(("PSO".to_string(), pso_results[0].eval.path0.clone()))
+            .chain(
+                results
+                    .iter()
+                    .map(|(m, list)| (m.label.clone(), list[0].eval.path0.clone())),
+            )
+            .collect(),
+    };
+    figures(&a.out, a.preset, &curves).map_err(Error::failed)?;
     let md = markdown(a, &report);
     psac::files::write_atomic(&a.out.join("report.md"), md.as_bytes()).map_err(Error::failed)?;
     Ok(report)

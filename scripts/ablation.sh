@@ -81,13 +81,13 @@ def study(name, title, base):
             at90 += f" ({reached}/{seeds})"
         b = m.get("budget", {})
         lb = "≥ " if b.get("prefill_lower_bound") else ""
-        fmt = lambda x: "unknown" if x is None else f"{lb}{x:,.0f}"
+        fmt = lambda x, mark="": "unknown" if x is None else f"{mark}{x:,.0f}"
         lines.append(
             f"| {base if m['method'] == 'psac' else m['method']} | {pct(m.get('eval_success_rate'))} "
             f"| {m.get('seeds_all_success', '-')}/{d['seeds']} | {pct(m.get('noisy_start_success_rate'))} "
             f"| {at90} "
             f"| {m.get('final_avg_ep_ret', float('nan')):.1f} ± {m.get('ci95', float('nan')):.1f} "
-            f"| {fmt(b.get('env_transitions_total'))} | {fmt(b.get('updates_total'))} |")
+            f"| {fmt(b.get('env_transitions_total'), lb)} | {fmt(b.get('updates_total'))} |")
     lines.append("")
 study("remove", "Removed from the default, one at a time", "default (nothing removed)")
 study("add", "Added to the paper preset, one at a time", "paper preset (nothing added)")

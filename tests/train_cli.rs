@@ -524,7 +524,10 @@ fn compare_writes_the_report_and_the_table_as_data() {
     for f in ["learning_curves.png", "joints.png", "learning_curves.svg"] {
         assert!(dir.join(f).is_file(), "{f} drawn again");
     }
-    assert_eq!(std::fs::read_to_string(dir.join("report.md")).unwrap(), report_before);
+    assert_eq!(
+        std::fs::read_to_string(dir.join("report.md")).unwrap(),
+        report_before
+    );
     // A run's missing trajectory is named.
     std::fs::remove_file(dir.join("short/seed-0/eval/trajectory.csv")).unwrap();
     let out = psac(&only, "");

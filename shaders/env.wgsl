@@ -116,19 +116,7 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
         dq = shield_all(params.dh, q_l, dq, sc.wire_offset, sc.wire_count, params.shield_margin, params.step_size * params.action_limit);
     } else if (params.shield_margin > 0.0) {
         let t = tightest_margin(joint_points(params.dh, q_l), joint_axes(params.dh, q_l), sc.wire_offset, sc.wire_count);
-        var predicted = t.margin;
-        var gg = 0.0;
-        for (var j = 0u; j < JOINTS; j = j + 1u) {
-            predicted = predicted + t.gradient[j] * dq[j];
-            gg = gg + t.gradient[j] * t.gradient[j];
-        }
-        if (predicted < params.shield_margin && gg > 0.0) {
-            let k = (params.shield_margin - predicted) / gg;
-            let limit = params.step_size * params.action_limit;
-            for (var j = 0u; j < JOINTS; j = j + 1u) {
-                dq[j] = clamp(dq[j] + k * t.gradient[j], -limit, limit);
-            }
-        }
+        dq = project_step(dq, t.margin, t.gradient, params.shield_margin, params.step_size * params.action_limit).dq;
     }
     for (var j = 0u; j < JOINTS; j = j + 1u) {
         q[j] = q_l[j] + dq[j];

@@ -58,6 +58,83 @@ fn link_wire_vector(a: vec3<f32>, b: vec3<f32>, first: u32, count: u32, cap: f32
 // link's index, 0 after, with a the link's point nearest the wire and u the vector from it to
 // the wire; zero for an empty slice and where u = 0. Twin: src/model/geometry.rs
 // (tightest_margin, margin_gradient).
+struct TightestMargin {
+    margin: f32,
+    gradient: array<f32, JOINTS>,
+}
+
+fn tightest_margin(pts: array<vec3<f32>, POINTS>, axes: array<vec3<f32>, JOINTS>, first: u32, count: u32) -> TightestMargin {
+    var points = pts;
+    var z = axes;
+    var out: TightestMargin;
+    var best_m = NO_WIRE_DISTANCE;
+    var link = JOINTS;
+    var best = ClosestPair(vec3<f32>(0.0, 0.0, 0.0), vec3<f32>(0.0, 0.0, 0.0));
+    for (var i = 0u; i < JOINTS; i = i + 1u) {
+        for (var w = 0u; w < count; w = w + 1u) {
+            let wire = wires[first + w];
+            let c = segment_closest(points[i], points[i + 1u], wire.p, wire.q);
+            let m = length(c.u) - wire.threshold;
+            if (m < best_m) {
+                best_m = m;
+                link = i;
+                best = c;
+            }
+        }
+    }
+    out.margin = best_m;
+    for (var j = 0u; j < JOINTS; j = j + 1u) {
+        out.gradient[j] = 0.0;
+    }
+    if (link < JOINTS) {
+        out.gradient = pair_gradient(points, z, link, best);
+    }
+    return out;
+}
+
+// The gradient over the joints of one link–wire pair's margin: link `link` at c.a, nearest the
+// wire at c.u from it, −(u/|u|) · (z_j × (a − p_j)) for j up to the link, 0 after, zero where
+// u = 0. Twin: src/model/geometry.rs (pair_gradient).
+fn pair_gradient(pts: array<vec3<f32>, POINTS>, axes: array<vec3<f32>, JOINTS>, link: u32, c: ClosestPair) -> array<f32, JOINTS> {
+    var points = pts;
+    var z = axes;
+    var g: array<f32, JOINTS>;
+    let d = length(c.u);
+    for (var j = 0u; j < JOINTS; j = j + 1u) {
+        g[j] = 0.0;
+        if (j <= link && d > 0.0) {
+            g[j] = dot(-c.u / d, cross(z[j], c.a - points[j]));
+        }
+    }
+    return g;
+}
+
+// The step dq projected onto the half-space m + g · dq ≥ s (then clipped to ±limit) when the
+// first-order margin m + g · dq falls below s (`moved`), unchanged otherwise and where g = 0.
+// Twin: src/model/geometry.rs (shield).
+struct Projected {
+    dq: array<f32, JOINTS>,
+    moved: bool,
+}
+
+fn project_step(dq_in: array<f32, JOINTS>, m: f32, g: array<f32, JOINTS>, s: f32, limit: f32) -> Projected {
+    var out = Projected(dq_in, false);
+    var predicted = m;
+    var gg = 0.0;
+    for (var j = 0u; j < JOINTS; j = j + 1u) {
+        predicted = predicted + g[j] * dq_in[j];
+        gg = gg + g[j] * g[j];
+    }
+    if (predicted < s && gg > 0.0) {
+        let k = (s - predicted) / gg;
+        for (var j = 0u; j < JOINTS; j = j + 1u) {
+            out.dq[j] = clamp(dq_in[j] + k * g[j], -limit, limit);
+        }
+        out.moved = true;
+    }
+    return out;
+}
+
 // The shield over every pair and along the step (env.shield = "all"): the step dq from q_l
 // projected onto each pair's half-space m_p + g_p · dq ≥ s in turn (then clipped to ±limit),
 // SHIELD_SWEEPS sweeps; then halved while the clearance at SHIELD_ALONG of it touches a wire,
@@ -75,25 +152,10 @@ fn shield_all(dh: array<DhRow, JOINTS>, q_l: array<f32, JOINTS>, dq_in: array<f3
             for (var w = 0u; w < count; w = w + 1u) {
                 let wire = wires[first + w];
                 let c = segment_closest(points[i], points[i + 1u], wire.p, wire.q);
-                let d = length(c.u);
-                var g: array<f32, JOINTS>;
-                var predicted = d - wire.threshold;
-                var gg = 0.0;
-                for (var j = 0u; j < JOINTS; j = j + 1u) {
-                    g[j] = 0.0;
-                    if (j <= i && d > 0.0) {
-                        g[j] = dot(-c.u / d, cross(z[j], c.a - points[j]));
-                    }
-                    predicted = predicted + g[j] * dq[j];
-                    gg = gg + g[j] * g[j];
-                }
-                if (predicted < s && gg > 0.0) {
-                    let k = (s - predicted) / gg;
-                    for (var j = 0u; j < JOINTS; j = j + 1u) {
-                        dq[j] = clamp(dq[j] + k * g[j], -limit, limit);
-                    }
-                    moved = true;
-                }
+                // Each pair's projection is the tightest-pair shield's, on that pair.
+                let p = project_step(dq, length(c.u) - wire.threshold, pair_gradient(points, z, i, c), s, limit);
+                dq = p.dq;
+                moved = moved || p.moved;
             }
         }
         if (!moved) {
@@ -134,37 +196,3 @@ fn step_touches(dh: array<DhRow, JOINTS>, q_l: array<f32, JOINTS>, dq: array<f32
     return false;
 }
 
-struct TightestMargin {
-    margin: f32,
-    gradient: array<f32, JOINTS>,
-}
-
-fn tightest_margin(pts: array<vec3<f32>, POINTS>, axes: array<vec3<f32>, JOINTS>, first: u32, count: u32) -> TightestMargin {
-    var points = pts;
-    var z = axes;
-    var out: TightestMargin;
-    var best_m = NO_WIRE_DISTANCE;
-    var link = JOINTS;
-    var best = ClosestPair(vec3<f32>(0.0, 0.0, 0.0), vec3<f32>(0.0, 0.0, 0.0));
-    for (var i = 0u; i < JOINTS; i = i + 1u) {
-        for (var w = 0u; w < count; w = w + 1u) {
-            let wire = wires[first + w];
-            let c = segment_closest(points[i], points[i + 1u], wire.p, wire.q);
-            let m = length(c.u) - wire.threshold;
-            if (m < best_m) {
-                best_m = m;
-                link = i;
-                best = c;
-            }
-        }
-    }
-    out.margin = best_m;
-    let d = length(best.u);
-    for (var j = 0u; j < JOINTS; j = j + 1u) {
-        out.gradient[j] = 0.0;
-        if (link < JOINTS && j <= link && d > 0.0) {
-            out.gradient[j] = dot(-best.u / d, cross(z[j], best.a - points[j]));
-        }
-    }
-    return out;
-}

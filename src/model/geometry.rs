@@ -152,18 +152,30 @@ pub fn tightest_margin<T: Real>(
             }
         }
     }
+    match tight {
+        Some((link, a, u)) => (best, pair_gradient(kinematics, link, a, u)),
+        None => (best, [T::zero(); JOINTS]),
+    }
+}
+
+/// The gradient over the joints of one link–wire pair's margin ([`margin_gradient`]'s
+/// formula): link `link` at its point `a` nearest the wire, `u` from it to the wire;
+/// `−(u/|u|) · (z_j × (a − p_j))` for j ≤ link, 0 after, and zero where u = 0.
+pub fn pair_gradient<T: Real>(
+    kinematics: &Kinematics<T>,
+    link: usize,
+    a: V3<T>,
+    u: V3<T>,
+) -> [T; JOINTS] {
     let mut out = [T::zero(); JOINTS];
-    let Some((link, a, u)) = tight else {
-        return (best, out);
-    };
     let d = u.norm();
     if d > T::zero() {
         let away = -u / d;
         for (j, g) in out.iter_mut().enumerate().take(link + 1) {
-            *g = away.dot(&joint_axis(kinematics, j).cross(&(a - points[j])));
+            *g = away.dot(&joint_axis(kinematics, j).cross(&(a - kinematics.points[j])));
         }
     }
-    (best, out)
+    out
 }
 
 /// The safety shield (`env.shield_margin` = s > 0) on a step `dq` (rad) from a configuration

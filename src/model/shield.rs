@@ -14,9 +14,9 @@
 //!    holds still at `q_l`, which is clear: the episode would have ended otherwise).
 //!
 //! Unchanged when no pair is violated and the step stays clear; with no wire the step is the
-//! action's. Twin: `shaders/env.wgsl` (`shield_all`).
+//! action's. Twin: `shaders/wires.wgsl` (`shield_all`).
 
-use super::geometry::{joint_axis, link_clearance, segment_closest, Wire};
+use super::geometry::{link_clearance, pair_gradient, segment_closest, shield, Wire};
 use super::reward::RewardParams;
 use super::{Real, JOINTS};
 
@@ -45,16 +45,8 @@ pub fn pair_margins<T: Real>(
         for wire in wires {
             let (o1, o2) = (super::v3::<T>(wire.from), super::v3::<T>(wire.to));
             let (a, u) = segment_closest(points[i], points[i + 1], o1, o2);
-            let d = u.norm();
-            let margin = d - T::lit(link_radius + wire.radius + safety);
-            let mut g = [T::zero(); JOINTS];
-            if d > T::zero() {
-                let away = -u / d;
-                for (j, gj) in g.iter_mut().enumerate().take(i + 1) {
-                    *gj = away.dot(&joint_axis(kinematics, j).cross(&(a - points[j])));
-                }
-            }
-            out.push((margin, g));
+            let margin = u.norm() - T::lit(link_radius + wire.radius + safety);
+            out.push((margin, pair_gradient(kinematics, i, a, u)));
         }
     }
     out
@@ -79,16 +71,10 @@ pub fn shield_all<T: Real>(
     for _ in 0..SWEEPS {
         let mut moved = false;
         for (m, g) in &pairs {
-            let (mut predicted, mut gg) = (*m, T::zero());
-            for j in 0..JOINTS {
-                predicted += g[j] * dq[j];
-                gg += g[j] * g[j];
-            }
-            if predicted < s && gg > T::zero() {
-                let k = (s - predicted) / gg;
-                dq = std::array::from_fn(|j| (dq[j] + k * g[j]).clamp(-limit, limit));
-                moved = true;
-            }
+            // Each pair's projection is the tightest-pair shield's, on that pair.
+            let next = shield(*m, g, dq, s, limit);
+            moved |= next != dq;
+            dq = next;
         }
         if !moved {
             break;

@@ -56,18 +56,6 @@ impl Run {
         }
     }
 
-    /// The same run on `problem` instead (its scenarios, the env instances over them).
-    pub fn with_problem(&self, problem: Problem) -> Run {
-        Run {
-            env: self
-                .env
-                .on(problem.scenarios.clone())
-                .with_instances(self.env.num_envs()),
-            problem,
-            ..self.clone()
-        }
-    }
-
     /// The swarms of the problem's scenarios.
     pub fn swarms(&self) -> SwarmProblem {
         SwarmProblem::new(&self.problem, self.pso.clone(), self.clearance_guard)
@@ -143,9 +131,5 @@ mod tests {
         assert_eq!((one.scenario_of.clone(), one.scenario_stride), (vec![0], 0));
         assert_eq!(one.scenarios[0], run.problem.scenarios[5]);
         assert_eq!(one.step_size, run.env.step_size);
-        let other = random(&["scenario.count=2", "scenario.random.seed=9"]).problem;
-        let moved = run.with_problem(other.clone());
-        assert_eq!(moved.env.scenarios, other.scenarios);
-        assert_eq!(moved.env.scenario_of, vec![0, 1, 0, 1]);
     }
 }

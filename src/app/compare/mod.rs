@@ -172,26 +172,36 @@ impl Budget {
     fn of_run(dir: &Path, last: Option<&EpochRow>) -> Budget {
         let online = last.map_or(0, |r| r.env_steps) as f64;
         let updates = last.map_or(0, |r| r.updates) as f64;
-        let mut lower_bound = false;
-        let (prefill, pretrain, pso) =
+        let (prefill, lower_bound, pretrain, pso) =
             match psac::files::read_text(&dir.join("psac.json"), psac::files::TEXT_MAX) {
                 Ok(text) => {
                     let v: serde_json::Value = serde_json::from_str(&text).unwrap_or_default();
                     let num = |k: &str| v.get(k).and_then(serde_json::Value::as_f64);
-                    let prefill = num("env_transitions").or_else(|| {
+                    // Before the count: the kept rows, a lower bound.
+                    let kept = || -> Option<f64> {
                         let replays: Option<f64> = v
                             .get("plans")?
                             .as_array()?
                             .iter()
                             .map(|p| p.get("transitions").and_then(serde_json::Value::as_f64))
                             .sum();
-                        lower_bound = true;
                         Some(replays? + num("corrective_rows")? + num("random")?)
-                    });
-                    lower_bound &= prefill.is_some();
-                    (prefill, num("pretrain_steps"), num("pso_evaluations"))
+                    };
+                    let (prefill, lower_bound) = match num("env_transitions") {
+                        Some(counted) => (Some(counted), false),
+                        None => {
+                            let k = kept();
+                            (k, k.is_some())
+                        }
+                    };
+                    (
+                        prefill,
+                        lower_bound,
+                        num("pretrain_steps"),
+                        num("pso_evaluations"),
+                    )
                 }
-                Err(_) => (Some(0.0), Some(0.0), Some(0.0)),
+                Err(_) => (Some(0.0), false, Some(0.0), Some(0.0)),
             };
         Budget {
             env_transitions_online: online,

@@ -15,7 +15,8 @@ use psac::config::Config;
 use psac::env::simd::SimdEnv;
 use psac::env::{cpu::CpuEnv, EnvSetup, StepBatch, VecEnv};
 use psac::model::{
-    evaluate_fitness, link_clearance, segment_distance, FitnessParams, Robot, DIMS, JOINTS, V3,
+    evaluate_fitness, link_clearance, segment_distance, step_reward, FitnessParams, RewardKind,
+    Robot, DIMS, JOINTS, V3,
 };
 use psac::problem::Problem;
 use psac::pso::SwarmProblem;
@@ -330,6 +331,9 @@ fn check_env(sets: &[&str], n: usize, rounds: usize) {
     let setup = EnvSetup::new(&c, &problem, n);
     let mut rng = common::seeded(&format!("simd_env_{n}_{}", sets.join(",")));
     let mut driver = CpuEnv::new(setup.clone());
+    let mut guide_only = setup.reward.clone();
+    guide_only.terms.reward_no_progress = 0.0;
+    guide_only.terms.proximity_penalty = 0.0;
     let mut first: Option<Vec<StepBatch>> = None;
     let mut states = Vec::new();
     let mut actions = Vec::new();
@@ -370,8 +374,13 @@ fn check_env(sets: &[&str], n: usize, rounds: usize) {
                     .map(|j| (q[j] - sc.goal[j]).powi(2))
                     .sum::<f64>()
                     .sqrt();
+                // r_q alone (no r⁻, no proximity cost): within rounding of 0 the step sits on
+                // R_o's no-progress threshold, where float32 may land on either side.
+                let q_l: [f64; JOINTS] = std::array::from_fn(|j| state[i][j]);
+                let r_q = step_reward(&guide_only, &q_l, &q, &sc.goal, &sc.wires);
                 let near = cl.min_margin().abs() < 1e-3
-                    || (goal_err - setup.reward.success_tolerance).abs() < 1e-4;
+                    || (goal_err - setup.reward.success_tolerance).abs() < 1e-4
+                    || (r_q.kind == RewardKind::None && r_q.reward.abs() < 1e-4);
                 if !near {
                     assert_eq!(out.kind[i], want.kind[i], "{isa:?} instance {i}");
                     let e = (out.reward[i] - want.reward[i]).abs();

@@ -94,10 +94,35 @@ pub fn export(sac: &Sac, path: &Path) -> Result<(), String> {
         .collect();
     let meta = metadata(sac);
     let data = safetensors::serialize(views, Some(meta)).map_err(|e| e.to_string())?;
+    let data = canonical(data)?;
     if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
     }
     crate::files::write_atomic(path, &data).map_err(|e| format!("{}: {e}", path.display()))
+}
+
+/// `data` (a safetensors file) with its JSON header's keys sorted, so that the same actor
+/// always gives the same bytes: safetensors writes the metadata in a `HashMap`'s order,
+/// which changes from one map to the next. The header keeps its length (the same keys and
+/// values, reordered, padded with spaces as safetensors pads it) and every offset in it
+/// still points at the same bytes.
+fn canonical(mut data: Vec<u8>) -> Result<Vec<u8>, String> {
+    let bad = |why: &str| format!("safetensors wrote an unexpected header: {why}");
+    let n = data
+        .get(..8)
+        .map(|b| u64::from_le_bytes(b.try_into().expect("8 bytes")) as usize)
+        .ok_or_else(|| bad("shorter than 8 bytes"))?;
+    let header = data.get(8..8 + n).ok_or_else(|| bad("past the end"))?;
+    // serde_json's Map (without its preserve_order feature) is ordered by key.
+    let value: serde_json::Value =
+        serde_json::from_slice(header).map_err(|e| bad(&e.to_string()))?;
+    let mut sorted = serde_json::to_vec(&value).expect("a JSON value");
+    if sorted.len() > n {
+        return Err(bad("longer once sorted"));
+    }
+    sorted.resize(n, b' ');
+    data[8..8 + n].copy_from_slice(&sorted);
+    Ok(data)
 }
 
 /// A policy file being read: its tensors and metadata, and refusals that name the file.
@@ -326,4 +351,63 @@ pub fn load_for(path: &Path, config: &Config) -> Result<(Config, Sac), TrainErro
 /// The observation a loaded policy takes (from its width).
 pub fn observation_of(sac: &Sac) -> Observation {
     Observation::of_width(sac.shape.obs_width).expect("a policy of a known observation")
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn file(keys: &[&str]) -> Vec<u8> {
+        let a: Vec<u8> = bytemuck::cast_slice(&[1.0f32, -2.0, 3.5]).to_vec();
+        let b: Vec<u8> = bytemuck::cast_slice(&[7.0f32; 4]).to_vec();
+        let views = vec![
+            (
+                "b".to_string(),
+                TensorView::new(Dtype::F32, vec![2, 2], &b).unwrap(),
+            ),
+            (
+                "a".to_string(),
+                TensorView::new(Dtype::F32, vec![3], &a).unwrap(),
+            ),
+        ];
+        let mut meta = HashMap::new();
+        for k in keys {
+            meta.insert(k.to_string(), format!("value of {k}"));
+        }
+        safetensors::serialize(views, Some(meta)).unwrap()
+    }
+
+    #[test]
+    fn the_same_tensors_and_metadata_give_the_same_bytes() {
+        let keys: Vec<String> = (0..24).map(|i| format!("key{i:02}")).collect();
+        let fwd: Vec<&str> = keys.iter().map(String::as_str).collect();
+        let rev: Vec<&str> = fwd.iter().rev().copied().collect();
+        let raw: Vec<Vec<u8>> = (0..8)
+            .map(|i| file(if i % 2 == 0 { &fwd } else { &rev }))
+            .collect();
+        // Without the sorting the maps' orders differ (24 keys: the chance that 8 maps agree
+        // is nil), so the test can tell the two apart.
+        assert!(
+            raw.iter().any(|r| r != &raw[0]),
+            "HashMap order never varied"
+        );
+        let sorted: Vec<Vec<u8>> = raw.iter().cloned().map(|r| canonical(r).unwrap()).collect();
+        for (r, s) in raw.iter().zip(&sorted) {
+            assert_eq!(r.len(), s.len());
+            assert_eq!(r[8..8 + 8], s[8..8 + 8], "a header's length changed");
+            let st = SafeTensors::deserialize(s).unwrap();
+            let a: &[u8] = bytemuck::cast_slice(&[1.0f32, -2.0, 3.5]);
+            assert_eq!(st.tensor("a").unwrap().data(), a);
+            assert_eq!(st.tensor("b").unwrap().shape(), [2, 2]);
+            let (_, m) = SafeTensors::read_metadata(s).unwrap();
+            let meta = m.metadata().clone().unwrap();
+            assert_eq!(meta.len(), 24);
+            assert_eq!(meta["key07"], "value of key07");
+            assert_eq!(s, &sorted[0]);
+        }
+        let n = u64::from_le_bytes(sorted[0][..8].try_into().unwrap()) as usize;
+        let header = std::str::from_utf8(&sorted[0][8..8 + n]).unwrap();
+        let at = |k: &str| header.find(k).unwrap();
+        assert!(at("\"key00\"") < at("\"key01\"") && at("\"key22\"") < at("\"key23\""));
+    }
 }

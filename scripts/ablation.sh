@@ -24,7 +24,7 @@ if [ "$mode" != report ]; then
     for s in 0 1 2; do
       src=docs/results/paper/$1/seed-$s
       dst=$2/seed-$s
-      if [ -e "$src/checkpoint.bin" ] && [ ! -e "$dst" ]; then
+      if { [ -e "$src/checkpoint.bin" ] || [ -e "$src/policy.safetensors" ]; } && [ ! -e "$dst" ]; then
         mkdir -p "$2"
         cp -a "$src" "$dst"
       fi

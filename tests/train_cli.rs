@@ -511,6 +511,54 @@ fn compare_writes_the_report_and_the_table_as_data() {
         "{}",
         text(&again.stderr)
     );
+    // Every seed kept its final actor; with the checkpoints gone (a committed study on a
+    // clone), the runs are reused from those, evaluated again to the same figures.
+    let evals = |dir: &std::path::Path| -> Vec<String> {
+        ["dsac", "psac", "short"]
+            .iter()
+            .flat_map(|m| (0..2).map(move |s| format!("{m}/seed-{s}")))
+            .map(|run| std::fs::read_to_string(dir.join(run).join("eval/eval.json")).unwrap())
+            .collect()
+    };
+    let judged = |dir: &std::path::Path| -> Vec<Value> {
+        let report: Value =
+            serde_json::from_str(&std::fs::read_to_string(dir.join("compare.json")).unwrap())
+                .unwrap();
+        let keys = [
+            "eval_success_rate",
+            "noisy_start_success_rate",
+            "best_seed",
+            "budget",
+        ];
+        report["methods"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .flat_map(|m| keys.map(|k| m[k].clone()))
+            .collect()
+    };
+    let (evals_before, judged_before) = (evals(&dir), judged(&dir));
+    let exported_before = std::fs::read(dir.join("psac.safetensors")).unwrap();
+    for m in ["dsac", "psac", "short"] {
+        for s in 0..2 {
+            let run = dir.join(m).join(format!("seed-{s}"));
+            assert!(run.join("policy.safetensors").is_file(), "{m} seed {s}");
+            std::fs::remove_file(run.join("checkpoint.bin")).unwrap();
+        }
+    }
+    let reused = psac(&args, "");
+    assert!(reused.status.success(), "{}", text(&reused.stderr));
+    assert!(
+        !text(&reused.stderr).contains("training") && !text(&reused.stderr).contains("resuming"),
+        "{}",
+        text(&reused.stderr)
+    );
+    assert_eq!(evals(&dir), evals_before);
+    assert_eq!(judged(&dir), judged_before);
+    assert_eq!(
+        std::fs::read(dir.join("psac.safetensors")).unwrap(),
+        exported_before
+    );
     // The figures again from the files alone: nothing trained or evaluated, the report kept.
     let report_before = std::fs::read_to_string(dir.join("report.md")).unwrap();
     for f in ["learning_curves.png", "joints.png", "learning_curves.svg"] {

@@ -4,7 +4,9 @@
 //! Per seed s (run.seed = base + s): PSO plans (its trajectory is the plan's waypoints replayed
 //! in the env), D-SAC trains in `DIR/dsac/seed-s`, P-SAC in `DIR/psac/seed-s`, and both final
 //! policies are evaluated deterministically. Finished runs are reused and unfinished ones resumed,
-//! so an interrupted comparison continues where it stopped.
+//! so an interrupted comparison continues where it stopped; a finished run keeps its final actor
+//! in `seed-s/policy.safetensors`, so that it is reused from it where its checkpoint is gone (a
+//! study committed without its checkpoints, then run again on a clone).
 //!
 //! The figures and `report.md` are written by `report.rs`; the command line's side (the flags,
 //! the methods from `--method`) is [`command`].

@@ -84,9 +84,31 @@ fn seed_config(base: &Config, dir: &Path, seed: u64, algo: Algo) -> Config {
     c
 }
 
+/// A finished seed's actor, in the exported policy format, beside its metrics: a study commits
+/// it where it does not commit the checkpoint (tens of MB), so that a clone of the study, or a
+/// machine that lost its checkpoints, reuses the finished run instead of training it again.
+pub const SEED_POLICY: &str = "policy.safetensors";
+
+/// Whether the run in `dir` reached `budget` and its policy is there (its checkpoint, or the
+/// [`SEED_POLICY`] written when it finished).
 fn is_finished(dir: &Path, budget: usize) -> bool {
     read_rows(dir).is_ok_and(|rows| rows.last().is_some_and(|r| r.env_steps as usize >= budget))
-        && dir.join("checkpoint.bin").is_file()
+        && (dir.join("checkpoint.bin").is_file() || dir.join(SEED_POLICY).is_file())
+}
+
+/// The final policy of the finished run in `dir`: from its checkpoint when there is one (and
+/// then written as [`SEED_POLICY`] if it is not yet), else from [`SEED_POLICY`].
+fn seed_policy(dir: &Path) -> Result<psac::sac::Sac, Error> {
+    let file = dir.join(SEED_POLICY);
+    if dir.join("checkpoint.bin").is_file() {
+        let (_, sac) = psac::train::eval::load_policy(dir, &[])?;
+        if !file.is_file() {
+            psac::train::policy::export(&sac, &file).map_err(Error::failed)?;
+        }
+        return Ok(sac);
+    }
+    let config = Config::load(Some(&dir.join("config.toml")), &[])?;
+    Ok(psac::train::policy::load(&file, &config)?)
 }
 
 /// Runs the comparison and writes its outputs; returns the report.
@@ -200,7 +222,7 @@ fn learned_seed(a: &CompareArgs, method: &Method, s: u64, seed: u64) -> Result<S
         t.run(|_| {}).map_err(stopped)?;
     }
     let rows = read_rows(&dir).map_err(Error::failed)?;
-    let (_, sac) = psac::train::eval::load_policy(&dir, &[])?;
+    let sac = seed_policy(&dir)?;
     let eval = evaluate(&run, &sac, config.train.eval_episodes)?;
     write_eval(
         &dir.join("eval"),
@@ -328,7 +350,7 @@ fn method_row(a: &CompareArgs, method: &Method, list: &[SeedResult]) -> Result<M
         .unwrap_or(0);
     let file = format!("{}.safetensors", method.name);
     let dir = a.out.join(&method.name).join(format!("seed-{best}"));
-    let (_, sac) = psac::train::eval::load_policy(&dir, &[])?;
+    let sac = seed_policy(&dir)?;
     psac::train::policy::export(&sac, &a.out.join(&file)).map_err(Error::failed)?;
     let best_seed = base_seed + best as u64;
     if let Some(h) = a.heldout_seed {

@@ -1,25 +1,28 @@
 #!/usr/bin/env bash
 # The ablation on the paper scenario: from the default config remove one ingredient at a time
 # (configs/ablation/no-*.toml, one-plan.toml), and from the paper preset
-# (configs/psac-paper.toml) add one at a time (configs/ablation/add-*.toml), 3 seeds each
-# (run.seed 0..2), every run judged as `psac compare` judges it (evaluation episodes, noisy
-# starts). Two resumable comparisons, then the summary:
-#   scripts/ablation.sh            # both studies, then docs/results/ablation/report.md
-#   scripts/ablation.sh remove     # (or add) one of them, then the summary
-#   scripts/ablation.sh report     # the summary alone, from the two compare.json files
+# (configs/psac-paper.toml) add one at a time (configs/ablation/add-*.toml), then two at a
+# time (configs/ablation/pair-*.toml: cloning with another of the default's settings), 3 seeds
+# each (run.seed 0..2), every run judged as `psac compare` judges it (evaluation episodes,
+# noisy starts). Three resumable comparisons, then the summary:
+#   scripts/ablation.sh            # all three studies, then docs/results/ablation/report.md
+#   scripts/ablation.sh remove     # (or add, or pairs) one of them, then the summary
+#   scripts/ablation.sh report     # the summary alone, from the compare.json files
 # The default's and the preset's own runs (seeds 0..2) are the paper study's
 # (docs/results/paper/{psac,psac-paper}/seed-*), copied when present: the same configs and
-# seeds train the same runs. About 1 hour (removals) and 20 minutes (additions) on 2 cores.
+# seeds train the same runs; every finished run keeps its policy (seed-s/policy.safetensors), so
+# a clone reuses the committed ones. On 2 cores a removal run takes about 5 minutes (27 runs:
+# about 2.5 hours), an addition or pair about 2 (20 to 40 minutes a study).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 source scripts/lib.sh
 private_runtime_dir
 out=docs/results/ablation
 mode=${1:-all}
-case "$mode" in all | remove | add | report) ;; *) echo "usage: scripts/ablation.sh [remove|add|report]" >&2; exit 2 ;; esac
+case "$mode" in all | remove | add | pairs | report) ;; *) echo "usage: scripts/ablation.sh [remove|add|pairs|report]" >&2; exit 2 ;; esac
 if [ "$mode" != report ]; then
   psac=$(psac_binary)
-  mkdir -p "$out/remove" "$out/add"
+  mkdir -p "$out/remove" "$out/add" "$out/pairs"
   reuse() { # paper method -> study/method
     for s in 0 1 2; do
       src=docs/results/paper/$1/seed-$s
@@ -33,6 +36,16 @@ if [ "$mode" != report ]; then
   reuse psac "$out/remove/psac"
   reuse dsac "$out/remove/dsac"
   reuse psac-paper "$out/add/psac"
+  for m in psac dsac; do # the pairs' base runs are the additions' (the same preset and seeds)
+    for s in 0 1 2; do
+      src=$out/add/$m/seed-$s
+      dst=$out/pairs/$m/seed-$s
+      if [ -e "$src/policy.safetensors" ] && [ ! -e "$dst" ]; then
+        mkdir -p "$out/pairs/$m"
+        cp -a "$src" "$dst"
+      fi
+    done
+  done
   removals=()
   for f in configs/ablation/no-*.toml configs/ablation/one-plan.toml; do
     n=$(basename "$f" .toml)
@@ -43,21 +56,30 @@ if [ "$mode" != report ]; then
     n=$(basename "$f" .toml)
     additions+=(--method "$n=$f")
   done
-  if [ "$mode" != add ]; then
+  pairs=()
+  for f in configs/ablation/pair-*.toml; do
+    n=$(basename "$f" .toml)
+    pairs+=(--method "$n=$f")
+  done
+  if [ "$mode" = all ] || [ "$mode" = remove ]; then
     "$psac" compare --seeds 3 --device cpu --out "$out/remove" "${removals[@]}"
   fi
-  if [ "$mode" != remove ]; then
+  if [ "$mode" = all ] || [ "$mode" = add ]; then
     "$psac" compare --config configs/psac-paper.toml --seeds 3 --device cpu --out "$out/add" \
       "${additions[@]}"
+  fi
+  if [ "$mode" = all ] || [ "$mode" = pairs ]; then
+    "$psac" compare --config configs/psac-paper.toml --seeds 3 --device cpu --out "$out/pairs" \
+      "${pairs[@]}"
   fi
 fi
 python3 - "$out" <<'PY'
 import json, os, sys
 out = sys.argv[1]
 lines = ["# Ablation on the paper scenario", "",
-         "Regenerate: `scripts/ablation.sh` (two resumable `psac compare` runs, then this "
-         "summary; `scripts/ablation.sh report` rewrites the summary alone). Each row: 3 seeds "
-         "(run.seed 0..2), 64k online env steps, judged deterministically (the evaluation "
+         "Regenerate: `scripts/ablation.sh` (three resumable `psac compare` runs, then this "
+         "summary; `scripts/ablation.sh report` rewrites the summary alone). Each row: the seeds "
+         "its study's command ran (run.seed 0, 1, ...), 64k online env steps, judged deterministically (the evaluation "
          "episodes from the exact start, and 100 episodes from starts perturbed by ±0.05 rad). "
          "Per-seed figures, budgets and the configs are in each study's `report.md`.", ""]
 def study(name, title, base):
@@ -67,6 +89,7 @@ def study(name, title, base):
         return
     d = json.load(open(path))
     lines.extend([f"## {title}", "", f"`{d['command']}`", "",
+                  f"{d['seeds']} seeds (run.seed {d['first_seed']}..{d['first_seed'] + d['seeds'] - 1}).", "",
                   "| method | eval success | seeds all-success | noisy-start success | env steps to 90% (seeds) | final AverageEpRet ± 95% CI | env transitions in all | updates in all |",
                   "|---|---|---|---|---|---|---|---|"])
     for m in d["methods"]:
@@ -91,6 +114,7 @@ def study(name, title, base):
     lines.append("")
 study("remove", "Removed from the default, one at a time", "default (nothing removed)")
 study("add", "Added to the paper preset, one at a time", "paper preset (nothing added)")
+study("pairs", "Added to the paper preset, cloning and one more", "paper preset (nothing added)")
 findings = os.path.join(out, "findings.md")
 if os.path.exists(findings):
     lines.extend(["## What it shows", "", open(findings).read().strip(), ""])

@@ -502,15 +502,19 @@ fn compare_writes_the_report_and_the_table_as_data() {
     assert!(md.contains("## Verdict") && md.contains("```toml"));
     assert!(md.contains("budget of their own (online env steps per training run): short 640."));
     assert!(dir.join("learning_curves.png").is_file() && dir.join("joints.png").is_file());
-    // Run again: every run is finished, nothing is retrained, the table is the same.
-    let again = psac(&args, "");
-    assert!(again.status.success(), "{}", text(&again.stderr));
-    // A method whose budget is not the base's is finished at its own.
-    assert!(
-        !text(&again.stderr).contains("training") && !text(&again.stderr).contains("resuming"),
-        "{}",
-        text(&again.stderr)
-    );
+    // The same command again: every run is finished, nothing trained or resumed.
+    let rerun_trains_nothing = || {
+        let again = psac(&args, "");
+        let err = text(&again.stderr);
+        assert!(again.status.success(), "{err}");
+        assert!(
+            !err.contains("training") && !err.contains("resuming"),
+            "{err}"
+        );
+    };
+    // Run again: the table is the same; a method whose budget is not the base's is finished
+    // at its own.
+    rerun_trains_nothing();
     // Every seed kept its final actor; with the checkpoints gone (a committed study on a
     // clone), the runs are reused from those, evaluated again to the same figures.
     let evals = |dir: &std::path::Path| -> Vec<String> {
@@ -546,13 +550,7 @@ fn compare_writes_the_report_and_the_table_as_data() {
             std::fs::remove_file(run.join("checkpoint.bin")).unwrap();
         }
     }
-    let reused = psac(&args, "");
-    assert!(reused.status.success(), "{}", text(&reused.stderr));
-    assert!(
-        !text(&reused.stderr).contains("training") && !text(&reused.stderr).contains("resuming"),
-        "{}",
-        text(&reused.stderr)
-    );
+    rerun_trains_nothing();
     assert_eq!(evals(&dir), evals_before);
     assert_eq!(judged(&dir), judged_before);
     assert_eq!(

@@ -809,6 +809,19 @@ struct Shielded {
     ambiguous: usize,
 }
 
+impl Shielded {
+    /// The run tested the shield: it changed over 1000 steps, and at most 1 instance in 20 was
+    /// set aside.
+    fn assert_exercised(&self) {
+        assert!(self.corrected > 1000, "{} steps corrected", self.corrected);
+        assert!(
+            self.aside * 20 <= 512,
+            "{} of 512 instances set aside",
+            self.aside
+        );
+    }
+}
+
 type Scenario = psac::problem::scenario::Scenario;
 
 /// `sets` (a shield on) for 512 instances over 64 random scenarios, 300 random steps from
@@ -919,12 +932,7 @@ fn shielded_env_matches_the_cpu_twin_and_collides_less() {
         shield(m, &grad, dq, 1.0, s.step_size)
     };
     let r = shielded_run(&sets, 1, 19, ambiguous, twin);
-    assert!(r.corrected > 1000, "{} steps corrected", r.corrected);
-    assert!(
-        r.aside * 20 <= 512,
-        "{} of 512 instances set aside",
-        r.aside
-    );
+    r.assert_exercised();
     assert!(
         r.unshielded > 200 && r.collisions * 4 < r.unshielded,
         "{} collisions shielded vs {}",
@@ -967,12 +975,7 @@ fn the_all_pairs_shield_matches_the_cpu_twin_and_never_collides() {
         })
     };
     let r = shielded_run(&sets, 3, 23, ambiguous, twin);
-    assert!(r.corrected > 1000, "{} steps corrected", r.corrected);
-    assert!(
-        r.aside * 20 <= 512,
-        "{} of 512 instances set aside",
-        r.aside
-    );
+    r.assert_exercised();
     assert_eq!(r.collisions, 0, "no shielded step ends in a wire");
     assert!(r.unshielded > 200, "{} collisions unshielded", r.unshielded);
 }

@@ -89,13 +89,15 @@ def study(name, title, base):
         return
     d = json.load(open(path))
     lines.extend([f"## {title}", "", f"`{d['command']}`", "",
-                  f"{d['seeds']} seeds (run.seed {d['first_seed']}..{d['first_seed'] + d['seeds'] - 1}).", "",
+                  (f"1 seed (run.seed {d['first_seed']})." if d['seeds'] == 1 else
+                   f"{d['seeds']} seeds (run.seed {d['first_seed']}..{d['first_seed'] + d['seeds'] - 1})."), "",
                   "| method | eval success | seeds all-success | noisy-start success | env steps to 90% (seeds) | final AverageEpRet ± 95% CI | env transitions in all | updates in all |",
                   "|---|---|---|---|---|---|---|---|"])
     for m in d["methods"]:
         if m["method"] == "pso":
             continue
         pct = lambda x: "-" if x is None else f"{100 * x:.0f}%"
+        ci = lambda x: "n/a" if x is None else f"{x:.1f}"  # one seed: no interval
         steps = m.get("steps_to_90pct_success")
         reached = m.get("seeds_at_90pct")
         seeds = d["seeds"]
@@ -109,7 +111,7 @@ def study(name, title, base):
             f"| {base if m['method'] == 'psac' else m['method']} | {pct(m.get('eval_success_rate'))} "
             f"| {m.get('seeds_all_success', '-')}/{d['seeds']} | {pct(m.get('noisy_start_success_rate'))} "
             f"| {at90} "
-            f"| {m.get('final_avg_ep_ret', float('nan')):.1f} ± {m.get('ci95', float('nan')):.1f} "
+            f"| {m.get('final_avg_ep_ret', float('nan')):.1f} ± {ci(m.get('ci95'))} "
             f"| {fmt(b.get('env_transitions_total'), lb)} | {fmt(b.get('updates_total'))} |")
     lines.append("")
 study("remove", "Removed from the default, one at a time", "default (nothing removed)")

@@ -263,10 +263,10 @@ fn methods_table(s: &mut String, r: &CompareReport) {
         let pso = m.method == "pso";
         let _ = writeln!(
             s,
-            "| {} | {:.1} ± {:.1} | {} | {} | {:.0}% | {:.0}% | {} | {} | {} | {:.3} | {:.2e} | {:.1} |",
+            "| {} | {:.1} ± {} | {} | {} | {:.0}% | {:.0}% | {} | {} | {} | {:.3} | {:.2e} | {:.1} |",
             m.method,
             m.final_avg_ep_ret,
-            m.ci95,
+            interval(m.ci95),
             if pso {
                 "n/a".into()
             } else {
@@ -332,8 +332,6 @@ fn verdict(s: &mut String, r: &CompareReport) {
             pn / r.env_steps as f64
         );
     }
-    let higher = p.final_avg_ep_ret - p.ci95 > d.final_avg_ep_ret + d.ci95;
-    let overlap = !higher && d.final_avg_ep_ret - d.ci95 <= p.final_avg_ep_ret + p.ci95;
     let earlier = match (p.steps_to_first_success, d.steps_to_first_success) {
         (Some(a), Some(b)) => a < b,
         (Some(_), None) => true,
@@ -343,22 +341,11 @@ fn verdict(s: &mut String, r: &CompareReport) {
     let _ = writeln!(
         s,
         "- Higher: {}",
-        if higher {
-            format!(
-                "yes: P-SAC's final AverageEpRet {:.1} ± {:.1} lies above D-SAC's {:.1} ± {:.1} (the intervals do not overlap).",
-                p.final_avg_ep_ret, p.ci95, d.final_avg_ep_ret, d.ci95
-            )
-        } else if overlap {
-            format!(
-                "not shown: the 95% intervals overlap (P-SAC {:.1} ± {:.1}, D-SAC {:.1} ± {:.1}).",
-                p.final_avg_ep_ret, p.ci95, d.final_avg_ep_ret, d.ci95
-            )
-        } else {
-            format!(
-                "no: D-SAC ends higher ({:.1} ± {:.1} vs P-SAC {:.1} ± {:.1}).",
-                d.final_avg_ep_ret, d.ci95, p.final_avg_ep_ret, p.ci95
-            )
-        }
+        higher(
+            (p.final_avg_ep_ret, p.ci95),
+            (d.final_avg_ep_ret, d.ci95),
+            r.seeds
+        )
     );
     let _ = writeln!(
         s,
@@ -367,6 +354,43 @@ fn verdict(s: &mut String, r: &CompareReport) {
         fmt_opt(p.steps_to_first_success, p.seeds_with_success, r.seeds),
         fmt_opt(d.steps_to_first_success, d.seeds_with_success, r.seeds)
     );
+}
+
+/// The verdict's "Higher" line from P-SAC's and D-SAC's final AverageEpRet and 95% half-widths
+/// over `seeds` seeds: yes only where the intervals do not overlap.
+pub(super) fn higher(p: (f64, f64), d: (f64, f64), seeds: usize) -> String {
+    // One seed has no interval (its half-width is not a number): nothing is shown either way.
+    if !(p.1.is_finite() && d.1.is_finite()) {
+        return format!(
+            "not shown: {seeds} seed gives no 95% interval (P-SAC {:.1}, D-SAC {:.1}).",
+            p.0, d.0
+        );
+    }
+    if p.0 - p.1 > d.0 + d.1 {
+        format!(
+            "yes: P-SAC's final AverageEpRet {:.1} ± {:.1} lies above D-SAC's {:.1} ± {:.1} (the intervals do not overlap).",
+            p.0, p.1, d.0, d.1
+        )
+    } else if d.0 - d.1 <= p.0 + p.1 {
+        format!(
+            "not shown: the 95% intervals overlap (P-SAC {:.1} ± {:.1}, D-SAC {:.1} ± {:.1}).",
+            p.0, p.1, d.0, d.1
+        )
+    } else {
+        format!(
+            "no: D-SAC ends higher ({:.1} ± {:.1} vs P-SAC {:.1} ± {:.1}).",
+            d.0, d.1, p.0, p.1
+        )
+    }
+}
+
+/// A 95% interval's half-width, or "n/a" where one seed gives none.
+fn interval(ci95: f64) -> String {
+    if ci95.is_finite() {
+        format!("{ci95:.1}")
+    } else {
+        "n/a".into()
+    }
 }
 
 pub(super) fn markdown(a: &CompareArgs, r: &CompareReport) -> String {

@@ -38,3 +38,17 @@ fn a_prefill_report_from_before_the_count_gives_a_lower_bound_and_says_so() {
     assert!(m.prefill_lower_bound);
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn the_verdict_says_higher_only_where_the_intervals_part() {
+    let h = super::report::higher;
+    assert!(h((288.2, 5.0), (-42.1, 5.0), 3).starts_with("yes: "));
+    assert!(h((-42.1, 5.0), (288.2, 5.0), 3).starts_with("no: D-SAC ends higher"));
+    assert!(h((10.0, 6.0), (0.0, 6.0), 3).starts_with("not shown: the 95% intervals overlap"));
+    // One seed: no interval, so no verdict either way (not "D-SAC ends higher").
+    let one = h((288.2, f64::NAN), (-42.1, f64::NAN), 1);
+    assert!(
+        one.starts_with("not shown: 1 seed gives no 95% interval"),
+        "{one}"
+    );
+}

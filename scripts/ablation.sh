@@ -23,9 +23,9 @@ case "$mode" in all | remove | add | pairs | report) ;; *) echo "usage: scripts/
 if [ "$mode" != report ]; then
   psac=$(psac_binary)
   mkdir -p "$out/remove" "$out/add" "$out/pairs"
-  reuse() { # paper method -> study/method
+  reuse() { # a finished run's directory of seeds -> the same method in a study
     for s in 0 1 2; do
-      src=docs/results/paper/$1/seed-$s
+      src=$1/seed-$s
       dst=$2/seed-$s
       if { [ -e "$src/checkpoint.bin" ] || [ -e "$src/policy.safetensors" ]; } && [ ! -e "$dst" ]; then
         mkdir -p "$2"
@@ -33,34 +33,20 @@ if [ "$mode" != report ]; then
       fi
     done
   }
-  reuse psac "$out/remove/psac"
-  reuse dsac "$out/remove/dsac"
-  reuse psac-paper "$out/add/psac"
-  for m in psac dsac; do # the pairs' base runs are the additions' (the same preset and seeds)
-    for s in 0 1 2; do
-      src=$out/add/$m/seed-$s
-      dst=$out/pairs/$m/seed-$s
-      if [ -e "$src/policy.safetensors" ] && [ ! -e "$dst" ]; then
-        mkdir -p "$out/pairs/$m"
-        cp -a "$src" "$dst"
-      fi
+  reuse docs/results/paper/psac "$out/remove/psac"
+  reuse docs/results/paper/dsac "$out/remove/dsac"
+  reuse docs/results/paper/psac-paper "$out/add/psac"
+  # The pairs' base runs are the additions' (the same preset and seeds).
+  reuse "$out/add/psac" "$out/pairs/psac"
+  reuse "$out/add/dsac" "$out/pairs/dsac"
+  methods() { # config files -> their --method NAME=FILE flags, one word a line
+    for f in "$@"; do
+      printf -- '--method\n%s=%s\n' "$(basename "$f" .toml)" "$f"
     done
-  done
-  removals=()
-  for f in configs/ablation/no-*.toml configs/ablation/one-plan.toml; do
-    n=$(basename "$f" .toml)
-    removals+=(--method "$n=$f")
-  done
-  additions=()
-  for f in configs/ablation/add-*.toml; do
-    n=$(basename "$f" .toml)
-    additions+=(--method "$n=$f")
-  done
-  pairs=()
-  for f in configs/ablation/pair-*.toml; do
-    n=$(basename "$f" .toml)
-    pairs+=(--method "$n=$f")
-  done
+  }
+  mapfile -t removals < <(methods configs/ablation/no-*.toml configs/ablation/one-plan.toml)
+  mapfile -t additions < <(methods configs/ablation/add-*.toml)
+  mapfile -t pairs < <(methods configs/ablation/pair-*.toml)
   if [ "$mode" = all ] || [ "$mode" = remove ]; then
     "$psac" compare --seeds 3 --device cpu --out "$out/remove" "${removals[@]}"
   fi

@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # The ablation on the paper scenario: from the default config remove one ingredient at a time
-# (configs/ablation/no-*.toml, one-plan.toml), and from the paper preset
+# (configs/ablation/no-*.toml, one-plan.toml; then the three found unnecessary at once,
+# only-necessary.toml), and from the paper preset
 # (configs/psac-paper.toml) add one at a time (configs/ablation/add-*.toml), then two at a
 # time (configs/ablation/pair-*.toml: cloning with another of the default's settings), 3 seeds
 # each (run.seed 0..2), every run judged as `psac compare` judges it (evaluation episodes,
@@ -44,7 +45,8 @@ if [ "$mode" != report ]; then
       printf -- '--method\n%s=%s\n' "$(basename "$f" .toml)" "$f"
     done
   }
-  mapfile -t removals < <(methods configs/ablation/no-*.toml configs/ablation/one-plan.toml)
+  mapfile -t removals < <(methods configs/ablation/no-*.toml configs/ablation/one-plan.toml \
+    configs/ablation/only-necessary.toml)
   mapfile -t additions < <(methods configs/ablation/add-*.toml)
   mapfile -t pairs < <(methods configs/ablation/pair-*.toml)
   if [ "$mode" = all ] || [ "$mode" = remove ]; then

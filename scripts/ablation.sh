@@ -3,7 +3,8 @@
 # (configs/ablation/no-*.toml, one-plan.toml; then the three found unnecessary at once,
 # only-necessary.toml), and from the paper preset
 # (configs/psac-paper.toml) add one at a time (configs/ablation/add-*.toml), then two at a
-# time (configs/ablation/pair-*.toml: cloning with another of the default's settings), 3 seeds
+# time (configs/ablation/pair-*.toml: cloning with another of the default's settings; and
+# triple-*.toml: the removals' necessary set on the preset's schedule), 3 seeds
 # each (run.seed 0..2), every run judged as `psac compare` judges it (evaluation episodes,
 # noisy starts). Three resumable comparisons, then the summary:
 #   scripts/ablation.sh            # all three studies, then docs/results/ablation/report.md
@@ -48,7 +49,7 @@ if [ "$mode" != report ]; then
   mapfile -t removals < <(methods configs/ablation/no-*.toml configs/ablation/one-plan.toml \
     configs/ablation/only-necessary.toml)
   mapfile -t additions < <(methods configs/ablation/add-*.toml)
-  mapfile -t pairs < <(methods configs/ablation/pair-*.toml)
+  mapfile -t pairs < <(methods configs/ablation/pair-*.toml configs/ablation/triple-*.toml)
   if [ "$mode" = all ] || [ "$mode" = remove ]; then
     "$psac" compare --seeds 3 --device cpu --out "$out/remove" "${removals[@]}"
   fi

@@ -13,8 +13,9 @@
 # The default's and the preset's own runs (seeds 0..2) are the paper study's
 # (docs/results/paper/{psac,psac-paper}/seed-*), copied when present: the same configs and
 # seeds train the same runs; every finished run keeps its policy (seed-s/policy.safetensors), so
-# a clone reuses the committed ones. On 2 cores a removal run takes about 5 minutes (27 runs:
-# about 2.5 hours), an addition or pair about 2 (20 to 40 minutes a study).
+# a clone reuses the committed ones. On 2 cores (measured) a removal run takes 5 to 8 minutes
+# (30 runs: 3 to 4 hours), an addition about 2, a pair 2 to 5 and the triple 1 (the pairs'
+# study about an hour).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 source scripts/lib.sh
@@ -105,7 +106,8 @@ def study(name, title, base):
     lines.append("")
 study("remove", "Removed from the default, one at a time", "default (nothing removed)")
 study("add", "Added to the paper preset, one at a time", "paper preset (nothing added)")
-study("pairs", "Added to the paper preset, cloning and one more", "paper preset (nothing added)")
+study("pairs", "Added to the paper preset, cloning and one more, then the necessary three at once",
+      "paper preset (nothing added)")
 findings = os.path.join(out, "findings.md")
 if os.path.exists(findings):
     lines.extend(["## What it shows", "", open(findings).read().strip(), ""])

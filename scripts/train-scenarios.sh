@@ -1,0 +1,65 @@
+#!/usr/bin/env bash
+# Every exported per-seed policy of a comparison, judged deterministically (mean action) on all
+# of its own training scenarios (the run's config as saved: scenario.count of them, one episode
+# each, no --scenario-seed), beside its held-out success (compare.json) and the success of its
+# sampled training episodes in the last epoch (metrics.jsonl): whether a gap between sampled and
+# deterministic success is the action choice or the unseen scenarios.
+#   scripts/train-scenarios.sh STUDY > STUDY/train-scenarios.md
+# e.g. STUDY = docs/results/baselines-generalise. Methods without per-seed policy.safetensors
+# are left out (named on stderr). About 5 s a policy on 2 cores for 1024 scenarios.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+source scripts/lib.sh
+private_runtime_dir
+study=${1:?usage: scripts/train-scenarios.sh STUDY}
+psac=$(psac_binary)
+out=$(mktemp -d)
+trap 'rm -rf "$out"' EXIT
+methods=$(python3 -c "import json, sys; print(' '.join(m['method'] for m in json.load(open(sys.argv[1]))['methods'] if m['method'] != 'pso'))" "$study/compare.json")
+for m in $methods; do
+  for d in "$study/$m"/seed-*; do
+    s=${d##*-}
+    if [ ! -e "$d/policy.safetensors" ]; then
+      echo "train-scenarios: $d has no policy.safetensors; left out" >&2
+      continue
+    fi
+    n=$(python3 -c "import sys, tomllib; print(tomllib.load(open(sys.argv[1], 'rb'))['scenario']['count'])" "$d/config.toml")
+    echo "train-scenarios: $m seed $s ($n scenarios) ..." >&2
+    "$psac" eval --policy "$d/policy.safetensors" --config "$d/config.toml" --episodes "$n" \
+      --device cpu --json --out "$out/eval-$m-$s" > "$out/$m-$s.json" 2>/dev/null
+  done
+done
+python3 - "$study" "$out" $methods <<'PY'
+import json, math, os, statistics, sys
+study, out, methods = sys.argv[1], sys.argv[2], sys.argv[3:]
+T = {2: 4.303, 3: 3.182, 4: 2.776}  # t(0.975, n-1)
+def pct(x):
+    return f"{100 * x:.1f}%"
+def mean_ci(xs):
+    m = statistics.mean(xs)
+    if len(xs) < 2:
+        return pct(m)
+    h = T.get(len(xs) - 1, 1.96) * statistics.stdev(xs) / math.sqrt(len(xs))
+    return f"{100 * m:.1f}% ± {100 * h:.1f}"
+def cell(xs):
+    return f"{mean_ci(xs)} ({', '.join(f'{100 * x:.1f}' for x in xs)})"
+cmp = {m["method"]: m for m in json.load(open(os.path.join(study, "compare.json")))["methods"]}
+print("# Deterministic success on the training scenarios")
+print()
+print(f"Regenerate: `scripts/train-scenarios.sh {study} > {study}/train-scenarios.md` (about 5 s a policy on 2 cores).")
+print()
+print("Each method's per-seed exported policy (`METHOD/seed-S/policy.safetensors`), judged deterministically (mean action) on every one of its own training scenarios, one episode each (`psac eval --policy FILE --config METHOD/seed-S/config.toml --episodes N`, N = `scenario.count`), beside its deterministic success on the held-out draw ([`report.md`](report.md)) and the success of its sampled training episodes in the last epoch (`metrics.jsonl`; the episodes the 16 instances finished in that epoch, a subset of the same training scenarios). Mean over seeds ± 95% t-interval (per seed).")
+print()
+print("| method | training scenarios, deterministic | collision | held-out, deterministic | last epoch's training episodes, sampled |")
+print("|---|---|---|---|---|")
+for m in methods:
+    seeds = sorted(int(f[len(m) + 1:-5]) for f in os.listdir(out) if f.startswith(m + "-") and f.endswith(".json") and f[len(m) + 1:-5].isdigit())
+    if not seeds:
+        continue
+    tr = [json.load(open(os.path.join(out, f"{m}-{s}.json"))) for s in seeds]
+    ho = cmp[m].get("heldout") or []
+    sampled = [json.loads(open(os.path.join(study, m, f"seed-{s}", "metrics.jsonl")).readlines()[-1]).get("success_rate") for s in seeds]
+    samp = cell(sampled) if all(x is not None for x in sampled) else "n/a (no online episodes)"
+    held = cell([h["success"]["rate"] for h in ho]) if ho else "n/a"
+    print(f"| {m} | {cell([t['success_rate'] for t in tr])} | {pct(statistics.mean(t['collision_rate'] for t in tr))} | {held} | {samp} |")
+PY

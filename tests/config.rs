@@ -418,22 +418,10 @@ fn memory_check_is_a_pure_function_of_the_config() {
     };
     // Every shipped config fits a 2-core 8 GB CI machine with room to spare.
     let mut configs = vec![Config::default()];
-    for f in [
-        "configs/paper.toml",
-        "configs/psac-paper.toml",
-        "configs/compare.toml",
-        "configs/generalise.toml",
-        "configs/generalise-1024.toml",
-        "configs/generalise-extended-dsac.toml",
-        "configs/generalise-extended-psac.toml",
-        "configs/generalise-gradient-dsac.toml",
-        "configs/generalise-gradient-psac.toml",
-        "configs/generalise-shield.toml",
-        "configs/generalise-shield-extended-psac.toml",
-        "configs/open.toml",
-    ] {
-        configs.push(Config::load(Some(&root(f)), &[]).unwrap());
+    for f in shipped_configs() {
+        configs.push(Config::load(Some(&f), &[]).unwrap());
     }
+    assert!(configs.len() > 30, "{} configs", configs.len());
     for c in &configs {
         let est = c.memory_estimate();
         assert!(est < 500_000_000, "{est} bytes");
@@ -670,4 +658,83 @@ fn the_shield_choice_is_named_and_needs_the_shield_on() {
         ],
     );
     assert!(m.contains("env.shield_margin"), "{m}");
+}
+
+/// Every config file under `configs/` and `configs/ablation/` (read from the directories, so a
+/// new one is checked without being listed here), less the one that is infeasible on purpose.
+fn shipped_configs() -> Vec<std::path::PathBuf> {
+    let mut files = Vec::new();
+    for dir in ["configs", "configs/ablation"] {
+        for entry in std::fs::read_dir(root(dir)).unwrap() {
+            let path = entry.unwrap().path();
+            let name = path.file_name().unwrap().to_string_lossy().to_string();
+            if name.ends_with(".toml") && name != "paper-printed-radii.toml" {
+                files.push(path);
+            }
+        }
+    }
+    files.sort();
+    files
+}
+
+#[test]
+fn every_method_overlay_takes_effect_over_every_base_it_is_laid_on() {
+    // The bases `psac compare --config` is given in docs/results/ (none: the defaults), and the
+    // overlays: the files a `--method` names (they say so in their header) and the ablation's.
+    let bases = [
+        "",
+        "configs/psac-paper.toml",
+        "configs/generalise.toml",
+        "configs/generalise-1024.toml",
+        "configs/generalise-5wire.toml",
+        "configs/ur5e-generalise.toml",
+    ];
+    let overlays: Vec<_> = shipped_configs()
+        .into_iter()
+        .filter(|f| {
+            f.parent().unwrap().ends_with("ablation")
+                || std::fs::read_to_string(f).unwrap().contains("--method")
+        })
+        .collect();
+    assert!(overlays.len() >= 25, "{} overlays", overlays.len());
+    for base in bases {
+        let text = if base.is_empty() {
+            String::new()
+        } else {
+            std::fs::read_to_string(root(base)).unwrap()
+        };
+        for f in &overlays {
+            let overlay = std::fs::read_to_string(f).unwrap();
+            let laid = Config::from_toml_layers(&text, &overlay, &f.display().to_string(), &[])
+                .unwrap_or_else(|e| panic!("{} over {base:?}: {e}", f.display()));
+            // Every key the overlay sets has the overlay's value in the result.
+            let laid_t = toml::Table::try_from(&laid).unwrap();
+            let overlay_t: toml::Table = overlay.parse().unwrap();
+            for (section, keys) in &overlay_t {
+                for (key, value) in keys.as_table().unwrap() {
+                    let got = &laid_t[section][key.as_str()];
+                    assert!(
+                        same_value(got, value),
+                        "{} over {base:?}: {section}.{key} = {got}, the overlay says {value}",
+                        f.display()
+                    );
+                }
+            }
+        }
+    }
+}
+
+/// TOML values equal, integers and floats compared as numbers (`1` against `1.0`).
+fn same_value(a: &toml::Value, b: &toml::Value) -> bool {
+    match (a, b) {
+        (toml::Value::Integer(x), toml::Value::Float(y))
+        | (toml::Value::Float(y), toml::Value::Integer(x)) => (*x as f64) == *y,
+        (toml::Value::Array(x), toml::Value::Array(y)) => {
+            x.len() == y.len() && x.iter().zip(y).all(|(p, q)| same_value(p, q))
+        }
+        (toml::Value::Table(x), toml::Value::Table(y)) => y
+            .iter()
+            .all(|(k, v)| x.get(k).is_some_and(|w| same_value(w, v))),
+        _ => a == b,
+    }
 }

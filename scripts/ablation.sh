@@ -4,7 +4,8 @@
 # only-necessary.toml), and from the paper preset
 # (configs/psac-paper.toml) add one at a time (configs/ablation/add-*.toml), then two at a
 # time (configs/ablation/pair-*.toml: cloning with another of the default's settings; and
-# triple-*.toml: the removals' necessary set on the preset's schedule), 3 seeds
+# triple-*.toml: the removals' necessary set on the preset's schedule, alone and with the
+# default's pre-training or SAC schedule added), 3 seeds
 # each (run.seed 0..2), every run judged as `psac compare` judges it (evaluation episodes,
 # noisy starts). Three resumable comparisons, then the summary:
 #   scripts/ablation.sh            # all three studies, then docs/results/ablation/report.md
@@ -14,8 +15,8 @@
 # (docs/results/paper/{psac,psac-paper}/seed-*), copied when present: the same configs and
 # seeds train the same runs; every finished run keeps its policy (seed-s/policy.safetensors), so
 # a clone reuses the committed ones. On 2 cores (measured) a removal run takes 5 to 8 minutes
-# (30 runs: 3 to 4 hours), an addition about 2, a pair 2 to 5 and the triple 1 (the pairs'
-# study about an hour).
+# (30 runs: 3 to 4 hours), an addition about 2, a pair 2 to 5, the triple 1 and the triple
+# with the schedule 2 (the pairs' study about an hour).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 source scripts/lib.sh

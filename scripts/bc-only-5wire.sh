@@ -50,22 +50,15 @@ for s in $(seq 0 $((seeds - 1))); do
   judge "runs/psac-5wire/seed-$s"
 done
 python3 - "$seeds" "$study" "${draws[@]}" <<'PY'
-import json, math, os, statistics, sys
+import json, os, statistics, sys
 seeds, study, d0, d1 = int(sys.argv[1]), sys.argv[2], sys.argv[3], sys.argv[4]
-T = {2: 4.303, 3: 3.182, 4: 2.776}  # t(0.975, n-1)
+sys.path.insert(0, "scripts")
+from seedstats import mean_ci, pct
 S = range(seeds)
 RUNS = {"bc": "runs/bc-only-5wire", "psac": "runs/psac-5wire"}
 def load(n, d, k):
     m, s = n.split("-")
     return json.load(open(os.path.join(RUNS[m], f"seed-{s}", "judged", f"{d}-{k}.json")))["policy"]
-def pct(x):
-    return f"{100 * x:.1f}%"
-def mean_ci(xs):
-    m = statistics.mean(xs)
-    if len(xs) < 2:
-        return pct(m)
-    h = T.get(len(xs) - 1, 1.96) * statistics.stdev(xs) / math.sqrt(len(xs))
-    return f"{100 * m:.1f}% ± {100 * h:.1f}"
 def row(label, rs, trans, upd):
     s = [r["success"]["rate"] for r in rs]
     c = [r["collision"]["rate"] for r in rs]

@@ -30,19 +30,10 @@ for m in $methods; do
   done
 done
 python3 - "$study" "$out" $methods <<'PY'
-import json, math, os, statistics, sys
+import json, os, statistics, sys
 study, out, methods = sys.argv[1], sys.argv[2], sys.argv[3:]
-T = {2: 4.303, 3: 3.182, 4: 2.776}  # t(0.975, n-1)
-def pct(x):
-    return f"{100 * x:.1f}%"
-def mean_ci(xs):
-    m = statistics.mean(xs)
-    if len(xs) < 2:
-        return pct(m)
-    h = T.get(len(xs) - 1, 1.96) * statistics.stdev(xs) / math.sqrt(len(xs))
-    return f"{100 * m:.1f}% ± {100 * h:.1f}"
-def cell(xs):
-    return f"{mean_ci(xs)} ({', '.join(f'{100 * x:.1f}' for x in xs)})"
+sys.path.insert(0, "scripts")
+from seedstats import cell, mean_ci, pct
 cmp = {m["method"]: m for m in json.load(open(os.path.join(study, "compare.json")))["methods"]}
 print("# Deterministic success on the training scenarios")
 print()

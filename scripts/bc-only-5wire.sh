@@ -53,7 +53,7 @@ python3 - "$seeds" "$study" "${draws[@]}" <<'PY'
 import json, os, statistics, sys
 seeds, study, d0, d1 = int(sys.argv[1]), sys.argv[2], sys.argv[3], sys.argv[4]
 sys.path.insert(0, "scripts")
-from seedstats import mean_ci, pct
+from seedstats import cell, mean_ci, pct
 S = range(seeds)
 RUNS = {"bc": "runs/bc-only-5wire", "psac": "runs/psac-5wire"}
 def load(n, d, k):
@@ -63,8 +63,7 @@ def row(label, rs, trans, upd):
     s = [r["success"]["rate"] for r in rs]
     c = [r["collision"]["rate"] for r in rs]
     t = [r["timeout"]["rate"] for r in rs]
-    per = ", ".join(f"{100 * x:.1f}" for x in s)
-    return f"| {label} | {trans} | {upd} | {mean_ci(s)} ({per}) | {pct(statistics.mean(c))} | {pct(statistics.mean(t))} |"
+    return f"| {label} | {trans} | {upd} | {cell(s)} | {pct(statistics.mean(c))} | {pct(statistics.mean(t))} |"
 def budget(run):
     j = [json.load(open(os.path.join(run, f"seed-{s}", "psac.json"))) for s in S]
     m = [json.loads(open(os.path.join(run, f"seed-{s}", "metrics.jsonl")).readlines()[-1]) for s in S]

@@ -17,6 +17,7 @@ out=$(mktemp -d)
 trap 'rm -rf "$out"' EXIT
 methods=$(python3 -c "import json, sys; print(' '.join(m['method'] for m in json.load(open(sys.argv[1]))['methods'] if m['method'] != 'pso'))" "$study/compare.json")
 for m in $methods; do
+  mkdir -p "$out/$m"
   for d in "$study/$m"/seed-*; do
     s=${d##*-}
     if [ ! -e "$d/policy.safetensors" ]; then
@@ -26,7 +27,7 @@ for m in $methods; do
     n=$(python3 -c "import sys, tomllib; print(tomllib.load(open(sys.argv[1], 'rb'))['scenario']['count'])" "$d/config.toml")
     echo "train-scenarios: $m seed $s ($n scenarios) ..." >&2
     "$psac" eval --policy "$d/policy.safetensors" --config "$d/config.toml" --episodes "$n" \
-      --device cpu --json --out "$out/eval-$m-$s" > "$out/$m-$s.json" 2>/dev/null
+      --device cpu --json --out "$out/eval-$m-$s" > "$out/$m/$s.json" 2>/dev/null
   done
 done
 python3 - "$study" "$out" $methods <<'PY'
@@ -44,10 +45,10 @@ print()
 print("| method | training scenarios, deterministic | collision | held-out, deterministic | last epoch's training episodes, sampled |")
 print("|---|---|---|---|---|")
 for m in methods:
-    seeds = sorted(int(f[len(m) + 1:-5]) for f in os.listdir(out) if f.startswith(m + "-") and f.endswith(".json") and f[len(m) + 1:-5].isdigit())
+    seeds = sorted(int(f.removesuffix(".json")) for f in os.listdir(os.path.join(out, m)))
     if not seeds:
         continue
-    tr = [json.load(open(os.path.join(out, f"{m}-{s}.json"))) for s in seeds]
+    tr = [json.load(open(os.path.join(out, m, f"{s}.json"))) for s in seeds]
     ho = cmp[m].get("heldout") or []
     sampled = [json.loads(open(os.path.join(study, m, f"seed-{s}", "metrics.jsonl")).readlines()[-1]).get("success_rate") for s in seeds]
     samp = cell(sampled) if all(x is not None for x in sampled) else "n/a (no online episodes)"

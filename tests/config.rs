@@ -691,10 +691,11 @@ fn every_method_overlay_takes_effect_over_every_base_it_is_laid_on() {
     ];
     let overlays: Vec<_> = shipped_configs()
         .into_iter()
-        .filter(|f| {
-            f.parent().unwrap().ends_with("ablation")
-                || std::fs::read_to_string(f).unwrap().contains("--method")
+        .map(|f| {
+            let text = std::fs::read_to_string(&f).unwrap();
+            (f, text)
         })
+        .filter(|(f, text)| f.parent().unwrap().ends_with("ablation") || text.contains("--method"))
         .collect();
     assert!(overlays.len() >= 25, "{} overlays", overlays.len());
     for base in bases {
@@ -703,38 +704,23 @@ fn every_method_overlay_takes_effect_over_every_base_it_is_laid_on() {
         } else {
             std::fs::read_to_string(root(base)).unwrap()
         };
-        for f in &overlays {
-            let overlay = std::fs::read_to_string(f).unwrap();
-            let laid = Config::from_toml_layers(&text, &overlay, &f.display().to_string(), &[])
-                .unwrap_or_else(|e| panic!("{} over {base:?}: {e}", f.display()));
-            // Every key the overlay sets has the overlay's value in the result.
+        for (f, overlay) in &overlays {
+            let origin = f.display().to_string();
+            let laid = Config::from_toml_layers(&text, overlay, &origin, &[])
+                .unwrap_or_else(|e| panic!("{origin} over {base:?}: {e}"));
+            // Every key the overlay sets has the overlay's value in the result: the value the
+            // overlay alone gives it (typed the same way, so `1` and `1.0` compare equal).
             let laid_t = toml::Table::try_from(&laid).unwrap();
+            let alone_t =
+                toml::Table::try_from(Config::from_toml_str(overlay, &origin, &[]).unwrap())
+                    .unwrap();
             let overlay_t: toml::Table = overlay.parse().unwrap();
             for (section, keys) in &overlay_t {
-                for (key, value) in keys.as_table().unwrap() {
-                    let got = &laid_t[section][key.as_str()];
-                    assert!(
-                        same_value(got, value),
-                        "{} over {base:?}: {section}.{key} = {got}, the overlay says {value}",
-                        f.display()
-                    );
+                for key in keys.as_table().unwrap().keys() {
+                    let (got, want) = (&laid_t[section][key], &alone_t[section][key]);
+                    assert_eq!(got, want, "{origin} over {base:?}: {section}.{key}");
                 }
             }
         }
-    }
-}
-
-/// TOML values equal, integers and floats compared as numbers (`1` against `1.0`).
-fn same_value(a: &toml::Value, b: &toml::Value) -> bool {
-    match (a, b) {
-        (toml::Value::Integer(x), toml::Value::Float(y))
-        | (toml::Value::Float(y), toml::Value::Integer(x)) => (*x as f64) == *y,
-        (toml::Value::Array(x), toml::Value::Array(y)) => {
-            x.len() == y.len() && x.iter().zip(y).all(|(p, q)| same_value(p, q))
-        }
-        (toml::Value::Table(x), toml::Value::Table(y)) => y
-            .iter()
-            .all(|(k, v)| x.get(k).is_some_and(|w| same_value(w, v))),
-        _ => a == b,
     }
 }
